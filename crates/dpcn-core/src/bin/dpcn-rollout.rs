@@ -1,0 +1,281 @@
+//! dpcn-rollout: headless rollouts of the core with the built-in greedy policy and a
+//! fixed winner rule. Prints a short table, and with --json one final JSON line.
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use dpcn_core::instance::{parse_source, random_agents, Instance, InstanceSource};
+use dpcn_core::movingai::{read_map, read_scen};
+use dpcn_core::negotiate::{Mode, WinnerRule};
+use dpcn_core::rng::{Rng, Stream};
+use dpcn_core::rollout::{peak_rss_mb, run, RolloutOptions};
+use dpcn_core::world::{World, WorldConfig};
+use dpcn_core::{Error, Result};
+
+const HELP: &str = "\
+dpcn-rollout: run DPCN's engine headless (greedy policy, fixed winner rule)
+
+USAGE: dpcn-rollout [OPTIONS]
+
+  --map SPEC         random:HxW:DENSITY (exact obstacle count, then connected),
+                     random-independent:HxW:DENSITY, training, or FILE.map
+                     [default: random:40x40:0.3]
+  --scen FILE.scen   agents' starts and goals (needs --map FILE.map); the first
+                     --agents rows are used
+  --agents N         agents per env [default: 8]
+  --envs E           envs in the batch [default: 16]
+  --episodes K       episodes over all envs together [default: 2 x envs]
+  --max-steps T      step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]
+  --fov F            field of view, odd [default: 3]
+  --threads J        worker threads, 0 = one per core [default: 0]
+  --policy greedy    intention policy (only greedy headless) [default: greedy]
+  --eps X            greedy's share of random actions [default: 0.05]
+  --winner RULE      max-id | hr | random [default: max-id]
+  --mode MODE        train (losers stay) | test (losers re-sample) [default: test]
+  --max-rounds R     negotiation rounds per timestep before the fallback [default: 16]
+  --seed S           seed [default: 0]
+  --no-observe       skip building observations
+  --argmax           take argmax intentions instead of sampling
+  --json             print one final line of JSON
+  -h, --help         this help
+";
+
+struct Args {
+    map: String,
+    scen: Option<String>,
+    agents: usize,
+    envs: usize,
+    episodes: Option<u64>,
+    max_steps: Option<u32>,
+    fov: usize,
+    threads: usize,
+    policy: String,
+    eps: f32,
+    winner: WinnerRule,
+    mode: Mode,
+    max_rounds: u32,
+    seed: u64,
+    observe: bool,
+    sample: bool,
+    json: bool,
+}
+
+fn parse_num<T: std::str::FromStr>(flag: &str, v: &str) -> Result<T> {
+    v.parse()
+        .map_err(|_| Error::config(flag, v, "not a valid number"))
+}
+
+fn parse_args(argv: &[String]) -> Result<Option<Args>> {
+    let mut a = Args {
+        map: "random:40x40:0.3".into(),
+        scen: None,
+        agents: 8,
+        envs: 16,
+        episodes: None,
+        max_steps: None,
+        fov: 3,
+        threads: 0,
+        policy: "greedy".into(),
+        eps: dpcn_core::policy::DEFAULT_GREEDY_EPS,
+        winner: WinnerRule::MaxId,
+        mode: Mode::Test,
+        max_rounds: dpcn_core::negotiate::DEFAULT_MAX_ROUNDS,
+        seed: 0,
+        observe: true,
+        sample: true,
+        json: false,
+    };
+    let mut it = argv.iter();
+    while let Some(flag) = it.next() {
+        let mut val = || {
+            it.next()
+                .cloned()
+                .ok_or_else(|| Error::config(flag, "", "missing value"))
+        };
+        match flag.as_str() {
+            "-h" | "--help" => return Ok(None),
+            "--map" => a.map = val()?,
+            "--scen" => a.scen = Some(val()?),
+            "--agents" => a.agents = parse_num(flag, &val()?)?,
+            "--envs" => a.envs = parse_num(flag, &val()?)?,
+            "--episodes" => a.episodes = Some(parse_num(flag, &val()?)?),
+            "--max-steps" => a.max_steps = Some(parse_num(flag, &val()?)?),
+            "--fov" => a.fov = parse_num(flag, &val()?)?,
+            "--threads" => a.threads = parse_num(flag, &val()?)?,
+            "--policy" => a.policy = val()?,
+            "--eps" => a.eps = parse_num(flag, &val()?)?,
+            "--winner" => a.winner = WinnerRule::parse(&val()?)?,
+            "--mode" => a.mode = Mode::parse(&val()?)?,
+            "--max-rounds" => a.max_rounds = parse_num(flag, &val()?)?,
+            "--seed" => a.seed = parse_num(flag, &val()?)?,
+            "--no-observe" => a.observe = false,
+            "--argmax" => a.sample = false,
+            "--json" => a.json = true,
+            other => {
+                return Err(Error::config(
+                    "argument",
+                    other,
+                    "unknown flag (see --help)",
+                ))
+            }
+        }
+    }
+    if a.policy != "greedy" {
+        return Err(Error::config(
+            "--policy",
+            &a.policy,
+            "only greedy runs headless; learned policies run through the Python package",
+        ));
+    }
+    if a.winner == WinnerRule::Pnse {
+        return Err(Error::config(
+            "--winner",
+            "pnse",
+            "PNSE needs the Python package; use max-id, hr or random",
+        ));
+    }
+    if a.envs == 0 {
+        return Err(Error::config("--envs", 0, "must be at least 1"));
+    }
+    Ok(Some(a))
+}
+
+/// The default step limit of the paper: 256 below 100x100, 512 at 100x100, 1024 on the
+/// large benchmark maps.
+fn default_max_steps(height: usize, width: usize) -> u32 {
+    let side = height.max(width);
+    if side > 150 {
+        1024
+    } else if side >= 100 {
+        512
+    } else {
+        256
+    }
+}
+
+fn build_source(a: &Args, episodes: u64) -> Result<(InstanceSource, usize, usize)> {
+    if a.map.ends_with(".map") {
+        let grid = Arc::new(read_map(Path::new(&a.map))?);
+        let (h, w) = (grid.height, grid.width);
+        let list = match &a.scen {
+            Some(scen) => {
+                let entries = read_scen(Path::new(scen), &grid, Some(a.agents))?;
+                vec![Instance::from_scen(grid, &entries)]
+            }
+            None => (0..episodes)
+                .map(|g| {
+                    let mut rng = Rng::stream(a.seed, g, Stream::Instance);
+                    let (starts, goals) = random_agents(&grid, a.agents, &mut rng)?;
+                    Ok(Instance {
+                        grid: grid.clone(),
+                        starts,
+                        goals,
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?,
+        };
+        Ok((InstanceSource::List(Arc::new(list)), h, w))
+    } else {
+        if a.scen.is_some() {
+            return Err(Error::config(
+                "--scen",
+                a.scen.as_deref().unwrap_or(""),
+                "needs --map FILE.map",
+            ));
+        }
+        let src = parse_source(&a.map, a.agents)?;
+        let (h, w) = match &src {
+            InstanceSource::Random { height, width, .. } => (*height, *width),
+            _ => (40, 40),
+        };
+        Ok((src, h, w))
+    }
+}
+
+fn json_num(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x}")
+    } else {
+        "null".into()
+    }
+}
+
+fn main_inner(argv: &[String]) -> Result<()> {
+    let Some(a) = parse_args(argv)? else {
+        print!("{HELP}");
+        return Ok(());
+    };
+    let episodes = a.episodes.unwrap_or(2 * a.envs as u64);
+    let (source, h, w) = build_source(&a, episodes)?;
+    let cfg = WorldConfig {
+        fov: a.fov,
+        max_steps: a.max_steps.unwrap_or_else(|| default_max_steps(h, w)),
+        mode: a.mode,
+        max_rounds: a.max_rounds,
+        greedy_eps: a.eps,
+        blocking: false,
+    };
+    let mut world = World::new(cfg.clone(), vec![source; a.envs], a.threads)?;
+    let opt = RolloutOptions {
+        seed: a.seed,
+        episodes,
+        rule: a.winner,
+        sample: a.sample,
+        observe: a.observe,
+    };
+    let res = run(&mut world, &opt)?;
+    let s = &res.summary;
+    let rss = peak_rss_mb();
+    println!(
+        "dpcn-rollout  map {}  agents {}  envs {}  episodes {}  threads {}",
+        a.map,
+        a.agents,
+        a.envs,
+        episodes,
+        world.threads()
+    );
+    println!(
+        "  mode {}  winner {}  policy {}  max_steps {}  fov {}  observe {}",
+        a.mode.name(),
+        a.winner.name(),
+        a.policy,
+        cfg.max_steps,
+        cfg.fov,
+        a.observe
+    );
+    println!(
+        "  agent_steps_per_s {:>14.0}   env_steps_per_s {:>12.0}",
+        res.agent_steps_per_s, res.env_steps_per_s
+    );
+    println!(
+        "  success_rate {:.3}   mean_el {:.2}   mean_tm {:.1}   collisions {}",
+        s.success_rate, s.mean_el, s.mean_tm, s.collisions
+    );
+    println!(
+        "  mean_rounds {:.4}   conflict_sets_per_step {:.4}   fallbacks_per_step {:.5}",
+        s.mean_rounds, s.conflict_sets_per_step, s.fallbacks_per_step
+    );
+    println!(
+        "  reset_ms_mean {:.3}   step_seconds {:.3}   peak_rss_mb {:.1}",
+        res.reset_ms_mean, res.step_seconds, rss
+    );
+    if a.json {
+        println!(
+            "{{\"agent_steps_per_s\": {}, \"env_steps_per_s\": {}, \"success_rate\": {}, \"mean_el\": {}, \"mean_tm\": {}, \"collisions\": {}, \"mean_rounds\": {}, \"conflict_sets_per_step\": {}, \"fallbacks_per_step\": {}, \"threads\": {}, \"peak_rss_mb\": {}, \"reset_ms_mean\": {}, \"step_seconds\": {}, \"episodes\": {}, \"agent_steps\": {}, \"env_steps\": {}, \"agents\": {}, \"envs\": {}, \"map\": \"{}\", \"mode\": \"{}\", \"winner\": \"{}\", \"policy\": \"{}\", \"max_steps\": {}, \"fov\": {}, \"seed\": {}, \"observe\": {}}}",
+            json_num(res.agent_steps_per_s), json_num(res.env_steps_per_s), json_num(s.success_rate), json_num(s.mean_el), json_num(s.mean_tm), s.collisions, json_num(s.mean_rounds), json_num(s.conflict_sets_per_step), json_num(s.fallbacks_per_step), world.threads(), json_num(rss), json_num(res.reset_ms_mean), json_num(res.step_seconds), s.episodes, s.agent_steps, s.env_steps, a.agents, a.envs, a.map.replace('\\', "\\\\").replace('"', "\\\""), a.mode.name(), a.winner.name(), a.policy, cfg.max_steps, cfg.fov, a.seed, a.observe
+        );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    match main_inner(&argv) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("dpcn-rollout: error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

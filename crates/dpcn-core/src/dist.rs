@@ -1,0 +1,160 @@
+//! Shortest-path distance fields (BFS on the static 4-connected map) and the
+//! heuristic bits behind observation channels 4..7 (appendix A, Fig. A1).
+
+use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+
+/// Distance (in moves) from every cell to `goal`; `NONE` where unreachable or blocked.
+pub fn bfs(grid: &Grid, goal: Cell) -> Vec<u32> {
+    let mut dist = vec![NONE; grid.cells()];
+    let mut queue = Vec::with_capacity(grid.cells());
+    bfs_into(grid, goal, &mut dist, &mut queue);
+    dist
+}
+
+/// BFS into caller-owned buffers (`dist.len() == grid.cells()`), so resets allocate nothing.
+pub fn bfs_into(grid: &Grid, goal: Cell, dist: &mut [u32], queue: &mut Vec<Cell>) {
+    dist.fill(NONE);
+    queue.clear();
+    if !grid.is_free(goal) {
+        return;
+    }
+    dist[goal as usize] = 0;
+    queue.push(goal);
+    let mut head = 0;
+    while head < queue.len() {
+        let c = queue[head];
+        head += 1;
+        let d = dist[c as usize] + 1;
+        for a in 1..NUM_ACTIONS {
+            if let Some(n) = grid.step(c, a) {
+                if dist[n as usize] == NONE {
+                    dist[n as usize] = d;
+                    queue.push(n);
+                }
+            }
+        }
+    }
+}
+
+/// For every cell, bit `a-1` is set when action `a` (1..=4) leads to a free cell one
+/// step closer to the goal. Several bits may be set (several shortest paths).
+pub fn heuristic_bits_into(grid: &Grid, dist: &[u32], bits: &mut [u8]) {
+    for cell in 0..grid.cells() as Cell {
+        let d = dist[cell as usize];
+        let mut b = 0u8;
+        if d != NONE && d > 0 {
+            for a in 1..NUM_ACTIONS {
+                if let Some(n) = grid.step(cell, a) {
+                    if dist[n as usize] == d - 1 {
+                        b |= 1 << (a - 1);
+                    }
+                }
+            }
+        }
+        bits[cell as usize] = b;
+    }
+}
+
+/// Distance fields for the distinct goals of one instance: agents with the same goal
+/// share one field (benchmark scenarios never repeat goals, training might).
+#[derive(Debug, Clone, Default)]
+pub struct DistTable {
+    pub cells: usize,
+    /// `field_of[agent]` indexes the fields below.
+    pub field_of: Vec<u32>,
+    /// Concatenated fields, `cells` entries each.
+    pub dist: Vec<u32>,
+    /// Concatenated heuristic bits, `cells` entries each.
+    pub bits: Vec<u8>,
+    goals: Vec<Cell>,
+    queue: Vec<Cell>,
+}
+
+impl DistTable {
+    /// Rebuild for `goals`, reusing the allocations of the previous instance.
+    pub fn rebuild(&mut self, grid: &Grid, goals: &[Cell]) {
+        self.cells = grid.cells();
+        self.field_of.clear();
+        self.goals.clear();
+        // Goals are distinct in almost every instance; a linear scan over the few
+        // repeats is cheaper than a map and keeps field order deterministic.
+        let mut order: Vec<(Cell, u32)> = goals
+            .iter()
+            .enumerate()
+            .map(|(i, &g)| (g, i as u32))
+            .collect();
+        order.sort_unstable();
+        self.field_of.resize(goals.len(), 0);
+        for (k, &(g, i)) in order.iter().enumerate() {
+            if k == 0 || order[k - 1].0 != g {
+                self.goals.push(g);
+            }
+            self.field_of[i as usize] = (self.goals.len() - 1) as u32;
+        }
+        let n = self.goals.len() * self.cells;
+        self.dist.resize(n, NONE);
+        self.bits.resize(n, 0);
+        for (f, &g) in self.goals.iter().enumerate() {
+            let range = f * self.cells..(f + 1) * self.cells;
+            bfs_into(grid, g, &mut self.dist[range.clone()], &mut self.queue);
+            heuristic_bits_into(grid, &self.dist[range.clone()], &mut self.bits[range]);
+        }
+    }
+
+    /// Shortest-path distance from `cell` to the goal of `agent`.
+    #[inline]
+    pub fn dist(&self, agent: usize, cell: Cell) -> u32 {
+        self.dist[self.field_of[agent] as usize * self.cells + cell as usize]
+    }
+
+    /// Heuristic bits of `agent` at `cell`.
+    #[inline]
+    pub fn bits(&self, agent: usize, cell: Cell) -> u8 {
+        self.bits[self.field_of[agent] as usize * self.cells + cell as usize]
+    }
+
+    /// The whole distance field of `agent`.
+    pub fn field(&self, agent: usize) -> &[u32] {
+        let f = self.field_of[agent] as usize;
+        &self.dist[f * self.cells..(f + 1) * self.cells]
+    }
+
+    pub fn num_fields(&self) -> usize {
+        self.goals.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bfs_and_bits_on_a_small_map() {
+        // goal at (0,2); wall in the middle column except row 0
+        let g = Grid::from_ascii("...\n.@.\n...\n").unwrap();
+        let goal = g.cell(0, 2);
+        let d = bfs(&g, goal);
+        assert_eq!(d[g.cell(0, 0) as usize], 2);
+        assert_eq!(d[g.cell(2, 0) as usize], 4);
+        assert_eq!(d[g.cell(1, 1) as usize], NONE);
+        let mut bits = vec![0u8; g.cells()];
+        heuristic_bits_into(&g, &d, &mut bits);
+        // from (0,0) only Right helps; from (2,1) both Left (to 2,0: d=4?) no: (2,1) d=3,
+        // Right -> (2,2) d=2 helps, Left -> (2,0) d=4 does not.
+        assert_eq!(bits[g.cell(0, 0) as usize], 1 << 3);
+        assert_eq!(bits[g.cell(2, 1) as usize], 1 << 3);
+        // from (2,2): Up helps only
+        assert_eq!(bits[g.cell(2, 2) as usize], 1 << 0);
+        assert_eq!(bits[goal as usize], 0);
+    }
+
+    #[test]
+    fn shared_goals_share_a_field() {
+        let g = Grid::from_ascii("....\n....\n").unwrap();
+        let mut t = DistTable::default();
+        t.rebuild(&g, &[g.cell(0, 0), g.cell(1, 3), g.cell(0, 0)]);
+        assert_eq!(t.num_fields(), 2);
+        assert_eq!(t.field_of[0], t.field_of[2]);
+        assert_eq!(t.dist(1, g.cell(0, 0)), 4);
+    }
+}

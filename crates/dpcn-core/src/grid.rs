@@ -1,0 +1,162 @@
+//! The static map: a 4-connected grid of free and blocked cells.
+//! Convention (DESIGN §2): cells are (row, col), row 0 at the top; a cell is also
+//! addressed by its flat index `row * width + col` (type `Cell`).
+
+use crate::error::{Error, Result};
+
+/// Flat cell index, `row * width + col`.
+pub type Cell = u32;
+
+/// Sentinel for "no cell" / "no agent" in u32 arrays.
+pub const NONE: u32 = u32::MAX;
+
+/// The five primitive actions (DESIGN §2): 0 stay, 1 up (row-1), 2 down (row+1),
+/// 3 left (col-1), 4 right (col+1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum Action {
+    Stay = 0,
+    Up = 1,
+    Down = 2,
+    Left = 3,
+    Right = 4,
+}
+
+pub const NUM_ACTIONS: usize = 5;
+
+/// Row and column offset of each action, indexed by `Action as usize`.
+pub const ACTION_DELTA: [(i32, i32); NUM_ACTIONS] = [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)];
+
+impl Action {
+    pub const ALL: [Action; NUM_ACTIONS] = [
+        Action::Stay,
+        Action::Up,
+        Action::Down,
+        Action::Left,
+        Action::Right,
+    ];
+
+    pub fn from_index(i: usize) -> Option<Action> {
+        Action::ALL.get(i).copied()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Grid {
+    pub height: usize,
+    pub width: usize,
+    /// `blocked[cell]` is true for obstacles.
+    pub blocked: Vec<bool>,
+}
+
+impl Grid {
+    /// An all-free grid.
+    pub fn new(height: usize, width: usize) -> Result<Grid> {
+        if height == 0 || width == 0 {
+            return Err(Error::config(
+                "map size",
+                format!("{height}x{width}"),
+                "height and width must be at least 1",
+            ));
+        }
+        if height.saturating_mul(width) >= NONE as usize {
+            return Err(Error::config(
+                "map size",
+                format!("{height}x{width}"),
+                "too many cells",
+            ));
+        }
+        Ok(Grid {
+            height,
+            width,
+            blocked: vec![false; height * width],
+        })
+    }
+
+    pub fn cells(&self) -> usize {
+        self.height * self.width
+    }
+
+    pub fn cell(&self, row: usize, col: usize) -> Cell {
+        (row * self.width + col) as Cell
+    }
+
+    pub fn row_col(&self, cell: Cell) -> (usize, usize) {
+        let c = cell as usize;
+        (c / self.width, c % self.width)
+    }
+
+    /// True for a cell inside the map that is not an obstacle.
+    pub fn is_free_rc(&self, row: i32, col: i32) -> bool {
+        row >= 0
+            && col >= 0
+            && (row as usize) < self.height
+            && (col as usize) < self.width
+            && !self.blocked[row as usize * self.width + col as usize]
+    }
+
+    pub fn is_free(&self, cell: Cell) -> bool {
+        !self.blocked[cell as usize]
+    }
+
+    /// The cell reached by `action` from `cell`, or None when it leaves the map or
+    /// enters an obstacle. `Stay` always returns `cell`.
+    pub fn step(&self, cell: Cell, action: usize) -> Option<Cell> {
+        let (r, c) = self.row_col(cell);
+        let (dr, dc) = ACTION_DELTA[action];
+        let (nr, nc) = (r as i32 + dr, c as i32 + dc);
+        if self.is_free_rc(nr, nc) {
+            Some((nr as usize * self.width + nc as usize) as Cell)
+        } else {
+            None
+        }
+    }
+
+    pub fn free_cells(&self) -> usize {
+        self.blocked.iter().filter(|&&b| !b).count()
+    }
+
+    /// Fraction of cells that are obstacles.
+    pub fn density(&self) -> f64 {
+        (self.cells() - self.free_cells()) as f64 / self.cells() as f64
+    }
+
+    /// Parse rows of `.` (free) and `@` (blocked); see `movingai` for the full
+    /// character table. Rows are separated by newlines; blank lines are ignored.
+    pub fn from_ascii(text: &str) -> Result<Grid> {
+        crate::movingai::parse_ascii(text, "<string>")
+    }
+
+    /// The map as rows of `.` and `@`.
+    pub fn to_ascii(&self) -> String {
+        let mut s = String::with_capacity((self.width + 1) * self.height);
+        for r in 0..self.height {
+            for c in 0..self.width {
+                s.push(if self.blocked[r * self.width + c] {
+                    '@'
+                } else {
+                    '.'
+                });
+            }
+            s.push('\n');
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_respects_edges_and_obstacles() {
+        let g = Grid::from_ascii("..\n.@\n").unwrap();
+        let c00 = g.cell(0, 0);
+        assert_eq!(g.step(c00, Action::Stay as usize), Some(c00));
+        assert_eq!(g.step(c00, Action::Up as usize), None);
+        assert_eq!(g.step(c00, Action::Left as usize), None);
+        assert_eq!(g.step(c00, Action::Right as usize), Some(g.cell(0, 1)));
+        assert_eq!(g.step(g.cell(0, 1), Action::Down as usize), None);
+        assert_eq!(g.free_cells(), 3);
+    }
+}

@@ -1,0 +1,20 @@
+//! dpcn-core: the pure-Rust engine of DPCN (decentralized planning, centralized
+//! negotiation) for multi-agent path finding. No Python here; `dpcn-py` binds it.
+//!
+//! Table of contents (one module per concept):
+pub mod dist; // BFS distance fields and heuristic bits
+pub mod error; // the one Error type, with file/line/field context
+pub mod grid; // Grid, Cell, Action (DESIGN §2 conventions)
+pub mod instance; // random maps, training sampler, instances, instance sources
+pub mod metrics; // per-episode records and the feasibility checker
+pub mod movingai; // .map/.scen parsing and writing: the only coordinate conversion
+pub mod negotiate; // conflict sets, winner rules, the round state machine (appendix B)
+pub mod obs; // 8 x F x F observations and the vector v_i (appendix A)
+pub mod policy; // built-in greedy policy and intention sampling
+pub mod reward; // Table A1 rewards, blocking included
+pub mod rng; // seeded streams keyed by (seed, episode, purpose)
+pub mod rollout;
+pub mod world; // the batched world: many envs, rayon over envs // headless rollouts (used by the dpcn-rollout binary)
+
+pub use error::{Error, Result};
+pub use grid::{Action, Cell, Grid};

@@ -1,0 +1,172 @@
+//! Local observations (appendix A, DESIGN §2): 8 binary F x F channels centred on the
+//! agent, and the vector v_i. Written straight into caller-owned slices.
+//!
+//! Channels: 0 agents in view (self included), 1 own goal, 2 goals of the other agents
+//! in view projected onto the window (each coordinate clamped to it), 3 obstacles (the
+//! outside of the map counts as obstacle), 4..7 heuristic maps for actions 1..4
+//! (up, down, left, right): 1 where that move reaches a free cell one step closer to
+//! the agent's own goal. Outside the map every channel but 3 is 0.
+
+use crate::dist::DistTable;
+use crate::grid::{Cell, Grid, NONE};
+
+pub const OBS_CHANNELS: usize = 8;
+
+/// Fields of v_i, in order:
+/// 0-1 unit vector to the goal (row, col; 0 on the goal), 2 Euclidean distance to the
+/// goal / map diagonal, 3 shortest-path distance / (height + width), 4 last reward,
+/// 5-9 last executed action one-hot, 10 on-goal flag.
+pub const VEC_LEN: usize = 11;
+
+/// Values per agent in the observation buffer.
+pub fn obs_len(fov: usize) -> usize {
+    OBS_CHANNELS * fov * fov
+}
+
+pub struct ObsInput<'a> {
+    pub grid: &'a Grid,
+    pub pos: &'a [Cell],
+    pub goals: &'a [Cell],
+    pub occ: &'a [u32],
+    pub dist: &'a DistTable,
+    pub last_reward: &'a [f32],
+    pub last_action: &'a [u8],
+    pub fov: usize,
+}
+
+/// Write every agent's observation (`n * obs_len(fov)` floats) and vector
+/// (`n * VEC_LEN` floats).
+pub fn write_observations(inp: &ObsInput, obs: &mut [f32], vec: &mut [f32]) {
+    let n = inp.pos.len();
+    let f = inp.fov;
+    let ff = f * f;
+    let per = OBS_CHANNELS * ff;
+    debug_assert_eq!(obs.len(), n * per);
+    debug_assert_eq!(vec.len(), n * VEC_LEN);
+    let h = (f / 2) as i32;
+    let g = inp.grid;
+    let (height, width) = (g.height as i32, g.width as i32);
+    for i in 0..n {
+        let o = &mut obs[i * per..(i + 1) * per];
+        o.fill(0.0);
+        let (pr, pc) = g.row_col(inp.pos[i]);
+        let (pr, pc) = (pr as i32, pc as i32);
+        let goal = inp.goals[i];
+        for wr in 0..f as i32 {
+            let r = pr + wr - h;
+            for wc in 0..f as i32 {
+                let c = pc + wc - h;
+                let k = (wr * f as i32 + wc) as usize;
+                if r < 0 || c < 0 || r >= height || c >= width {
+                    o[3 * ff + k] = 1.0;
+                    continue;
+                }
+                let cell = (r * width + c) as Cell;
+                if g.blocked[cell as usize] {
+                    o[3 * ff + k] = 1.0;
+                    continue;
+                }
+                let j = inp.occ[cell as usize];
+                if j != NONE {
+                    o[k] = 1.0;
+                    if j as usize != i {
+                        let (gr, gc) = g.row_col(inp.goals[j as usize]);
+                        let vr = (gr as i32 - pr).clamp(-h, h) + h;
+                        let vc = (gc as i32 - pc).clamp(-h, h) + h;
+                        o[2 * ff + (vr * f as i32 + vc) as usize] = 1.0;
+                    }
+                }
+                if cell == goal {
+                    o[ff + k] = 1.0;
+                }
+                let bits = inp.dist.bits(i, cell);
+                if bits != 0 {
+                    for a in 0..4 {
+                        if bits & (1 << a) != 0 {
+                            o[(4 + a) * ff + k] = 1.0;
+                        }
+                    }
+                }
+            }
+        }
+        let v = &mut vec[i * VEC_LEN..(i + 1) * VEC_LEN];
+        let (gr, gc) = g.row_col(goal);
+        let (dr, dc) = ((gr as i32 - pr) as f32, (gc as i32 - pc) as f32);
+        let euclid = (dr * dr + dc * dc).sqrt();
+        let diag = ((height * height + width * width) as f32).sqrt();
+        if euclid > 0.0 {
+            v[0] = dr / euclid;
+            v[1] = dc / euclid;
+        } else {
+            v[0] = 0.0;
+            v[1] = 0.0;
+        }
+        v[2] = euclid / diag;
+        let d = inp.dist.dist(i, inp.pos[i]);
+        v[3] = if d == NONE {
+            1.0
+        } else {
+            d as f32 / (height + width) as f32
+        };
+        v[4] = inp.last_reward[i];
+        for a in 0..5 {
+            v[5 + a] = (inp.last_action[i] as usize == a) as u8 as f32;
+        }
+        v[10] = (inp.pos[i] == goal) as u8 as f32;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn channels_on_a_hand_built_scene() {
+        // 3x4 map, obstacle at (1,2). Agent 0 at (1,1) with goal (0,1); agent 1 at
+        // (0,0) with goal (2,3).
+        let g = Grid::from_ascii("....\n..@.\n....\n").unwrap();
+        let pos = [g.cell(1, 1), g.cell(0, 0)];
+        let goals = [g.cell(0, 1), g.cell(2, 3)];
+        let mut occ = vec![NONE; g.cells()];
+        occ[pos[0] as usize] = 0;
+        occ[pos[1] as usize] = 1;
+        let mut dist = DistTable::default();
+        dist.rebuild(&g, &goals);
+        let inp = ObsInput {
+            grid: &g,
+            pos: &pos,
+            goals: &goals,
+            occ: &occ,
+            dist: &dist,
+            last_reward: &[-0.3, 0.0],
+            last_action: &[2, 0],
+            fov: 3,
+        };
+        let mut obs = vec![9.0; 2 * obs_len(3)];
+        let mut vec = vec![9.0; 2 * VEC_LEN];
+        write_observations(&inp, &mut obs, &mut vec);
+        let o = &obs[..72];
+        let ch = |c: usize| &o[c * 9..(c + 1) * 9];
+        assert_eq!(ch(0), &[1., 0., 0., 0., 1., 0., 0., 0., 0.]);
+        assert_eq!(ch(1), &[0., 1., 0., 0., 0., 0., 0., 0., 0.]);
+        // agent 1's goal (2,3) is down-right of (1,1): projected onto window (2,2)
+        assert_eq!(ch(2), &[0., 0., 0., 0., 0., 0., 0., 0., 1.]);
+        assert_eq!(ch(3), &[0., 0., 0., 0., 0., 1., 0., 0., 0.]);
+        // Up from (1,1) reaches the goal: channel 4 at the centre is 1
+        assert_eq!(ch(4)[4], 1.0);
+        assert_eq!(ch(5)[4], 0.0);
+        // at the window cell (0,0)->map (0,0): Right leads to the goal
+        assert_eq!(ch(7)[0], 1.0);
+        let v = &vec[..VEC_LEN];
+        assert_eq!(v[0], -1.0);
+        assert_eq!(v[1], 0.0);
+        assert!((v[3] - 1.0 / 7.0).abs() < 1e-6);
+        assert_eq!(v[4], -0.3);
+        assert_eq!(&v[5..10], &[0., 0., 1., 0., 0.]);
+        assert_eq!(v[10], 0.0);
+        // agent 1 at the corner: outside cells are obstacles, nothing else there
+        let o1 = &obs[72..];
+        assert_eq!(&o1[27..36], &[1., 1., 1., 1., 0., 0., 1., 0., 0.]);
+        assert_eq!(o1[0], 0.0);
+    }
+}

@@ -1,0 +1,924 @@
+//! The batched world (DESIGN §1, §5): E environments side by side, each with its own
+//! map and agent count, driven in lockstep from Python or episode by episode from
+//! Rust. Per-agent data lives in flat caller-owned buffers indexed by a global agent
+//! id (`offsets[e] + i`); per-env state lives in `Env`. Rayon runs over envs.
+//!
+//! Episodes: env e runs the global episode indices e, e+E, e+2E, ...; the instance
+//! and every random draw of episode g are a function of (seed, g) and the env's
+//! instance source alone, so results do not depend on thread count or env order.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::dist::DistTable;
+use crate::error::{ensure_len, Error, Result};
+use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::instance::{Instance, InstanceSource};
+use crate::metrics::EpisodeRecord;
+use crate::negotiate::{Mode, Negotiation, Phase, Scene, WinnerRule, DEFAULT_MAX_ROUNDS, MAX_SET};
+use crate::obs::{obs_len, write_observations, ObsInput, VEC_LEN};
+use crate::policy::{choose_intentions, greedy_probs, DEFAULT_GREEDY_EPS};
+use crate::reward::{compute_rewards, BlockScratch, RewardInput};
+use crate::rng::{Rng, Stream};
+
+/// Settings shared by all envs of a world; checked once in `World::new`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldConfig {
+    /// Field of view F (odd).
+    pub fov: usize,
+    /// Step limit T.
+    pub max_steps: u32,
+    pub mode: Mode,
+    /// Negotiation rounds per timestep before the fallback.
+    pub max_rounds: u32,
+    /// Share of random actions in the built-in greedy policy.
+    pub greedy_eps: f32,
+    /// Compute the block term of the reward (costly; training only).
+    pub blocking: bool,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        WorldConfig {
+            fov: 3,
+            max_steps: 256,
+            mode: Mode::Test,
+            max_rounds: DEFAULT_MAX_ROUNDS,
+            greedy_eps: DEFAULT_GREEDY_EPS,
+            blocking: false,
+        }
+    }
+}
+
+impl WorldConfig {
+    pub fn validate(&self) -> Result<()> {
+        if self.fov == 0 || self.fov % 2 == 0 {
+            return Err(Error::config(
+                "fov",
+                self.fov,
+                "the field of view must be odd (1, 3, 5, ...) so the agent sits at its centre",
+            ));
+        }
+        if self.max_steps == 0 {
+            return Err(Error::config("max_steps", 0, "must be at least 1"));
+        }
+        if self.max_rounds == 0 {
+            return Err(Error::config("max_rounds", 0, "must be at least 1"));
+        }
+        if !(0.0..=1.0).contains(&self.greedy_eps) {
+            return Err(Error::config(
+                "greedy_eps",
+                self.greedy_eps,
+                "must be in [0, 1]",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One environment: an instance being solved and the state of its current episode.
+#[derive(Debug, Clone)]
+pub struct Env {
+    pub index: usize,
+    pub source: InstanceSource,
+    pub agents: usize,
+    pub grid: Arc<Grid>,
+    pub starts: Vec<Cell>,
+    pub goals: Vec<Cell>,
+    pub pos: Vec<Cell>,
+    /// Cell -> agent standing there, NONE when empty.
+    pub occ: Vec<u32>,
+    pub dist: DistTable,
+    pub last_reward: Vec<f32>,
+    pub last_action: Vec<u8>,
+    /// Global episode index of the current episode.
+    pub episode: u64,
+    /// Timestep within the episode.
+    pub t: u32,
+    /// False once this env has run its share of a fixed episode budget.
+    pub active: bool,
+    pub policy_rng: Rng,
+    pub nego_rng: Rng,
+    pub neg: Negotiation,
+    /// Running record of the current episode.
+    pub record: EpisodeRecord,
+    /// Episodes finished since the last `take_episodes`.
+    pub finished: Vec<EpisodeRecord>,
+    /// Seconds the last reset took.
+    pub reset_seconds: f64,
+    intentions: Vec<u8>,
+    rewards: Vec<f32>,
+    block: BlockScratch,
+    // Env-owned buffers for the headless rollout (the Python path brings its own).
+    own_obs: Vec<f32>,
+    own_vec: Vec<f32>,
+    own_probs: Vec<f32>,
+}
+
+impl Env {
+    fn new(index: usize, source: InstanceSource) -> Env {
+        let agents = source.agents();
+        Env {
+            index,
+            source,
+            agents,
+            grid: Arc::new(Grid {
+                height: 1,
+                width: 1,
+                blocked: vec![false],
+            }),
+            starts: vec![],
+            goals: vec![],
+            pos: vec![],
+            occ: vec![],
+            dist: DistTable::default(),
+            last_reward: vec![0.0; agents],
+            last_action: vec![0; agents],
+            episode: 0,
+            t: 0,
+            active: false,
+            policy_rng: Rng::from_keys(&[0]),
+            nego_rng: Rng::from_keys(&[0]),
+            neg: Negotiation::default(),
+            record: EpisodeRecord::default(),
+            finished: vec![],
+            reset_seconds: 0.0,
+            intentions: vec![0; agents],
+            rewards: vec![0.0; agents],
+            block: BlockScratch::default(),
+            own_obs: vec![],
+            own_vec: vec![],
+            own_probs: vec![0.0; agents * NUM_ACTIONS],
+        }
+    }
+
+    /// Start global episode `episode`: build its instance, distance fields, streams.
+    pub fn load(&mut self, cfg: &WorldConfig, seed: u64, episode: u64) -> Result<()> {
+        let t0 = Instant::now();
+        let inst = self.source.instance(seed, episode)?;
+        if inst.agents() != self.agents {
+            return Err(Error::config(
+                "agents",
+                inst.agents(),
+                format!(
+                    "env {} was built for {} agents; every instance of one env must have the same agent count",
+                    self.index, self.agents
+                ),
+            ));
+        }
+        self.load_instance(cfg, inst, seed, episode);
+        self.reset_seconds = t0.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    fn load_instance(&mut self, cfg: &WorldConfig, inst: Instance, seed: u64, episode: u64) {
+        self.grid = inst.grid;
+        self.starts = inst.starts;
+        self.goals = inst.goals;
+        self.pos.clear();
+        self.pos.extend_from_slice(&self.starts);
+        self.occ.clear();
+        self.occ.resize(self.grid.cells(), NONE);
+        for (i, &p) in self.pos.iter().enumerate() {
+            self.occ[p as usize] = i as u32;
+        }
+        self.dist.rebuild(&self.grid, &self.goals);
+        self.last_reward.fill(0.0);
+        self.last_action.fill(0);
+        self.episode = episode;
+        self.t = 0;
+        self.active = true;
+        self.policy_rng = Rng::stream(seed, episode, Stream::Policy);
+        self.nego_rng = Rng::stream(seed, episode, Stream::Negotiation);
+        self.neg.mode = cfg.mode;
+        self.neg.max_rounds = cfg.max_rounds;
+        self.neg.phase = Phase::Idle;
+        self.record = EpisodeRecord {
+            env: self.index as u32,
+            episode,
+            agents: self.agents as u32,
+            ..Default::default()
+        };
+    }
+
+    pub fn scene(&self, cfg: &WorldConfig) -> Scene<'_> {
+        Scene {
+            grid: &self.grid,
+            pos: &self.pos,
+            occ: &self.occ,
+            goals: &self.goals,
+            fov: cfg.fov,
+        }
+    }
+
+    pub fn observe(&self, cfg: &WorldConfig, obs: &mut [f32], vec: &mut [f32]) {
+        let inp = ObsInput {
+            grid: &self.grid,
+            pos: &self.pos,
+            goals: &self.goals,
+            occ: &self.occ,
+            dist: &self.dist,
+            last_reward: &self.last_reward,
+            last_action: &self.last_action,
+            fov: cfg.fov,
+        };
+        write_observations(&inp, obs, vec);
+    }
+
+    pub fn greedy_probs(&self, eps: f32, out: &mut [f32]) {
+        greedy_probs(&self.pos, &self.goals, &self.dist, eps, out);
+    }
+
+    /// Choose intentions from p_i and start negotiation. `first_agent` is this env's
+    /// offset on the global agent axis (for error messages).
+    pub fn intend(
+        &mut self,
+        cfg: &WorldConfig,
+        probs: &[f32],
+        sample: bool,
+        first_agent: usize,
+    ) -> Result<()> {
+        choose_intentions(
+            probs,
+            sample,
+            &mut self.policy_rng,
+            first_agent,
+            &mut self.intentions,
+        )?;
+        let scene = Scene {
+            grid: &self.grid,
+            pos: &self.pos,
+            occ: &self.occ,
+            goals: &self.goals,
+            fov: cfg.fov,
+        };
+        self.neg
+            .begin(&scene, &self.intentions, probs, &mut self.nego_rng);
+        Ok(())
+    }
+
+    pub fn next_decisions(&mut self, cfg: &WorldConfig) -> usize {
+        let scene = Scene {
+            grid: &self.grid,
+            pos: &self.pos,
+            occ: &self.occ,
+            goals: &self.goals,
+            fov: cfg.fov,
+        };
+        self.neg.next_decisions(&scene, &mut self.nego_rng)
+    }
+
+    pub fn apply_winners(&mut self, cfg: &WorldConfig, winners: &[u8]) -> Result<()> {
+        let scene = Scene {
+            grid: &self.grid,
+            pos: &self.pos,
+            occ: &self.occ,
+            goals: &self.goals,
+            fov: cfg.fov,
+        };
+        self.neg.apply_winners(winners, &scene, &mut self.nego_rng)
+    }
+
+    pub fn builtin_winners(&mut self, cfg: &WorldConfig, rule: WinnerRule, out: &mut [u8]) {
+        let scene = Scene {
+            grid: &self.grid,
+            pos: &self.pos,
+            occ: &self.occ,
+            goals: &self.goals,
+            fov: cfg.fov,
+        };
+        self.neg
+            .builtin_winners(rule, &scene, &mut self.nego_rng, out);
+    }
+
+    /// The whole negotiation with a fixed rule.
+    pub fn negotiate(&mut self, cfg: &WorldConfig, rule: WinnerRule) {
+        let scene = Scene {
+            grid: &self.grid,
+            pos: &self.pos,
+            occ: &self.occ,
+            goals: &self.goals,
+            fov: cfg.fov,
+        };
+        self.neg.run(rule, &scene, &mut self.nego_rng);
+    }
+
+    /// Execute the negotiated joint move; write rewards when asked. Returns true when
+    /// the episode ended (solved, or the step limit reached).
+    pub fn execute(&mut self, cfg: &WorldConfig, rewards: Option<&mut [f32]>) -> Result<bool> {
+        if self.neg.phase != Phase::Done && self.next_decisions(cfg) > 0 {
+            return Err(Error::value(
+                "env",
+                self.index,
+                "negotiation is unfinished: conflict sets still wait for winners",
+            ));
+        }
+        let target = &self.neg.target;
+        let executed = &self.neg.intention;
+        // Count executed collisions rather than assume none: this is the invariant check.
+        let mut collisions = 0u64;
+        let mut moves = 0u64;
+        for i in 0..self.agents {
+            let c = target[i];
+            if c == self.pos[i] {
+                continue;
+            }
+            moves += 1;
+            if !self.grid.is_free(c) {
+                collisions += 1;
+            }
+            let j = self.occ[c as usize];
+            if j != NONE && j as usize > i && target[j as usize] == self.pos[i] {
+                collisions += 1;
+            }
+        }
+        for i in 0..self.agents {
+            if target[i] != self.pos[i] && self.occ[self.pos[i] as usize] == i as u32 {
+                self.occ[self.pos[i] as usize] = NONE;
+            }
+        }
+        for i in 0..self.agents {
+            let c = target[i];
+            if c != self.pos[i] {
+                if self.occ[c as usize] != NONE {
+                    collisions += 1;
+                }
+                self.occ[c as usize] = i as u32;
+            }
+        }
+        debug_assert_eq!(collisions, 0, "executed collision in env {}", self.index);
+        self.pos.copy_from_slice(target);
+        self.last_action.copy_from_slice(executed);
+        self.t += 1;
+        let inp = RewardInput {
+            grid: &self.grid,
+            pos: &self.pos,
+            goals: &self.goals,
+            occ: &self.occ,
+            dist: &self.dist,
+            original: &self.neg.original,
+            executed,
+            fov: cfg.fov,
+            blocking: false,
+        };
+        // v_i carries the Table A1 reward without the block term, so observations are
+        // the same whether or not a trainer asked for (blocking) rewards.
+        compute_rewards(&inp, &mut self.block, &mut self.last_reward);
+        if let Some(out) = rewards {
+            if cfg.blocking {
+                let inp = RewardInput {
+                    blocking: true,
+                    ..inp
+                };
+                compute_rewards(&inp, &mut self.block, out);
+            } else {
+                out.copy_from_slice(&self.last_reward);
+            }
+            self.record.reward += out.iter().map(|&r| r as f64).sum::<f64>();
+        }
+        self.record.moves += moves;
+        self.record.collisions += collisions;
+        self.record.add_report(&self.neg.report);
+        self.neg.phase = Phase::Idle;
+        let solved = self.pos == self.goals;
+        let done = solved || self.t >= cfg.max_steps;
+        if done {
+            self.record.solved = solved;
+            self.record.steps = self.t;
+            self.finished.push(self.record);
+        }
+        Ok(done)
+    }
+
+    /// One whole timestep inside Rust: observe (optionally), greedy policy, fixed-rule
+    /// negotiation, execution.
+    pub fn step_builtin(
+        &mut self,
+        cfg: &WorldConfig,
+        rule: WinnerRule,
+        sample: bool,
+        observe: bool,
+    ) -> Result<bool> {
+        if observe {
+            let per = obs_len(cfg.fov);
+            let mut o = std::mem::take(&mut self.own_obs);
+            let mut v = std::mem::take(&mut self.own_vec);
+            o.resize(self.agents * per, 0.0);
+            v.resize(self.agents * VEC_LEN, 0.0);
+            self.observe(cfg, &mut o, &mut v);
+            self.own_obs = o;
+            self.own_vec = v;
+        }
+        let mut p = std::mem::take(&mut self.own_probs);
+        self.greedy_probs(cfg.greedy_eps, &mut p);
+        let r = self.intend(cfg, &p, sample, 0);
+        self.own_probs = p;
+        r?;
+        self.negotiate(cfg, rule);
+        let mut rw = std::mem::take(&mut self.rewards);
+        let done = self.execute(cfg, Some(&mut rw));
+        self.rewards = rw;
+        done
+    }
+
+    /// The current instance (for export to .map/.scen).
+    pub fn instance(&self) -> Instance {
+        Instance {
+            grid: self.grid.clone(),
+            starts: self.starts.clone(),
+            goals: self.goals.clone(),
+        }
+    }
+
+    /// The observation built last by `step_builtin` (headless rollouts and tests).
+    pub fn own_observation(&self) -> (&[f32], &[f32]) {
+        (&self.own_obs, &self.own_vec)
+    }
+}
+
+/// Hands disjoint per-env ranges of one buffer to rayon tasks.
+#[derive(Clone, Copy)]
+struct SharedMut<T> {
+    ptr: *mut T,
+    len: usize,
+}
+unsafe impl<T: Send> Send for SharedMut<T> {}
+unsafe impl<T: Send> Sync for SharedMut<T> {}
+
+impl<T> SharedMut<T> {
+    fn new(buf: &mut [T]) -> Self {
+        SharedMut {
+            ptr: buf.as_mut_ptr(),
+            len: buf.len(),
+        }
+    }
+
+    /// SAFETY: callers hand each task a range no other task touches.
+    unsafe fn range<'a>(self, start: usize, len: usize) -> &'a mut [T] {
+        assert!(start + len <= self.len);
+        std::slice::from_raw_parts_mut(self.ptr.add(start), len)
+    }
+}
+
+/// Many envs in one batch, with their own thread pool.
+pub struct World {
+    pub cfg: WorldConfig,
+    pub envs: Vec<Env>,
+    /// Global agent offsets: env e owns agents offsets[e]..offsets[e+1].
+    pub offsets: Vec<usize>,
+    pub seed: u64,
+    /// Episode budget over all envs (None: endless, as in training).
+    pub total_episodes: Option<u64>,
+    /// Decision-set offsets per env for the pending round (len E+1).
+    pub set_offsets: Vec<usize>,
+    pool: rayon::ThreadPool,
+    threads: usize,
+}
+
+impl World {
+    /// `threads == 0` takes rayon's default (one per core).
+    pub fn new(cfg: WorldConfig, sources: Vec<InstanceSource>, threads: usize) -> Result<World> {
+        cfg.validate()?;
+        if sources.is_empty() {
+            return Err(Error::config("envs", 0, "a world needs at least one env"));
+        }
+        for s in &sources {
+            s.validate()?;
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::config("threads", threads, e.to_string()))?;
+        let threads = pool.current_num_threads();
+        let envs: Vec<Env> = sources
+            .into_iter()
+            .enumerate()
+            .map(|(e, s)| Env::new(e, s))
+            .collect();
+        let mut offsets = Vec::with_capacity(envs.len() + 1);
+        offsets.push(0);
+        for e in &envs {
+            offsets.push(offsets.last().unwrap() + e.agents);
+        }
+        let n_envs = envs.len();
+        Ok(World {
+            cfg,
+            envs,
+            offsets,
+            seed: 0,
+            total_episodes: None,
+            set_offsets: vec![0; n_envs + 1],
+            pool,
+            threads,
+        })
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    pub fn num_agents(&self) -> usize {
+        *self.offsets.last().unwrap()
+    }
+
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    pub fn obs_len(&self) -> usize {
+        obs_len(self.cfg.fov)
+    }
+
+    fn min_len(&self) -> usize {
+        (self.envs.len() / (self.threads * 4)).max(1)
+    }
+
+    /// Start episode e of every env e (global indices 0..E). With a budget smaller than
+    /// E, the envs past it stay inactive.
+    pub fn reset(&mut self, seed: u64, total_episodes: Option<u64>) -> Result<()> {
+        self.seed = seed;
+        self.total_episodes = total_episodes;
+        let cfg = &self.cfg;
+        let min_len = self.min_len();
+        let envs = &mut self.envs;
+        self.pool.install(|| {
+            envs.par_iter_mut()
+                .with_min_len(min_len)
+                .try_for_each(|env| {
+                    env.finished.clear();
+                    let g = env.index as u64;
+                    if total_episodes.is_some_and(|t| g >= t) {
+                        env.active = false;
+                        return Ok(());
+                    }
+                    env.load(cfg, seed, g)
+                })
+        })
+    }
+
+    fn check_agent_buf(&self, name: &str, len: usize, per_agent: usize) -> Result<()> {
+        ensure_len(name, len, self.num_agents() * per_agent)
+    }
+
+    /// Write every agent's observation and vector into caller-owned buffers.
+    pub fn observe(&mut self, obs: &mut [f32], vec: &mut [f32]) -> Result<()> {
+        let per = self.obs_len();
+        self.check_agent_buf("obs", obs.len(), per)?;
+        self.check_agent_buf("vec", vec.len(), VEC_LEN)?;
+        let (o, v) = (SharedMut::new(obs), SharedMut::new(vec));
+        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
+        let envs = &self.envs;
+        self.pool.install(|| {
+            envs.par_iter().with_min_len(min_len).for_each(|env| {
+                let (a, n) = (offsets[env.index], env.agents);
+                // SAFETY: env e writes only agents offsets[e]..offsets[e+1].
+                let (os, vs) =
+                    unsafe { (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN)) };
+                env.observe(cfg, os, vs);
+            })
+        });
+        Ok(())
+    }
+
+    /// Greedy p_i of every agent (5 floats each).
+    pub fn greedy_probs(&mut self, probs: &mut [f32]) -> Result<()> {
+        self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
+        let p = SharedMut::new(probs);
+        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
+        let envs = &self.envs;
+        self.pool.install(|| {
+            envs.par_iter().with_min_len(min_len).for_each(|env| {
+                let (a, n) = (offsets[env.index], env.agents);
+                // SAFETY: disjoint per-env ranges.
+                let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
+                env.greedy_probs(cfg.greedy_eps, ps);
+            })
+        });
+        Ok(())
+    }
+
+    /// Choose intentions from p_i (sampled or argmax) and begin negotiation.
+    pub fn intend(&mut self, probs: &[f32], sample: bool) -> Result<()> {
+        self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
+        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
+        let envs = &mut self.envs;
+        self.pool.install(|| {
+            envs.par_iter_mut()
+                .with_min_len(min_len)
+                .filter(|env| env.active)
+                .try_for_each(|env| {
+                    let (a, n) = (offsets[env.index], env.agents);
+                    env.intend(
+                        cfg,
+                        &probs[a * NUM_ACTIONS..(a + n) * NUM_ACTIONS],
+                        sample,
+                        a,
+                    )
+                })
+        })
+    }
+
+    /// Advance every env's negotiation to its next decision round and write the
+    /// decision sets, flattened over envs: `env[k]`, `members[k*5..k*5+5]` (global agent
+    /// ids ascending, -1 padding), `kind[k]` (0 vertex, 1 edge), `cell[k]` (flat cell).
+    /// Buffers hold at least `num_agents()` sets. Returns the number of sets; 0 means
+    /// negotiation is over in every env.
+    pub fn conflict_sets(
+        &mut self,
+        env_out: &mut [i32],
+        members_out: &mut [i32],
+        kind_out: &mut [i32],
+        cell_out: &mut [i32],
+    ) -> Result<usize> {
+        let cap = self.num_agents();
+        ensure_len("set_env", env_out.len(), cap)?;
+        ensure_len("set_members", members_out.len(), cap * MAX_SET)?;
+        ensure_len("set_kind", kind_out.len(), cap)?;
+        ensure_len("set_cell", cell_out.len(), cap)?;
+        let (cfg, min_len) = (&self.cfg, self.min_len());
+        let envs = &mut self.envs;
+        self.pool.install(|| {
+            envs.par_iter_mut()
+                .with_min_len(min_len)
+                .filter(|env| env.active && env.neg.phase == Phase::Idle)
+                .for_each(|env| {
+                    env.next_decisions(cfg);
+                })
+        });
+        self.set_offsets[0] = 0;
+        for (e, env) in self.envs.iter().enumerate() {
+            let k = if env.active && env.neg.phase == Phase::Pending {
+                env.neg.decisions.len()
+            } else {
+                0
+            };
+            self.set_offsets[e + 1] = self.set_offsets[e] + k;
+        }
+        let total = *self.set_offsets.last().unwrap();
+        if total > cap {
+            // Each agent sits in at most one vertex and one edge set, and every set has
+            // two or more members, so this cannot happen; fail loudly if it does.
+            return Err(Error::Shape {
+                name: "set_env".into(),
+                expected: total,
+                actual: cap,
+            });
+        }
+        for env in &self.envs {
+            let base = self.set_offsets[env.index];
+            if self.set_offsets[env.index + 1] == base {
+                continue;
+            }
+            let off = self.offsets[env.index];
+            for (k, &d) in env.neg.decisions.iter().enumerate() {
+                let s = &env.neg.sets[d as usize];
+                let row = base + k;
+                env_out[row] = env.index as i32;
+                kind_out[row] = s.kind as i32;
+                cell_out[row] = s.cell as i32;
+                for m in 0..MAX_SET {
+                    members_out[row * MAX_SET + m] = if m < s.len as usize {
+                        (off + s.members[m] as usize) as i32
+                    } else {
+                        -1
+                    };
+                }
+            }
+        }
+        Ok(total)
+    }
+
+    /// Winners of the pending decision sets by a fixed rule, as member indices.
+    pub fn builtin_winners(&mut self, rule: WinnerRule, out: &mut [i32]) -> Result<()> {
+        if rule == WinnerRule::Pnse {
+            return Err(Error::config(
+                "winner",
+                "pnse",
+                "PNSE winners come from the network; use a fixed rule here",
+            ));
+        }
+        let total = *self.set_offsets.last().unwrap();
+        ensure_len("winners", out.len(), total)?;
+        let w = SharedMut::new(out);
+        let (cfg, so, min_len) = (&self.cfg, &self.set_offsets, self.min_len());
+        let envs = &mut self.envs;
+        self.pool.install(|| {
+            envs.par_iter_mut().with_min_len(min_len).for_each(|env| {
+                let (a, n) = (so[env.index], so[env.index + 1] - so[env.index]);
+                if n == 0 {
+                    return;
+                }
+                let mut tmp = [0u8; 64];
+                let mut big = Vec::new();
+                let buf: &mut [u8] = if n <= tmp.len() {
+                    &mut tmp[..n]
+                } else {
+                    big.resize(n, 0);
+                    &mut big
+                };
+                env.builtin_winners(cfg, rule, buf);
+                // SAFETY: disjoint per-env ranges of the winners buffer.
+                let ws = unsafe { w.range(a, n) };
+                for (o, &b) in ws.iter_mut().zip(buf.iter()) {
+                    *o = b as i32;
+                }
+            })
+        });
+        Ok(())
+    }
+
+    /// Apply winners (member indices, one per set handed out by `conflict_sets`).
+    pub fn resolve(&mut self, winners: &[i32]) -> Result<()> {
+        let total = *self.set_offsets.last().unwrap();
+        ensure_len("winners", winners.len(), total)?;
+        for (k, &w) in winners.iter().enumerate() {
+            if !(0..MAX_SET as i32).contains(&w) {
+                return Err(Error::value(
+                    "winners",
+                    k,
+                    format!("winner index {w} is not a member index (0..5)"),
+                ));
+            }
+        }
+        // Check member counts up front so an error leaves no env half-resolved.
+        for env in &self.envs {
+            let (a, b) = (self.set_offsets[env.index], self.set_offsets[env.index + 1]);
+            for (k, &d) in env.neg.decisions.iter().enumerate().take(b - a) {
+                let len = env.neg.sets[d as usize].len as i32;
+                if winners[a + k] >= len {
+                    return Err(Error::value(
+                        "winners",
+                        a + k,
+                        format!(
+                            "winner index {} but conflict set {} has {len} members",
+                            winners[a + k],
+                            a + k
+                        ),
+                    ));
+                }
+            }
+        }
+        let (cfg, so, min_len) = (&self.cfg, &self.set_offsets, self.min_len());
+        let envs = &mut self.envs;
+        let r = self.pool.install(|| {
+            envs.par_iter_mut()
+                .with_min_len(min_len)
+                .try_for_each(|env| {
+                    let (a, b) = (so[env.index], so[env.index + 1]);
+                    if a == b {
+                        return Ok(());
+                    }
+                    let mut tmp = [0u8; 64];
+                    let mut big = Vec::new();
+                    let buf: &mut [u8] = if b - a <= tmp.len() {
+                        &mut tmp[..b - a]
+                    } else {
+                        big.resize(b - a, 0);
+                        &mut big
+                    };
+                    for (o, &w) in buf.iter_mut().zip(&winners[a..b]) {
+                        *o = w as u8;
+                    }
+                    env.apply_winners(cfg, buf)
+                })
+        });
+        self.set_offsets.fill(0);
+        r
+    }
+
+    /// Run the whole negotiation with a fixed rule in every env.
+    pub fn negotiate(&mut self, rule: WinnerRule) -> Result<()> {
+        if rule == WinnerRule::Pnse {
+            return Err(Error::config(
+                "winner",
+                "pnse",
+                "PNSE winners come from the network; drive negotiation round by round",
+            ));
+        }
+        let (cfg, min_len) = (&self.cfg, self.min_len());
+        let envs = &mut self.envs;
+        self.pool.install(|| {
+            envs.par_iter_mut()
+                .with_min_len(min_len)
+                .filter(|env| env.active)
+                .for_each(|env| env.negotiate(cfg, rule))
+        });
+        Ok(())
+    }
+
+    /// Execute the joint move of every active env. `rewards` (one per agent) when
+    /// given; `dones[e]` is 1 for envs whose episode ended at this step. With
+    /// `autoreset`, such envs start their next episode (g + E) at once, or go inactive
+    /// when the episode budget is spent.
+    pub fn step(
+        &mut self,
+        mut rewards: Option<&mut [f32]>,
+        dones: &mut [u8],
+        autoreset: bool,
+    ) -> Result<()> {
+        if let Some(r) = rewards.as_deref() {
+            self.check_agent_buf("rewards", r.len(), 1)?;
+        }
+        ensure_len("dones", dones.len(), self.num_envs())?;
+        let rw = rewards.as_deref_mut().map(SharedMut::new);
+        let d = SharedMut::new(dones);
+        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
+        let (seed, total, stride) = (self.seed, self.total_episodes, self.envs.len() as u64);
+        let envs = &mut self.envs;
+        self.pool.install(|| {
+            envs.par_iter_mut()
+                .with_min_len(min_len)
+                .try_for_each(|env| {
+                    // SAFETY: disjoint per-env ranges.
+                    let done_slot = unsafe { &mut d.range(env.index, 1)[0] };
+                    *done_slot = 0;
+                    if !env.active {
+                        return Ok(());
+                    }
+                    let (a, n) = (offsets[env.index], env.agents);
+                    let r = match rw {
+                        // SAFETY: disjoint per-env ranges.
+                        Some(p) => Some(unsafe { p.range(a, n) }),
+                        None => None,
+                    };
+                    let done = env.execute(cfg, r)?;
+                    if done {
+                        *done_slot = 1;
+                        if autoreset {
+                            advance(env, cfg, seed, stride, total)?;
+                        }
+                    }
+                    Ok(())
+                })
+        })
+    }
+
+    /// Finished episodes since the last call, ordered by global episode index.
+    pub fn take_episodes(&mut self) -> Vec<EpisodeRecord> {
+        let mut out: Vec<EpisodeRecord> = self
+            .envs
+            .iter_mut()
+            .flat_map(|e| e.finished.drain(..))
+            .collect();
+        out.sort_by_key(|r| r.episode);
+        out
+    }
+
+    /// Positions (row, col) of every agent, flattened.
+    pub fn positions(&self, out: &mut [i32]) -> Result<()> {
+        self.check_agent_buf("positions", out.len(), 2)?;
+        for env in &self.envs {
+            let a = self.offsets[env.index];
+            for (i, &p) in env.pos.iter().enumerate() {
+                let (r, c) = env.grid.row_col(p);
+                out[(a + i) * 2] = r as i32;
+                out[(a + i) * 2 + 1] = c as i32;
+            }
+        }
+        Ok(())
+    }
+
+    /// Goals (row, col) of every agent, flattened.
+    pub fn goal_cells(&self, out: &mut [i32]) -> Result<()> {
+        self.check_agent_buf("goals", out.len(), 2)?;
+        for env in &self.envs {
+            let a = self.offsets[env.index];
+            for (i, &p) in env.goals.iter().enumerate() {
+                let (r, c) = env.grid.row_col(p);
+                out[(a + i) * 2] = r as i32;
+                out[(a + i) * 2 + 1] = c as i32;
+            }
+        }
+        Ok(())
+    }
+
+    /// Run `f` on every env in the pool (headless rollouts).
+    pub fn par_envs<F>(&mut self, f: F) -> Result<()>
+    where
+        F: Fn(&mut Env, &WorldConfig) -> Result<()> + Sync,
+    {
+        let cfg = &self.cfg;
+        let envs = &mut self.envs;
+        self.pool
+            .install(|| envs.par_iter_mut().try_for_each(|env| f(env, cfg)))
+    }
+}
+
+/// Move a finished env on to its next global episode, or deactivate it.
+pub fn advance(
+    env: &mut Env,
+    cfg: &WorldConfig,
+    seed: u64,
+    stride: u64,
+    total: Option<u64>,
+) -> Result<()> {
+    let next = env.episode + stride;
+    if total.is_some_and(|t| next >= t) {
+        env.active = false;
+        Ok(())
+    } else {
+        env.load(cfg, seed, next)
+    }
+}
