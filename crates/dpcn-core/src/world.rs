@@ -855,6 +855,84 @@ impl World {
         })
     }
 
+    /// One whole timestep in a single parallel pass (the fast path for fixed winner
+    /// rules): intentions from `probs`, negotiation with `rule`, execution, auto-reset,
+    /// then the next observation. Same results as the separate calls in that order.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_fused(
+        &mut self,
+        probs: &[f32],
+        sample: bool,
+        rule: WinnerRule,
+        mut rewards: Option<&mut [f32]>,
+        dones: &mut [u8],
+        obs: &mut [f32],
+        vec: &mut [f32],
+        autoreset: bool,
+    ) -> Result<()> {
+        if rule == WinnerRule::Pnse {
+            return Err(Error::config(
+                "winner",
+                "pnse",
+                "PNSE winners come from the network; drive negotiation round by round",
+            ));
+        }
+        let per = self.obs_len();
+        self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
+        self.check_agent_buf("obs", obs.len(), per)?;
+        self.check_agent_buf("vec", vec.len(), VEC_LEN)?;
+        if let Some(r) = rewards.as_deref() {
+            self.check_agent_buf("rewards", r.len(), 1)?;
+        }
+        ensure_len("dones", dones.len(), self.num_envs())?;
+        let rw = rewards.as_deref_mut().map(SharedMut::new);
+        let (d, o, v) = (
+            SharedMut::new(dones),
+            SharedMut::new(obs),
+            SharedMut::new(vec),
+        );
+        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
+        let (seed, total, stride) = (self.seed, self.total_episodes, self.envs.len() as u64);
+        let envs = &mut self.envs;
+        self.pool.install(|| {
+            envs.par_iter_mut()
+                .with_min_len(min_len)
+                .try_for_each(|env| {
+                    // SAFETY: every buffer range below belongs to this env alone.
+                    let done_slot = unsafe { &mut d.range(env.index, 1)[0] };
+                    *done_slot = 0;
+                    if !env.active {
+                        return Ok(());
+                    }
+                    let (a, n) = (offsets[env.index], env.agents);
+                    env.intend(
+                        cfg,
+                        &probs[a * NUM_ACTIONS..(a + n) * NUM_ACTIONS],
+                        sample,
+                        a,
+                    )?;
+                    env.negotiate(cfg, rule);
+                    let r = match rw {
+                        Some(p) => Some(unsafe { p.range(a, n) }),
+                        None => None,
+                    };
+                    if env.execute(cfg, r)? {
+                        *done_slot = 1;
+                        if autoreset {
+                            advance(env, cfg, seed, stride, total)?;
+                        }
+                    }
+                    if env.active {
+                        let (os, vs) = unsafe {
+                            (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN))
+                        };
+                        env.observe(cfg, os, vs);
+                    }
+                    Ok(())
+                })
+        })
+    }
+
     /// Finished episodes since the last call, ordered by global episode index.
     pub fn take_episodes(&mut self) -> Vec<EpisodeRecord> {
         let mut out: Vec<EpisodeRecord> = self
