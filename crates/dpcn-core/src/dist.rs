@@ -1,7 +1,7 @@
 //! Shortest-path distance fields (BFS on the static 4-connected map) and the
 //! heuristic bits behind observation channels 4..7 (appendix A, Fig. A1).
 
-use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::grid::{Cell, Grid, NONE};
 
 /// Distance (in moves) from every cell to `goal`; `NONE` where unreachable or blocked.
 pub fn bfs(grid: &Grid, goal: Cell) -> Vec<u32> {
@@ -9,6 +9,26 @@ pub fn bfs(grid: &Grid, goal: Cell) -> Vec<u32> {
     let mut queue = Vec::with_capacity(grid.cells());
     bfs_into(grid, goal, &mut dist, &mut queue);
     dist
+}
+
+/// The 4 neighbours of `cell` in action order (up, down, left, right); NONE where the
+/// move leaves the map or enters an obstacle. Inlined into the BFS loops, which run
+/// once per goal at every reset.
+#[inline(always)]
+fn neighbours(grid: &Grid, cell: Cell) -> [Cell; 4] {
+    let w = grid.width as u32;
+    let (r, c) = (cell / w, cell % w);
+    let free = |n: Cell| if grid.blocked[n as usize] { NONE } else { n };
+    [
+        if r > 0 { free(cell - w) } else { NONE },
+        if (r as usize) + 1 < grid.height {
+            free(cell + w)
+        } else {
+            NONE
+        },
+        if c > 0 { free(cell - 1) } else { NONE },
+        if c + 1 < w { free(cell + 1) } else { NONE },
+    ]
 }
 
 /// BFS into caller-owned buffers (`dist.len() == grid.cells()`), so resets allocate nothing.
@@ -25,12 +45,10 @@ pub fn bfs_into(grid: &Grid, goal: Cell, dist: &mut [u32], queue: &mut Vec<Cell>
         let c = queue[head];
         head += 1;
         let d = dist[c as usize] + 1;
-        for a in 1..NUM_ACTIONS {
-            if let Some(n) = grid.step(c, a) {
-                if dist[n as usize] == NONE {
-                    dist[n as usize] = d;
-                    queue.push(n);
-                }
+        for n in neighbours(grid, c) {
+            if n != NONE && dist[n as usize] == NONE {
+                dist[n as usize] = d;
+                queue.push(n);
             }
         }
     }
@@ -43,11 +61,9 @@ pub fn heuristic_bits_into(grid: &Grid, dist: &[u32], bits: &mut [u8]) {
         let d = dist[cell as usize];
         let mut b = 0u8;
         if d != NONE && d > 0 {
-            for a in 1..NUM_ACTIONS {
-                if let Some(n) = grid.step(cell, a) {
-                    if dist[n as usize] == d - 1 {
-                        b |= 1 << (a - 1);
-                    }
+            for (a, n) in neighbours(grid, cell).into_iter().enumerate() {
+                if n != NONE && dist[n as usize] == d - 1 {
+                    b |= 1 << a;
                 }
             }
         }

@@ -82,8 +82,9 @@ impl Grid {
     }
 
     pub fn row_col(&self, cell: Cell) -> (usize, usize) {
-        let c = cell as usize;
-        (c / self.width, c % self.width)
+        // 32-bit division: several times cheaper than 64-bit on x86, and cells fit u32.
+        let w = self.width as u32;
+        ((cell / w) as usize, (cell % w) as usize)
     }
 
     /// True for a cell inside the map that is not an obstacle.

@@ -27,6 +27,8 @@ pub struct ObsInput<'a> {
     pub grid: &'a Grid,
     pub pos: &'a [Cell],
     pub goals: &'a [Cell],
+    /// (row, col) of every goal, computed once per episode.
+    pub goal_rc: &'a [(i32, i32)],
     pub occ: &'a [u32],
     pub dist: &'a DistTable,
     pub last_reward: &'a [f32],
@@ -37,83 +39,104 @@ pub struct ObsInput<'a> {
 /// Write every agent's observation (`n * obs_len(fov)` floats) and vector
 /// (`n * VEC_LEN` floats).
 pub fn write_observations(inp: &ObsInput, obs: &mut [f32], vec: &mut [f32]) {
-    let n = inp.pos.len();
-    let f = inp.fov;
+    let per = obs_len(inp.fov);
+    debug_assert_eq!(obs.len(), inp.pos.len() * per);
+    debug_assert_eq!(vec.len(), inp.pos.len() * VEC_LEN);
+    let (hh, ww) = (inp.grid.height as f32, inp.grid.width as f32);
+    // Divisions hoisted out of the per-agent loop: 1/diagonal and 1/(height + width).
+    let scale = (1.0 / (hh * hh + ww * ww).sqrt(), 1.0 / (hh + ww));
+    for (i, (o, v)) in obs
+        .chunks_exact_mut(per)
+        .zip(vec.chunks_exact_mut(VEC_LEN))
+        .enumerate()
+    {
+        // A literal 3 lets the compiler unroll the window loops for the default FOV.
+        if inp.fov == 3 {
+            write_agent(inp, i, 3, scale, o, v);
+        } else {
+            write_agent(inp, i, inp.fov, scale, o, v);
+        }
+    }
+}
+
+#[inline(always)]
+fn write_agent(
+    inp: &ObsInput,
+    i: usize,
+    f: usize,
+    scale: (f32, f32),
+    o: &mut [f32],
+    v: &mut [f32],
+) {
     let ff = f * f;
-    let per = OBS_CHANNELS * ff;
-    debug_assert_eq!(obs.len(), n * per);
-    debug_assert_eq!(vec.len(), n * VEC_LEN);
     let h = (f / 2) as i32;
     let g = inp.grid;
     let (height, width) = (g.height as i32, g.width as i32);
-    for i in 0..n {
-        let o = &mut obs[i * per..(i + 1) * per];
-        o.fill(0.0);
-        let (pr, pc) = g.row_col(inp.pos[i]);
-        let (pr, pc) = (pr as i32, pc as i32);
-        let goal = inp.goals[i];
-        for wr in 0..f as i32 {
-            let r = pr + wr - h;
-            for wc in 0..f as i32 {
-                let c = pc + wc - h;
-                let k = (wr * f as i32 + wc) as usize;
-                if r < 0 || c < 0 || r >= height || c >= width {
-                    o[3 * ff + k] = 1.0;
-                    continue;
-                }
-                let cell = (r * width + c) as Cell;
-                if g.blocked[cell as usize] {
-                    o[3 * ff + k] = 1.0;
-                    continue;
-                }
-                let j = inp.occ[cell as usize];
-                if j != NONE {
-                    o[k] = 1.0;
-                    if j as usize != i {
-                        let (gr, gc) = g.row_col(inp.goals[j as usize]);
-                        let vr = (gr as i32 - pr).clamp(-h, h) + h;
-                        let vc = (gc as i32 - pc).clamp(-h, h) + h;
-                        o[2 * ff + (vr * f as i32 + vc) as usize] = 1.0;
-                    }
-                }
-                if cell == goal {
-                    o[ff + k] = 1.0;
-                }
-                let bits = inp.dist.bits(i, cell);
-                if bits != 0 {
-                    for a in 0..4 {
-                        if bits & (1 << a) != 0 {
-                            o[(4 + a) * ff + k] = 1.0;
-                        }
-                    }
+    let cells = g.cells();
+    o.fill(0.0);
+    let field = inp.dist.field_of[i] as usize * cells;
+    let bits_of = &inp.dist.bits[field..field + cells];
+    let (pr, pc) = g.row_col(inp.pos[i]);
+    let (pr, pc) = (pr as i32, pc as i32);
+    let goal = inp.goals[i];
+    // Whole window inside the map: no per-cell bounds checks (the common case).
+    let interior = pr >= h && pc >= h && pr + h < height && pc + h < width;
+    for wr in 0..f as i32 {
+        let r = pr + wr - h;
+        for wc in 0..f as i32 {
+            let c = pc + wc - h;
+            let k = (wr * f as i32 + wc) as usize;
+            if !interior && (r < 0 || c < 0 || r >= height || c >= width) {
+                o[3 * ff + k] = 1.0;
+                continue;
+            }
+            let cell = (r * width + c) as usize;
+            if g.blocked[cell] {
+                o[3 * ff + k] = 1.0;
+                continue;
+            }
+            let j = inp.occ[cell];
+            if j != NONE {
+                o[k] = 1.0;
+                if j as usize != i {
+                    let (gr, gc) = inp.goal_rc[j as usize];
+                    let vr = (gr - pr).clamp(-h, h) + h;
+                    let vc = (gc - pc).clamp(-h, h) + h;
+                    o[2 * ff + (vr * f as i32 + vc) as usize] = 1.0;
                 }
             }
+            if cell as Cell == goal {
+                o[ff + k] = 1.0;
+            }
+            let bits = bits_of[cell];
+            if bits != 0 {
+                o[4 * ff + k] = (bits & 1) as f32;
+                o[5 * ff + k] = ((bits >> 1) & 1) as f32;
+                o[6 * ff + k] = ((bits >> 2) & 1) as f32;
+                o[7 * ff + k] = ((bits >> 3) & 1) as f32;
+            }
         }
-        let v = &mut vec[i * VEC_LEN..(i + 1) * VEC_LEN];
-        let (gr, gc) = g.row_col(goal);
-        let (dr, dc) = ((gr as i32 - pr) as f32, (gc as i32 - pc) as f32);
-        let euclid = (dr * dr + dc * dc).sqrt();
-        let diag = ((height * height + width * width) as f32).sqrt();
-        if euclid > 0.0 {
-            v[0] = dr / euclid;
-            v[1] = dc / euclid;
-        } else {
-            v[0] = 0.0;
-            v[1] = 0.0;
-        }
-        v[2] = euclid / diag;
-        let d = inp.dist.dist(i, inp.pos[i]);
-        v[3] = if d == NONE {
-            1.0
-        } else {
-            d as f32 / (height + width) as f32
-        };
-        v[4] = inp.last_reward[i];
-        for a in 0..5 {
-            v[5 + a] = (inp.last_action[i] as usize == a) as u8 as f32;
-        }
-        v[10] = (inp.pos[i] == goal) as u8 as f32;
     }
+    let (gr, gc) = inp.goal_rc[i];
+    let (dr, dc) = ((gr - pr) as f32, (gc - pc) as f32);
+    let euclid = (dr * dr + dc * dc).sqrt();
+    if euclid > 0.0 {
+        let inv = 1.0 / euclid;
+        v[0] = dr * inv;
+        v[1] = dc * inv;
+    } else {
+        v[0] = 0.0;
+        v[1] = 0.0;
+    }
+    v[2] = euclid * scale.0;
+    let d = inp.dist.dist[field + inp.pos[i] as usize];
+    v[3] = if d == NONE { 1.0 } else { d as f32 * scale.1 };
+    v[4] = inp.last_reward[i];
+    let last = inp.last_action[i] as usize;
+    for a in 0..5 {
+        v[5 + a] = if last == a { 1.0 } else { 0.0 };
+    }
+    v[10] = if inp.pos[i] == goal { 1.0 } else { 0.0 };
 }
 
 #[cfg(test)]
@@ -132,10 +155,15 @@ mod tests {
         occ[pos[1] as usize] = 1;
         let mut dist = DistTable::default();
         dist.rebuild(&g, &goals);
+        let goal_rc: Vec<(i32, i32)> = goals
+            .iter()
+            .map(|&c| (g.row_col(c).0 as i32, g.row_col(c).1 as i32))
+            .collect();
         let inp = ObsInput {
             grid: &g,
             pos: &pos,
             goals: &goals,
+            goal_rc: &goal_rc,
             occ: &occ,
             dist: &dist,
             last_reward: &[-0.3, 0.0],

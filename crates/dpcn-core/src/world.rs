@@ -87,6 +87,8 @@ pub struct Env {
     pub grid: Arc<Grid>,
     pub starts: Vec<Cell>,
     pub goals: Vec<Cell>,
+    /// (row, col) of every goal, for observations.
+    pub goal_rc: Vec<(i32, i32)>,
     pub pos: Vec<Cell>,
     /// Cell -> agent standing there, NONE when empty.
     pub occ: Vec<u32>,
@@ -109,7 +111,6 @@ pub struct Env {
     /// Seconds the last reset took.
     pub reset_seconds: f64,
     intentions: Vec<u8>,
-    rewards: Vec<f32>,
     block: BlockScratch,
     // Env-owned buffers for the headless rollout (the Python path brings its own).
     own_obs: Vec<f32>,
@@ -131,6 +132,7 @@ impl Env {
             }),
             starts: vec![],
             goals: vec![],
+            goal_rc: vec![],
             pos: vec![],
             occ: vec![],
             dist: DistTable::default(),
@@ -146,7 +148,6 @@ impl Env {
             finished: vec![],
             reset_seconds: 0.0,
             intentions: vec![0; agents],
-            rewards: vec![0.0; agents],
             block: BlockScratch::default(),
             own_obs: vec![],
             own_vec: vec![],
@@ -177,6 +178,12 @@ impl Env {
         self.grid = inst.grid;
         self.starts = inst.starts;
         self.goals = inst.goals;
+        let grid = &self.grid;
+        self.goal_rc.clear();
+        self.goal_rc.extend(self.goals.iter().map(|&c| {
+            let (r, c) = grid.row_col(c);
+            (r as i32, c as i32)
+        }));
         self.pos.clear();
         self.pos.extend_from_slice(&self.starts);
         self.occ.clear();
@@ -218,6 +225,7 @@ impl Env {
             grid: &self.grid,
             pos: &self.pos,
             goals: &self.goals,
+            goal_rc: &self.goal_rc,
             occ: &self.occ,
             dist: &self.dist,
             last_reward: &self.last_reward,
@@ -417,10 +425,7 @@ impl Env {
         self.own_probs = p;
         r?;
         self.negotiate(cfg, rule);
-        let mut rw = std::mem::take(&mut self.rewards);
-        let done = self.execute(cfg, Some(&mut rw));
-        self.rewards = rw;
-        done
+        self.execute(cfg, None)
     }
 
     /// The current instance (for export to .map/.scen).

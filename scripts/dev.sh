@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# One entry point for a fresh machine: set everything up, then run the main job or
+# every test.
+#   bash scripts/dev.sh run    set up, then `dpcn eval --suite quick` (the full planner)
+#   bash scripts/dev.sh test   set up, then cargo test, lints, and pytest
+# Set-up is idempotent and fast when nothing changed: the virtualenv is reused, pip
+# runs only when scripts/requirements.txt changes, and the extension is rebuilt only
+# when a Rust or build file changes.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+VENV=${DPCN_VENV:-$ROOT/.venv}
+PY=${PYTHON:-python3}
+
+say() { printf '\033[1m[dev]\033[0m %s\n' "$*"; }
+
+need() {
+    command -v "$1" >/dev/null 2>&1 || { echo "error: '$1' not found. $2" >&2; exit 1; }
+}
+
+hash_of() { cat "$@" 2>/dev/null | sha256sum | cut -c1-16; }
+
+setup() {
+    need "$PY" "Install Python 3.10 or newer."
+    need cargo "Install Rust (rustup.rs)."
+    "$PY" -c 'import sys; sys.exit(sys.version_info < (3, 10))' \
+        || { echo "error: Python 3.10+ is needed, found $("$PY" --version)" >&2; exit 1; }
+    if [ ! -x "$VENV/bin/python" ]; then
+        say "creating virtualenv $VENV"
+        "$PY" -m venv "$VENV"
+    fi
+    local deps
+    deps=$(hash_of scripts/requirements.txt)
+    if [ ! -f "$VENV/.dpcn-deps-$deps" ]; then
+        say "installing Python packages (torch is large: the first time takes a few minutes)"
+        "$VENV/bin/python" -m pip install -q --upgrade pip
+        "$VENV/bin/python" -m pip install -q -r scripts/requirements.txt
+        rm -f "$VENV"/.dpcn-deps-*
+        touch "$VENV/.dpcn-deps-$deps"
+    fi
+    local src
+    src=$(find crates -name '*.rs' -o -name Cargo.toml | sort | xargs cat Cargo.toml Cargo.lock pyproject.toml 2>/dev/null | sha256sum | cut -c1-16)
+    if [ ! -f "$VENV/.dpcn-build-$src" ] || ! "$VENV/bin/python" -c 'import dpcn._core' 2>/dev/null; then
+        say "building the Rust extension (release)"
+        VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" develop --release -q
+        rm -f "$VENV"/.dpcn-build-*
+        touch "$VENV/.dpcn-build-$src"
+    fi
+}
+
+run_tests() {
+    say "cargo test (core)"
+    cargo test --release -p dpcn-core
+    say "lints: cargo fmt, cargo clippy, ruff"
+    cargo fmt --all -- --check
+    PYO3_PYTHON="$VENV/bin/python" cargo clippy --release --workspace --all-targets -- -D warnings
+    "$VENV/bin/ruff" check python tests bench
+    say "pytest"
+    local rc=0
+    "$VENV/bin/python" -m pytest -q "$@" || rc=$?
+    # pytest's 5 means no test was collected: a broken suite, not a pass.
+    return $rc
+}
+
+case "${1:-}" in
+    run)
+        shift
+        setup
+        say "dpcn eval --suite quick"
+        exec "$VENV/bin/dpcn" eval --suite quick "$@"
+        ;;
+    test)
+        shift
+        setup
+        run_tests "$@"
+        ;;
+    setup)
+        setup
+        ;;
+    *)
+        echo "usage: bash scripts/dev.sh run|test|setup" >&2
+        exit 2
+        ;;
+esac
