@@ -4,6 +4,7 @@
 //! Table of contents (one module per concept):
 pub mod dist; // BFS distance fields and heuristic bits
 pub mod error; // the one Error type, with file/line/field context
+pub mod expert; // PIBT expert planner for imitation learning
 pub mod grid; // Grid, Cell, Action (DESIGN §2 conventions)
 pub mod instance; // random maps, training sampler, instances, instance sources
 pub mod metrics; // per-episode records and the feasibility checker

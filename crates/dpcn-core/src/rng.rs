@@ -10,6 +10,7 @@ pub enum Stream {
     Instance = 1,
     Policy = 2,
     Negotiation = 3,
+    Expert = 4,
 }
 
 fn splitmix64(state: &mut u64) -> u64 {

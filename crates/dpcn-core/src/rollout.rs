@@ -8,13 +8,14 @@ use std::time::Instant;
 use crate::error::Result;
 use crate::metrics::{summarize, EpisodeRecord, Summary};
 use crate::negotiate::WinnerRule;
-use crate::world::World;
+use crate::world::{BuiltinPolicy, World};
 
 #[derive(Debug, Clone)]
 pub struct RolloutOptions {
     pub seed: u64,
     /// Episodes over all envs together.
     pub episodes: u64,
+    pub policy: BuiltinPolicy,
     pub rule: WinnerRule,
     /// Sample intentions from p_i (true) or take the argmax.
     pub sample: bool,
@@ -63,12 +64,12 @@ pub fn run(world: &mut World, opt: &RolloutOptions) -> Result<RolloutResult> {
             }
         }
         let t1 = Instant::now();
-        let (rule, sample, observe) = (opt.rule, opt.sample, opt.observe);
+        let (policy, rule, sample, observe) = (opt.policy, opt.rule, opt.sample, opt.observe);
         world.par_envs(|env, cfg| {
             if !env.active {
                 return Ok(());
             }
-            while !env.step_builtin(cfg, rule, sample, observe)? {}
+            while !env.step_builtin(cfg, policy, rule, sample, observe)? {}
             Ok(())
         })?;
         step_seconds += t1.elapsed().as_secs_f64();

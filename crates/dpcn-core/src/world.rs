@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 use crate::dist::DistTable;
 use crate::error::{ensure_len, Error, Result};
+use crate::expert::{one_hot, Pibt};
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::instance::{Instance, InstanceSource};
 use crate::metrics::EpisodeRecord;
@@ -78,6 +79,32 @@ impl WorldConfig {
     }
 }
 
+/// Policies that run inside the core (headless rollouts, baselines, imitation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BuiltinPolicy {
+    /// Uniform over the moves that get closer to the goal, plus `greedy_eps` of noise.
+    Greedy,
+    /// The PIBT expert planner (`expert.rs`).
+    Expert,
+}
+
+impl BuiltinPolicy {
+    pub fn parse(s: &str) -> Result<BuiltinPolicy> {
+        match s {
+            "greedy" => Ok(BuiltinPolicy::Greedy),
+            "expert" => Ok(BuiltinPolicy::Expert),
+            _ => Err(Error::config("policy", s, "expected greedy or expert")),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            BuiltinPolicy::Greedy => "greedy",
+            BuiltinPolicy::Expert => "expert",
+        }
+    }
+}
+
 /// One environment: an instance being solved and the state of its current episode.
 #[derive(Debug, Clone)]
 pub struct Env {
@@ -103,6 +130,8 @@ pub struct Env {
     pub active: bool,
     pub policy_rng: Rng,
     pub nego_rng: Rng,
+    pub expert_rng: Rng,
+    pub expert: Pibt,
     pub neg: Negotiation,
     /// Running record of the current episode.
     pub record: EpisodeRecord,
@@ -143,6 +172,8 @@ impl Env {
             active: false,
             policy_rng: Rng::from_keys(&[0]),
             nego_rng: Rng::from_keys(&[0]),
+            expert_rng: Rng::from_keys(&[0]),
+            expert: Pibt::default(),
             neg: Negotiation::default(),
             record: EpisodeRecord::default(),
             finished: vec![],
@@ -199,6 +230,8 @@ impl Env {
         self.active = true;
         self.policy_rng = Rng::stream(seed, episode, Stream::Policy);
         self.nego_rng = Rng::stream(seed, episode, Stream::Negotiation);
+        self.expert_rng = Rng::stream(seed, episode, Stream::Expert);
+        self.expert.reset(&self.dist, &self.pos);
         self.neg.mode = cfg.mode;
         self.neg.max_rounds = cfg.max_rounds;
         self.neg.phase = Phase::Idle;
@@ -237,6 +270,23 @@ impl Env {
 
     pub fn greedy_probs(&self, eps: f32, out: &mut [f32]) {
         greedy_probs(&self.pos, &self.goals, &self.dist, eps, out);
+    }
+
+    /// The PIBT expert's joint move as one-hot p_i (5 floats per agent). Call once per
+    /// timestep: it advances the expert's priorities.
+    pub fn expert_probs(&mut self, out: &mut [f32]) {
+        let mut act = std::mem::take(&mut self.intentions);
+        self.expert.plan(
+            &self.grid,
+            &self.pos,
+            &self.goals,
+            &self.occ,
+            &self.dist,
+            &mut self.expert_rng,
+            &mut act,
+        );
+        one_hot(&act, out);
+        self.intentions = act;
     }
 
     /// Choose intentions from p_i and start negotiation. `first_agent` is this env's
@@ -405,6 +455,7 @@ impl Env {
     pub fn step_builtin(
         &mut self,
         cfg: &WorldConfig,
+        policy: BuiltinPolicy,
         rule: WinnerRule,
         sample: bool,
         observe: bool,
@@ -420,7 +471,10 @@ impl Env {
             self.own_vec = v;
         }
         let mut p = std::mem::take(&mut self.own_probs);
-        self.greedy_probs(cfg.greedy_eps, &mut p);
+        match policy {
+            BuiltinPolicy::Greedy => self.greedy_probs(cfg.greedy_eps, &mut p),
+            BuiltinPolicy::Expert => self.expert_probs(&mut p),
+        }
         let r = self.intend(cfg, &p, sample, 0);
         self.own_probs = p;
         r?;
@@ -600,6 +654,26 @@ impl World {
                 let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
                 env.greedy_probs(cfg.greedy_eps, ps);
             })
+        });
+        Ok(())
+    }
+
+    /// The PIBT expert's joint move for every agent, as one-hot p_i.
+    pub fn expert_probs(&mut self, probs: &mut [f32]) -> Result<()> {
+        self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
+        let p = SharedMut::new(probs);
+        let (offsets, min_len) = (&self.offsets, self.min_len());
+        let envs = &mut self.envs;
+        self.pool.install(|| {
+            envs.par_iter_mut()
+                .with_min_len(min_len)
+                .filter(|env| env.active)
+                .for_each(|env| {
+                    let (a, n) = (offsets[env.index], env.agents);
+                    // SAFETY: disjoint per-env ranges.
+                    let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
+                    env.expert_probs(ps);
+                })
         });
         Ok(())
     }

@@ -10,7 +10,7 @@ use dpcn_core::movingai::{read_map, read_scen};
 use dpcn_core::negotiate::{Mode, WinnerRule};
 use dpcn_core::rng::{Rng, Stream};
 use dpcn_core::rollout::{peak_rss_mb, run, RolloutOptions};
-use dpcn_core::world::{World, WorldConfig};
+use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
 
 const HELP: &str = "\
@@ -29,7 +29,7 @@ USAGE: dpcn-rollout [OPTIONS]
   --max-steps T      step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]
   --fov F            field of view, odd [default: 3]
   --threads J        worker threads, 0 = one per core [default: 0]
-  --policy greedy    intention policy (only greedy headless) [default: greedy]
+  --policy P         greedy | expert (PIBT, the imitation teacher) [default: greedy]
   --eps X            greedy's share of random actions [default: 0.05]
   --winner RULE      max-id | hr | random [default: max-id]
   --mode MODE        train (losers stay) | test (losers re-sample) [default: test]
@@ -121,11 +121,11 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
             }
         }
     }
-    if a.policy != "greedy" {
+    if BuiltinPolicy::parse(&a.policy).is_err() {
         return Err(Error::config(
             "--policy",
             &a.policy,
-            "only greedy runs headless; learned policies run through the Python package",
+            "headless runs take greedy or expert (PIBT); learned policies run through the Python package",
         ));
     }
     if a.winner == WinnerRule::Pnse {
@@ -220,6 +220,7 @@ fn main_inner(argv: &[String]) -> Result<()> {
     let opt = RolloutOptions {
         seed: a.seed,
         episodes,
+        policy: BuiltinPolicy::parse(&a.policy)?,
         rule: a.winner,
         sample: a.sample,
         observe: a.observe,
