@@ -42,6 +42,7 @@ impl Pibt {
     }
 
     /// Plan one joint move; `actions[i]` receives agent i's action.
+    #[allow(clippy::too_many_arguments)]
     pub fn plan(
         &mut self,
         grid: &Grid,

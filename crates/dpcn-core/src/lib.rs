@@ -2,6 +2,11 @@
 //! negotiation) for multi-agent path finding. No Python here; `dpcn-py` binds it.
 //!
 //! Table of contents (one module per concept):
+
+// Index loops over agents mirror the paper's notation (agent i, its cell, its goal)
+// better than zipped iterators over four arrays.
+#![allow(clippy::needless_range_loop)]
+
 pub mod dist; // BFS distance fields and heuristic bits
 pub mod error; // the one Error type, with file/line/field context
 pub mod expert; // PIBT expert planner for imitation learning

@@ -55,7 +55,7 @@ impl Default for WorldConfig {
 
 impl WorldConfig {
     pub fn validate(&self) -> Result<()> {
-        if self.fov == 0 || self.fov % 2 == 0 {
+        if self.fov == 0 || self.fov.is_multiple_of(2) {
             return Err(Error::config(
                 "fov",
                 self.fov,
@@ -629,14 +629,18 @@ impl World {
         let (o, v) = (SharedMut::new(obs), SharedMut::new(vec));
         let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
         let envs = &self.envs;
+        // Inactive envs keep their last observation, as in step_fused.
         self.pool.install(|| {
-            envs.par_iter().with_min_len(min_len).for_each(|env| {
-                let (a, n) = (offsets[env.index], env.agents);
-                // SAFETY: env e writes only agents offsets[e]..offsets[e+1].
-                let (os, vs) =
-                    unsafe { (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN)) };
-                env.observe(cfg, os, vs);
-            })
+            envs.par_iter()
+                .with_min_len(min_len)
+                .filter(|env| env.active)
+                .for_each(|env| {
+                    let (a, n) = (offsets[env.index], env.agents);
+                    // SAFETY: env e writes only agents offsets[e]..offsets[e+1].
+                    let (os, vs) =
+                        unsafe { (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN)) };
+                    env.observe(cfg, os, vs);
+                })
         });
         Ok(())
     }
@@ -893,7 +897,7 @@ impl World {
     /// when the episode budget is spent.
     pub fn step(
         &mut self,
-        mut rewards: Option<&mut [f32]>,
+        rewards: Option<&mut [f32]>,
         dones: &mut [u8],
         autoreset: bool,
     ) -> Result<()> {
@@ -901,7 +905,7 @@ impl World {
             self.check_agent_buf("rewards", r.len(), 1)?;
         }
         ensure_len("dones", dones.len(), self.num_envs())?;
-        let rw = rewards.as_deref_mut().map(SharedMut::new);
+        let rw = rewards.map(SharedMut::new);
         let d = SharedMut::new(dones);
         let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
         let (seed, total, stride) = (self.seed, self.total_episodes, self.envs.len() as u64);
@@ -943,7 +947,7 @@ impl World {
         probs: &[f32],
         sample: bool,
         rule: WinnerRule,
-        mut rewards: Option<&mut [f32]>,
+        rewards: Option<&mut [f32]>,
         dones: &mut [u8],
         obs: &mut [f32],
         vec: &mut [f32],
@@ -964,7 +968,7 @@ impl World {
             self.check_agent_buf("rewards", r.len(), 1)?;
         }
         ensure_len("dones", dones.len(), self.num_envs())?;
-        let rw = rewards.as_deref_mut().map(SharedMut::new);
+        let rw = rewards.map(SharedMut::new);
         let (d, o, v) = (
             SharedMut::new(dones),
             SharedMut::new(obs),

@@ -12,7 +12,7 @@ use dpcn_core::obs::VEC_LEN;
 use dpcn_core::reward::{COLLISION, MOVE, STAY_OFF_GOAL, STAY_ON_GOAL};
 use dpcn_core::rng::Rng;
 use dpcn_core::rollout::{run, RolloutOptions};
-use dpcn_core::world::{World, WorldConfig};
+use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
 
 const RULES: [WinnerRule; 3] = [WinnerRule::MaxId, WinnerRule::Hr, WinnerRule::Random];
 const MODES: [Mode; 2] = [Mode::Train, Mode::Test];
@@ -57,6 +57,7 @@ fn same_seed_same_records_for_any_thread_count() {
             let opt = RolloutOptions {
                 seed: 7,
                 episodes: 12,
+                policy: BuiltinPolicy::Greedy,
                 rule,
                 sample: true,
                 observe: true,
@@ -280,6 +281,7 @@ fn round_by_round_equals_negotiate_equals_rollout() {
             let opt = RolloutOptions {
                 seed: 11,
                 episodes: 7,
+                policy: BuiltinPolicy::Greedy,
                 rule,
                 sample: true,
                 observe: false,
