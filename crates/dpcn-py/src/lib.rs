@@ -1,1 +1,34 @@
-// bindings: see issue 3
+//! dpcn._core: thin PyO3 bindings of dpcn-core. Owns no logic: checks buffers,
+//! releases the GIL around core work, maps errors. The Python package wraps it.
+//!
+//! Table of contents (mirrors the core):
+mod buffers; // numpy argument checks -> slices (dtype, contiguity, shape, aliasing)
+mod error; // core Error -> Python exceptions; `run` (GIL released, panics caught)
+mod instance; // Instance, Source, read_map
+mod world; // World: the batched envs
+
+use pyo3::prelude::*;
+
+/// Panics inside a core call, to prove a Rust panic surfaces as DpcnError.
+#[pyfunction]
+fn _debug_panic(py: Python<'_>) -> PyResult<()> {
+    error::run(py, || -> dpcn_core::Result<()> {
+        panic!("_debug_panic was called")
+    })
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    error::register(m)?;
+    m.add_class::<world::PyWorld>()?;
+    m.add_class::<instance::PyInstance>()?;
+    m.add_class::<instance::PySource>()?;
+    m.add_function(wrap_pyfunction!(instance::read_map, m)?)?;
+    m.add_function(wrap_pyfunction!(_debug_panic, m)?)?;
+    m.add("OBS_CHANNELS", dpcn_core::obs::OBS_CHANNELS)?;
+    m.add("VEC_LEN", dpcn_core::obs::VEC_LEN)?;
+    m.add("NUM_ACTIONS", dpcn_core::grid::NUM_ACTIONS)?;
+    m.add("MAX_SET", dpcn_core::negotiate::MAX_SET)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

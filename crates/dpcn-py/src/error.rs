@@ -1,0 +1,176 @@
+//! The one place core errors become Python exceptions, and the one helper that runs
+//! core work: GIL released, panics caught (a Rust panic must never abort Python).
+//!
+//! | core `Error`  | Python                                             |
+//! |---------------|----------------------------------------------------|
+//! | `Parse`       | `MapFormatError(DpcnError, ValueError)`            |
+//! | `Config`      | `ConfigError(DpcnError, ValueError)`               |
+//! | `Shape`       | `ShapeError(DpcnError, ValueError)`                |
+//! | `Value`       | `ShapeError(DpcnError, ValueError)`                |
+//! | `Infeasible`  | `InfeasibleError(DpcnError, ValueError)`           |
+//! | `Io`          | `FileNotFoundError` (not found) or `OSError`       |
+//! | a panic       | `DpcnError("internal error (Rust panic): ...")`    |
+//!
+//! Messages are the core's `Display` strings: they already name file:line, the
+//! field, or the buffer.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use dpcn_core::Error;
+use pyo3::exceptions::{PyException, PyFileNotFoundError, PyOSError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple, PyType};
+
+/// The exception classes, created once per interpreter by `register`.
+struct Exceptions {
+    dpcn: Py<PyType>,
+    map_format: Py<PyType>,
+    config: Py<PyType>,
+    shape: Py<PyType>,
+    infeasible: Py<PyType>,
+}
+
+static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
+
+/// `type(name, bases, {"__module__": "dpcn._core", "__doc__": doc})`: the exception
+/// macros of pyo3 take one base only, and these need two (DpcnError and ValueError).
+fn new_class<'py>(
+    py: Python<'py>,
+    name: &str,
+    bases: Bound<'py, PyTuple>,
+    doc: &str,
+) -> PyResult<Py<PyType>> {
+    let ns = PyDict::new(py);
+    ns.set_item("__module__", "dpcn._core")?;
+    ns.set_item("__doc__", doc)?;
+    let ty = py.get_type::<PyType>().call1((name, bases, ns))?;
+    Ok(ty.cast_into::<PyType>()?.unbind())
+}
+
+fn exceptions(py: Python<'_>) -> PyResult<&Exceptions> {
+    EXCEPTIONS.get_or_try_init(py, || {
+        let dpcn = new_class(
+            py,
+            "DpcnError",
+            PyTuple::new(py, [py.get_type::<PyException>()])?,
+            "Base class of every error raised by dpcn's engine.",
+        )?;
+        let sub = |name: &str, doc: &str| {
+            let bases = PyTuple::new(
+                py,
+                [dpcn.bind(py).clone(), py.get_type::<PyValueError>()],
+            )?;
+            new_class(py, name, bases, doc)
+        };
+        Ok::<_, PyErr>(Exceptions {
+            map_format: sub(
+                "MapFormatError",
+                "A malformed .map/.scen file or ASCII map; the message names file:line.",
+            )?,
+            config: sub(
+                "ConfigError",
+                "An impossible configuration (even fov, more agents than free cells, ...).",
+            )?,
+            shape: sub(
+                "ShapeError",
+                "A buffer of the wrong shape, or a bad value inside one (NaN, winner out of range).",
+            )?,
+            infeasible: sub(
+                "InfeasibleError",
+                "A joint plan that breaks a MAPF rule.",
+            )?,
+            dpcn,
+        })
+    })
+}
+
+/// Add the exception classes to the module.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    let e = exceptions(py)?;
+    for ty in [&e.dpcn, &e.map_format, &e.config, &e.shape, &e.infeasible] {
+        let ty = ty.bind(py);
+        m.add(ty.name()?, ty)?;
+    }
+    Ok(())
+}
+
+fn raise(py: Python<'_>, pick: fn(&Exceptions) -> &Py<PyType>, msg: String) -> PyErr {
+    match exceptions(py) {
+        Ok(e) => PyErr::from_type(pick(e).bind(py).clone(), msg),
+        Err(err) => err,
+    }
+}
+
+/// A `ShapeError` raised by the binding itself (numpy shape checks).
+pub fn shape_error(py: Python<'_>, msg: String) -> PyErr {
+    raise(py, |e| &e.shape, msg)
+}
+
+/// A `ConfigError` raised by the binding itself (argument parsing).
+pub fn config_error(py: Python<'_>, msg: String) -> PyErr {
+    raise(py, |e| &e.config, msg)
+}
+
+/// Core error -> Python exception.
+pub fn to_py(py: Python<'_>, err: Error) -> PyErr {
+    let msg = err.to_string();
+    match err {
+        Error::Parse { .. } => raise(py, |e| &e.map_format, msg),
+        Error::Config { .. } => raise(py, |e| &e.config, msg),
+        Error::Shape { .. } | Error::Value { .. } => raise(py, |e| &e.shape, msg),
+        Error::Infeasible(_) => raise(py, |e| &e.infeasible, msg),
+        Error::Io { file, source } => {
+            // OSError(errno, strerror, filename) fills .errno and .filename, and
+            // Python picks the subclass (FileNotFoundError, PermissionError, ...).
+            let not_found = source.kind() == std::io::ErrorKind::NotFound;
+            match source.raw_os_error() {
+                Some(code) => {
+                    let text = std::io::Error::from_raw_os_error(code).to_string();
+                    let strerror = match text.find(" (os error") {
+                        Some(i) => text[..i].to_string(),
+                        None => text,
+                    };
+                    PyOSError::new_err((code, strerror, file))
+                }
+                None if not_found => PyFileNotFoundError::new_err(msg),
+                None => PyOSError::new_err(msg),
+            }
+        }
+    }
+}
+
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "unknown panic payload".to_string()
+    }
+}
+
+/// Run core work with the GIL released and panics caught; map the result.
+///
+/// Every binding method calls the core through here. A panic (a bug in the core,
+/// never an expected outcome) becomes `DpcnError`; the object it happened in may be
+/// left mid-update, so the message says to rebuild it.
+pub fn run<T, F>(py: Python<'_>, f: F) -> PyResult<T>
+where
+    F: FnOnce() -> dpcn_core::Result<T> + Send,
+    T: Send,
+{
+    match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(to_py(py, e)),
+        Err(payload) => Err(raise(
+            py,
+            |e| &e.dpcn,
+            format!(
+                "internal error (Rust panic): {}; the object may be inconsistent, rebuild it",
+                panic_message(payload.as_ref())
+            ),
+        )),
+    }
+}

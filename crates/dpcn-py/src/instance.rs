@@ -1,0 +1,364 @@
+//! Instances and where they come from (mirrors `dpcn_core::instance` and the
+//! `.map`/`.scen` I/O of `dpcn_core::movingai`). Coordinates are (row, col).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use dpcn_core::grid::{Cell, Grid};
+use dpcn_core::instance::{parse_source, random_agents, Instance, InstanceSource, Placement};
+use dpcn_core::movingai::{read_map as core_read_map, read_scen, write_map, write_scen};
+use dpcn_core::rng::{Rng, Stream};
+use dpcn_core::Error;
+use numpy::ndarray::Array2;
+use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLike2};
+use pyo3::prelude::*;
+
+use crate::buffers::shape_str;
+use crate::error::{config_error, run, shape_error};
+
+fn placement(py: Python<'_>, name: &str) -> PyResult<Placement> {
+    match name {
+        "exact" => Ok(Placement::Exact),
+        "independent" => Ok(Placement::Independent),
+        _ => Err(config_error(
+            py,
+            format!("invalid config: placement = {name}: expected exact or independent"),
+        )),
+    }
+}
+
+fn blocked_array<'py>(py: Python<'py>, grid: &Grid) -> Bound<'py, PyArray2<bool>> {
+    Array2::from_shape_vec((grid.height, grid.width), grid.blocked.clone())
+        .expect("grid holds height x width cells")
+        .into_pyarray(py)
+}
+
+fn cells_array<'py>(py: Python<'py>, grid: &Grid, cells: &[Cell]) -> Bound<'py, PyArray2<i32>> {
+    let mut out = Array2::<i32>::zeros((cells.len(), 2));
+    for (i, &c) in cells.iter().enumerate() {
+        let (r, col) = grid.row_col(c);
+        out[[i, 0]] = r as i32;
+        out[[i, 1]] = col as i32;
+    }
+    out.into_pyarray(py)
+}
+
+/// (row, col) rows -> cells; rows outside the map are a `ShapeError` naming the row.
+fn rows_to_cells(
+    py: Python<'_>,
+    grid: &Grid,
+    name: &str,
+    rows: &PyArrayLike2<'_, i64, AllowTypeChange>,
+) -> PyResult<Vec<Cell>> {
+    let a = rows.as_array();
+    if a.ncols() != 2 {
+        return Err(shape_error(
+            py,
+            format!(
+                "`{name}` must have shape (N, 2) of (row, col), got {}",
+                shape_str(a.shape())
+            ),
+        ));
+    }
+    let (h, w) = (grid.height as i64, grid.width as i64);
+    a.outer_iter()
+        .enumerate()
+        .map(|(i, rc)| {
+            let (r, c) = (rc[0], rc[1]);
+            if !(0..h).contains(&r) || !(0..w).contains(&c) {
+                return Err(shape_error(
+                    py,
+                    format!("`{name}`[{i}]: (row {r}, col {c}) is outside the {h}x{w} map"),
+                ));
+            }
+            Ok(grid.cell(r as usize, c as usize))
+        })
+        .collect()
+}
+
+fn write_file(path: &Path, text: &str) -> dpcn_core::Result<()> {
+    std::fs::write(path, text).map_err(|e| Error::io(&path.display().to_string(), e))
+}
+
+/// One MAPF problem: a map, one start and one goal per agent.
+#[pyclass(name = "Instance", module = "dpcn._core", frozen, from_py_object)]
+#[derive(Clone)]
+pub struct PyInstance {
+    pub inner: Instance,
+}
+
+#[pymethods]
+impl PyInstance {
+    #[staticmethod]
+    #[pyo3(signature = (map_path, scen_path, agents=None))]
+    fn from_files(
+        py: Python<'_>,
+        map_path: PathBuf,
+        scen_path: PathBuf,
+        agents: Option<usize>,
+    ) -> PyResult<Self> {
+        run(py, || {
+            let grid = Arc::new(core_read_map(&map_path)?);
+            let entries = read_scen(&scen_path, &grid, agents)?;
+            Ok(PyInstance {
+                inner: Instance::from_scen(grid, &entries),
+            })
+        })
+    }
+
+    #[staticmethod]
+    #[pyo3(signature = (height, width, density, agents, seed, index, placement="exact"))]
+    #[allow(clippy::too_many_arguments)]
+    fn random(
+        py: Python<'_>,
+        height: usize,
+        width: usize,
+        density: f64,
+        agents: usize,
+        seed: u64,
+        index: u64,
+        placement: &str,
+    ) -> PyResult<Self> {
+        let src = InstanceSource::Random {
+            height,
+            width,
+            density,
+            placement: self::placement(py, placement)?,
+            agents,
+        };
+        run(py, || {
+            src.validate()?;
+            Ok(PyInstance {
+                inner: src.instance(seed, index)?,
+            })
+        })
+    }
+
+    #[staticmethod]
+    fn from_arrays(
+        py: Python<'_>,
+        blocked: PyArrayLike2<'_, bool, AllowTypeChange>,
+        starts: PyArrayLike2<'_, i64, AllowTypeChange>,
+        goals: PyArrayLike2<'_, i64, AllowTypeChange>,
+    ) -> PyResult<Self> {
+        let b = blocked.as_array();
+        let mut grid = Grid::new(b.nrows(), b.ncols()).map_err(|e| crate::error::to_py(py, e))?;
+        grid.blocked = b.iter().copied().collect();
+        let starts = rows_to_cells(py, &grid, "starts", &starts)?;
+        let goals = rows_to_cells(py, &grid, "goals", &goals)?;
+        let inner = Instance {
+            grid: Arc::new(grid),
+            starts,
+            goals,
+        };
+        run(py, || inner.validate().map(|()| PyInstance { inner }))
+    }
+
+    #[getter]
+    fn height(&self) -> usize {
+        self.inner.grid.height
+    }
+
+    #[getter]
+    fn width(&self) -> usize {
+        self.inner.grid.width
+    }
+
+    #[getter]
+    fn agents(&self) -> usize {
+        self.inner.agents()
+    }
+
+    #[getter]
+    fn density(&self) -> f64 {
+        self.inner.grid.density()
+    }
+
+    #[getter]
+    fn blocked<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<bool>> {
+        blocked_array(py, &self.inner.grid)
+    }
+
+    #[getter]
+    fn starts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<i32>> {
+        cells_array(py, &self.inner.grid, &self.inner.starts)
+    }
+
+    #[getter]
+    fn goals<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<i32>> {
+        cells_array(py, &self.inner.grid, &self.inner.goals)
+    }
+
+    fn to_map(&self) -> String {
+        write_map(&self.inner.grid)
+    }
+
+    fn to_scen(&self, py: Python<'_>, map_file: String) -> PyResult<String> {
+        let i = &self.inner;
+        run(py, || {
+            Ok(write_scen(&map_file, &i.grid, &i.starts, &i.goals))
+        })
+    }
+
+    /// Write `map_path` and `scen_path`; the `.scen` names the map by its file name.
+    fn write(&self, py: Python<'_>, map_path: PathBuf, scen_path: PathBuf) -> PyResult<()> {
+        let i = &self.inner;
+        run(py, || {
+            let name = map_path
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            write_file(&map_path, &write_map(&i.grid))?;
+            write_file(&scen_path, &write_scen(&name, &i.grid, &i.starts, &i.goals))
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        let g = &self.inner.grid;
+        format!(
+            "Instance({}x{}, density {:.3}, {} agents)",
+            g.height,
+            g.width,
+            g.density(),
+            self.inner.agents()
+        )
+    }
+}
+
+/// Where the instances of one env come from.
+#[pyclass(name = "Source", module = "dpcn._core", frozen, from_py_object)]
+#[derive(Clone)]
+pub struct PySource {
+    pub inner: InstanceSource,
+}
+
+fn checked(py: Python<'_>, inner: InstanceSource) -> PyResult<PySource> {
+    run(py, || inner.validate().map(|()| PySource { inner }))
+}
+
+#[pymethods]
+impl PySource {
+    #[staticmethod]
+    #[pyo3(signature = (height, width, density, agents, placement="exact"))]
+    fn random(
+        py: Python<'_>,
+        height: usize,
+        width: usize,
+        density: f64,
+        agents: usize,
+        placement: &str,
+    ) -> PyResult<Self> {
+        let placement = self::placement(py, placement)?;
+        checked(
+            py,
+            InstanceSource::Random {
+                height,
+                width,
+                density,
+                placement,
+                agents,
+            },
+        )
+    }
+
+    #[staticmethod]
+    fn training(py: Python<'_>, agents: usize) -> PyResult<Self> {
+        checked(py, InstanceSource::Training { agents })
+    }
+
+    #[staticmethod]
+    fn instances(py: Python<'_>, instances: Vec<PyInstance>) -> PyResult<Self> {
+        let list = instances.into_iter().map(|i| i.inner).collect();
+        checked(py, InstanceSource::List(Arc::new(list)))
+    }
+
+    #[staticmethod]
+    fn parse(py: Python<'_>, spec: String, agents: usize) -> PyResult<Self> {
+        run(py, || {
+            parse_source(&spec, agents).map(|inner| PySource { inner })
+        })
+    }
+
+    /// Episode `g` (of `count`) gets random agents on the `.map` file, drawn exactly as
+    /// `dpcn-rollout --map FILE.map` without `--scen` does; the list is cycled past
+    /// `count`.
+    #[staticmethod]
+    fn from_map(
+        py: Python<'_>,
+        map_path: PathBuf,
+        agents: usize,
+        count: u64,
+        seed: u64,
+    ) -> PyResult<Self> {
+        run(py, || {
+            let grid = Arc::new(core_read_map(&map_path)?);
+            let list = (0..count.max(1))
+                .map(|g| {
+                    let mut rng = Rng::stream(seed, g, Stream::Instance);
+                    let (starts, goals) = random_agents(&grid, agents, &mut rng)?;
+                    Ok(Instance {
+                        grid: grid.clone(),
+                        starts,
+                        goals,
+                    })
+                })
+                .collect::<dpcn_core::Result<Vec<_>>>()?;
+            Ok(PySource {
+                inner: InstanceSource::List(Arc::new(list)),
+            })
+        })
+    }
+
+    /// Instance number `index`: a pure function of (source, seed, index).
+    fn instance(&self, py: Python<'_>, seed: u64, index: u64) -> PyResult<PyInstance> {
+        let src = &self.inner;
+        run(py, || {
+            src.instance(seed, index).map(|inner| PyInstance { inner })
+        })
+    }
+
+    #[getter]
+    fn agents(&self) -> usize {
+        self.inner.agents()
+    }
+
+    /// (height, width) of the maps, None for the training sampler (sizes vary).
+    #[getter]
+    fn map_shape(&self) -> Option<(usize, usize)> {
+        match &self.inner {
+            InstanceSource::Random { height, width, .. } => Some((*height, *width)),
+            InstanceSource::Training { .. } => None,
+            InstanceSource::List(list) => list.first().map(|i| (i.grid.height, i.grid.width)),
+        }
+    }
+
+    fn __repr__(&self) -> String {
+        match &self.inner {
+            InstanceSource::Random {
+                height,
+                width,
+                density,
+                placement,
+                agents,
+            } => format!(
+                "Source.random({height}, {width}, {density}, {agents}, placement={:?})",
+                match placement {
+                    Placement::Exact => "exact",
+                    Placement::Independent => "independent",
+                }
+            ),
+            InstanceSource::Training { agents } => format!("Source.training({agents})"),
+            InstanceSource::List(list) => format!("Source.instances(<{} instances>)", list.len()),
+        }
+    }
+}
+
+/// Read a `.map` file: (height, width, blocked bool [H, W]).
+#[pyfunction]
+pub fn read_map<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+) -> PyResult<(usize, usize, Bound<'py, PyArray2<bool>>)> {
+    let grid = run(py, || core_read_map(&path))?;
+    Ok((grid.height, grid.width, blocked_array(py, &grid)))
+}

@@ -1,0 +1,322 @@
+//! The batched world (mirrors `dpcn_core::world`). Every method checks its buffers,
+//! releases the GIL, calls the core and maps the error; no logic lives here.
+//!
+//! Shapes: A = num_agents (all envs together), E = num_envs, F = fov, V = VEC_LEN,
+//! n = the set count returned by the last `conflict_sets`.
+
+use dpcn_core::grid::NUM_ACTIONS;
+use dpcn_core::negotiate::{Mode, WinnerRule, MAX_SET};
+use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
+use dpcn_core::world::{World, WorldConfig};
+use numpy::{IntoPyArray, PyArray1};
+use pyo3::exceptions::PyIndexError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::buffers::Buffers;
+use crate::error::{run, to_py};
+use crate::instance::{PyInstance, PySource};
+
+fn rule(py: Python<'_>, name: &str) -> PyResult<WinnerRule> {
+    WinnerRule::parse(name).map_err(|e| to_py(py, e))
+}
+
+/// Many envs stepped in lockstep; buffers are caller-owned numpy arrays.
+#[pyclass(name = "World", module = "dpcn._core")]
+pub struct PyWorld {
+    inner: World,
+}
+
+impl PyWorld {
+    fn a(&self) -> usize {
+        self.inner.num_agents()
+    }
+
+    fn e(&self) -> usize {
+        self.inner.num_envs()
+    }
+
+    fn obs_dims(&self) -> [usize; 4] {
+        let f = self.inner.cfg.fov;
+        [self.a(), OBS_CHANNELS, f, f]
+    }
+
+    /// Sets handed out by the last `conflict_sets` (0 once resolved).
+    fn pending_sets(&self) -> usize {
+        self.inner.set_offsets.last().copied().unwrap_or(0)
+    }
+}
+
+#[pymethods]
+impl PyWorld {
+    #[new]
+    #[pyo3(signature = (sources, fov=3, max_steps=256, mode="test", max_rounds=16,
+                        greedy_eps=0.05, blocking=false, threads=0))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        sources: Vec<PySource>,
+        fov: usize,
+        max_steps: u32,
+        mode: &str,
+        max_rounds: u32,
+        greedy_eps: f32,
+        blocking: bool,
+        threads: usize,
+    ) -> PyResult<Self> {
+        let mode = Mode::parse(mode).map_err(|e| to_py(py, e))?;
+        let cfg = WorldConfig {
+            fov,
+            max_steps,
+            mode,
+            max_rounds,
+            greedy_eps,
+            blocking,
+        };
+        let sources = sources.into_iter().map(|s| s.inner).collect();
+        let inner = run(py, || World::new(cfg, sources, threads))?;
+        Ok(PyWorld { inner })
+    }
+
+    #[pyo3(signature = (seed, episodes=None))]
+    fn reset(&mut self, py: Python<'_>, seed: u64, episodes: Option<u64>) -> PyResult<()> {
+        let w = &mut self.inner;
+        run(py, || w.reset(seed, episodes))
+    }
+
+    fn observe(
+        &mut self,
+        py: Python<'_>,
+        obs: &Bound<'_, PyAny>,
+        vec: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let mut b = Buffers::new();
+        let obs = b.output::<f32>(obs, "obs", &self.obs_dims())?;
+        let vec = b.output::<f32>(vec, "vec", &[self.a(), VEC_LEN])?;
+        let w = &mut self.inner;
+        run(py, || w.observe(obs, vec))
+    }
+
+    fn greedy_probs(&mut self, py: Python<'_>, probs: &Bound<'_, PyAny>) -> PyResult<()> {
+        let probs = Buffers::new().output::<f32>(probs, "probs", &[self.a(), NUM_ACTIONS])?;
+        let w = &mut self.inner;
+        run(py, || w.greedy_probs(probs))
+    }
+
+    fn expert_probs(&mut self, py: Python<'_>, probs: &Bound<'_, PyAny>) -> PyResult<()> {
+        let probs = Buffers::new().output::<f32>(probs, "probs", &[self.a(), NUM_ACTIONS])?;
+        let w = &mut self.inner;
+        run(py, || w.expert_probs(probs))
+    }
+
+    fn intend(&mut self, py: Python<'_>, probs: &Bound<'_, PyAny>, sample: bool) -> PyResult<()> {
+        let probs = Buffers::new().input::<f32>(probs, "probs", &[self.a(), NUM_ACTIONS])?;
+        let w = &mut self.inner;
+        run(py, || w.intend(probs, sample))
+    }
+
+    fn conflict_sets(
+        &mut self,
+        py: Python<'_>,
+        env: &Bound<'_, PyAny>,
+        members: &Bound<'_, PyAny>,
+        kind: &Bound<'_, PyAny>,
+        cell: &Bound<'_, PyAny>,
+    ) -> PyResult<usize> {
+        let a = self.a();
+        let mut b = Buffers::new();
+        let env = b.output::<i32>(env, "env", &[a])?;
+        let members = b.output::<i32>(members, "members", &[a, MAX_SET])?;
+        let kind = b.output::<i32>(kind, "kind", &[a])?;
+        let cell = b.output::<i32>(cell, "cell", &[a])?;
+        let w = &mut self.inner;
+        run(py, || w.conflict_sets(env, members, kind, cell))
+    }
+
+    fn builtin_winners(
+        &mut self,
+        py: Python<'_>,
+        rule: &str,
+        out: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let rule = self::rule(py, rule)?;
+        let out = Buffers::new().output::<i32>(out, "out", &[self.pending_sets()])?;
+        let w = &mut self.inner;
+        run(py, || w.builtin_winners(rule, out))
+    }
+
+    fn resolve(&mut self, py: Python<'_>, winners: &Bound<'_, PyAny>) -> PyResult<()> {
+        let winners = Buffers::new().input::<i32>(winners, "winners", &[self.pending_sets()])?;
+        let w = &mut self.inner;
+        run(py, || w.resolve(winners))
+    }
+
+    fn negotiate(&mut self, py: Python<'_>, rule: &str) -> PyResult<()> {
+        let rule = self::rule(py, rule)?;
+        let w = &mut self.inner;
+        run(py, || w.negotiate(rule))
+    }
+
+    #[pyo3(signature = (rewards, dones, autoreset=true))]
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        rewards: Option<&Bound<'_, PyAny>>,
+        dones: &Bound<'_, PyAny>,
+        autoreset: bool,
+    ) -> PyResult<()> {
+        let mut b = Buffers::new();
+        let rewards = match rewards {
+            Some(r) => Some(b.output::<f32>(r, "rewards", &[self.a()])?),
+            None => None,
+        };
+        let dones = b.output::<u8>(dones, "dones", &[self.e()])?;
+        let w = &mut self.inner;
+        run(py, || w.step(rewards, dones, autoreset))
+    }
+
+    #[pyo3(signature = (probs, sample, rule, rewards, dones, obs, vec, autoreset=true))]
+    #[allow(clippy::too_many_arguments)]
+    fn step_fused(
+        &mut self,
+        py: Python<'_>,
+        probs: &Bound<'_, PyAny>,
+        sample: bool,
+        rule: &str,
+        rewards: Option<&Bound<'_, PyAny>>,
+        dones: &Bound<'_, PyAny>,
+        obs: &Bound<'_, PyAny>,
+        vec: &Bound<'_, PyAny>,
+        autoreset: bool,
+    ) -> PyResult<()> {
+        let rule = self::rule(py, rule)?;
+        let (a, e) = (self.a(), self.e());
+        let mut b = Buffers::new();
+        let probs = b.input::<f32>(probs, "probs", &[a, NUM_ACTIONS])?;
+        let rewards = match rewards {
+            Some(r) => Some(b.output::<f32>(r, "rewards", &[a])?),
+            None => None,
+        };
+        let dones = b.output::<u8>(dones, "dones", &[e])?;
+        let obs = b.output::<f32>(obs, "obs", &self.obs_dims())?;
+        let vec = b.output::<f32>(vec, "vec", &[a, VEC_LEN])?;
+        let w = &mut self.inner;
+        run(py, || {
+            w.step_fused(probs, sample, rule, rewards, dones, obs, vec, autoreset)
+        })
+    }
+
+    /// Finished episodes since the last call, as columns (ordered by episode).
+    fn take_episodes<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let w = &mut self.inner;
+        let recs = run(py, || Ok(w.take_episodes()))?;
+        let d = PyDict::new(py);
+        macro_rules! col {
+            ($name:literal, $t:ty, $f:expr) => {
+                let v: Vec<$t> = recs.iter().map($f).collect();
+                d.set_item($name, v.into_pyarray(py))?;
+            };
+        }
+        col!("env", i32, |r| r.env as i32);
+        col!("episode", i64, |r| r.episode as i64);
+        col!("agents", i32, |r| r.agents as i32);
+        col!("solved", bool, |r| r.solved);
+        col!("steps", i32, |r| r.steps as i32);
+        col!("moves", i64, |r| r.moves as i64);
+        col!("collisions", i64, |r| r.collisions as i64);
+        col!("conflict_sets", i64, |r| r.conflict_sets as i64);
+        col!("decisions", i64, |r| r.decisions as i64);
+        col!("rounds", i64, |r| r.rounds as i64);
+        col!("resamples", i64, |r| r.resamples as i64);
+        col!("fallbacks", i64, |r| r.fallbacks as i64);
+        col!("reward", f64, |r| r.reward);
+        Ok(d)
+    }
+
+    fn positions(&self, py: Python<'_>, out: &Bound<'_, PyAny>) -> PyResult<()> {
+        let out = Buffers::new().output::<i32>(out, "out", &[self.a(), 2])?;
+        let w = &self.inner;
+        run(py, || w.positions(out))
+    }
+
+    fn goals(&self, py: Python<'_>, out: &Bound<'_, PyAny>) -> PyResult<()> {
+        let out = Buffers::new().output::<i32>(out, "out", &[self.a(), 2])?;
+        let w = &self.inner;
+        run(py, || w.goal_cells(out))
+    }
+
+    fn active(&self, out: &Bound<'_, PyAny>) -> PyResult<()> {
+        let out = Buffers::new().output::<u8>(out, "out", &[self.e()])?;
+        for (o, env) in out.iter_mut().zip(&self.inner.envs) {
+            *o = env.active as u8;
+        }
+        Ok(())
+    }
+
+    /// The instance env `env` is solving now.
+    fn instance(&self, env: usize) -> PyResult<PyInstance> {
+        match self.inner.envs.get(env) {
+            Some(e) => Ok(PyInstance {
+                inner: e.instance(),
+            }),
+            None => Err(PyIndexError::new_err(format!(
+                "env {env} out of range: the world has {} envs",
+                self.e()
+            ))),
+        }
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.e()
+    }
+
+    #[getter]
+    fn num_agents(&self) -> usize {
+        self.a()
+    }
+
+    #[getter]
+    fn agent_offsets<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        let v: Vec<i64> = self.inner.offsets.iter().map(|&o| o as i64).collect();
+        v.into_pyarray(py)
+    }
+
+    #[getter]
+    fn fov(&self) -> usize {
+        self.inner.cfg.fov
+    }
+
+    #[getter]
+    fn max_steps(&self) -> u32 {
+        self.inner.cfg.max_steps
+    }
+
+    #[getter]
+    fn mode(&self) -> &'static str {
+        self.inner.cfg.mode.name()
+    }
+
+    #[getter]
+    fn threads(&self) -> usize {
+        self.inner.threads()
+    }
+
+    #[getter]
+    fn obs_shape(&self) -> (usize, usize, usize, usize) {
+        let [a, c, f, g] = self.obs_dims();
+        (a, c, f, g)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "World(envs={}, agents={}, fov={}, max_steps={}, mode={:?}, threads={})",
+            self.e(),
+            self.a(),
+            self.inner.cfg.fov,
+            self.inner.cfg.max_steps,
+            self.inner.cfg.mode.name(),
+            self.inner.threads()
+        )
+    }
+}

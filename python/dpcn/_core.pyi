@@ -1,0 +1,308 @@
+"""Private compiled engine of dpcn (Rust, PyO3). Use :mod:`dpcn` instead.
+
+Shapes: A = ``World.num_agents`` (agents of all envs), E = ``World.num_envs``,
+F = fov, V = ``VEC_LEN``, n = the count returned by the last ``World.conflict_sets``.
+Buffers are NumPy arrays with exactly the dtype and shape given, C-contiguous, and
+writeable when the engine writes into them; anything else raises before the engine
+runs: ``TypeError`` (not an ndarray, wrong dtype), ``ValueError`` (not C-contiguous,
+read-only, two buffers sharing memory), ``ShapeError`` (wrong shape). No copies are
+made. Every call releases the GIL.
+"""
+
+from os import PathLike
+from typing import final
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = [
+    "DpcnError",
+    "MapFormatError",
+    "ConfigError",
+    "ShapeError",
+    "InfeasibleError",
+    "World",
+    "Instance",
+    "Source",
+    "read_map",
+    "_debug_panic",
+    "OBS_CHANNELS",
+    "VEC_LEN",
+    "NUM_ACTIONS",
+    "MAX_SET",
+    "__version__",
+]
+
+OBS_CHANNELS: int
+"""Observation channels (8)."""
+VEC_LEN: int
+"""Length V of the vector v_i per agent."""
+NUM_ACTIONS: int
+"""Actions: 0 stay, 1 up, 2 down, 3 left, 4 right."""
+MAX_SET: int
+"""Most members of a conflict set (5)."""
+__version__: str
+
+_Path = str | PathLike[str]
+
+class DpcnError(Exception):
+    """Base class of every error raised by dpcn's engine; a Rust panic raises it
+    directly ("internal error (Rust panic): ...")."""
+
+class MapFormatError(DpcnError, ValueError):
+    """A malformed .map/.scen file or ASCII map; the message names file:line."""
+
+class ConfigError(DpcnError, ValueError):
+    """An impossible configuration (even fov, more agents than free cells, ...)."""
+
+class ShapeError(DpcnError, ValueError):
+    """A buffer of the wrong shape, or a bad value inside one (NaN, winner out of range)."""
+
+class InfeasibleError(DpcnError, ValueError):
+    """A joint plan that breaks a MAPF rule."""
+
+@final
+class Instance:
+    """One MAPF problem: a map, one start and one goal per agent ((row, col) cells)."""
+
+    @staticmethod
+    def from_files(map_path: _Path, scen_path: _Path, agents: int | None = None) -> Instance:
+        """Read a MovingAI ``.map`` and the first ``agents`` rows (None: all) of a ``.scen``.
+
+        Raises:
+            MapFormatError: a malformed file (the message names file:line).
+            FileNotFoundError: a missing file. OSError: another I/O failure.
+        """
+    @staticmethod
+    def random(
+        height: int,
+        width: int,
+        density: float,
+        agents: int,
+        seed: int,
+        index: int,
+        placement: str = "exact",
+    ) -> Instance:
+        """Random instance number ``index``: a pure function of all arguments.
+
+        ``placement`` "exact" places round(density x cells) obstacles, "independent"
+        blocks each cell with probability ``density``; then free space is connected.
+
+        Raises:
+            ConfigError: impossible settings (density outside [0, 1), too many agents).
+        """
+    @staticmethod
+    def from_arrays(
+        blocked: npt.ArrayLike, starts: npt.ArrayLike, goals: npt.ArrayLike
+    ) -> Instance:
+        """An instance from arrays: ``blocked`` bool/uint8 [H, W] (True = obstacle),
+        ``starts`` and ``goals`` int [N, 2] of (row, col).
+
+        Raises:
+            ShapeError: a row outside the map or arrays of the wrong shape; a start or
+                goal on an obstacle, or shared by two agents (names the agent).
+            ConfigError: no agents, or a different number of starts and goals.
+        """
+    @property
+    def height(self) -> int: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def agents(self) -> int: ...
+    @property
+    def density(self) -> float:
+        """Share of blocked cells (after connecting free space)."""
+    @property
+    def blocked(self) -> npt.NDArray[np.bool_]:
+        """bool [H, W] copy; True = obstacle."""
+    @property
+    def starts(self) -> npt.NDArray[np.int32]:
+        """int32 [N, 2] copy of (row, col)."""
+    @property
+    def goals(self) -> npt.NDArray[np.int32]:
+        """int32 [N, 2] copy of (row, col)."""
+    def to_map(self) -> str:
+        """The map as MovingAI ``.map`` text."""
+    def to_scen(self, map_file: str) -> str:
+        """The agents as MovingAI ``.scen`` text naming ``map_file`` (x = col, y = row;
+        the length column is the 4-connected BFS distance)."""
+    def write(self, map_path: _Path, scen_path: _Path) -> None:
+        """Write both files; the ``.scen`` names the map by its file name.
+
+        Raises:
+            OSError: the files cannot be written.
+        """
+
+@final
+class Source:
+    """Where the instances of one env come from; episode g of an env is instance
+    ``source.instance(seed, g)``."""
+
+    @staticmethod
+    def random(
+        height: int, width: int, density: float, agents: int, placement: str = "exact"
+    ) -> Source:
+        """Random maps (see ``Instance.random``). Raises ConfigError for impossible settings."""
+    @staticmethod
+    def training(agents: int) -> Source:
+        """The training sampler: sizes {10, 25, 40}, triangular density, independent
+        placement. Raises ConfigError when ``agents`` cannot fit."""
+    @staticmethod
+    def instances(instances: list[Instance]) -> Source:
+        """A fixed list, cycled. Raises ConfigError (empty list, differing agent counts)."""
+    @staticmethod
+    def parse(spec: str, agents: int) -> Source:
+        """``random:HxW:DENSITY``, ``random-independent:HxW:DENSITY`` or ``training``.
+
+        Raises:
+            ConfigError: an unknown or malformed spec, impossible settings.
+        """
+    @staticmethod
+    def from_map(map_path: _Path, agents: int, count: int, seed: int) -> Source:
+        """``count`` instances on a ``.map`` file, instance g with random agents drawn from
+        the (seed, g) stream, as ``dpcn-rollout --map FILE.map`` without ``--scen``.
+
+        Raises:
+            MapFormatError, FileNotFoundError, OSError: as ``Instance.from_files``.
+            ConfigError: more agents than the largest connected region holds.
+        """
+    def instance(self, seed: int, index: int) -> Instance:
+        """Instance number ``index``: a pure function of (source, seed, index)."""
+    @property
+    def agents(self) -> int:
+        """Agents per instance."""
+    @property
+    def map_shape(self) -> tuple[int, int] | None:
+        """(height, width) of the maps; None for the training sampler (sizes vary)."""
+
+@final
+class World:
+    """E envs (one per source) stepped in lockstep; all buffers belong to the caller.
+
+    One timestep: ``greedy_probs`` (or a network) -> ``intend`` -> (``conflict_sets`` ->
+    winners -> ``resolve``)* or ``negotiate`` -> ``step`` -> ``observe``; or
+    ``step_fused`` for all of it with a fixed winner rule.
+
+    Raises (constructor):
+        ConfigError: even or zero fov, max_steps or max_rounds 0, greedy_eps outside
+            [0, 1], unknown mode, no sources, a bad thread count.
+    """
+
+    def __new__(
+        cls,
+        sources: list[Source],
+        fov: int = 3,
+        max_steps: int = 256,
+        mode: str = "test",
+        max_rounds: int = 16,
+        greedy_eps: float = 0.05,
+        blocking: bool = False,
+        threads: int = 0,
+    ) -> World: ...
+    def reset(self, seed: int, episodes: int | None = None) -> None:
+        """Start global episode e in env e; ``episodes`` is the budget over all envs
+        (None: endless); envs at or past it stay inactive. Env e then runs episodes
+        e, e+E, e+2E, ... Raises ConfigError when an instance cannot be generated."""
+    def observe(self, obs: npt.NDArray[np.float32], vec: npt.NDArray[np.float32]) -> None:
+        """Write observations: ``obs`` f32 [A, 8, F, F], ``vec`` f32 [A, V]."""
+    def greedy_probs(self, probs: npt.NDArray[np.float32]) -> None:
+        """Write the built-in greedy policy's p_i into ``probs`` f32 [A, 5]."""
+    def expert_probs(self, probs: npt.NDArray[np.float32]) -> None:
+        """Write the PIBT expert's joint move as one-hot p_i into ``probs`` f32 [A, 5].
+        Call once per timestep: it advances the expert's priorities."""
+    def intend(self, probs: npt.NDArray[np.float32], sample: bool) -> None:
+        """Choose intentions from ``probs`` f32 [A, 5] (sampled, or argmax) and begin
+        negotiation in every active env.
+
+        Raises:
+            ShapeError: a NaN, negative or all-zero row (names the agent index).
+        """
+    def conflict_sets(
+        self,
+        env: npt.NDArray[np.int32],
+        members: npt.NDArray[np.int32],
+        kind: npt.NDArray[np.int32],
+        cell: npt.NDArray[np.int32],
+    ) -> int:
+        """Advance negotiation to its next decision round and write the n sets into the
+        first n rows: ``env`` i32 [A], ``members`` i32 [A, 5] (global agent ids ascending,
+        -1 padding), ``kind`` i32 [A] (0 vertex, 1 edge), ``cell`` i32 [A] (flat cell).
+        Returns n; 0 means negotiation is over in every env."""
+    def builtin_winners(self, rule: str, out: npt.NDArray[np.int32]) -> None:
+        """Winners of the pending n sets by ``rule`` (max-id, hr, random) into ``out``
+        i32 [n], as member indices. Raises ConfigError for pnse or an unknown rule."""
+    def resolve(self, winners: npt.NDArray[np.int32]) -> None:
+        """Apply ``winners`` i32 [n] (member index per pending set).
+
+        Raises:
+            ShapeError: a winner outside its set's members (names ``winners`` and the set).
+        """
+    def negotiate(self, rule: str) -> None:
+        """The whole negotiation with a fixed rule in every active env."""
+    def step(
+        self,
+        rewards: npt.NDArray[np.float32] | None,
+        dones: npt.NDArray[np.uint8],
+        autoreset: bool = True,
+    ) -> None:
+        """Execute every active env's joint move. ``rewards`` f32 [A] (None: not
+        computed), ``dones`` u8 [E] set to 1 where the episode ended. With ``autoreset``
+        such envs start their next episode at once, or go inactive past the budget.
+
+        Raises:
+            ShapeError: negotiation is unfinished in some env.
+        """
+    def step_fused(
+        self,
+        probs: npt.NDArray[np.float32],
+        sample: bool,
+        rule: str,
+        rewards: npt.NDArray[np.float32] | None,
+        dones: npt.NDArray[np.uint8],
+        obs: npt.NDArray[np.float32],
+        vec: npt.NDArray[np.float32],
+        autoreset: bool = True,
+    ) -> None:
+        """``intend`` + ``negotiate(rule)`` + ``step`` + ``observe`` (active envs) in one
+        parallel pass; same results as those calls. Shapes as there."""
+    def take_episodes(self) -> dict[str, npt.NDArray[np.generic]]:
+        """Episodes finished since the last call, ordered by episode, as columns:
+        env i32, episode i64, agents i32, solved bool, steps i32, moves i64,
+        collisions i64, conflict_sets i64, decisions i64, rounds i64, resamples i64,
+        fallbacks i64, reward f64."""
+    def positions(self, out: npt.NDArray[np.int32]) -> None:
+        """Every agent's (row, col) into ``out`` i32 [A, 2]."""
+    def goals(self, out: npt.NDArray[np.int32]) -> None:
+        """Every agent's goal (row, col) into ``out`` i32 [A, 2]."""
+    def active(self, out: npt.NDArray[np.uint8]) -> None:
+        """1 for each env still running episodes, into ``out`` u8 [E]."""
+    def instance(self, env: int) -> Instance:
+        """The instance env ``env`` is solving now. Raises IndexError."""
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def num_agents(self) -> int: ...
+    @property
+    def agent_offsets(self) -> npt.NDArray[np.int64]:
+        """i64 [E + 1]: env e owns agents agent_offsets[e]:agent_offsets[e + 1]."""
+    @property
+    def fov(self) -> int: ...
+    @property
+    def max_steps(self) -> int: ...
+    @property
+    def mode(self) -> str: ...
+    @property
+    def threads(self) -> int: ...
+    @property
+    def obs_shape(self) -> tuple[int, int, int, int]:
+        """(A, 8, F, F)."""
+
+def read_map(path: _Path) -> tuple[int, int, npt.NDArray[np.bool_]]:
+    """Read a ``.map`` file: (height, width, blocked bool [H, W]).
+
+    Raises:
+        MapFormatError, FileNotFoundError, OSError.
+    """
+
+def _debug_panic() -> None:
+    """Panic inside a core call (tests: a panic raises DpcnError, Python survives)."""

@@ -1,0 +1,50 @@
+"""The ``dpcn`` command line: a table of contents of subcommands.
+
+Each module in ``COMMANDS`` exposes ``add_parser(subparsers)``, which registers its
+subcommand and sets ``func`` (args -> exit code). Add a command by adding its module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+COMMANDS = [
+    "dpcn.commands.rollout",  # dpcn rollout: headless runs of the env from Python
+    "dpcn.commands.instances",  # dpcn instances export: .map + .scen files
+    "dpcn.commands.eval",  # dpcn eval: the paper's evaluation suites
+    "dpcn.commands.plot",  # dpcn plot: Figs. D1-D4 from eval results
+    "dpcn.commands.bench",  # dpcn bench env: throughput beside POGEMA
+    "dpcn.commands.train",  # dpcn train intention: stage 1 (PPO + imitation)
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="dpcn",
+        description="DPCN multi-agent path finding: decentralized planning, centralized "
+        "negotiation. Run `dpcn COMMAND --help` for a command's options.",
+    )
+    from dpcn import __version__
+
+    parser.add_argument("--version", action="version", version=f"dpcn {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        importlib.import_module(name).add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from dpcn import DpcnError
+
+    try:
+        return int(args.func(args) or 0)
+    except (DpcnError, OSError) as e:
+        print(f"dpcn {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

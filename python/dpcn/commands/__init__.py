@@ -1,0 +1,1 @@
+"""Subcommands of the ``dpcn`` CLI; each module exposes ``add_parser(subparsers)``."""

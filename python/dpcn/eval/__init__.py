@@ -1,0 +1,17 @@
+"""Evaluation harness (issue 4): the paper's suites (appendix D), metrics (DESIGN §6),
+runs through the batched env, JSON/CSV results, tables, plots, instance export and the
+env throughput benchmark against POGEMA.
+
+Modules: `suites` (suites as data, instances as a pure function of suite, setting,
+index and seed), `metrics` (pure functions over per-instance records), `runner`
+(drives `dpcn.env.DPCNEnv`), `results` (JSON, schema check, CSV), `report` (rich
+tables beside the paper's figures), `plot` (Figs. D1-D4), `export` (.map/.scen),
+`bench` (`dpcn bench env`).
+"""
+
+
+class EvalError(Exception):
+    """A user-facing evaluation error (bad suite, setting, missing map files...)."""
+
+
+__all__ = ["EvalError"]

@@ -1,0 +1,83 @@
+"""Metrics of a setting from its per-instance records (DESIGN §6, appendix D.2).
+
+A per-instance record is a dict with at least `solved` (bool), `steps` (EL when solved,
+T otherwise), `moves` (executed non-stay actions: TM), `collisions`, `conflict_sets`,
+`rounds`, `fallbacks`, `agents` and `et` (seconds). Optional: `decisions`, `resamples`.
+
+- SR: solved / instances.
+- ET: mean of the per-instance `et` over all instances (the paper averages SR and ET over
+  all instances). How `et` is measured is the runner's business (see `runner.py`).
+- EL, TM: mean over solved instances, with the population standard deviation (ddof=0);
+  None when nothing was solved (the paper's "-").
+- collisions: executed collisions summed over instances (must be 0).
+- *_per_step: totals over all instances divided by the total number of timesteps.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+Record = dict[str, Any]
+
+PER_STEP = ("conflict_sets", "decisions", "rounds", "resamples", "fallbacks")
+
+
+def mean_std(values: Sequence[float]) -> tuple[float | None, float | None]:
+    """Mean and population std; (None, None) for an empty list."""
+    n = len(values)
+    if n == 0:
+        return None, None
+    m = math.fsum(values) / n
+    var = math.fsum((v - m) ** 2 for v in values) / n
+    return m, math.sqrt(var)
+
+
+def success_rate(records: Sequence[Record]) -> float:
+    if not records:
+        return 0.0
+    return sum(1 for r in records if r["solved"]) / len(records)
+
+
+def episode_length(records: Sequence[Record]) -> tuple[float | None, float | None]:
+    """EL: timesteps of the solved instances (mean, std)."""
+    return mean_std([float(r["steps"]) for r in records if r["solved"]])
+
+
+def total_moves(records: Sequence[Record]) -> tuple[float | None, float | None]:
+    """TM: executed non-stay actions of the solved instances (mean, std)."""
+    return mean_std([float(r["moves"]) for r in records if r["solved"]])
+
+
+def execution_time(records: Sequence[Record]) -> float | None:
+    """ET: mean seconds per instance over all instances."""
+    m, _ = mean_std([float(r["et"]) for r in records if r.get("et") is not None])
+    return m
+
+
+def per_step(records: Sequence[Record], field: str) -> float:
+    steps = sum(int(r["steps"]) for r in records)
+    return sum(int(r.get(field, 0)) for r in records) / steps if steps else 0.0
+
+
+def summarize(records: Sequence[Record]) -> dict[str, Any]:
+    """All metrics of one setting, under the names the JSON result uses."""
+    el, el_std = episode_length(records)
+    tm, tm_std = total_moves(records)
+    out: dict[str, Any] = {
+        "instances": len(records),
+        "solved": sum(1 for r in records if r["solved"]),
+        "sr": success_rate(records),
+        "et": execution_time(records),
+        "el": el,
+        "el_std": el_std,
+        "tm": tm,
+        "tm_std": tm_std,
+        "collisions": sum(int(r["collisions"]) for r in records),
+        "steps": sum(int(r["steps"]) for r in records),
+        "agent_steps": sum(int(r["steps"]) * int(r["agents"]) for r in records),
+    }
+    for f in PER_STEP:
+        out[f"{f}_per_step"] = per_step(records, f)
+    return out

@@ -1,0 +1,191 @@
+"""Result files: the JSON result (schema in `schema.json`, docs/results-schema.md), a small
+validator for the JSON Schema subset that file uses, and the CSV writer."""
+
+from __future__ import annotations
+
+import csv
+import json
+import platform
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+SCHEMA_VERSION = 1
+SCHEMA_PATH = Path(__file__).with_name("schema.json")
+
+
+def versions() -> dict[str, Any]:
+    """Versions of everything that can change a result."""
+    import numpy
+
+    out: dict[str, Any] = {
+        "dpcn": _dpcn_version(),
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "torch": None,
+        "platform": platform.platform(),
+        "git_commit": None,
+        "git_dirty": None,
+    }
+    try:
+        import torch
+
+        out["torch"] = torch.__version__
+    except Exception:  # torch is optional for the greedy harness
+        pass
+    out["git_commit"], out["git_dirty"] = _git_state()
+    return out
+
+
+def _dpcn_version() -> str | None:
+    try:
+        from importlib.metadata import version
+
+        return version("dpcn")
+    except Exception:
+        return None
+
+
+def _git_state() -> tuple[str | None, bool | None]:
+    repo = Path(__file__).resolve().parents[3]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(repo), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        return commit or None, bool(dirty)
+    except Exception:
+        return None, None
+
+
+def make_result(config: dict[str, Any], settings: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"schema_version": SCHEMA_VERSION, "config": config, "settings": settings}
+
+
+def write_json(path: str | Path, result: dict[str, Any]) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(result, f, indent=1, allow_nan=False)
+        f.write("\n")
+
+
+def load_json(path: str | Path) -> dict[str, Any]:
+    with open(path) as f:
+        result = json.load(f)
+    errors = validate(result)
+    if errors:
+        raise ValueError(f"{path}: not a dpcn eval result: " + "; ".join(errors[:5]))
+    return result
+
+
+# --- schema validation (the subset of JSON Schema that schema.json uses) -------------
+
+_TYPES = {
+    "object": lambda v: isinstance(v, dict),
+    "array": lambda v: isinstance(v, list),
+    "string": lambda v: isinstance(v, str),
+    "boolean": lambda v: isinstance(v, bool),
+    "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "number": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+    "null": lambda v: v is None,
+}
+
+
+def load_schema() -> dict[str, Any]:
+    with open(SCHEMA_PATH) as f:
+        return json.load(f)
+
+
+def validate(value: Any, schema: dict[str, Any] | None = None) -> list[str]:
+    """Errors of `value` against `schema` (default: the result schema); [] when valid.
+
+    Supports type (one or a list), enum, required, properties, items, minimum, maximum."""
+    return list(_check(value, schema if schema is not None else load_schema(), "$"))
+
+
+def _check(v: Any, s: dict[str, Any], where: str) -> Iterator[str]:
+    types = s.get("type")
+    if types is not None:
+        types = [types] if isinstance(types, str) else types
+        if not any(_TYPES[t](v) for t in types):
+            yield f"{where}: expected {' or '.join(types)}, got {type(v).__name__} {v!r:.40}"
+            return
+    if "enum" in s and v not in s["enum"]:
+        yield f"{where}: {v!r} is not one of {s['enum']}"
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        if "minimum" in s and v < s["minimum"]:
+            yield f"{where}: {v} < minimum {s['minimum']}"
+        if "maximum" in s and v > s["maximum"]:
+            yield f"{where}: {v} > maximum {s['maximum']}"
+        if isinstance(v, float) and v != v:
+            yield f"{where}: NaN (use null)"
+    if isinstance(v, dict):
+        for k in s.get("required", []):
+            if k not in v:
+                yield f"{where}: missing required key {k!r}"
+        for k, sub in s.get("properties", {}).items():
+            if k in v:
+                yield from _check(v[k], sub, f"{where}.{k}")
+    if isinstance(v, list) and "items" in s:
+        for i, item in enumerate(v):
+            yield from _check(item, s["items"], f"{where}[{i}]")
+
+
+# --- CSV -------------------------------------------------------------------------------
+
+
+def _flat_config(config: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in config.items():
+        if isinstance(v, dict):
+            for k2, v2 in v.items():
+                out[f"{k}.{k2}"] = v2
+        elif isinstance(v, list):
+            out[k] = ",".join(map(str, v))
+        else:
+            out[k] = v
+    return out
+
+
+def write_csv(path: str | Path, result: dict[str, Any], per_instance: bool = False) -> None:
+    """One row per setting (or per instance) with every number of the setting record and
+    the whole config and versions (prefixed `config.`) on each row, so any row alone says
+    how to rerun it."""
+    cfg = {f"config.{k}": v for k, v in _flat_config(result["config"]).items()}
+    rows = []
+    for s in result["settings"]:
+        base = {k: v for k, v in s.items() if k != "per_instance"}
+        if per_instance:
+            for r in s["per_instance"]:
+                rows.append(
+                    {"setting": s["setting"], **{f"instance.{k}": v for k, v in r.items()}, **cfg}
+                )
+        else:
+            rows.append({**base, **cfg})
+    fields: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in fields:
+                fields.append(k)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in fields})
+
+
+def run_command() -> str:
+    return " ".join(["dpcn", *sys.argv[1:]]) if sys.argv else "dpcn"

@@ -1,0 +1,200 @@
+"""Run one setting of a suite through the batched env and collect its records.
+
+The instances of a setting go into one world as `Source.instances(list)` with an
+episode budget of len(list), so instance g is episode g (env e plays e, e+E, ...), and
+the world is reset with the setting's core seed: results depend on (suite, setting,
+index, seed) only, never on the number of envs or threads.
+
+ET (DESIGN §6: planning + negotiation wall time per instance, no set-up). The core does
+not time single instances, and the envs run in lockstep, so each lockstep timestep's
+wall time (policy + intentions + negotiation + execution + next observation, one
+`greedy_probs` and one `step_fused` call) is split equally among the envs that were
+playing an instance during it, and an instance's ET is the sum of its shares. The mean
+ET of a setting is then exactly (wall time of its step loop) / (instances). It is an
+amortized figure: with E envs on `threads` threads it is lower than the latency of one
+instance alone (run with `--envs 1 --threads 1` for that). Loading the next instance
+happens inside the step that finished the previous one (auto-reset) and is counted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dpcn.eval import EvalError
+from dpcn.eval.metrics import summarize
+from dpcn.eval.paper import reference
+from dpcn.eval.suites import Setting, build_instances, core_seed
+
+POLICIES_HELP = "greedy | learned | checkpoint:PATH"
+WINNERS = ("pnse", "max-id", "hr", "random")
+DEFAULT_WINNER = "max-id"
+MODES = ("test", "train")
+RECORD_FIELDS = (
+    "solved",
+    "steps",
+    "moves",
+    "collisions",
+    "conflict_sets",
+    "decisions",
+    "rounds",
+    "resamples",
+    "fallbacks",
+    "agents",
+)
+NOT_YET_POLICY = "not available yet: needs the intention network (issue 5)"
+NOT_YET_PNSE = "not available yet: needs PNSE (issue 6)"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    suite: str
+    seed: int = 0
+    policy: str = "greedy"
+    winner: str = DEFAULT_WINNER
+    mode: str = "test"
+    threads: int = 0  # 0: one per core
+    envs: int = 16  # lockstep envs per setting (capped at the instance count)
+    sample: bool = True  # sample intentions from p_i (False: argmax)
+    fov: int = 3
+    maps: str | None = None
+
+
+def check_options(opt: RunOptions) -> None:
+    """Fail before any work for choices that are not (yet) available."""
+    p = opt.policy
+    if p in ("learned",) or p.startswith("checkpoint:"):
+        raise EvalError(f"--policy {p}: {NOT_YET_POLICY}")
+    if p != "greedy":
+        raise EvalError(f"unknown --policy {p!r}; expected {POLICIES_HELP}")
+    if opt.winner == "pnse":
+        raise EvalError(f"--winner pnse: {NOT_YET_PNSE}; use max-id, hr or random")
+    if opt.winner not in WINNERS:
+        raise EvalError(f"unknown --winner {opt.winner!r}; expected {' | '.join(WINNERS)}")
+    if opt.mode not in MODES:
+        raise EvalError(f"unknown --mode {opt.mode!r}; expected test | train")
+    if opt.envs < 1:
+        raise EvalError(f"--envs must be at least 1, got {opt.envs}")
+    if opt.threads < 0:
+        raise EvalError(f"--threads must be >= 0, got {opt.threads}")
+
+
+def episode_rows(episodes: Any) -> list[dict[str, Any]]:
+    """Episode records as a list of dicts, from columns (dict of arrays) or rows."""
+    if episodes is None:
+        return []
+    if isinstance(episodes, dict):
+        cols = {k: np.asarray(v) for k, v in episodes.items()}
+        n = len(cols["episode"]) if cols else 0
+        return [{k: v[i].item() for k, v in cols.items()} for i in range(n)]
+    return [dict(r) for r in episodes]
+
+
+def make_env(setting: Setting, instances: list[Any], opt: RunOptions, envs: int) -> Any:
+    from dpcn import _core
+    from dpcn.env import DPCNEnv, EnvConfig
+
+    cfg = EnvConfig(
+        agents=setting.agents,
+        envs=envs,
+        max_steps=setting.max_steps,
+        fov=opt.fov,
+        mode=opt.mode,
+        threads=opt.threads,
+        episodes=len(instances),
+    )
+    source = _core.Source.instances(instances)
+    return DPCNEnv(cfg, sources=[source] * envs)
+
+
+def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict[str, Any]:
+    """Run every instance of `setting`; returns the setting's record with `per_instance`."""
+    check_options(opt)
+    seed = core_seed(opt.suite, setting.name, opt.seed)
+    instances = build_instances(opt.suite, setting, opt.seed, opt.maps)
+    n = len(instances)
+    envs = min(n, opt.envs)
+    env = make_env(setting, instances, opt, envs)
+    task = None
+    if progress is not None:
+        task = progress.add_task(setting.name, total=n)
+
+    et = np.zeros(n)
+    acc = np.zeros(envs)
+    current = np.arange(envs)  # episode each env plays (>= n: idle)
+    rows: dict[int, dict[str, Any]] = {}
+    env.reset(seed)
+    wall = 0.0
+    max_calls = (setting.max_steps + 1) * (-(-n // envs)) + 8  # guard against a stuck loop
+    calls = 0
+    while len(rows) < n:
+        active = current < n
+        t0 = time.perf_counter()
+        probs = env.greedy_probs()
+        out = env.step_fused(probs, opt.winner, opt.sample, compute_rewards=False)
+        dt = time.perf_counter() - t0
+        wall += dt
+        acc[active] += dt / max(int(active.sum()), 1)
+        info = out[4] if isinstance(out, tuple) else {}
+        for r in episode_rows(info.get("episodes")):
+            g, e = int(r["episode"]), int(r["env"])
+            if g >= n or g in rows:
+                raise EvalError(f"unexpected episode record {r} for {n} instances")
+            rows[g] = r
+            et[g] = acc[e]
+            acc[e] = 0.0
+            current[e] = g + envs
+        if task is not None:
+            progress.update(task, completed=len(rows))
+        calls += 1
+        if calls > max_calls:
+            raise EvalError(
+                f"setting {setting.name}: {len(rows)}/{n} episodes finished after {calls} steps"
+            )
+
+    per_instance = []
+    for g in range(n):
+        r = rows[g]
+        rec: dict[str, Any] = {"index": g}
+        for f in RECORD_FIELDS:
+            v = r.get(f, 0)
+            rec[f] = bool(v) if f == "solved" else int(v)
+        rec["et"] = float(et[g])
+        rec["density"] = float(instances[g].density)
+        if setting.kind == "benchmark":
+            rec["scen"] = f"{setting.map}-random-{g + 1}.scen"
+        per_instance.append(rec)
+    rec = setting_record(setting, per_instance, wall, envs, seed)
+    rec["threads_used"] = int(env.threads)
+    return rec
+
+
+def setting_record(
+    setting: Setting,
+    per_instance: list[dict[str, Any]],
+    wall: float,
+    envs: int,
+    seed: int,
+) -> dict[str, Any]:
+    summary = summarize(per_instance)
+    dens = [r["density"] for r in per_instance if r.get("density") is not None]
+    ref = reference(setting.name) or {}
+    rec: dict[str, Any] = setting.describe()
+    rec.update(summary)
+    rec.update(
+        {
+            "density": float(np.mean(dens)) if dens else setting.density,
+            "density_requested": setting.density,
+            "wall_s": wall,
+            "agent_steps_per_s": summary["agent_steps"] / wall if wall > 0 else None,
+            "envs": envs,
+            "core_seed": seed,
+            "paper_el": ref.get("el"),
+            "paper_tm": ref.get("tm"),
+            "per_instance": per_instance,
+        }
+    )
+    return rec

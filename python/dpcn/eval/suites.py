@@ -1,0 +1,260 @@
+"""Evaluation suites as data (appendix D, DESIGN §2 "Evaluation instances").
+
+Every instance is a pure function of (suite, setting, index, seed): the core seed of a
+setting is the first 8 bytes (little endian) of sha256(f"{suite}/{setting}/{seed}"),
+and instance i is `Instance.random(..., seed=core_seed, index=i, placement="exact")`.
+The same core seed seeds the world, so the intention sampling, re-sampling and
+`random` winners of instance i are fixed too (they are a function of (core_seed, i)).
+
+Benchmark settings read `<map>.map` and `<map>-random-<i+1>.scen` (first k rows) from
+the MovingAI MAPF benchmark directory (`--maps DIR`, else `$DPCN_MAPS`, else
+`../shared/mapf-benchmark` next to the repository or the working directory).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from dpcn.eval import EvalError
+
+MAPS_ENV = "DPCN_MAPS"
+DOWNLOAD_HINT = (
+    "download the MovingAI MAPF benchmark (https://movingai.com/benchmarks/mapf/index.html): "
+    "the map files (mapf-map.zip) and the random scenarios (mapf-scen-random.zip) of "
+    "room-32-32-4, ht_chantry and warehouse-10-20-10-2-2, unpacked flat into one directory "
+    "(<map>.map and <map>-random-1..25.scen), then pass --maps DIR or set DPCN_MAPS"
+)
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One row of a suite: a map, an agent count, a step limit, a number of instances."""
+
+    name: str
+    kind: str  # "random" (generated maps) or "benchmark" (MovingAI .map + .scen)
+    map: str  # "random-30x30" or the benchmark map name
+    agents: int
+    height: int
+    width: int
+    density: float | None  # requested obstacle share (random); None: read from the map
+    max_steps: int  # T
+    instances: int
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "setting": self.name,
+            "kind": self.kind,
+            "map": self.map,
+            "agents": self.agents,
+            "height": self.height,
+            "width": self.width,
+            "density": self.density,
+            "max_steps": self.max_steps,
+            "instances": self.instances,
+        }
+
+
+@dataclass(frozen=True)
+class Suite:
+    name: str
+    description: str
+    settings: tuple[Setting, ...]
+
+    def setting(self, name: str) -> Setting:
+        for s in self.settings:
+            if s.name == name:
+                return s
+        raise EvalError(
+            f"suite {self.name!r} has no setting {name!r}; "
+            f"settings: {', '.join(s.name for s in self.settings)}"
+        )
+
+
+def random_setting(agents: int, size: int, density: float, instances: int) -> Setting:
+    t = 512 if size >= 100 else 256
+    return Setting(
+        name=f"{agents}a_{size}x{size}_d{round(density * 100):02d}",
+        kind="random",
+        map=f"random-{size}x{size}",
+        agents=agents,
+        height=size,
+        width=size,
+        density=density,
+        max_steps=t,
+        instances=instances,
+    )
+
+
+# Benchmark maps: (name, height, width, T, agent ladder). Ladders go up to and past the
+# paper's largest solved team (Fig. D3: room 200, chantry 600, warehouse 850).
+BENCHMARK_MAPS: tuple[tuple[str, int, int, int, tuple[int, ...]], ...] = (
+    ("room-32-32-4", 32, 32, 256, (50, 100, 150, 200, 250)),
+    ("ht_chantry", 141, 162, 1024, (100, 200, 300, 400, 500, 600, 700)),
+    ("warehouse-10-20-10-2-2", 84, 170, 1024, (150, 250, 350, 450, 550, 650, 750, 850, 950)),
+)
+BENCHMARK_SCENS = 25
+
+
+def benchmark_setting(map_name: str, h: int, w: int, t: int, agents: int) -> Setting:
+    return Setting(
+        name=f"{map_name}_{agents}a",
+        kind="benchmark",
+        map=map_name,
+        agents=agents,
+        height=h,
+        width=w,
+        density=None,
+        max_steps=t,
+        instances=BENCHMARK_SCENS,
+    )
+
+
+DENSITIES = (0.0, 0.15, 0.30)
+
+SUITES: dict[str, Suite] = {
+    s.name: s
+    for s in (
+        Suite(
+            "paper-random",
+            "Tables D2/D3, Figs. D1/D2: 32 agents 30x30; 64 and 128 agents 40x40; 256 agents "
+            "100x100; 0/15/30% obstacles; 200 instances; T=256 (512 at 100x100)",
+            tuple(
+                random_setting(a, size, d, 200)
+                for a, size in ((32, 30), (64, 40), (128, 40), (256, 100))
+                for d in DENSITIES
+            ),
+        ),
+        Suite(
+            "benchmark",
+            "Fig. D3: MovingAI room-32-32-4 (T=256), ht_chantry and warehouse-10-20-10-2-2 "
+            "(T=1024), 25 random scenarios each, agent ladders past the paper's",
+            tuple(
+                benchmark_setting(m, h, w, t, a)
+                for m, h, w, t, ladder in BENCHMARK_MAPS
+                for a in ladder
+            ),
+        ),
+        Suite(
+            "ablation",
+            "Fig. D4: 40x40 at 30% obstacles, 8/16/32/64/128 agents, 200 instances",
+            tuple(random_setting(a, 40, 0.30, 200) for a in (8, 16, 32, 64, 128)),
+        ),
+        Suite(
+            "quick",
+            "small default (seconds with greedy on 2 cores): 16 agents 20x20 at "
+            "0/15/30% obstacles, 20 instances each, T=256",
+            tuple(random_setting(16, 20, d, 20) for d in DENSITIES),
+        ),
+    )
+}
+
+
+def get_suite(name: str) -> Suite:
+    try:
+        return SUITES[name]
+    except KeyError:
+        raise EvalError(f"unknown suite {name!r}; suites: {', '.join(SUITES)}") from None
+
+
+def select_settings(
+    suite: Suite, settings: list[str] | None = None, instances: int | None = None
+) -> list[Setting]:
+    """The settings to run, in suite order, with the `--settings` and `--instances` filters.
+
+    `instances` replaces each setting's count (benchmark settings are capped at their 25
+    scenario files)."""
+    if settings:
+        wanted = [suite.setting(n).name for n in settings]  # raises on unknown names
+        chosen = [s for s in suite.settings if s.name in wanted]
+    else:
+        chosen = list(suite.settings)
+    if instances is not None:
+        if instances < 1:
+            raise EvalError(f"--instances must be at least 1, got {instances}")
+        chosen = [
+            replace(
+                s, instances=min(instances, BENCHMARK_SCENS) if s.kind == "benchmark" else instances
+            )
+            for s in chosen
+        ]
+    return chosen
+
+
+def parse_settings(spec: str | None) -> list[str] | None:
+    if not spec:
+        return None
+    return [p.strip() for p in spec.split(",") if p.strip()]
+
+
+def core_seed(suite: str, setting: str, seed: int) -> int:
+    """The 64-bit core seed of (suite, setting, seed): stable across runs and machines."""
+    digest = hashlib.sha256(f"{suite}/{setting}/{seed}".encode()).digest()
+    return int.from_bytes(digest[:8], "little")
+
+
+def default_maps_dir() -> Path | None:
+    """`$DPCN_MAPS`, else `../shared/mapf-benchmark` beside the repository or the cwd."""
+    env = os.environ.get(MAPS_ENV)
+    if env:
+        return Path(env)
+    repo = Path(__file__).resolve().parents[3]
+    for base in (repo, Path.cwd()):
+        cand = base.parent / "shared" / "mapf-benchmark"
+        if cand.is_dir():
+            return cand
+    return None
+
+
+def resolve_maps_dir(maps: str | os.PathLike[str] | None) -> Path:
+    path = Path(maps) if maps is not None else default_maps_dir()
+    if path is None:
+        raise EvalError(
+            "no benchmark map directory: none given with --maps, $DPCN_MAPS is unset and "
+            f"../shared/mapf-benchmark does not exist; {DOWNLOAD_HINT}"
+        )
+    if not path.is_dir():
+        raise EvalError(f"benchmark map directory {str(path)!r} does not exist; {DOWNLOAD_HINT}")
+    return path
+
+
+def benchmark_files(setting: Setting, maps_dir: Path, index: int) -> tuple[Path, Path]:
+    map_path = maps_dir / f"{setting.map}.map"
+    scen_path = maps_dir / f"{setting.map}-random-{index + 1}.scen"
+    for p in (map_path, scen_path):
+        if not p.is_file():
+            raise EvalError(f"missing benchmark file {str(p)!r}; {DOWNLOAD_HINT}")
+    return map_path, scen_path
+
+
+def build_instances(
+    suite: str, setting: Setting, seed: int, maps: str | os.PathLike[str] | None = None
+) -> list[Any]:
+    """Instances 0..setting.instances-1 of `setting` (a list of `dpcn._core.Instance`)."""
+    from dpcn import _core
+
+    if setting.kind == "random":
+        s = core_seed(suite, setting.name, seed)
+        return [
+            _core.Instance.random(
+                setting.height,
+                setting.width,
+                setting.density,
+                setting.agents,
+                seed=s,
+                index=i,
+                placement="exact",
+            )
+            for i in range(setting.instances)
+        ]
+    if setting.kind == "benchmark":
+        maps_dir = resolve_maps_dir(maps)
+        out = []
+        for i in range(setting.instances):
+            map_path, scen_path = benchmark_files(setting, maps_dir, i)
+            out.append(_core.Instance.from_files(str(map_path), str(scen_path), setting.agents))
+        return out
+    raise EvalError(f"setting {setting.name!r} has unknown kind {setting.kind!r}")

@@ -1,0 +1,306 @@
+"""Stage 1: the intention network by PPO with imitation of the PIBT expert.
+
+Read top to bottom like CleanRL's ppo.py: hyperparameters in ``PPOArgs``; then the
+loop of appendix D.1 / Table D1: 16 envs x 8 agents from the training sampler, the
+negotiation in training mode with the max-id winner (losers stay), rewards of Table A1
+with blocking. Each iteration is either
+
+* an imitation iteration (probability ``imitation_share``): the env is driven by the
+  PIBT expert (or by the policy, labelled by the expert: DAgger) and the loss is the
+  cross-entropy of the network's intention logits against the expert's actions (as
+  SCRIMP imitates ODrM*); or
+* a PPO iteration: roll out ``rollout_steps`` steps with sampled intentions, GAE, then
+  ``update_epochs`` epochs of clipped-ratio updates over minibatches of envs.
+
+The recurrent state (h, c and the previous messages) is replayed in order during
+updates, from the state stored at the start of the rollout (CleanRL's ppo_lstm).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import random
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from dpcn.env import DPCNEnv, EnvConfig
+from dpcn.nets.intention import (
+    SIZES,
+    AgentLayout,
+    IntentionNet,
+    count_parameters,
+    load_checkpoint,
+    save_checkpoint,
+)
+
+
+@dataclass
+class PPOArgs:
+    seed: int = 0
+    """seed of instances, sampling and initial weights"""
+    size: str = "small"
+    """network size: small (default, CPU) or paper (SCRIMP's widths)"""
+    envs: int = 16
+    """parallel envs (Table D1)"""
+    agents: int = 8
+    """agents per env (Table D1)"""
+    map: str = "training"
+    """instance source: the training sampler, or random:HxW:DENSITY"""
+    episode_steps: int = 256
+    """step limit of a training episode (Table D1)"""
+    rollout_steps: int = 64
+    """timesteps per env per iteration (the truncated-BPTT window)"""
+    total_agent_steps: int = 2_000_000
+    """stop after this many agent-steps of experience"""
+    time_limit_min: float = 0.0
+    """stop after this many minutes of wall time (0: no limit)"""
+    learning_rate: float = 1e-3
+    """Adam step size (the paper's 1e-5 is for SCRIMP-sized nets and 3e7 steps)"""
+    gamma: float = 0.95
+    gae_lambda: float = 0.95
+    clip_coef: float = 0.2
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 1.0
+    update_epochs: int = 2
+    minibatches: int = 2
+    """minibatches of envs per epoch"""
+    imitation_share: float = 0.5
+    """fraction of iterations that imitate the PIBT expert (0: plain PPO)"""
+    imitation_drive: str = "expert"
+    """who moves during imitation: expert (behaviour cloning) or policy (DAgger)"""
+    blocking: bool = True
+    """include the block term of the reward"""
+    threads: int = 1
+    """threads for the Rust engine"""
+    torch_threads: int = 1
+    """threads for torch (on 2 cores, one each for engine and torch is fastest)"""
+    checkpoint_every: int = 50
+    """iterations between checkpoints"""
+    out: str = "runs/intention"
+    """directory for metrics.csv and checkpoints"""
+    resume: str = ""
+    """checkpoint to resume from (weights, optimizer, step counters)"""
+    init: str = ""
+    """checkpoint to start from (weights only), e.g. to fine-tune with PPO"""
+
+
+def make_env(args: PPOArgs) -> DPCNEnv:
+    return DPCNEnv(EnvConfig(map=args.map, agents=args.agents, envs=args.envs,
+                             max_steps=args.episode_steps, mode="train", blocking=args.blocking,
+                             threads=args.threads, seed=args.seed))
+
+
+def train(args: PPOArgs, progress=None) -> dict:
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.torch_threads)
+    gen = torch.Generator().manual_seed(args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    env = make_env(args)
+    A, E, S = env.num_agents, env.num_envs, args.rollout_steps
+    net = IntentionNet(dataclasses.replace(SIZES[args.size], fov=env.fov))
+    optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
+    iteration, agent_steps, episodes_done = 0, 0, 0
+    if args.init:
+        net.load_state_dict(load_checkpoint(args.init, fov=env.fov)[0].state_dict())
+    if args.resume:
+        loaded, ck = load_checkpoint(args.resume, fov=env.fov)
+        net.load_state_dict(loaded.state_dict())
+        if ck.get("optimizer"):
+            optimizer.load_state_dict(ck["optimizer"])
+        iteration = ck["extra"].get("iteration", 0)
+        agent_steps = ck["step"]
+        episodes_done = ck["extra"].get("episodes", 0)
+        gen.manual_seed(args.seed + iteration)
+    layout = AgentLayout.from_offsets(env.agent_offsets)
+    env_of_agent = torch.from_numpy(env.env_of_agent.astype(np.int64))
+    mb_envs = E // args.minibatches
+    mb_layout = AgentLayout.from_offsets(env.agent_offsets[: mb_envs + 1])
+
+    # ---- storage, allocated once ---------------------------------------------------
+    obs = torch.zeros((S, *env.obs.shape))
+    vec = torch.zeros((S, *env.vec.shape))
+    actions = torch.zeros((S, A), dtype=torch.long)
+    logprobs = torch.zeros((S, A))
+    rewards = torch.zeros((S, A))
+    starts = torch.zeros((S, A))  # 1 where the agent's episode starts at this step
+    values = torch.zeros((S, A))
+    eye = torch.eye(5)
+
+    env.reset(args.seed + iteration)
+    state = net.initial_state(A)
+    next_start = torch.ones(A)
+    recent: list[dict] = []
+    log_f = open(out / "metrics.csv", "a", newline="")
+    log = csv.writer(log_f)
+    if log_f.tell() == 0:
+        log.writerow(["iteration", "agent_steps", "episodes", "kind", "sr", "reward",
+                      "pg_loss", "v_loss", "entropy", "il_loss", "approx_kl",
+                      "agent_steps_per_s", "seconds"])
+    (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
+    t_start = time.time()
+    history = []
+
+    while agent_steps < args.total_agent_steps:
+        if args.time_limit_min and time.time() - t_start > args.time_limit_min * 60:
+            break
+        t_iter = time.time()
+        imitate = torch.rand(1, generator=gen).item() < args.imitation_share
+        init_state = tuple(s.clone() for s in state)
+        expert = torch.zeros((S, A), dtype=torch.long)
+
+        # ---- ALGO LOGIC: roll out S steps -------------------------------------------
+        for t in range(S):
+            obs[t].copy_(env.obs_t)
+            vec[t].copy_(env.vec_t)
+            starts[t] = next_start
+            keep = (1 - next_start)[:, None]
+            state = tuple(s * keep for s in state)
+            with torch.no_grad():
+                logits, value, _, state = net(env.obs_t, env.vec_t, state, layout)
+            dist = torch.distributions.Categorical(logits=logits)
+            if imitate:
+                expert[t] = torch.from_numpy(env.expert_probs().argmax(1))
+            if imitate and args.imitation_drive == "expert":
+                action = expert[t]
+            else:
+                action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
+            actions[t], logprobs[t], values[t] = action, dist.log_prob(action), value
+            # One-hot p_i: the engine executes exactly the action sampled here.
+            env.probs_t.copy_(eye[action])
+            env.intend(sample=False)
+            env.negotiate("max-id")
+            _, _, rew, dones, info = env.step(compute_rewards=True)
+            rewards[t] = torch.from_numpy(rew)
+            next_start = torch.from_numpy(dones.astype(np.float32))[env_of_agent]
+            recent.extend(info["episodes"])
+            episodes_done += len(info["episodes"])
+        agent_steps += S * A
+        recent = recent[-200:]
+
+        # ---- ALGO LOGIC: the update ----------------------------------------------------
+        pg_l = v_l = ent_l = il_l = kl = float("nan")
+        if imitate:
+            net.train()
+            for _epoch in range(args.update_epochs):
+                perm = torch.randperm(E, generator=gen)
+                for m in range(args.minibatches):
+                    idx = agents_of(env, perm[m * mb_envs:(m + 1) * mb_envs])
+                    st0 = tuple(s[idx] for s in init_state)
+                    logits_seq = replay(net, obs[:, idx], vec[:, idx], starts[:, idx], st0,
+                                        mb_layout)[0]
+                    il_loss = nn.functional.cross_entropy(logits_seq.reshape(-1, 5),
+                                                          expert[:, idx].reshape(-1))
+                    optimizer.zero_grad()
+                    il_loss.backward()
+                    nn.utils.clip_grad_norm_(net.parameters(), args.max_grad_norm)
+                    optimizer.step()
+                    il_l = il_loss.item()
+        else:
+            with torch.no_grad():
+                next_value = net(env.obs_t, env.vec_t,
+                                 tuple(s * (1 - next_start)[:, None] for s in state),
+                                 layout)[1]
+            advantages = gae(rewards, values, starts, next_value, next_start,
+                             args.gamma, args.gae_lambda)
+            returns = advantages + values
+            for _epoch in range(args.update_epochs):
+                perm = torch.randperm(E, generator=gen)
+                for m in range(args.minibatches):
+                    idx = agents_of(env, perm[m * mb_envs:(m + 1) * mb_envs])
+                    st0 = tuple(s[idx] for s in init_state)
+                    logits_seq, value_seq = replay(net, obs[:, idx], vec[:, idx],
+                                                   starts[:, idx], st0, mb_layout)
+                    d = torch.distributions.Categorical(logits=logits_seq)
+                    new_logp = d.log_prob(actions[:, idx])
+                    logratio = new_logp - logprobs[:, idx]
+                    ratio = logratio.exp()
+                    with torch.no_grad():
+                        kl = ((ratio - 1) - logratio).mean().item()
+                    adv = advantages[:, idx]
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                    pg_loss = torch.max(-adv * ratio,
+                                        -adv * ratio.clamp(1 - args.clip_coef,
+                                                           1 + args.clip_coef)).mean()
+                    v_loss = 0.5 * ((value_seq - returns[:, idx]) ** 2).mean()
+                    entropy = d.entropy().mean()
+                    loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
+                    optimizer.zero_grad()
+                    loss.backward()
+                    nn.utils.clip_grad_norm_(net.parameters(), args.max_grad_norm)
+                    optimizer.step()
+                    pg_l, v_l, ent_l = pg_loss.item(), v_loss.item(), entropy.item()
+        net.eval()
+        iteration += 1
+
+        # ---- TRY NOT TO MODIFY: logging and checkpoints ---------------------------------
+        sr = float(np.mean([e["solved"] for e in recent])) if recent else float("nan")
+        sps = S * A / (time.time() - t_iter)
+        row = dict(iteration=iteration, agent_steps=agent_steps, episodes=episodes_done,
+                   kind="imitation" if imitate else "ppo", sr=sr,
+                   reward=float(rewards.mean()), pg_loss=pg_l, v_loss=v_l, entropy=ent_l,
+                   il_loss=il_l, approx_kl=kl, agent_steps_per_s=sps,
+                   seconds=time.time() - t_start)
+        log.writerow(list(row.values()))
+        log_f.flush()
+        history.append(row)
+        if progress is not None:
+            progress(row)
+        if iteration % args.checkpoint_every == 0:
+            save(out / f"ckpt_{agent_steps}.pt", net, args, agent_steps, optimizer, iteration,
+                 episodes_done)
+    save(out / "final.pt", net, args, agent_steps, optimizer, iteration, episodes_done)
+    log_f.close()
+    return {"iterations": iteration, "agent_steps": agent_steps, "history": history,
+            "parameters": count_parameters(net), "checkpoint": str(out / "final.pt")}
+
+
+def agents_of(env, envs) -> torch.Tensor:
+    """Flat agent indices of the given envs, in env order (a minibatch of whole envs,
+    so message attention stays within each env)."""
+    off = env.agent_offsets
+    return torch.cat([torch.arange(int(off[e]), int(off[e + 1])) for e in envs.tolist()])
+
+
+def replay(net, obs, vec, starts, state, layout):
+    """Run the network over a stored rollout in order, with gradients."""
+    logits_seq, value_seq = [], []
+    for t in range(obs.shape[0]):
+        keep = (1 - starts[t])[:, None]
+        state = tuple(s * keep for s in state)
+        logits, value, _, state = net(obs[t], vec[t], state, layout)
+        logits_seq.append(logits)
+        value_seq.append(value)
+    return torch.stack(logits_seq), torch.stack(value_seq)
+
+
+def gae(rewards, values, starts, next_value, next_start, gamma, lam):
+    """Generalized advantage estimation; an episode boundary sits before each start."""
+    S = rewards.shape[0]
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(next_value)
+    for t in reversed(range(S)):
+        if t == S - 1:
+            nonterminal, nv = 1 - next_start, next_value
+        else:
+            nonterminal, nv = 1 - starts[t + 1], values[t + 1]
+        delta = rewards[t] + gamma * nv * nonterminal - values[t]
+        last = delta + gamma * lam * nonterminal * last
+        adv[t] = last
+    return adv
+
+
+def save(path, net, args, step, optimizer, iteration, episodes):
+    save_checkpoint(path, net, args=dataclasses.asdict(args), step=step, optimizer=optimizer,
+                    extra={"iteration": iteration, "episodes": episodes})

@@ -1,0 +1,116 @@
+"""The dpcn CLI: `dpcn rollout` equals the Rust `dpcn-rollout`, help texts, export."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SAME = (
+    "success_rate mean_el mean_tm collisions mean_rounds conflict_sets_per_step "
+    "fallbacks_per_step episodes agent_steps env_steps"
+).split()
+CONFIGS = [
+    "--map random:20x20:0.2 --agents 16 --envs 6 --episodes 14 --seed 3".split(),
+    (
+        "--map random-independent:25x25:0.3 --agents 24 --envs 4 --episodes 9 "
+        "--winner random --mode train --seed 11 --max-steps 64"
+    ).split(),
+]
+
+
+@pytest.fixture(scope="session")
+def rollout_bin() -> Path:
+    cargo = shutil.which("cargo")
+    if cargo is None:
+        pytest.skip("cargo not found")
+    subprocess.run([cargo, "build", "--release", "-p", "dpcn-core"], cwd=ROOT, check=True)
+    return ROOT / "target" / "release" / "dpcn-rollout"
+
+
+def last_json(out: str) -> dict:
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def dpcn(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "dpcn.cli", *args], capture_output=True, text=True, cwd=ROOT
+    )
+
+
+def rust(bin_: Path, *args: str) -> dict:
+    r = subprocess.run([str(bin_), *args, "--json"], capture_output=True, text=True, check=True)
+    return last_json(r.stdout)
+
+
+@pytest.mark.parametrize("flags", CONFIGS, ids=["max-id-test", "random-train"])
+@pytest.mark.parametrize("fused", [False, True], ids=["rounds", "fused"])
+def test_rollout_equals_rust_binary(rollout_bin, flags, fused):
+    want = rust(rollout_bin, *flags)
+    r = dpcn("rollout", *flags, "--json", *(["--fused"] if fused else []))
+    assert r.returncode == 0, r.stderr
+    got = last_json(r.stdout)
+    assert set(got) == set(want)
+    assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
+    assert got["collisions"] == 0 and got["agent_steps_per_s"] > 0
+
+
+def test_rollout_on_map_file_equals_rust_binary(rollout_bin, tmp_path):
+    export = "instances export --map random:16x16:0.25 --agents 4 --count 1 --seed 2 --out"
+    r = dpcn(*export.split(), str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    (m,) = tmp_path.glob("*.map")
+    flags = ["--map", str(m), "--agents", "10", "--envs", "3", "--episodes", "7", "--argmax"]
+    want = rust(rollout_bin, *flags)
+    got = last_json(dpcn("rollout", *flags, "--json").stdout)
+    assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
+    scen = m.with_suffix(".scen")
+    flags = ["--map", str(m), "--scen", str(scen), "--agents", "4", "--envs", "2"]
+    want = rust(rollout_bin, *flags)
+    got = last_json(dpcn("rollout", *flags, "--json").stdout)
+    assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
+
+
+def test_help_texts():
+    exe = Path(sys.executable).parent / "dpcn"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "dpcn.cli"]
+    r = subprocess.run([*cmd, "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "rollout" in r.stdout and "instances" in r.stdout
+    r = subprocess.run([*cmd, "rollout", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0
+    flags = "--map --scen --agents --envs --episodes --winner --mode --max-rounds --argmax"
+    for flag in [*flags.split(), "--no-observe", "--fused", "--json"]:
+        assert flag in r.stdout
+    r = dpcn("instances", "export", "--help")
+    assert r.returncode == 0 and "--count" in r.stdout
+
+
+def test_instances_export(tmp_path):
+    args = "instances export --map random:12x14:0.2 --agents 5 --count 3 --seed 7 --out".split()
+    args.append(str(tmp_path / "a"))
+    assert dpcn(*args).returncode == 0
+    assert dpcn(*args[:-1], str(tmp_path / "b")).returncode == 0
+    maps = sorted((tmp_path / "a").glob("*.map"))
+    assert len(maps) == 3 and len(list((tmp_path / "a").glob("*.scen"))) == 3
+    for m in maps:  # a pure function of (spec, agents, seed, index)
+        assert m.read_text() == (tmp_path / "b" / m.name).read_text()
+        scen = m.with_suffix(".scen")
+        assert scen.read_text() == (tmp_path / "b" / scen.name).read_text()
+    index = json.loads((tmp_path / "a" / "index.json").read_text())
+    assert [i["map"] for i in index["instances"]] == [m.name for m in maps]
+    from dpcn import Instance
+
+    inst = Instance.from_files(str(maps[1]), str(maps[1].with_suffix(".scen")))
+    assert (inst.height, inst.width, inst.agents) == (12, 14, 5)
+
+
+def test_errors_are_reported_not_raised(tmp_path):
+    r = dpcn("rollout", "--map", str(tmp_path / "missing.map"))
+    assert r.returncode == 2 and "missing.map" in r.stderr and "Traceback" not in r.stderr
+    r = dpcn("rollout", "--fov", "4")
+    assert r.returncode == 2 and "fov" in r.stderr

@@ -1,0 +1,137 @@
+"""The JSON result follows the documented schema; the validator catches violations."""
+
+import copy
+import csv
+import json
+
+from dpcn.eval.results import load_schema, make_result, validate, write_csv, write_json
+from dpcn.eval.runner import setting_record
+from dpcn.eval.suites import get_suite
+
+
+def tiny_result():
+    setting = get_suite("quick").settings[0]
+    per = [
+        {
+            "index": 0,
+            "solved": True,
+            "steps": 12,
+            "moves": 80,
+            "collisions": 0,
+            "conflict_sets": 3,
+            "decisions": 3,
+            "rounds": 15,
+            "resamples": 2,
+            "fallbacks": 0,
+            "agents": 16,
+            "et": 0.01,
+            "density": 0.0,
+        },
+        {
+            "index": 1,
+            "solved": False,
+            "steps": 256,
+            "moves": 900,
+            "collisions": 0,
+            "conflict_sets": 30,
+            "decisions": 29,
+            "rounds": 290,
+            "resamples": 40,
+            "fallbacks": 1,
+            "agents": 16,
+            "et": 0.2,
+            "density": 0.0,
+        },
+    ]
+    rec = setting_record(setting, per, wall=0.21, envs=2, seed=123)
+    config = {
+        "suite": "quick",
+        "seed": 0,
+        "policy": "greedy",
+        "winner": "max-id",
+        "mode": "test",
+        "threads": 0,
+        "threads_used": 2,
+        "envs": 16,
+        "sample": True,
+        "fov": 3,
+        "instances": 2,
+        "settings": None,
+        "maps": None,
+        "command": "dpcn eval",
+        "versions": {
+            "dpcn": "0.1.0",
+            "python": "3.11",
+            "numpy": "2",
+            "torch": None,
+            "platform": "linux",
+            "git_commit": None,
+            "git_dirty": None,
+        },
+    }
+    return make_result(config, [rec])
+
+
+def test_schema_is_valid_json_with_required_names():
+    schema = load_schema()
+    item = schema["properties"]["settings"]["items"]
+    for key in (
+        "setting",
+        "map",
+        "agents",
+        "density",
+        "instances",
+        "sr",
+        "et",
+        "el",
+        "el_std",
+        "tm",
+        "tm_std",
+        "collisions",
+        "rounds_per_step",
+        "per_instance",
+    ):
+        assert key in item["required"]
+    for key in ("suite", "seed", "policy", "winner", "mode", "versions"):
+        assert key in schema["properties"]["config"]["required"]
+
+
+def test_result_follows_schema(tmp_path):
+    res = tiny_result()
+    assert validate(res) == []
+    path = tmp_path / "r.json"
+    write_json(path, res)
+    assert validate(json.loads(path.read_text())) == []
+    s = res["settings"][0]
+    assert s["sr"] == 0.5 and s["el"] == 12.0 and s["tm"] == 80.0
+
+
+def test_validator_catches_errors():
+    res = tiny_result()
+    bad = copy.deepcopy(res)
+    del bad["settings"][0]["sr"]
+    assert any("'sr'" in e for e in validate(bad))
+    bad = copy.deepcopy(res)
+    bad["settings"][0]["sr"] = 1.5
+    assert any("maximum" in e for e in validate(bad))
+    bad = copy.deepcopy(res)
+    bad["settings"][0]["per_instance"][1]["solved"] = 1
+    assert any("per_instance[1].solved" in e for e in validate(bad))
+    bad = copy.deepcopy(res)
+    bad["config"]["winner"] = "oracle"
+    assert any("not one of" in e for e in validate(bad))
+
+
+def test_csv_has_numbers_and_config(tmp_path):
+    res = tiny_result()
+    path = tmp_path / "r.csv"
+    write_csv(path, res)
+    rows = list(csv.DictReader(path.open()))
+    assert len(rows) == 1
+    r = rows[0]
+    assert float(r["sr"]) == 0.5 and r["setting"] == "16a_20x20_d00"
+    assert r["config.suite"] == "quick" and r["config.versions.numpy"] == "2"
+    assert "per_instance" not in r
+    write_csv(path, res, per_instance=True)
+    rows = list(csv.DictReader(path.open()))
+    assert [r["instance.index"] for r in rows] == ["0", "1"]

@@ -1,0 +1,118 @@
+"""End to end: `dpcn eval --suite quick` (small), determinism, CLI wiring."""
+
+import json
+
+import pytest
+from dpcn.eval import EvalError
+from dpcn.eval.results import validate
+from dpcn.eval.runner import RunOptions, check_options, run_setting
+from dpcn.eval.suites import get_suite, select_settings
+
+
+def run_quick(seed, winner="max-id", instances=3, envs=16, threads=0):
+    opt = RunOptions(suite="quick", seed=seed, winner=winner, envs=envs, threads=threads)
+    return [run_setting(s, opt) for s in select_settings(get_suite("quick"), None, instances)]
+
+
+def strip_time(records):
+    return [[{k: v for k, v in r.items() if k != "et"} for r in s["per_instance"]] for s in records]
+
+
+def test_quick_is_deterministic_and_collision_free():
+    a = run_quick(3, winner="random")
+    b = run_quick(3, winner="random")
+    assert strip_time(a) == strip_time(b)
+    # the same instances however many envs and threads run them
+    c = run_quick(3, winner="random", envs=2, threads=1)
+    assert strip_time(a) == strip_time(c)
+    for s in a:
+        assert s["instances"] == 3 and s["collisions"] == 0
+        assert [r["index"] for r in s["per_instance"]] == [0, 1, 2]
+        assert all(r["et"] > 0 for r in s["per_instance"])
+        assert s["et"] == pytest.approx(s["wall_s"] / 3)
+
+
+def test_not_yet_available_choices_fail_clearly():
+    with pytest.raises(EvalError, match=r"needs the intention network \(issue 5\)"):
+        check_options(RunOptions(suite="quick", policy="learned"))
+    with pytest.raises(EvalError, match=r"issue 5"):
+        check_options(RunOptions(suite="quick", policy="checkpoint:x.pt"))
+    with pytest.raises(EvalError, match=r"needs PNSE \(issue 6\)"):
+        check_options(RunOptions(suite="quick", winner="pnse"))
+
+
+def test_cli_quick_end_to_end(tmp_path, capsys):
+    from dpcn.cli import main
+
+    js, cs = tmp_path / "r.json", tmp_path / "r.csv"
+    rc = main(
+        [
+            "eval",
+            "--suite",
+            "quick",
+            "--instances",
+            "3",
+            "--winner",
+            "hr",
+            "--quiet",
+            "--json",
+            str(js),
+            "--csv",
+            str(cs),
+        ]
+    )
+    assert rc in (0, None)
+    res = json.loads(js.read_text())
+    assert validate(res) == []
+    assert res["config"]["winner"] == "hr" and res["config"]["suite"] == "quick"
+    assert [s["setting"] for s in res["settings"]] == [
+        "16a_20x20_d00",
+        "16a_20x20_d15",
+        "16a_20x20_d30",
+    ]
+    assert all(len(s["per_instance"]) == 3 for s in res["settings"])
+    assert cs.read_text().count("\n") == 4
+    out = capsys.readouterr().out
+    assert "16a_20x20_d30" in out
+
+
+def test_cli_refuses_pnse(capsys):
+    from dpcn.cli import main
+
+    rc = main(["eval", "--suite", "quick", "--winner", "pnse", "--quiet"])
+    assert rc == 2
+    assert "not available yet" in capsys.readouterr().out
+
+
+def test_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    from dpcn.eval.plot import plot_results
+    from dpcn.eval.results import make_result, write_json
+
+    cfg = {
+        "suite": "quick",
+        "seed": 0,
+        "policy": "greedy",
+        "winner": "max-id",
+        "mode": "test",
+        "threads": 0,
+        "envs": 16,
+        "sample": True,
+        "fov": 3,
+        "instances": 2,
+        "settings": None,
+        "command": "dpcn eval",
+        "versions": {"dpcn": None, "python": "3", "numpy": "2", "platform": "x"},
+    }
+    recs = run_quick(0, instances=2)
+    paths = []
+    for w in ("max-id", "hr"):
+        p = tmp_path / f"{w}.json"
+        write_json(p, make_result({**cfg, "winner": w}, recs))
+        paths.append(p)
+    abl = tmp_path / "abl.json"
+    write_json(abl, make_result({**cfg, "suite": "ablation"}, recs))
+    files = plot_results([*paths, abl], tmp_path / "plots")
+    names = sorted(f.name for f in files)
+    assert names == ["ablation.png", "et_by_density.png", "sr_by_density.png"]
+    assert all(f.stat().st_size > 1000 for f in files)
