@@ -32,11 +32,11 @@ def test_quick_is_deterministic_and_collision_free():
         assert s["et"] == pytest.approx(s["wall_s"] / 3)
 
 
-def test_not_yet_available_choices_fail_clearly():
-    with pytest.raises(EvalError, match=r"needs the intention network \(issue 5\)"):
-        check_options(RunOptions(suite="quick", policy="learned"))
-    with pytest.raises(EvalError, match=r"issue 5"):
+def test_unavailable_choices_fail_clearly(tmp_path):
+    with pytest.raises(EvalError, match=r"no checkpoint at .*x\.pt"):
         check_options(RunOptions(suite="quick", policy="checkpoint:x.pt"))
+    with pytest.raises(EvalError, match=r"unknown --policy 'clever'"):
+        check_options(RunOptions(suite="quick", policy="clever"))
     with pytest.raises(EvalError, match=r"needs PNSE \(issue 6\)"):
         check_options(RunOptions(suite="quick", winner="pnse"))
 

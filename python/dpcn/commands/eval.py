@@ -48,9 +48,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--policy",
         default="greedy",
         metavar="greedy|learned|checkpoint:PATH",
-        help="intention policy: greedy (built-in, on the heuristic channels); "
-        "learned and checkpoint:PATH are not available yet: they need the "
-        "intention network (issue 5)",
+        help="intention policy: greedy (built-in, on the heuristic channels), learned (the "
+        "intention network shipped with the package) or checkpoint:PATH (one you trained "
+        "with `dpcn train intention`)",
     )
     p.add_argument(
         "--winner", default="max-id", choices=["pnse", "max-id", "hr", "random"], help=WINNER_HELP

@@ -45,7 +45,6 @@ RECORD_FIELDS = (
     "fallbacks",
     "agents",
 )
-NOT_YET_POLICY = "not available yet: needs the intention network (issue 5)"
 NOT_YET_PNSE = "not available yet: needs PNSE (issue 6)"
 
 
@@ -66,10 +65,10 @@ class RunOptions:
 def check_options(opt: RunOptions) -> None:
     """Fail before any work for choices that are not (yet) available."""
     p = opt.policy
-    if p in ("learned",) or p.startswith("checkpoint:"):
-        raise EvalError(f"--policy {p}: {NOT_YET_POLICY}")
-    if p != "greedy":
+    if p not in ("greedy", "learned") and not p.startswith("checkpoint:"):
         raise EvalError(f"unknown --policy {p!r}; expected {POLICIES_HELP}")
+    if p != "greedy":
+        checkpoint_path(p)  # fails early when the file is missing
     if opt.winner == "pnse":
         raise EvalError(f"--winner pnse: {NOT_YET_PNSE}; use max-id, hr or random")
     if opt.winner not in WINNERS:
@@ -80,6 +79,32 @@ def check_options(opt: RunOptions) -> None:
         raise EvalError(f"--envs must be at least 1, got {opt.envs}")
     if opt.threads < 0:
         raise EvalError(f"--threads must be >= 0, got {opt.threads}")
+
+
+def checkpoint_path(policy: str) -> str:
+    """The intention checkpoint a --policy names: the shipped one for `learned`."""
+    from pathlib import Path
+
+    from dpcn.checkpoints import INTENTION
+
+    path = Path(INTENTION) if policy == "learned" else Path(policy.split(":", 1)[1])
+    if not path.is_file():
+        raise EvalError(f"--policy {policy}: no checkpoint at {path}")
+    return str(path)
+
+
+def make_policy(opt: RunOptions, env: Any) -> Any:
+    """None for greedy, else an IntentionPolicy over all agents of `env`."""
+    if opt.policy == "greedy":
+        return None
+    from dpcn.nets.intention import IntentionPolicy, load_checkpoint
+    from dpcn._core import VEC_LEN
+
+    try:
+        net, _ = load_checkpoint(checkpoint_path(opt.policy), fov=opt.fov, vec_len=VEC_LEN)
+    except ValueError as e:
+        raise EvalError(str(e)) from e
+    return IntentionPolicy(net, env)
 
 
 def episode_rows(episodes: Any) -> list[dict[str, Any]]:
@@ -118,6 +143,7 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     n = len(instances)
     envs = min(n, opt.envs)
     env = make_env(setting, instances, opt, envs)
+    policy = make_policy(opt, env)
     task = None
     if progress is not None:
         task = progress.add_task(setting.name, total=n)
@@ -133,8 +159,13 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     while len(rows) < n:
         active = current < n
         t0 = time.perf_counter()
-        probs = env.greedy_probs()
+        if policy is None:
+            probs = env.greedy_probs()
+        else:
+            probs, _ = policy.act(env)
         out = env.step_fused(probs, opt.winner, opt.sample, compute_rewards=False)
+        if policy is not None:
+            policy.reset_done(env.dones)
         dt = time.perf_counter() - t0
         wall += dt
         acc[active] += dt / max(int(active.sum()), 1)

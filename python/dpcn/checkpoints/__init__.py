@@ -1,0 +1,10 @@
+"""Checkpoints shipped with the package, so the full planner runs without training.
+
+``INTENTION``: the trained ``small`` intention network (stage 1; docs/training.md says
+how it was made and with which command).
+"""
+
+from pathlib import Path
+
+HERE = Path(__file__).parent
+INTENTION = HERE / "intention_small.pt"

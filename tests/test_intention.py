@@ -1,0 +1,157 @@
+"""The intention network, its checkpoints, the PIBT expert, and stage-1 training."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from dpcn.env import DPCNEnv, EnvConfig
+from dpcn.nets.intention import (
+    SIZES,
+    AgentLayout,
+    IntentionNet,
+    IntentionPolicy,
+    count_parameters,
+    load_checkpoint,
+    save_checkpoint,
+)
+
+
+def test_attention_never_crosses_envs_and_padding_does_not_leak():
+    torch.manual_seed(0)
+    net = IntentionNet(SIZES["small"]).eval()
+    layout = AgentLayout.from_offsets([0, 3, 8])  # env 0: 3 agents (padded to 5), env 1: 5
+    obs, vec = torch.rand(8, 8, 3, 3), torch.rand(8, 11)
+    state = tuple(torch.rand_like(s) for s in net.initial_state(8))
+    with torch.no_grad():
+        a = net(obs, vec, state, layout)[0]
+        obs2, vec2 = obs.clone(), vec.clone()
+        obs2[3:], vec2[3:] = torch.rand(5, 8, 3, 3), torch.rand(5, 11)
+        state2 = tuple(s.clone() for s in state)
+        for s in state2:
+            s[3:] = torch.rand_like(s[3:])
+        b = net(obs2, vec2, state2, layout)[0]
+        # env 0 alone, without padding to env 1's size
+        c = net(obs[:3], vec[:3], tuple(s[:3] for s in state), AgentLayout.from_offsets([0, 3]))[0]
+    assert torch.allclose(a[:3], b[:3], atol=1e-6), "env 1 changed env 0's outputs"
+    assert not torch.allclose(a[3:], b[3:]), "env 1's outputs should depend on its inputs"
+    assert torch.allclose(a[:3], c, atol=1e-6), "padding slots leaked into attention"
+
+
+def test_messages_matter_within_an_env():
+    torch.manual_seed(1)
+    net = IntentionNet(SIZES["small"]).eval()
+    layout = AgentLayout.from_offsets([0, 4])
+    obs, vec = torch.rand(4, 8, 3, 3), torch.rand(4, 11)
+    h, c, m = (torch.rand_like(s) for s in net.initial_state(4))
+    m2 = m.clone()
+    m2[3] += 1.0
+    with torch.no_grad():
+        a = net(obs, vec, (h, c, m), layout)[0]
+        b = net(obs, vec, (h, c, m2), layout)[0]
+    assert not torch.allclose(a[0], b[0]), "agent 0 must read agent 3's message"
+
+
+def test_sizes_are_named_configs():
+    small, paper = IntentionNet(SIZES["small"]), IntentionNet(SIZES["paper"])
+    assert count_parameters(small) < 500_000
+    assert 4_000_000 < count_parameters(paper) < 12_000_000
+    out = paper(torch.rand(2, 8, 3, 3), torch.rand(2, 11), paper.initial_state(2),
+                AgentLayout.from_offsets([0, 2]))
+    assert out[0].shape == (2, 5)
+
+
+def test_checkpoint_round_trip_and_mismatches(tmp_path):
+    net = IntentionNet(SIZES["small"])
+    path = tmp_path / "a.pt"
+    save_checkpoint(path, net, args={"x": 1}, step=7)
+    loaded, ck = load_checkpoint(path, fov=3, vec_len=11)
+    assert ck["step"] == 7 and ck["args"] == {"x": 1} and "versions" in ck
+    for k, v in net.state_dict().items():
+        assert torch.equal(v, loaded.state_dict()[k])
+    with pytest.raises(ValueError, match="fov=3, but the env has fov=5"):
+        load_checkpoint(path, fov=5)
+    with pytest.raises(ValueError, match="vectors of 11 fields"):
+        load_checkpoint(path, vec_len=12)
+    # weights of another size under this size's name
+    bad = torch.load(path, weights_only=False)
+    bad["state_dict"] = IntentionNet(SIZES["paper"]).state_dict()
+    torch.save(bad, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="do not match size 'small'"):
+        load_checkpoint(tmp_path / "bad.pt")
+    torch.save({"hello": 1}, tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="not an intention checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+    (tmp_path / "junk.pt").write_text("not a checkpoint")
+    with pytest.raises(ValueError, match="not a readable checkpoint"):
+        load_checkpoint(tmp_path / "junk.pt")
+
+
+def test_expert_solves_without_collisions():
+    env = DPCNEnv(EnvConfig(map="random:20x20:0.2", agents=12, envs=4, mode="train",
+                            episodes=8, max_steps=256))
+    env.reset(3)
+    episodes = []
+    for _ in range(2000):
+        env.intend(env.expert_probs(), sample=False)
+        # PIBT's joint moves are collision-free: negotiation finds nothing to do.
+        assert env.conflict_sets().n == 0
+        episodes += env.step()[4]["episodes"]
+        if not env.active.any():
+            break
+    assert len(episodes) == 8
+    assert all(e["collisions"] == 0 for e in episodes)
+    assert np.mean([e["solved"] for e in episodes]) >= 0.75
+
+
+def test_policy_drives_an_env_and_resets_state_on_done():
+    env = DPCNEnv(EnvConfig(map="random:10x10:0.1", agents=3, envs=2, max_steps=5))
+    env.reset(0)
+    pol = IntentionPolicy(IntentionNet(SIZES["small"]).eval(), env)
+    for _ in range(5):
+        probs, ci = pol.act(env)
+        assert np.allclose(probs.sum(1), 1, atol=1e-5) and ci.shape[0] == 6
+        env.step_fused(probs, "max-id")
+        pol.reset_done(env.dones)
+    assert env.dones.all()  # the step limit ended both episodes
+    assert all(float(s.abs().sum()) == 0 for s in pol.state)
+
+
+def test_tiny_ppo_run_improves_return(tmp_path):
+    from dpcn.train.ppo import PPOArgs, train
+
+    args = PPOArgs(map="random:10x10:0.1", agents=4, envs=4, rollout_steps=32,
+                   total_agent_steps=4 * 4 * 32 * 12, imitation_share=0.0, minibatches=2,
+                   out=str(tmp_path / "run"), seed=0, checkpoint_every=1000)
+    hist = train(args)["history"]
+    first, last = hist[0]["reward"], np.mean([h["reward"] for h in hist[-3:]])
+    assert last > first + 0.05, (first, last)
+    assert (tmp_path / "run" / "final.pt").exists()
+    assert (tmp_path / "run" / "metrics.csv").read_text().count("\n") == len(hist) + 1
+
+
+def test_imitation_lowers_the_cross_entropy(tmp_path):
+    from dpcn.train.ppo import PPOArgs, train
+
+    args = PPOArgs(map="random:10x10:0.1", agents=4, envs=4, rollout_steps=32,
+                   total_agent_steps=4 * 4 * 32 * 10, imitation_share=1.0,
+                   learning_rate=3e-3, out=str(tmp_path / "il"), seed=0,
+                   checkpoint_every=1000)
+    hist = train(args)["history"]
+    assert all(h["kind"] == "imitation" for h in hist)
+    assert np.mean([h["il_loss"] for h in hist[-3:]]) < hist[0]["il_loss"] - 0.2
+
+
+def test_eval_with_a_checkpoint(tmp_path):
+    from dpcn.eval.runner import RunOptions, run_setting
+    from dpcn.eval.suites import get_suite
+
+    net = IntentionNet(dataclasses.replace(SIZES["small"]))
+    save_checkpoint(tmp_path / "c.pt", net, args={}, step=0)
+    setting = dataclasses.replace(get_suite("quick").settings[0], instances=2)
+    opt = RunOptions(suite="quick", policy=f"checkpoint:{tmp_path}/c.pt", envs=2, threads=1)
+    rec = run_setting(setting, opt)
+    assert rec["collisions"] == 0 and len(rec["per_instance"]) == 2
