@@ -55,6 +55,7 @@ run_tests() {
     cargo fmt --all -- --check
     PYO3_PYTHON="$VENV/bin/python" cargo clippy --release --workspace --all-targets -- -D warnings
     "$VENV/bin/ruff" check python tests bench
+    "$VENV/bin/ruff" format --check python tests bench
     say "pytest"
     local rc=0
     "$VENV/bin/python" -m pytest -q "$@" || rc=$?

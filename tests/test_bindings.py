@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from dpcn import _core
 from dpcn._core import (
     ConfigError,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from dpcn import ConfigError, DPCNEnv, EnvConfig, Instance, Source
 from dpcn.env import default_max_steps
 

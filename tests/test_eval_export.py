@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+
 from dpcn import _core
 from dpcn.eval.export import export_suite
 from dpcn.eval.suites import build_instances, get_suite, select_settings

@@ -3,6 +3,7 @@
 import math
 
 import pytest
+
 from dpcn.eval.metrics import mean_std, summarize
 
 

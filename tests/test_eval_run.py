@@ -3,6 +3,7 @@
 import json
 
 import pytest
+
 from dpcn.eval import EvalError
 from dpcn.eval.results import validate
 from dpcn.eval.runner import RunOptions, check_options, run_setting

@@ -4,6 +4,7 @@ import os
 
 import numpy as np
 import pytest
+
 from dpcn.eval import EvalError
 from dpcn.eval.paper import reference
 from dpcn.eval.suites import (

@@ -59,8 +59,12 @@ def test_sizes_are_named_configs():
     small, paper = IntentionNet(SIZES["small"]), IntentionNet(SIZES["paper"])
     assert count_parameters(small) < 500_000
     assert 4_000_000 < count_parameters(paper) < 12_000_000
-    out = paper(torch.rand(2, 8, 3, 3), torch.rand(2, 11), paper.initial_state(2),
-                AgentLayout.from_offsets([0, 2]))
+    out = paper(
+        torch.rand(2, 8, 3, 3),
+        torch.rand(2, 11),
+        paper.initial_state(2),
+        AgentLayout.from_offsets([0, 2]),
+    )
     assert out[0].shape == (2, 5)
 
 
@@ -91,8 +95,11 @@ def test_checkpoint_round_trip_and_mismatches(tmp_path):
 
 
 def test_expert_solves_without_collisions():
-    env = DPCNEnv(EnvConfig(map="random:20x20:0.2", agents=12, envs=4, mode="train",
-                            episodes=8, max_steps=256))
+    env = DPCNEnv(
+        EnvConfig(
+            map="random:20x20:0.2", agents=12, envs=4, mode="train", episodes=8, max_steps=256
+        )
+    )
     env.reset(3)
     episodes = []
     for _ in range(2000):
@@ -123,9 +130,18 @@ def test_policy_drives_an_env_and_resets_state_on_done():
 def test_tiny_ppo_run_improves_return(tmp_path):
     from dpcn.train.ppo import PPOArgs, train
 
-    args = PPOArgs(map="random:10x10:0.1", agents=4, envs=4, rollout_steps=32,
-                   total_agent_steps=4 * 4 * 32 * 12, imitation_share=0.0, minibatches=2,
-                   out=str(tmp_path / "run"), seed=0, checkpoint_every=1000)
+    args = PPOArgs(
+        map="random:10x10:0.1",
+        agents=4,
+        envs=4,
+        rollout_steps=32,
+        total_agent_steps=4 * 4 * 32 * 12,
+        imitation_share=0.0,
+        minibatches=2,
+        out=str(tmp_path / "run"),
+        seed=0,
+        checkpoint_every=1000,
+    )
     hist = train(args)["history"]
     first, last = hist[0]["reward"], np.mean([h["reward"] for h in hist[-3:]])
     assert last > first + 0.05, (first, last)
@@ -136,10 +152,18 @@ def test_tiny_ppo_run_improves_return(tmp_path):
 def test_imitation_lowers_the_cross_entropy(tmp_path):
     from dpcn.train.ppo import PPOArgs, train
 
-    args = PPOArgs(map="random:10x10:0.1", agents=4, envs=4, rollout_steps=32,
-                   total_agent_steps=4 * 4 * 32 * 10, imitation_share=1.0,
-                   learning_rate=3e-3, out=str(tmp_path / "il"), seed=0,
-                   checkpoint_every=1000)
+    args = PPOArgs(
+        map="random:10x10:0.1",
+        agents=4,
+        envs=4,
+        rollout_steps=32,
+        total_agent_steps=4 * 4 * 32 * 10,
+        imitation_share=1.0,
+        learning_rate=3e-3,
+        out=str(tmp_path / "il"),
+        seed=0,
+        checkpoint_every=1000,
+    )
     hist = train(args)["history"]
     assert all(h["kind"] == "imitation" for h in hist)
     assert np.mean([h["il_loss"] for h in hist[-3:]]) < hist[0]["il_loss"] - 0.2

@@ -4,6 +4,7 @@ Run inside .venv-pogema (see setup.sh). Only env.step time is counted; resets ar
 timed separately so map generation does not pollute the step number. Observations
 are built as POGEMA ships them (pogema 1.4.0 has no switch to skip them).
 """
+
 import argparse
 import json
 import statistics
@@ -32,9 +33,13 @@ def parse_config(spec):
 
 def make_env(agents, h, w, density, seed):
     gc = GridConfig(
-        num_agents=agents, height=h, width=w, density=density, seed=seed,
-        obs_radius=1,                        # 3x3 view
-        on_target="nothing",                 # agents stay on goal (classic MAPF); no disappearing
+        num_agents=agents,
+        height=h,
+        width=w,
+        density=density,
+        seed=seed,
+        obs_radius=1,  # 3x3 view
+        on_target="nothing",  # agents stay on goal (classic MAPF); no disappearing
         max_episode_steps=512 if max(h, w) >= 100 else 256,
         # collision_system left at default 'priority' (agents move in index order)
     )
@@ -61,8 +66,12 @@ def run_repeat(env, actions, seed):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--config", action="append", type=parse_config,
-                    help="NAME:AGENTS:HxW:DENSITY (repeatable; replaces the defaults)")
+    ap.add_argument(
+        "--config",
+        action="append",
+        type=parse_config,
+        help="NAME:AGENTS:HxW:DENSITY (repeatable; replaces the defaults)",
+    )
     ap.add_argument("--steps", type=int, help="steps per repeat (default: per config)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seed", type=int, default=42)
@@ -81,14 +90,29 @@ def main():
         for r in range(args.repeats):
             st, rt, nres = run_repeat(env, actions, args.seed)
             reps.append(agents * steps / st)
-            print(f"{name} rep {r}: {reps[-1]:,.0f} agent-steps/s "
-                  f"({steps} steps in {st:.2f}s; {nres} mid-run resets took {rt:.3f}s)", flush=True)
+            print(
+                f"{name} rep {r}: {reps[-1]:,.0f} agent-steps/s "
+                f"({steps} steps in {st:.2f}s; {nres} mid-run resets took {rt:.3f}s)",
+                flush=True,
+            )
         med = statistics.median(reps)
-        print(f"{name}: median {med:,.0f} agent-steps/s ({med / agents:,.1f} env-steps/s), "
-              f"episode_len={gc.max_episode_steps}", flush=True)
-        results.append({"name": name, "agents": agents, "size": f"{h}x{w}", "density": density,
-                        "steps_per_repeat": steps, "max_episode_steps": gc.max_episode_steps,
-                        "pogema_agent_steps_per_s": med, "repeats": reps})
+        print(
+            f"{name}: median {med:,.0f} agent-steps/s ({med / agents:,.1f} env-steps/s), "
+            f"episode_len={gc.max_episode_steps}",
+            flush=True,
+        )
+        results.append(
+            {
+                "name": name,
+                "agents": agents,
+                "size": f"{h}x{w}",
+                "density": density,
+                "steps_per_repeat": steps,
+                "max_episode_steps": gc.max_episode_steps,
+                "pogema_agent_steps_per_s": med,
+                "repeats": reps,
+            }
+        )
     if args.json:
         print(json.dumps({"configs": results, "pogema_version": pogema.__version__}))
 

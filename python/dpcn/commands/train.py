@@ -15,13 +15,15 @@ def add_parser(subparsers: Any) -> None:
     from dpcn.train.ppo import PPOArgs
 
     p = subparsers.add_parser(
-        "train", help="train the networks (stage 1: intention)",
+        "train",
+        help="train the networks (stage 1: intention)",
         description="Train DPCN's networks. Stage 1: `dpcn train intention` trains the "
         "intention network by PPO with imitation of the PIBT expert (docs/training.md).",
     )
     sub = p.add_subparsers(dest="stage", metavar="STAGE", required=True)
     pi = sub.add_parser(
-        "intention", help="stage 1: the intention network (PPO + imitation)",
+        "intention",
+        help="stage 1: the intention network (PPO + imitation)",
         description="Stage 1: train the intention network with PPO, a share of the "
         "iterations imitating the PIBT expert. Writes metrics.csv, args.json and "
         "checkpoints to --out. Example: dpcn train intention --time-limit-min 10 "
@@ -46,18 +48,30 @@ def run_intention(ns: argparse.Namespace) -> int:
     for k, v in vars(args).items():
         table.add_row(k, str(v))
     console.print(table)
-    with Progress(TextColumn("[bold]train"), BarColumn(), TextColumn("{task.description}"),
-                  TimeElapsedColumn(), console=console) as prog:
+    with Progress(
+        TextColumn("[bold]train"),
+        BarColumn(),
+        TextColumn("{task.description}"),
+        TimeElapsedColumn(),
+        console=console,
+    ) as prog:
         task = prog.add_task("", total=args.total_agent_steps)
 
         def update(row: dict) -> None:
-            prog.update(task, completed=row["agent_steps"], description=(
-                f"it {row['iteration']} {row['kind'][:3]} eps {row['episodes']} "
-                f"SR {row['sr']:.2f} r {row['reward']:.3f} il {row['il_loss']:.3f} "
-                f"pg {row['pg_loss']:.3f} v {row['v_loss']:.2f} "
-                f"{row['agent_steps_per_s']:.0f} a-s/s"))
+            prog.update(
+                task,
+                completed=row["agent_steps"],
+                description=(
+                    f"it {row['iteration']} {row['kind'][:3]} eps {row['episodes']} "
+                    f"SR {row['sr']:.2f} r {row['reward']:.3f} il {row['il_loss']:.3f} "
+                    f"pg {row['pg_loss']:.3f} v {row['v_loss']:.2f} "
+                    f"{row['agent_steps_per_s']:.0f} a-s/s"
+                ),
+            )
 
         result = train(args, progress=update)
-    console.print(f"done: {result['iterations']} iterations, {result['agent_steps']} "
-                  f"agent-steps; checkpoint {result['checkpoint']}")
+    console.print(
+        f"done: {result['iterations']} iterations, {result['agent_steps']} "
+        f"agent-steps; checkpoint {result['checkpoint']}"
+    )
     return 0

@@ -97,8 +97,8 @@ def make_policy(opt: RunOptions, env: Any) -> Any:
     """None for greedy, else an IntentionPolicy over all agents of `env`."""
     if opt.policy == "greedy":
         return None
-    from dpcn.nets.intention import IntentionPolicy, load_checkpoint
     from dpcn._core import VEC_LEN
+    from dpcn.nets.intention import IntentionPolicy, load_checkpoint
 
     try:
         net, _ = load_checkpoint(checkpoint_path(opt.policy), fov=opt.fov, vec_len=VEC_LEN)

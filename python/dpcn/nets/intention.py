@@ -98,8 +98,12 @@ def _conv_stack(cfg: NetConfig) -> nn.Module:
             layers += [nn.Conv2d(ch, w, kernel_size=2, padding=1), nn.ReLU()]
             ch = w
         layers.append(nn.MaxPool2d(2, ceil_mode=True))
-    layers += [nn.Conv2d(ch, cfg.obs_hidden, kernel_size=3, padding=1), nn.ReLU(),
-               nn.AdaptiveMaxPool2d(1), nn.Flatten()]
+    layers += [
+        nn.Conv2d(ch, cfg.obs_hidden, kernel_size=3, padding=1),
+        nn.ReLU(),
+        nn.AdaptiveMaxPool2d(1),
+        nn.Flatten(),
+    ]
     return nn.Sequential(*layers)
 
 
@@ -147,7 +151,9 @@ class IntentionNet(nn.Module):
         self.attn_out = nn.Linear(d_attn, cfg.lstm)
         self.gate1 = GRUGate(cfg.lstm)
         self.ffn = nn.Sequential(
-            nn.LayerNorm(cfg.lstm), nn.Linear(cfg.lstm, cfg.ffn), nn.ReLU(),
+            nn.LayerNorm(cfg.lstm),
+            nn.Linear(cfg.lstm, cfg.ffn),
+            nn.ReLU(),
             nn.Linear(cfg.ffn, cfg.lstm),
         )
         self.gate2 = GRUGate(cfg.lstm)
@@ -161,11 +167,19 @@ class IntentionNet(nn.Module):
     def initial_state(self, num_agents: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Zero (h, c, m) for a new episode."""
         z = torch.zeros
-        return (z(num_agents, self.cfg.lstm), z(num_agents, self.cfg.lstm),
-                z(num_agents, self.cfg.msg_dim))
+        return (
+            z(num_agents, self.cfg.lstm),
+            z(num_agents, self.cfg.lstm),
+            z(num_agents, self.cfg.msg_dim),
+        )
 
-    def attend(self, h: torch.Tensor, msg: torch.Tensor, layout: AgentLayout,
-               comm_mask: torch.Tensor | None = None) -> torch.Tensor:
+    def attend(
+        self,
+        h: torch.Tensor,
+        msg: torch.Tensor,
+        layout: AgentLayout,
+        comm_mask: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Each agent's query h_i over the previous messages of its own env's agents.
 
         ``comm_mask`` (bool [E, Nmax, Nmax], True = may not attend) restricts attention,
@@ -191,9 +205,14 @@ class IntentionNet(nn.Module):
         out = out.transpose(1, 2).reshape(e, n, d)
         return self.attn_out(out[layout.env, layout.slot])
 
-    def forward(self, obs: torch.Tensor, vec: torch.Tensor,
-                state: tuple[torch.Tensor, torch.Tensor, torch.Tensor], layout: AgentLayout,
-                comm_mask: torch.Tensor | None = None):
+    def forward(
+        self,
+        obs: torch.Tensor,
+        vec: torch.Tensor,
+        state: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+        layout: AgentLayout,
+        comm_mask: torch.Tensor | None = None,
+    ):
         """One timestep for all agents.
 
         obs f32 [A, 8, F, F], vec f32 [A, V], state (h, c, m^{t-1}) each [A, *].
@@ -242,24 +261,37 @@ def config_dict(cfg: NetConfig) -> dict:
 CHECKPOINT_FORMAT = "dpcn-intention-v1"
 
 
-def save_checkpoint(path, net: IntentionNet, *, args: dict, step: int,
-                    optimizer: torch.optim.Optimizer | None = None, extra: dict | None = None):
+def save_checkpoint(
+    path,
+    net: IntentionNet,
+    *,
+    args: dict,
+    step: int,
+    optimizer: torch.optim.Optimizer | None = None,
+    extra: dict | None = None,
+):
     """Self-describing checkpoint: format, network config, training args, step, versions."""
     import platform
 
     import dpcn
 
-    torch.save({
-        "format": CHECKPOINT_FORMAT,
-        "net_config": asdict(net.cfg),
-        "args": args,
-        "step": step,
-        "versions": {"dpcn": dpcn.__version__, "torch": torch.__version__,
-                     "python": platform.python_version()},
-        "state_dict": net.state_dict(),
-        "optimizer": optimizer.state_dict() if optimizer is not None else None,
-        "extra": extra or {},
-    }, path)
+    torch.save(
+        {
+            "format": CHECKPOINT_FORMAT,
+            "net_config": asdict(net.cfg),
+            "args": args,
+            "step": step,
+            "versions": {
+                "dpcn": dpcn.__version__,
+                "torch": torch.__version__,
+                "python": platform.python_version(),
+            },
+            "state_dict": net.state_dict(),
+            "optimizer": optimizer.state_dict() if optimizer is not None else None,
+            "extra": extra or {},
+        },
+        path,
+    )
 
 
 def load_checkpoint(path, *, fov: int | None = None, vec_len: int | None = None):
@@ -274,17 +306,21 @@ def load_checkpoint(path, *, fov: int | None = None, vec_len: int | None = None)
         raise ValueError(f"{path}: not a readable checkpoint ({e})") from e
     if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
         fmt = ck.get("format") if isinstance(ck, dict) else type(ck).__name__
-        raise ValueError(f"{path}: format {fmt!r} is not an intention checkpoint "
-                         f"({CHECKPOINT_FORMAT!r})")
+        raise ValueError(
+            f"{path}: format {fmt!r} is not an intention checkpoint ({CHECKPOINT_FORMAT!r})"
+        )
     cfg_d = dict(ck["net_config"])
     cfg_d["conv"] = tuple(cfg_d.get("conv", ()))
     cfg = NetConfig(**cfg_d)
     if fov is not None and cfg.fov != fov:
-        raise ValueError(f"{path}: checkpoint was trained with fov={cfg.fov}, "
-                         f"but the env has fov={fov}")
+        raise ValueError(
+            f"{path}: checkpoint was trained with fov={cfg.fov}, but the env has fov={fov}"
+        )
     if vec_len is not None and cfg.vec_len != vec_len:
-        raise ValueError(f"{path}: checkpoint expects vectors of {cfg.vec_len} fields, "
-                         f"the engine writes {vec_len}")
+        raise ValueError(
+            f"{path}: checkpoint expects vectors of {cfg.vec_len} fields, "
+            f"the engine writes {vec_len}"
+        )
     net = IntentionNet(cfg)
     try:
         net.load_state_dict(ck["state_dict"])
@@ -329,8 +365,9 @@ class IntentionPolicy:
 
     @torch.no_grad()
     def act(self, env) -> tuple:
-        logits, _, ci, self.state = self.net(env.obs_t, env.vec_t, self.state, self.layout,
-                                             self.comm_mask())
+        logits, _, ci, self.state = self.net(
+            env.obs_t, env.vec_t, self.state, self.layout, self.comm_mask()
+        )
         env.probs_t.copy_(torch.softmax(logits, dim=-1))
         self.hidden = ci
         return env.probs, ci

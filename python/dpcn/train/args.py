@@ -31,12 +31,16 @@ def add_dataclass_flags(parser: argparse.ArgumentParser, cls: type) -> None:
         default = f.default
         helptext = docs.get(f.name, "") + f" [default: {default}]"
         if isinstance(default, bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
-                                help=helptext)
+            parser.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=default, help=helptext
+            )
         else:
             parser.add_argument(flag, type=type(default), default=default, help=helptext)
-    parser.add_argument("--config", default=None,
-                        help="JSON file of field values; flags given on the command line win")
+    parser.add_argument(
+        "--config",
+        default=None,
+        help="JSON file of field values; flags given on the command line win",
+    )
 
 
 def dataclass_from_args(cls: type, ns: argparse.Namespace, argv_flags: set[str]) -> Any:

@@ -93,9 +93,18 @@ class PPOArgs:
 
 
 def make_env(args: PPOArgs) -> DPCNEnv:
-    return DPCNEnv(EnvConfig(map=args.map, agents=args.agents, envs=args.envs,
-                             max_steps=args.episode_steps, mode="train", blocking=args.blocking,
-                             threads=args.threads, seed=args.seed))
+    return DPCNEnv(
+        EnvConfig(
+            map=args.map,
+            agents=args.agents,
+            envs=args.envs,
+            max_steps=args.episode_steps,
+            mode="train",
+            blocking=args.blocking,
+            threads=args.threads,
+            seed=args.seed,
+        )
+    )
 
 
 def train(args: PPOArgs, progress=None) -> dict:
@@ -145,9 +154,23 @@ def train(args: PPOArgs, progress=None) -> dict:
     log_f = open(out / "metrics.csv", "a", newline="")
     log = csv.writer(log_f)
     if log_f.tell() == 0:
-        log.writerow(["iteration", "agent_steps", "episodes", "kind", "sr", "reward",
-                      "pg_loss", "v_loss", "entropy", "il_loss", "approx_kl",
-                      "agent_steps_per_s", "seconds"])
+        log.writerow(
+            [
+                "iteration",
+                "agent_steps",
+                "episodes",
+                "kind",
+                "sr",
+                "reward",
+                "pg_loss",
+                "v_loss",
+                "entropy",
+                "il_loss",
+                "approx_kl",
+                "agent_steps_per_s",
+                "seconds",
+            ]
+        )
     (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
     t_start = time.time()
     history = []
@@ -196,12 +219,14 @@ def train(args: PPOArgs, progress=None) -> dict:
             for _epoch in range(args.update_epochs):
                 perm = torch.randperm(E, generator=gen)
                 for m in range(args.minibatches):
-                    idx = agents_of(env, perm[m * mb_envs:(m + 1) * mb_envs])
+                    idx = agents_of(env, perm[m * mb_envs : (m + 1) * mb_envs])
                     st0 = tuple(s[idx] for s in init_state)
-                    logits_seq = replay(net, obs[:, idx], vec[:, idx], starts[:, idx], st0,
-                                        mb_layout)[0]
-                    il_loss = nn.functional.cross_entropy(logits_seq.reshape(-1, 5),
-                                                          expert[:, idx].reshape(-1))
+                    logits_seq = replay(
+                        net, obs[:, idx], vec[:, idx], starts[:, idx], st0, mb_layout
+                    )[0]
+                    il_loss = nn.functional.cross_entropy(
+                        logits_seq.reshape(-1, 5), expert[:, idx].reshape(-1)
+                    )
                     optimizer.zero_grad()
                     il_loss.backward()
                     nn.utils.clip_grad_norm_(net.parameters(), args.max_grad_norm)
@@ -209,19 +234,24 @@ def train(args: PPOArgs, progress=None) -> dict:
                     il_l = il_loss.item()
         else:
             with torch.no_grad():
-                next_value = net(env.obs_t, env.vec_t,
-                                 tuple(s * (1 - next_start)[:, None] for s in state),
-                                 layout)[1]
-            advantages = gae(rewards, values, starts, next_value, next_start,
-                             args.gamma, args.gae_lambda)
+                next_value = net(
+                    env.obs_t,
+                    env.vec_t,
+                    tuple(s * (1 - next_start)[:, None] for s in state),
+                    layout,
+                )[1]
+            advantages = gae(
+                rewards, values, starts, next_value, next_start, args.gamma, args.gae_lambda
+            )
             returns = advantages + values
             for _epoch in range(args.update_epochs):
                 perm = torch.randperm(E, generator=gen)
                 for m in range(args.minibatches):
-                    idx = agents_of(env, perm[m * mb_envs:(m + 1) * mb_envs])
+                    idx = agents_of(env, perm[m * mb_envs : (m + 1) * mb_envs])
                     st0 = tuple(s[idx] for s in init_state)
-                    logits_seq, value_seq = replay(net, obs[:, idx], vec[:, idx],
-                                                   starts[:, idx], st0, mb_layout)
+                    logits_seq, value_seq = replay(
+                        net, obs[:, idx], vec[:, idx], starts[:, idx], st0, mb_layout
+                    )
                     d = torch.distributions.Categorical(logits=logits_seq)
                     new_logp = d.log_prob(actions[:, idx])
                     logratio = new_logp - logprobs[:, idx]
@@ -230,9 +260,9 @@ def train(args: PPOArgs, progress=None) -> dict:
                         kl = ((ratio - 1) - logratio).mean().item()
                     adv = advantages[:, idx]
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-                    pg_loss = torch.max(-adv * ratio,
-                                        -adv * ratio.clamp(1 - args.clip_coef,
-                                                           1 + args.clip_coef)).mean()
+                    pg_loss = torch.max(
+                        -adv * ratio, -adv * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)
+                    ).mean()
                     v_loss = 0.5 * ((value_seq - returns[:, idx]) ** 2).mean()
                     entropy = d.entropy().mean()
                     loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
@@ -247,23 +277,45 @@ def train(args: PPOArgs, progress=None) -> dict:
         # ---- TRY NOT TO MODIFY: logging and checkpoints ---------------------------------
         sr = float(np.mean([e["solved"] for e in recent])) if recent else float("nan")
         sps = S * A / (time.time() - t_iter)
-        row = dict(iteration=iteration, agent_steps=agent_steps, episodes=episodes_done,
-                   kind="imitation" if imitate else "ppo", sr=sr,
-                   reward=float(rewards.mean()), pg_loss=pg_l, v_loss=v_l, entropy=ent_l,
-                   il_loss=il_l, approx_kl=kl, agent_steps_per_s=sps,
-                   seconds=time.time() - t_start)
+        row = dict(
+            iteration=iteration,
+            agent_steps=agent_steps,
+            episodes=episodes_done,
+            kind="imitation" if imitate else "ppo",
+            sr=sr,
+            reward=float(rewards.mean()),
+            pg_loss=pg_l,
+            v_loss=v_l,
+            entropy=ent_l,
+            il_loss=il_l,
+            approx_kl=kl,
+            agent_steps_per_s=sps,
+            seconds=time.time() - t_start,
+        )
         log.writerow(list(row.values()))
         log_f.flush()
         history.append(row)
         if progress is not None:
             progress(row)
         if iteration % args.checkpoint_every == 0:
-            save(out / f"ckpt_{agent_steps}.pt", net, args, agent_steps, optimizer, iteration,
-                 episodes_done)
+            save(
+                out / f"ckpt_{agent_steps}.pt",
+                net,
+                args,
+                agent_steps,
+                optimizer,
+                iteration,
+                episodes_done,
+            )
     save(out / "final.pt", net, args, agent_steps, optimizer, iteration, episodes_done)
     log_f.close()
-    return {"iterations": iteration, "agent_steps": agent_steps, "history": history,
-            "parameters": count_parameters(net), "checkpoint": str(out / "final.pt")}
+    return {
+        "iterations": iteration,
+        "agent_steps": agent_steps,
+        "history": history,
+        "parameters": count_parameters(net),
+        "checkpoint": str(out / "final.pt"),
+    }
 
 
 def agents_of(env, envs) -> torch.Tensor:
@@ -302,5 +354,11 @@ def gae(rewards, values, starts, next_value, next_start, gamma, lam):
 
 
 def save(path, net, args, step, optimizer, iteration, episodes):
-    save_checkpoint(path, net, args=dataclasses.asdict(args), step=step, optimizer=optimizer,
-                    extra={"iteration": iteration, "episodes": episodes})
+    save_checkpoint(
+        path,
+        net,
+        args=dataclasses.asdict(args),
+        step=step,
+        optimizer=optimizer,
+        extra={"iteration": iteration, "episodes": episodes},
+    )
