@@ -38,8 +38,14 @@ def test_unavailable_choices_fail_clearly(tmp_path):
         check_options(RunOptions(suite="quick", policy="checkpoint:x.pt"))
     with pytest.raises(EvalError, match=r"unknown --policy 'clever'"):
         check_options(RunOptions(suite="quick", policy="clever"))
-    with pytest.raises(EvalError, match=r"needs PNSE \(issue 6\)"):
+    with pytest.raises(EvalError, match=r"use --policy learned or checkpoint"):
         check_options(RunOptions(suite="quick", winner="pnse"))
+    ck = tmp_path / "intention.pt"
+    ck.write_bytes(b"")  # only its existence is checked up front
+    with pytest.raises(EvalError, match=r"no PNSE checkpoint at .*nope\.pt"):
+        check_options(
+            RunOptions(suite="quick", policy=f"checkpoint:{ck}", winner="pnse", pnse="nope.pt")
+        )
 
 
 def test_cli_quick_end_to_end(tmp_path, capsys):
@@ -77,12 +83,12 @@ def test_cli_quick_end_to_end(tmp_path, capsys):
     assert "16a_20x20_d30" in out
 
 
-def test_cli_refuses_pnse(capsys):
+def test_cli_refuses_pnse_without_a_network(capsys):
     from dpcn.cli import main
 
-    rc = main(["eval", "--suite", "quick", "--winner", "pnse", "--quiet"])
+    rc = main(["eval", "--suite", "quick", "--policy", "greedy", "--winner", "pnse", "--quiet"])
     assert rc == 2
-    assert "not available yet" in capsys.readouterr().out
+    assert "hidden states" in capsys.readouterr().out
 
 
 def test_plot(tmp_path):

@@ -265,11 +265,16 @@ class World:
     ) -> None:
         """``intend`` + ``negotiate(rule)`` + ``step`` + ``observe`` (active envs) in one
         parallel pass; same results as those calls. Shapes as there."""
+    def finished_count(self) -> int:
+        """How many episodes ``take_episodes`` would return now (cheap)."""
     def take_episodes(self) -> dict[str, npt.NDArray[np.generic]]:
         """Episodes finished since the last call, ordered by episode, as columns:
         env i32, episode i64, agents i32, solved bool, steps i32, moves i64,
         collisions i64, conflict_sets i64, decisions i64, rounds i64, resamples i64,
         fallbacks i64, reward f64."""
+    def intentions(self, out: npt.NDArray[np.int32]) -> None:
+        """Every agent's current proposal in the negotiation (action 0..4) into ``out``
+        i32 [A]: its intention, or what it re-sampled or was stopped to."""
     def positions(self, out: npt.NDArray[np.int32]) -> None:
         """Every agent's (row, col) into ``out`` i32 [A, 2]."""
     def goals(self, out: npt.NDArray[np.int32]) -> None:

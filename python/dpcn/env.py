@@ -165,6 +165,7 @@ class DPCNEnv:
         self.set_cell = np.zeros(a, np.int32)
         self.winners = np.zeros(a, np.int32)
         self._positions = np.zeros((a, 2), np.int32)
+        self._intentions = np.zeros(a, np.int32)
         self._goals = np.zeros((a, 2), np.int32)
 
     # -- torch views: made once, on first use (the env itself needs no torch) --------
@@ -322,6 +323,9 @@ class DPCNEnv:
 
     def take_episodes(self) -> list[dict[str, Any]]:
         """Episodes finished since the last call, as dicts (ordered by episode index)."""
+        if not self._world.finished_count():
+            # Most timesteps end no episode: skip building 13 empty columns.
+            return []
         cols = self._world.take_episodes()
         keys = list(cols)
         return [
@@ -330,6 +334,12 @@ class DPCNEnv:
         ]
 
     # -- inspection and export ---------------------------------------------------------
+
+    def intentions(self) -> np.ndarray:
+        """int32 [A]: every agent's current proposal (0..4) in the negotiation under way
+        (a buffer reused by each call)."""
+        self._world.intentions(self._intentions)
+        return self._intentions
 
     def positions(self) -> np.ndarray:
         """int32 [A, 2]: every agent's (row, col) now (a buffer reused by each call)."""

@@ -11,11 +11,23 @@ from dpcn.eval import EvalError
 from dpcn.eval.suites import SUITES
 
 WINNER_HELP = (
-    "winner rule of a conflict set: pnse (the paper's; not available yet: needs PNSE, "
-    "issue 6), max-id (highest agent id; the default while PNSE is unavailable, the "
-    "paper's 'DPCN-without-PNSE'), hr (agents in view / distance to goal, the paper's "
-    "'DPCN-with-HR'), random (seeded)"
+    "winner rule of a conflict set: pnse (the learned pointer network, the paper's DPCN; "
+    "needs a learned policy), max-id (highest agent id, the paper's 'DPCN-without-PNSE'), "
+    "hr (agents in view / distance to goal, 'DPCN-with-HR'), random (seeded). "
+    "Default: pnse with the shipped checkpoints (the full DPCN), max-id if none ships"
 )
+
+
+def default_planner(policy: str | None, winner: str | None) -> tuple[str, str]:
+    """No planner flags: the full DPCN (shipped intention network + PNSE) when the
+    package ships both checkpoints; otherwise the best that ships."""
+    from dpcn.checkpoints import INTENTION, PNSE
+
+    if policy is None:
+        policy = "learned" if INTENTION.is_file() else "greedy"
+    if winner is None:
+        winner = "pnse" if policy != "greedy" and PNSE.is_file() else "max-id"
+    return policy, winner
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -46,14 +58,20 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="suite seed (default: 0)")
     p.add_argument(
         "--policy",
-        default="greedy",
+        default=None,
         metavar="greedy|learned|checkpoint:PATH",
         help="intention policy: greedy (built-in, on the heuristic channels), learned (the "
         "intention network shipped with the package) or checkpoint:PATH (one you trained "
-        "with `dpcn train intention`)",
+        "with `dpcn train intention`). Default: learned when the package ships it",
     )
     p.add_argument(
-        "--winner", default="max-id", choices=["pnse", "max-id", "hr", "random"], help=WINNER_HELP
+        "--winner", default=None, choices=["pnse", "max-id", "hr", "random"], help=WINNER_HELP
+    )
+    p.add_argument(
+        "--pnse",
+        default=None,
+        metavar="PATH",
+        help="PNSE checkpoint for --winner pnse (default: the one shipped with the package)",
     )
     p.add_argument(
         "--mode",
@@ -108,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     if not console.is_terminal:
         console = Console(width=200)  # logs and pipes: keep the wide table on one line
+    args.policy, args.winner = default_planner(args.policy, args.winner)
     try:
         opt = RunOptions(
             suite=args.suite,
@@ -119,17 +138,17 @@ def run(args: argparse.Namespace) -> int:
             envs=args.envs,
             sample=not args.argmax,
             maps=args.maps,
+            pnse=args.pnse,
         )
         check_options(opt)
         suite = get_suite(args.suite)
         settings = select_settings(suite, parse_settings(args.settings), args.instances)
-        if args.winner == "max-id":
-            console.print("[dim]winner max-id (the default while PNSE is unavailable)[/dim]")
         config: dict[str, Any] = {
             "suite": suite.name,
             "seed": args.seed,
             "policy": args.policy,
             "winner": args.winner,
+            "pnse": args.pnse,
             "mode": args.mode,
             "threads": args.threads,
             "threads_used": None,

@@ -1,7 +1,5 @@
-"""``dpcn train intention``: stage 1 (PPO with imitation of the PIBT expert).
-
-``dpcn train pnse`` (stage 2) arrives with the PNSE network (issue 6).
-"""
+"""``dpcn train intention`` (stage 1: PPO with imitation of the PIBT expert) and
+``dpcn train pnse`` (stage 2: PNSE by REINFORCE with eq. C6, the intention net frozen)."""
 
 from __future__ import annotations
 
@@ -12,13 +10,14 @@ from typing import Any
 
 def add_parser(subparsers: Any) -> None:
     from dpcn.train.args import add_dataclass_flags
-    from dpcn.train.ppo import PPOArgs
+    from dpcn.train.config import PPOArgs, ReinforceArgs
 
     p = subparsers.add_parser(
         "train",
-        help="train the networks (stage 1: intention)",
+        help="train the networks (stage 1: intention, stage 2: pnse)",
         description="Train DPCN's networks. Stage 1: `dpcn train intention` trains the "
-        "intention network by PPO with imitation of the PIBT expert (docs/training.md).",
+        "intention network by PPO with imitation of the PIBT expert; stage 2: `dpcn train "
+        "pnse` trains PNSE on top of it (docs/training.md).",
     )
     sub = p.add_subparsers(dest="stage", metavar="STAGE", required=True)
     pi = sub.add_parser(
@@ -31,6 +30,16 @@ def add_parser(subparsers: Any) -> None:
     )
     add_dataclass_flags(pi, PPOArgs)
     pi.set_defaults(func=run_intention)
+    pp = sub.add_parser(
+        "pnse",
+        help="stage 2: PNSE (REINFORCE, intention network frozen)",
+        description="Stage 2: train PNSE by REINFORCE with the shared return of eq. C6 "
+        "(team discounted return / number of super-agents), the intention network frozen "
+        "(--intention CKPT; default: the shipped one). Writes metrics.csv and checkpoints "
+        "to --out. Example: dpcn train pnse --intention runs/small/final.pt --out runs/pnse",
+    )
+    add_dataclass_flags(pp, ReinforceArgs)
+    pp.set_defaults(func=run_pnse)
 
 
 def run_intention(ns: argparse.Namespace) -> int:
@@ -39,7 +48,8 @@ def run_intention(ns: argparse.Namespace) -> int:
     from rich.table import Table
 
     from dpcn.train.args import dataclass_from_args
-    from dpcn.train.ppo import PPOArgs, train
+    from dpcn.train.config import PPOArgs
+    from dpcn.train.ppo import train
 
     flags = {a.split("=")[0] for a in sys.argv if a.startswith("--")}
     args = dataclass_from_args(PPOArgs, ns, flags)
@@ -74,4 +84,39 @@ def run_intention(ns: argparse.Namespace) -> int:
         f"done: {result['iterations']} iterations, {result['agent_steps']} "
         f"agent-steps; checkpoint {result['checkpoint']}"
     )
+    return 0
+
+
+def run_pnse(ns: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from dpcn.train.args import dataclass_from_args
+    from dpcn.train.config import ReinforceArgs
+    from dpcn.train.reinforce import train
+
+    flags = {a.split("=")[0] for a in sys.argv if a.startswith("--")}
+    args = dataclass_from_args(ReinforceArgs, ns, flags)
+    console = Console()
+    with Progress(
+        TextColumn("[bold]pnse"),
+        BarColumn(),
+        TextColumn("{task.description}"),
+        TimeElapsedColumn(),
+        console=console,
+    ) as prog:
+        task = prog.add_task("", total=args.total_updates)
+
+        def update(row: dict) -> None:
+            prog.update(
+                task,
+                completed=row["update"],
+                description=(
+                    f"upd {row['update']} SR {row['sr']:.2f} R {row['team_return']:.1f} "
+                    f"dec {row['decisions']} loss {row['loss']:.3f} H {row['entropy']:.3f}"
+                ),
+            )
+
+        result = train(args, progress=update)
+    console.print(f"done: {result['updates']} updates; checkpoint {result['checkpoint']}")
     return 0

@@ -45,7 +45,6 @@ RECORD_FIELDS = (
     "fallbacks",
     "agents",
 )
-NOT_YET_PNSE = "not available yet: needs PNSE (issue 6)"
 
 
 @dataclass(frozen=True)
@@ -60,6 +59,7 @@ class RunOptions:
     sample: bool = True  # sample intentions from p_i (False: argmax)
     fov: int = 3
     maps: str | None = None
+    pnse: str | None = None  # PNSE checkpoint for --winner pnse (None: the shipped one)
 
 
 def check_options(opt: RunOptions) -> None:
@@ -70,7 +70,12 @@ def check_options(opt: RunOptions) -> None:
     if p != "greedy":
         checkpoint_path(p)  # fails early when the file is missing
     if opt.winner == "pnse":
-        raise EvalError(f"--winner pnse: {NOT_YET_PNSE}; use max-id, hr or random")
+        if p == "greedy":
+            raise EvalError(
+                "--winner pnse reads the intention network's hidden states: "
+                "use --policy learned or checkpoint:PATH"
+            )
+        pnse_path(opt)
     if opt.winner not in WINNERS:
         raise EvalError(f"unknown --winner {opt.winner!r}; expected {' | '.join(WINNERS)}")
     if opt.mode not in MODES:
@@ -91,6 +96,30 @@ def checkpoint_path(policy: str) -> str:
     if not path.is_file():
         raise EvalError(f"--policy {policy}: no checkpoint at {path}")
     return str(path)
+
+
+def pnse_path(opt: RunOptions) -> str:
+    from pathlib import Path
+
+    from dpcn.checkpoints import PNSE
+
+    path = Path(opt.pnse) if opt.pnse else Path(PNSE)
+    if not path.is_file():
+        raise EvalError(f"--winner pnse: no PNSE checkpoint at {path}")
+    return str(path)
+
+
+def make_winner(opt: RunOptions, env: Any, policy: Any) -> Any:
+    """The winner rule for negotiate(): a fixed rule's name, or PNSE (argmax)."""
+    if opt.winner != "pnse":
+        return opt.winner
+    from dpcn.nets.pnse import PNSEWinner, load_checkpoint
+
+    try:
+        net, _ = load_checkpoint(pnse_path(opt), hidden_dim=policy.net.cfg.lstm)
+    except ValueError as e:
+        raise EvalError(str(e)) from e
+    return PNSEWinner(net, env, policy)
 
 
 def make_policy(opt: RunOptions, env: Any) -> Any:
@@ -144,6 +173,7 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     envs = min(n, opt.envs)
     env = make_env(setting, instances, opt, envs)
     policy = make_policy(opt, env)
+    winner = make_winner(opt, env, policy)
     task = None
     if progress is not None:
         task = progress.add_task(setting.name, total=n)
@@ -163,7 +193,12 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
             probs = env.greedy_probs()
         else:
             probs, _ = policy.act(env)
-        out = env.step_fused(probs, opt.winner, opt.sample, compute_rewards=False)
+        if isinstance(winner, str):
+            out = env.step_fused(probs, winner, opt.sample, compute_rewards=False)
+        else:  # PNSE: one Python round trip per negotiation round
+            env.intend(probs, opt.sample)
+            env.negotiate(winner)
+            out = env.step(compute_rewards=False)
         if policy is not None:
             policy.reset_done(env.dones)
         dt = time.perf_counter() - t0

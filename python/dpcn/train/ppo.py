@@ -1,6 +1,7 @@
 """Stage 1: the intention network by PPO with imitation of the PIBT expert.
 
-Read top to bottom like CleanRL's ppo.py: hyperparameters in ``PPOArgs``; then the
+Read top to bottom like CleanRL's ppo.py: hyperparameters in ``PPOArgs``
+(``train/config.py``, so the CLI builds its flags without importing torch); then the
 loop of appendix D.1 / Table D1: 16 envs x 8 agents from the training sampler, the
 negotiation in training mode with the max-id winner (losers stay), rewards of Table A1
 with blocking. Each iteration is either
@@ -23,7 +24,6 @@ import dataclasses
 import json
 import random
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,57 +39,7 @@ from dpcn.nets.intention import (
     load_checkpoint,
     save_checkpoint,
 )
-
-
-@dataclass
-class PPOArgs:
-    seed: int = 0
-    """seed of instances, sampling and initial weights"""
-    size: str = "small"
-    """network size: small (default, CPU) or paper (SCRIMP's widths)"""
-    envs: int = 16
-    """parallel envs (Table D1)"""
-    agents: int = 8
-    """agents per env (Table D1)"""
-    map: str = "training"
-    """instance source: the training sampler, or random:HxW:DENSITY"""
-    episode_steps: int = 256
-    """step limit of a training episode (Table D1)"""
-    rollout_steps: int = 64
-    """timesteps per env per iteration (the truncated-BPTT window)"""
-    total_agent_steps: int = 2_000_000
-    """stop after this many agent-steps of experience"""
-    time_limit_min: float = 0.0
-    """stop after this many minutes of wall time (0: no limit)"""
-    learning_rate: float = 1e-3
-    """Adam step size (the paper's 1e-5 is for SCRIMP-sized nets and 3e7 steps)"""
-    gamma: float = 0.95
-    gae_lambda: float = 0.95
-    clip_coef: float = 0.2
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    max_grad_norm: float = 1.0
-    update_epochs: int = 2
-    minibatches: int = 2
-    """minibatches of envs per epoch"""
-    imitation_share: float = 0.5
-    """fraction of iterations that imitate the PIBT expert (0: plain PPO)"""
-    imitation_drive: str = "expert"
-    """who moves during imitation: expert (behaviour cloning) or policy (DAgger)"""
-    blocking: bool = True
-    """include the block term of the reward"""
-    threads: int = 1
-    """threads for the Rust engine"""
-    torch_threads: int = 1
-    """threads for torch (on 2 cores, one each for engine and torch is fastest)"""
-    checkpoint_every: int = 50
-    """iterations between checkpoints"""
-    out: str = "runs/intention"
-    """directory for metrics.csv and checkpoints"""
-    resume: str = ""
-    """checkpoint to resume from (weights, optimizer, step counters)"""
-    init: str = ""
-    """checkpoint to start from (weights only), e.g. to fine-tune with PPO"""
+from dpcn.train.config import PPOArgs
 
 
 def make_env(args: PPOArgs) -> DPCNEnv:
@@ -145,6 +95,8 @@ def train(args: PPOArgs, progress=None) -> dict:
     rewards = torch.zeros((S, A))
     starts = torch.zeros((S, A))  # 1 where the agent's episode starts at this step
     values = torch.zeros((S, A))
+    # (h, c, m) before each step's forward pass: replay windows start from these.
+    stored = [torch.zeros((S, A, d)) for d in (net.cfg.lstm, net.cfg.lstm, net.cfg.msg_dim)]
     eye = torch.eye(5)
 
     env.reset(args.seed + iteration)
@@ -180,7 +132,6 @@ def train(args: PPOArgs, progress=None) -> dict:
             break
         t_iter = time.time()
         imitate = torch.rand(1, generator=gen).item() < args.imitation_share
-        init_state = tuple(s.clone() for s in state)
         expert = torch.zeros((S, A), dtype=torch.long)
 
         # ---- ALGO LOGIC: roll out S steps -------------------------------------------
@@ -190,6 +141,8 @@ def train(args: PPOArgs, progress=None) -> dict:
             starts[t] = next_start
             keep = (1 - next_start)[:, None]
             state = tuple(s * keep for s in state)
+            for buf, s in zip(stored, state, strict=True):
+                buf[t] = s
             with torch.no_grad():
                 logits, value, _, state = net(env.obs_t, env.vec_t, state, layout)
             dist = torch.distributions.Categorical(logits=logits)
@@ -213,26 +166,10 @@ def train(args: PPOArgs, progress=None) -> dict:
         recent = recent[-200:]
 
         # ---- ALGO LOGIC: the update ----------------------------------------------------
+        # Minibatches are (a window of `bptt` timesteps) x (a subset of whole envs, so
+        # message attention stays inside each env), replayed from the stored state.
         pg_l = v_l = ent_l = il_l = kl = float("nan")
-        if imitate:
-            net.train()
-            for _epoch in range(args.update_epochs):
-                perm = torch.randperm(E, generator=gen)
-                for m in range(args.minibatches):
-                    idx = agents_of(env, perm[m * mb_envs : (m + 1) * mb_envs])
-                    st0 = tuple(s[idx] for s in init_state)
-                    logits_seq = replay(
-                        net, obs[:, idx], vec[:, idx], starts[:, idx], st0, mb_layout
-                    )[0]
-                    il_loss = nn.functional.cross_entropy(
-                        logits_seq.reshape(-1, 5), expert[:, idx].reshape(-1)
-                    )
-                    optimizer.zero_grad()
-                    il_loss.backward()
-                    nn.utils.clip_grad_norm_(net.parameters(), args.max_grad_norm)
-                    optimizer.step()
-                    il_l = il_loss.item()
-        else:
+        if not imitate:
             with torch.no_grad():
                 next_value = net(
                     env.obs_t,
@@ -244,33 +181,42 @@ def train(args: PPOArgs, progress=None) -> dict:
                 rewards, values, starts, next_value, next_start, args.gamma, args.gae_lambda
             )
             returns = advantages + values
-            for _epoch in range(args.update_epochs):
-                perm = torch.randperm(E, generator=gen)
+        net.train()
+        windows = [(w, min(w + args.bptt, S)) for w in range(0, S, args.bptt)]
+        for _epoch in range(args.update_epochs):
+            perm = torch.randperm(E, generator=gen)
+            for w in torch.randperm(len(windows), generator=gen).tolist():
+                t0, t1 = windows[w]
                 for m in range(args.minibatches):
                     idx = agents_of(env, perm[m * mb_envs : (m + 1) * mb_envs])
-                    st0 = tuple(s[idx] for s in init_state)
+                    st0 = tuple(buf[t0, idx] for buf in stored)
                     logits_seq, value_seq = replay(
-                        net, obs[:, idx], vec[:, idx], starts[:, idx], st0, mb_layout
+                        net, obs[t0:t1, idx], vec[t0:t1, idx], starts[t0:t1, idx], st0, mb_layout
                     )
-                    d = torch.distributions.Categorical(logits=logits_seq)
-                    new_logp = d.log_prob(actions[:, idx])
-                    logratio = new_logp - logprobs[:, idx]
-                    ratio = logratio.exp()
-                    with torch.no_grad():
-                        kl = ((ratio - 1) - logratio).mean().item()
-                    adv = advantages[:, idx]
-                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-                    pg_loss = torch.max(
-                        -adv * ratio, -adv * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)
-                    ).mean()
-                    v_loss = 0.5 * ((value_seq - returns[:, idx]) ** 2).mean()
-                    entropy = d.entropy().mean()
-                    loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
+                    if imitate:
+                        loss = nn.functional.cross_entropy(
+                            logits_seq.reshape(-1, 5), expert[t0:t1, idx].reshape(-1)
+                        )
+                        il_l = loss.item()
+                    else:
+                        d = torch.distributions.Categorical(logits=logits_seq)
+                        logratio = d.log_prob(actions[t0:t1, idx]) - logprobs[t0:t1, idx]
+                        ratio = logratio.exp()
+                        with torch.no_grad():
+                            kl = ((ratio - 1) - logratio).mean().item()
+                        adv = advantages[t0:t1, idx]
+                        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                        pg_loss = torch.max(
+                            -adv * ratio, -adv * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)
+                        ).mean()
+                        v_loss = 0.5 * ((value_seq - returns[t0:t1, idx]) ** 2).mean()
+                        entropy = d.entropy().mean()
+                        loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
+                        pg_l, v_l, ent_l = pg_loss.item(), v_loss.item(), entropy.item()
                     optimizer.zero_grad()
                     loss.backward()
                     nn.utils.clip_grad_norm_(net.parameters(), args.max_grad_norm)
                     optimizer.step()
-                    pg_l, v_l, ent_l = pg_loss.item(), v_loss.item(), entropy.item()
         net.eval()
         iteration += 1
 

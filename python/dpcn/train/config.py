@@ -1,0 +1,103 @@
+"""Hyperparameters of both training stages, one dataclass each (as CleanRL's Args).
+
+Kept apart from the trainers so that the CLI can build its flags without importing torch.
+Each field's docstring is its --help text.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class PPOArgs:
+    seed: int = 0
+    """seed of instances, sampling and initial weights"""
+    size: str = "small"
+    """network size: small (default, CPU) or paper (SCRIMP's widths)"""
+    envs: int = 16
+    """parallel envs (Table D1)"""
+    agents: int = 8
+    """agents per env (Table D1)"""
+    map: str = "training"
+    """instance source: the training sampler, or random:HxW:DENSITY"""
+    episode_steps: int = 256
+    """step limit of a training episode (Table D1)"""
+    rollout_steps: int = 64
+    """timesteps per env per iteration (the truncated-BPTT window)"""
+    total_agent_steps: int = 2_000_000
+    """stop after this many agent-steps of experience"""
+    time_limit_min: float = 0.0
+    """stop after this many minutes of wall time (0: no limit)"""
+    learning_rate: float = 2e-3
+    """Adam step size (the paper's 1e-5 is for SCRIMP-sized nets and 3e7 steps)"""
+    gamma: float = 0.95
+    gae_lambda: float = 0.95
+    clip_coef: float = 0.2
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 1.0
+    update_epochs: int = 2
+    """passes over each rollout"""
+    minibatches: int = 2
+    """minibatches of envs per time window"""
+    bptt: int = 16
+    """timesteps replayed per gradient step, from the recurrent state stored at its start"""
+    imitation_share: float = 0.7
+    """fraction of iterations that imitate the PIBT expert (0: plain PPO)"""
+    imitation_drive: str = "expert"
+    """who moves during imitation: expert (behaviour cloning) or policy (DAgger)"""
+    blocking: bool = True
+    """include the block term of the reward"""
+    threads: int = 1
+    """threads for the Rust engine"""
+    torch_threads: int = 1
+    """threads for torch (on 2 cores, one each for engine and torch is fastest)"""
+    checkpoint_every: int = 50
+    """iterations between checkpoints"""
+    out: str = "runs/intention"
+    """directory for metrics.csv and checkpoints"""
+    resume: str = ""
+    """checkpoint to resume from (weights, optimizer, step counters)"""
+    init: str = ""
+    """checkpoint to start from (weights only), e.g. to fine-tune with PPO"""
+
+
+@dataclass
+class ReinforceArgs:
+    intention: str = ""
+    """intention checkpoint to freeze (default: the one shipped with the package)"""
+    seed: int = 0
+    """seed of instances, sampling and initial weights"""
+    envs: int = 16
+    """parallel envs (Table D1)"""
+    agents: int = 8
+    """agents per env (Table D1)"""
+    map: str = "training"
+    """instance source: the training sampler, or random:HxW:DENSITY"""
+    episode_steps: int = 256
+    """step limit of a training episode"""
+    total_updates: int = 200
+    """updates, each one episode in every env"""
+    time_limit_min: float = 0.0
+    """stop after this many minutes of wall time (0: no limit)"""
+    learning_rate: float = 1e-3
+    """Adam step size"""
+    gamma: float = 0.95
+    """discount of the team return (eq. C3)"""
+    baseline: str = "none"
+    """none (eq. C6 as written) or mean (subtract the batch mean weight)"""
+    width: int = 64
+    """PNSE member embedding width"""
+    blocking: bool = True
+    """include the block term of the reward"""
+    threads: int = 1
+    """threads for the Rust engine"""
+    torch_threads: int = 1
+    """threads for torch"""
+    checkpoint_every: int = 25
+    """updates between checkpoints"""
+    out: str = "runs/pnse"
+    """directory for metrics.csv and checkpoints"""
+    resume: str = ""
+    """PNSE checkpoint to continue from"""

@@ -1,0 +1,185 @@
+"""Stage 2: PNSE by REINFORCE with the shared return of eq. C6 (appendix C).
+
+Read top to bottom: hyperparameters in ``ReinforceArgs`` (``train/config.py``); the
+intention network is loaded and frozen; each update plays one training episode in every
+env (training-mode negotiation: PNSE samples each decision set's winner, losers stay),
+then weights each decision of timestep t by its env's team return from t, divided by the
+number of super-agents K_t it had at t (eq. C6), and takes a gradient step on
+-sum(log pi(v_k | s_k) * weight). ``baseline="mean"`` subtracts the batch mean of the
+weights, an option to cut variance (measured against the plain form in docs/training.md).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dpcn.env import DPCNEnv, EnvConfig
+from dpcn.nets.intention import IntentionPolicy, load_checkpoint
+from dpcn.nets.pnse import PNSE, PNSEConfig, save_checkpoint, set_inputs
+from dpcn.nets.pnse import load_checkpoint as load_pnse
+from dpcn.train.config import ReinforceArgs
+
+
+def c6_weights(team_rewards: np.ndarray, supers: np.ndarray, gamma: float) -> np.ndarray:
+    """Eq. C6's weight per (timestep, env): sum_{t'>=t} gamma^(t'-t) r_all^{t'} / K_t.
+
+    team_rewards [T, E]: sum of all agents' rewards per timestep; supers [T, E]: K_t.
+    Entries with K_t = 0 get weight 0 (no decision was taken there).
+    """
+    ret = np.zeros_like(team_rewards, dtype=np.float64)
+    running = np.zeros(team_rewards.shape[1])
+    for t in reversed(range(team_rewards.shape[0])):
+        running = team_rewards[t] + gamma * running
+        ret[t] = running
+    return np.where(supers > 0, ret / np.maximum(supers, 1), 0.0)
+
+
+def reinforce_loss(logp_chosen: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """-mean over decisions of log pi(v_k | s_k) * weight (gradient ascent on eq. C6)."""
+    return -(logp_chosen * weights).mean()
+
+
+def train(args: ReinforceArgs, progress=None) -> dict:
+    from dpcn.checkpoints import INTENTION
+
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.torch_threads)
+    gen = torch.Generator().manual_seed(args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    intention_path = args.intention or str(INTENTION)
+    env = DPCNEnv(
+        EnvConfig(
+            map=args.map,
+            agents=args.agents,
+            envs=args.envs,
+            max_steps=args.episode_steps,
+            mode="train",
+            blocking=args.blocking,
+            threads=args.threads,
+            seed=args.seed,
+        )
+    )
+    net, _ = load_checkpoint(intention_path, fov=env.fov)
+    for p in net.parameters():
+        p.requires_grad_(False)  # stage 2: the intention network is frozen
+    pnse = PNSE(PNSEConfig(hidden_dim=net.cfg.lstm, width=args.width))
+    update = 0
+    if args.resume:
+        loaded, ck = load_pnse(args.resume, hidden_dim=net.cfg.lstm)
+        pnse.load_state_dict(loaded.state_dict())
+        update = ck["step"]
+    optimizer = torch.optim.Adam(pnse.parameters(), lr=args.learning_rate)
+    E, T = env.num_envs, env.max_steps
+    env_of_agent = env.env_of_agent
+    log_f = open(out / "metrics.csv", "a", newline="")
+    log = csv.writer(log_f)
+    if log_f.tell() == 0:
+        log.writerow(
+            ["update", "episodes", "sr", "team_return", "decisions", "loss", "entropy", "seconds"]
+        )
+    (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
+    t_start, history = time.time(), []
+
+    while update < args.total_updates:
+        if args.time_limit_min and time.time() - t_start > args.time_limit_min * 60:
+            break
+        # ---- ALGO LOGIC: one episode per env -------------------------------------------
+        env.reset(args.seed * 100_003 + update)
+        policy = IntentionPolicy(net, env)
+        team = np.zeros((T, E))
+        supers = np.zeros((T, E))
+        alive = np.ones(E, bool)  # env still in this update's episode
+        dec_h, dec_f, dec_m, dec_w, dec_t, dec_e = [], [], [], [], [], []
+        solved = np.zeros(E, bool)
+        for t in range(T):
+            probs, _ = policy.act(env)
+            env.intend(probs, sample=True)
+            while True:
+                sets = env.conflict_sets()
+                if sets.n == 0:
+                    break
+                h, f, m = set_inputs(sets, policy.hidden, env.intentions(), env.vec)
+                with torch.no_grad():
+                    logp = pnse(h, f, m)
+                w = torch.multinomial(logp.exp(), 1, generator=gen).squeeze(1)
+                env.resolve(w.numpy().astype(np.int32))
+                keep = alive[sets.env]
+                if keep.any():
+                    k = torch.from_numpy(keep)
+                    dec_h.append(h[k])
+                    dec_f.append(f[k])
+                    dec_m.append(m[k])
+                    dec_w.append(w[k])
+                    dec_t.append(np.full(int(keep.sum()), t))
+                    dec_e.append(sets.env[keep].copy())
+                    np.add.at(supers[t], sets.env[keep], 1)
+            _, _, rew, dones, info = env.step(compute_rewards=True)
+            team[t] = np.bincount(env_of_agent, weights=rew, minlength=E) * alive
+            for ep in info["episodes"]:
+                if alive[ep["env"]]:
+                    solved[ep["env"]] = ep["solved"]
+            alive &= dones == 0
+            policy.reset_done(dones)
+            if not alive.any():
+                break
+
+        # ---- ALGO LOGIC: the REINFORCE update ------------------------------------------
+        loss_v, ent_v, n_dec = float("nan"), float("nan"), 0
+        if dec_h:
+            weights = c6_weights(team, supers, args.gamma)
+            t_idx, e_idx = np.concatenate(dec_t), np.concatenate(dec_e)
+            wts = torch.from_numpy(weights[t_idx, e_idx]).float()
+            if args.baseline == "mean":
+                wts = wts - wts.mean()
+            logp = pnse(torch.cat(dec_h), torch.cat(dec_f), torch.cat(dec_m))
+            chosen = logp.gather(1, torch.cat(dec_w)[:, None]).squeeze(1)
+            loss = reinforce_loss(chosen, wts)
+            optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(pnse.parameters(), 1.0)
+            optimizer.step()
+            p = logp.exp()
+            ent_v = float(-(p * logp.masked_fill(~torch.isfinite(logp), 0)).sum(1).mean())
+            loss_v, n_dec = float(loss), len(t_idx)
+        update += 1
+
+        # ---- TRY NOT TO MODIFY: logging and checkpoints ----------------------------------
+        row = dict(
+            update=update,
+            episodes=update * E,
+            sr=float(solved.mean()),
+            team_return=float(team.sum(0).mean()),
+            decisions=n_dec,
+            loss=loss_v,
+            entropy=ent_v,
+            seconds=time.time() - t_start,
+        )
+        log.writerow(list(row.values()))
+        log_f.flush()
+        history.append(row)
+        if progress is not None:
+            progress(row)
+        if update % args.checkpoint_every == 0:
+            save_checkpoint(
+                out / f"pnse_{update}.pt",
+                pnse,
+                args=dataclasses.asdict(args),
+                step=update,
+                intention=intention_path,
+            )
+    save_checkpoint(
+        out / "final.pt", pnse, args=dataclasses.asdict(args), step=update, intention=intention_path
+    )
+    log_f.close()
+    return {"updates": update, "history": history, "checkpoint": str(out / "final.pt")}
