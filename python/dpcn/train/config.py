@@ -66,7 +66,8 @@ class PPOArgs:
 @dataclass
 class ReinforceArgs:
     intention: str = ""
-    """intention checkpoint to freeze (default: the one shipped with the package)"""
+    """intention checkpoint to freeze (default: the shipped one); "greedy": the built-in
+    greedy policy (no network; PNSE then sees zero hidden states)"""
     seed: int = 0
     """seed of instances, sampling and initial weights"""
     envs: int = 16

@@ -47,7 +47,23 @@ def reinforce_loss(logp_chosen: torch.Tensor, weights: torch.Tensor) -> torch.Te
     return -(logp_chosen * weights).mean()
 
 
-def train(args: ReinforceArgs, progress=None) -> dict:
+class GreedyIntentions:
+    """The built-in greedy policy (eps 0) in IntentionPolicy's shape, for training PNSE
+    without an intention network (tests, ablations): c_i is all zeros."""
+
+    def __init__(self, env, hidden_dim: int = 64):
+        self.hidden = torch.zeros(env.num_agents, hidden_dim)
+        self.hidden_dim = hidden_dim
+
+    def act(self, env):
+        return env.greedy_probs(), self.hidden
+
+    def reset_done(self, dones) -> None:
+        pass
+
+
+def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
+    """Run stage 2. ``sources``: instance sources per env instead of ``args.map``."""
     from dpcn.checkpoints import INTENTION
 
     random.seed(args.seed)
@@ -58,25 +74,30 @@ def train(args: ReinforceArgs, progress=None) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     intention_path = args.intention or str(INTENTION)
-    env = DPCNEnv(
-        EnvConfig(
-            map=args.map,
-            agents=args.agents,
-            envs=args.envs,
-            max_steps=args.episode_steps,
-            mode="train",
-            blocking=args.blocking,
-            threads=args.threads,
-            seed=args.seed,
-        )
+    greedy = intention_path == "greedy"
+    cfg = EnvConfig(
+        map=args.map,
+        agents=args.agents,
+        envs=args.envs,
+        max_steps=args.episode_steps,
+        mode="train",
+        blocking=args.blocking,
+        threads=args.threads,
+        seed=args.seed,
+        greedy_eps=0.0 if greedy else 0.05,
     )
-    net, _ = load_checkpoint(intention_path, fov=env.fov)
-    for p in net.parameters():
-        p.requires_grad_(False)  # stage 2: the intention network is frozen
-    pnse = PNSE(PNSEConfig(hidden_dim=net.cfg.lstm, width=args.width))
+    env = DPCNEnv(cfg, sources=sources)
+    if greedy:
+        net, hidden_dim = None, 64
+    else:
+        net, _ = load_checkpoint(intention_path, fov=env.fov)
+        for p in net.parameters():
+            p.requires_grad_(False)  # stage 2: the intention network is frozen
+        hidden_dim = net.cfg.lstm
+    pnse = PNSE(PNSEConfig(hidden_dim=hidden_dim, width=args.width))
     update = 0
     if args.resume:
-        loaded, ck = load_pnse(args.resume, hidden_dim=net.cfg.lstm)
+        loaded, ck = load_pnse(args.resume, hidden_dim=hidden_dim)
         pnse.load_state_dict(loaded.state_dict())
         update = ck["step"]
     optimizer = torch.optim.Adam(pnse.parameters(), lr=args.learning_rate)
@@ -96,7 +117,7 @@ def train(args: ReinforceArgs, progress=None) -> dict:
             break
         # ---- ALGO LOGIC: one episode per env -------------------------------------------
         env.reset(args.seed * 100_003 + update)
-        policy = IntentionPolicy(net, env)
+        policy = GreedyIntentions(env, hidden_dim) if greedy else IntentionPolicy(net, env)
         team = np.zeros((T, E))
         supers = np.zeros((T, E))
         alive = np.ones(E, bool)  # env still in this update's episode
@@ -149,8 +170,8 @@ def train(args: ReinforceArgs, progress=None) -> dict:
             loss.backward()
             torch.nn.utils.clip_grad_norm_(pnse.parameters(), 1.0)
             optimizer.step()
-            p = logp.exp()
-            ent_v = float(-(p * logp.masked_fill(~torch.isfinite(logp), 0)).sum(1).mean())
+            lp = logp.detach().masked_fill(~torch.isfinite(logp), 0)
+            ent_v = float(-(lp.exp() * lp).sum(1).mean())
             loss_v, n_dec = float(loss), len(t_idx)
         update += 1
 
