@@ -40,6 +40,23 @@ def add_parser(subparsers: Any) -> None:
     )
     add_dataclass_flags(pp, ReinforceArgs)
     pp.set_defaults(func=run_pnse)
+    pc = sub.add_parser(
+        "curve",
+        help="learning curve of a stage-1 run (re-evaluates its checkpoints)",
+        description="Evaluate every ckpt_*.pt of a stage-1 run directory on fixed ablation "
+        "instances (test mode, max-id) and plot SR against agent-steps beside the training "
+        "reward. Example: dpcn train curve runs/intention --out docs/learning_curve.png",
+    )
+    pc.add_argument("run_dir", help="directory written by `dpcn train intention`")
+    pc.add_argument("--out", default="learning_curve.png", help="PNG to write")
+    pc.add_argument(
+        "--settings",
+        default="8a_40x40_d30,32a_40x40_d30",
+        help="ablation settings to evaluate on (comma list)",
+    )
+    pc.add_argument("--instances", type=int, default=40, help="instances per setting")
+    pc.add_argument("--json", default=None, help="also write the points as JSON")
+    pc.set_defaults(func=run_curve)
 
 
 def run_intention(ns: argparse.Namespace) -> int:
@@ -119,4 +136,22 @@ def run_pnse(ns: argparse.Namespace) -> int:
 
         result = train(args, progress=update)
     console.print(f"done: {result['updates']} updates; checkpoint {result['checkpoint']}")
+    return 0
+
+
+def run_curve(ns: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from dpcn.train.curve import main
+
+    console = Console()
+    rows = main(
+        ns.run_dir,
+        ns.out,
+        ns.settings.split(","),
+        ns.instances,
+        ns.json,
+        progress=lambda r: console.print(r),
+    )
+    console.print(f"{len(rows)} checkpoints; wrote {ns.out}")
     return 0
