@@ -56,6 +56,13 @@ def add_parser(subparsers: Any) -> None:
     )
     pc.add_argument("--instances", type=int, default=40, help="instances per setting")
     pc.add_argument("--json", default=None, help="also write the points as JSON")
+    pc.add_argument("--every", type=int, default=1, help="evaluate every K-th checkpoint")
+    pc.add_argument(
+        "--seed",
+        type=int,
+        default=1,
+        help="suite seed of the instances (default 1: not the seed 0 of reports)",
+    )
     pc.set_defaults(func=run_curve)
 
 
@@ -152,6 +159,8 @@ def run_curve(ns: argparse.Namespace) -> int:
         ns.instances,
         ns.json,
         progress=lambda r: console.print(r),
+        every=ns.every,
+        seed=ns.seed,
     )
     console.print(f"{len(rows)} checkpoints; wrote {ns.out}")
     return 0

@@ -25,14 +25,23 @@ def checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
-def evaluate(run_dir: Path, settings: list[str], instances: int, progress=None) -> list[dict]:
+def evaluate(
+    run_dir: Path, settings: list[str], instances: int, progress=None, every: int = 1, seed: int = 0
+) -> list[dict]:
+    """Every `every`-th checkpoint (and the last) on the first `instances` instances of the
+    ablation settings of suite seed `seed` (pick checkpoints on another seed than the one
+    you report on)."""
     suite = get_suite("ablation")
     chosen = select_settings(suite, settings, instances)
     rows = []
-    for step, path in checkpoints(run_dir):
+    found = checkpoints(run_dir)
+    picked = [c for k, c in enumerate(found) if k % every == 0 or k == len(found) - 1]
+    for step, path in picked:
         row = {"agent_steps": step, "checkpoint": str(path)}
         for s in chosen:
-            opt = RunOptions(suite="ablation", policy=f"checkpoint:{path}", winner="max-id")
+            opt = RunOptions(
+                suite="ablation", policy=f"checkpoint:{path}", winner="max-id", seed=seed
+            )
             rec = run_setting(s, opt)
             row[f"sr_{s.name}"] = rec["sr"]
             row[f"el_{s.name}"] = rec["el"]
@@ -73,9 +82,16 @@ def plot(run_dir: Path, rows: list[dict], out: Path) -> None:
 
 
 def main(
-    run_dir: str, out: str, settings: list[str], instances: int, json_out: str | None, progress=None
+    run_dir: str,
+    out: str,
+    settings: list[str],
+    instances: int,
+    json_out: str | None,
+    progress=None,
+    every: int = 1,
+    seed: int = 0,
 ) -> list[dict]:
-    rows = evaluate(Path(run_dir), settings, instances, progress)
+    rows = evaluate(Path(run_dir), settings, instances, progress, every, seed)
     plot(Path(run_dir), rows, Path(out))
     if json_out:
         Path(json_out).write_text(json.dumps(rows, indent=2))
