@@ -45,29 +45,119 @@ pub fn write_observations(inp: &ObsInput, obs: &mut [f32], vec: &mut [f32]) {
     let (hh, ww) = (inp.grid.height as f32, inp.grid.width as f32);
     // Divisions hoisted out of the per-agent loop: 1/diagonal and 1/(height + width).
     let scale = (1.0 / (hh * hh + ww * ww).sqrt(), 1.0 / (hh + ww));
+    let n = inp.pos.len();
     for (i, (o, v)) in obs
         .chunks_exact_mut(per)
         .zip(vec.chunks_exact_mut(VEC_LEN))
         .enumerate()
     {
-        // A literal 3 lets the compiler unroll the window loops for the default FOV.
+        // Each agent reads its own distance field: on big maps those lines are cache
+        // misses, so ask for the next agents' ones early.
+        if PREFETCH && i + PREFETCH_AHEAD < n {
+            prefetch_agent(inp, i + PREFETCH_AHEAD);
+        }
+        let (pr, pc) = inp.grid.row_col(inp.pos[i]);
+        let rc = (pr as i32, pc as i32);
         if inp.fov == 3 {
-            write_agent(inp, i, 3, scale, o, v);
+            write_window3(inp, i, rc, o.try_into().unwrap());
         } else {
-            write_agent(inp, i, inp.fov, scale, o, v);
+            write_window(inp, i, inp.fov, o);
+        }
+        write_vector(inp, i, rc, scale, v);
+    }
+}
+
+const PREFETCH_AHEAD: usize = 4;
+const PREFETCH: bool = true;
+
+/// Prefetch the heuristic bits around agent `i` and its distance at its cell.
+#[inline(always)]
+fn prefetch_agent(inp: &ObsInput, i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let cells = inp.grid.cells();
+        let w = inp.grid.width;
+        let field = inp.dist.field_of[i] as usize * cells;
+        let p = inp.pos[i] as usize;
+        let bits = inp.dist.bits.as_ptr();
+        let dist = inp.dist.dist.as_ptr();
+        // Indices stay inside the field (wrapping_add never dereferences; prefetch of
+        // any address is harmless, but keep them in bounds anyway).
+        let up = field + p.saturating_sub(w);
+        let down = field + (p + w).min(cells - 1);
+        let occ = inp.occ.as_ptr();
+        // SAFETY: prefetch hints do not access memory architecturally.
+        unsafe {
+            _mm_prefetch::<_MM_HINT_T0>(bits.wrapping_add(up) as *const i8);
+            _mm_prefetch::<_MM_HINT_T0>(bits.wrapping_add(field + p) as *const i8);
+            _mm_prefetch::<_MM_HINT_T0>(bits.wrapping_add(down) as *const i8);
+            _mm_prefetch::<_MM_HINT_T0>(dist.wrapping_add(field + p) as *const i8);
+            // the occupancy rows (shared by all agents, but evicted by the fields)
+            _mm_prefetch::<_MM_HINT_T0>(occ.wrapping_add(up - field) as *const i8);
+            _mm_prefetch::<_MM_HINT_T0>(occ.wrapping_add(p) as *const i8);
+            _mm_prefetch::<_MM_HINT_T0>(occ.wrapping_add(down - field) as *const i8);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (inp, i);
+    }
+}
+
+/// The F = 3 window, the default. Windows inside the map (the common case) are written
+/// cell by cell without branches or a clearing pass: a branch per obstacle / heuristic
+/// bit mispredicts often on random maps. Same values as `write_window` with f = 3
+/// (checked by a test).
+#[inline(always)]
+fn write_window3(inp: &ObsInput, i: usize, (pr, pc): (i32, i32), o: &mut [f32; 72]) {
+    let g = inp.grid;
+    let (height, width) = (g.height as i32, g.width as i32);
+    if !(pr >= 1 && pc >= 1 && pr + 1 < height && pc + 1 < width) {
+        write_window(inp, i, 3, o);
+        return;
+    }
+    let cells = g.cells();
+    let field = inp.dist.field_of[i] as usize * cells;
+    let bits_of = &inp.dist.bits[field..field + cells];
+    let goal = inp.goals[i] as usize;
+    let w = g.width;
+    let p = inp.pos[i] as usize;
+    // 0.0 / 1.0 from an integer 0 / 1 without a branch (a float select would become
+    // one): 1.0f32 is 0x3f80_0000.
+    let f32_of = |b: bool| f32::from_bits((b as u32).wrapping_neg() & 0x3f80_0000);
+    o[18..27].fill(0.0);
+    for wr in 0..3 {
+        // first cell of window row wr; interior, so the whole row is inside the map
+        let rs = p + wr * w - w - 1;
+        let blocked = &g.blocked[rs..rs + 3];
+        let occ = &inp.occ[rs..rs + 3];
+        let bits = &bits_of[rs..rs + 3];
+        for wc in 0..3 {
+            let k = wr * 3 + wc;
+            let free = !blocked[wc];
+            let j = occ[wc];
+            let agent = free & (j != NONE);
+            let b = bits[wc] & (free as u8).wrapping_neg();
+            o[k] = f32_of(agent);
+            o[9 + k] = f32_of(free & (rs + wc == goal));
+            o[27 + k] = f32_of(!free);
+            o[36 + k] = f32_of(b & 1 != 0);
+            o[45 + k] = f32_of(b & 2 != 0);
+            o[54 + k] = f32_of(b & 4 != 0);
+            o[63 + k] = f32_of(b & 8 != 0);
+            if agent && j as usize != i {
+                let (gr, gc) = inp.goal_rc[j as usize];
+                let vr = (gr - pr).clamp(-1, 1) + 1;
+                let vc = (gc - pc).clamp(-1, 1) + 1;
+                o[18 + (vr * 3 + vc) as usize] = 1.0;
+            }
         }
     }
 }
 
-#[inline(always)]
-fn write_agent(
-    inp: &ObsInput,
-    i: usize,
-    f: usize,
-    scale: (f32, f32),
-    o: &mut [f32],
-    v: &mut [f32],
-) {
+/// The window for any odd F.
+fn write_window(inp: &ObsInput, i: usize, f: usize, o: &mut [f32]) {
     let ff = f * f;
     let h = (f / 2) as i32;
     let g = inp.grid;
@@ -117,6 +207,11 @@ fn write_agent(
             }
         }
     }
+}
+
+/// The vector v_i.
+#[inline(always)]
+fn write_vector(inp: &ObsInput, i: usize, (pr, pc): (i32, i32), scale: (f32, f32), v: &mut [f32]) {
     let (gr, gc) = inp.goal_rc[i];
     let (dr, dc) = ((gr - pr) as f32, (gc - pc) as f32);
     let euclid = (dr * dr + dc * dc).sqrt();
@@ -129,6 +224,7 @@ fn write_agent(
         v[1] = 0.0;
     }
     v[2] = euclid * scale.0;
+    let field = inp.dist.field_of[i] as usize * inp.grid.cells();
     let d = inp.dist.dist[field + inp.pos[i] as usize];
     v[3] = if d == NONE { 1.0 } else { d as f32 * scale.1 };
     v[4] = inp.last_reward[i];
@@ -136,12 +232,67 @@ fn write_agent(
     for a in 0..5 {
         v[5 + a] = if last == a { 1.0 } else { 0.0 };
     }
-    v[10] = if inp.pos[i] == goal { 1.0 } else { 0.0 };
+    v[10] = if inp.pos[i] == inp.goals[i] { 1.0 } else { 0.0 };
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn fast_3x3_window_equals_the_general_one() {
+        let mut rng = Rng::from_keys(&[11]);
+        for case in 0..300 {
+            let (h, w) = (1 + rng.below(9) as usize, 1 + rng.below(9) as usize);
+            let mut g = Grid::new(h, w).unwrap();
+            for b in g.blocked.iter_mut() {
+                *b = rng.below(4) == 0;
+            }
+            let free: Vec<Cell> = (0..g.cells() as Cell).filter(|&c| g.is_free(c)).collect();
+            if free.is_empty() {
+                continue;
+            }
+            let n = 1 + rng.below(free.len() as u64) as usize;
+            let mut cells = free.clone();
+            rng.shuffle(&mut cells);
+            let pos = cells[..n].to_vec();
+            rng.shuffle(&mut cells);
+            // goals may repeat (shared fields) in this test
+            let goals: Vec<Cell> = (0..n)
+                .map(|k| cells[k % cells.len().min(3 + case % 5)])
+                .collect();
+            let mut occ = vec![NONE; g.cells()];
+            for (i, &p) in pos.iter().enumerate() {
+                occ[p as usize] = i as u32;
+            }
+            let mut dist = DistTable::default();
+            dist.rebuild(&g, &goals);
+            let goal_rc: Vec<(i32, i32)> = goals
+                .iter()
+                .map(|&c| (g.row_col(c).0 as i32, g.row_col(c).1 as i32))
+                .collect();
+            let inp = ObsInput {
+                grid: &g,
+                pos: &pos,
+                goals: &goals,
+                goal_rc: &goal_rc,
+                occ: &occ,
+                dist: &dist,
+                last_reward: &vec![0.0; n],
+                last_action: &vec![0; n],
+                fov: 3,
+            };
+            for i in 0..n {
+                let mut fast = [7.0f32; 72];
+                let mut slow = [7.0f32; 72];
+                let (r, c) = g.row_col(pos[i]);
+                write_window3(&inp, i, (r as i32, c as i32), &mut fast);
+                write_window(&inp, i, 3, &mut slow);
+                assert_eq!(fast, slow, "case {case} agent {i}");
+            }
+        }
+    }
 
     #[test]
     fn channels_on_a_hand_built_scene() {

@@ -69,8 +69,22 @@ pub fn choose_intentions(
     out: &mut [u8],
 ) -> Result<()> {
     for (i, slot) in out.iter_mut().enumerate() {
-        let p = &probs[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS];
-        let sum = check_probs(p, first_agent + i)?;
+        let p: &[f32; NUM_ACTIONS] = probs[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS]
+            .try_into()
+            .unwrap();
+        // Fast check without an early return per action: `0 <= x <= MAX` is false for NaN,
+        // negatives and infinities. The sum is the one `check_probs` computes (same
+        // order; starting from 0.0 only changes the sign of a zero sum, an error either
+        // way); on any doubt the full check runs and names the problem.
+        let ok = p
+            .iter()
+            .fold(true, |ok, &x| ok & (0.0..=f32::MAX).contains(&x));
+        let sum = p[1..].iter().fold(p[0], |s, &x| s + x);
+        let sum = if ok && sum > 0.0 {
+            sum
+        } else {
+            check_probs(p, first_agent + i)?
+        };
         let mut chosen = 0;
         if sample {
             let u = rng.next_f32() * sum;

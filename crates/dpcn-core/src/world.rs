@@ -7,7 +7,10 @@
 //! and every random draw of episode g are a function of (seed, g) and the env's
 //! instance source alone, so results do not depend on thread count or env order.
 
-use std::sync::Arc;
+use std::any::Any;
+use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -498,11 +501,17 @@ impl Env {
 }
 
 /// Hands disjoint per-env ranges of one buffer to rayon tasks.
-#[derive(Clone, Copy)]
 struct SharedMut<T> {
     ptr: *mut T,
     len: usize,
 }
+// Manual impls: the derives would require `T: Copy`.
+impl<T> Clone for SharedMut<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for SharedMut<T> {}
 unsafe impl<T: Send> Send for SharedMut<T> {}
 unsafe impl<T: Send> Sync for SharedMut<T> {}
 
@@ -518,6 +527,134 @@ impl<T> SharedMut<T> {
     unsafe fn range<'a>(self, start: usize, len: usize) -> &'a mut [T] {
         assert!(start + len <= self.len);
         std::slice::from_raw_parts_mut(self.ptr.add(start), len)
+    }
+}
+
+// Rough per-agent costs of the per-step calls (ns, one core), used only to decide
+// whether a call is worth handing to the pool (`for_each_env`).
+const WORK_RESET_NS: usize = 50_000;
+const WORK_OBSERVE_NS: usize = 30;
+const WORK_GREEDY_NS: usize = 3;
+const WORK_EXPERT_NS: usize = 100;
+const WORK_INTEND_NS: usize = 10;
+const WORK_NEGOTIATE_NS: usize = 15;
+const WORK_EXECUTE_NS: usize = 10;
+/// Per decision set, for builtin_winners / resolve.
+const WORK_WINNER_NS: usize = 20;
+/// Below this much estimated work a call runs on the calling thread alone: waking pool
+/// workers (a futex wake, then the worker must get scheduled) costs microseconds.
+const PAR_MIN_WORK_NS: usize = 6_000;
+
+/// One parallel call: chunks of envs claimed from a counter by the caller and helpers.
+struct Claim {
+    next: AtomicUsize,
+    done: AtomicUsize,
+    chunks: usize,
+    /// The call's per-chunk body; its lifetime is erased, see `for_each_env`.
+    body: *const (dyn Fn(usize) + Sync + 'static),
+}
+
+// SAFETY: `body` is only called for claimed chunks (index < chunks), all of which finish
+// before `for_each_env` returns (it waits for `done == chunks`); the closure it points to
+// is `Sync`. A helper that starts late claims an index >= chunks and touches only the
+// counters, which the `Arc` keeps alive.
+unsafe impl Send for Claim {}
+unsafe impl Sync for Claim {}
+
+impl Claim {
+    fn work(&self) {
+        loop {
+            let k = self.next.fetch_add(1, Ordering::Relaxed);
+            if k >= self.chunks {
+                return;
+            }
+            // SAFETY: see the impl Send above; the body catches panics, so `done` is
+            // always counted.
+            unsafe { (*self.body)(k) };
+            self.done.fetch_add(1, Ordering::Release);
+        }
+    }
+}
+
+/// Run `f` on every env. Small calls (estimated `work_ns` below `PAR_MIN_WORK_NS`, one
+/// thread, one env) run on the calling thread alone. Otherwise the calling thread works
+/// through the envs itself while up to `threads - 1` pool workers join in, each claiming
+/// the next chunk of envs from a shared counter; the caller never waits for a worker that
+/// has not started yet (it would find nothing left and leave), only for chunks already
+/// claimed. Each env's work reads and writes that env (and its own buffer ranges) alone,
+/// so results do not depend on who ran which env. Errors: the one of the lowest env
+/// index; a panic in any env is re-raised on the caller once every claimed chunk is done.
+fn for_each_env<F>(
+    pool: &rayon::ThreadPool,
+    threads: usize,
+    envs: &mut [Env],
+    work_ns: usize,
+    f: F,
+) -> Result<()>
+where
+    F: Fn(&mut Env) -> Result<()> + Sync,
+{
+    let n = envs.len();
+    if threads <= 1 || n < 2 || work_ns < PAR_MIN_WORK_NS {
+        return envs.iter_mut().try_for_each(f);
+    }
+    let chunk = (n / (threads * 8)).max(1);
+    let chunks = n.div_ceil(chunk);
+    let base = SharedMut::new(envs);
+    let error: Mutex<Option<(usize, Error)>> = Mutex::new(None);
+    let panic: Mutex<Option<Box<dyn Any + Send>>> = Mutex::new(None);
+    let body = |k: usize| {
+        let start = k * chunk;
+        let len = chunk.min(n - start);
+        // SAFETY: chunk k is claimed by exactly one thread.
+        let part = unsafe { base.range(start, len) };
+        for (j, env) in part.iter_mut().enumerate() {
+            match catch_unwind(AssertUnwindSafe(|| f(env))) {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => {
+                    let mut slot = error.lock().unwrap_or_else(|p| p.into_inner());
+                    if slot.as_ref().is_none_or(|(i, _)| start + j < *i) {
+                        *slot = Some((start + j, e));
+                    }
+                }
+                Err(p) => {
+                    let mut slot = panic.lock().unwrap_or_else(|p| p.into_inner());
+                    slot.get_or_insert(p);
+                }
+            }
+        }
+    };
+    let body_ref: &(dyn Fn(usize) + Sync) = &body;
+    // SAFETY: lifetime erasure only; `Claim::work` calls it for claimed chunks alone, and
+    // this function returns only after all of them are done (the wait below).
+    let body_ptr: *const (dyn Fn(usize) + Sync + 'static) =
+        unsafe { std::mem::transmute::<&(dyn Fn(usize) + Sync), _>(body_ref) };
+    let claim = Arc::new(Claim {
+        next: AtomicUsize::new(0),
+        done: AtomicUsize::new(0),
+        chunks,
+        body: body_ptr,
+    });
+    for _ in 1..threads.min(chunks) {
+        let c = Arc::clone(&claim);
+        pool.spawn(move || c.work());
+    }
+    claim.work();
+    let mut spins = 0u32;
+    while claim.done.load(Ordering::Acquire) < chunks {
+        if spins < 1 << 12 {
+            std::hint::spin_loop();
+            spins += 1;
+        } else {
+            std::thread::yield_now();
+        }
+    }
+    if let Some(p) = panic.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        resume_unwind(p);
+    }
+    match error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        Some((_, e)) => Err(e),
+        None => Ok(()),
     }
 }
 
@@ -590,8 +727,9 @@ impl World {
         obs_len(self.cfg.fov)
     }
 
-    fn min_len(&self) -> usize {
-        (self.envs.len() / (self.threads * 4)).max(1)
+    /// Estimated nanoseconds of `per_agent_ns` work for every agent (see `for_each_env`).
+    fn work(&self, per_agent_ns: usize) -> usize {
+        self.num_agents() * per_agent_ns
     }
 
     /// Start episode e of every env e (global indices 0..E). With a budget smaller than
@@ -600,20 +738,15 @@ impl World {
         self.seed = seed;
         self.total_episodes = total_episodes;
         let cfg = &self.cfg;
-        let min_len = self.min_len();
-        let envs = &mut self.envs;
-        self.pool.install(|| {
-            envs.par_iter_mut()
-                .with_min_len(min_len)
-                .try_for_each(|env| {
-                    env.finished.clear();
-                    let g = env.index as u64;
-                    if total_episodes.is_some_and(|t| g >= t) {
-                        env.active = false;
-                        return Ok(());
-                    }
-                    env.load(cfg, seed, g)
-                })
+        let work = self.num_agents() * WORK_RESET_NS;
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            env.finished.clear();
+            let g = env.index as u64;
+            if total_episodes.is_some_and(|t| g >= t) {
+                env.active = false;
+                return Ok(());
+            }
+            env.load(cfg, seed, g)
         })
     }
 
@@ -627,79 +760,65 @@ impl World {
         self.check_agent_buf("obs", obs.len(), per)?;
         self.check_agent_buf("vec", vec.len(), VEC_LEN)?;
         let (o, v) = (SharedMut::new(obs), SharedMut::new(vec));
-        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
-        let envs = &self.envs;
+        let (cfg, offsets, work) = (&self.cfg, &self.offsets, self.work(WORK_OBSERVE_NS));
         // Inactive envs keep their last observation, as in step_fused.
-        self.pool.install(|| {
-            envs.par_iter()
-                .with_min_len(min_len)
-                .filter(|env| env.active)
-                .for_each(|env| {
-                    let (a, n) = (offsets[env.index], env.agents);
-                    // SAFETY: env e writes only agents offsets[e]..offsets[e+1].
-                    let (os, vs) =
-                        unsafe { (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN)) };
-                    env.observe(cfg, os, vs);
-                })
-        });
-        Ok(())
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            if env.active {
+                let (a, n) = (offsets[env.index], env.agents);
+                // SAFETY: env e writes only agents offsets[e]..offsets[e+1].
+                let (os, vs) =
+                    unsafe { (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN)) };
+                env.observe(cfg, os, vs);
+            }
+            Ok(())
+        })
     }
 
     /// Greedy p_i of every agent (5 floats each).
     pub fn greedy_probs(&mut self, probs: &mut [f32]) -> Result<()> {
         self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
         let p = SharedMut::new(probs);
-        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
-        let envs = &self.envs;
-        self.pool.install(|| {
-            envs.par_iter().with_min_len(min_len).for_each(|env| {
-                let (a, n) = (offsets[env.index], env.agents);
-                // SAFETY: disjoint per-env ranges.
-                let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
-                env.greedy_probs(cfg.greedy_eps, ps);
-            })
-        });
-        Ok(())
+        let (cfg, offsets, work) = (&self.cfg, &self.offsets, self.work(WORK_GREEDY_NS));
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            let (a, n) = (offsets[env.index], env.agents);
+            // SAFETY: disjoint per-env ranges.
+            let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
+            env.greedy_probs(cfg.greedy_eps, ps);
+            Ok(())
+        })
     }
 
     /// The PIBT expert's joint move for every agent, as one-hot p_i.
     pub fn expert_probs(&mut self, probs: &mut [f32]) -> Result<()> {
         self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
         let p = SharedMut::new(probs);
-        let (offsets, min_len) = (&self.offsets, self.min_len());
-        let envs = &mut self.envs;
-        self.pool.install(|| {
-            envs.par_iter_mut()
-                .with_min_len(min_len)
-                .filter(|env| env.active)
-                .for_each(|env| {
-                    let (a, n) = (offsets[env.index], env.agents);
-                    // SAFETY: disjoint per-env ranges.
-                    let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
-                    env.expert_probs(ps);
-                })
-        });
-        Ok(())
+        let (offsets, work) = (&self.offsets, self.work(WORK_EXPERT_NS));
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            if env.active {
+                let (a, n) = (offsets[env.index], env.agents);
+                // SAFETY: disjoint per-env ranges.
+                let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
+                env.expert_probs(ps);
+            }
+            Ok(())
+        })
     }
 
     /// Choose intentions from p_i (sampled or argmax) and begin negotiation.
     pub fn intend(&mut self, probs: &[f32], sample: bool) -> Result<()> {
         self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
-        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
-        let envs = &mut self.envs;
-        self.pool.install(|| {
-            envs.par_iter_mut()
-                .with_min_len(min_len)
-                .filter(|env| env.active)
-                .try_for_each(|env| {
-                    let (a, n) = (offsets[env.index], env.agents);
-                    env.intend(
-                        cfg,
-                        &probs[a * NUM_ACTIONS..(a + n) * NUM_ACTIONS],
-                        sample,
-                        a,
-                    )
-                })
+        let (cfg, offsets, work) = (&self.cfg, &self.offsets, self.work(WORK_INTEND_NS));
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            if !env.active {
+                return Ok(());
+            }
+            let (a, n) = (offsets[env.index], env.agents);
+            env.intend(
+                cfg,
+                &probs[a * NUM_ACTIONS..(a + n) * NUM_ACTIONS],
+                sample,
+                a,
+            )
         })
     }
 
@@ -720,16 +839,13 @@ impl World {
         ensure_len("set_members", members_out.len(), cap * MAX_SET)?;
         ensure_len("set_kind", kind_out.len(), cap)?;
         ensure_len("set_cell", cell_out.len(), cap)?;
-        let (cfg, min_len) = (&self.cfg, self.min_len());
-        let envs = &mut self.envs;
-        self.pool.install(|| {
-            envs.par_iter_mut()
-                .with_min_len(min_len)
-                .filter(|env| env.active && env.neg.phase == Phase::Idle)
-                .for_each(|env| {
-                    env.next_decisions(cfg);
-                })
-        });
+        let (cfg, work) = (&self.cfg, self.work(WORK_NEGOTIATE_NS));
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            if env.active && env.neg.phase == Phase::Idle {
+                env.next_decisions(cfg);
+            }
+            Ok(())
+        })?;
         self.set_offsets[0] = 0;
         for (e, env) in self.envs.iter().enumerate() {
             let k = if env.active && env.neg.phase == Phase::Pending {
@@ -785,31 +901,28 @@ impl World {
         let total = *self.set_offsets.last().unwrap();
         ensure_len("winners", out.len(), total)?;
         let w = SharedMut::new(out);
-        let (cfg, so, min_len) = (&self.cfg, &self.set_offsets, self.min_len());
-        let envs = &mut self.envs;
-        self.pool.install(|| {
-            envs.par_iter_mut().with_min_len(min_len).for_each(|env| {
-                let (a, n) = (so[env.index], so[env.index + 1] - so[env.index]);
-                if n == 0 {
-                    return;
-                }
-                let mut tmp = [0u8; 64];
-                let mut big = Vec::new();
-                let buf: &mut [u8] = if n <= tmp.len() {
-                    &mut tmp[..n]
-                } else {
-                    big.resize(n, 0);
-                    &mut big
-                };
-                env.builtin_winners(cfg, rule, buf);
-                // SAFETY: disjoint per-env ranges of the winners buffer.
-                let ws = unsafe { w.range(a, n) };
-                for (o, &b) in ws.iter_mut().zip(buf.iter()) {
-                    *o = b as i32;
-                }
-            })
-        });
-        Ok(())
+        let (cfg, so, work) = (&self.cfg, &self.set_offsets, total * WORK_WINNER_NS);
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            let (a, n) = (so[env.index], so[env.index + 1] - so[env.index]);
+            if n == 0 {
+                return Ok(());
+            }
+            let mut tmp = [0u8; 64];
+            let mut big = Vec::new();
+            let buf: &mut [u8] = if n <= tmp.len() {
+                &mut tmp[..n]
+            } else {
+                big.resize(n, 0);
+                &mut big
+            };
+            env.builtin_winners(cfg, rule, buf);
+            // SAFETY: disjoint per-env ranges of the winners buffer.
+            let ws = unsafe { w.range(a, n) };
+            for (o, &b) in ws.iter_mut().zip(buf.iter()) {
+                *o = b as i32;
+            }
+            Ok(())
+        })
     }
 
     /// Apply winners (member indices, one per set handed out by `conflict_sets`).
@@ -843,29 +956,24 @@ impl World {
                 }
             }
         }
-        let (cfg, so, min_len) = (&self.cfg, &self.set_offsets, self.min_len());
-        let envs = &mut self.envs;
-        let r = self.pool.install(|| {
-            envs.par_iter_mut()
-                .with_min_len(min_len)
-                .try_for_each(|env| {
-                    let (a, b) = (so[env.index], so[env.index + 1]);
-                    if a == b {
-                        return Ok(());
-                    }
-                    let mut tmp = [0u8; 64];
-                    let mut big = Vec::new();
-                    let buf: &mut [u8] = if b - a <= tmp.len() {
-                        &mut tmp[..b - a]
-                    } else {
-                        big.resize(b - a, 0);
-                        &mut big
-                    };
-                    for (o, &w) in buf.iter_mut().zip(&winners[a..b]) {
-                        *o = w as u8;
-                    }
-                    env.apply_winners(cfg, buf)
-                })
+        let (cfg, so, work) = (&self.cfg, &self.set_offsets, total * WORK_WINNER_NS);
+        let r = for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            let (a, b) = (so[env.index], so[env.index + 1]);
+            if a == b {
+                return Ok(());
+            }
+            let mut tmp = [0u8; 64];
+            let mut big = Vec::new();
+            let buf: &mut [u8] = if b - a <= tmp.len() {
+                &mut tmp[..b - a]
+            } else {
+                big.resize(b - a, 0);
+                &mut big
+            };
+            for (o, &w) in buf.iter_mut().zip(&winners[a..b]) {
+                *o = w as u8;
+            }
+            env.apply_winners(cfg, buf)
         });
         self.set_offsets.fill(0);
         r
@@ -880,15 +988,13 @@ impl World {
                 "PNSE winners come from the network; drive negotiation round by round",
             ));
         }
-        let (cfg, min_len) = (&self.cfg, self.min_len());
-        let envs = &mut self.envs;
-        self.pool.install(|| {
-            envs.par_iter_mut()
-                .with_min_len(min_len)
-                .filter(|env| env.active)
-                .for_each(|env| env.negotiate(cfg, rule))
-        });
-        Ok(())
+        let (cfg, work) = (&self.cfg, self.work(WORK_NEGOTIATE_NS));
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            if env.active {
+                env.negotiate(cfg, rule);
+            }
+            Ok(())
+        })
     }
 
     /// Execute the joint move of every active env. `rewards` (one per agent) when
@@ -907,34 +1013,31 @@ impl World {
         ensure_len("dones", dones.len(), self.num_envs())?;
         let rw = rewards.map(SharedMut::new);
         let d = SharedMut::new(dones);
-        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
+        let (cfg, offsets, work) = (&self.cfg, &self.offsets, self.work(WORK_EXECUTE_NS));
         let (seed, total, stride) = (self.seed, self.total_episodes, self.envs.len() as u64);
-        let envs = &mut self.envs;
-        self.pool.install(|| {
-            envs.par_iter_mut()
-                .with_min_len(min_len)
-                .try_for_each(|env| {
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            {
+                // SAFETY: disjoint per-env ranges.
+                let done_slot = unsafe { &mut d.range(env.index, 1)[0] };
+                *done_slot = 0;
+                if !env.active {
+                    return Ok(());
+                }
+                let (a, n) = (offsets[env.index], env.agents);
+                let r = match rw {
                     // SAFETY: disjoint per-env ranges.
-                    let done_slot = unsafe { &mut d.range(env.index, 1)[0] };
-                    *done_slot = 0;
-                    if !env.active {
-                        return Ok(());
+                    Some(p) => Some(unsafe { p.range(a, n) }),
+                    None => None,
+                };
+                let done = env.execute(cfg, r)?;
+                if done {
+                    *done_slot = 1;
+                    if autoreset {
+                        advance(env, cfg, seed, stride, total)?;
                     }
-                    let (a, n) = (offsets[env.index], env.agents);
-                    let r = match rw {
-                        // SAFETY: disjoint per-env ranges.
-                        Some(p) => Some(unsafe { p.range(a, n) }),
-                        None => None,
-                    };
-                    let done = env.execute(cfg, r)?;
-                    if done {
-                        *done_slot = 1;
-                        if autoreset {
-                            advance(env, cfg, seed, stride, total)?;
-                        }
-                    }
-                    Ok(())
-                })
+                }
+                Ok(())
+            }
         })
     }
 
@@ -974,46 +1077,50 @@ impl World {
             SharedMut::new(obs),
             SharedMut::new(vec),
         );
-        let (cfg, offsets, min_len) = (&self.cfg, &self.offsets, self.min_len());
+        let (cfg, offsets) = (&self.cfg, &self.offsets);
+        let work =
+            self.work(WORK_INTEND_NS + WORK_NEGOTIATE_NS + WORK_EXECUTE_NS + WORK_OBSERVE_NS);
         let (seed, total, stride) = (self.seed, self.total_episodes, self.envs.len() as u64);
-        let envs = &mut self.envs;
-        self.pool.install(|| {
-            envs.par_iter_mut()
-                .with_min_len(min_len)
-                .try_for_each(|env| {
-                    // SAFETY: every buffer range below belongs to this env alone.
-                    let done_slot = unsafe { &mut d.range(env.index, 1)[0] };
-                    *done_slot = 0;
-                    if !env.active {
-                        return Ok(());
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            {
+                // SAFETY: every buffer range below belongs to this env alone.
+                let done_slot = unsafe { &mut d.range(env.index, 1)[0] };
+                *done_slot = 0;
+                if !env.active {
+                    return Ok(());
+                }
+                let (a, n) = (offsets[env.index], env.agents);
+                env.intend(
+                    cfg,
+                    &probs[a * NUM_ACTIONS..(a + n) * NUM_ACTIONS],
+                    sample,
+                    a,
+                )?;
+                env.negotiate(cfg, rule);
+                let r = match rw {
+                    Some(p) => Some(unsafe { p.range(a, n) }),
+                    None => None,
+                };
+                if env.execute(cfg, r)? {
+                    *done_slot = 1;
+                    if autoreset {
+                        advance(env, cfg, seed, stride, total)?;
                     }
-                    let (a, n) = (offsets[env.index], env.agents);
-                    env.intend(
-                        cfg,
-                        &probs[a * NUM_ACTIONS..(a + n) * NUM_ACTIONS],
-                        sample,
-                        a,
-                    )?;
-                    env.negotiate(cfg, rule);
-                    let r = match rw {
-                        Some(p) => Some(unsafe { p.range(a, n) }),
-                        None => None,
-                    };
-                    if env.execute(cfg, r)? {
-                        *done_slot = 1;
-                        if autoreset {
-                            advance(env, cfg, seed, stride, total)?;
-                        }
-                    }
-                    if env.active {
-                        let (os, vs) = unsafe {
-                            (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN))
-                        };
-                        env.observe(cfg, os, vs);
-                    }
-                    Ok(())
-                })
+                }
+                if env.active {
+                    let (os, vs) =
+                        unsafe { (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN)) };
+                    env.observe(cfg, os, vs);
+                }
+                Ok(())
+            }
         })
+    }
+
+    /// How many finished episodes `take_episodes` would return now (cheap: lets a
+    /// caller skip building an empty result on the many steps where none ended).
+    pub fn finished_count(&self) -> usize {
+        self.envs.iter().map(|e| e.finished.len()).sum()
     }
 
     /// Finished episodes since the last call, ordered by global episode index.
@@ -1025,6 +1132,21 @@ impl World {
             .collect();
         out.sort_by_key(|r| r.episode);
         out
+    }
+
+    /// Every agent's current proposal in the negotiation (its intention, or what it
+    /// re-sampled or was stopped to; 0 before `intend`), as action indices. PNSE reads
+    /// these between rounds.
+    pub fn intentions(&self, out: &mut [i32]) -> Result<()> {
+        self.check_agent_buf("intentions", out.len(), 1)?;
+        for env in &self.envs {
+            let a = self.offsets[env.index];
+            let cur = &env.neg.intention;
+            for i in 0..env.agents {
+                out[a + i] = cur.get(i).copied().unwrap_or(0) as i32;
+            }
+        }
+        Ok(())
     }
 
     /// Positions (row, col) of every agent, flattened.
@@ -1081,5 +1203,99 @@ pub fn advance(
         Ok(())
     } else {
         env.load(cfg, seed, next)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::instance::parse_source;
+
+    fn world(envs: usize, agents: usize, threads: usize) -> World {
+        let src = parse_source("random:24x24:0.2", agents).unwrap();
+        let cfg = WorldConfig {
+            max_steps: 40,
+            ..Default::default()
+        };
+        World::new(cfg, vec![src; envs], threads).unwrap()
+    }
+
+    /// Enough agents that `step_fused` and `observe` take the parallel path with two
+    /// threads; every buffer and record must equal the one-thread run.
+    #[test]
+    fn parallel_dispatch_equals_the_calling_thread() {
+        let (envs, agents) = (13, 24);
+        assert!(envs * agents * WORK_OBSERVE_NS >= PAR_MIN_WORK_NS);
+        let mut ws = [world(envs, agents, 1), world(envs, agents, 2)];
+        let n = envs * agents;
+        let per = ws[0].obs_len();
+        type Trace = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<u8>);
+        let mut out: Vec<Trace> = vec![];
+        let mut records = vec![];
+        for w in ws.iter_mut() {
+            w.reset(3, Some(40)).unwrap();
+            let (mut obs, mut vec) = (vec![0.0; n * per], vec![0.0; n * VEC_LEN]);
+            let (mut probs, mut rew, mut dones) = (vec![0.0; n * 5], vec![0.0; n], vec![0; envs]);
+            let mut trace = (vec![], vec![], vec![], vec![]);
+            for _ in 0..120 {
+                w.greedy_probs(&mut probs).unwrap();
+                w.step_fused(
+                    &probs,
+                    true,
+                    WinnerRule::MaxId,
+                    Some(&mut rew),
+                    &mut dones,
+                    &mut obs,
+                    &mut vec,
+                    true,
+                )
+                .unwrap();
+                w.observe(&mut obs, &mut vec).unwrap();
+                trace.0.extend_from_slice(&obs);
+                trace.1.extend_from_slice(&vec);
+                trace.2.extend_from_slice(&rew);
+                trace.3.extend_from_slice(&dones);
+            }
+            out.push(trace);
+            records.push(w.take_episodes());
+        }
+        assert!(out[0] == out[1], "buffers differ between 1 and 2 threads");
+        assert!(!records[0].is_empty());
+        assert_eq!(records[0], records[1]);
+    }
+
+    #[test]
+    fn parallel_dispatch_reports_the_lowest_env_error_and_panics() {
+        let mut w = world(16, 2, 2);
+        w.reset(0, None).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let big = PAR_MIN_WORK_NS;
+        for _ in 0..20 {
+            let r = for_each_env(&pool, 2, &mut w.envs, big, |env| {
+                if env.index % 5 == 3 {
+                    Err(Error::value("env", env.index, "failing on purpose"))
+                } else {
+                    Ok(())
+                }
+            });
+            assert!(r.unwrap_err().to_string().contains("[3]"));
+            let seen = AtomicUsize::new(0);
+            for_each_env(&pool, 2, &mut w.envs, big, |_| {
+                seen.fetch_add(1, Ordering::Relaxed);
+                Ok(())
+            })
+            .unwrap();
+            assert_eq!(seen.into_inner(), 16);
+            let p = catch_unwind(AssertUnwindSafe(|| {
+                for_each_env(&pool, 2, &mut w.envs, big, |env| {
+                    assert!(env.index != 9, "boom");
+                    Ok(())
+                })
+            }));
+            assert!(p.is_err());
+        }
     }
 }

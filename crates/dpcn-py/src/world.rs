@@ -206,6 +206,11 @@ impl PyWorld {
         })
     }
 
+    /// Episodes `take_episodes` would return now.
+    fn finished_count(&self) -> usize {
+        self.inner.finished_count()
+    }
+
     /// Finished episodes since the last call, as columns (ordered by episode).
     fn take_episodes<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let w = &mut self.inner;
@@ -231,6 +236,12 @@ impl PyWorld {
         col!("fallbacks", i64, |r| r.fallbacks as i64);
         col!("reward", f64, |r| r.reward);
         Ok(d)
+    }
+
+    fn intentions(&self, py: Python<'_>, out: &Bound<'_, PyAny>) -> PyResult<()> {
+        let out = Buffers::new().output::<i32>(out, "out", &[self.a()])?;
+        let w = &self.inner;
+        run(py, || w.intentions(out))
     }
 
     fn positions(&self, py: Python<'_>, out: &Bound<'_, PyAny>) -> PyResult<()> {

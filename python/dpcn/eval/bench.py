@@ -3,7 +3,9 @@
 Both sides run uniformly random actions on the same map configuration with a 3x3 view.
 dpcn: uniform probabilities handed to `DPCNEnv.step_fused` (intentions sampled from
 them, test-mode negotiation with max-id, execution, auto-reset, next observation), timed
-over whole steps including resets. It is measured twice: one env (the same single
+per step; like POGEMA's, the number leaves resets out (the timesteps in which an env
+finished and auto-reset are dropped; `dpcn_with_resets_agent_steps_per_s` keeps them).
+It is measured twice: one env (the same single
 instance per process as POGEMA) and E envs in one batched world (`--envs`, how dpcn is
 meant to be driven). POGEMA: `bench/pogema/pogema_bench.py` in its own virtualenv
 (`bench/pogema/setup.sh` makes `.venv-pogema`), env.step time only (resets excluded),
@@ -67,14 +69,26 @@ def dpcn_throughput(
     steps = max(50, agent_steps // (envs * cfg.agents))
     for _ in range(min(steps, 20)):  # warm-up
         env.step_fused(probs, "max-id", True)
-    reps = []
+    reps, reps_all = [], []
+    a = envs * cfg.agents
+    clock, dones = time.perf_counter, env.dones
+    times = np.empty(steps)
+    reset = np.zeros(steps, bool)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(steps):
+        for k in range(steps):
+            t0 = clock()
             env.step_fused(probs, "max-id", True)
-        reps.append(envs * cfg.agents * steps / (time.perf_counter() - t0))
+            times[k] = clock() - t0
+            reset[k] = dones.any()
+        # As POGEMA's number: step time only; a timestep in which an env finished also
+        # ran that env's reset (auto-reset inside step_fused), so it is left out here
+        # and counted in `agent_steps_per_s_with_resets`.
+        clean = times[~reset]
+        reps.append(a * len(clean) / clean.sum())
+        reps_all.append(a * steps / times.sum())
     return {
         "agent_steps_per_s": statistics.median(reps),
+        "agent_steps_per_s_with_resets": statistics.median(reps_all),
         "repeats": reps,
         "steps": steps,
         "envs": envs,
@@ -158,6 +172,7 @@ def run_bench(
                 "size": f"{c.height}x{c.width}",
                 "density": c.density,
                 "dpcn_agent_steps_per_s": d,
+                "dpcn_with_resets_agent_steps_per_s": batched["agent_steps_per_s_with_resets"],
                 "dpcn_1env_agent_steps_per_s": one["agent_steps_per_s"],
                 "pogema_agent_steps_per_s": p,
                 "ratio": d / p if p else None,
