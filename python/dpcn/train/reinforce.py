@@ -172,7 +172,7 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
             optimizer.step()
             lp = logp.detach().masked_fill(~torch.isfinite(logp), 0)
             ent_v = float(-(lp.exp() * lp).sum(1).mean())
-            loss_v, n_dec = float(loss), len(t_idx)
+            loss_v, n_dec = loss.item(), len(t_idx)
         update += 1
 
         # ---- TRY NOT TO MODIFY: logging and checkpoints ----------------------------------
