@@ -1,7 +1,8 @@
 //! Headless rollouts with the built-in greedy policy and a fixed winner rule: the
-//! engine alone, no Python. Episodes run in waves of E (one per env); within a wave
-//! each env plays its whole episode in one rayon task, so no per-step barrier is paid.
-//! Resets are timed apart from the steps.
+//! engine alone, no Python. Env e plays the global episodes e, e+E, e+2E, ... back to
+//! back in one rayon task: no per-step and no per-wave barrier is paid. Resets are timed
+//! apart from the steps: each env sums the time it spent in each, and the wall time is
+//! split between the two in that proportion.
 
 use std::time::Instant;
 
@@ -38,43 +39,43 @@ pub struct RolloutResult {
 
 pub fn run(world: &mut World, opt: &RolloutOptions) -> Result<RolloutResult> {
     let n_envs = world.num_envs() as u64;
-    let waves = opt.episodes.div_ceil(n_envs);
-    let (mut step_seconds, mut reset_seconds) = (0.0, 0.0);
-    let (mut reset_sum, mut resets) = (0.0, 0u64);
-    let mut records = Vec::with_capacity(opt.episodes as usize);
     world.seed = opt.seed;
     world.total_episodes = Some(opt.episodes);
-    for wave in 0..waves {
-        let t0 = Instant::now();
-        let (seed, total) = (opt.seed, opt.episodes);
-        world.par_envs(|env, cfg| {
-            env.finished.clear();
-            let g = wave * n_envs + env.index as u64;
-            if g >= total {
-                env.active = false;
-                return Ok(());
-            }
-            env.load(cfg, seed, g)
-        })?;
-        reset_seconds += t0.elapsed().as_secs_f64();
-        for env in &world.envs {
-            if env.active {
-                reset_sum += env.reset_seconds;
-                resets += 1;
-            }
-        }
-        let t1 = Instant::now();
-        let (policy, rule, sample, observe) = (opt.policy, opt.rule, opt.sample, opt.observe);
-        world.par_envs(|env, cfg| {
-            if !env.active {
-                return Ok(());
-            }
+    let (seed, total) = (opt.seed, opt.episodes);
+    let (policy, rule, sample, observe) = (opt.policy, opt.rule, opt.sample, opt.observe);
+    let t0 = Instant::now();
+    // Each env plays its episodes e, e+E, ... back to back in one task, so no thread
+    // waits at a barrier for the longest episode of a wave.
+    world.par_envs(|env, cfg| {
+        env.finished.clear();
+        env.rollout_seconds = (0.0, 0.0, 0);
+        let mut g = env.index as u64;
+        while g < total {
+            let tr = Instant::now();
+            env.load(cfg, seed, g)?;
+            env.rollout_seconds.1 += tr.elapsed().as_secs_f64();
+            env.rollout_seconds.2 += 1;
+            let ts = Instant::now();
             while !env.step_builtin(cfg, policy, rule, sample, observe)? {}
-            Ok(())
-        })?;
-        step_seconds += t1.elapsed().as_secs_f64();
-        records.extend(world.take_episodes());
+            env.rollout_seconds.0 += ts.elapsed().as_secs_f64();
+            g += n_envs;
+        }
+        env.active = false;
+        Ok(())
+    })?;
+    let wall = t0.elapsed().as_secs_f64();
+    let (mut busy_step, mut busy_reset, mut resets) = (0.0, 0.0, 0u64);
+    for env in &world.envs {
+        busy_step += env.rollout_seconds.0;
+        busy_reset += env.rollout_seconds.1;
+        resets += env.rollout_seconds.2;
     }
+    // The wall time is split between stepping and resetting in proportion to the time the
+    // threads spent on each (exact while every thread is busy, as with E >= threads).
+    let step_share = busy_step / (busy_step + busy_reset).max(1e-12);
+    let (step_seconds, reset_seconds) = (wall * step_share, wall * (1.0 - step_share));
+    let reset_sum = busy_reset;
+    let mut records = world.take_episodes();
     records.sort_by_key(|r| r.episode);
     let summary = summarize(&records);
     Ok(RolloutResult {

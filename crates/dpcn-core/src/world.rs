@@ -142,6 +142,8 @@ pub struct Env {
     pub finished: Vec<EpisodeRecord>,
     /// Seconds the last reset took.
     pub reset_seconds: f64,
+    /// Seconds this env spent stepping and resetting in a headless rollout, and its resets.
+    pub rollout_seconds: (f64, f64, u64),
     intentions: Vec<u8>,
     block: BlockScratch,
     // Env-owned buffers for the headless rollout (the Python path brings its own).
@@ -181,6 +183,7 @@ impl Env {
             record: EpisodeRecord::default(),
             finished: vec![],
             reset_seconds: 0.0,
+            rollout_seconds: (0.0, 0.0, 0),
             intentions: vec![0; agents],
             block: BlockScratch::default(),
             own_obs: vec![],
