@@ -22,6 +22,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from dpcn.nets.checkpoint import load_weights, read, versions
+
 NUM_ACTIONS = 5
 OBS_CHANNELS = 8
 
@@ -271,21 +273,13 @@ def save_checkpoint(
     extra: dict | None = None,
 ):
     """Self-describing checkpoint: format, network config, training args, step, versions."""
-    import platform
-
-    import dpcn
-
     torch.save(
         {
             "format": CHECKPOINT_FORMAT,
             "net_config": asdict(net.cfg),
             "args": args,
             "step": step,
-            "versions": {
-                "dpcn": dpcn.__version__,
-                "torch": torch.__version__,
-                "python": platform.python_version(),
-            },
+            "versions": versions(),
             "state_dict": net.state_dict(),
             "optimizer": optimizer.state_dict() if optimizer is not None else None,
             "extra": extra or {},
@@ -300,15 +294,7 @@ def load_checkpoint(path, *, fov: int | None = None, vec_len: int | None = None)
     Fails with a clear ValueError when the file is not an intention checkpoint, or when
     its FOV / vector length do not match the env it is meant for.
     """
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # torch raises many types for a bad file
-        raise ValueError(f"{path}: not a readable checkpoint ({e})") from e
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
-        fmt = ck.get("format") if isinstance(ck, dict) else type(ck).__name__
-        raise ValueError(
-            f"{path}: format {fmt!r} is not an intention checkpoint ({CHECKPOINT_FORMAT!r})"
-        )
+    ck = read(path, CHECKPOINT_FORMAT, "an intention checkpoint")
     cfg_d = dict(ck["net_config"])
     cfg_d["conv"] = tuple(cfg_d.get("conv", ()))
     cfg = NetConfig(**cfg_d)
@@ -322,11 +308,7 @@ def load_checkpoint(path, *, fov: int | None = None, vec_len: int | None = None)
             f"the engine writes {vec_len}"
         )
     net = IntentionNet(cfg)
-    try:
-        net.load_state_dict(ck["state_dict"])
-    except RuntimeError as e:
-        raise ValueError(f"{path}: weights do not match size {cfg.name!r}: {e}") from e
-    net.eval()
+    load_weights(net, ck, path, f"size {cfg.name!r}")
     return net, ck
 
 

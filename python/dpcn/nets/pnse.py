@@ -20,6 +20,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from dpcn.nets.checkpoint import load_weights, read, versions
+
 MAX_SET = 5
 # Row/col offset of each action (DESIGN §2): stay, up, down, left, right.
 ACTION_DELTA = torch.tensor([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], dtype=torch.float32)
@@ -87,10 +89,6 @@ CHECKPOINT_FORMAT = "dpcn-pnse-v1"
 
 
 def save_checkpoint(path, net: PNSE, *, args: dict, step: int, intention: str, extra=None):
-    import platform
-
-    import dpcn
-
     torch.save(
         {
             "format": CHECKPOINT_FORMAT,
@@ -98,11 +96,7 @@ def save_checkpoint(path, net: PNSE, *, args: dict, step: int, intention: str, e
             "args": args,
             "step": step,
             "intention": intention,
-            "versions": {
-                "dpcn": dpcn.__version__,
-                "torch": torch.__version__,
-                "python": platform.python_version(),
-            },
+            "versions": versions(),
             "state_dict": net.state_dict(),
             "extra": extra or {},
         },
@@ -113,13 +107,7 @@ def save_checkpoint(path, net: PNSE, *, args: dict, step: int, intention: str, e
 def load_checkpoint(path, *, hidden_dim: int | None = None):
     """Load a PNSE checkpoint; a clear ValueError when it is something else or was
     trained on an intention network with another hidden size."""
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:
-        raise ValueError(f"{path}: not a readable checkpoint ({e})") from e
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
-        fmt = ck.get("format") if isinstance(ck, dict) else type(ck).__name__
-        raise ValueError(f"{path}: format {fmt!r} is not a PNSE checkpoint ({CHECKPOINT_FORMAT!r})")
+    ck = read(path, CHECKPOINT_FORMAT, "a PNSE checkpoint")
     cfg = PNSEConfig(**ck["pnse_config"])
     if hidden_dim is not None and cfg.hidden_dim != hidden_dim:
         raise ValueError(
@@ -127,11 +115,7 @@ def load_checkpoint(path, *, hidden_dim: int | None = None):
             f"but the intention network's are {hidden_dim}"
         )
     net = PNSE(cfg)
-    try:
-        net.load_state_dict(ck["state_dict"])
-    except RuntimeError as e:
-        raise ValueError(f"{path}: weights do not match the PNSE config: {e}") from e
-    net.eval()
+    load_weights(net, ck, path, "the PNSE config")
     return net, ck
 
 
