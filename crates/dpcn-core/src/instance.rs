@@ -380,6 +380,28 @@ pub fn random_agents(grid: &Grid, agents: usize, rng: &mut Rng) -> Result<(Vec<C
     Ok((starts, goals))
 }
 
+/// `count` instances on one map (a `.map` file without a `.scen`): instance g gets random
+/// agents from the (seed, g) instance stream, so the list is a pure function of its inputs.
+pub fn random_agents_list(
+    grid: Arc<Grid>,
+    agents: usize,
+    count: u64,
+    seed: u64,
+) -> Result<InstanceSource> {
+    let list = (0..count.max(1))
+        .map(|g| {
+            let mut rng = Rng::stream(seed, g, Stream::Instance);
+            let (starts, goals) = random_agents(&grid, agents, &mut rng)?;
+            Ok(Instance {
+                grid: grid.clone(),
+                starts,
+                goals,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(InstanceSource::List(Arc::new(list)))
+}
+
 /// Where the instances of a run come from.
 #[derive(Debug, Clone)]
 pub enum InstanceSource {

@@ -5,9 +5,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use dpcn_core::grid::{Cell, Grid};
-use dpcn_core::instance::{parse_source, random_agents, Instance, InstanceSource, Placement};
+use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource, Placement};
 use dpcn_core::movingai::{read_map as core_read_map, read_scen, write_map, write_scen};
-use dpcn_core::rng::{Rng, Stream};
 use dpcn_core::Error;
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLike2};
@@ -292,19 +291,8 @@ impl PySource {
     ) -> PyResult<Self> {
         run(py, || {
             let grid = Arc::new(core_read_map(&map_path)?);
-            let list = (0..count.max(1))
-                .map(|g| {
-                    let mut rng = Rng::stream(seed, g, Stream::Instance);
-                    let (starts, goals) = random_agents(&grid, agents, &mut rng)?;
-                    Ok(Instance {
-                        grid: grid.clone(),
-                        starts,
-                        goals,
-                    })
-                })
-                .collect::<dpcn_core::Result<Vec<_>>>()?;
             Ok(PySource {
-                inner: InstanceSource::List(Arc::new(list)),
+                inner: random_agents_list(grid, agents, count, seed)?,
             })
         })
     }

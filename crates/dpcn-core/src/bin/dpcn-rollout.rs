@@ -5,10 +5,9 @@ use std::path::Path;
 use std::process::ExitCode;
 use std::sync::Arc;
 
-use dpcn_core::instance::{parse_source, random_agents, Instance, InstanceSource};
+use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource};
 use dpcn_core::movingai::{read_map, read_scen};
 use dpcn_core::negotiate::{Mode, WinnerRule};
-use dpcn_core::rng::{Rng, Stream};
 use dpcn_core::rollout::{peak_rss_mb, run, RolloutOptions};
 use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
@@ -163,17 +162,7 @@ fn build_source(a: &Args, episodes: u64) -> Result<(InstanceSource, usize, usize
                 let entries = read_scen(Path::new(scen), &grid, Some(a.agents))?;
                 vec![Instance::from_scen(grid, &entries)]
             }
-            None => (0..episodes)
-                .map(|g| {
-                    let mut rng = Rng::stream(a.seed, g, Stream::Instance);
-                    let (starts, goals) = random_agents(&grid, a.agents, &mut rng)?;
-                    Ok(Instance {
-                        grid: grid.clone(),
-                        starts,
-                        goals,
-                    })
-                })
-                .collect::<Result<Vec<_>>>()?,
+            None => return Ok((random_agents_list(grid, a.agents, episodes, a.seed)?, h, w)),
         };
         Ok((InstanceSource::List(Arc::new(list)), h, w))
     } else {
