@@ -179,3 +179,32 @@ def test_eval_with_a_checkpoint(tmp_path):
     opt = RunOptions(suite="quick", policy=f"checkpoint:{tmp_path}/c.pt", envs=2, threads=1)
     rec = run_setting(setting, opt)
     assert rec["collisions"] == 0 and len(rec["per_instance"]) == 2
+
+
+def test_training_is_deterministic_and_resumes(tmp_path):
+    from dpcn.train.config import PPOArgs
+    from dpcn.train.ppo import train
+
+    def run(out, **kw):
+        args = PPOArgs(
+            map="random:10x10:0.1",
+            agents=3,
+            envs=2,
+            rollout_steps=16,
+            total_agent_steps=3 * 2 * 16 * 4,
+            imitation_share=0.5,
+            out=str(tmp_path / out),
+            seed=5,
+            checkpoint_every=2,
+            **kw,
+        )
+        return train(args)["history"]
+
+    keys = ("kind", "reward", "pg_loss", "il_loss", "v_loss")
+    a, b = run("a"), run("b")
+    # repr: NaN (the loss an iteration did not compute) compares equal to itself
+    assert [[repr(h[k]) for k in keys] for h in a] == [[repr(h[k]) for k in keys] for h in b]
+    # resume from the checkpoint after 2 iterations: the counters carry on
+    ck = tmp_path / "a" / f"ckpt_{3 * 2 * 16 * 2}.pt"
+    c = run("c", resume=str(ck))
+    assert c[0]["iteration"] == 3 and c[-1]["agent_steps"] == a[-1]["agent_steps"]
