@@ -25,6 +25,9 @@ __all__ = [
     "Instance",
     "Source",
     "read_map",
+    "NativeIntention",
+    "NativePnse",
+    "NativePlanner",
     "_debug_panic",
     "OBS_CHANNELS",
     "VEC_LEN",
@@ -301,6 +304,62 @@ class World:
     @property
     def obs_shape(self) -> tuple[int, int, int, int]:
         """(A, 8, F, F)."""
+
+@final
+class NativeIntention:
+    """The intention network from a ``.safetensors`` file (``dpcn export-weights``),
+    run in Rust. Raises ConfigError (wrong kind, sizes, unsupported encoder) or OSError."""
+
+    def __init__(self, path: str) -> None: ...
+    def forward(
+        self,
+        obs: npt.NDArray[np.float32],
+        vec: npt.NDArray[np.float32],
+        h: npt.NDArray[np.float32],
+        c: npt.NDArray[np.float32],
+        msg: npt.NDArray[np.float32],
+        logits: npt.NDArray[np.float32],
+        hidden: npt.NDArray[np.float32],
+    ) -> None:
+        """One timestep for the n agents of one env: obs f32 [n, 8, F, F], vec f32
+        [n, V]; h, c f32 [n, lstm] and msg f32 [n, msg_dim] updated in place; logits f32
+        [n, 5] and hidden (c_i) f32 [n, lstm] written."""
+    @property
+    def lstm(self) -> int: ...
+    @property
+    def msg_dim(self) -> int: ...
+    @property
+    def fov(self) -> int: ...
+
+@final
+class NativePnse:
+    """PNSE from a ``.safetensors`` file, run in Rust."""
+
+    def __init__(self, path: str) -> None: ...
+    def scores(
+        self,
+        hidden: npt.NDArray[np.float32],
+        intention: npt.NDArray[np.int32],
+        dist: npt.NDArray[np.float32],
+        size: npt.NDArray[np.int32],
+        kind: npt.NDArray[np.int32],
+        out: npt.NDArray[np.float32],
+    ) -> None:
+        """Member scores of S sets into ``out`` f32 [S, 5] (-inf on padding): hidden f32
+        [S, 5, H], intention i32 [S, 5], dist f32 [S, 5] (v_i[3]), size i32 [S] (2..5),
+        kind i32 [S] (0 vertex, 1 edge). Raises ConfigError for a bad size, kind or
+        intention."""
+
+@final
+class NativePlanner:
+    """The whole DPCN planner in Rust: observations, intention network, negotiation
+    with PNSE (or a fixed rule) between rounds, execution and auto-reset."""
+
+    def __init__(
+        self, intention: str, pnse: str | None = None, winner: str = "pnse", sample: bool = True
+    ) -> None: ...
+    def step(self, world: World, dones: npt.NDArray[np.uint8]) -> None:
+        """One timestep of every env of ``world``; ``dones`` u8 [E] written."""
 
 def read_map(path: _Path) -> tuple[int, int, npt.NDArray[np.bool_]]:
     """Read a ``.map`` file: (height, width, blocked bool [H, W]).

@@ -17,6 +17,7 @@ COMMANDS = [
     "dpcn.commands.plot",  # dpcn plot: Figs. D1-D4 from eval results
     "dpcn.commands.bench",  # dpcn bench env: throughput beside POGEMA
     "dpcn.commands.train",  # dpcn train intention: stage 1 (PPO + imitation)
+    "dpcn.commands.export",  # dpcn export-weights: .safetensors for the native planner
 ]
 
 

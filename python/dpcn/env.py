@@ -316,6 +316,17 @@ class DPCNEnv:
         )
         return self._finish()
 
+    def step_native(
+        self, planner: Any, observe: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One whole DPCN timestep in Rust by ``planner`` (a ``_core.NativePlanner``:
+        observations, intention network, negotiation with PNSE, execution, auto-reset);
+        returns as ``step`` does (``rewards`` untouched)."""
+        planner.step(self._world, self.dones)
+        if observe:
+            self._world.observe(self.obs, self.vec)
+        return self._finish()
+
     def _finish(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         self._world.active(self.active)
         info = {"episodes": self.take_episodes(), "active": self.active}

@@ -15,6 +15,7 @@ pub mod instance; // random maps, training sampler, instances, instance sources
 pub mod metrics; // per-episode records and the feasibility checker
 pub mod movingai; // .map/.scen parsing and writing: the only coordinate conversion
 pub mod negotiate; // conflict sets, winner rules, the round state machine (appendix B)
+pub mod nets; // native inference of the intention network and PNSE (safetensors weights)
 pub mod obs; // 8 x F x F observations and the vector v_i (appendix A)
 pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included

@@ -5,6 +5,7 @@
 mod buffers; // numpy argument checks -> slices (dtype, contiguity, shape, aliasing)
 mod error; // core Error -> Python exceptions; `run` (GIL released, panics caught)
 mod instance; // Instance, Source, read_map
+mod nets; // NativeIntention, NativePnse, NativePlanner: inference without torch
 mod world; // World: the batched envs
 
 use pyo3::prelude::*;
@@ -23,6 +24,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<world::PyWorld>()?;
     m.add_class::<instance::PyInstance>()?;
     m.add_class::<instance::PySource>()?;
+    m.add_class::<nets::PyNativeIntention>()?;
+    m.add_class::<nets::PyNativePnse>()?;
+    m.add_class::<nets::PyNativePlanner>()?;
     m.add_function(wrap_pyfunction!(instance::read_map, m)?)?;
     m.add_function(wrap_pyfunction!(_debug_panic, m)?)?;
     m.add("OBS_CHANNELS", dpcn_core::obs::OBS_CHANNELS)?;

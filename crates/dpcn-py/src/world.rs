@@ -24,7 +24,7 @@ fn rule(py: Python<'_>, name: &str) -> PyResult<WinnerRule> {
 /// Many envs stepped in lockstep; buffers are caller-owned numpy arrays.
 #[pyclass(name = "World", module = "dpcn._core")]
 pub struct PyWorld {
-    inner: World,
+    pub(crate) inner: World,
 }
 
 impl PyWorld {

@@ -74,6 +74,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="PNSE checkpoint for --winner pnse (default: the one shipped with the package)",
     )
     p.add_argument(
+        "--engine",
+        default="auto",
+        choices=["auto", "torch", "native"],
+        help="who runs the learned planner: native (the whole timestep in Rust, PNSE "
+        "included; needs .safetensors weights beside the checkpoints, see `dpcn "
+        "export-weights`), torch (PyTorch from Python), or auto (native where the weights "
+        "exist: the shipped checkpoints have them) (default: auto)",
+    )
+    p.add_argument(
         "--mode",
         default="test",
         choices=["test", "train"],
@@ -139,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
             sample=not args.argmax,
             maps=args.maps,
             pnse=args.pnse,
+            engine=args.engine,
         )
         check_options(opt)
         suite = get_suite(args.suite)
@@ -149,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
             "policy": args.policy,
             "winner": args.winner,
             "pnse": args.pnse,
+            "engine": args.engine,
             "mode": args.mode,
             "threads": args.threads,
             "threads_used": None,

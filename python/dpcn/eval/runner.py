@@ -33,6 +33,7 @@ POLICIES_HELP = "greedy | learned | checkpoint:PATH"
 WINNERS = ("pnse", "max-id", "hr", "random")
 DEFAULT_WINNER = "max-id"
 MODES = ("test", "train")
+ENGINES = ("auto", "torch", "native")
 RECORD_FIELDS = (
     "solved",
     "steps",
@@ -60,6 +61,7 @@ class RunOptions:
     fov: int = 3
     maps: str | None = None
     pnse: str | None = None  # PNSE checkpoint for --winner pnse (None: the shipped one)
+    engine: str = "auto"  # torch | native | auto (native where .safetensors weights exist)
 
 
 def check_options(opt: RunOptions) -> None:
@@ -80,6 +82,12 @@ def check_options(opt: RunOptions) -> None:
         raise EvalError(f"unknown --winner {opt.winner!r}; expected {' | '.join(WINNERS)}")
     if opt.mode not in MODES:
         raise EvalError(f"unknown --mode {opt.mode!r}; expected test | train")
+    if opt.engine not in ENGINES:
+        raise EvalError(f"unknown --engine {opt.engine!r}; expected {' | '.join(ENGINES)}")
+    if opt.engine == "native":
+        if p == "greedy":
+            raise EvalError("--engine native runs a learned policy: use --policy learned")
+        native_weights(opt, required=True)
     if opt.envs < 1:
         raise EvalError(f"--envs must be at least 1, got {opt.envs}")
     if opt.threads < 0:
@@ -107,6 +115,44 @@ def pnse_path(opt: RunOptions) -> str:
     if not path.is_file():
         raise EvalError(f"--winner pnse: no PNSE checkpoint at {path}")
     return str(path)
+
+
+def native_weights(opt: RunOptions, required: bool = False) -> tuple[str, str | None] | None:
+    """The .safetensors files of the native planner for `opt`: beside each checkpoint,
+    same stem (`dpcn export-weights` writes them; the shipped ones ship both). None when
+    they are missing (then `auto` runs torch), an EvalError when `required`."""
+    from pathlib import Path
+
+    if opt.policy == "greedy":
+        return None
+    files = [Path(checkpoint_path(opt.policy))]
+    if opt.winner == "pnse":
+        files.append(Path(pnse_path(opt)))
+    found = [f if f.suffix == ".safetensors" else f.with_suffix(".safetensors") for f in files]
+    missing = [str(f) for f in found if not f.is_file()]
+    if missing:
+        if required:
+            raise EvalError(
+                f"--engine native: no weights at {', '.join(missing)}; write them with "
+                "`dpcn export-weights CHECKPOINT.pt CHECKPOINT.safetensors`"
+            )
+        return None
+    return str(found[0]), (str(found[1]) if len(found) > 1 else None)
+
+
+def make_native(opt: RunOptions) -> Any:
+    """A _core.NativePlanner for `opt`, or None where torch runs the policy."""
+    if opt.engine == "torch" or opt.policy == "greedy":
+        return None
+    weights = native_weights(opt, required=opt.engine == "native")
+    if weights is None:
+        return None
+    from dpcn import _core
+
+    try:
+        return _core.NativePlanner(weights[0], weights[1], opt.winner, opt.sample)
+    except _core.DpcnError as e:
+        raise EvalError(str(e)) from e
 
 
 def make_winner(opt: RunOptions, env: Any, policy: Any) -> Any:
@@ -172,8 +218,9 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     n = len(instances)
     envs = min(n, opt.envs)
     env = make_env(setting, instances, opt, envs)
-    policy = make_policy(opt, env)
-    winner = make_winner(opt, env, policy)
+    native = make_native(opt)
+    policy = None if native is not None else make_policy(opt, env)
+    winner = opt.winner if native is not None else make_winner(opt, env, policy)
     task = None
     if progress is not None:
         task = progress.add_task(setting.name, total=n)
@@ -189,16 +236,16 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     while len(rows) < n:
         active = current < n
         t0 = time.perf_counter()
-        if policy is None:
-            probs = env.greedy_probs()
+        if native is not None:  # the whole timestep in Rust, PNSE included
+            out = env.step_native(native, observe=False)
         else:
-            probs, _ = policy.act(env)
-        if isinstance(winner, str):
-            out = env.step_fused(probs, winner, opt.sample, compute_rewards=False)
-        else:  # PNSE: one Python round trip per negotiation round
-            env.intend(probs, opt.sample)
-            env.negotiate(winner)
-            out = env.step(compute_rewards=False)
+            probs = env.greedy_probs() if policy is None else policy.act(env)[0]
+            if isinstance(winner, str):
+                out = env.step_fused(probs, winner, opt.sample, compute_rewards=False)
+            else:  # PNSE: one Python round trip per negotiation round
+                env.intend(probs, opt.sample)
+                env.negotiate(winner)
+                out = env.step(compute_rewards=False)
         if policy is not None:
             policy.reset_done(env.dones)
         dt = time.perf_counter() - t0

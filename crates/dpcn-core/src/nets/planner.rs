@@ -1,0 +1,183 @@
+//! The whole DPCN planner in Rust: per timestep and per env, observations, the intention
+//! network's forward pass, intentions, negotiation rounds with PNSE (or a fixed rule)
+//! picking each conflict set's winner, execution and auto-reset. One parallel pass over
+//! envs per timestep, no Python round trip per negotiation round.
+//!
+//! Each agent's recurrent state (h, c, m) lives here, per env, and is zeroed whenever
+//! its env starts a new episode. Results are a function of (seed, episode) like every
+//! other rollout: the forward pass of an env depends only on that env.
+
+use std::sync::Mutex;
+
+use super::pnse::Member;
+use super::{softmax, IntentionNet, Pnse};
+use crate::error::{Error, Result};
+use crate::grid::NUM_ACTIONS;
+use crate::negotiate::WinnerRule;
+use crate::obs::VEC_LEN;
+use crate::world::{advance, World};
+
+/// Where PNSE reads the normalized shortest-path distance in v_i.
+const VEC_DIST: usize = 3;
+
+/// What one env's agents carry between timesteps, plus scratch buffers.
+#[derive(Debug, Default)]
+struct EnvNet {
+    episode: Option<u64>,
+    h: Vec<f32>,
+    c: Vec<f32>,
+    msg: Vec<f32>,
+    hidden: Vec<f32>,
+    obs: Vec<f32>,
+    vec: Vec<f32>,
+    logits: Vec<f32>,
+    probs: Vec<f32>,
+    winners: Vec<u8>,
+    done: bool,
+}
+
+pub struct NativePlanner {
+    pub intention: IntentionNet,
+    /// PNSE picks winners when given; otherwise `rule` does.
+    pub pnse: Option<Pnse>,
+    pub rule: WinnerRule,
+    /// Sample intentions from p_i (true) or take the argmax.
+    pub sample: bool,
+    envs: Vec<Mutex<EnvNet>>,
+}
+
+impl NativePlanner {
+    pub fn new(
+        intention: IntentionNet,
+        pnse: Option<Pnse>,
+        rule: WinnerRule,
+        sample: bool,
+    ) -> Result<NativePlanner> {
+        if let Some(p) = &pnse {
+            p.check_hidden(intention.cfg.lstm, "the PNSE weights")?;
+        } else if rule == WinnerRule::Pnse {
+            return Err(Error::config(
+                "winner",
+                "pnse",
+                "the native planner needs PNSE weights for --winner pnse",
+            ));
+        }
+        Ok(NativePlanner {
+            intention,
+            pnse,
+            rule,
+            sample,
+            envs: Vec::new(),
+        })
+    }
+
+    /// One timestep of every active env; `dones[e]` is 1 where env e's episode ended
+    /// (it has then moved on to its next episode, or gone inactive).
+    pub fn step(&mut self, world: &mut World, dones: &mut [u8]) -> Result<()> {
+        if dones.len() != world.num_envs() {
+            return Err(Error::Shape {
+                name: "dones".into(),
+                expected: world.num_envs(),
+                actual: dones.len(),
+            });
+        }
+        if world.cfg.fov != self.intention.cfg.fov {
+            return Err(Error::config(
+                "fov",
+                world.cfg.fov,
+                format!(
+                    "the intention network was trained with fov {}",
+                    self.intention.cfg.fov
+                ),
+            ));
+        }
+        if self.envs.len() != world.num_envs() {
+            self.envs = (0..world.num_envs())
+                .map(|_| Mutex::new(EnvNet::default()))
+                .collect();
+        }
+        let (seed, total, stride) = (world.seed, world.total_episodes, world.num_envs() as u64);
+        let offsets = world.offsets.clone();
+        let (net, pnse, rule, sample) =
+            (&self.intention, self.pnse.as_ref(), self.rule, self.sample);
+        let states = &self.envs;
+        let per = net.obs_len();
+        let l = net.cfg.lstm;
+        world.par_envs(|env, cfg| {
+            let mut guard = states[env.index].lock().expect("one env, one lock holder");
+            let s = &mut *guard;
+            s.done = false;
+            if !env.active {
+                return Ok(());
+            }
+            let n = env.agents;
+            if s.episode != Some(env.episode) || s.h.len() != n * l {
+                s.episode = Some(env.episode);
+                s.h = vec![0.0; n * l];
+                s.c = vec![0.0; n * l];
+                s.msg = vec![0.0; n * net.cfg.msg_dim];
+                s.hidden = vec![0.0; n * l];
+                s.obs = vec![0.0; n * per];
+                s.vec = vec![0.0; n * VEC_LEN];
+                s.logits = vec![0.0; n * NUM_ACTIONS];
+                s.probs = vec![0.0; n * NUM_ACTIONS];
+            }
+            env.observe(cfg, &mut s.obs, &mut s.vec);
+            net.forward(
+                n,
+                &s.obs,
+                &s.vec,
+                &mut s.h,
+                &mut s.c,
+                &mut s.msg,
+                &mut s.logits,
+                &mut s.hidden,
+            );
+            for (lg, p) in s
+                .logits
+                .chunks_exact(NUM_ACTIONS)
+                .zip(s.probs.chunks_exact_mut(NUM_ACTIONS))
+            {
+                softmax(lg, p);
+            }
+            env.intend(cfg, &s.probs, sample, offsets[env.index])?;
+            match pnse {
+                Some(p) => loop {
+                    if env.next_decisions(cfg) == 0 {
+                        break;
+                    }
+                    s.winners.clear();
+                    for &d in &env.neg.decisions {
+                        let set = &env.neg.sets[d as usize];
+                        let mut members = [Member {
+                            hidden: &[],
+                            intention: 0,
+                            dist: 0.0,
+                        }; crate::negotiate::MAX_SET];
+                        for (j, &m) in set.members().iter().enumerate() {
+                            let m = m as usize;
+                            members[j] = Member {
+                                hidden: &s.hidden[m * l..(m + 1) * l],
+                                intention: env.neg.intention[m],
+                                dist: s.vec[m * VEC_LEN + VEC_DIST],
+                            };
+                        }
+                        let w = p.winner(&members[..set.len as usize], set.kind);
+                        s.winners.push(w as u8);
+                    }
+                    env.apply_winners(cfg, &s.winners)?;
+                },
+                None => env.negotiate(cfg, rule),
+            }
+            if env.execute(cfg, None)? {
+                s.done = true;
+                advance(env, cfg, seed, stride, total)?;
+            }
+            Ok(())
+        })?;
+        for (d, s) in dones.iter_mut().zip(&self.envs) {
+            *d = u8::from(s.lock().expect("no holder after the pass").done);
+        }
+        Ok(())
+    }
+}

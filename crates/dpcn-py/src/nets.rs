@@ -1,0 +1,225 @@
+//! Native inference (mirrors `dpcn_core::nets`): the intention network, PNSE, and the
+//! whole planner stepping a World. Checks and conversions only.
+//!
+//! Shapes: n = agents of one env, l = the network's LSTM width, m = message width,
+//! S = conflict sets, E = envs of the world.
+
+use dpcn_core::grid::NUM_ACTIONS;
+use dpcn_core::negotiate::{SetKind, WinnerRule, MAX_SET};
+use dpcn_core::nets::pnse::Member;
+use dpcn_core::nets::{IntentionNet, NativePlanner, Pnse};
+use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
+use pyo3::prelude::*;
+
+use crate::buffers::Buffers;
+use crate::error::{config_error, run, to_py};
+use crate::world::PyWorld;
+
+/// The intention network read from a `.safetensors` file (`dpcn export-weights`).
+#[pyclass(name = "NativeIntention", module = "dpcn._core")]
+pub struct PyNativeIntention {
+    inner: IntentionNet,
+}
+
+#[pymethods]
+impl PyNativeIntention {
+    #[new]
+    fn new(py: Python<'_>, path: &str) -> PyResult<Self> {
+        let inner = run(py, || IntentionNet::read(path))?;
+        Ok(PyNativeIntention { inner })
+    }
+
+    /// One timestep for the n agents of ONE env (attention spans exactly these agents).
+    /// h, c [n, l] and msg [n, m] are updated in place; logits [n, 5] and hidden [n, l]
+    /// are written.
+    #[allow(clippy::too_many_arguments)]
+    fn forward(
+        &self,
+        py: Python<'_>,
+        obs: &Bound<'_, PyAny>,
+        vec: &Bound<'_, PyAny>,
+        h: &Bound<'_, PyAny>,
+        c: &Bound<'_, PyAny>,
+        msg: &Bound<'_, PyAny>,
+        logits: &Bound<'_, PyAny>,
+        hidden: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let cfg = &self.inner.cfg;
+        let n = obs
+            .getattr("shape")?
+            .extract::<Vec<usize>>()?
+            .first()
+            .copied()
+            .unwrap_or(0);
+        let (f, l) = (cfg.fov, cfg.lstm);
+        let mut b = Buffers::new();
+        let obs = b.input::<f32>(obs, "obs", &[n, OBS_CHANNELS, f, f])?;
+        let vec = b.input::<f32>(vec, "vec", &[n, VEC_LEN])?;
+        let h = b.output::<f32>(h, "h", &[n, l])?;
+        let c = b.output::<f32>(c, "c", &[n, l])?;
+        let msg = b.output::<f32>(msg, "msg", &[n, cfg.msg_dim])?;
+        let logits = b.output::<f32>(logits, "logits", &[n, NUM_ACTIONS])?;
+        let hidden = b.output::<f32>(hidden, "hidden", &[n, l])?;
+        let net = &self.inner;
+        run(py, || {
+            net.forward(n, obs, vec, h, c, msg, logits, hidden);
+            Ok(())
+        })
+    }
+
+    #[getter]
+    fn lstm(&self) -> usize {
+        self.inner.cfg.lstm
+    }
+
+    #[getter]
+    fn msg_dim(&self) -> usize {
+        self.inner.cfg.msg_dim
+    }
+
+    #[getter]
+    fn fov(&self) -> usize {
+        self.inner.cfg.fov
+    }
+}
+
+/// PNSE read from a `.safetensors` file.
+#[pyclass(name = "NativePnse", module = "dpcn._core")]
+pub struct PyNativePnse {
+    inner: Pnse,
+}
+
+#[pymethods]
+impl PyNativePnse {
+    #[new]
+    fn new(py: Python<'_>, path: &str) -> PyResult<Self> {
+        let inner = run(py, || Pnse::read(path))?;
+        Ok(PyNativePnse { inner })
+    }
+
+    /// Member scores of S sets: hidden f32 [S, 5, H], intention i32 [S, 5], dist f32
+    /// [S, 5], size i32 [S] (2..5 real members, the rest padding), kind i32 [S] (0
+    /// vertex, 1 edge); writes scores f32 [S, 5] (padding left at -inf).
+    #[allow(clippy::too_many_arguments)]
+    fn scores(
+        &self,
+        py: Python<'_>,
+        hidden: &Bound<'_, PyAny>,
+        intention: &Bound<'_, PyAny>,
+        dist: &Bound<'_, PyAny>,
+        size: &Bound<'_, PyAny>,
+        kind: &Bound<'_, PyAny>,
+        out: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let hd = self.inner.cfg.hidden_dim;
+        let s = size
+            .getattr("shape")?
+            .extract::<Vec<usize>>()?
+            .first()
+            .copied()
+            .unwrap_or(0);
+        let mut b = Buffers::new();
+        let hidden = b.input::<f32>(hidden, "hidden", &[s, MAX_SET, hd])?;
+        let intention = b.input::<i32>(intention, "intention", &[s, MAX_SET])?;
+        let dist = b.input::<f32>(dist, "dist", &[s, MAX_SET])?;
+        let size = b.input::<i32>(size, "size", &[s])?;
+        let kind = b.input::<i32>(kind, "kind", &[s])?;
+        let out = b.output::<f32>(out, "out", &[s, MAX_SET])?;
+        for k in 0..s {
+            if !(2..=MAX_SET as i32).contains(&size[k]) {
+                return Err(config_error(
+                    py,
+                    format!("size[{k}] = {}: a conflict set has 2..5 members", size[k]),
+                ));
+            }
+            if !(0..=1).contains(&kind[k]) {
+                return Err(config_error(
+                    py,
+                    format!("kind[{k}] = {}: expected 0 (vertex) or 1 (edge)", kind[k]),
+                ));
+            }
+            for j in 0..size[k] as usize {
+                let a = intention[k * MAX_SET + j];
+                if !(0..NUM_ACTIONS as i32).contains(&a) {
+                    return Err(config_error(
+                        py,
+                        format!("intention[{k}, {j}] = {a}: expected an action 0..4"),
+                    ));
+                }
+            }
+        }
+        let net = &self.inner;
+        run(py, || {
+            for k in 0..s {
+                let n = size[k] as usize;
+                let members: Vec<Member> = (0..n)
+                    .map(|j| Member {
+                        hidden: &hidden[(k * MAX_SET + j) * hd..(k * MAX_SET + j + 1) * hd],
+                        intention: intention[k * MAX_SET + j] as u8,
+                        dist: dist[k * MAX_SET + j],
+                    })
+                    .collect();
+                let kind = if kind[k] == 0 {
+                    SetKind::Vertex
+                } else {
+                    SetKind::Edge
+                };
+                let row = &mut out[k * MAX_SET..(k + 1) * MAX_SET];
+                row.fill(f32::NEG_INFINITY);
+                net.scores(&members, kind, row);
+            }
+            Ok(())
+        })
+    }
+}
+
+/// The whole DPCN planner in Rust, stepping a World one timestep per call.
+#[pyclass(name = "NativePlanner", module = "dpcn._core")]
+pub struct PyNativePlanner {
+    inner: NativePlanner,
+}
+
+#[pymethods]
+impl PyNativePlanner {
+    /// `pnse`: a PNSE `.safetensors` file for `winner="pnse"`; other winners are the
+    /// fixed rules. `sample`: sample intentions from p_i (False: argmax).
+    #[new]
+    #[pyo3(signature = (intention, pnse=None, winner="pnse", sample=true))]
+    fn new(
+        py: Python<'_>,
+        intention: &str,
+        pnse: Option<&str>,
+        winner: &str,
+        sample: bool,
+    ) -> PyResult<Self> {
+        let rule = WinnerRule::parse(winner).map_err(|e| to_py(py, e))?;
+        let inner = run(py, || {
+            let net = IntentionNet::read(intention)?;
+            let p = match (rule, pnse) {
+                (WinnerRule::Pnse, Some(path)) => {
+                    let p = Pnse::read(path)?;
+                    p.check_hidden(net.cfg.lstm, path)?;
+                    Some(p)
+                }
+                _ => None,
+            };
+            NativePlanner::new(net, p, rule, sample)
+        })?;
+        Ok(PyNativePlanner { inner })
+    }
+
+    /// One timestep of every env of `world`; `dones` u8 [E] is written.
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        world: &Bound<'_, PyWorld>,
+        dones: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let mut w = world.borrow_mut();
+        let e = w.inner.num_envs();
+        let dones = Buffers::new().output::<u8>(dones, "dones", &[e])?;
+        let planner = &mut self.inner;
+        let world = &mut w.inner;
+        run(py, || planner.step(world, dones))
+    }
+}
