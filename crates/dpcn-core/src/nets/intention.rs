@@ -6,7 +6,7 @@
 //! One call runs one env's agents (attention never crosses envs); the world runs envs in
 //! parallel. The SCRIMP-width `paper` size (conv encoder) is not supported natively.
 
-use super::{relu, sigmoid, Linear, Weights};
+use super::{exp, relu, sigmoid, sum, tanh, Linear, Weights};
 use crate::error::{Error, Result};
 use crate::grid::NUM_ACTIONS;
 use crate::obs::{OBS_CHANNELS, VEC_LEN};
@@ -67,7 +67,7 @@ impl Gate {
         self.ug.forward_add(&rx, n, h);
         for i in 0..len {
             let zi = sigmoid(z[i]);
-            out[i] = (1.0 - zi) * x[i] + zi * h[i].tanh();
+            out[i] = (1.0 - zi) * x[i] + zi * tanh(h[i]);
         }
     }
 }
@@ -251,11 +251,11 @@ impl IntentionNet {
             for j in 0..l {
                 let ig = sigmoid(g[j]);
                 let fg = sigmoid(g[l + j]);
-                let gg = g[2 * l + j].tanh();
+                let gg = tanh(g[2 * l + j]);
                 let og = sigmoid(g[3 * l + j]);
                 let cj = fg * c[a * l + j] + ig * gg;
                 c[a * l + j] = cj;
-                h[a * l + j] = og * cj.tanh();
+                h[a * l + j] = og * tanh(cj);
             }
         }
         // attention of each agent's h over the previous messages of its env
@@ -282,7 +282,7 @@ impl IntentionNet {
         self.policy.forward(hidden, n, logits);
         self.message.forward(hidden, n, msg);
         for m in msg.iter_mut() {
-            *m = m.tanh();
+            *m = tanh(*m);
         }
     }
 
@@ -324,13 +324,12 @@ impl IntentionNet {
             }
             for row in scores.chunks_exact_mut(n) {
                 let m = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                let mut s = 0.0;
                 for x in row.iter_mut() {
-                    *x = (*x - m).exp();
-                    s += *x;
+                    *x = exp(*x - m);
                 }
+                let inv = 1.0 / sum(row);
                 for x in row.iter_mut() {
-                    *x /= s;
+                    *x *= inv;
                 }
             }
             // SAFETY: scores [n, n]; v and out [n, d] with the head's columns at `off`.

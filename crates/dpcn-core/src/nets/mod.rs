@@ -95,8 +95,54 @@ pub(crate) fn relu(x: &mut [f32]) {
     }
 }
 
+/// e^x to about 2 ulp (Cephes' expf: range reduction to [-ln2/2, ln2/2], a degree-5
+/// polynomial, the exponent put in by bit arithmetic). Branch-free, so the loops that
+/// call it vectorize: at these network sizes the transcendental functions of the LSTM,
+/// the gates and the attention softmax cost more than the matrix products with libm's
+/// scalar `expf`.
+#[inline(always)]
+pub(crate) fn exp(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    // round to nearest by the 1.5 * 2^23 trick (no SSE4.1 `round` needed)
+    const MAGIC: f32 = 12_582_912.0;
+    let x = x.clamp(-87.0, 88.0);
+    let n = (x * LOG2E + MAGIC) - MAGIC;
+    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
+    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+        + 1.666_666_5e-1)
+        * r
+        + 0.5;
+    let y = p * r * r + r + 1.0;
+    // SAFETY: after the clamp, n is an integer in [-126, 127]: in range of i32, and the
+    // unchecked cast is what lets this vectorize (`as` adds NaN/saturation branches).
+    let e = unsafe { n.to_int_unchecked::<i32>() };
+    f32::from_bits(((e + 127) << 23) as u32) * y
+}
+
+/// Sum with 8 independent accumulators, so the loop vectorizes (a single running sum
+/// is a serial chain of dependent adds).
+#[inline]
+pub(crate) fn sum(x: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let chunks = x.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..8 {
+            acc[k] += c[k];
+        }
+    }
+    acc.iter().sum::<f32>() + rest.iter().sum::<f32>()
+}
+
+#[inline(always)]
 pub(crate) fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
+    1.0 / (1.0 + exp(-x))
+}
+
+#[inline(always)]
+pub(crate) fn tanh(x: f32) -> f32 {
+    // 2 sigmoid(2x) - 1: absolute error ~1e-7 everywhere, which is what parity needs
+    2.0 / (1.0 + exp(-2.0 * x)) - 1.0
 }
 
 /// Softmax of `logits` into `out` (same length), numerically stable.
@@ -155,6 +201,23 @@ mod tests {
                 assert!((y[i * out + o] - 2.0 * once).abs() < 1e-4);
             }
         }
+    }
+
+    #[test]
+    fn fast_exp_sigmoid_tanh_match_std() {
+        let mut worst = (0.0f32, 0.0f32, 0.0f32);
+        for k in -20000..=20000 {
+            let x = k as f32 * 0.004; // -80..80
+            let rel = (exp(x) - x.exp()).abs() / x.exp();
+            worst.0 = worst.0.max(rel);
+            worst.1 = worst.1.max((sigmoid(x) - 1.0 / (1.0 + (-x).exp())).abs());
+            worst.2 = worst.2.max((tanh(x) - x.tanh()).abs());
+        }
+        assert!(worst.0 < 1e-6, "exp rel error {}", worst.0);
+        assert!(worst.1 < 1e-6 && worst.2 < 1e-6, "{worst:?}");
+        assert_eq!(tanh(200.0), 1.0);
+        assert_eq!(tanh(-200.0), -1.0);
+        assert!(exp(-1000.0) >= 0.0 && exp(-1000.0) < 1e-37);
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! v^T tanh(W1 e_j + W2 g) scores each member; the winner is the argmax (or a draw from
 //! the softmax) over the real members.
 
-use super::{relu, Linear, Weights};
+use super::{relu, tanh, Linear, Weights};
 use crate::error::{Error, Result};
 use crate::grid::{ACTION_DELTA, NUM_ACTIONS};
 use crate::negotiate::{SetKind, MAX_SET};
@@ -111,7 +111,7 @@ impl Pnse {
         for j in 0..n {
             let mut s = 0.0;
             for k in 0..wd {
-                s += self.v[k] * (wm[j * wd + k] + wg[k]).tanh();
+                s += self.v[k] * tanh(wm[j * wd + k] + wg[k]);
             }
             scores[j] = s;
         }
