@@ -16,7 +16,10 @@ def run_quick(seed, winner="max-id", instances=3, envs=16, threads=0):
 
 
 def strip_time(records):
-    return [[{k: v for k, v in r.items() if k != "et"} for r in s["per_instance"]] for s in records]
+    timed = ("et", "wall_s")
+    return [
+        [{k: v for k, v in r.items() if k not in timed} for r in s["per_instance"]] for s in records
+    ]
 
 
 def test_quick_is_deterministic_and_collision_free():

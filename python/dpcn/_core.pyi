@@ -121,6 +121,19 @@ class Instance:
     @property
     def goals(self) -> npt.NDArray[np.int32]:
         """int32 [N, 2] copy of (row, col)."""
+    def distances(self) -> npt.NDArray[np.int64]:
+        """int64 [N]: every agent's 4-connected BFS distance from start to goal (-1 where
+        unreachable). Max: the makespan lower bound; sum: the sum-of-costs lower bound."""
+    def validate_solution(self, paths: npt.ArrayLike, check_goals: bool = True) -> None:
+        """Check a joint plan against this instance: ``paths`` int [T+1, N, 2] of
+        (row, col), timestep 0 first, agents in instance order. Starts must match, every
+        move goes to a free 4-neighbour or stays, no two agents share a cell or swap, and
+        (``check_goals``) every agent ends on its goal.
+
+        Raises:
+            InfeasibleError: the first violation, naming the agent(s) and the timestep.
+            ShapeError: ``paths`` is not of shape (T+1, N, 2).
+        """
     def to_map(self) -> str:
         """The map as MovingAI ``.map`` text."""
     def to_scen(self, map_file: str) -> str:

@@ -14,6 +14,8 @@ COMMANDS = [
     "dpcn.commands.rollout",  # dpcn rollout: headless runs of the env from Python
     "dpcn.commands.instances",  # dpcn instances export: .map + .scen files
     "dpcn.commands.eval",  # dpcn eval: the paper's evaluation suites
+    "dpcn.commands.solve",  # dpcn solve: one instance -> plan, metrics, animation
+    "dpcn.commands.validate",  # dpcn validate: check a solution file (LaCAM3 format)
     "dpcn.commands.plot",  # dpcn plot: Figs. D1-D4 from eval results
     "dpcn.commands.bench",  # dpcn bench env: throughput beside POGEMA
     "dpcn.commands.train",  # dpcn train intention: stage 1 (PPO + imitation)

@@ -1,8 +1,9 @@
 //! Metrics with one set of names everywhere (DESIGN §6) and the feasibility checker
 //! that every executed plan must pass (as lacam3's `is_feasible_solution`).
 
+use crate::dist::bfs_into;
 use crate::error::{Error, Result};
-use crate::grid::{Cell, Grid};
+use crate::grid::{Cell, Grid, NONE};
 use crate::negotiate::StepReport;
 
 /// One finished episode.
@@ -98,7 +99,9 @@ pub fn summarize(records: &[EpisodeRecord]) -> Summary {
 
 /// Check a joint plan: `paths[t][i]` is agent i's cell at timestep t. Starts must match,
 /// every move is to a 4-neighbour or stays, no obstacle is entered, no two agents share
-/// a cell and no two swap. Goals are checked only when `goals` is given.
+/// a cell and no two swap. Goals are checked only when `goals` is given. Every error
+/// names the agent(s) and the timestep, so a user can find the bad line of a solution
+/// file; a cell index past the map (`NONE`) reads as "off the map".
 pub fn validate_solution(
     grid: &Grid,
     starts: &[Cell],
@@ -109,10 +112,12 @@ pub fn validate_solution(
     let first = paths
         .first()
         .ok_or_else(|| Error::Infeasible("empty plan".into()))?;
-    if first.as_slice() != starts {
-        return Err(Error::Infeasible(
-            "timestep 0 does not match the starts".into(),
-        ));
+    if first.len() == n {
+        if let Some(i) = (0..n).find(|&i| first[i] != starts[i]) {
+            return Err(Error::Infeasible(format!(
+                "agent {i} is not at its start at timestep 0"
+            )));
+        }
     }
     let mut seen = vec![u32::MAX; grid.cells()];
     for (t, config) in paths.iter().enumerate() {
@@ -171,13 +176,32 @@ pub fn validate_solution(
     }
     if let Some(goals) = goals {
         let last = paths.last().unwrap();
+        let t = paths.len() - 1;
         for i in 0..n {
             if last[i] != goals[i] {
-                return Err(Error::Infeasible(format!("agent {i} ends off its goal")));
+                return Err(Error::Infeasible(format!(
+                    "agent {i} is not at its goal at the last timestep {t}"
+                )));
             }
         }
     }
     Ok(())
+}
+
+/// Shortest-path distance (4-connected BFS on the static map) of every agent from its
+/// start to its goal: the per-agent lower bound behind `makespan_lb` (max) and `soc_lb`
+/// (sum), as LaCAM3 reports them. `NONE` where the goal is unreachable.
+pub fn start_goal_distances(grid: &Grid, starts: &[Cell], goals: &[Cell]) -> Vec<u32> {
+    let mut dist = vec![NONE; grid.cells()];
+    let mut queue = Vec::with_capacity(grid.cells());
+    starts
+        .iter()
+        .zip(goals)
+        .map(|(&s, &g)| {
+            bfs_into(grid, g, &mut dist, &mut queue);
+            dist[s as usize]
+        })
+        .collect()
 }
 
 /// `validate_solution` as a bool.
@@ -220,5 +244,38 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("jumps"));
+        let late = vec![s.to_vec(), vec![g.cell(0, 1), g.cell(1, 2)]];
+        let goals = [g.cell(0, 1), g.cell(1, 0)];
+        let msg = validate_solution(&g, &s, Some(&goals), &late)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("agent 1") && msg.contains("timestep 1"),
+            "{msg}"
+        );
+        let off = vec![s.to_vec(), vec![NONE, g.cell(0, 2)]];
+        let msg = validate_solution(&g, &s, None, &off)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("agent 0") && msg.contains("off the map"),
+            "{msg}"
+        );
+        let wrong_start = vec![vec![g.cell(0, 0), g.cell(1, 2)]];
+        let msg = validate_solution(&g, &s, None, &wrong_start)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("agent 1") && msg.contains("timestep 0"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn start_goal_distances_are_bfs_lengths() {
+        let g = Grid::from_ascii("...\n.@.\n").unwrap();
+        let s = [g.cell(1, 0), g.cell(0, 0)];
+        let goals = [g.cell(1, 2), g.cell(0, 0)];
+        assert_eq!(start_goal_distances(&g, &s, &goals), vec![4, 0]);
     }
 }

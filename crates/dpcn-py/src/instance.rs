@@ -4,12 +4,15 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use dpcn_core::grid::NONE;
 use dpcn_core::grid::{Cell, Grid};
 use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource, Placement};
+use dpcn_core::metrics::{start_goal_distances, validate_solution};
 use dpcn_core::movingai::{read_map as core_read_map, read_scen, write_map, write_scen};
 use dpcn_core::Error;
+use numpy::ndarray::Array1;
 use numpy::ndarray::Array2;
-use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLike2};
+use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike2, PyArrayLike3};
 use pyo3::prelude::*;
 
 use crate::buffers::shape_str;
@@ -186,6 +189,62 @@ impl PyInstance {
     #[getter]
     fn goals<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<i32>> {
         cells_array(py, &self.inner.grid, &self.inner.goals)
+    }
+
+    /// BFS distance start -> goal of every agent (-1: unreachable).
+    fn distances<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let i = &self.inner;
+        let d = run(py, || {
+            Ok(start_goal_distances(&i.grid, &i.starts, &i.goals))
+        })?;
+        let d: Vec<i64> = d
+            .into_iter()
+            .map(|x| if x == NONE { -1 } else { x as i64 })
+            .collect();
+        Ok(Array1::from_vec(d).into_pyarray(py))
+    }
+
+    /// Check a joint plan of (row, col) cells, shape (T+1, N, 2), against this instance.
+    #[pyo3(signature = (paths, check_goals=true))]
+    fn validate_solution(
+        &self,
+        py: Python<'_>,
+        paths: PyArrayLike3<'_, i64, AllowTypeChange>,
+        check_goals: bool,
+    ) -> PyResult<()> {
+        let a = paths.as_array();
+        if a.shape()[2] != 2 {
+            return Err(shape_error(
+                py,
+                format!(
+                    "`paths` must have shape (T+1, N, 2) of (row, col), got {}",
+                    shape_str(a.shape())
+                ),
+            ));
+        }
+        let grid = &self.inner.grid;
+        let (h, w) = (grid.height as i64, grid.width as i64);
+        // Cells off the map become NONE, which the core reports as "off the map"
+        // naming the agent and timestep.
+        let plan: Vec<Vec<Cell>> = a
+            .outer_iter()
+            .map(|config| {
+                config
+                    .outer_iter()
+                    .map(|rc| {
+                        let (r, c) = (rc[0], rc[1]);
+                        if (0..h).contains(&r) && (0..w).contains(&c) {
+                            grid.cell(r as usize, c as usize)
+                        } else {
+                            NONE
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let i = &self.inner;
+        let goals = check_goals.then_some(i.goals.as_slice());
+        run(py, || validate_solution(&i.grid, &i.starts, goals, &plan))
     }
 
     fn to_map(&self) -> String {

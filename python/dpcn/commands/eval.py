@@ -22,11 +22,13 @@ def default_planner(policy: str | None, winner: str | None) -> tuple[str, str]:
     """No planner flags: the full DPCN (shipped intention network + PNSE) when the
     package ships both checkpoints; otherwise the best that ships."""
     from dpcn.checkpoints import INTENTION, PNSE
+    from dpcn.eval.runner import policy_kind
 
     if policy is None:
         policy = "learned" if INTENTION.is_file() else "greedy"
     if winner is None:
-        winner = "pnse" if policy != "greedy" and PNSE.is_file() else "max-id"
+        # PNSE reads the intention network's hidden states: only learned policies have them.
+        winner = "pnse" if policy_kind(policy) == "learned" and PNSE.is_file() else "max-id"
     return policy, winner
 
 
@@ -59,10 +61,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--policy",
         default=None,
-        metavar="greedy|learned|checkpoint:PATH",
-        help="intention policy: greedy (built-in, on the heuristic channels), learned (the "
-        "intention network shipped with the package) or checkpoint:PATH (one you trained "
-        "with `dpcn train intention`). Default: learned when the package ships it",
+        metavar="greedy|expert|learned|checkpoint:PATH",
+        help="intention policy: greedy (built-in, on the heuristic channels), expert (the "
+        "PIBT expert's joint move as intentions), learned (the intention network shipped "
+        "with the package) or checkpoint:PATH (one you trained with `dpcn train "
+        "intention`). Default: learned when the package ships it",
     )
     p.add_argument(
         "--winner", default=None, choices=["pnse", "max-id", "hr", "random"], help=WINNER_HELP
@@ -101,6 +104,25 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="MovingAI MAPF benchmark directory (default: $DPCN_MAPS, else "
         "../shared/mapf-benchmark)",
     )
+    g = p.add_argument_group(
+        "your own map (instead of --suite)",
+        "dpcn eval --map FILE.map --scen 'DIR/name-*.scen' --agents 25,50,100: one setting "
+        "per agent count, one instance per .scen file (its first N rows)",
+    )
+    g.add_argument("--map", metavar="FILE.map", help="a MovingAI .map file")
+    g.add_argument(
+        "--scen",
+        metavar="FILE|GLOB",
+        help="a .scen file or a quoted glob that dpcn expands itself, in natural order "
+        "(-random- and -even- alike)",
+    )
+    g.add_argument("--agents", metavar="A,B,...", help="comma list of agent counts")
+    g.add_argument(
+        "--max-steps",
+        type=int,
+        metavar="T",
+        help="step limit (default: 256 below 100 a side, 512 from 100, 1024 above 150)",
+    )
     p.add_argument("--json", metavar="FILE", help="write the JSON result here")
     p.add_argument("--csv", metavar="FILE", help="write one CSV row per setting here")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -121,13 +143,27 @@ def run(args: argparse.Namespace) -> int:
     from dpcn.eval.report import benchmark_table, results_table
     from dpcn.eval.results import make_result, run_command, versions, write_csv, write_json
     from dpcn.eval.runner import RunOptions, check_options, run_setting
-    from dpcn.eval.suites import get_suite, parse_settings, select_settings
+    from dpcn.eval.suites import (
+        Suite,
+        files_settings,
+        get_suite,
+        parse_agents,
+        parse_settings,
+        select_settings,
+    )
 
     console = Console()
     if not console.is_terminal:
         console = Console(width=200)  # logs and pipes: keep the wide table on one line
     args.policy, args.winner = default_planner(args.policy, args.winner)
     try:
+        if args.map or args.scen or args.agents:
+            if not (args.map and args.scen and args.agents):
+                raise EvalError("--map, --scen and --agents go together")
+            custom = files_settings(args.map, args.scen, parse_agents(args.agents), args.max_steps)
+            args.suite = "files"
+        elif args.max_steps is not None:
+            raise EvalError("--max-steps goes with --map/--scen/--agents")
         opt = RunOptions(
             suite=args.suite,
             seed=args.seed,
@@ -141,7 +177,10 @@ def run(args: argparse.Namespace) -> int:
             pnse=args.pnse,
         )
         check_options(opt)
-        suite = get_suite(args.suite)
+        if args.suite == "files":
+            suite = Suite("files", f"{args.map} with {args.scen}", tuple(custom))
+        else:
+            suite = get_suite(args.suite)
         settings = select_settings(suite, parse_settings(args.settings), args.instances)
         config: dict[str, Any] = {
             "suite": suite.name,
@@ -158,6 +197,8 @@ def run(args: argparse.Namespace) -> int:
             "instances": args.instances,
             "settings": parse_settings(args.settings),
             "maps": args.maps,
+            "map": args.map,
+            "scen": args.scen,
             "command": run_command(),
             "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "versions": versions(),

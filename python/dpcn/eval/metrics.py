@@ -11,6 +11,10 @@ T otherwise), `moves` (executed non-stay actions: TM), `collisions`, `conflict_s
   None when nothing was solved (the paper's "-").
 - collisions: executed collisions summed over instances (must be 0).
 - *_per_step: totals over all instances divided by the total number of timesteps.
+- el_lb, soc_lb: means over all instances of the per-instance lower bounds (max and sum
+  of the BFS distances start -> goal), when the records carry them.
+- soc: mean sum of costs over solved instances; el_over_lb: mean of EL / el_lb over the
+  solved instances (instances with el_lb = 0 left out); None when nothing qualifies.
 """
 
 from __future__ import annotations
@@ -80,4 +84,20 @@ def summarize(records: Sequence[Record]) -> dict[str, Any]:
     }
     for f in PER_STEP:
         out[f"{f}_per_step"] = per_step(records, f)
+    out.update(bounds(records))
     return out
+
+
+def bounds(records: Sequence[Record]) -> dict[str, float | None]:
+    """el_lb, soc_lb, soc and el_over_lb of a setting (see the module docstring)."""
+
+    def mean(values: list[float]) -> float | None:
+        return mean_std(values)[0]
+
+    solved = [r for r in records if r["solved"]]
+    return {
+        "el_lb": mean([float(r["el_lb"]) for r in records if r.get("el_lb") is not None]),
+        "soc_lb": mean([float(r["soc_lb"]) for r in records if r.get("soc_lb") is not None]),
+        "soc": mean([float(r["soc"]) for r in solved if r.get("soc") is not None]),
+        "el_over_lb": mean([float(r["steps"]) / r["el_lb"] for r in solved if r.get("el_lb")]),
+    }

@@ -19,7 +19,8 @@ happens inside the step that finished the previous one (auto-reset) and is count
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -27,9 +28,8 @@ import numpy as np
 from dpcn.eval import EvalError
 from dpcn.eval.metrics import summarize
 from dpcn.eval.paper import reference
-from dpcn.eval.suites import Setting, build_instances, core_seed
+from dpcn.eval.suites import Setting, build_instances, core_seed, instance_files
 
-POLICIES_HELP = "greedy | learned | checkpoint:PATH"
 WINNERS = ("pnse", "max-id", "hr", "random")
 DEFAULT_WINNER = "max-id"
 MODES = ("test", "train")
@@ -45,6 +45,58 @@ RECORD_FIELDS = (
     "fallbacks",
     "agents",
 )
+
+
+class CorePolicy:
+    """A policy the core computes itself (`DPCNEnv.greedy_probs`, `expert_probs`)."""
+
+    net = None  # no hidden states: PNSE cannot read this policy
+
+    def __init__(self, probs: Callable[[], np.ndarray]):
+        self.probs = probs
+
+    def act(self, env: Any) -> tuple[np.ndarray, None]:
+        return self.probs(), None
+
+    def reset_done(self, dones: np.ndarray) -> None:
+        pass
+
+
+def _learned(opt: RunOptions, env: Any) -> Any:
+    from dpcn._core import VEC_LEN
+    from dpcn.nets.intention import IntentionPolicy, load_checkpoint
+
+    try:
+        net, _ = load_checkpoint(checkpoint_path(opt.policy), fov=opt.fov, vec_len=VEC_LEN)
+    except ValueError as e:
+        raise EvalError(str(e)) from e
+    return IntentionPolicy(net, env)
+
+
+#: Every --policy / --planner name: (help text, factory (options, env) -> policy). A policy
+#: has `act(env) -> (probs [A, 5], extra)` and `reset_done(dones)`, and a `net` with the
+#: LSTM hidden states when PNSE may read them. A new planner is one line here.
+POLICIES: dict[str, tuple[str, Callable[[RunOptions, Any], Any]]] = {
+    "greedy": (
+        "the built-in greedy policy on the heuristic channels",
+        lambda opt, env: CorePolicy(env.greedy_probs),
+    ),
+    "expert": (
+        "the PIBT expert the intention network imitates (one-hot of its joint move)",
+        lambda opt, env: CorePolicy(env.expert_probs),
+    ),
+    "learned": ("the intention network shipped with the package", _learned),
+}
+CHECKPOINT_PREFIX = "checkpoint:"  # checkpoint:PATH: an intention network you trained
+
+
+def policies_help() -> str:
+    return " | ".join([*POLICIES, f"{CHECKPOINT_PREFIX}PATH"])
+
+
+def policy_kind(policy: str) -> str:
+    """The POLICIES key of a --policy value (checkpoint:PATH runs as `learned`)."""
+    return "learned" if policy.startswith(CHECKPOINT_PREFIX) else policy
 
 
 @dataclass(frozen=True)
@@ -65,15 +117,15 @@ class RunOptions:
 def check_options(opt: RunOptions) -> None:
     """Fail before any work for choices that are not (yet) available."""
     p = opt.policy
-    if p not in ("greedy", "learned") and not p.startswith("checkpoint:"):
-        raise EvalError(f"unknown --policy {p!r}; expected {POLICIES_HELP}")
-    if p != "greedy":
+    if policy_kind(p) not in POLICIES:
+        raise EvalError(f"unknown --policy {p!r}; expected {policies_help()}")
+    if policy_kind(p) == "learned":
         checkpoint_path(p)  # fails early when the file is missing
     if opt.winner == "pnse":
-        if p == "greedy":
+        if policy_kind(p) != "learned":
             raise EvalError(
                 "--winner pnse reads the intention network's hidden states: "
-                "use --policy learned or checkpoint:PATH"
+                f"use --policy learned or checkpoint:PATH, not {p}"
             )
         pnse_path(opt)
     if opt.winner not in WINNERS:
@@ -115,6 +167,8 @@ def make_winner(opt: RunOptions, env: Any, policy: Any) -> Any:
         return opt.winner
     from dpcn.nets.pnse import PNSEWinner, load_checkpoint
 
+    if getattr(policy, "net", None) is None:
+        raise EvalError(f"--winner pnse needs a policy with hidden states, not {opt.policy}")
     try:
         net, _ = load_checkpoint(pnse_path(opt), hidden_dim=policy.net.cfg.lstm)
     except ValueError as e:
@@ -123,17 +177,8 @@ def make_winner(opt: RunOptions, env: Any, policy: Any) -> Any:
 
 
 def make_policy(opt: RunOptions, env: Any) -> Any:
-    """None for greedy, else an IntentionPolicy over all agents of `env`."""
-    if opt.policy == "greedy":
-        return None
-    from dpcn._core import VEC_LEN
-    from dpcn.nets.intention import IntentionPolicy, load_checkpoint
-
-    try:
-        net, _ = load_checkpoint(checkpoint_path(opt.policy), fov=opt.fov, vec_len=VEC_LEN)
-    except ValueError as e:
-        raise EvalError(str(e)) from e
-    return IntentionPolicy(net, env)
+    """The policy `opt.policy` names, over all agents of `env`."""
+    return POLICIES[policy_kind(opt.policy)][1](opt, env)
 
 
 def episode_rows(episodes: Any) -> list[dict[str, Any]]:
@@ -147,14 +192,14 @@ def episode_rows(episodes: Any) -> list[dict[str, Any]]:
     return [dict(r) for r in episodes]
 
 
-def make_env(setting: Setting, instances: list[Any], opt: RunOptions, envs: int) -> Any:
+def make_env(instances: list[Any], agents: int, max_steps: int, opt: RunOptions, envs: int) -> Any:
     from dpcn import _core
     from dpcn.env import DPCNEnv, EnvConfig
 
     cfg = EnvConfig(
-        agents=setting.agents,
+        agents=agents,
         envs=envs,
-        max_steps=setting.max_steps,
+        max_steps=max_steps,
         fov=opt.fov,
         mode=opt.mode,
         threads=opt.threads,
@@ -164,6 +209,124 @@ def make_env(setting: Setting, instances: list[Any], opt: RunOptions, envs: int)
     return DPCNEnv(cfg, sources=[source] * envs)
 
 
+@dataclass
+class Played:
+    """What `play` observed of the instances 0..n-1 of one env batch."""
+
+    rows: dict[int, dict[str, Any]]
+    """the core's episode record of each instance"""
+    et: np.ndarray
+    """float [n]: amortized ET (the instance's share of each lockstep timestep)"""
+    wall: np.ndarray
+    """float [n]: wall time of the timesteps the instance was playing (its latency)"""
+    soc: np.ndarray
+    """int [n]: sum of costs of solved instances (-1 when not solved)"""
+    step_s: list[float] = field(default_factory=list)
+    """wall time of every lockstep timestep"""
+    paths: np.ndarray | None = None
+    """int32 [T+1, N, 2] (row, col) per timestep (record=True, one instance only)"""
+    total_wall: float = 0.0
+
+
+def play(
+    env: Any,
+    n: int,
+    policy: Any,
+    winner: Any,
+    opt: RunOptions,
+    seed: int,
+    max_steps: int,
+    record: bool = False,
+    on_finished: Callable[[int], None] | None = None,
+) -> Played:
+    """Play instances 0..n-1 (the env's episode budget) to their ends.
+
+    The one step loop of every planner run (`dpcn eval`, `dpcn solve`): policy ->
+    intentions -> negotiation -> execution, timed per lockstep timestep. Sums of costs
+    come from the env's positions buffer, vectorized over agents: an agent's cost is
+    one past the last timestep it was off its goal. With `record` (one env, one
+    instance) every timestep's positions are kept as the plan.
+    """
+    envs = env.num_envs
+    if record and (n != 1 or envs != 1):
+        raise EvalError("recording paths needs one instance in one env")
+    et = np.zeros(n)
+    wall_inst = np.zeros(n)
+    soc = np.full(n, -1, np.int64)
+    acc = np.zeros(envs)
+    acc_wall = np.zeros(envs)
+    current = np.arange(envs)  # episode each env plays (>= n: idle)
+    rows: dict[int, dict[str, Any]] = {}
+    env.reset(seed)
+    of_agent = env.env_of_agent
+    t_env = np.zeros(envs, np.int64)  # timestep of each env's episode
+    last_off = np.full(env.num_agents, -1, np.int64)  # last timestep off the goal
+    off = np.any(env.positions() != env.goals(), axis=1)
+    last_off[off] = 0
+    frames = [env.positions().copy()] if record else []
+    step_s: list[float] = []
+    max_calls = (max_steps + 1) * (-(-n // envs)) + 8  # guard against a stuck loop
+    while len(rows) < n:
+        was_active = env.active.astype(bool)
+        t0 = time.perf_counter()
+        probs, _ = policy.act(env)
+        if isinstance(winner, str):
+            out = env.step_fused(probs, winner, opt.sample, compute_rewards=False)
+        else:  # PNSE: one Python round trip per negotiation round
+            env.intend(probs, opt.sample)
+            env.negotiate(winner)
+            out = env.step(compute_rewards=False)
+        policy.reset_done(env.dones)
+        dt = time.perf_counter() - t0
+        step_s.append(dt)
+        active = current < n
+        acc[active] += dt / max(int(active.sum()), 1)
+        acc_wall[active] += dt
+        t_env[was_active] += 1
+        done = env.dones.astype(bool)
+        pos, goals = env.positions(), env.goals()
+        if record:
+            frames.append(pos.copy())  # a finished env keeps its last positions
+        # Agents whose episode goes on: off their goal now -> cost at least t + 1.
+        going = (was_active & ~done)[of_agent]
+        off = going & np.any(pos != goals, axis=1)
+        last_off[off] = t_env[of_agent[off]]
+        if done.any():
+            ends = np.bincount(of_agent, weights=last_off + 1, minlength=envs)
+            finished = done[of_agent]
+            last_off[finished] = -1
+            t_env[done] = 0
+            # Envs that loaded their next episode: its timestep 0.
+            fresh = finished & env.active.astype(bool)[of_agent]
+            last_off[fresh & np.any(pos != goals, axis=1)] = 0
+        else:
+            ends = None
+        info = out[4] if isinstance(out, tuple) else {}
+        for r in episode_rows(info.get("episodes")):
+            g, e = int(r["episode"]), int(r["env"])
+            if g >= n or g in rows:
+                raise EvalError(f"unexpected episode record {r} for {n} instances")
+            rows[g] = r
+            et[g], wall_inst[g] = acc[e], acc_wall[e]
+            acc[e] = acc_wall[e] = 0.0
+            if r.get("solved") and ends is not None:
+                soc[g] = int(ends[e])
+            current[e] = g + envs
+            if on_finished is not None:
+                on_finished(len(rows))
+        if len(step_s) > max_calls:
+            raise EvalError(f"{len(rows)}/{n} episodes finished after {len(step_s)} steps")
+    return Played(
+        rows=rows,
+        et=et,
+        wall=wall_inst,
+        soc=soc,
+        step_s=step_s,
+        paths=np.stack(frames).astype(np.int32) if record else None,
+        total_wall=float(sum(step_s)),
+    )
+
+
 def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict[str, Any]:
     """Run every instance of `setting`; returns the setting's record with `per_instance`."""
     check_options(opt)
@@ -171,70 +334,49 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     instances = build_instances(opt.suite, setting, opt.seed, opt.maps)
     n = len(instances)
     envs = min(n, opt.envs)
-    env = make_env(setting, instances, opt, envs)
+    env = make_env(instances, setting.agents, setting.max_steps, opt, envs)
     policy = make_policy(opt, env)
     winner = make_winner(opt, env, policy)
-    task = None
+    on_finished = None
     if progress is not None:
         task = progress.add_task(setting.name, total=n)
 
-    et = np.zeros(n)
-    acc = np.zeros(envs)
-    current = np.arange(envs)  # episode each env plays (>= n: idle)
-    rows: dict[int, dict[str, Any]] = {}
-    env.reset(seed)
-    wall = 0.0
-    max_calls = (setting.max_steps + 1) * (-(-n // envs)) + 8  # guard against a stuck loop
-    calls = 0
-    while len(rows) < n:
-        active = current < n
-        t0 = time.perf_counter()
-        if policy is None:
-            probs = env.greedy_probs()
-        else:
-            probs, _ = policy.act(env)
-        if isinstance(winner, str):
-            out = env.step_fused(probs, winner, opt.sample, compute_rewards=False)
-        else:  # PNSE: one Python round trip per negotiation round
-            env.intend(probs, opt.sample)
-            env.negotiate(winner)
-            out = env.step(compute_rewards=False)
-        if policy is not None:
-            policy.reset_done(env.dones)
-        dt = time.perf_counter() - t0
-        wall += dt
-        acc[active] += dt / max(int(active.sum()), 1)
-        info = out[4] if isinstance(out, tuple) else {}
-        for r in episode_rows(info.get("episodes")):
-            g, e = int(r["episode"]), int(r["env"])
-            if g >= n or g in rows:
-                raise EvalError(f"unexpected episode record {r} for {n} instances")
-            rows[g] = r
-            et[g] = acc[e]
-            acc[e] = 0.0
-            current[e] = g + envs
-        if task is not None:
-            progress.update(task, completed=len(rows))
-        calls += 1
-        if calls > max_calls:
-            raise EvalError(
-                f"setting {setting.name}: {len(rows)}/{n} episodes finished after {calls} steps"
-            )
+        def on_finished(done: int) -> None:
+            progress.update(task, completed=done)
 
+    try:
+        played = play(env, n, policy, winner, opt, seed, setting.max_steps, False, on_finished)
+    except EvalError as e:
+        raise EvalError(f"setting {setting.name}: {e}") from e
+
+    files = instance_files(setting, opt.maps)
     per_instance = []
     for g in range(n):
-        r = rows[g]
-        rec: dict[str, Any] = {"index": g}
-        for f in RECORD_FIELDS:
-            v = r.get(f, 0)
-            rec[f] = bool(v) if f == "solved" else int(v)
-        rec["et"] = float(et[g])
-        rec["density"] = float(instances[g].density)
-        if setting.kind == "benchmark":
-            rec["scen"] = f"{setting.map}-random-{g + 1}.scen"
+        rec = instance_record(played, g, instances[g])
+        if files is not None:
+            rec["map"], rec["scen"] = files[g][0].name, files[g][1].name
+            rec["scen_rows"] = setting.agents
         per_instance.append(rec)
-    rec = setting_record(setting, per_instance, wall, envs, seed)
+    rec = setting_record(setting, per_instance, played.total_wall, envs, seed)
     rec["threads_used"] = int(env.threads)
+    return rec
+
+
+def instance_record(played: Played, g: int, instance: Any) -> dict[str, Any]:
+    """Per-instance record of instance g: the core's counters, ET, wall time, SOC and
+    the lower bounds (BFS start -> goal: max for EL, sum for SOC)."""
+    r = played.rows[g]
+    rec: dict[str, Any] = {"index": g}
+    for f in RECORD_FIELDS:
+        v = r.get(f, 0)
+        rec[f] = bool(v) if f == "solved" else int(v)
+    rec["et"] = float(played.et[g])
+    rec["wall_s"] = float(played.wall[g])
+    d = np.asarray(instance.distances())
+    rec["el_lb"] = int(d.max(initial=0))
+    rec["soc_lb"] = int(d.sum())
+    rec["soc"] = int(played.soc[g]) if played.soc[g] >= 0 else None
+    rec["density"] = float(instance.density)
     return rec
 
 

@@ -6,15 +6,21 @@ and instance i is `Instance.random(..., seed=core_seed, index=i, placement="exac
 The same core seed seeds the world, so the intention sampling, re-sampling and
 `random` winners of instance i are fixed too (they are a function of (core_seed, i)).
 
-Benchmark settings read `<map>.map` and `<map>-random-<i+1>.scen` (first k rows) from
-the MovingAI MAPF benchmark directory (`--maps DIR`, else `$DPCN_MAPS`, else
-`../shared/mapf-benchmark` next to the repository or the working directory).
+Benchmark settings read `<map>.map` and `<map>-random-<i+1>.scen` (first k rows; the
+`-even-` scenario of that number when no `-random-` one exists) from the MovingAI MAPF
+benchmark directory (`--maps DIR`, else `$DPCN_MAPS`, else `../shared/mapf-benchmark`
+next to the repository or the working directory); any map of that directory works.
+
+Settings of kind `files` (`dpcn eval --map FILE.map --scen GLOB --agents A,B`) name their
+files directly: one instance per scen file, in natural order.
 """
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import os
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -35,7 +41,7 @@ class Setting:
     """One row of a suite: a map, an agent count, a step limit, a number of instances."""
 
     name: str
-    kind: str  # "random" (generated maps) or "benchmark" (MovingAI .map + .scen)
+    kind: str  # "random" (generated maps), "benchmark" or "files" (MovingAI .map + .scen)
     map: str  # "random-30x30" or the benchmark map name
     agents: int
     height: int
@@ -43,6 +49,9 @@ class Setting:
     density: float | None  # requested obstacle share (random); None: read from the map
     max_steps: int  # T
     instances: int
+    map_path: str | None = None  # kind "files": the .map file
+    scens: tuple[str, ...] = ()  # kind "files": one .scen file per instance
+    scen_type: str = "random"  # benchmark: "random" or "even" scenarios
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -223,7 +232,13 @@ def resolve_maps_dir(maps: str | os.PathLike[str] | None) -> Path:
 
 def benchmark_files(setting: Setting, maps_dir: Path, index: int) -> tuple[Path, Path]:
     map_path = maps_dir / f"{setting.map}.map"
-    scen_path = maps_dir / f"{setting.map}-random-{index + 1}.scen"
+    scen_path = maps_dir / f"{setting.map}-{setting.scen_type}-{index + 1}.scen"
+    if not scen_path.is_file():
+        for other in ("random", "even"):
+            cand = maps_dir / f"{setting.map}-{other}-{index + 1}.scen"
+            if cand.is_file():
+                scen_path = cand
+                break
     for p in (map_path, scen_path):
         if not p.is_file():
             raise EvalError(f"missing benchmark file {str(p)!r}; {DOWNLOAD_HINT}")
@@ -250,11 +265,83 @@ def build_instances(
             )
             for i in range(setting.instances)
         ]
+    files = instance_files(setting, maps)
+    if files is not None:
+        return [_core.Instance.from_files(str(m), str(s), setting.agents) for m, s in files]
+    raise EvalError(f"setting {setting.name!r} has unknown kind {setting.kind!r}")
+
+
+def instance_files(
+    setting: Setting, maps: str | os.PathLike[str] | None = None
+) -> list[tuple[Path, Path]] | None:
+    """(.map, .scen) of each instance of a benchmark or files setting; None for random."""
     if setting.kind == "benchmark":
         maps_dir = resolve_maps_dir(maps)
-        out = []
-        for i in range(setting.instances):
-            map_path, scen_path = benchmark_files(setting, maps_dir, i)
-            out.append(_core.Instance.from_files(str(map_path), str(scen_path), setting.agents))
-        return out
-    raise EvalError(f"setting {setting.name!r} has unknown kind {setting.kind!r}")
+        return [benchmark_files(setting, maps_dir, i) for i in range(setting.instances)]
+    if setting.kind == "files":
+        assert setting.map_path is not None
+        return [(Path(setting.map_path), Path(s)) for s in setting.scens[: setting.instances]]
+    return None
+
+
+def natural_key(text: str) -> list[Any]:
+    """Sort key putting `x-2.scen` before `x-10.scen`."""
+    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", text)]
+
+
+def expand_scens(pattern: str) -> list[str]:
+    """A .scen file or a glob (expanded here, so quote it), in natural order."""
+    if any(ch in pattern for ch in "*?["):
+        found = sorted(glob.glob(os.path.expanduser(pattern)), key=natural_key)
+        if not found:
+            raise EvalError(f"--scen {pattern!r} matches no file")
+        return found
+    if not Path(pattern).is_file():
+        raise EvalError(f"--scen {pattern!r}: no such file")
+    return [pattern]
+
+
+def parse_agents(spec: str) -> list[int]:
+    """`25,50,100` -> [25, 50, 100]."""
+    try:
+        out = [int(p) for p in spec.split(",") if p.strip()]
+    except ValueError:
+        raise EvalError(f"--agents {spec!r}: expected a comma list of integers") from None
+    if not out or min(out) < 1:
+        raise EvalError(f"--agents {spec!r}: expected agent counts >= 1")
+    return out
+
+
+def files_settings(
+    map_path: str, scen_pattern: str, agents: list[int], max_steps: int | None = None
+) -> list[Setting]:
+    """One setting per agent count on a .map file, one instance per matching .scen file
+    (`dpcn eval --map FILE.map --scen 'DIR/name-*.scen' --agents 25,50`). T defaults to
+    the paper's rule (256 below 100 a side, 512 from 100, 1024 above 150)."""
+    from dpcn import _core
+    from dpcn.env import default_max_steps
+
+    if not Path(map_path).is_file():
+        raise EvalError(f"--map {map_path!r}: no such file")
+    scens = tuple(expand_scens(scen_pattern))
+    h, w, _ = _core.read_map(map_path)
+    t = max_steps if max_steps is not None else default_max_steps(h, w)
+    if t < 1:
+        raise EvalError(f"--max-steps must be at least 1, got {t}")
+    name = Path(map_path).stem
+    return [
+        Setting(
+            name=f"{name}_{a}a",
+            kind="files",
+            map=name,
+            agents=a,
+            height=h,
+            width=w,
+            density=None,
+            max_steps=t,
+            instances=len(scens),
+            map_path=str(map_path),
+            scens=scens,
+        )
+        for a in agents
+    ]

@@ -1,0 +1,220 @@
+"""`dpcn solve`: run a planner on your own .map + .scen and write, check and show its plan."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from dpcn.eval import EvalError
+
+EXAMPLE = """\
+example:
+  dpcn solve --map room-32-32-4.map --scen room-32-32-4-random-1.scen --agents 30 \\
+      --out room.txt --animate room.gif
+  dpcn validate --map room-32-32-4.map --scen room-32-32-4-random-1.scen --agents 30 room.txt
+"""
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    from dpcn.eval.runner import WINNERS
+    from dpcn.solve import planners_help
+
+    p = subparsers.add_parser(
+        "solve",
+        help="solve one instance (.map + .scen) and write its plan, metrics and animation",
+        description=(
+            "Run a planner on the first N agents of a MovingAI scenario and print SR, EL "
+            "(makespan), TM, SOC, their lower bounds (BFS distances start -> goal: max for "
+            "EL, sum for SOC), EL/LB, the wall time of this instance alone and the planning "
+            "time per timestep. --out writes the plan in LaCAM3's result-file format, which "
+            "`dpcn validate` checks independently of how it was made."
+        ),
+        epilog=EXAMPLE,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--map", required=True, metavar="FILE.map", help="MovingAI .map file")
+    p.add_argument("--scen", required=True, metavar="FILE.scen", help="MovingAI .scen file")
+    p.add_argument(
+        "--agents", required=True, type=int, metavar="N", help="use the first N scen rows"
+    )
+    p.add_argument(
+        "--planner",
+        "--policy",
+        dest="planner",
+        default=None,
+        metavar="NAME",
+        help=f"{planners_help()}. --planner and --policy are the same option and take "
+        "the values of `dpcn eval --policy`; dpcn (the default) is the shipped intention "
+        "network with the shipped PNSE winner, the same planner `dpcn eval` runs by default",
+    )
+    p.add_argument(
+        "--winner",
+        default=None,
+        choices=list(WINNERS),
+        help="winner rule of a conflict set (default: pnse for learned policies, else max-id)",
+    )
+    p.add_argument(
+        "--pnse", default=None, metavar="PATH", help="PNSE checkpoint (default: the shipped one)"
+    )
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        metavar="T",
+        help="step limit (default: 256 below 100 a side, 512 from 100, 1024 above 150)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the sampling (default 0)")
+    p.add_argument(
+        "--mode",
+        default="test",
+        choices=["test", "train"],
+        help="test: losers re-sample (default); train: losers stay",
+    )
+    p.add_argument("--argmax", action="store_true", help="argmax intentions instead of sampling")
+    p.add_argument(
+        "--threads", type=int, default=1, help="core worker threads (default 1: one instance)"
+    )
+    p.add_argument("--out", metavar="SOLUTION", help="write the plan (LaCAM3 result format)")
+    p.add_argument("--json", metavar="FILE", help="write the metrics as one JSON object")
+    p.add_argument(
+        "--animate",
+        metavar="FILE.svg|FILE.gif",
+        help="write an animation: SVG (SMIL, any map size, opens in a browser) or GIF "
+        "(one frame per timestep; best up to ~100x100)",
+    )
+    p.add_argument("--trails", action="store_true", help="draw the agents' routes in the animation")
+    p.add_argument(
+        "--step-s", type=float, default=0.25, help="animation seconds per timestep (default 0.25)"
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
+    """The --json object (the keys the issue lists first, then details)."""
+    st = res.step_s
+    return {
+        "solved": res.solved,
+        "el": res.el,
+        "tm": res.tm,
+        "soc": res.soc,
+        "el_lb": res.el_lb,
+        "soc_lb": res.soc_lb,
+        "el_over_lb": res.el_over_lb,
+        "wall_s": res.wall_s,
+        "planner": res.planner,
+        "map": str(args.map),
+        "scen": str(args.scen),
+        "agents": args.agents,
+        "policy": res.policy,
+        "winner": res.winner,
+        "seed": args.seed,
+        "max_steps": args.max_steps,
+        "mode": args.mode,
+        "setup_s": res.setup_s,
+        "step_s_mean": float(st.mean()) if len(st) else 0.0,
+        "step_s_max": float(st.max()) if len(st) else 0.0,
+        "collisions": int(res.record.get("collisions", 0)),
+        "conflict_sets": int(res.record.get("conflict_sets", 0)),
+        "rounds": int(res.record.get("rounds", 0)),
+        "fallbacks": int(res.record.get("fallbacks", 0)),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from dpcn import _core
+    from dpcn.solution import make_header, write_solution
+    from dpcn.solve import solve
+
+    console = Console()
+    if args.agents < 1:
+        console.print("[red]error:[/red] --agents must be at least 1")
+        return 2
+    if args.animate and Path(args.animate).suffix.lower() not in (".svg", ".gif"):
+        console.print(f"[red]error:[/red] --animate {args.animate}: expected .svg or .gif")
+        return 2
+    inst = _core.Instance.from_files(args.map, args.scen, args.agents)
+    if inst.agents < args.agents:
+        console.print(
+            f"[red]error:[/red] {args.scen} has only {inst.agents} rows, --agents {args.agents}"
+        )
+        return 2
+    try:
+        res = solve(
+            inst,
+            args.planner,
+            args.winner,
+            max_steps=args.max_steps,
+            seed=args.seed,
+            mode=args.mode,
+            sample=not args.argmax,
+            threads=args.threads,
+            pnse=args.pnse,
+        )
+    except EvalError as e:
+        console.print(f"[red]error:[/red] {e}")
+        return 2
+    m = metrics(res, args)
+    t = Table(
+        title=f"dpcn solve: {Path(args.map).name}, {Path(args.scen).name}, {args.agents} agents"
+    )
+    t.add_column("metric")
+    t.add_column("value", justify="right")
+    ratio = "-" if res.el_over_lb is None else f"{res.el_over_lb:.3f}"
+    soc_ratio = f"{res.soc / res.soc_lb:.3f}" if res.soc_lb else "-"
+    rows = [
+        ("planner", res.planner),
+        ("SR (all agents at goal)", "1 (solved)" if res.solved else "0 (not solved)"),
+        ("EL (makespan)", str(res.el)),
+        ("makespan LB", str(res.el_lb)),
+        ("EL / LB", ratio),
+        ("TM (moves)", str(res.tm)),
+        ("SOC", str(res.soc)),
+        ("SOC LB", str(res.soc_lb)),
+        ("SOC / LB", soc_ratio),
+        ("wall time of this instance", f"{res.wall_s:.3f} s"),
+        (
+            "planning time per step (mean / max)",
+            f"{m['step_s_mean'] * 1e3:.2f} / {m['step_s_max'] * 1e3:.2f} ms",
+        ),
+        ("set-up (env, networks; not in wall time)", f"{res.setup_s:.3f} s"),
+        ("collisions (must be 0)", str(m["collisions"])),
+    ]
+    for k, v in rows:
+        t.add_row(k, v)
+    console.print(t)
+    if args.out:
+        header = make_header(
+            inst,
+            res.paths,
+            map_file=args.map,
+            solver=f"dpcn-{res.planner}",
+            solved=res.solved,
+            comp_time_ms=res.wall_s * 1e3,
+            seed=args.seed,
+        )
+        write_solution(args.out, res.paths, header, inst)
+        console.print(f"wrote {args.out} ({res.paths.shape[0]} timesteps)")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(m, indent=1) + "\n")
+        console.print(f"wrote {args.json}")
+    if args.animate:
+        from dpcn.viz import animate
+
+        animate(
+            args.animate,
+            inst.blocked,
+            res.paths,
+            inst.goals,
+            step_s=args.step_s,
+            trails=args.trails,
+            title=f"{Path(args.map).name} {args.agents} agents {res.planner}",
+        )
+        console.print(f"wrote {args.animate} ({res.paths.shape[0]} frames)")
+    return 0 if res.solved and m["collisions"] == 0 else 1

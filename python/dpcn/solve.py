@@ -1,0 +1,156 @@
+"""Solve one MAPF instance with a planner and get its plan back (`dpcn solve`).
+
+    from dpcn import _core
+    from dpcn.solve import solve
+
+    inst = _core.Instance.from_files("room-32-32-4.map", "room-32-32-4-random-1.scen", 30)
+    res = solve(inst)                  # the shipped DPCN: intention network + PNSE
+    res.solved, res.el, res.soc, res.el_lb, res.paths.shape   # paths: [T+1, N, 2] (row, col)
+    inst.validate_solution(res.paths)  # the core's checker: raises InfeasibleError
+
+The step loop is the eval harness's (`dpcn.eval.runner.play`), run with one env on one
+instance, so a plan here is exactly what `dpcn eval` measures.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dpcn.eval import EvalError
+from dpcn.eval.runner import (
+    RunOptions,
+    check_options,
+    make_env,
+    make_policy,
+    make_winner,
+    play,
+    policies_help,
+)
+from dpcn.solution import costs, lower_bounds
+
+#: `--planner dpcn`: the paper's full planner (shipped intention network + PNSE).
+FULL_PLANNER = "dpcn"
+
+
+def planner_choice(planner: str | None, winner: str | None) -> tuple[str, str]:
+    """(policy, winner) of a --planner/--winner pair; None and `dpcn` mean the shipped
+    full DPCN, the default of `dpcn eval` too."""
+    from dpcn.commands.eval import default_planner
+
+    if planner == FULL_PLANNER:
+        planner = None
+    return default_planner(planner, winner)
+
+
+def planners_help() -> str:
+    return f"{FULL_PLANNER} | {policies_help()}"
+
+
+@dataclass
+class SolveResult:
+    """One instance solved (or not) by one planner, with its plan and metrics."""
+
+    paths: np.ndarray
+    """int32 [T+1, N, 2]: (row, col) of every agent at every timestep, starts first"""
+    solved: bool
+    """every agent on its goal at the last timestep, within the step limit"""
+    el: int
+    """EL: makespan, the timesteps played (the step limit when not solved)"""
+    tm: int
+    """TM: executed non-stay moves"""
+    soc: int
+    """sum of costs (LaCAM3's: each agent's first timestep from which it stays at goal)"""
+    el_lb: int
+    """makespan lower bound: max over agents of the BFS distance start -> goal"""
+    soc_lb: int
+    """sum-of-costs lower bound: the sum of those distances"""
+    wall_s: float
+    """wall time of this instance's step loop alone (planning + negotiation + execution)"""
+    setup_s: float
+    """building the env and loading the networks (not part of wall_s)"""
+    step_s: np.ndarray
+    """float [T]: wall time of every timestep"""
+    policy: str
+    winner: str
+    record: dict[str, Any]
+    """the core's episode record (collisions, conflict sets, rounds, fallbacks, ...)"""
+
+    @property
+    def el_over_lb(self) -> float | None:
+        return self.el / self.el_lb if self.el_lb else None
+
+    @property
+    def planner(self) -> str:
+        return f"{self.policy}+{self.winner}"
+
+
+def solve(
+    instance: Any,
+    planner: str | None = None,
+    winner: str | None = None,
+    *,
+    max_steps: int | None = None,
+    seed: int = 0,
+    mode: str = "test",
+    sample: bool = True,
+    threads: int = 1,
+    pnse: str | None = None,
+) -> SolveResult:
+    """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
+
+    `max_steps` None: the paper's rule for the map size. `seed` fixes the intention
+    sampling, re-sampling and random winners.
+
+    Raises:
+        EvalError: an unknown planner or winner, a missing checkpoint.
+    """
+    from dpcn.env import default_max_steps
+
+    policy, winner = planner_choice(planner, winner)
+    opt = RunOptions(
+        suite="solve",
+        seed=seed,
+        policy=policy,
+        winner=winner,
+        mode=mode,
+        threads=threads,
+        envs=1,
+        sample=sample,
+        pnse=pnse,
+    )
+    check_options(opt)
+    t = max_steps if max_steps is not None else default_max_steps(instance.height, instance.width)
+    if t < 1:
+        raise EvalError(f"max_steps must be at least 1, got {t}")
+    t0 = time.perf_counter()
+    env = make_env([instance], instance.agents, t, opt, 1)
+    pol = make_policy(opt, env)
+    win = make_winner(opt, env, pol)
+    setup = time.perf_counter() - t0
+    played = play(env, 1, pol, win, opt, seed, t, record=True)
+    assert played.paths is not None
+    rec = played.rows[0]
+    paths = played.paths
+    el_lb, soc_lb = lower_bounds(instance)
+    return SolveResult(
+        paths=paths,
+        solved=bool(rec["solved"]),
+        el=int(rec["steps"]),
+        tm=int(rec["moves"]),
+        soc=int(costs(paths, instance.goals).sum()),
+        el_lb=el_lb,
+        soc_lb=soc_lb,
+        wall_s=played.total_wall,
+        setup_s=setup,
+        step_s=np.asarray(played.step_s),
+        policy=policy,
+        winner=winner,
+        record=dict(rec),
+    )
+
+
+__all__ = ["FULL_PLANNER", "SolveResult", "planner_choice", "planners_help", "solve"]
