@@ -73,7 +73,9 @@ def write_svg(
     steps, n = paths.shape[0], paths.shape[1]
     dur = max(steps, 1) * step_s
     col = colours(n)
-    head = 1.6  # rows of room above the map for the counter
+    # Discs grow past a cell on big maps so that they stay visible at screen size.
+    rad = 0.42 * max(1.0, max(h, w) / 128)
+    head = max(1.6, max(h, w) / 40)  # room above the map for the counter
     out = [
         f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 {-head} {w} {h + head}" '
         f'width="{min(1000, max(400, 6 * w))}" shape-rendering="geometricPrecision">',
@@ -82,10 +84,12 @@ def write_svg(
         'stroke-width="0.1"/>',
         f'<path d="{_obstacle_path(blocked)}" fill="{OBSTACLE}"/>',
     ]
+    side = rad / 0.42 * 0.7
     for i, (r, c) in enumerate(np.asarray(goals).tolist()):
         out.append(
-            f'<rect x="{c + 0.15}" y="{r + 0.15}" width="0.7" height="0.7" fill="none" '
-            f'stroke="{col[i]}" stroke-width="0.14"/>'
+            f'<rect x="{c + 0.5 - side / 2:.4g}" y="{r + 0.5 - side / 2:.4g}" '
+            f'width="{side:.3g}" height="{side:.3g}" fill="none" stroke="{col[i]}" '
+            f'stroke-width="{side / 5:.3g}"/>'
         )
     if trails:
         for i in range(n):
@@ -99,18 +103,22 @@ def write_svg(
         keys = _keyframes(xy)
         x0, y0 = xy[0].tolist()
         if len(keys) < 2:
-            out.append(f'<circle cx="{x0}" cy="{y0}" r="0.42" fill="{col[i]}"/>')
+            out.append(f'<circle cx="{x0}" cy="{y0}" r="{rad:.3g}" fill="{col[i]}"/>')
             continue
-        times = ";".join(f"{k / (steps - 1):.5g}" for k in keys)
-        values = ";".join(f"{x - x0:g} {y - y0:g}" for x, y in xy[keys].tolist())
+        # Timestep t sits at t / steps of the loop, the counter's slot; the last
+        # position holds through the final slot.
+        times = ";".join(f"{k / steps:.6g}" for k in keys) + ";1"
+        moved = xy[keys].tolist() + [xy[-1].tolist()]
+        values = ";".join(f"{x - x0:g} {y - y0:g}" for x, y in moved)
         out.append(
-            f'<circle cx="{x0}" cy="{y0}" r="0.42" fill="{col[i]}">'
+            f'<circle cx="{x0}" cy="{y0}" r="{rad:.3g}" fill="{col[i]}">'
             f'<animateTransform attributeName="transform" type="translate" dur="{dur}s" '
             f'repeatCount="indefinite" keyTimes="{times}" values="{values}" '
             'calcMode="linear"/></circle>'
         )
-    # The counter: one text per timestep, shown during its own slot of the loop.
-    size = max(1.0, min(w / 20, 4.0)) * 0.9
+    # The counter: one text per timestep, shown during its own slot of the loop (the
+    # first one also without SMIL, so static renderers show t = 0).
+    size = head * 0.7
     for t in range(steps):
         a, b = t / steps, (t + 1) / steps
         if t == 0:
@@ -120,8 +128,9 @@ def write_svg(
         else:
             vals, keys_t = "0;1;0", f"0;{a:.6g};{b:.6g}"
         out.append(
-            f'<text x="0.2" y="-0.35" font-size="{min(size, head * 0.8):.3g}" '
-            f'font-family="monospace" fill="{TEXT}" opacity="0">t = {t}/{steps - 1}'
+            f'<text x="0.2" y="{-head * 0.25:.3g}" font-size="{size:.3g}" '
+            f'font-family="monospace" fill="{TEXT}" opacity="{int(t == 0)}">'
+            f"t = {t}/{steps - 1}   agents {n}"
             f'<animate attributeName="opacity" dur="{dur}s" repeatCount="indefinite" '
             f'calcMode="discrete" keyTimes="{keys_t}" values="{vals}"/></text>'
         )

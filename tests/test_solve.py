@@ -1,0 +1,344 @@
+"""`dpcn solve` / `dpcn validate`: plans, LaCAM3 result files, the bound checker, animation,
+and `dpcn eval --map/--scen/--agents`."""
+
+import json
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dpcn import _core
+from dpcn.cli import main
+from dpcn.eval.suites import default_maps_dir
+from dpcn.solution import (
+    SolutionFormatError,
+    costs,
+    make_header,
+    read_solution,
+    write_solution,
+)
+
+MAPS = default_maps_dir()
+ROOM = MAPS / "room-32-32-4.map" if MAPS else None
+ROOM_SCEN = MAPS / "room-32-32-4-random-1.scen" if MAPS else None
+needs_room = pytest.mark.skipif(
+    ROOM is None or not ROOM.is_file() or not ROOM_SCEN.is_file(),
+    reason="MovingAI room-32-32-4 (.map + -random-1.scen) not found: set DPCN_MAPS or "
+    "put the benchmark in ../shared/mapf-benchmark",
+)
+
+
+def write_instance(tmp_path, inst, name="inst"):
+    m, s = tmp_path / f"{name}.map", tmp_path / f"{name}-random-1.scen"
+    inst.write(str(m), str(s))
+    return m, s
+
+
+def solve_cli(tmp_path, m, s, agents, *extra):
+    out, js = tmp_path / "sol.txt", tmp_path / "sol.json"
+    rc = main(
+        ["solve", "--map", str(m), "--scen", str(s), "--agents", str(agents)]
+        + ["--out", str(out), "--json", str(js), *extra]
+    )
+    return rc, out, json.loads(js.read_text())
+
+
+def validate_cli(m, s, agents, sol):
+    return main(["validate", "--map", str(m), "--scen", str(s), "--agents", str(agents), str(sol)])
+
+
+@pytest.mark.parametrize(
+    "planner,size,density,agents",
+    [("greedy", 12, 0.0, 6), ("expert", 16, 0.2, 12), ("dpcn", 10, 0.15, 5)],
+)
+def test_solve_then_validate_round_trip(tmp_path, planner, size, density, agents):
+    inst = _core.Instance.random(size, size, density, agents, seed=5, index=1)
+    m, s = write_instance(tmp_path, inst)
+    rc, out, js = solve_cli(tmp_path, m, s, agents, "--planner", planner)
+    assert rc == (0 if js["solved"] else 1)
+    assert set(js) >= {
+        "solved", "el", "tm", "soc", "el_lb", "soc_lb", "el_over_lb", "wall_s",
+        "planner", "map", "scen", "agents",
+    }  # fmt: skip
+    sol = read_solution(out)
+    assert sol.makespan == js["el"] == sol.header["makespan"]
+    assert sol.header["soc"] == js["soc"] and sol.header["agents"] == agents
+    assert js["el_lb"] <= js["el"] and js["soc_lb"] <= js["soc"]
+    if js["solved"]:
+        assert validate_cli(m, s, agents, out) == 0
+    # The plan's first line is the scen's starts, as (x, y) = (col, row).
+    first = read_solution(out).paths[0]
+    np.testing.assert_array_equal(first, inst.starts)
+
+
+def test_policy_is_an_alias_of_planner(tmp_path):
+    inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
+    m, s = write_instance(tmp_path, inst)
+    _, _, a = solve_cli(tmp_path, m, s, 4, "--policy", "greedy")
+    _, _, b = solve_cli(tmp_path, m, s, 4, "--planner", "greedy")
+    assert a["planner"] == b["planner"] == "greedy+max-id" and a["el"] == b["el"]
+
+
+def test_unknown_planner_fails_clearly(tmp_path, capsys):
+    inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
+    m, s = write_instance(tmp_path, inst)
+    rc = main(["solve", "--map", str(m), "--scen", str(s), "--agents", "4", "--planner", "x"])
+    assert rc == 2 and "unknown --policy 'x'" in capsys.readouterr().out
+
+
+def test_play_soc_matches_the_recorded_plan():
+    from dpcn.eval.runner import RunOptions, make_env, make_policy, play
+
+    inst = _core.Instance.random(16, 16, 0.2, 10, seed=9, index=0)
+    opt = RunOptions(suite="t", policy="greedy", winner="max-id")
+    env = make_env([inst], 10, 256, opt, 1)
+    played = play(env, 1, make_policy(opt, env), "max-id", opt, 0, 256, record=True)
+    assert played.rows[0]["solved"]
+    assert played.paths.shape == (played.rows[0]["steps"] + 1, 10, 2)
+    assert played.soc[0] == costs(played.paths, inst.goals).sum()
+    inst.validate_solution(played.paths)
+
+
+def test_costs_follow_lacam3():
+    goals = np.array([[0, 2], [1, 1]])
+    paths = np.array(
+        [
+            [[0, 0], [1, 1]],
+            [[0, 1], [1, 0]],  # agent 1 leaves its goal at t=1 ...
+            [[0, 2], [1, 1]],  # ... and is back at t=2
+            [[0, 2], [1, 1]],
+        ]
+    )
+    np.testing.assert_array_equal(costs(paths, goals), [2, 2])
+
+
+# --- corrupted solutions ------------------------------------------------------------------
+
+
+def hand_instance(tmp_path, blocked, starts, goals):
+    inst = _core.Instance.from_arrays(np.array(blocked, bool), starts, goals)
+    return inst, *write_instance(tmp_path, inst, "hand")
+
+
+def write_plan(tmp_path, inst, plan, name="bad.txt"):
+    plan = np.array(plan, np.int32)
+    path = tmp_path / name
+    hdr = make_header(
+        inst, plan, map_file="hand.map", solver="test", solved=True, comp_time_ms=0, seed=0
+    )
+    write_solution(path, plan, hdr, inst)
+    return path
+
+
+def check_rejected(capsys, tmp_path, inst, m, s, plan, pattern):
+    sol = write_plan(tmp_path, inst, plan)
+    assert validate_cli(m, s, inst.agents, sol) == 1
+    out = " ".join(capsys.readouterr().out.split())
+    assert re.search(pattern, out), out
+
+
+def test_valid_detour_accepted_and_swap_rejected(tmp_path, capsys):
+    free = [[0, 0], [0, 0]]
+    inst, m, s = hand_instance(tmp_path, free, [[1, 0], [1, 1]], [[1, 1], [1, 0]])
+    ok = [
+        [[1, 0], [1, 1]],
+        [[0, 0], [1, 1]],
+        [[0, 0], [1, 0]],
+        [[0, 1], [1, 0]],
+        [[1, 1], [1, 0]],
+    ]
+    assert validate_cli(m, s, 2, write_plan(tmp_path, inst, ok, "ok.txt")) == 0
+    capsys.readouterr()
+    swap = [[[1, 0], [1, 1]], [[1, 1], [1, 0]]]
+    check_rejected(
+        capsys, tmp_path, inst, m, s, swap, r"swap collision of agents 0 and 1 at timestep 1"
+    )
+
+
+def test_jump_obstacle_vertex_goal_start_rejected(tmp_path, capsys):
+    blocked = [[0, 0, 0], [0, 1, 0], [0, 0, 0]]
+    inst, m, s = hand_instance(tmp_path, blocked, [[0, 0], [2, 0]], [[0, 2], [2, 2]])
+    good = [[[0, 0], [2, 0]], [[0, 1], [2, 1]], [[0, 2], [2, 2]]]
+    assert validate_cli(m, s, 2, write_plan(tmp_path, inst, good, "good.txt")) == 0
+    capsys.readouterr()
+    jump = [[[0, 0], [2, 0]], [[0, 2], [2, 1]], [[0, 2], [2, 2]]]
+    check_rejected(capsys, tmp_path, inst, m, s, jump, r"agent 0 jumps .* at timestep 1")
+    obstacle = [[[0, 0], [2, 0]], [[0, 1], [2, 1]], [[0, 2], [1, 1]]]
+    check_rejected(
+        capsys, tmp_path, inst, m, s, obstacle, r"agent 1 is on an obstacle .* at timestep 2"
+    )
+    vertex = [[[0, 0], [2, 0]], [[1, 0], [1, 0]]]
+    check_rejected(
+        capsys, tmp_path, inst, m, s, vertex, r"vertex collision of agents 0 and 1 at timestep 1"
+    )
+    wrong_goal = [[[0, 0], [2, 0]], [[0, 1], [2, 1]], [[0, 2], [2, 1]]]
+    check_rejected(
+        capsys,
+        tmp_path,
+        inst,
+        m,
+        s,
+        wrong_goal,
+        r"agent 1 is not at its goal at the last timestep 2",
+    )
+    wrong_start = [[[0, 0], [2, 1]], [[0, 1], [2, 2]]]
+    check_rejected(
+        capsys, tmp_path, inst, m, s, wrong_start, r"agent 1 is not at its start at timestep 0"
+    )
+    off_map = [[[0, 0], [2, 0]], [[-1, 0], [2, 1]]]
+    check_rejected(
+        capsys,
+        tmp_path,
+        inst,
+        m,
+        s,
+        off_map,
+        r"agent 0 is on an obstacle or off the map at timestep 1",
+    )
+
+
+def test_header_that_lies_is_rejected(tmp_path, capsys):
+    inst, m, s = hand_instance(tmp_path, [[0, 0, 0]], [[0, 0]], [[0, 2]])
+    sol = write_plan(tmp_path, inst, [[[0, 0]], [[0, 1]], [[0, 2]]])
+    text = sol.read_text().replace("makespan=2\n", "makespan=1\n")
+    sol.write_text(text)
+    assert validate_cli(m, s, 1, sol) == 1
+    assert "header makespan=1 but the plan has 2" in capsys.readouterr().out
+
+
+def test_reader_takes_lacam3_files_and_names_bad_lines(tmp_path):
+    # As LaCAM3 writes it: its planner's message line, x = column, y = row.
+    text = (
+        "agents=2\nmap_file=x.map\nsolver=planner\nsolved=1\nsoc=3\nsoc_lb=3\nmakespan=2\n"
+        "makespan_lb=2\nsum_of_loss=3\nsum_of_loss_lb=3\ncomp_time=1\nseed=0\n"
+        "checkpoints=-1\nlacam3 planner message\nstarts=(0,0),(3,1),\ngoals=(2,0),(3,0),\n"
+        "solution=\n0:(0,0),(3,1),\n1:(1,0),(3,0),\n2:(2,0),(3,0),\n"
+    )
+    p = tmp_path / "result.txt"
+    p.write_text(text)
+    sol = read_solution(p)
+    assert sol.header["solver"] == "planner" and sol.header["checkpoints"] == -1
+    np.testing.assert_array_equal(sol.paths[1], [[0, 1], [0, 3]])  # (row, col)
+    # A written copy reads back the same.
+    write_solution(tmp_path / "copy.txt", sol.paths, sol.header)
+    again = read_solution(tmp_path / "copy.txt")
+    np.testing.assert_array_equal(again.paths, sol.paths)
+    assert again.header == sol.header
+    p.write_text(text.replace("1:(1,0),(3,0),", "5:(1,0),(3,0),"))
+    with pytest.raises(SolutionFormatError, match=r"result\.txt:19: timestep 5, expected 1"):
+        read_solution(p)
+    p.write_text("agents=2\n")
+    with pytest.raises(SolutionFormatError, match="no 'solution=' line"):
+        read_solution(p)
+
+
+# --- animation ------------------------------------------------------------------------------
+
+
+def test_animation_gif_and_svg_cover_the_episode(tmp_path):
+    from PIL import Image
+
+    inst = _core.Instance.random(12, 12, 0.2, 6, seed=2, index=0)
+    m, s = write_instance(tmp_path, inst)
+    gif = tmp_path / "ep.gif"
+    rc, out, js = solve_cli(tmp_path, m, s, 6, "--planner", "greedy", "--animate", str(gif))
+    with Image.open(gif) as im:
+        assert im.n_frames == js["el"] + 1
+    svg = tmp_path / "ep.svg"
+    main(
+        ["solve", "--map", str(m), "--scen", str(s), "--agents", "6", "--planner", "greedy"]
+        + ["--animate", str(svg), "--trails"]
+    )
+    root = ET.parse(svg).getroot()
+    ns = "{http://www.w3.org/2000/svg}"
+    assert len(root.findall(f"{ns}circle")) == 6
+    assert len(root.findall(f"{ns}polyline")) == 6
+    assert len(root.findall(f"{ns}text")) == js["el"] + 1  # one counter per timestep
+    for a in root.iter(f"{ns}animateTransform"):
+        keys = a.get("keyTimes").split(";")
+        assert len(keys) == len(a.get("values").split(";"))
+        assert float(keys[0]) == 0 and float(keys[-1]) == 1
+
+
+def test_animate_rejects_other_suffixes(tmp_path, capsys):
+    inst = _core.Instance.random(8, 8, 0.0, 2, seed=0, index=0)
+    m, s = write_instance(tmp_path, inst)
+    rc = main(["solve", "--map", str(m), "--scen", str(s), "--agents", "2", "--animate", "x.mp4"])
+    assert rc == 2 and "expected .svg or .gif" in capsys.readouterr().out
+
+
+# --- the issue's end-to-end check on room-32-32-4 -------------------------------------------
+
+
+@needs_room
+def test_room_30_agents_full_planner(tmp_path):
+    from PIL import Image
+
+    gif = tmp_path / "room.gif"
+    rc, out, js = solve_cli(tmp_path, ROOM, ROOM_SCEN, 30, "--animate", str(gif))
+    assert js["planner"] == "learned+pnse"
+    assert rc == 0 and js["solved"]
+    assert read_solution(out).makespan == js["el"]
+    assert validate_cli(ROOM, ROOM_SCEN, 30, out) == 0
+    with Image.open(gif) as im:
+        assert im.n_frames == js["el"] + 1
+
+
+# --- dpcn eval on any map -------------------------------------------------------------------
+
+
+def scen_files(tmp_path, numbers, kind="even", agents=12):
+    inst = _core.Instance.random(16, 16, 0.2, 1, seed=4, index=0)
+    m = tmp_path / "mymap.map"
+    m.write_text(inst.to_map())
+    src = _core.Source.from_map(str(m), agents, max(numbers), 1)
+    for k in numbers:
+        (tmp_path / f"mymap-{kind}-{k}.scen").write_text(
+            src.instance(1, k - 1).to_scen("mymap.map")
+        )
+    return m
+
+
+def test_eval_on_own_map_with_a_scen_glob(tmp_path):
+    from dpcn.eval.results import validate
+
+    m = scen_files(tmp_path, [1, 2, 10])
+    js = tmp_path / "r.json"
+    rc = main(
+        ["eval", "--map", str(m), "--scen", str(tmp_path / "mymap-even-*.scen")]
+        + ["--agents", "4,8", "--policy", "greedy", "--quiet", "--json", str(js)]
+    )
+    assert rc == 0
+    result = json.loads(js.read_text())
+    assert validate(result) == []
+    assert [s["setting"] for s in result["settings"]] == ["mymap_4a", "mymap_8a"]
+    for s in result["settings"]:
+        assert s["kind"] == "files" and s["instances"] == 3
+        scens = [r["scen"] for r in s["per_instance"]]
+        assert scens == ["mymap-even-1.scen", "mymap-even-2.scen", "mymap-even-10.scen"]
+        assert all(
+            r["map"] == "mymap.map" and r["scen_rows"] == s["agents"] for r in s["per_instance"]
+        )
+        assert all(r["el_lb"] <= r["steps"] for r in s["per_instance"])
+        assert s["el_over_lb"] is not None and s["el_over_lb"] >= 1
+        assert s["soc_lb"] is not None and s["soc"] >= s["soc_lb"]
+
+
+def test_eval_own_map_options_go_together(tmp_path, capsys):
+    m = scen_files(tmp_path, [1])
+    rc = main(["eval", "--map", str(m), "--agents", "4", "--quiet"])
+    assert rc == 2 and "go together" in capsys.readouterr().out
+    rc = main(["eval", "--map", str(m), "--scen", str(tmp_path / "nope-*.scen"), "--agents", "4"])
+    assert rc == 2 and "matches no file" in capsys.readouterr().out
+
+
+def test_benchmark_loader_takes_even_scens_and_any_map(tmp_path):
+    from dpcn.eval.suites import benchmark_setting, instance_files
+
+    scen_files(tmp_path, [1, 2])
+    s = benchmark_setting("mymap", 16, 16, 256, 5)
+    s = type(s)(**{**s.__dict__, "instances": 2})
+    files = instance_files(s, tmp_path)
+    assert [Path(f).name for _, f in files] == ["mymap-even-1.scen", "mymap-even-2.scen"]
