@@ -207,6 +207,15 @@ def run(args: argparse.Namespace) -> int:
     if args.animate:
         from dpcn.viz import animate
 
+        try:
+            import matplotlib  # noqa: F401  (GIF frames only; SVG needs nothing)
+        except ImportError:
+            if Path(args.animate).suffix.lower() == ".gif":
+                console.print(
+                    "[red]error:[/red] GIF animation needs matplotlib: pip install "
+                    "'dpcn[plot]', or write .svg instead"
+                )
+                return 2
         animate(
             args.animate,
             inst.blocked,
