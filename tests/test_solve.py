@@ -247,19 +247,31 @@ def test_animation_gif_and_svg_cover_the_episode(tmp_path):
     with Image.open(gif) as im:
         assert im.n_frames == js["el"] + 1
     svg = tmp_path / "ep.svg"
-    main(
-        ["solve", "--map", str(m), "--scen", str(s), "--agents", "6", "--planner", "greedy"]
-        + ["--animate", str(svg), "--trails"]
+    _, out, js = solve_cli(
+        tmp_path, m, s, 6, "--planner", "greedy", "--animate", str(svg), "--trails"
     )
+    paths = read_solution(out).paths
+    steps = len(paths)
     root = ET.parse(svg).getroot()
     ns = "{http://www.w3.org/2000/svg}"
-    assert len(root.findall(f"{ns}circle")) == 6
+    circles = root.findall(f"{ns}circle")
+    assert len(circles) == 6
     assert len(root.findall(f"{ns}polyline")) == 6
-    assert len(root.findall(f"{ns}text")) == js["el"] + 1  # one counter per timestep
-    for a in root.iter(f"{ns}animateTransform"):
-        keys = a.get("keyTimes").split(";")
-        assert len(keys) == len(a.get("values").split(";"))
-        assert float(keys[0]) == 0 and float(keys[-1]) == 1
+    assert len(root.findall(f"{ns}text")) == steps  # one counter per timestep
+    # Play the SMIL keyframes back: at t / steps of the loop, agent i is on paths[t, i].
+    for i, c in enumerate(circles):
+        x0, y0 = float(c.get("cx")), float(c.get("cy"))
+        a = c.find(f"{ns}animateTransform")
+        if a is None:
+            assert (paths[:, i] == paths[0, i]).all()
+            continue
+        keys = [float(k) for k in a.get("keyTimes").split(";")]
+        vals = np.array([[float(v) for v in p.split()] for p in a.get("values").split(";")])
+        assert keys[0] == 0 and keys[-1] == 1 and len(keys) == len(vals)
+        f = np.arange(steps) / steps
+        x = x0 + np.interp(f, keys, vals[:, 0]) - 0.5
+        y = y0 + np.interp(f, keys, vals[:, 1]) - 0.5
+        np.testing.assert_allclose(np.stack([y, x], 1), paths[:, i], atol=1e-3)
 
 
 def test_animate_rejects_other_suffixes(tmp_path, capsys):

@@ -15,6 +15,7 @@ instance, so a plan here is exactly what `dpcn eval` measures.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -99,11 +100,13 @@ def solve(
     sample: bool = True,
     threads: int = 1,
     pnse: str | None = None,
+    on_step: Callable[[int], None] | None = None,
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
 
     `max_steps` None: the paper's rule for the map size. `seed` fixes the intention
-    sampling, re-sampling and random winners.
+    sampling, re-sampling and random winners. `on_step(t)` runs after each timestep
+    (progress display).
 
     Raises:
         EvalError: an unknown planner or winner, a missing checkpoint.
@@ -131,7 +134,7 @@ def solve(
     pol = make_policy(opt, env)
     win = make_winner(opt, env, pol)
     setup = time.perf_counter() - t0
-    played = play(env, 1, pol, win, opt, seed, t, record=True)
+    played = play(env, 1, pol, win, opt, seed, t, record=True, on_step=on_step)
     assert played.paths is not None
     rec = played.rows[0]
     paths = played.paths

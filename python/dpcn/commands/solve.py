@@ -88,6 +88,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--step-s", type=float, default=0.25, help="animation seconds per timestep (default 0.25)"
     )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
 
@@ -125,9 +126,11 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
     from rich.table import Table
 
     from dpcn import _core
+    from dpcn.env import default_max_steps
     from dpcn.solution import make_header, write_solution
     from dpcn.solve import solve
 
@@ -144,18 +147,31 @@ def run(args: argparse.Namespace) -> int:
             f"[red]error:[/red] {args.scen} has only {inst.agents} rows, --agents {args.agents}"
         )
         return 2
+    limit = args.max_steps or default_max_steps(inst.height, inst.width)
+    progress = Progress(
+        TextColumn("timestep"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("(step limit)"),
+        console=console,
+        transient=True,
+        disable=args.quiet,
+    )
+    task = progress.add_task("solve", total=limit)
     try:
-        res = solve(
-            inst,
-            args.planner,
-            args.winner,
-            max_steps=args.max_steps,
-            seed=args.seed,
-            mode=args.mode,
-            sample=not args.argmax,
-            threads=args.threads,
-            pnse=args.pnse,
-        )
+        with progress:
+            res = solve(
+                inst,
+                args.planner,
+                args.winner,
+                max_steps=args.max_steps,
+                seed=args.seed,
+                mode=args.mode,
+                sample=not args.argmax,
+                threads=args.threads,
+                pnse=args.pnse,
+                on_step=lambda t: progress.update(task, completed=t),
+            )
     except EvalError as e:
         console.print(f"[red]error:[/red] {e}")
         return 2

@@ -238,6 +238,7 @@ def play(
     max_steps: int,
     record: bool = False,
     on_finished: Callable[[int], None] | None = None,
+    on_step: Callable[[int], None] | None = None,
 ) -> Played:
     """Play instances 0..n-1 (the env's episode budget) to their ends.
 
@@ -245,7 +246,8 @@ def play(
     intentions -> negotiation -> execution, timed per lockstep timestep. Sums of costs
     come from the env's positions buffer, vectorized over agents: an agent's cost is
     one past the last timestep it was off its goal. With `record` (one env, one
-    instance) every timestep's positions are kept as the plan.
+    instance) every timestep's positions are kept as the plan. `on_finished(done)` runs
+    after each finished instance, `on_step(timesteps)` after each lockstep timestep.
     """
     envs = env.num_envs
     if record and (n != 1 or envs != 1):
@@ -314,6 +316,8 @@ def play(
             current[e] = g + envs
             if on_finished is not None:
                 on_finished(len(rows))
+        if on_step is not None:
+            on_step(len(step_s))
         if len(step_s) > max_calls:
             raise EvalError(f"{len(rows)}/{n} episodes finished after {len(step_s)} steps")
     return Played(
