@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +25,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "solve",
         help="solve one instance (.map + .scen) and write its plan, metrics and animation",
-        description=(
+        description=textwrap.fill(
             "Run a planner on the first N agents of a MovingAI scenario and print SR, EL "
             "(makespan), TM, SOC, their lower bounds (BFS distances start -> goal: max for "
             "EL, sum for SOC), EL/LB, the wall time of this instance alone and the planning "
             "time per timestep. --out writes the plan in LaCAM3's result-file format, which "
-            "`dpcn validate` checks independently of how it was made."
+            "`dpcn validate` checks independently of how it was made.",
+            width=88,
         ),
         epilog=EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
