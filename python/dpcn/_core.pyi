@@ -21,10 +21,12 @@ __all__ = [
     "ConfigError",
     "ShapeError",
     "InfeasibleError",
+    "CallOrderError",
     "World",
     "Instance",
     "Source",
     "read_map",
+    "check_sizes",
     "_debug_panic",
     "OBS_CHANNELS",
     "VEC_LEN",
@@ -61,6 +63,10 @@ class ShapeError(DpcnError, ValueError):
 class InfeasibleError(DpcnError, ValueError):
     """A joint plan that breaks a MAPF rule."""
 
+class CallOrderError(DpcnError, RuntimeError):
+    """A call made out of order (step() before intend(), ...); the message says what to
+    call first."""
+
 @final
 class Instance:
     """One MAPF problem: a map, one start and one goal per agent ((row, col) cells)."""
@@ -68,6 +74,7 @@ class Instance:
     @staticmethod
     def from_files(map_path: _Path, scen_path: _Path, agents: int | None = None) -> Instance:
         """Read a MovingAI ``.map`` and the first ``agents`` rows (None: all) of a ``.scen``.
+        A ``UserWarning`` says so when the scenario names another map file.
 
         Raises:
             MapFormatError: a malformed file (the message names file:line).
@@ -307,6 +314,15 @@ def read_map(path: _Path) -> tuple[int, int, npt.NDArray[np.bool_]]:
 
     Raises:
         MapFormatError, FileNotFoundError, OSError.
+    """
+
+def check_sizes(envs: int, agents: int, fov: int) -> None:
+    """Refuse a world too large to allocate before anything is sized from it: at most
+    65536 envs, 2**20 agents over all envs, an odd fov up to 63, and 2**28 floats of
+    observations.
+
+    Raises:
+        ConfigError: naming the value and the limit.
     """
 
 def _debug_panic() -> None:

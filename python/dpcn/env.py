@@ -27,13 +27,23 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dpcn._core import MAX_SET, NUM_ACTIONS, VEC_LEN, ConfigError, Instance, Source, World
+from dpcn._core import (
+    MAX_SET,
+    NUM_ACTIONS,
+    VEC_LEN,
+    ConfigError,
+    Instance,
+    ShapeError,
+    Source,
+    World,
+    check_sizes,
+)
 
 if TYPE_CHECKING:
     import torch
 
-#: Instances generated for a ``.map`` file without a ``.scen`` when no episode budget is
-#: set (the list is cycled after that many episodes).
+#: Instances cycled for a ``.map`` file without a ``.scen`` when no episode budget is
+#: set; each is drawn when an episode first needs it.
 ENDLESS_MAP_INSTANCES = 4096
 
 
@@ -82,6 +92,8 @@ def build_sources(cfg: EnvConfig) -> list[Source]:
     from the (cfg.seed, g) stream, exactly as the Rust binary does; the list holds
     ``cfg.episodes`` instances (``ENDLESS_MAP_INSTANCES`` when endless) and is cycled.
     """
+    # Before `[src] * cfg.envs` or any instance is sized from these.
+    check_sizes(cfg.envs, cfg.agents, cfg.fov)
     if cfg.map.endswith(".map"):
         if cfg.scen is not None:
             src = Source.instances([Instance.from_files(cfg.map, cfg.scen, cfg.agents)])
@@ -93,6 +105,31 @@ def build_sources(cfg: EnvConfig) -> list[Source]:
             raise ConfigError(f"invalid config: scen = {cfg.scen}: needs map=FILE.map")
         src = Source.parse(cfg.map, cfg.agents)
     return [src] * cfg.envs
+
+
+def checked_winners(result: Any, sets: ConflictSets) -> np.ndarray:
+    """A winner rule's result as int32 [n], refused (ShapeError naming the set) unless it
+    is an integer array of exactly n entries, each a member index of its set: a
+    broadcast scalar, a float or a wrapped int64 would otherwise pick wrong winners
+    silently."""
+    n = sets.n
+    if result is None or np.ndim(result) != 1:
+        shape = "None" if result is None else f"shape {np.shape(result)}"
+        raise ShapeError(f"winner rule returned {shape}; expected an integer array of {n} entries")
+    w = np.asarray(result)
+    if w.dtype == bool or not np.issubdtype(w.dtype, np.integer):
+        raise ShapeError(f"winner rule returned dtype {w.dtype}; expected integers")
+    if w.shape[0] != n:
+        raise ShapeError(f"winner rule returned {w.shape[0]} winners for {n} conflict sets")
+    size = (sets.members >= 0).sum(axis=1)
+    bad = np.flatnonzero((w < 0) | (w >= size))
+    if bad.size:
+        k = int(bad[0])
+        raise ShapeError(
+            f"winner rule: conflict set {k} (env {int(sets.env[k])}) has {int(size[k])} "
+            f"members, but its winner is {int(w[k])}"
+        )
+    return w.astype(np.int32)
 
 
 @dataclass
@@ -273,7 +310,7 @@ class DPCNEnv:
             if isinstance(rule, str):
                 self._world.builtin_winners(rule, w)
             else:
-                w[...] = rule(sets)
+                w[...] = checked_winners(rule(sets), sets)
             self._world.resolve(w)
             rounds += 1
 

@@ -52,6 +52,10 @@ pub enum Error {
         index: usize,
         msg: String,
     },
+    /// A public call made out of order (stepping before intentions were given, ...);
+    /// the message says what to call first.
+    #[error("{0}")]
+    CallOrder(String),
     /// A joint plan that breaks a MAPF rule (see `validate`).
     #[error("infeasible solution: {0}")]
     Infeasible(String),

@@ -59,11 +59,12 @@ impl Grid {
                 "height and width must be at least 1",
             ));
         }
-        if height.saturating_mul(width) >= NONE as usize {
+        let limit = crate::limits::MAX_CELLS;
+        if crate::limits::cells_within(height, width, limit).is_none() {
             return Err(Error::config(
                 "map size",
                 format!("{height}x{width}"),
-                "too many cells",
+                format!("too many cells: at most {limit} are supported"),
             ));
         }
         Ok(Grid {

@@ -382,24 +382,33 @@ pub fn random_agents(grid: &Grid, agents: usize, rng: &mut Rng) -> Result<(Vec<C
 
 /// `count` instances on one map (a `.map` file without a `.scen`): instance g gets random
 /// agents from the (seed, g) instance stream, so the list is a pure function of its inputs.
+/// The instances are drawn when an episode needs them, not here: on a large map an
+/// eager list of thousands took minutes before the first step.
 pub fn random_agents_list(
     grid: Arc<Grid>,
     agents: usize,
     count: u64,
     seed: u64,
 ) -> Result<InstanceSource> {
-    let list = (0..count.max(1))
-        .map(|g| {
-            let mut rng = Rng::stream(seed, g, Stream::Instance);
-            let (starts, goals) = random_agents(&grid, agents, &mut rng)?;
-            Ok(Instance {
-                grid: grid.clone(),
-                starts,
-                goals,
-            })
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(InstanceSource::List(Arc::new(list)))
+    let source = InstanceSource::OnMap {
+        grid,
+        agents,
+        count: count.max(1),
+        seed,
+    };
+    source.validate()?;
+    Ok(source)
+}
+
+/// Instance g of an `OnMap` source.
+fn on_map_instance(grid: &Arc<Grid>, agents: usize, seed: u64, g: u64) -> Result<Instance> {
+    let mut rng = Rng::stream(seed, g, Stream::Instance);
+    let (starts, goals) = random_agents(grid, agents, &mut rng)?;
+    Ok(Instance {
+        grid: grid.clone(),
+        starts,
+        goals,
+    })
 }
 
 /// Where the instances of a run come from.
@@ -420,6 +429,14 @@ pub enum InstanceSource {
     Training { agents: usize },
     /// A fixed list, cycled (benchmark scenarios, exported suites).
     List(Arc<Vec<Instance>>),
+    /// Random agents on one map, drawn lazily (`random_agents_list`): instance g of
+    /// `count` (cycled) from the (seed, g) stream, independent of the reset seed.
+    OnMap {
+        grid: Arc<Grid>,
+        agents: usize,
+        count: u64,
+        seed: u64,
+    },
 }
 
 /// How often a map is drawn again, from the same stream, when its connected region is
@@ -434,7 +451,9 @@ impl InstanceSource {
     /// Agents per instance (a list: those of its first instance; 0 when empty).
     pub fn agents(&self) -> usize {
         match self {
-            InstanceSource::Random { agents, .. } | InstanceSource::Training { agents } => *agents,
+            InstanceSource::Random { agents, .. }
+            | InstanceSource::Training { agents }
+            | InstanceSource::OnMap { agents, .. } => *agents,
             InstanceSource::List(list) => list.first().map_or(0, Instance::agents),
         }
     }
@@ -457,8 +476,14 @@ impl InstanceSource {
                     ));
                 }
                 check_density(*density)?;
-                let cells = height.saturating_mul(*width);
-                Grid::new(*height, *width)?;
+                let limit = crate::limits::MAX_RANDOM_CELLS;
+                let Some(cells) = crate::limits::cells_within(*height, *width, limit) else {
+                    return Err(Error::config(
+                        "map size",
+                        format!("{height}x{width}"),
+                        format!("random maps have at most {limit} cells (2048x2048); use a .map file for larger ones"),
+                    ));
+                };
                 let free = cells - ((density * cells as f64).round() as usize).min(cells);
                 if *agents == 0 || *agents > free {
                     return Err(Error::config(
@@ -483,6 +508,10 @@ impl InstanceSource {
                 }
                 Ok(())
             }
+            // The region is the same for every g, so one draw checks them all.
+            InstanceSource::OnMap {
+                grid, agents, seed, ..
+            } => on_map_instance(grid, *agents, *seed, 0).map(|_| ()),
             InstanceSource::List(list) => {
                 let Some(first) = list.first() else {
                     return Err(Error::config("instances", 0, "the instance list is empty"));
@@ -527,6 +556,12 @@ impl InstanceSource {
             InstanceSource::Training { agents } => {
                 draw(&mut rng, *agents, true, |rng| Ok(training_grid(rng)))?
             }
+            InstanceSource::OnMap {
+                grid,
+                agents,
+                count,
+                seed,
+            } => return on_map_instance(grid, *agents, *seed, index % count),
             InstanceSource::List(list) => {
                 if list.is_empty() {
                     return Err(Error::config("instances", 0, "the instance list is empty"));

@@ -12,6 +12,7 @@ pub mod error; // the one Error type, with file/line/field context
 pub mod expert; // PIBT expert planner for imitation learning
 pub mod grid; // Grid, Cell, Action (DESIGN §2 conventions)
 pub mod instance; // random maps, training sampler, instances, instance sources
+pub mod limits; // upper bounds on every buffer-sizing value (fov, envs, agents, cells)
 pub mod metrics; // per-episode records and the feasibility checker
 pub mod movingai; // .map/.scen parsing and writing: the only coordinate conversion
 pub mod negotiate; // conflict sets, winner rules, the round state machine (appendix B)

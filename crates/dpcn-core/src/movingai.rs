@@ -58,6 +58,19 @@ fn numbered_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
         .map(|(i, l)| (i + 1, l.strip_suffix('\r').unwrap_or(l)))
 }
 
+/// Refuse a leading UTF-8 byte-order mark with a plain message (it would otherwise show
+/// up as an invisible character in "expected 'type octile'").
+fn check_no_bom(text: &str, file: &str) -> Result<()> {
+    if text.starts_with('\u{feff}') {
+        return Err(Error::parse(
+            file,
+            1,
+            "the file starts with a UTF-8 byte-order mark (BOM); save it as plain UTF-8 without one",
+        ));
+    }
+    Ok(())
+}
+
 fn is_blank(line: &str) -> bool {
     line.trim().is_empty()
 }
@@ -78,6 +91,7 @@ fn make_grid(
 /// Rows of map characters (table in the module comment); blank lines are ignored and
 /// every row must have the same length.
 pub fn parse_ascii(text: &str, file: &str) -> Result<Grid> {
+    check_no_bom(text, file)?;
     let mut width: Option<(usize, usize)> = None; // (width, line it was set by)
     let mut height = 0;
     let mut blocked = Vec::new();
@@ -137,6 +151,7 @@ fn header_usize(line: usize, text: Option<&str>, keyword: &str, file: &str) -> R
 /// A MovingAI `.map` file: `type octile`, `height H`, `width W`, `map`, then exactly H
 /// rows of W characters. The `type` value is not checked: every map is read 4-connected.
 pub fn parse_map(text: &str, file: &str) -> Result<Grid> {
+    check_no_bom(text, file)?;
     let lines: Vec<&str> = numbered_lines(text).map(|(_, l)| l).collect();
     // lines[i] is line i + 1
     let get = |i: usize| lines.get(i).copied();
@@ -165,7 +180,30 @@ pub fn parse_map(text: &str, file: &str) -> Result<Grid> {
     }
 
     let first_row = 4; // index into `lines`
-    let mut blocked = Vec::with_capacity(height * width);
+                       // Check the header against what the file holds before sizing anything from it: a
+                       // header of 4294967295 rows once aborted the process on the allocation.
+    let Some(cells) = crate::limits::cells_within(height, width, crate::limits::MAX_CELLS) else {
+        return Err(Error::parse(
+            file,
+            3,
+            format!(
+                "map size {height}x{width} is too large: at most {} cells are supported",
+                crate::limits::MAX_CELLS
+            ),
+        ));
+    };
+    let rows_held = lines.len().saturating_sub(first_row);
+    if height > rows_held {
+        return Err(Error::parse(
+            file,
+            2,
+            format!(
+                "too few rows: height is {height} but only {rows_held} lines follow the header"
+            ),
+        ));
+    }
+    // Grows per row past what the text can hold (one byte per cell at least).
+    let mut blocked = Vec::with_capacity(cells.min(text.len()));
     for r in 0..height {
         let i = first_row + r;
         let rest_blank = lines[i.min(lines.len())..].iter().all(|l| is_blank(l));
@@ -197,8 +235,23 @@ pub fn parse_map(text: &str, file: &str) -> Result<Grid> {
     make_grid(height, width, blocked, file, first_row + 1)
 }
 
+/// The file as UTF-8 text; invalid UTF-8 is a parse error naming the line.
 fn read_text(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|e| Error::io(&path.display().to_string(), e))
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| Error::io(&file, e))?;
+    String::from_utf8(bytes).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        let bytes = e.as_bytes();
+        let line = 1 + bytes[..at].iter().filter(|&&b| b == b'\n').count();
+        Error::parse(
+            &file,
+            line,
+            format!(
+                "not valid UTF-8 text (byte 0x{:02x} at offset {at}); map and scenario files are plain text",
+                bytes[at]
+            ),
+        )
+    })
 }
 
 /// Read and parse a `.map` file; errors name the path.
@@ -288,6 +341,7 @@ pub fn parse_scen(
     if agents == Some(0) {
         return Err(Error::config("agents", 0, "at least one agent is needed"));
     }
+    check_no_bom(text, file)?;
     let mut lines: Vec<(usize, &str)> = numbered_lines(text).collect();
     while lines.last().is_some_and(|(_, l)| is_blank(l)) {
         lines.pop();
@@ -395,6 +449,21 @@ pub fn read_scen(path: &Path, grid: &Grid, agents: Option<usize>) -> Result<Vec<
     parse_scen(&read_text(path)?, &path.display().to_string(), grid, agents)
 }
 
+/// A warning when a scenario names another map than the one given (compared by file
+/// name, as MovingAI writes bare names): agents placed on the wrong map still parse
+/// when the sizes match, and would silently give wrong results.
+pub fn scen_map_mismatch(entries: &[ScenEntry], map_path: &Path) -> Option<String> {
+    let given = map_path.file_name()?.to_string_lossy().into_owned();
+    let bad = entries.iter().find(|e| {
+        let named = e.map.rsplit(['/', '\\']).next().unwrap_or(&e.map);
+        named != given
+    })?;
+    Some(format!(
+        "the scenario names map '{}' but the map given is '{given}'",
+        bad.map
+    ))
+}
+
 /// The grid as a MovingAI `.map` file (`@` blocked, `.` free).
 pub fn write_map(grid: &Grid) -> String {
     format!(
@@ -451,6 +520,57 @@ mod tests {
         let e = err_text(r);
         assert!(e.contains(file_line), "{e:?} should contain {file_line:?}");
         assert!(e.contains(what), "{e:?} should contain {what:?}");
+    }
+
+    #[test]
+    fn huge_headers_are_parse_errors_not_aborts() {
+        let head = |h: &str, w: &str| format!("type octile\nheight {h}\nwidth {w}\nmap\n....\n");
+        assert_err(parse_map(&head("4294967295", "4"), "m"), "m:3", "too large");
+        assert_err(parse_map(&head("1000000", "4"), "m"), "m:2", "too few rows");
+        assert_err(
+            parse_map(&head("1", "1000000"), "m"),
+            "m:5",
+            "expected width 1000000",
+        );
+        assert_err(
+            parse_map(&head("1000000", "1000000"), "m"),
+            "m:3",
+            "too large",
+        );
+        let max = usize::MAX.to_string();
+        assert_err(parse_map(&head(&max, &max), "m"), "m:3", "too large");
+    }
+
+    #[test]
+    fn bom_and_invalid_utf8_are_parse_errors() {
+        assert_err(
+            parse_map(&format!("\u{feff}{MAP}"), "m"),
+            "m:1",
+            "byte-order mark",
+        );
+        assert_err(parse_ascii("\u{feff}..\n", "a"), "a:1", "byte-order mark");
+        let g = parse_map(MAP, "m").unwrap();
+        assert_err(
+            parse_scen("\u{feff}version 1\n", "s", &g, None),
+            "s:1",
+            "byte-order mark",
+        );
+        let dir = std::env::temp_dir().join(format!("dpcn-utf8-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("bad.map");
+        std::fs::write(&p, b"type octile\nheight 1\nwidth 2\nmap\n.\xff\n").unwrap();
+        assert_err(read_map(&p), ":5", "not valid UTF-8");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn scen_naming_another_map_is_reported() {
+        let g = parse_map(MAP, "m").unwrap();
+        let scen = "version 1\n0\tmaps/a.map\t4\t3\t0\t0\t2\t0\t2\n";
+        let entries = parse_scen(scen, "s", &g, None).unwrap();
+        assert_eq!(scen_map_mismatch(&entries, Path::new("/x/a.map")), None);
+        let w = scen_map_mismatch(&entries, Path::new("/x/b.map")).unwrap();
+        assert!(w.contains("'maps/a.map'") && w.contains("'b.map'"), "{w}");
     }
 
     #[test]

@@ -131,8 +131,10 @@ pub struct StepReport {
 /// Where the round machine stands within one timestep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Phase {
-    /// No intentions given yet this timestep.
+    /// No intentions given yet this timestep (after a reset or an executed step).
     #[default]
+    NoIntentions,
+    /// Intentions given; the next round's sets are not handed out yet.
     Idle,
     /// Decision sets were handed out; waiting for winners.
     Pending,

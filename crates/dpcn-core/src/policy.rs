@@ -56,6 +56,14 @@ pub fn check_probs(p: &[f32], offset: usize) -> Result<f32> {
             "all probabilities are 0; an agent needs positive mass",
         ));
     }
+    if !sum.is_finite() {
+        // Sampling against an infinite sum always picks the last positive action.
+        return Err(Error::value(
+            "probs",
+            offset,
+            format!("the probabilities sum to {sum} in float32; scale them to sum to about 1"),
+        ));
+    }
     Ok(sum)
 }
 
@@ -80,7 +88,7 @@ pub fn choose_intentions(
             .iter()
             .fold(true, |ok, &x| ok & (0.0..=f32::MAX).contains(&x));
         let sum = p[1..].iter().fold(p[0], |s, &x| s + x);
-        let sum = if ok && sum > 0.0 {
+        let sum = if ok && sum > 0.0 && sum <= f32::MAX {
             sum
         } else {
             check_probs(p, first_agent + i)?
@@ -114,6 +122,15 @@ pub fn choose_intentions(
 mod tests {
     use super::*;
     use crate::grid::Grid;
+
+    #[test]
+    fn overflowing_sums_are_refused() {
+        let mut rng = Rng::from_keys(&[1]);
+        let mut out = [0u8; 1];
+        let e = choose_intentions(&[3e38; 5], true, &mut rng, 7, &mut out).unwrap_err();
+        assert!(e.to_string().contains("`probs`[7]"), "{e}");
+        assert!(e.to_string().contains("sum to inf"), "{e}");
+    }
 
     #[test]
     fn greedy_prefers_shortest_moves_and_stays_on_goal() {

@@ -58,13 +58,7 @@ impl Default for WorldConfig {
 
 impl WorldConfig {
     pub fn validate(&self) -> Result<()> {
-        if self.fov == 0 || self.fov.is_multiple_of(2) {
-            return Err(Error::config(
-                "fov",
-                self.fov,
-                "the field of view must be odd (1, 3, 5, ...) so the agent sits at its centre",
-            ));
-        }
+        crate::limits::check_fov(self.fov)?;
         if self.max_steps == 0 {
             return Err(Error::config("max_steps", 0, "must be at least 1"));
         }
@@ -240,7 +234,7 @@ impl Env {
         self.expert.reset(&self.dist, &self.pos);
         self.neg.mode = cfg.mode;
         self.neg.max_rounds = cfg.max_rounds;
-        self.neg.phase = Phase::Idle;
+        self.neg.phase = Phase::NoIntentions;
         self.record = EpisodeRecord {
             env: self.index as u32,
             episode,
@@ -372,6 +366,7 @@ impl Env {
     /// Execute the negotiated joint move; write rewards when asked. Returns true when
     /// the episode ended (solved, or the step limit reached).
     pub fn execute(&mut self, cfg: &WorldConfig, rewards: Option<&mut [f32]>) -> Result<bool> {
+        self.check_intended("step")?;
         if self.neg.phase != Phase::Done && self.next_decisions(cfg) > 0 {
             return Err(Error::value(
                 "env",
@@ -445,7 +440,7 @@ impl Env {
         self.record.moves += moves;
         self.record.collisions += collisions;
         self.record.add_report(&self.neg.report);
-        self.neg.phase = Phase::Idle;
+        self.neg.phase = Phase::NoIntentions;
         let solved = self.pos == self.goals;
         let done = solved || self.t >= cfg.max_steps;
         if done {
@@ -486,6 +481,18 @@ impl Env {
         r?;
         self.negotiate(cfg, rule);
         self.execute(cfg, None)
+    }
+
+    /// Negotiation and execution need this timestep's intentions: without them the
+    /// negotiation buffers are stale or empty.
+    fn check_intended(&self, call: &str) -> Result<()> {
+        if self.active && self.neg.phase == Phase::NoIntentions {
+            return Err(Error::CallOrder(format!(
+                "{call}() needs this timestep's intentions: call intend(probs) first (env {}, timestep {})",
+                self.index, self.t
+            )));
+        }
+        Ok(())
     }
 
     /// The current instance (for export to .map/.scen).
@@ -680,12 +687,13 @@ impl World {
     /// `threads == 0` takes rayon's default (one per core).
     pub fn new(cfg: WorldConfig, sources: Vec<InstanceSource>, threads: usize) -> Result<World> {
         cfg.validate()?;
-        if sources.is_empty() {
-            return Err(Error::config("envs", 0, "a world needs at least one env"));
-        }
+        crate::limits::check_envs(sources.len())?;
+        let mut agents = 0usize;
         for s in &sources {
             s.validate()?;
+            agents = agents.saturating_add(s.agents());
         }
+        crate::limits::check_agents(agents, 1, cfg.fov)?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -842,6 +850,9 @@ impl World {
         ensure_len("set_members", members_out.len(), cap * MAX_SET)?;
         ensure_len("set_kind", kind_out.len(), cap)?;
         ensure_len("set_cell", cell_out.len(), cap)?;
+        for env in &self.envs {
+            env.check_intended("conflict_sets")?;
+        }
         let (cfg, work) = (&self.cfg, self.work(WORK_NEGOTIATE_NS));
         for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
             if env.active && env.neg.phase == Phase::Idle {
@@ -991,6 +1002,9 @@ impl World {
                 "PNSE winners come from the network; drive negotiation round by round",
             ));
         }
+        for env in &self.envs {
+            env.check_intended("negotiate")?;
+        }
         let (cfg, work) = (&self.cfg, self.work(WORK_NEGOTIATE_NS));
         for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
             if env.active {
@@ -1014,6 +1028,10 @@ impl World {
             self.check_agent_buf("rewards", r.len(), 1)?;
         }
         ensure_len("dones", dones.len(), self.num_envs())?;
+        // Up front, so an out-of-order call leaves no env half-stepped.
+        for env in &self.envs {
+            env.check_intended("step")?;
+        }
         let rw = rewards.map(SharedMut::new);
         let d = SharedMut::new(dones);
         let (cfg, offsets, work) = (&self.cfg, &self.offsets, self.work(WORK_EXECUTE_NS));

@@ -8,6 +8,7 @@
 //! | `Shape`       | `ShapeError(DpcnError, ValueError)`                |
 //! | `Value`       | `ShapeError(DpcnError, ValueError)`                |
 //! | `Infeasible`  | `InfeasibleError(DpcnError, ValueError)`           |
+//! | `CallOrder`   | `CallOrderError(DpcnError, RuntimeError)`          |
 //! | `Io`          | `FileNotFoundError` (not found) or `OSError`       |
 //! | a panic       | `DpcnError("internal error (Rust panic): ...")`    |
 //!
@@ -17,7 +18,7 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use dpcn_core::Error;
-use pyo3::exceptions::{PyException, PyFileNotFoundError, PyOSError, PyValueError};
+use pyo3::exceptions::{PyException, PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyTuple, PyType};
@@ -29,6 +30,7 @@ struct Exceptions {
     config: Py<PyType>,
     shape: Py<PyType>,
     infeasible: Py<PyType>,
+    call_order: Py<PyType>,
 }
 
 static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
@@ -80,6 +82,15 @@ fn exceptions(py: Python<'_>) -> PyResult<&Exceptions> {
                 "InfeasibleError",
                 "A joint plan that breaks a MAPF rule.",
             )?,
+            call_order: new_class(
+                py,
+                "CallOrderError",
+                PyTuple::new(
+                    py,
+                    [dpcn.bind(py).clone(), py.get_type::<PyRuntimeError>()],
+                )?,
+                "A call made out of order (step() before intend(), ...); the message says what to call first.",
+            )?,
             dpcn,
         })
     })
@@ -89,7 +100,14 @@ fn exceptions(py: Python<'_>) -> PyResult<&Exceptions> {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     let e = exceptions(py)?;
-    for ty in [&e.dpcn, &e.map_format, &e.config, &e.shape, &e.infeasible] {
+    for ty in [
+        &e.dpcn,
+        &e.map_format,
+        &e.config,
+        &e.shape,
+        &e.infeasible,
+        &e.call_order,
+    ] {
         let ty = ty.bind(py);
         m.add(ty.name()?, ty)?;
     }
@@ -121,6 +139,7 @@ pub fn to_py(py: Python<'_>, err: Error) -> PyErr {
         Error::Config { .. } => raise(py, |e| &e.config, msg),
         Error::Shape { .. } | Error::Value { .. } => raise(py, |e| &e.shape, msg),
         Error::Infeasible(_) => raise(py, |e| &e.infeasible, msg),
+        Error::CallOrder(_) => raise(py, |e| &e.call_order, msg),
         Error::Io { file, source } => {
             // OSError(errno, strerror, filename) fills .errno and .filename, and
             // Python picks the subclass (FileNotFoundError, PermissionError, ...).

@@ -1,15 +1,19 @@
 //! Instances and where they come from (mirrors `dpcn_core::instance` and the
 //! `.map`/`.scen` I/O of `dpcn_core::movingai`). Coordinates are (row, col).
 
+use std::ffi::CString;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use dpcn_core::grid::{Cell, Grid};
 use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource, Placement};
-use dpcn_core::movingai::{read_map as core_read_map, read_scen, write_map, write_scen};
+use dpcn_core::movingai::{
+    read_map as core_read_map, read_scen, scen_map_mismatch, write_map, write_scen,
+};
 use dpcn_core::Error;
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLike2};
+use pyo3::exceptions::PyUserWarning;
 use pyo3::prelude::*;
 
 use crate::buffers::shape_str;
@@ -96,13 +100,18 @@ impl PyInstance {
         scen_path: PathBuf,
         agents: Option<usize>,
     ) -> PyResult<Self> {
-        run(py, || {
+        let (inner, mismatch) = run(py, || {
             let grid = Arc::new(core_read_map(&map_path)?);
             let entries = read_scen(&scen_path, &grid, agents)?;
-            Ok(PyInstance {
-                inner: Instance::from_scen(grid, &entries),
-            })
-        })
+            let mismatch = scen_map_mismatch(&entries, &map_path);
+            Ok((Instance::from_scen(grid, &entries), mismatch))
+        })?;
+        if let Some(msg) = mismatch {
+            let msg = CString::new(format!("{}: {msg}", scen_path.display()))
+                .unwrap_or_else(|_| c"the scenario names another map".to_owned());
+            PyErr::warn(py, &py.get_type::<PyUserWarning>(), &msg, 1)?;
+        }
+        Ok(PyInstance { inner })
     }
 
     #[staticmethod]
@@ -317,6 +326,7 @@ impl PySource {
             InstanceSource::Random { height, width, .. } => Some((*height, *width)),
             InstanceSource::Training { .. } => None,
             InstanceSource::List(list) => list.first().map(|i| (i.grid.height, i.grid.width)),
+            InstanceSource::OnMap { grid, .. } => Some((grid.height, grid.width)),
         }
     }
 
@@ -337,6 +347,15 @@ impl PySource {
             ),
             InstanceSource::Training { agents } => format!("Source.training({agents})"),
             InstanceSource::List(list) => format!("Source.instances(<{} instances>)", list.len()),
+            InstanceSource::OnMap {
+                grid,
+                agents,
+                count,
+                seed,
+            } => format!(
+                "Source.from_map(<{}x{} map>, {agents}, {count}, {seed})",
+                grid.height, grid.width
+            ),
         }
     }
 }
@@ -349,4 +368,15 @@ pub fn read_map<'py>(
 ) -> PyResult<(usize, usize, Bound<'py, PyArray2<bool>>)> {
     let grid = run(py, || core_read_map(&path))?;
     Ok((grid.height, grid.width, blocked_array(py, &grid)))
+}
+
+/// Refuse envs, agents per env or a field of view beyond `dpcn_core::limits` before
+/// any buffer or source list is sized from them.
+#[pyfunction]
+pub fn check_sizes(py: Python<'_>, envs: usize, agents: usize, fov: usize) -> PyResult<()> {
+    run(py, || {
+        dpcn_core::limits::check_envs(envs)?;
+        dpcn_core::limits::check_fov(fov)?;
+        dpcn_core::limits::check_agents(agents, envs, fov)
+    })
 }

@@ -24,6 +24,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<instance::PyInstance>()?;
     m.add_class::<instance::PySource>()?;
     m.add_function(wrap_pyfunction!(instance::read_map, m)?)?;
+    m.add_function(wrap_pyfunction!(instance::check_sizes, m)?)?;
     m.add_function(wrap_pyfunction!(_debug_panic, m)?)?;
     m.add("OBS_CHANNELS", dpcn_core::obs::OBS_CHANNELS)?;
     m.add("VEC_LEN", dpcn_core::obs::VEC_LEN)?;

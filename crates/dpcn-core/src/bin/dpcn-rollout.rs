@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource};
-use dpcn_core::movingai::{read_map, read_scen};
+use dpcn_core::movingai::{read_map, read_scen, scen_map_mismatch};
 use dpcn_core::negotiate::{Mode, WinnerRule};
 use dpcn_core::rollout::{peak_rss_mb, run, RolloutOptions};
 use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
@@ -160,6 +160,9 @@ fn build_source(a: &Args, episodes: u64) -> Result<(InstanceSource, usize, usize
         let list = match &a.scen {
             Some(scen) => {
                 let entries = read_scen(Path::new(scen), &grid, Some(a.agents))?;
+                if let Some(msg) = scen_map_mismatch(&entries, Path::new(&a.map)) {
+                    eprintln!("dpcn-rollout: warning: {scen}: {msg}");
+                }
                 vec![Instance::from_scen(grid, &entries)]
             }
             None => return Ok((random_agents_list(grid, a.agents, episodes, a.seed)?, h, w)),
@@ -195,6 +198,10 @@ fn main_inner(argv: &[String]) -> Result<()> {
         print!("{HELP}");
         return Ok(());
     };
+    // Bound every size before anything is allocated from it.
+    dpcn_core::limits::check_envs(a.envs)?;
+    dpcn_core::limits::check_fov(a.fov)?;
+    dpcn_core::limits::check_agents(a.agents, a.envs, a.fov)?;
     let episodes = a.episodes.unwrap_or(2 * a.envs as u64);
     let (source, h, w) = build_source(&a, episodes)?;
     let cfg = WorldConfig {
