@@ -208,3 +208,35 @@ def test_training_is_deterministic_and_resumes(tmp_path):
     ck = tmp_path / "a" / f"ckpt_{3 * 2 * 16 * 2}.pt"
     c = run("c", resume=str(ck))
     assert c[0]["iteration"] == 3 and c[-1]["agent_steps"] == a[-1]["agent_steps"]
+
+
+def test_resume_trims_metrics_and_carries_elapsed_time(tmp_path):
+    import csv
+
+    import torch
+
+    from dpcn.train.config import PPOArgs
+    from dpcn.train.ppo import train
+
+    out = tmp_path / "run"
+    kw = dict(
+        map="random:10x10:0.1",
+        agents=3,
+        envs=2,
+        rollout_steps=16,
+        imitation_share=0.5,
+        out=str(out),
+        seed=5,
+        checkpoint_every=2,
+    )
+    train(PPOArgs(total_agent_steps=3 * 2 * 16 * 3, **kw))  # iterations 1..3, ckpt at 2
+    ck = out / f"ckpt_{3 * 2 * 16 * 2}.pt"
+    saved = torch.load(ck, weights_only=True)
+    assert saved["extra"]["elapsed_s"] > 0
+    # resume into the same directory: row 3 (past the checkpoint) must not be kept twice
+    train(PPOArgs(total_agent_steps=3 * 2 * 16 * 4, resume=str(ck), **kw))
+    with open(out / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4]
+    # the seconds column goes on from the checkpoint's elapsed time
+    assert float(rows[2]["seconds"]) >= saved["extra"]["elapsed_s"]

@@ -38,10 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from dpcn import DpcnError
+    from dpcn.nets.checkpoint import CheckpointError
 
     try:
         return int(args.func(args) or 0)
-    except (DpcnError, OSError) as e:
+    except (DpcnError, CheckpointError, OSError) as e:
         print(f"dpcn {args.command}: error: {e}", file=sys.stderr)
         return 2
 

@@ -1,11 +1,25 @@
-"""What both networks' checkpoints share: the versions they record, and reading a file
-with a clear error when it is unreadable or of another format."""
+"""What both networks' checkpoints share: the versions they record, atomic saving, and
+safe reading.
+
+Reading never unpickles arbitrary objects: ``torch.load(weights_only=True)`` accepts
+only tensors, dicts, lists, tuples, strings and numbers, so a crafted ``.pt`` cannot run
+code. The dict is then checked against the kind's schema; every problem (unreadable,
+truncated, wrong kind, missing or mistyped key) is a ``CheckpointError`` naming the file.
+"""
 
 from __future__ import annotations
 
 import platform
 
 import torch
+from torch.torch_version import TorchVersion
+
+from dpcn.atomic import write_with
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be used: unreadable, truncated, of another kind, or
+    missing a key; the message names the file."""
 
 
 def versions() -> dict[str, str]:
@@ -13,21 +27,58 @@ def versions() -> dict[str, str]:
 
     return {
         "dpcn": dpcn.__version__,
-        "torch": torch.__version__,
+        "torch": str(torch.__version__),
         "python": platform.python_version(),
     }
 
 
-def read(path, fmt: str, what: str) -> dict:
-    """torch.load `path` and check its format tag; `what` names the kind in messages."""
+def save(obj: dict, path) -> None:
+    """torch.save ``obj`` atomically: a failed write never leaves a truncated file under
+    ``path`` for ``--resume`` to trip on."""
+    write_with(path, lambda fh: torch.save(obj, fh))
+
+
+def read(path, fmt: str, what: str, schema: dict[str, type | tuple[type, ...]]) -> dict:
+    """Load `path` safely, check its format tag and that each key of `schema` holds a
+    value of the given type(s); `what` names the kind in messages."""
     try:
-        ck = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # torch raises many types for a bad file
-        raise ValueError(f"{path}: not a readable checkpoint ({e})") from e
+        # Older files recorded torch.__version__ itself: a str subclass, safe to allow.
+        with torch.serialization.safe_globals([TorchVersion]):
+            ck = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except Exception as e:  # torch raises many types for a bad, truncated or unsafe file
+        raise CheckpointError(
+            f"{path}: not a readable checkpoint ({what}): the file is truncated, corrupt, "
+            f"or holds objects other than tensors, dicts, lists, strings and numbers "
+            f"({_reason(e)})"
+        ) from e
     if not isinstance(ck, dict) or ck.get("format") != fmt:
         got = ck.get("format") if isinstance(ck, dict) else type(ck).__name__
-        raise ValueError(f"{path}: format {got!r} is not {what} ({fmt!r})")
+        raise CheckpointError(f"{path}: format {got!r} is not {what} ({fmt!r})")
+    for key, kind in schema.items():
+        if key not in ck:
+            raise CheckpointError(f"{path}: {what} without the key {key!r}")
+        if not isinstance(ck[key], kind):
+            raise CheckpointError(
+                f"{path}: key {key!r} holds a {type(ck[key]).__name__}, expected {kind}"
+            )
+    state = ck.get("state_dict")
+    if isinstance(state, dict):
+        for name, t in state.items():
+            if not isinstance(t, torch.Tensor):
+                raise CheckpointError(f"{path}: state_dict[{name!r}] is not a tensor")
     return ck
+
+
+def _reason(e: Exception) -> str:
+    """The useful line of a torch.load error: the unpickler's own reason when there is
+    one (torch's advice to retry with weights_only=False is exactly what not to do)."""
+    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+    for ln in lines:
+        if ln.startswith("WeightsUnpickler error:"):
+            return ln
+    return lines[0] if lines and "weights_only" not in lines[0] else type(e).__name__
 
 
 def load_weights(net: torch.nn.Module, ck: dict, path, mismatch: str) -> None:
@@ -35,5 +86,13 @@ def load_weights(net: torch.nn.Module, ck: dict, path, mismatch: str) -> None:
     try:
         net.load_state_dict(ck["state_dict"])
     except RuntimeError as e:
-        raise ValueError(f"{path}: weights do not match {mismatch}: {e}") from e
+        raise CheckpointError(f"{path}: weights do not match {mismatch}: {e}") from e
     net.eval()
+
+
+def build_config(cls, d: dict, path, what: str):
+    """``cls(**d)`` with a CheckpointError instead of a TypeError for a bad config."""
+    try:
+        return cls(**d)
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: bad {what} config: {e}") from e

@@ -22,7 +22,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from dpcn.nets.checkpoint import load_weights, read, versions
+from dpcn.nets.checkpoint import CheckpointError, build_config, load_weights, read, save, versions
 
 NUM_ACTIONS = 5
 OBS_CHANNELS = 8
@@ -261,6 +261,8 @@ def config_dict(cfg: NetConfig) -> dict:
 # -- checkpoints -----------------------------------------------------------------------
 
 CHECKPOINT_FORMAT = "dpcn-intention-v1"
+#: Keys a checkpoint must hold, and their types (checked on load).
+SCHEMA = {"net_config": dict, "state_dict": dict, "step": int, "extra": dict}
 
 
 def save_checkpoint(
@@ -273,7 +275,7 @@ def save_checkpoint(
     extra: dict | None = None,
 ):
     """Self-describing checkpoint: format, network config, training args, step, versions."""
-    torch.save(
+    save(
         {
             "format": CHECKPOINT_FORMAT,
             "net_config": asdict(net.cfg),
@@ -291,19 +293,19 @@ def save_checkpoint(
 def load_checkpoint(path, *, fov: int | None = None, vec_len: int | None = None):
     """Load an intention checkpoint; returns (net, checkpoint dict).
 
-    Fails with a clear ValueError when the file is not an intention checkpoint, or when
+    Fails with a clear CheckpointError when the file is not an intention checkpoint, or when
     its FOV / vector length do not match the env it is meant for.
     """
-    ck = read(path, CHECKPOINT_FORMAT, "an intention checkpoint")
+    ck = read(path, CHECKPOINT_FORMAT, "an intention checkpoint", SCHEMA)
     cfg_d = dict(ck["net_config"])
     cfg_d["conv"] = tuple(cfg_d.get("conv", ()))
-    cfg = NetConfig(**cfg_d)
+    cfg = build_config(NetConfig, cfg_d, path, "network")
     if fov is not None and cfg.fov != fov:
-        raise ValueError(
+        raise CheckpointError(
             f"{path}: checkpoint was trained with fov={cfg.fov}, but the env has fov={fov}"
         )
     if vec_len is not None and cfg.vec_len != vec_len:
-        raise ValueError(
+        raise CheckpointError(
             f"{path}: checkpoint expects vectors of {cfg.vec_len} fields, "
             f"the engine writes {vec_len}"
         )

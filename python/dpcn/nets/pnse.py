@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from dpcn.nets.checkpoint import load_weights, read, versions
+from dpcn.nets.checkpoint import CheckpointError, build_config, load_weights, read, save, versions
 
 MAX_SET = 5
 # Row/col offset of each action (DESIGN §2): stay, up, down, left, right.
@@ -86,10 +86,12 @@ def set_inputs(sets, hidden: torch.Tensor, intentions: np.ndarray, vec: np.ndarr
 # -- checkpoints -----------------------------------------------------------------------
 
 CHECKPOINT_FORMAT = "dpcn-pnse-v1"
+#: Keys a checkpoint must hold, and their types (checked on load).
+SCHEMA = {"pnse_config": dict, "state_dict": dict, "step": int, "extra": dict}
 
 
 def save_checkpoint(path, net: PNSE, *, args: dict, step: int, intention: str, extra=None):
-    torch.save(
+    save(
         {
             "format": CHECKPOINT_FORMAT,
             "pnse_config": asdict(net.cfg),
@@ -105,12 +107,12 @@ def save_checkpoint(path, net: PNSE, *, args: dict, step: int, intention: str, e
 
 
 def load_checkpoint(path, *, hidden_dim: int | None = None):
-    """Load a PNSE checkpoint; a clear ValueError when it is something else or was
+    """Load a PNSE checkpoint; a clear CheckpointError when it is something else or was
     trained on an intention network with another hidden size."""
-    ck = read(path, CHECKPOINT_FORMAT, "a PNSE checkpoint")
-    cfg = PNSEConfig(**ck["pnse_config"])
+    ck = read(path, CHECKPOINT_FORMAT, "a PNSE checkpoint", SCHEMA)
+    cfg = build_config(PNSEConfig, ck["pnse_config"], path, "PNSE")
     if hidden_dim is not None and cfg.hidden_dim != hidden_dim:
-        raise ValueError(
+        raise CheckpointError(
             f"{path}: PNSE reads hidden states of size {cfg.hidden_dim}, "
             f"but the intention network's are {hidden_dim}"
         )

@@ -40,6 +40,7 @@ from dpcn.nets.intention import (
     save_checkpoint,
 )
 from dpcn.train.config import PPOArgs
+from dpcn.train.resume import open_metrics
 
 
 def make_env(args: PPOArgs) -> DPCNEnv:
@@ -70,7 +71,7 @@ def train(args: PPOArgs, progress=None) -> dict:
     A, E, S = env.num_agents, env.num_envs, args.rollout_steps
     net = IntentionNet(dataclasses.replace(SIZES[args.size], fov=env.fov))
     optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
-    iteration, agent_steps, episodes_done = 0, 0, 0
+    iteration, agent_steps, episodes_done, elapsed_before = 0, 0, 0, 0.0
     if args.init:
         net.load_state_dict(load_checkpoint(args.init, fov=env.fov)[0].state_dict())
     if args.resume:
@@ -81,6 +82,7 @@ def train(args: PPOArgs, progress=None) -> dict:
         iteration = ck["extra"].get("iteration", 0)
         agent_steps = ck["step"]
         episodes_done = ck["extra"].get("episodes", 0)
+        elapsed_before = float(ck["extra"].get("elapsed_s", 0.0))
         gen.manual_seed(args.seed + iteration)
     layout = AgentLayout.from_offsets(env.agent_offsets)
     env_of_agent = torch.from_numpy(env.env_of_agent.astype(np.int64))
@@ -103,28 +105,28 @@ def train(args: PPOArgs, progress=None) -> dict:
     state = net.initial_state(A)
     next_start = torch.ones(A)
     recent: list[dict] = []
-    log_f = open(out / "metrics.csv", "a", newline="")
+    log_f = open_metrics(
+        out / "metrics.csv",
+        [
+            "iteration",
+            "agent_steps",
+            "episodes",
+            "kind",
+            "sr",
+            "reward",
+            "pg_loss",
+            "v_loss",
+            "entropy",
+            "il_loss",
+            "approx_kl",
+            "agent_steps_per_s",
+            "seconds",
+        ],
+        resume_at=iteration if args.resume else None,
+    )
     log = csv.writer(log_f)
-    if log_f.tell() == 0:
-        log.writerow(
-            [
-                "iteration",
-                "agent_steps",
-                "episodes",
-                "kind",
-                "sr",
-                "reward",
-                "pg_loss",
-                "v_loss",
-                "entropy",
-                "il_loss",
-                "approx_kl",
-                "agent_steps_per_s",
-                "seconds",
-            ]
-        )
     (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
-    t_start = time.time()
+    t_start = time.time() - elapsed_before  # the time budget goes on after --resume
     history = []
 
     while agent_steps < args.total_agent_steps:
@@ -252,8 +254,18 @@ def train(args: PPOArgs, progress=None) -> dict:
                 optimizer,
                 iteration,
                 episodes_done,
+                time.time() - t_start,
             )
-    save(out / "final.pt", net, args, agent_steps, optimizer, iteration, episodes_done)
+    save(
+        out / "final.pt",
+        net,
+        args,
+        agent_steps,
+        optimizer,
+        iteration,
+        episodes_done,
+        time.time() - t_start,
+    )
     log_f.close()
     return {
         "iterations": iteration,
@@ -299,12 +311,12 @@ def gae(rewards, values, starts, next_value, next_start, gamma, lam):
     return adv
 
 
-def save(path, net, args, step, optimizer, iteration, episodes):
+def save(path, net, args, step, optimizer, iteration, episodes, elapsed_s):
     save_checkpoint(
         path,
         net,
         args=dataclasses.asdict(args),
         step=step,
         optimizer=optimizer,
-        extra={"iteration": iteration, "episodes": episodes},
+        extra={"iteration": iteration, "episodes": episodes, "elapsed_s": elapsed_s},
     )

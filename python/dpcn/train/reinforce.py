@@ -26,6 +26,7 @@ from dpcn.nets.intention import IntentionPolicy, load_checkpoint
 from dpcn.nets.pnse import PNSE, PNSEConfig, save_checkpoint, set_inputs
 from dpcn.nets.pnse import load_checkpoint as load_pnse
 from dpcn.train.config import ReinforceArgs
+from dpcn.train.resume import open_metrics
 
 
 def c6_weights(team_rewards: np.ndarray, supers: np.ndarray, gamma: float) -> np.ndarray:
@@ -95,22 +96,23 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
             p.requires_grad_(False)  # stage 2: the intention network is frozen
         hidden_dim = net.cfg.lstm
     pnse = PNSE(PNSEConfig(hidden_dim=hidden_dim, width=args.width))
-    update = 0
+    update, elapsed_before = 0, 0.0
     if args.resume:
         loaded, ck = load_pnse(args.resume, hidden_dim=hidden_dim)
         pnse.load_state_dict(loaded.state_dict())
         update = ck["step"]
+        elapsed_before = float(ck["extra"].get("elapsed_s", 0.0))
     optimizer = torch.optim.Adam(pnse.parameters(), lr=args.learning_rate)
     E, T = env.num_envs, env.max_steps
     env_of_agent = env.env_of_agent
-    log_f = open(out / "metrics.csv", "a", newline="")
+    log_f = open_metrics(
+        out / "metrics.csv",
+        ["update", "episodes", "sr", "team_return", "decisions", "loss", "entropy", "seconds"],
+        resume_at=update if args.resume else None,
+    )
     log = csv.writer(log_f)
-    if log_f.tell() == 0:
-        log.writerow(
-            ["update", "episodes", "sr", "team_return", "decisions", "loss", "entropy", "seconds"]
-        )
     (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
-    t_start, history = time.time(), []
+    t_start, history = time.time() - elapsed_before, []  # the budget goes on after --resume
 
     while update < args.total_updates:
         if args.time_limit_min and time.time() - t_start > args.time_limit_min * 60:
@@ -198,9 +200,15 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
                 args=dataclasses.asdict(args),
                 step=update,
                 intention=intention_path,
+                extra={"elapsed_s": time.time() - t_start},
             )
     save_checkpoint(
-        out / "final.pt", pnse, args=dataclasses.asdict(args), step=update, intention=intention_path
+        out / "final.pt",
+        pnse,
+        args=dataclasses.asdict(args),
+        step=update,
+        intention=intention_path,
+        extra={"elapsed_s": time.time() - t_start},
     )
     log_f.close()
     return {"updates": update, "history": history, "checkpoint": str(out / "final.pt")}
