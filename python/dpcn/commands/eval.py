@@ -101,8 +101,21 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="MovingAI MAPF benchmark directory (default: $DPCN_MAPS, else "
         "../shared/mapf-benchmark)",
     )
-    p.add_argument("--json", metavar="FILE", help="write the JSON result here")
-    p.add_argument("--csv", metavar="FILE", help="write one CSV row per setting here")
+    p.add_argument(
+        "--json",
+        metavar="FILE",
+        help='write the JSON result here, rewritten after every finished setting with "complete": '
+        "false until the suite ends (an interrupted run keeps its finished settings)",
+    )
+    p.add_argument(
+        "--csv", metavar="FILE", help="write one CSV row per setting here (also after each setting)"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the partial --json FILE of an interrupted run with the same options: "
+        "finished settings are kept, the others run",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
     return p
@@ -118,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         TimeElapsedColumn,
     )
 
+    from dpcn.atomic import check_writable
     from dpcn.eval.report import benchmark_table, results_table
     from dpcn.eval.results import make_result, run_command, versions, write_csv, write_json
     from dpcn.eval.runner import RunOptions, check_options, run_setting
@@ -143,6 +157,9 @@ def run(args: argparse.Namespace) -> int:
         check_options(opt)
         suite = get_suite(args.suite)
         settings = select_settings(suite, parse_settings(args.settings), args.instances)
+        order = {s.name: k for k, s in enumerate(settings)}
+        if args.resume and not args.json:
+            raise EvalError("--resume needs --json FILE: the partial result to continue")
         config: dict[str, Any] = {
             "suite": suite.name,
             "seed": args.seed,
@@ -162,7 +179,29 @@ def run(args: argparse.Namespace) -> int:
             "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "versions": versions(),
         }
-        records = []
+        outputs = [p for p in (args.json, args.csv) if p]
+        for path in outputs:
+            check_writable(path)
+        records, wall_before = [], 0.0
+        if args.resume:
+            records, wall_before = resume_records(args.json, config, settings)
+        done = {r["setting"] for r in records}
+        todo = [s for s in settings if s.name not in done]
+        if args.resume:
+            console.print(
+                f"resuming {args.json}: {len(done)} settings done, {len(todo)} to run",
+                highlight=False,
+            )
+
+        def save(complete: bool) -> dict[str, Any]:
+            config["total_wall_s"] = wall_before + time.perf_counter() - t0
+            result = make_result(config, records, complete=complete)
+            if args.json:
+                write_json(args.json, result)
+            if args.csv:
+                write_csv(args.csv, result)
+            return result
+
         t0 = time.perf_counter()
         with Progress(
             TextColumn("{task.description:<28}"),
@@ -172,17 +211,30 @@ def run(args: argparse.Namespace) -> int:
             console=console,
             disable=args.quiet,
         ) as progress:
-            for s in settings:
+            for s in todo:
                 rec = run_setting(s, opt, progress)
                 threads_used = rec.pop("threads_used", None)
                 if threads_used is not None:
                     config["threads_used"] = threads_used
                 records.append(rec)
-        config["total_wall_s"] = time.perf_counter() - t0
+                save(complete=False)
+                if not console.is_terminal and not args.quiet:
+                    # Logs and pipes get no live bar: one line per finished setting.
+                    print(progress_line(len(records), len(settings), rec), flush=True)
+        records.sort(key=lambda r: order.get(r["setting"], len(order)))
+        result = save(complete=True)
     except EvalError as e:
         console.print(f"[red]error:[/red] {e}")
         return 2
-    result = make_result(config, records)
+    except KeyboardInterrupt:
+        if args.json and records:
+            console.print(
+                f"interrupted: {len(records)} finished settings are in {args.json} "
+                '("complete": false); rerun with --resume to finish'
+            )
+        else:
+            console.print("interrupted")
+        return 130
     console.print(results_table(result))
     bt = benchmark_table(result)
     if bt is not None:
@@ -191,10 +243,57 @@ def run(args: argparse.Namespace) -> int:
     if collisions:
         console.print(f"[red]executed collisions: {collisions} (must be 0)[/red]")
     console.print(f"total {config['total_wall_s']:.1f} s for {len(records)} settings")
-    if args.json:
-        write_json(args.json, result)
-        console.print(f"wrote {args.json}")
-    if args.csv:
-        write_csv(args.csv, result)
-        console.print(f"wrote {args.csv}")
+    for path in (args.json, args.csv):
+        if path:
+            console.print(f"wrote {path}")
     return 1 if collisions else 0
+
+
+#: Config keys that must match for --resume to continue a partial result: everything
+#: that changes a setting's numbers (threads do not: results are thread-independent).
+RESUME_KEYS = ("suite", "seed", "policy", "winner", "pnse", "mode", "envs", "sample", "fov")
+
+
+def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[str, Any]], float]:
+    """The finished setting records of the partial result at `path` and its wall time,
+    after checking it was made with the same options."""
+    from pathlib import Path
+
+    from dpcn.eval.results import load_json
+
+    if not Path(path).is_file():
+        raise EvalError(f"--resume: {path} does not exist (run once without --resume)")
+    try:
+        old = load_json(path)
+    except ValueError as e:  # also json.JSONDecodeError
+        raise EvalError(f"--resume: {path} is not a readable eval result: {e}") from e
+    for key in RESUME_KEYS:
+        if old["config"].get(key) != config.get(key):
+            raise EvalError(
+                f"--resume: {path} was made with {key}={old['config'].get(key)!r}, "
+                f"this run has {key}={config.get(key)!r}; use the same options"
+            )
+    names = {s.name: s.instances for s in settings}
+    kept = []
+    for rec in old["settings"]:
+        n = names.get(rec["setting"])
+        if n is None or rec.get("instances") != n:
+            raise EvalError(
+                f"--resume: {path} holds setting {rec['setting']!r} with "
+                f"{rec.get('instances')} instances, which this run does not have"
+            )
+        kept.append(rec)
+    return kept, float(old["config"].get("total_wall_s") or 0.0)
+
+
+def progress_line(k: int, n: int, rec: dict[str, Any]) -> str:
+    """`[k/n] setting: SR .. EL .. (wall s)` for logs."""
+
+    def f(key: str, fmt: str) -> str:
+        v = rec.get(key)
+        return "-" if v is None else format(v, fmt)
+
+    return (
+        f"[{k}/{n}] {rec['setting']}: SR {f('sr', '.3f')}  EL {f('el', '.1f')}  "
+        f"TM {f('tm', '.1f')}  ({f('wall_s', '.1f')} s)"
+    )

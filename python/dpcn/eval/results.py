@@ -12,6 +12,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from dpcn.atomic import atomic_open, write_text
+
 SCHEMA_VERSION = 1
 SCHEMA_PATH = Path(__file__).with_name("schema.json")
 
@@ -70,15 +72,23 @@ def _git_state() -> tuple[str | None, bool | None]:
         return None, None
 
 
-def make_result(config: dict[str, Any], settings: list[dict[str, Any]]) -> dict[str, Any]:
-    return {"schema_version": SCHEMA_VERSION, "config": config, "settings": settings}
+def make_result(
+    config: dict[str, Any], settings: list[dict[str, Any]], complete: bool = True
+) -> dict[str, Any]:
+    """``complete`` is false while a suite is still running (or was interrupted): the
+    file then holds the settings finished so far, and ``dpcn eval --resume`` goes on."""
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "complete": complete,
+        "config": config,
+        "settings": settings,
+    }
 
 
 def write_json(path: str | Path, result: dict[str, Any]) -> None:
+    """Atomically (temp file + rename): an interrupted write leaves the previous file."""
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as f:
-        json.dump(result, f, indent=1, allow_nan=False)
-        f.write("\n")
+    write_text(path, json.dumps(result, indent=1, allow_nan=False) + "\n")
 
 
 def load_json(path: str | Path) -> dict[str, Any]:
@@ -180,7 +190,7 @@ def write_csv(path: str | Path, result: dict[str, Any], per_instance: bool = Fal
             if k not in fields:
                 fields.append(k)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as f:
+    with atomic_open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
         for r in rows:

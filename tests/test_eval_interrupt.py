@@ -1,0 +1,81 @@
+"""`dpcn eval` keeps finished settings: SIGINT after the first one leaves a partial JSON
+("complete": false), `--resume` finishes it, and the result equals an uninterrupted run
+(up to wall-clock fields)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+# Three settings of 20x20 maps; enough instances that a setting takes a while, so the
+# signal sent on the first progress line lands inside the second setting.
+ARGS = ["eval", "--suite", "quick", "--instances", "96", "--envs", "1"]
+ARGS += ["--policy", "greedy", "--winner", "max-id"]
+TIMING = {"et", "wall_s", "agent_steps_per_s"}
+
+
+def numbers(result: dict) -> list[dict]:
+    def strip(d: dict) -> dict:
+        return {k: v for k, v in d.items() if k not in TIMING}
+
+    return [
+        {**strip(s), "per_instance": [strip(r) for r in s["per_instance"]]}
+        for s in result["settings"]
+    ]
+
+
+def dpcn(*args: str, **kw) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "dpcn.cli", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
+
+
+def test_sigint_then_resume_equals_an_uninterrupted_run(tmp_path):
+    part, full = tmp_path / "part.json", tmp_path / "full.json"
+    p = dpcn(*ARGS, "--json", str(part), "--csv", str(tmp_path / "part.csv"))
+    lines = []
+    for line in p.stdout:  # not a terminal: one progress line per finished setting
+        lines.append(line)
+        if line.startswith("[1/3]"):
+            p.send_signal(signal.SIGINT)
+            break
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 130, "".join(lines) + out + err
+    assert "--resume" in out
+    partial = json.loads(part.read_text())
+    assert partial["complete"] is False
+    assert [s["setting"] for s in partial["settings"]] == ["16a_20x20_d00"]
+    assert (tmp_path / "part.csv").read_text().count("\n") == 2  # header + one row
+
+    r = dpcn(*ARGS, "--json", str(part), "--resume")
+    out, err = r.communicate(timeout=300)
+    assert r.returncode == 0, out + err
+    assert "1 settings done, 2 to run" in out
+    assert "[1/3]" not in out  # the finished setting was not run again
+
+    u = dpcn(*ARGS, "--json", str(full))
+    out, err = u.communicate(timeout=300)
+    assert u.returncode == 0, out + err
+    resumed, uninterrupted = json.loads(part.read_text()), json.loads(full.read_text())
+    assert resumed["complete"] is True and uninterrupted["complete"] is True
+    assert numbers(resumed) == numbers(uninterrupted)
+
+
+def test_resume_refuses_other_options(tmp_path):
+    part = tmp_path / "r.json"
+    p = dpcn(*ARGS[:4], "1", *ARGS[5:], "--json", str(part))
+    p.communicate(timeout=300)
+    assert p.returncode == 0
+    args = [a if a != "max-id" else "hr" for a in ARGS]
+    r = dpcn(*args[:4], "1", *args[5:], "--json", str(part), "--resume")
+    out, err = r.communicate(timeout=300)
+    assert r.returncode == 2 and "winner='max-id'" in out, out + err
