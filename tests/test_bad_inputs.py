@@ -90,6 +90,12 @@ CASES = [
     ),
 ]
 
+# A 1000x1000 map with an endless (10**15) or default episode count: instances are drawn
+# lazily, so this returns at once (it used to build every instance up front).
+FILES["big.map"] = b"type octile\nheight 1000\nwidth 1000\nmap\n" + (b"." * 1000 + b"\n") * 1000
+CASES.append(("lazy-map-instances", "Source.from_map('big.map', 4, 10**15, 0)", "ok"))
+CASES.append(("lazy-map-env", "DPCNEnv(EnvConfig(map='big.map', agents=4, envs=2))", "ok"))
+
 # Winner rules handed to env.negotiate: each result must be refused.
 for _name, _rule in [
     ("scalar", "lambda s: 0"),
@@ -268,3 +274,70 @@ def test_eval_checks_output_paths_before_running(tmp_path):
     )
     assert r.returncode == 2 and "directory" in r.stderr, r.stdout + r.stderr
     assert "16a_20x20" not in r.stdout  # failed before the first setting ran
+
+
+ROLLOUT_CASES = [
+    ("fov-2^32+1", ["--fov", "4294967297"], "at most 63"),
+    ("fov-2^63+1", ["--fov", "9223372036854775809"], "at most 63"),
+    ("envs-1e9", ["--envs", "1000000000"], "at most 65536"),
+    ("huge-map", ["--map", "huge_h.map"], "too large"),
+    ("random-20000^2", ["--map", "random:20000x20000:0.1"], "at most 4194304 cells"),
+]
+
+
+@pytest.mark.parametrize(
+    "args,message", [c[1:] for c in ROLLOUT_CASES], ids=[c[0] for c in ROLLOUT_CASES]
+)
+@pytest.mark.parametrize("entry", ["dpcn rollout", "dpcn-rollout"])
+def test_rollout_entry_points_refuse_absurd_sizes(tmp_path, entry, args, message):
+    (tmp_path / "huge_h.map").write_bytes(FILES["huge_h.map"])
+    if entry == "dpcn-rollout":
+        exe = ROOT / "target" / "release" / "dpcn-rollout"
+        if not exe.is_file():
+            pytest.skip("dpcn-rollout not built (cargo build --release -p dpcn-core)")
+        cmd = [str(exe), *args]
+    else:
+        cmd = [sys.executable, "-m", "dpcn.cli", "rollout", *args]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert r.returncode == 2, f"{r.returncode}: {r.stderr[-2000:]}"
+    assert message in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_no_sequence_of_public_calls_reaches_a_panic():
+    """Random sequences of the env's public calls: each is fine or a named error, never
+    the "internal error (Rust panic)" a panic becomes at the boundary."""
+    import random
+
+    import numpy as np
+
+    from dpcn import DPCNEnv, DpcnError, EnvConfig
+
+    def calls(env):
+        p = np.full_like(env.probs, 0.2)
+        return [
+            env.reset,
+            lambda: env._world.observe(env.obs, env.vec),
+            env.greedy_probs,
+            env.expert_probs,
+            lambda: env.intend(p),
+            env.conflict_sets,
+            lambda: env.resolve(np.zeros(0, np.int32)),
+            env.negotiate,
+            env.step,
+            lambda: env.step_fused(p, "max-id", True),
+            env.positions,
+            env.goals,
+            env.intentions,
+            env.take_episodes,
+        ]
+
+    for trial in range(150):
+        rng = random.Random(trial)
+        episodes = rng.choice([None, 1, 3])
+        env = DPCNEnv(EnvConfig(map="random:6x6:0.2", agents=6, envs=2, episodes=episodes))
+        options = calls(env)
+        for _ in range(12):
+            try:
+                rng.choice(options)()
+            except DpcnError as e:
+                assert "internal error" not in str(e), f"trial {trial}: {e}"

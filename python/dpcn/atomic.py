@@ -45,13 +45,13 @@ def write_with(path, write: Callable[[IO], None], mode: str = "wb") -> None:
 
 def check_writable(path) -> None:
     """Fail now, before hours of work, when ``path`` cannot be written: a directory, a
-    missing parent, or a read-only place. Raises ``OSError`` naming the path."""
+    parent that cannot be made, or a read-only place. Makes missing parent directories.
+    Raises ``OSError`` naming the path."""
     path = Path(path)
     if path.is_dir():
         raise IsADirectoryError(21, "is a directory, not a file", str(path))
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise FileNotFoundError(2, "the directory does not exist", str(parent))
+    parent = path.parent
+    parent.mkdir(parents=True, exist_ok=True)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=parent)
     except OSError as e:
