@@ -11,9 +11,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-# Three settings of 20x20 maps; enough instances that a setting takes a while, so the
-# signal sent on the first progress line lands inside the second setting.
-ARGS = ["eval", "--suite", "quick", "--instances", "96", "--envs", "1"]
+# Three settings of 20x20 maps.
+ARGS = ["eval", "--suite", "quick", "--instances", "24", "--envs", "1"]
 ARGS += ["--policy", "greedy", "--winner", "max-id"]
 TIMING = {"et", "wall_s", "agent_steps_per_s"}
 
@@ -39,9 +38,34 @@ def dpcn(*args: str, **kw) -> subprocess.Popen:
     )
 
 
+# The interrupted run: the CLI with every setting after the first delayed, so the signal
+# sent on the first progress line always lands inside the second setting, however busy
+# the machine (without it, a fast machine could finish all three first).
+SLOW_AFTER_FIRST = """
+import sys, time
+import dpcn.eval.runner as runner
+from dpcn.cli import main
+real, calls = runner.run_setting, []
+def run_setting(*a, **kw):
+    if calls:
+        time.sleep(120)
+    calls.append(1)
+    return real(*a, **kw)
+runner.run_setting = run_setting
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 def test_sigint_then_resume_equals_an_uninterrupted_run(tmp_path):
     part, full = tmp_path / "part.json", tmp_path / "full.json"
-    p = dpcn(*ARGS, "--json", str(part), "--csv", str(tmp_path / "part.csv"))
+    p = subprocess.Popen(
+        [sys.executable, "-c", SLOW_AFTER_FIRST, *ARGS, "--json", str(part)]
+        + ["--csv", str(tmp_path / "part.csv")],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     lines = []
     for line in p.stdout:  # not a terminal: one progress line per finished setting
         lines.append(line)
