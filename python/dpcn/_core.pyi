@@ -21,6 +21,7 @@ __all__ = [
     "ConfigError",
     "ShapeError",
     "InfeasibleError",
+    "CallOrderError",
     "World",
     "Instance",
     "Source",
@@ -28,6 +29,7 @@ __all__ = [
     "NativeIntention",
     "NativePnse",
     "NativePlanner",
+    "check_sizes",
     "_debug_panic",
     "OBS_CHANNELS",
     "VEC_LEN",
@@ -64,6 +66,10 @@ class ShapeError(DpcnError, ValueError):
 class InfeasibleError(DpcnError, ValueError):
     """A joint plan that breaks a MAPF rule."""
 
+class CallOrderError(DpcnError, RuntimeError):
+    """A call made out of order (step() before intend(), ...); the message says what to
+    call first."""
+
 @final
 class Instance:
     """One MAPF problem: a map, one start and one goal per agent ((row, col) cells)."""
@@ -71,6 +77,7 @@ class Instance:
     @staticmethod
     def from_files(map_path: _Path, scen_path: _Path, agents: int | None = None) -> Instance:
         """Read a MovingAI ``.map`` and the first ``agents`` rows (None: all) of a ``.scen``.
+        A ``UserWarning`` says so when the scenario names another map file.
 
         Raises:
             MapFormatError: a malformed file (the message names file:line).
@@ -323,7 +330,7 @@ class NativeIntention:
     """The intention network from a ``.safetensors`` file (``dpcn export-weights``),
     run in Rust. Raises ConfigError (wrong kind, sizes, unsupported encoder) or OSError."""
 
-    def __init__(self, path: str) -> None: ...
+    def __new__(cls, path: str) -> NativeIntention: ...
     def forward(
         self,
         obs: npt.NDArray[np.float32],
@@ -348,7 +355,7 @@ class NativeIntention:
 class NativePnse:
     """PNSE from a ``.safetensors`` file, run in Rust."""
 
-    def __init__(self, path: str) -> None: ...
+    def __new__(cls, path: str) -> NativePnse: ...
     def scores(
         self,
         hidden: npt.NDArray[np.float32],
@@ -368,9 +375,9 @@ class NativePlanner:
     """The whole DPCN planner in Rust: observations, intention network, negotiation
     with PNSE (or a fixed rule) between rounds, execution and auto-reset."""
 
-    def __init__(
-        self, intention: str, pnse: str | None = None, winner: str = "pnse", sample: bool = True
-    ) -> None: ...
+    def __new__(
+        cls, intention: str, pnse: str | None = None, winner: str = "pnse", sample: bool = True
+    ) -> NativePlanner: ...
     def step(self, world: World, dones: npt.NDArray[np.uint8]) -> None:
         """One timestep of every env of ``world``; ``dones`` u8 [E] written."""
 
@@ -379,6 +386,15 @@ def read_map(path: _Path) -> tuple[int, int, npt.NDArray[np.bool_]]:
 
     Raises:
         MapFormatError, FileNotFoundError, OSError.
+    """
+
+def check_sizes(envs: int, agents: int, fov: int) -> None:
+    """Refuse a world too large to allocate before anything is sized from it: at most
+    65536 envs, 2**20 agents over all envs, an odd fov up to 63, and 2**28 floats of
+    observations.
+
+    Raises:
+        ConfigError: naming the value and the limit.
     """
 
 def _debug_panic() -> None:
