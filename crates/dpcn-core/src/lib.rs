@@ -11,7 +11,8 @@ pub mod dist; // BFS distance fields and heuristic bits
 pub mod error; // the one Error type, with file/line/field context
 pub mod expert; // PIBT expert planner for imitation learning
 pub mod grid; // Grid, Cell, Action (DESIGN §2 conventions)
-pub mod instance; // random maps, training sampler, instances, instance sources
+pub mod instance; // instances, random agents, instance sources
+pub mod mapgen; // random and training maps, connected free space
 pub mod metrics; // per-episode records and the feasibility checker
 pub mod movingai; // .map/.scen parsing and writing: the only coordinate conversion
 pub mod negotiate; // conflict sets, winner rules, the round state machine (appendix B)

@@ -1,17 +1,7 @@
-//! MovingAI `.map` / `.scen` reading and writing, and ASCII maps: the only place where
-//! the files' (x = column, y = row) coordinates meet the core's (row, col) cells
-//! (DESIGN §2, "Coordinates" and "Evaluation instances").
-//!
-//! Map characters (ASCII maps and `.map` rows alike):
-//!
-//! | char | meaning |
-//! | --- | --- |
-//! | `.` `G` | passable |
-//! | `@` `O` | out of bounds (blocked) |
-//! | `T` | tree (blocked) |
-//! | `S` `W` | swamp, water (blocked: our agents only walk on plain ground) |
-//!
-//! Anything else is a parse error. Errors carry the file name and the 1-based line;
+//! MovingAI `.map` / `.scen` reading and writing: the only place where the files'
+//! (x = column, y = row) coordinates meet the core's (row, col) cells (DESIGN §2,
+//! "Coordinates" and "Evaluation instances"). Map rows use the character table of
+//! `grid` (shared with ASCII maps). Errors carry the file name and the 1-based line;
 //! columns in messages are 1-based too, as editors show them.
 
 use std::collections::HashMap;
@@ -19,95 +9,7 @@ use std::path::Path;
 
 use crate::dist::bfs;
 use crate::error::{Error, Result};
-use crate::grid::{Cell, Grid, NONE};
-
-/// Passable (`Some(false)` = not blocked), blocked (`Some(true)`) or unknown (`None`).
-fn blocked_char(ch: char) -> Option<bool> {
-    match ch {
-        '.' | 'G' => Some(false),
-        '@' | 'O' | 'T' | 'S' | 'W' => Some(true),
-        _ => None,
-    }
-}
-
-/// Append one map row to `blocked`, failing on the first unknown character.
-fn push_row(row: &str, file: &str, line: usize, blocked: &mut Vec<bool>) -> Result<()> {
-    for (col, ch) in row.chars().enumerate() {
-        match blocked_char(ch) {
-            Some(b) => blocked.push(b),
-            None => {
-                return Err(Error::parse(
-                    file,
-                    line,
-                    format!(
-                        "unknown map character {ch:?} at column {} (expected one of . G @ O T S W)",
-                        col + 1
-                    ),
-                ))
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Lines with their 1-based numbers; `\r` before `\n` is dropped so Windows files read
-/// the same as Unix ones.
-fn numbered_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
-    text.split('\n')
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.strip_suffix('\r').unwrap_or(l)))
-}
-
-fn is_blank(line: &str) -> bool {
-    line.trim().is_empty()
-}
-
-/// Build the grid, turning an impossible size into a parse error at `line`.
-fn make_grid(
-    height: usize,
-    width: usize,
-    blocked: Vec<bool>,
-    file: &str,
-    line: usize,
-) -> Result<Grid> {
-    let mut grid = Grid::new(height, width).map_err(|e| Error::parse(file, line, e.to_string()))?;
-    grid.blocked = blocked;
-    Ok(grid)
-}
-
-/// Rows of map characters (table in the module comment); blank lines are ignored and
-/// every row must have the same length.
-pub fn parse_ascii(text: &str, file: &str) -> Result<Grid> {
-    let mut width: Option<(usize, usize)> = None; // (width, line it was set by)
-    let mut height = 0;
-    let mut blocked = Vec::new();
-    let mut last_line = 1;
-    for (line, row) in numbered_lines(text) {
-        if is_blank(row) {
-            continue;
-        }
-        let row = row.trim_end();
-        let len = row.chars().count();
-        match width {
-            None => width = Some((len, line)),
-            Some((w, first)) if w != len => {
-                return Err(Error::parse(
-                    file,
-                    line,
-                    format!("row has {len} characters but the first row (line {first}) has {w}"),
-                ))
-            }
-            Some(_) => {}
-        }
-        push_row(row, file, line, &mut blocked)?;
-        height += 1;
-        last_line = line;
-    }
-    let Some((width, _)) = width else {
-        return Err(Error::parse(file, 1, "no map rows"));
-    };
-    make_grid(height, width, blocked, file, last_line)
-}
+use crate::grid::{is_blank, make_grid, numbered_lines, push_row, Cell, Grid, NONE};
 
 /// Parse `keyword VALUE` as a positive integer.
 fn header_usize(line: usize, text: Option<&str>, keyword: &str, file: &str) -> Result<usize> {
@@ -440,6 +342,7 @@ pub fn write_scen(map_file: &str, grid: &Grid, starts: &[Cell], goals: &[Cell]) 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grid::parse_ascii;
 
     const MAP: &str = "type octile\nheight 3\nwidth 4\nmap\n.@..\n..T.\nG...\n";
 
@@ -451,27 +354,6 @@ mod tests {
         let e = err_text(r);
         assert!(e.contains(file_line), "{e:?} should contain {file_line:?}");
         assert!(e.contains(what), "{e:?} should contain {what:?}");
-    }
-
-    #[test]
-    fn ascii_good_and_character_table() {
-        let g = parse_ascii("\n.G@\r\nOTS\n\nW..\n\n", "a.txt").unwrap();
-        assert_eq!((g.height, g.width), (3, 3));
-        let expect = [false, false, true, true, true, true, true, false, false];
-        assert_eq!(g.blocked, expect);
-        assert_eq!(Grid::from_ascii("..\n.@\n").unwrap().free_cells(), 3);
-    }
-
-    #[test]
-    fn ascii_errors() {
-        assert_err(parse_ascii("...\n..\n", "a.txt"), "a.txt:2", "2 characters");
-        assert_err(parse_ascii("...\n..\n", "a.txt"), "a.txt:2", "has 3");
-        assert_err(
-            parse_ascii("...\n\n.x.\n", "a.txt"),
-            "a.txt:3",
-            "unknown map character 'x' at column 2",
-        );
-        assert_err(parse_ascii("\n\n", "a.txt"), "a.txt:1", "no map rows");
     }
 
     #[test]

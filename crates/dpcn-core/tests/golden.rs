@@ -125,9 +125,7 @@ fn rounds(mut w: World, rule: WinnerRule, steps: usize) -> u64 {
         w.greedy_probs(&mut probs).unwrap();
         w.intend(&probs, true).unwrap();
         loop {
-            let k = w
-                .conflict_sets(&mut se, &mut sm, &mut sk, &mut sc)
-                .unwrap();
+            let k = w.conflict_sets(&mut se, &mut sm, &mut sk, &mut sc).unwrap();
             if k == 0 {
                 break;
             }
@@ -190,15 +188,33 @@ fn digests() -> BTreeMap<&'static str, u64> {
     let r = "random:20x20:0.3";
     m.insert(
         "fused_greedy_maxid_test_fov3",
-        fused(world(r, 12, 3, cfg(Test, 3, false, 60)), false, MaxId, true, 150),
+        fused(
+            world(r, 12, 3, cfg(Test, 3, false, 60)),
+            false,
+            MaxId,
+            true,
+            150,
+        ),
     );
     m.insert(
         "fused_greedy_hr_train_fov5_blocking",
-        fused(world(r, 12, 3, cfg(Train, 5, true, 60)), false, Hr, true, 150),
+        fused(
+            world(r, 12, 3, cfg(Train, 5, true, 60)),
+            false,
+            Hr,
+            true,
+            150,
+        ),
     );
     m.insert(
         "fused_expert_random_test_argmax",
-        fused(world(r, 16, 2, cfg(Test, 3, false, 80)), true, Random, false, 120),
+        fused(
+            world(r, 16, 2, cfg(Test, 3, false, 80)),
+            true,
+            Random,
+            false,
+            120,
+        ),
     );
     m.insert(
         "fused_greedy_random_train_training_maps",
@@ -220,12 +236,22 @@ fn digests() -> BTreeMap<&'static str, u64> {
     );
     m.insert(
         "rollout_greedy_maxid",
-        rollout(world(r, 16, 4, cfg(Test, 3, false, 100)), Greedy, MaxId, true),
+        rollout(
+            world(r, 16, 4, cfg(Test, 3, false, 100)),
+            Greedy,
+            MaxId,
+            true,
+        ),
     );
     m.insert(
         "rollout_expert_hr_train",
         rollout(
-            world("random-independent:24x24:0.2", 16, 3, cfg(Train, 5, false, 100)),
+            world(
+                "random-independent:24x24:0.2",
+                16,
+                3,
+                cfg(Train, 5, false, 100),
+            ),
             Expert,
             Hr,
             true,

@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use dpcn_core::grid::{Cell, Grid};
-use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource, Placement};
+use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource};
+use dpcn_core::mapgen::Placement;
 use dpcn_core::movingai::{read_map as core_read_map, read_scen, write_map, write_scen};
 use dpcn_core::Error;
 use numpy::ndarray::Array2;
