@@ -10,6 +10,7 @@
 use crate::dist::DistTable;
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::rng::Rng;
+use crate::state::View;
 
 /// Per-env PIBT state, reused across timesteps.
 #[derive(Debug, Clone, Default)]
@@ -41,18 +42,10 @@ impl Pibt {
         }
     }
 
-    /// Plan one joint move; `actions[i]` receives agent i's action.
-    #[allow(clippy::too_many_arguments)]
-    pub fn plan(
-        &mut self,
-        grid: &Grid,
-        pos: &[Cell],
-        goals: &[Cell],
-        occ: &[u32],
-        dist: &DistTable,
-        rng: &mut Rng,
-        actions: &mut [u8],
-    ) {
+    /// Plan one joint move from the state in `view`; `actions[i]` receives agent i's
+    /// action.
+    pub fn plan(&mut self, view: &View, rng: &mut Rng, actions: &mut [u8]) {
+        let (grid, pos, goals, occ, dist) = (view.grid, view.pos, view.goals, view.occ, view.dist);
         let n = pos.len();
         if self.priority.len() != n {
             self.reset(dist, pos);
@@ -214,34 +207,34 @@ pub fn one_hot(actions: &[u8], out: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::instance::Instance;
     use crate::metrics::validate_solution;
-
-    fn occ_of(g: &Grid, pos: &[Cell]) -> Vec<u32> {
-        let mut occ = vec![NONE; g.cells()];
-        for (i, &p) in pos.iter().enumerate() {
-            occ[p as usize] = i as u32;
-        }
-        occ
-    }
+    use crate::state::State;
+    use std::sync::Arc;
 
     fn solve(g: &Grid, starts: &[Cell], goals: &[Cell], limit: usize) -> Vec<Vec<Cell>> {
-        let mut d = DistTable::default();
-        d.rebuild(g, goals);
+        let mut s = State::new(Instance {
+            grid: Arc::new(g.clone()),
+            starts: starts.to_vec(),
+            goals: goals.to_vec(),
+        });
         let mut p = Pibt::default();
         let mut rng = Rng::from_keys(&[1]);
-        let mut pos = starts.to_vec();
-        let mut path = vec![pos.clone()];
-        let mut act = vec![0u8; pos.len()];
+        let mut path = vec![s.pos.clone()];
+        let mut act = vec![0u8; starts.len()];
         for _ in 0..limit {
-            if pos == goals {
+            if s.pos == goals {
                 break;
             }
-            let occ = occ_of(g, &pos);
-            p.plan(g, &pos, goals, &occ, &d, &mut rng, &mut act);
-            for i in 0..pos.len() {
-                pos[i] = g.step(pos[i], act[i] as usize).unwrap();
+            p.plan(&s.view(3), &mut rng, &mut act);
+            for i in 0..starts.len() {
+                s.occ[s.pos[i] as usize] = NONE;
+                s.pos[i] = g.step(s.pos[i], act[i] as usize).unwrap();
             }
-            path.push(pos.clone());
+            for i in 0..starts.len() {
+                s.occ[s.pos[i] as usize] = i as u32;
+            }
+            path.push(s.pos.clone());
         }
         path
     }

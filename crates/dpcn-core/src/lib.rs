@@ -20,8 +20,9 @@ pub mod obs; // 8 x F x F observations and the vector v_i (appendix A)
 pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)
-pub mod rollout;
-pub mod world; // the batched world: many envs, rayon over envs // headless rollouts (used by the dpcn-rollout binary)
+pub mod rollout; // headless rollouts (used by the dpcn-rollout binary)
+pub mod state; // one env's state, and the borrowed View the rules read
+pub mod world; // the batched world: one env's episode, the parallel scheduler, the batch API
 
 pub use error::{Error, Result};
 pub use grid::{Action, Cell, Grid};

@@ -8,8 +8,9 @@
 //! into the cell the one ahead vacates are both executed as they are.
 
 use crate::error::{Error, Result};
-use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::grid::{Cell, NONE, NUM_ACTIONS};
 use crate::rng::Rng;
+use crate::state::View;
 
 /// At most five agents can want one cell on a 4-connected grid (four neighbours and
 /// the agent that stays there).
@@ -140,54 +141,8 @@ pub enum Phase {
     Done,
 }
 
-/// Read-only view of an env that negotiation needs.
-#[derive(Clone, Copy)]
-pub struct Scene<'a> {
-    pub grid: &'a Grid,
-    pub pos: &'a [Cell],
-    /// Cell -> agent standing there (NONE when empty).
-    pub occ: &'a [u32],
-    pub goals: &'a [Cell],
-    pub fov: usize,
-}
-
-impl Scene<'_> {
-    /// Agents inside the F x F window around `agent`, itself included.
-    pub fn agents_in_view(&self, agent: usize) -> u32 {
-        let h = (self.fov / 2) as i32;
-        let (r, c) = self.grid.row_col(self.pos[agent]);
-        let mut count = 0;
-        for dr in -h..=h {
-            for dc in -h..=h {
-                let (rr, cc) = (r as i32 + dr, c as i32 + dc);
-                if rr >= 0
-                    && cc >= 0
-                    && (rr as usize) < self.grid.height
-                    && (cc as usize) < self.grid.width
-                    && self.occ[rr as usize * self.grid.width + cc as usize] != NONE
-                {
-                    count += 1;
-                }
-            }
-        }
-        count
-    }
-
-    /// HR priority (appendix D.4).
-    pub fn hr_score(&self, agent: usize) -> f64 {
-        let (r, c) = self.grid.row_col(self.pos[agent]);
-        let (gr, gc) = self.grid.row_col(self.goals[agent]);
-        let d = ((r as f64 - gr as f64).powi(2) + (c as f64 - gc as f64).powi(2)).sqrt();
-        if d == 0.0 {
-            f64::INFINITY
-        } else {
-            self.agents_in_view(agent) as f64 / d
-        }
-    }
-}
-
 /// Index into `set.members` of the winner chosen by a fixed rule.
-pub fn builtin_winner(rule: WinnerRule, set: &ConflictSet, scene: &Scene, rng: &mut Rng) -> u8 {
+pub fn builtin_winner(rule: WinnerRule, set: &ConflictSet, view: &View, rng: &mut Rng) -> u8 {
     let members = set.members();
     match rule {
         WinnerRule::MaxId | WinnerRule::Pnse => (members.len() - 1) as u8,
@@ -197,7 +152,7 @@ pub fn builtin_winner(rule: WinnerRule, set: &ConflictSet, scene: &Scene, rng: &
             let mut best_score = f64::NEG_INFINITY;
             // Members ascend by id, so `>=` hands ties to the higher id.
             for (k, &m) in members.iter().enumerate() {
-                let s = scene.hr_score(m as usize);
+                let s = view.hr_score(m as usize);
                 if s >= best_score {
                     best_score = s;
                     best = k;
@@ -253,9 +208,9 @@ impl Negotiation {
     /// Start a timestep from the policy's intentions and p_i (5 floats per agent).
     /// Invalid intentions (into an obstacle or off the map) become stay (training mode)
     /// or are re-sampled like a loser's (test mode).
-    pub fn begin(&mut self, scene: &Scene, intentions: &[u8], probs: &[f32], rng: &mut Rng) {
-        let n = scene.pos.len();
-        let cells = scene.grid.cells();
+    pub fn begin(&mut self, view: &View, intentions: &[u8], probs: &[f32], rng: &mut Rng) {
+        let n = view.pos.len();
+        let cells = view.grid.cells();
         debug_assert_eq!(intentions.len(), n);
         debug_assert_eq!(probs.len(), n * NUM_ACTIONS);
         self.original.clear();
@@ -285,14 +240,14 @@ impl Negotiation {
         self.sets.clear();
         self.decisions.clear();
         for i in 0..n {
-            match scene.grid.step(scene.pos[i], intentions[i] as usize) {
+            match view.grid.step(view.pos[i], intentions[i] as usize) {
                 Some(c) => self.target[i] = c,
                 None => match self.mode {
                     Mode::Train => {
                         self.intention[i] = 0;
-                        self.target[i] = scene.pos[i];
+                        self.target[i] = view.pos[i];
                     }
-                    Mode::Test => self.resample(i, scene, rng),
+                    Mode::Test => self.resample(i, view, rng),
                 },
             }
         }
@@ -301,8 +256,8 @@ impl Negotiation {
 
     /// Test mode: draw a new action for `agent` from p_i restricted to executable
     /// actions not yet tried; none left (or no mass on them): stay, fixed.
-    fn resample(&mut self, agent: usize, scene: &Scene, rng: &mut Rng) {
-        let pos = scene.pos[agent];
+    fn resample(&mut self, agent: usize, view: &View, rng: &mut Rng) {
+        let pos = view.pos[agent];
         self.tried[agent] |= 1 << self.intention[agent];
         let p = &self.probs[agent * NUM_ACTIONS..(agent + 1) * NUM_ACTIONS];
         let mut mass = 0.0f32;
@@ -310,7 +265,7 @@ impl Negotiation {
         if self.resamples[agent] < MAX_RESAMPLES {
             for a in 0..NUM_ACTIONS {
                 if self.tried[agent] & (1 << a) == 0 {
-                    if let Some(c) = scene.grid.step(pos, a) {
+                    if let Some(c) = view.grid.step(pos, a) {
                         options[a] = c;
                         mass += p[a];
                     }
@@ -342,8 +297,8 @@ impl Negotiation {
     }
 
     /// Build the conflict sets of the current proposals (eq. B1).
-    fn find_sets(&mut self, scene: &Scene) {
-        let n = scene.pos.len();
+    fn find_sets(&mut self, view: &View) {
+        let n = view.pos.len();
         self.stamp = self.stamp.wrapping_add(1);
         if self.stamp == 0 {
             self.cell_stamp.fill(0);
@@ -377,20 +332,20 @@ impl Negotiation {
                     a = self.next_in_cell[a as usize];
                 }
                 members[..len].reverse();
-                self.push_set(SetKind::Vertex, c, members, len, scene);
+                self.push_set(SetKind::Vertex, c, members, len, view);
             }
         }
         for i in 0..n {
             let c = self.target[i];
-            if c == scene.pos[i] {
+            if c == view.pos[i] {
                 continue;
             }
-            let j = scene.occ[c as usize];
-            if j != NONE && j as usize > i && self.target[j as usize] == scene.pos[i] {
+            let j = view.occ[c as usize];
+            if j != NONE && j as usize > i && self.target[j as usize] == view.pos[i] {
                 let mut members = [NONE; MAX_SET];
                 members[0] = i as u32;
                 members[1] = j;
-                self.push_set(SetKind::Edge, c, members, 2, scene);
+                self.push_set(SetKind::Edge, c, members, 2, view);
             }
         }
         self.report.conflict_sets += self.sets.len() as u32;
@@ -402,12 +357,12 @@ impl Negotiation {
         cell: Cell,
         members: [u32; MAX_SET],
         len: usize,
-        scene: &Scene,
+        view: &View,
     ) {
         let forced = members[..len].iter().position(|&m| {
             let m = m as usize;
             match self.mode {
-                Mode::Train => self.target[m] == scene.pos[m],
+                Mode::Train => self.target[m] == view.pos[m],
                 Mode::Test => self.fixed[m],
             }
         });
@@ -426,20 +381,20 @@ impl Negotiation {
     /// Advance to the next round that needs winners. Returns the number of decision
     /// sets (0: negotiation is over and `target` is collision-free). Rounds whose sets
     /// are all forced are resolved here; at the round bound the fallback runs.
-    pub fn next_decisions(&mut self, scene: &Scene, rng: &mut Rng) -> usize {
+    pub fn next_decisions(&mut self, view: &View, rng: &mut Rng) -> usize {
         loop {
-            self.find_sets(scene);
+            self.find_sets(view);
             if self.sets.is_empty() {
                 self.phase = Phase::Done;
                 return 0;
             }
             if self.round >= self.max_rounds {
-                self.fallback(scene);
+                self.fallback(view);
                 self.phase = Phase::Done;
                 return 0;
             }
             if self.decisions.is_empty() {
-                self.resolve_round(&[], scene, rng);
+                self.resolve_round(&[], view, rng);
                 continue;
             }
             self.phase = Phase::Pending;
@@ -449,7 +404,7 @@ impl Negotiation {
 
     /// Apply one winner per decision set (an index into its members) and treat the
     /// losers. `winners[k]` belongs to `sets[decisions[k]]`.
-    pub fn apply_winners(&mut self, winners: &[u8], scene: &Scene, rng: &mut Rng) -> Result<()> {
+    pub fn apply_winners(&mut self, winners: &[u8], view: &View, rng: &mut Rng) -> Result<()> {
         if self.phase != Phase::Pending {
             return Err(Error::value(
                 "winners",
@@ -474,12 +429,12 @@ impl Negotiation {
                 ));
             }
         }
-        self.resolve_round(winners, scene, rng);
+        self.resolve_round(winners, view, rng);
         self.phase = Phase::Idle;
         Ok(())
     }
 
-    fn resolve_round(&mut self, winners: &[u8], scene: &Scene, rng: &mut Rng) {
+    fn resolve_round(&mut self, winners: &[u8], view: &View, rng: &mut Rng) {
         let mut k = 0;
         for s in 0..self.sets.len() {
             let set = self.sets[s];
@@ -499,7 +454,7 @@ impl Negotiation {
         self.report.decisions += k as u32;
         self.round += 1;
         self.report.rounds = self.round;
-        for i in 0..scene.pos.len() {
+        for i in 0..view.pos.len() {
             if !self.loser[i] {
                 continue;
             }
@@ -507,9 +462,9 @@ impl Negotiation {
             match self.mode {
                 Mode::Train => {
                     self.intention[i] = 0;
-                    self.target[i] = scene.pos[i];
+                    self.target[i] = view.pos[i];
                 }
-                Mode::Test => self.resample(i, scene, rng),
+                Mode::Test => self.resample(i, view, rng),
             }
         }
     }
@@ -517,25 +472,25 @@ impl Negotiation {
     /// Past the round bound: everyone still in conflict stays, then every mover whose
     /// target holds a stayer stays too, until none is left (all-stay is collision-free,
     /// so this always ends in a valid joint move).
-    fn fallback(&mut self, scene: &Scene) {
+    fn fallback(&mut self, view: &View) {
         self.report.fallbacks += 1;
         for s in 0..self.sets.len() {
             let set = self.sets[s];
             for &m in set.members() {
                 self.intention[m as usize] = 0;
-                self.target[m as usize] = scene.pos[m as usize];
+                self.target[m as usize] = view.pos[m as usize];
             }
         }
         loop {
             let mut changed = false;
-            for i in 0..scene.pos.len() {
-                if self.target[i] == scene.pos[i] {
+            for i in 0..view.pos.len() {
+                if self.target[i] == view.pos[i] {
                     continue;
                 }
-                let j = scene.occ[self.target[i] as usize];
-                if j != NONE && self.target[j as usize] == scene.pos[j as usize] {
+                let j = view.occ[self.target[i] as usize];
+                if j != NONE && self.target[j as usize] == view.pos[j as usize] {
                     self.intention[i] = 0;
-                    self.target[i] = scene.pos[i];
+                    self.target[i] = view.pos[i];
                     changed = true;
                 }
             }
@@ -546,22 +501,22 @@ impl Negotiation {
     }
 
     /// The whole negotiation with a fixed winner rule, inside Rust.
-    pub fn run(&mut self, rule: WinnerRule, scene: &Scene, rng: &mut Rng) {
+    pub fn run(&mut self, rule: WinnerRule, view: &View, rng: &mut Rng) {
         let mut winners = std::mem::take(&mut self.scratch_winners);
-        while self.next_decisions(scene, rng) > 0 {
+        while self.next_decisions(view, rng) > 0 {
             winners.clear();
             for &d in &self.decisions {
-                winners.push(builtin_winner(rule, &self.sets[d as usize], scene, rng));
+                winners.push(builtin_winner(rule, &self.sets[d as usize], view, rng));
             }
-            self.resolve_round(&winners, scene, rng);
+            self.resolve_round(&winners, view, rng);
         }
         self.scratch_winners = winners;
     }
 
     /// Fill `out` with the fixed rule's winners for the pending decision sets.
-    pub fn builtin_winners(&self, rule: WinnerRule, scene: &Scene, rng: &mut Rng, out: &mut [u8]) {
+    pub fn builtin_winners(&self, rule: WinnerRule, view: &View, rng: &mut Rng, out: &mut [u8]) {
         for (k, &d) in self.decisions.iter().enumerate() {
-            out[k] = builtin_winner(rule, &self.sets[d as usize], scene, rng);
+            out[k] = builtin_winner(rule, &self.sets[d as usize], view, rng);
         }
     }
 }

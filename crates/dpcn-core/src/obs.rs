@@ -7,8 +7,8 @@
 //! (up, down, left, right): 1 where that move reaches a free cell one step closer to
 //! the agent's own goal. Outside the map every channel but 3 is 0.
 
-use crate::dist::DistTable;
-use crate::grid::{Cell, Grid, NONE};
+use crate::grid::{Cell, NONE};
+use crate::state::View;
 
 pub const OBS_CHANNELS: usize = 8;
 
@@ -23,22 +23,9 @@ pub fn obs_len(fov: usize) -> usize {
     OBS_CHANNELS * fov * fov
 }
 
-pub struct ObsInput<'a> {
-    pub grid: &'a Grid,
-    pub pos: &'a [Cell],
-    pub goals: &'a [Cell],
-    /// (row, col) of every goal, computed once per episode.
-    pub goal_rc: &'a [(i32, i32)],
-    pub occ: &'a [u32],
-    pub dist: &'a DistTable,
-    pub last_reward: &'a [f32],
-    pub last_action: &'a [u8],
-    pub fov: usize,
-}
-
 /// Write every agent's observation (`n * obs_len(fov)` floats) and vector
 /// (`n * VEC_LEN` floats).
-pub fn write_observations(inp: &ObsInput, obs: &mut [f32], vec: &mut [f32]) {
+pub fn write_observations(inp: &View, obs: &mut [f32], vec: &mut [f32]) {
     let per = obs_len(inp.fov);
     debug_assert_eq!(obs.len(), inp.pos.len() * per);
     debug_assert_eq!(vec.len(), inp.pos.len() * VEC_LEN);
@@ -72,7 +59,7 @@ const PREFETCH: bool = true;
 
 /// Prefetch the heuristic bits around agent `i` and its distance at its cell.
 #[inline(always)]
-fn prefetch_agent(inp: &ObsInput, i: usize) {
+fn prefetch_agent(inp: &View, i: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
@@ -110,7 +97,7 @@ fn prefetch_agent(inp: &ObsInput, i: usize) {
 /// bit mispredicts often on random maps. Same values as `write_window` with f = 3
 /// (checked by a test).
 #[inline(always)]
-fn write_window3(inp: &ObsInput, i: usize, (pr, pc): (i32, i32), o: &mut [f32; 72]) {
+fn write_window3(inp: &View, i: usize, (pr, pc): (i32, i32), o: &mut [f32; 72]) {
     let g = inp.grid;
     let (height, width) = (g.height as i32, g.width as i32);
     if !(pr >= 1 && pc >= 1 && pr + 1 < height && pc + 1 < width) {
@@ -157,7 +144,7 @@ fn write_window3(inp: &ObsInput, i: usize, (pr, pc): (i32, i32), o: &mut [f32; 7
 }
 
 /// The window for any odd F.
-fn write_window(inp: &ObsInput, i: usize, f: usize, o: &mut [f32]) {
+fn write_window(inp: &View, i: usize, f: usize, o: &mut [f32]) {
     let ff = f * f;
     let h = (f / 2) as i32;
     let g = inp.grid;
@@ -211,7 +198,7 @@ fn write_window(inp: &ObsInput, i: usize, f: usize, o: &mut [f32]) {
 
 /// The vector v_i.
 #[inline(always)]
-fn write_vector(inp: &ObsInput, i: usize, (pr, pc): (i32, i32), scale: (f32, f32), v: &mut [f32]) {
+fn write_vector(inp: &View, i: usize, (pr, pc): (i32, i32), scale: (f32, f32), v: &mut [f32]) {
     let (gr, gc) = inp.goal_rc[i];
     let (dr, dc) = ((gr - pr) as f32, (gc - pc) as f32);
     let euclid = (dr * dr + dc * dc).sqrt();
@@ -238,6 +225,8 @@ fn write_vector(inp: &ObsInput, i: usize, (pr, pc): (i32, i32), scale: (f32, f32
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dist::DistTable;
+    use crate::grid::Grid;
     use crate::rng::Rng;
 
     #[test]
@@ -272,7 +261,7 @@ mod tests {
                 .iter()
                 .map(|&c| (g.row_col(c).0 as i32, g.row_col(c).1 as i32))
                 .collect();
-            let inp = ObsInput {
+            let inp = View {
                 grid: &g,
                 pos: &pos,
                 goals: &goals,
@@ -310,7 +299,7 @@ mod tests {
             .iter()
             .map(|&c| (g.row_col(c).0 as i32, g.row_col(c).1 as i32))
             .collect();
-        let inp = ObsInput {
+        let inp = View {
             grid: &g,
             pos: &pos,
             goals: &goals,

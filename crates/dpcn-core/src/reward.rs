@@ -5,8 +5,8 @@
 //! agent sits on its goal. Blocking costs a bounded BFS per neighbour, so it is only
 //! computed when asked (training).
 
-use crate::dist::DistTable;
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::state::View;
 
 pub const MOVE: f32 = -0.3;
 pub const STAY_ON_GOAL: f32 = 0.0;
@@ -69,54 +69,49 @@ impl BlockScratch {
     }
 }
 
-pub struct RewardInput<'a> {
-    pub grid: &'a Grid,
-    /// Positions after the joint move.
-    pub pos: &'a [Cell],
-    pub goals: &'a [Cell],
-    /// Cell -> agent after the joint move.
-    pub occ: &'a [u32],
-    pub dist: &'a DistTable,
-    /// The policy's intentions and the executed actions.
-    pub original: &'a [u8],
-    pub executed: &'a [u8],
-    pub fov: usize,
-    pub blocking: bool,
-}
-
-pub fn compute_rewards(inp: &RewardInput, scratch: &mut BlockScratch, out: &mut [f32]) {
-    let g = inp.grid;
-    for i in 0..inp.pos.len() {
-        let on_goal = inp.pos[i] == inp.goals[i];
-        let mut r = if inp.original[i] != inp.executed[i] {
+/// Table A1 reward of every agent for the step just executed: `view` holds the
+/// positions after the joint move, `original` the policy's intentions and `executed`
+/// the actions taken; `blocking` adds the block term.
+pub fn compute_rewards(
+    view: &View,
+    original: &[u8],
+    executed: &[u8],
+    blocking: bool,
+    scratch: &mut BlockScratch,
+    out: &mut [f32],
+) {
+    let g = view.grid;
+    for i in 0..view.pos.len() {
+        let on_goal = view.pos[i] == view.goals[i];
+        let mut r = if original[i] != executed[i] {
             COLLISION
-        } else if inp.executed[i] != 0 {
+        } else if executed[i] != 0 {
             MOVE
         } else if on_goal {
             STAY_ON_GOAL
         } else {
             STAY_OFF_GOAL
         };
-        if inp.blocking && on_goal {
-            let h = (inp.fov / 2) as i32;
-            let (pr, pc) = g.row_col(inp.pos[i]);
+        if blocking && on_goal {
+            let h = (view.fov / 2) as i32;
+            let (pr, pc) = g.row_col(view.pos[i]);
             for dr in -h..=h {
                 for dc in -h..=h {
                     let (rr, cc) = (pr as i32 + dr, pc as i32 + dc);
                     if (dr == 0 && dc == 0) || !g.is_free_rc(rr, cc) {
                         continue;
                     }
-                    let j = inp.occ[rr as usize * g.width + cc as usize];
+                    let j = view.occ[rr as usize * g.width + cc as usize];
                     if j == NONE {
                         continue;
                     }
                     let j = j as usize;
-                    let base = inp.dist.dist(j, inp.pos[j]);
-                    if base == NONE || inp.pos[j] == inp.goals[j] {
+                    let base = view.dist.dist(j, view.pos[j]);
+                    if base == NONE || view.pos[j] == view.goals[j] {
                         continue;
                     }
                     let limit = base + BLOCK_SLACK;
-                    let d = scratch.detour(g, inp.pos[j], inp.goals[j], inp.pos[i], limit);
+                    let d = scratch.detour(g, view.pos[j], view.goals[j], view.pos[i], limit);
                     if d == NONE || d > limit {
                         r += BLOCK;
                     }
@@ -130,13 +125,16 @@ pub fn compute_rewards(inp: &RewardInput, scratch: &mut BlockScratch, out: &mut 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::instance::Instance;
+    use crate::state::State;
+    use std::sync::Arc;
 
-    fn occ_of(g: &Grid, pos: &[Cell]) -> Vec<u32> {
-        let mut occ = vec![NONE; g.cells()];
-        for (i, &p) in pos.iter().enumerate() {
-            occ[p as usize] = i as u32;
-        }
-        occ
+    fn state(g: Grid, pos: &[Cell], goals: &[Cell]) -> State {
+        State::new(Instance {
+            grid: Arc::new(g),
+            starts: pos.to_vec(),
+            goals: goals.to_vec(),
+        })
     }
 
     #[test]
@@ -144,22 +142,18 @@ mod tests {
         let g = Grid::from_ascii(".....\n").unwrap();
         let pos = [g.cell(0, 0), g.cell(0, 2), g.cell(0, 4)];
         let goals = [g.cell(0, 0), g.cell(0, 3), g.cell(0, 1)];
-        let mut d = DistTable::default();
-        d.rebuild(&g, &goals);
-        let occ = occ_of(&g, &pos);
+        let s = state(g, &pos, &goals);
         let mut out = [9.0; 3];
-        let inp = RewardInput {
-            grid: &g,
-            pos: &pos,
-            goals: &goals,
-            occ: &occ,
-            dist: &d,
-            original: &[0, 4, 3],
-            executed: &[0, 4, 0],
-            fov: 3,
-            blocking: false,
-        };
-        compute_rewards(&inp, &mut BlockScratch::default(), &mut out);
+        let (original, executed) = ([0, 4, 3], [0, 4, 0]);
+        let mut scratch = BlockScratch::default();
+        compute_rewards(
+            &s.view(3),
+            &original,
+            &executed,
+            false,
+            &mut scratch,
+            &mut out,
+        );
         assert_eq!(out, [STAY_ON_GOAL, MOVE, COLLISION]);
     }
 
@@ -169,25 +163,13 @@ mod tests {
         let g = Grid::from_ascii("....\n@.@@\n").unwrap();
         let pos = [g.cell(0, 1), g.cell(0, 0)];
         let goals = [g.cell(0, 1), g.cell(0, 3)];
-        let mut d = DistTable::default();
-        d.rebuild(&g, &goals);
-        let occ = occ_of(&g, &pos);
+        let s = state(g, &pos, &goals);
         let mut out = [9.0; 2];
-        let mut inp = RewardInput {
-            grid: &g,
-            pos: &pos,
-            goals: &goals,
-            occ: &occ,
-            dist: &d,
-            original: &[0, 0],
-            executed: &[0, 0],
-            fov: 3,
-            blocking: true,
-        };
-        compute_rewards(&inp, &mut BlockScratch::default(), &mut out);
+        let stay = [0, 0];
+        let mut scratch = BlockScratch::default();
+        compute_rewards(&s.view(3), &stay, &stay, true, &mut scratch, &mut out);
         assert_eq!(out, [STAY_ON_GOAL + BLOCK, STAY_OFF_GOAL]);
-        inp.blocking = false;
-        compute_rewards(&inp, &mut BlockScratch::default(), &mut out);
+        compute_rewards(&s.view(3), &stay, &stay, false, &mut scratch, &mut out);
         assert_eq!(out, [STAY_ON_GOAL, STAY_OFF_GOAL]);
     }
 }

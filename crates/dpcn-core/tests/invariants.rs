@@ -117,13 +117,13 @@ fn trajectory(w: &mut World, seed: u64, winners: Winners) -> (Vec<Vec<Cell>>, Ep
     let mut ext = Rng::from_keys(&[seed, 4242]);
     let cells = |w: &World, pos: &mut [i32]| -> Vec<Cell> {
         w.positions(pos).unwrap();
-        let g = &w.envs[0].grid;
+        let g = &w.envs[0].state.grid;
         pos.chunks(2)
             .map(|rc| g.cell(rc[0] as usize, rc[1] as usize))
             .collect()
     };
     let mut paths = vec![cells(w, &mut pos)];
-    assert_eq!(paths[0], w.envs[0].starts);
+    assert_eq!(paths[0], w.envs[0].state.starts);
     loop {
         w.greedy_probs(&mut probs).unwrap();
         w.intend(&probs, true).unwrap();
@@ -147,9 +147,9 @@ fn trajectory(w: &mut World, seed: u64, winners: Winners) -> (Vec<Vec<Cell>>, Ep
         // the occupancy map stays the inverse of the positions
         let env = &w.envs[0];
         let mut occupied = 0;
-        for (c, &a) in env.occ.iter().enumerate() {
+        for (c, &a) in env.state.occ.iter().enumerate() {
             if a != u32::MAX {
-                assert_eq!(env.pos[a as usize] as usize, c);
+                assert_eq!(env.state.pos[a as usize] as usize, c);
                 occupied += 1;
             }
         }
@@ -185,11 +185,12 @@ fn no_executed_collision_property() {
                 let (paths, rec) = trajectory(&mut w, seed, winners);
                 let env = &w.envs[0];
                 let goals = if rec.solved {
-                    Some(&env.goals[..])
+                    Some(&env.state.goals[..])
                 } else {
                     None
                 };
-                if let Err(e) = validate_solution(&env.grid, &env.starts, goals, &paths) {
+                if let Err(e) = validate_solution(&env.state.grid, &env.state.starts, goals, &paths)
+                {
                     panic!("{mode:?} {winners:?} seed {seed}: {e}");
                 }
                 assert_eq!(rec.collisions, 0, "{mode:?} {winners:?} seed {seed}");
@@ -360,7 +361,7 @@ fn step_fused_equals_separate_calls() {
                     assert_eq!(da, db, "{what} step {steps}: dones");
                     for e in 0..3 {
                         assert_eq!(a.envs[e].active, b.envs[e].active);
-                        assert_eq!(a.envs[e].pos, b.envs[e].pos);
+                        assert_eq!(a.envs[e].state.pos, b.envs[e].state.pos);
                         if !b.envs[e].active {
                             // fused skips the observation of an env that has stopped
                             continue;
@@ -430,10 +431,10 @@ fn pushed_off_agent_gets_collision_reward() {
             w.negotiate(rule).unwrap();
             w.step(Some(&mut rw), &mut dones, false).unwrap();
             let what = format!("{mode:?} {rule:?}");
-            assert_eq!(w.envs[0].pos, vec![c(0, 0), c(0, 1)], "{what}");
+            assert_eq!(w.envs[0].state.pos, vec![c(0, 0), c(0, 1)], "{what}");
             assert_eq!(rw, vec![COLLISION, MOVE], "{what}");
-            assert_eq!(w.envs[0].last_reward, rw);
-            assert_eq!(w.envs[0].last_action, vec![0, 3]);
+            assert_eq!(w.envs[0].state.last_reward, rw);
+            assert_eq!(w.envs[0].state.last_action, vec![0, 3]);
             // v_i carries the last reward (field 4)
             let mut obs = vec![0.0; 2 * w.obs_len()];
             let mut vec = vec![0.0; 2 * VEC_LEN];
@@ -449,7 +450,7 @@ fn pushed_off_agent_gets_collision_reward() {
             // train: replaced by stay; test: re-sampled, but one-hot mass on "up"
             // leaves nothing, so the agent stays (fixed). A collision either way.
             assert_eq!(rw, vec![COLLISION, STAY_ON_GOAL], "{what}");
-            assert_eq!(w.envs[0].pos, vec![c(0, 0), c(0, 1)]);
+            assert_eq!(w.envs[0].state.pos, vec![c(0, 0), c(0, 1)]);
             // a plain move and a plain stay off goal
             let probs = [0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0];
             w.intend(&probs, false).unwrap();
@@ -495,8 +496,8 @@ fn resampled_loser_gets_collision_reward() {
     w.intend(&probs, false).unwrap();
     w.negotiate(WinnerRule::MaxId).unwrap();
     w.step(Some(&mut rw), &mut [0u8], false).unwrap();
-    assert_eq!(w.envs[0].pos, vec![c(1, 0), c(0, 1)]);
-    assert_eq!(w.envs[0].last_action, vec![2, 3]);
+    assert_eq!(w.envs[0].state.pos, vec![c(1, 0), c(0, 1)]);
+    assert_eq!(w.envs[0].state.last_action, vec![2, 3]);
     assert_eq!(rw, vec![COLLISION, MOVE]);
     assert_eq!(w.envs[0].record.resamples, 1);
 }

@@ -3,12 +3,15 @@
 //!
 //! Actions: 0 stay, 1 up, 2 down, 3 left, 4 right.
 
+use std::sync::Arc;
+
 use dpcn_core::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use dpcn_core::instance::Instance;
 use dpcn_core::negotiate::{
-    builtin_winner, ConflictSet, Mode, Negotiation, Phase, Scene, SetKind, WinnerRule,
-    DEFAULT_MAX_ROUNDS,
+    builtin_winner, ConflictSet, Mode, Negotiation, Phase, SetKind, WinnerRule, DEFAULT_MAX_ROUNDS,
 };
 use dpcn_core::rng::Rng;
+use dpcn_core::state::{State, View};
 use dpcn_core::Error;
 
 const S: u8 = 0;
@@ -17,13 +20,13 @@ const D: u8 = 2;
 const L: u8 = 3;
 const R: u8 = 4;
 
-/// A hand-built env: map, agent positions, occupancy, goals.
+/// A hand-built env: map, agent positions, goals, and the `State` built from them.
 struct Fx {
     grid: Grid,
     pos: Vec<Cell>,
-    occ: Vec<u32>,
     goals: Vec<Cell>,
     fov: usize,
+    state: State,
 }
 
 impl Fx {
@@ -41,25 +44,29 @@ impl Fx {
         Fx {
             grid,
             pos,
-            occ,
             goals,
             fov: 3,
+            state: State::default(),
         }
+        .built()
+    }
+
+    fn built(mut self) -> Fx {
+        self.state = State::new(Instance {
+            grid: Arc::new(self.grid.clone()),
+            starts: self.pos.clone(),
+            goals: self.goals.clone(),
+        });
+        self
     }
 
     fn with_goals(mut self, goals: &[(usize, usize)]) -> Fx {
         self.goals = goals.iter().map(|&(r, c)| self.grid.cell(r, c)).collect();
-        self
+        self.built()
     }
 
-    fn scene(&self) -> Scene<'_> {
-        Scene {
-            grid: &self.grid,
-            pos: &self.pos,
-            occ: &self.occ,
-            goals: &self.goals,
-            fov: self.fov,
-        }
+    fn view(&self) -> View<'_> {
+        self.state.view(self.fov)
     }
 
     fn c(&self, r: usize, c: usize) -> Cell {
@@ -98,11 +105,11 @@ fn drive(
     rule: WinnerRule,
     rng: &mut Rng,
 ) -> Vec<Round> {
-    let scene = fx.scene();
-    neg.begin(&scene, intentions, probs, rng);
+    let view = fx.view();
+    neg.begin(&view, intentions, probs, rng);
     let mut rounds = vec![];
     loop {
-        let k = neg.next_decisions(&scene, rng);
+        let k = neg.next_decisions(&view, rng);
         if k == 0 {
             assert_eq!(neg.phase, Phase::Done);
             break;
@@ -110,13 +117,13 @@ fn drive(
         assert_eq!(neg.phase, Phase::Pending);
         assert_eq!(k, neg.decisions.len());
         let mut winners = vec![0u8; k];
-        neg.builtin_winners(rule, &scene, rng, &mut winners);
+        neg.builtin_winners(rule, &view, rng, &mut winners);
         rounds.push(Round {
             sets: neg.sets.clone(),
             decisions: neg.decisions.clone(),
             winners: winners.clone(),
         });
-        neg.apply_winners(&winners, &scene, rng).unwrap();
+        neg.apply_winners(&winners, &view, rng).unwrap();
         assert!(rounds.len() < 100, "negotiation does not terminate");
     }
     assert_joint_ok(fx, &neg.target, &neg.intention);
@@ -253,9 +260,9 @@ fn vertex_conflict_of_five_train_stayer_is_forced_winner() {
     // Alone, the forced set is resolved inside next_decisions: nothing to decide.
     let fx = Fx::new(map, &agents[..5]);
     let mut neg = Negotiation::new(Mode::Train, DEFAULT_MAX_ROUNDS);
-    let scene = fx.scene();
-    neg.begin(&scene, &ints[..5], &onehot(&ints[..5]), &mut rng);
-    assert_eq!(neg.next_decisions(&scene, &mut rng), 0);
+    let view = fx.view();
+    neg.begin(&view, &ints[..5], &onehot(&ints[..5]), &mut rng);
+    assert_eq!(neg.next_decisions(&view, &mut rng), 0);
     assert_eq!(neg.phase, Phase::Done);
     assert_eq!(neg.target, fx.pos);
     assert_eq!(neg.intention, vec![S; 5]);
@@ -307,9 +314,9 @@ fn stayer_forced_in_train_resamples_in_test() {
     let probs = [0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
     let mut neg = Negotiation::new(Mode::Train, DEFAULT_MAX_ROUNDS);
     let mut rng = Rng::from_keys(&[2]);
-    let scene = fx.scene();
-    neg.begin(&scene, &ints, &probs, &mut rng);
-    assert_eq!(neg.next_decisions(&scene, &mut rng), 0);
+    let view = fx.view();
+    neg.begin(&view, &ints, &probs, &mut rng);
+    assert_eq!(neg.next_decisions(&view, &mut rng), 0);
     assert_eq!(neg.target, fx.pos);
     assert_eq!(neg.intention, vec![S, S]);
     assert_eq!(report(&neg), [1, 0, 1, 0, 0]);
@@ -716,14 +723,14 @@ fn resampled_invalid_intention_enters_negotiation() {
 #[test]
 fn max_id_picks_highest_id() {
     let fx = Fx::new(OPEN5, &[(2, 1), (1, 2), (2, 3)]);
-    let scene = fx.scene();
+    let view = fx.view();
     let mut neg = Negotiation::new(Mode::Train, DEFAULT_MAX_ROUNDS);
     let mut rng = Rng::from_keys(&[13]);
     let ints = [R, D, L];
-    neg.begin(&scene, &ints, &onehot(&ints), &mut rng);
-    assert_eq!(neg.next_decisions(&scene, &mut rng), 1);
+    neg.begin(&view, &ints, &onehot(&ints), &mut rng);
+    assert_eq!(neg.next_decisions(&view, &mut rng), 1);
     let set = neg.sets[0];
-    assert_eq!(builtin_winner(WinnerRule::MaxId, &set, &scene, &mut rng), 2);
+    assert_eq!(builtin_winner(WinnerRule::MaxId, &set, &view, &mut rng), 2);
     assert_eq!(set.members()[2], 2);
 }
 
@@ -733,10 +740,10 @@ fn hr_more_agents_in_view_wins() {
     // 0 at (2,1) and 1 at (2,3) want (2,2); agent 2 at (1,0) stays, in 0's view only;
     // both goals at distance 3.
     let fx = Fx::new(OPEN5, &[(2, 1), (2, 3), (1, 0)]).with_goals(&[(2, 4), (2, 0), (4, 4)]);
-    let scene = fx.scene();
-    assert_eq!(scene.agents_in_view(0), 2);
-    assert_eq!(scene.agents_in_view(1), 1);
-    assert!((scene.hr_score(0) - 2.0 / 3.0).abs() < 1e-12);
+    let view = fx.view();
+    assert_eq!(view.agents_in_view(0), 2);
+    assert_eq!(view.agents_in_view(1), 1);
+    assert!((view.hr_score(0) - 2.0 / 3.0).abs() < 1e-12);
     let ints = [R, L, S];
     let mut neg = Negotiation::new(Mode::Train, DEFAULT_MAX_ROUNDS);
     let mut rng = Rng::from_keys(&[14]);
@@ -806,20 +813,20 @@ fn hr_on_goal_beats_everything() {
         (1, 1),
         (3, 3),
     ]);
-    let scene = fx.scene();
-    assert!(scene.hr_score(0).is_infinite());
+    let view = fx.view();
+    assert!(view.hr_score(0).is_infinite());
     let ints = [S, R, L, D, U, S, S];
     let mut probs = onehot(&ints);
     probs[0] = 0.0; // agent 0 would re-sample up if it lost
     probs[1] = 1.0;
     let mut neg = Negotiation::new(Mode::Test, DEFAULT_MAX_ROUNDS);
     let mut rng = Rng::from_keys(&[16]);
-    neg.begin(&scene, &ints, &probs, &mut rng);
-    assert_eq!(neg.next_decisions(&scene, &mut rng), 1);
+    neg.begin(&view, &ints, &probs, &mut rng);
+    assert_eq!(neg.next_decisions(&view, &mut rng), 1);
     let set = neg.sets[neg.decisions[0] as usize];
     assert_eq!(set.members(), &[0, 1, 2, 3, 4]);
     assert_eq!(set.forced, None);
-    assert_eq!(builtin_winner(WinnerRule::Hr, &set, &scene, &mut rng), 0);
+    assert_eq!(builtin_winner(WinnerRule::Hr, &set, &view, &mut rng), 0);
 
     // two movers on their goals (0 and 1) and a crowded third (2): 1 wins
     let agents = [(2, 1), (2, 3), (1, 2), (1, 1), (1, 3), (0, 2)];
@@ -834,8 +841,8 @@ fn hr_on_goal_beats_everything() {
         &mut rng,
     );
     assert_eq!(members(&rounds[0].sets[0]), vec![0, 1, 2]);
-    assert!(fx.scene().hr_score(2).is_finite());
-    assert_eq!(fx.scene().agents_in_view(2), 6);
+    assert!(fx.view().hr_score(2).is_finite());
+    assert_eq!(fx.view().agents_in_view(2), 6);
     assert_eq!(rounds[0].winners, vec![1]);
 }
 
@@ -874,10 +881,10 @@ fn random_rule_is_reproducible() {
         let mut r1 = Rng::from_keys(&[seed, 1]);
         let mut r2 = r1.clone();
         let w1: Vec<u8> = (0..8)
-            .map(|_| builtin_winner(WinnerRule::Random, &set, &fx.scene(), &mut r1))
+            .map(|_| builtin_winner(WinnerRule::Random, &set, &fx.view(), &mut r1))
             .collect();
         let w2: Vec<u8> = (0..8)
-            .map(|_| builtin_winner(WinnerRule::Random, &set, &fx.scene(), &mut r2))
+            .map(|_| builtin_winner(WinnerRule::Random, &set, &fx.view(), &mut r2))
             .collect();
         assert_eq!(w1, w2);
         assert!(w1.iter().all(|&w| w < 4));
@@ -906,9 +913,9 @@ fn run_equals_round_by_round() {
                 drive(&mut a, &fx, &ints, &probs, rule, &mut ra);
                 let mut b = Negotiation::new(mode, 3);
                 let mut rb = Rng::from_keys(&[seed]);
-                let scene = fx.scene();
-                b.begin(&scene, &ints, &probs, &mut rb);
-                b.run(rule, &scene, &mut rb);
+                let view = fx.view();
+                b.begin(&view, &ints, &probs, &mut rb);
+                b.run(rule, &view, &mut rb);
                 assert_eq!(b.phase, Phase::Done);
                 assert_eq!(
                     (a.target.clone(), a.intention.clone()),
@@ -927,19 +934,19 @@ fn run_equals_round_by_round() {
 fn apply_winners_errors_name_winners() {
     let fx = Fx::new(OPEN5, &[(2, 1), (2, 3), (0, 0), (0, 2)]);
     let ints = [R, L, R, L];
-    let scene = fx.scene();
+    let view = fx.view();
     let mut neg = Negotiation::new(Mode::Train, DEFAULT_MAX_ROUNDS);
     let mut rng = Rng::from_keys(&[17]);
 
     // nothing pending yet
-    neg.begin(&scene, &ints, &onehot(&ints), &mut rng);
-    let e = neg.apply_winners(&[0, 0], &scene, &mut rng).unwrap_err();
+    neg.begin(&view, &ints, &onehot(&ints), &mut rng);
+    let e = neg.apply_winners(&[0, 0], &view, &mut rng).unwrap_err();
     assert!(e.to_string().contains("winners"), "{e}");
 
-    assert_eq!(neg.next_decisions(&scene, &mut rng), 2);
+    assert_eq!(neg.next_decisions(&view, &mut rng), 2);
     // wrong count
     for bad in [&[][..], &[0][..], &[0, 0, 0][..]] {
-        let e = neg.apply_winners(bad, &scene, &mut rng).unwrap_err();
+        let e = neg.apply_winners(bad, &view, &mut rng).unwrap_err();
         match &e {
             Error::Shape {
                 name,
@@ -954,7 +961,7 @@ fn apply_winners_errors_name_winners() {
         assert!(e.to_string().contains("winners"), "{e}");
     }
     // index >= set size (sets have 2 members)
-    let e = neg.apply_winners(&[0, 2], &scene, &mut rng).unwrap_err();
+    let e = neg.apply_winners(&[0, 2], &view, &mut rng).unwrap_err();
     match &e {
         Error::Value { name, index, .. } => {
             assert_eq!(name, "winners");
@@ -963,7 +970,7 @@ fn apply_winners_errors_name_winners() {
         other => panic!("expected a Value error, got {other:?}"),
     }
     assert!(e.to_string().contains("winners"), "{e}");
-    let e = neg.apply_winners(&[5, 0], &scene, &mut rng).unwrap_err();
+    let e = neg.apply_winners(&[5, 0], &view, &mut rng).unwrap_err();
     assert!(
         matches!(&e, Error::Value { name, index: 0, .. } if name == "winners"),
         "{e:?}"
@@ -972,7 +979,7 @@ fn apply_winners_errors_name_winners() {
     // errors change nothing: the round is still pending and accepts valid winners
     assert_eq!(neg.phase, Phase::Pending);
     assert_eq!(neg.report.rounds, 0);
-    neg.apply_winners(&[0, 1], &scene, &mut rng).unwrap();
-    assert_eq!(neg.next_decisions(&scene, &mut rng), 0);
+    neg.apply_winners(&[0, 1], &view, &mut rng).unwrap();
+    assert_eq!(neg.next_decisions(&view, &mut rng), 0);
     assert_eq!(neg.target, fx.cells(&[(2, 2), (2, 3), (0, 0), (0, 1)]));
 }

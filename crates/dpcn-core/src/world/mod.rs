@@ -1,31 +1,29 @@
 //! The batched world (DESIGN §1, §5): E environments side by side, each with its own
 //! map and agent count, driven in lockstep from Python or episode by episode from
 //! Rust. Per-agent data lives in flat caller-owned buffers indexed by a global agent
-//! id (`offsets[e] + i`); per-env state lives in `Env`. Rayon runs over envs.
+//! id (`offsets[e] + i`); per-env state lives in `Env` (`env.rs`, one env's episode).
+//! Every batch call runs one `Env` method per env through the scheduler in `par.rs`,
+//! which holds all of the world's unsafe code.
 //!
 //! Episodes: env e runs the global episode indices e, e+E, e+2E, ...; the instance
 //! and every random draw of episode g are a function of (seed, g) and the env's
 //! instance source alone, so results do not depend on thread count or env order.
 
-use std::any::Any;
-use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::Instant;
+mod env;
+mod par;
+
+pub use env::Env;
 
 use rayon::prelude::*;
 
-use crate::dist::DistTable;
 use crate::error::{ensure_len, Error, Result};
-use crate::expert::{one_hot, Pibt};
-use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
-use crate::instance::{Instance, InstanceSource};
+use crate::grid::NUM_ACTIONS;
+use crate::instance::InstanceSource;
 use crate::metrics::EpisodeRecord;
-use crate::negotiate::{Mode, Negotiation, Phase, Scene, WinnerRule, DEFAULT_MAX_ROUNDS, MAX_SET};
-use crate::obs::{obs_len, write_observations, ObsInput, VEC_LEN};
-use crate::policy::{choose_intentions, greedy_probs, DEFAULT_GREEDY_EPS};
-use crate::reward::{compute_rewards, BlockScratch, RewardInput};
-use crate::rng::{Rng, Stream};
+use crate::negotiate::{Mode, Phase, WinnerRule, DEFAULT_MAX_ROUNDS, MAX_SET};
+use crate::obs::{obs_len, VEC_LEN};
+use crate::policy::DEFAULT_GREEDY_EPS;
+use par::{for_each as for_each_env, SharedMut};
 
 /// Settings shared by all envs of a world; checked once in `World::new`.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,431 +106,6 @@ impl BuiltinPolicy {
     }
 }
 
-/// One environment: an instance being solved and the state of its current episode.
-#[derive(Debug, Clone)]
-pub struct Env {
-    pub index: usize,
-    pub source: InstanceSource,
-    pub agents: usize,
-    pub grid: Arc<Grid>,
-    pub starts: Vec<Cell>,
-    pub goals: Vec<Cell>,
-    /// (row, col) of every goal, for observations.
-    pub goal_rc: Vec<(i32, i32)>,
-    pub pos: Vec<Cell>,
-    /// Cell -> agent standing there, NONE when empty.
-    pub occ: Vec<u32>,
-    pub dist: DistTable,
-    pub last_reward: Vec<f32>,
-    pub last_action: Vec<u8>,
-    /// Global episode index of the current episode.
-    pub episode: u64,
-    /// Timestep within the episode.
-    pub t: u32,
-    /// False once this env has run its share of a fixed episode budget.
-    pub active: bool,
-    pub policy_rng: Rng,
-    pub nego_rng: Rng,
-    pub expert_rng: Rng,
-    pub expert: Pibt,
-    pub neg: Negotiation,
-    /// Running record of the current episode.
-    pub record: EpisodeRecord,
-    /// Episodes finished since the last `take_episodes`.
-    pub finished: Vec<EpisodeRecord>,
-    /// Seconds the last reset took.
-    pub reset_seconds: f64,
-    /// Seconds this env spent stepping and resetting in a headless rollout, and its resets.
-    pub rollout_seconds: (f64, f64, u64),
-    intentions: Vec<u8>,
-    block: BlockScratch,
-    // Env-owned buffers for the headless rollout (the Python path brings its own).
-    own_obs: Vec<f32>,
-    own_vec: Vec<f32>,
-    own_probs: Vec<f32>,
-}
-
-impl Env {
-    fn new(index: usize, source: InstanceSource) -> Env {
-        let agents = source.agents();
-        Env {
-            index,
-            source,
-            agents,
-            grid: Arc::new(Grid {
-                height: 1,
-                width: 1,
-                blocked: vec![false],
-            }),
-            starts: vec![],
-            goals: vec![],
-            goal_rc: vec![],
-            pos: vec![],
-            occ: vec![],
-            dist: DistTable::default(),
-            last_reward: vec![0.0; agents],
-            last_action: vec![0; agents],
-            episode: 0,
-            t: 0,
-            active: false,
-            policy_rng: Rng::from_keys(&[0]),
-            nego_rng: Rng::from_keys(&[0]),
-            expert_rng: Rng::from_keys(&[0]),
-            expert: Pibt::default(),
-            neg: Negotiation::default(),
-            record: EpisodeRecord::default(),
-            finished: vec![],
-            reset_seconds: 0.0,
-            rollout_seconds: (0.0, 0.0, 0),
-            intentions: vec![0; agents],
-            block: BlockScratch::default(),
-            own_obs: vec![],
-            own_vec: vec![],
-            own_probs: vec![0.0; agents * NUM_ACTIONS],
-        }
-    }
-
-    /// Start global episode `episode`: build its instance, distance fields, streams.
-    pub fn load(&mut self, cfg: &WorldConfig, seed: u64, episode: u64) -> Result<()> {
-        let t0 = Instant::now();
-        let inst = self.source.instance(seed, episode)?;
-        if inst.agents() != self.agents {
-            return Err(Error::config(
-                "agents",
-                inst.agents(),
-                format!(
-                    "env {} was built for {} agents; every instance of one env must have the same agent count",
-                    self.index, self.agents
-                ),
-            ));
-        }
-        self.load_instance(cfg, inst, seed, episode);
-        self.reset_seconds = t0.elapsed().as_secs_f64();
-        Ok(())
-    }
-
-    fn load_instance(&mut self, cfg: &WorldConfig, inst: Instance, seed: u64, episode: u64) {
-        self.grid = inst.grid;
-        self.starts = inst.starts;
-        self.goals = inst.goals;
-        let grid = &self.grid;
-        self.goal_rc.clear();
-        self.goal_rc.extend(self.goals.iter().map(|&c| {
-            let (r, c) = grid.row_col(c);
-            (r as i32, c as i32)
-        }));
-        self.pos.clear();
-        self.pos.extend_from_slice(&self.starts);
-        self.occ.clear();
-        self.occ.resize(self.grid.cells(), NONE);
-        for (i, &p) in self.pos.iter().enumerate() {
-            self.occ[p as usize] = i as u32;
-        }
-        self.dist.rebuild(&self.grid, &self.goals);
-        self.last_reward.fill(0.0);
-        self.last_action.fill(0);
-        self.episode = episode;
-        self.t = 0;
-        self.active = true;
-        self.policy_rng = Rng::stream(seed, episode, Stream::Policy);
-        self.nego_rng = Rng::stream(seed, episode, Stream::Negotiation);
-        self.expert_rng = Rng::stream(seed, episode, Stream::Expert);
-        self.expert.reset(&self.dist, &self.pos);
-        self.neg.mode = cfg.mode;
-        self.neg.max_rounds = cfg.max_rounds;
-        self.neg.phase = Phase::Idle;
-        self.record = EpisodeRecord {
-            env: self.index as u32,
-            episode,
-            agents: self.agents as u32,
-            ..Default::default()
-        };
-    }
-
-    pub fn scene(&self, cfg: &WorldConfig) -> Scene<'_> {
-        Scene {
-            grid: &self.grid,
-            pos: &self.pos,
-            occ: &self.occ,
-            goals: &self.goals,
-            fov: cfg.fov,
-        }
-    }
-
-    pub fn observe(&self, cfg: &WorldConfig, obs: &mut [f32], vec: &mut [f32]) {
-        let inp = ObsInput {
-            grid: &self.grid,
-            pos: &self.pos,
-            goals: &self.goals,
-            goal_rc: &self.goal_rc,
-            occ: &self.occ,
-            dist: &self.dist,
-            last_reward: &self.last_reward,
-            last_action: &self.last_action,
-            fov: cfg.fov,
-        };
-        write_observations(&inp, obs, vec);
-    }
-
-    pub fn greedy_probs(&self, eps: f32, out: &mut [f32]) {
-        greedy_probs(&self.pos, &self.goals, &self.dist, eps, out);
-    }
-
-    /// The PIBT expert's joint move as one-hot p_i (5 floats per agent). Call once per
-    /// timestep: it advances the expert's priorities.
-    pub fn expert_probs(&mut self, out: &mut [f32]) {
-        let mut act = std::mem::take(&mut self.intentions);
-        self.expert.plan(
-            &self.grid,
-            &self.pos,
-            &self.goals,
-            &self.occ,
-            &self.dist,
-            &mut self.expert_rng,
-            &mut act,
-        );
-        one_hot(&act, out);
-        self.intentions = act;
-    }
-
-    /// Choose intentions from p_i and start negotiation. `first_agent` is this env's
-    /// offset on the global agent axis (for error messages).
-    pub fn intend(
-        &mut self,
-        cfg: &WorldConfig,
-        probs: &[f32],
-        sample: bool,
-        first_agent: usize,
-    ) -> Result<()> {
-        choose_intentions(
-            probs,
-            sample,
-            &mut self.policy_rng,
-            first_agent,
-            &mut self.intentions,
-        )?;
-        let scene = Scene {
-            grid: &self.grid,
-            pos: &self.pos,
-            occ: &self.occ,
-            goals: &self.goals,
-            fov: cfg.fov,
-        };
-        self.neg
-            .begin(&scene, &self.intentions, probs, &mut self.nego_rng);
-        Ok(())
-    }
-
-    pub fn next_decisions(&mut self, cfg: &WorldConfig) -> usize {
-        let scene = Scene {
-            grid: &self.grid,
-            pos: &self.pos,
-            occ: &self.occ,
-            goals: &self.goals,
-            fov: cfg.fov,
-        };
-        self.neg.next_decisions(&scene, &mut self.nego_rng)
-    }
-
-    pub fn apply_winners(&mut self, cfg: &WorldConfig, winners: &[u8]) -> Result<()> {
-        let scene = Scene {
-            grid: &self.grid,
-            pos: &self.pos,
-            occ: &self.occ,
-            goals: &self.goals,
-            fov: cfg.fov,
-        };
-        self.neg.apply_winners(winners, &scene, &mut self.nego_rng)
-    }
-
-    pub fn builtin_winners(&mut self, cfg: &WorldConfig, rule: WinnerRule, out: &mut [u8]) {
-        let scene = Scene {
-            grid: &self.grid,
-            pos: &self.pos,
-            occ: &self.occ,
-            goals: &self.goals,
-            fov: cfg.fov,
-        };
-        self.neg
-            .builtin_winners(rule, &scene, &mut self.nego_rng, out);
-    }
-
-    /// The whole negotiation with a fixed rule.
-    pub fn negotiate(&mut self, cfg: &WorldConfig, rule: WinnerRule) {
-        let scene = Scene {
-            grid: &self.grid,
-            pos: &self.pos,
-            occ: &self.occ,
-            goals: &self.goals,
-            fov: cfg.fov,
-        };
-        self.neg.run(rule, &scene, &mut self.nego_rng);
-    }
-
-    /// Execute the negotiated joint move; write rewards when asked. Returns true when
-    /// the episode ended (solved, or the step limit reached).
-    pub fn execute(&mut self, cfg: &WorldConfig, rewards: Option<&mut [f32]>) -> Result<bool> {
-        if self.neg.phase != Phase::Done && self.next_decisions(cfg) > 0 {
-            return Err(Error::value(
-                "env",
-                self.index,
-                "negotiation is unfinished: conflict sets still wait for winners",
-            ));
-        }
-        let target = &self.neg.target;
-        let executed = &self.neg.intention;
-        // Count executed collisions rather than assume none: this is the invariant check.
-        let mut collisions = 0u64;
-        let mut moves = 0u64;
-        for i in 0..self.agents {
-            let c = target[i];
-            if c == self.pos[i] {
-                continue;
-            }
-            moves += 1;
-            if !self.grid.is_free(c) {
-                collisions += 1;
-            }
-            let j = self.occ[c as usize];
-            if j != NONE && j as usize > i && target[j as usize] == self.pos[i] {
-                collisions += 1;
-            }
-        }
-        for i in 0..self.agents {
-            if target[i] != self.pos[i] && self.occ[self.pos[i] as usize] == i as u32 {
-                self.occ[self.pos[i] as usize] = NONE;
-            }
-        }
-        for i in 0..self.agents {
-            let c = target[i];
-            if c != self.pos[i] {
-                if self.occ[c as usize] != NONE {
-                    collisions += 1;
-                }
-                self.occ[c as usize] = i as u32;
-            }
-        }
-        debug_assert_eq!(collisions, 0, "executed collision in env {}", self.index);
-        self.pos.copy_from_slice(target);
-        self.last_action.copy_from_slice(executed);
-        self.t += 1;
-        let inp = RewardInput {
-            grid: &self.grid,
-            pos: &self.pos,
-            goals: &self.goals,
-            occ: &self.occ,
-            dist: &self.dist,
-            original: &self.neg.original,
-            executed,
-            fov: cfg.fov,
-            blocking: false,
-        };
-        // v_i carries the Table A1 reward without the block term, so observations are
-        // the same whether or not a trainer asked for (blocking) rewards.
-        compute_rewards(&inp, &mut self.block, &mut self.last_reward);
-        if let Some(out) = rewards {
-            if cfg.blocking {
-                let inp = RewardInput {
-                    blocking: true,
-                    ..inp
-                };
-                compute_rewards(&inp, &mut self.block, out);
-            } else {
-                out.copy_from_slice(&self.last_reward);
-            }
-            self.record.reward += out.iter().map(|&r| r as f64).sum::<f64>();
-        }
-        self.record.moves += moves;
-        self.record.collisions += collisions;
-        self.record.add_report(&self.neg.report);
-        self.neg.phase = Phase::Idle;
-        let solved = self.pos == self.goals;
-        let done = solved || self.t >= cfg.max_steps;
-        if done {
-            self.record.solved = solved;
-            self.record.steps = self.t;
-            self.finished.push(self.record);
-        }
-        Ok(done)
-    }
-
-    /// One whole timestep inside Rust: observe (optionally), greedy policy, fixed-rule
-    /// negotiation, execution.
-    pub fn step_builtin(
-        &mut self,
-        cfg: &WorldConfig,
-        policy: BuiltinPolicy,
-        rule: WinnerRule,
-        sample: bool,
-        observe: bool,
-    ) -> Result<bool> {
-        if observe {
-            let per = obs_len(cfg.fov);
-            let mut o = std::mem::take(&mut self.own_obs);
-            let mut v = std::mem::take(&mut self.own_vec);
-            o.resize(self.agents * per, 0.0);
-            v.resize(self.agents * VEC_LEN, 0.0);
-            self.observe(cfg, &mut o, &mut v);
-            self.own_obs = o;
-            self.own_vec = v;
-        }
-        let mut p = std::mem::take(&mut self.own_probs);
-        match policy {
-            BuiltinPolicy::Greedy => self.greedy_probs(cfg.greedy_eps, &mut p),
-            BuiltinPolicy::Expert => self.expert_probs(&mut p),
-        }
-        let r = self.intend(cfg, &p, sample, 0);
-        self.own_probs = p;
-        r?;
-        self.negotiate(cfg, rule);
-        self.execute(cfg, None)
-    }
-
-    /// The current instance (for export to .map/.scen).
-    pub fn instance(&self) -> Instance {
-        Instance {
-            grid: self.grid.clone(),
-            starts: self.starts.clone(),
-            goals: self.goals.clone(),
-        }
-    }
-
-    /// The observation built last by `step_builtin` (headless rollouts and tests).
-    pub fn own_observation(&self) -> (&[f32], &[f32]) {
-        (&self.own_obs, &self.own_vec)
-    }
-}
-
-/// Hands disjoint per-env ranges of one buffer to rayon tasks.
-struct SharedMut<T> {
-    ptr: *mut T,
-    len: usize,
-}
-// Manual impls: the derives would require `T: Copy`.
-impl<T> Clone for SharedMut<T> {
-    fn clone(&self) -> Self {
-        *self
-    }
-}
-impl<T> Copy for SharedMut<T> {}
-unsafe impl<T: Send> Send for SharedMut<T> {}
-unsafe impl<T: Send> Sync for SharedMut<T> {}
-
-impl<T> SharedMut<T> {
-    fn new(buf: &mut [T]) -> Self {
-        SharedMut {
-            ptr: buf.as_mut_ptr(),
-            len: buf.len(),
-        }
-    }
-
-    /// SAFETY: callers hand each task a range no other task touches.
-    unsafe fn range<'a>(self, start: usize, len: usize) -> &'a mut [T] {
-        assert!(start + len <= self.len);
-        std::slice::from_raw_parts_mut(self.ptr.add(start), len)
-    }
-}
-
 // Rough per-agent costs of the per-step calls (ns, one core), used only to decide
 // whether a call is worth handing to the pool (`for_each_env`).
 const WORK_RESET_NS: usize = 50_000;
@@ -544,122 +117,6 @@ const WORK_NEGOTIATE_NS: usize = 15;
 const WORK_EXECUTE_NS: usize = 10;
 /// Per decision set, for builtin_winners / resolve.
 const WORK_WINNER_NS: usize = 20;
-/// Below this much estimated work a call runs on the calling thread alone: waking pool
-/// workers (a futex wake, then the worker must get scheduled) costs microseconds.
-const PAR_MIN_WORK_NS: usize = 6_000;
-
-/// One parallel call: chunks of envs claimed from a counter by the caller and helpers.
-struct Claim {
-    next: AtomicUsize,
-    done: AtomicUsize,
-    chunks: usize,
-    /// The call's per-chunk body; its lifetime is erased, see `for_each_env`.
-    body: *const (dyn Fn(usize) + Sync + 'static),
-}
-
-// SAFETY: `body` is only called for claimed chunks (index < chunks), all of which finish
-// before `for_each_env` returns (it waits for `done == chunks`); the closure it points to
-// is `Sync`. A helper that starts late claims an index >= chunks and touches only the
-// counters, which the `Arc` keeps alive.
-unsafe impl Send for Claim {}
-unsafe impl Sync for Claim {}
-
-impl Claim {
-    fn work(&self) {
-        loop {
-            let k = self.next.fetch_add(1, Ordering::Relaxed);
-            if k >= self.chunks {
-                return;
-            }
-            // SAFETY: see the impl Send above; the body catches panics, so `done` is
-            // always counted.
-            unsafe { (*self.body)(k) };
-            self.done.fetch_add(1, Ordering::Release);
-        }
-    }
-}
-
-/// Run `f` on every env. Small calls (estimated `work_ns` below `PAR_MIN_WORK_NS`, one
-/// thread, one env) run on the calling thread alone. Otherwise the calling thread works
-/// through the envs itself while up to `threads - 1` pool workers join in, each claiming
-/// the next chunk of envs from a shared counter; the caller never waits for a worker that
-/// has not started yet (it would find nothing left and leave), only for chunks already
-/// claimed. Each env's work reads and writes that env (and its own buffer ranges) alone,
-/// so results do not depend on who ran which env. Errors: the one of the lowest env
-/// index; a panic in any env is re-raised on the caller once every claimed chunk is done.
-fn for_each_env<F>(
-    pool: &rayon::ThreadPool,
-    threads: usize,
-    envs: &mut [Env],
-    work_ns: usize,
-    f: F,
-) -> Result<()>
-where
-    F: Fn(&mut Env) -> Result<()> + Sync,
-{
-    let n = envs.len();
-    if threads <= 1 || n < 2 || work_ns < PAR_MIN_WORK_NS {
-        return envs.iter_mut().try_for_each(f);
-    }
-    let chunk = (n / (threads * 8)).max(1);
-    let chunks = n.div_ceil(chunk);
-    let base = SharedMut::new(envs);
-    let error: Mutex<Option<(usize, Error)>> = Mutex::new(None);
-    let panic: Mutex<Option<Box<dyn Any + Send>>> = Mutex::new(None);
-    let body = |k: usize| {
-        let start = k * chunk;
-        let len = chunk.min(n - start);
-        // SAFETY: chunk k is claimed by exactly one thread.
-        let part = unsafe { base.range(start, len) };
-        for (j, env) in part.iter_mut().enumerate() {
-            match catch_unwind(AssertUnwindSafe(|| f(env))) {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => {
-                    let mut slot = error.lock().unwrap_or_else(|p| p.into_inner());
-                    if slot.as_ref().is_none_or(|(i, _)| start + j < *i) {
-                        *slot = Some((start + j, e));
-                    }
-                }
-                Err(p) => {
-                    let mut slot = panic.lock().unwrap_or_else(|p| p.into_inner());
-                    slot.get_or_insert(p);
-                }
-            }
-        }
-    };
-    let body_ref: &(dyn Fn(usize) + Sync) = &body;
-    // SAFETY: lifetime erasure only; `Claim::work` calls it for claimed chunks alone, and
-    // this function returns only after all of them are done (the wait below).
-    let body_ptr: *const (dyn Fn(usize) + Sync + 'static) =
-        unsafe { std::mem::transmute::<&(dyn Fn(usize) + Sync), _>(body_ref) };
-    let claim = Arc::new(Claim {
-        next: AtomicUsize::new(0),
-        done: AtomicUsize::new(0),
-        chunks,
-        body: body_ptr,
-    });
-    for _ in 1..threads.min(chunks) {
-        let c = Arc::clone(&claim);
-        pool.spawn(move || c.work());
-    }
-    claim.work();
-    let mut spins = 0u32;
-    while claim.done.load(Ordering::Acquire) < chunks {
-        if spins < 1 << 12 {
-            std::hint::spin_loop();
-            spins += 1;
-        } else {
-            std::thread::yield_now();
-        }
-    }
-    if let Some(p) = panic.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        resume_unwind(p);
-    }
-    match error.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        Some((_, e)) => Err(e),
-        None => Ok(()),
-    }
-}
 
 /// Many envs in one batch, with their own thread pool.
 pub struct World {
@@ -795,13 +252,13 @@ impl World {
     pub fn expert_probs(&mut self, probs: &mut [f32]) -> Result<()> {
         self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
         let p = SharedMut::new(probs);
-        let (offsets, work) = (&self.offsets, self.work(WORK_EXPERT_NS));
+        let (cfg, offsets, work) = (&self.cfg, &self.offsets, self.work(WORK_EXPERT_NS));
         for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
             if env.active {
                 let (a, n) = (offsets[env.index], env.agents);
                 // SAFETY: disjoint per-env ranges.
                 let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
-                env.expert_probs(ps);
+                env.expert_probs(cfg, ps);
             }
             Ok(())
         })
@@ -1036,7 +493,7 @@ impl World {
                 if done {
                     *done_slot = 1;
                     if autoreset {
-                        advance(env, cfg, seed, stride, total)?;
+                        env.advance(cfg, seed, stride, total)?;
                     }
                 }
                 Ok(())
@@ -1107,7 +564,7 @@ impl World {
                 if env.execute(cfg, r)? {
                     *done_slot = 1;
                     if autoreset {
-                        advance(env, cfg, seed, stride, total)?;
+                        env.advance(cfg, seed, stride, total)?;
                     }
                 }
                 if env.active {
@@ -1157,8 +614,8 @@ impl World {
         self.check_agent_buf("positions", out.len(), 2)?;
         for env in &self.envs {
             let a = self.offsets[env.index];
-            for (i, &p) in env.pos.iter().enumerate() {
-                let (r, c) = env.grid.row_col(p);
+            for (i, &p) in env.state.pos.iter().enumerate() {
+                let (r, c) = env.state.grid.row_col(p);
                 out[(a + i) * 2] = r as i32;
                 out[(a + i) * 2 + 1] = c as i32;
             }
@@ -1171,8 +628,8 @@ impl World {
         self.check_agent_buf("goals", out.len(), 2)?;
         for env in &self.envs {
             let a = self.offsets[env.index];
-            for (i, &p) in env.goals.iter().enumerate() {
-                let (r, c) = env.grid.row_col(p);
+            for (i, &p) in env.state.goals.iter().enumerate() {
+                let (r, c) = env.state.grid.row_col(p);
                 out[(a + i) * 2] = r as i32;
                 out[(a + i) * 2 + 1] = c as i32;
             }
@@ -1189,23 +646,6 @@ impl World {
         let envs = &mut self.envs;
         self.pool
             .install(|| envs.par_iter_mut().try_for_each(|env| f(env, cfg)))
-    }
-}
-
-/// Move a finished env on to its next global episode, or deactivate it.
-pub fn advance(
-    env: &mut Env,
-    cfg: &WorldConfig,
-    seed: u64,
-    stride: u64,
-    total: Option<u64>,
-) -> Result<()> {
-    let next = env.episode + stride;
-    if total.is_some_and(|t| next >= t) {
-        env.active = false;
-        Ok(())
-    } else {
-        env.load(cfg, seed, next)
     }
 }
 
@@ -1228,7 +668,7 @@ mod tests {
     #[test]
     fn parallel_dispatch_equals_the_calling_thread() {
         let (envs, agents) = (13, 24);
-        assert!(envs * agents * WORK_OBSERVE_NS >= PAR_MIN_WORK_NS);
+        assert!(envs * agents * WORK_OBSERVE_NS >= par::PAR_MIN_WORK_NS);
         let mut ws = [world(envs, agents, 1), world(envs, agents, 2)];
         let n = envs * agents;
         let per = ws[0].obs_len();
@@ -1265,40 +705,5 @@ mod tests {
         assert!(out[0] == out[1], "buffers differ between 1 and 2 threads");
         assert!(!records[0].is_empty());
         assert_eq!(records[0], records[1]);
-    }
-
-    #[test]
-    fn parallel_dispatch_reports_the_lowest_env_error_and_panics() {
-        let mut w = world(16, 2, 2);
-        w.reset(0, None).unwrap();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
-        let big = PAR_MIN_WORK_NS;
-        for _ in 0..20 {
-            let r = for_each_env(&pool, 2, &mut w.envs, big, |env| {
-                if env.index % 5 == 3 {
-                    Err(Error::value("env", env.index, "failing on purpose"))
-                } else {
-                    Ok(())
-                }
-            });
-            assert!(r.unwrap_err().to_string().contains("[3]"));
-            let seen = AtomicUsize::new(0);
-            for_each_env(&pool, 2, &mut w.envs, big, |_| {
-                seen.fetch_add(1, Ordering::Relaxed);
-                Ok(())
-            })
-            .unwrap();
-            assert_eq!(seen.into_inner(), 16);
-            let p = catch_unwind(AssertUnwindSafe(|| {
-                for_each_env(&pool, 2, &mut w.envs, big, |env| {
-                    assert!(env.index != 9, "boom");
-                    Ok(())
-                })
-            }));
-            assert!(p.is_err());
-        }
     }
 }

@@ -1,0 +1,328 @@
+//! One env's episode: its instance source, its `State`, its seeded streams, the
+//! negotiation in progress and the running episode record. Every call of the batch API
+//! runs one of these methods on each env; the rules (`obs`, `reward`, `negotiate`,
+//! `expert`) read the state through `State::view`.
+
+use std::time::Instant;
+
+use crate::error::{Error, Result};
+use crate::expert::{one_hot, Pibt};
+use crate::grid::{NONE, NUM_ACTIONS};
+use crate::instance::{Instance, InstanceSource};
+use crate::metrics::EpisodeRecord;
+use crate::negotiate::{Negotiation, Phase, WinnerRule};
+use crate::obs::{obs_len, write_observations, VEC_LEN};
+use crate::policy::{choose_intentions, greedy_probs};
+use crate::reward::{compute_rewards, BlockScratch};
+use crate::rng::{Rng, Stream};
+use crate::state::State;
+
+use super::{BuiltinPolicy, WorldConfig};
+
+/// One environment: an instance being solved and the state of its current episode.
+#[derive(Debug, Clone)]
+pub struct Env {
+    pub index: usize,
+    pub source: InstanceSource,
+    pub agents: usize,
+    /// The current episode's instance, positions and last step.
+    pub state: State,
+    /// Global episode index of the current episode.
+    pub episode: u64,
+    /// Timestep within the episode.
+    pub t: u32,
+    /// False once this env has run its share of a fixed episode budget.
+    pub active: bool,
+    pub policy_rng: Rng,
+    pub nego_rng: Rng,
+    pub expert_rng: Rng,
+    pub expert: Pibt,
+    pub neg: Negotiation,
+    /// Running record of the current episode.
+    pub record: EpisodeRecord,
+    /// Episodes finished since the last `take_episodes`.
+    pub finished: Vec<EpisodeRecord>,
+    /// Seconds the last reset took.
+    pub reset_seconds: f64,
+    /// Seconds this env spent stepping and resetting in a headless rollout, and its resets.
+    pub rollout_seconds: (f64, f64, u64),
+    intentions: Vec<u8>,
+    block: BlockScratch,
+    // Env-owned buffers for the headless rollout (the Python path brings its own).
+    own_obs: Vec<f32>,
+    own_vec: Vec<f32>,
+    own_probs: Vec<f32>,
+}
+
+impl Env {
+    pub(super) fn new(index: usize, source: InstanceSource) -> Env {
+        let agents = source.agents();
+        Env {
+            index,
+            source,
+            agents,
+            state: State::default(),
+            episode: 0,
+            t: 0,
+            active: false,
+            policy_rng: Rng::from_keys(&[0]),
+            nego_rng: Rng::from_keys(&[0]),
+            expert_rng: Rng::from_keys(&[0]),
+            expert: Pibt::default(),
+            neg: Negotiation::default(),
+            record: EpisodeRecord::default(),
+            finished: vec![],
+            reset_seconds: 0.0,
+            rollout_seconds: (0.0, 0.0, 0),
+            intentions: vec![0; agents],
+            block: BlockScratch::default(),
+            own_obs: vec![],
+            own_vec: vec![],
+            own_probs: vec![0.0; agents * NUM_ACTIONS],
+        }
+    }
+
+    /// Start global episode `episode`: build its instance, distance fields, streams.
+    pub fn load(&mut self, cfg: &WorldConfig, seed: u64, episode: u64) -> Result<()> {
+        let t0 = Instant::now();
+        let inst = self.source.instance(seed, episode)?;
+        if inst.agents() != self.agents {
+            return Err(Error::config(
+                "agents",
+                inst.agents(),
+                format!(
+                    "env {} was built for {} agents; every instance of one env must have the same agent count",
+                    self.index, self.agents
+                ),
+            ));
+        }
+        self.load_instance(cfg, inst, seed, episode);
+        self.reset_seconds = t0.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    fn load_instance(&mut self, cfg: &WorldConfig, inst: Instance, seed: u64, episode: u64) {
+        self.state.load(inst);
+        self.episode = episode;
+        self.t = 0;
+        self.active = true;
+        self.policy_rng = Rng::stream(seed, episode, Stream::Policy);
+        self.nego_rng = Rng::stream(seed, episode, Stream::Negotiation);
+        self.expert_rng = Rng::stream(seed, episode, Stream::Expert);
+        self.expert.reset(&self.state.dist, &self.state.pos);
+        self.neg.mode = cfg.mode;
+        self.neg.max_rounds = cfg.max_rounds;
+        self.neg.phase = Phase::Idle;
+        self.record = EpisodeRecord {
+            env: self.index as u32,
+            episode,
+            agents: self.agents as u32,
+            ..Default::default()
+        };
+    }
+
+    pub fn observe(&self, cfg: &WorldConfig, obs: &mut [f32], vec: &mut [f32]) {
+        write_observations(&self.state.view(cfg.fov), obs, vec);
+    }
+
+    pub fn greedy_probs(&self, eps: f32, out: &mut [f32]) {
+        let s = &self.state;
+        greedy_probs(&s.pos, &s.goals, &s.dist, eps, out);
+    }
+
+    /// The PIBT expert's joint move as one-hot p_i (5 floats per agent). Call once per
+    /// timestep: it advances the expert's priorities.
+    pub fn expert_probs(&mut self, cfg: &WorldConfig, out: &mut [f32]) {
+        let view = self.state.view(cfg.fov);
+        self.expert
+            .plan(&view, &mut self.expert_rng, &mut self.intentions);
+        one_hot(&self.intentions, out);
+    }
+
+    /// Choose intentions from p_i and start negotiation. `first_agent` is this env's
+    /// offset on the global agent axis (for error messages).
+    pub fn intend(
+        &mut self,
+        cfg: &WorldConfig,
+        probs: &[f32],
+        sample: bool,
+        first_agent: usize,
+    ) -> Result<()> {
+        choose_intentions(
+            probs,
+            sample,
+            &mut self.policy_rng,
+            first_agent,
+            &mut self.intentions,
+        )?;
+        let view = self.state.view(cfg.fov);
+        self.neg
+            .begin(&view, &self.intentions, probs, &mut self.nego_rng);
+        Ok(())
+    }
+
+    pub fn next_decisions(&mut self, cfg: &WorldConfig) -> usize {
+        let view = self.state.view(cfg.fov);
+        self.neg.next_decisions(&view, &mut self.nego_rng)
+    }
+
+    pub fn apply_winners(&mut self, cfg: &WorldConfig, winners: &[u8]) -> Result<()> {
+        let view = self.state.view(cfg.fov);
+        self.neg.apply_winners(winners, &view, &mut self.nego_rng)
+    }
+
+    pub fn builtin_winners(&mut self, cfg: &WorldConfig, rule: WinnerRule, out: &mut [u8]) {
+        let view = self.state.view(cfg.fov);
+        self.neg
+            .builtin_winners(rule, &view, &mut self.nego_rng, out);
+    }
+
+    /// The whole negotiation with a fixed rule.
+    pub fn negotiate(&mut self, cfg: &WorldConfig, rule: WinnerRule) {
+        let view = self.state.view(cfg.fov);
+        self.neg.run(rule, &view, &mut self.nego_rng);
+    }
+
+    /// Execute the negotiated joint move; write rewards when asked. Returns true when
+    /// the episode ended (solved, or the step limit reached).
+    pub fn execute(&mut self, cfg: &WorldConfig, rewards: Option<&mut [f32]>) -> Result<bool> {
+        if self.neg.phase != Phase::Done && self.next_decisions(cfg) > 0 {
+            return Err(Error::value(
+                "env",
+                self.index,
+                "negotiation is unfinished: conflict sets still wait for winners",
+            ));
+        }
+        let target = &self.neg.target;
+        let executed = &self.neg.intention;
+        let st = &mut self.state;
+        // Count executed collisions rather than assume none: this is the invariant check.
+        let mut collisions = 0u64;
+        let mut moves = 0u64;
+        for i in 0..self.agents {
+            let c = target[i];
+            if c == st.pos[i] {
+                continue;
+            }
+            moves += 1;
+            if !st.grid.is_free(c) {
+                collisions += 1;
+            }
+            let j = st.occ[c as usize];
+            if j != NONE && j as usize > i && target[j as usize] == st.pos[i] {
+                collisions += 1;
+            }
+        }
+        for i in 0..self.agents {
+            if target[i] != st.pos[i] && st.occ[st.pos[i] as usize] == i as u32 {
+                st.occ[st.pos[i] as usize] = NONE;
+            }
+        }
+        for i in 0..self.agents {
+            let c = target[i];
+            if c != st.pos[i] {
+                if st.occ[c as usize] != NONE {
+                    collisions += 1;
+                }
+                st.occ[c as usize] = i as u32;
+            }
+        }
+        debug_assert_eq!(collisions, 0, "executed collision in env {}", self.index);
+        st.pos.copy_from_slice(target);
+        st.last_action.copy_from_slice(executed);
+        self.t += 1;
+        // v_i carries the Table A1 reward without the block term, so observations are
+        // the same whether or not a trainer asked for (blocking) rewards.
+        let mut last_reward = std::mem::take(&mut st.last_reward);
+        let (view, original) = (st.view(cfg.fov), &self.neg.original);
+        compute_rewards(
+            &view,
+            original,
+            executed,
+            false,
+            &mut self.block,
+            &mut last_reward,
+        );
+        if let Some(out) = rewards {
+            if cfg.blocking {
+                compute_rewards(&view, original, executed, true, &mut self.block, out);
+            } else {
+                out.copy_from_slice(&last_reward);
+            }
+            self.record.reward += out.iter().map(|&r| r as f64).sum::<f64>();
+        }
+        st.last_reward = last_reward;
+        self.record.moves += moves;
+        self.record.collisions += collisions;
+        self.record.add_report(&self.neg.report);
+        self.neg.phase = Phase::Idle;
+        let solved = st.pos == st.goals;
+        let done = solved || self.t >= cfg.max_steps;
+        if done {
+            self.record.solved = solved;
+            self.record.steps = self.t;
+            self.finished.push(self.record);
+        }
+        Ok(done)
+    }
+
+    /// One whole timestep inside Rust: observe (optionally), greedy policy, fixed-rule
+    /// negotiation, execution.
+    pub fn step_builtin(
+        &mut self,
+        cfg: &WorldConfig,
+        policy: BuiltinPolicy,
+        rule: WinnerRule,
+        sample: bool,
+        observe: bool,
+    ) -> Result<bool> {
+        if observe {
+            let per = obs_len(cfg.fov);
+            let mut o = std::mem::take(&mut self.own_obs);
+            let mut v = std::mem::take(&mut self.own_vec);
+            o.resize(self.agents * per, 0.0);
+            v.resize(self.agents * VEC_LEN, 0.0);
+            self.observe(cfg, &mut o, &mut v);
+            self.own_obs = o;
+            self.own_vec = v;
+        }
+        let mut p = std::mem::take(&mut self.own_probs);
+        match policy {
+            BuiltinPolicy::Greedy => self.greedy_probs(cfg.greedy_eps, &mut p),
+            BuiltinPolicy::Expert => self.expert_probs(cfg, &mut p),
+        }
+        let r = self.intend(cfg, &p, sample, 0);
+        self.own_probs = p;
+        r?;
+        self.negotiate(cfg, rule);
+        self.execute(cfg, None)
+    }
+
+    /// The current instance (for export to .map/.scen).
+    pub fn instance(&self) -> Instance {
+        self.state.instance()
+    }
+
+    /// The observation built last by `step_builtin` (headless rollouts and tests).
+    pub fn own_observation(&self) -> (&[f32], &[f32]) {
+        (&self.own_obs, &self.own_vec)
+    }
+
+    /// Move on to the next global episode of this env (`stride` = number of envs), or
+    /// go inactive once it would be past the budget `total`.
+    pub fn advance(
+        &mut self,
+        cfg: &WorldConfig,
+        seed: u64,
+        stride: u64,
+        total: Option<u64>,
+    ) -> Result<()> {
+        let next = self.episode + stride;
+        if total.is_some_and(|t| next >= t) {
+            self.active = false;
+            Ok(())
+        } else {
+            self.load(cfg, seed, next)
+        }
+    }
+}
