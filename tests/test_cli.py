@@ -10,11 +10,13 @@ from pathlib import Path
 
 import pytest
 
+from dpcn._core import SUMMARY_FIELDS
+
 ROOT = Path(__file__).resolve().parents[1]
-SAME = (
-    "success_rate mean_el mean_tm collisions mean_rounds conflict_sets_per_step "
-    "fallbacks_per_step episodes agent_steps env_steps"
-).split()
+# The summary keys (the eval names); the standard deviations are summed in a different
+# order (Python's fsum), so they agree to rounding only.
+CLOSE = ("el_std", "tm_std")
+SAME = [k for k in SUMMARY_FIELDS if k not in CLOSE]
 CONFIGS = [
     "--map random:20x20:0.2 --agents 16 --envs 6 --episodes 14 --seed 3".split(),
     (
@@ -55,8 +57,13 @@ def test_rollout_equals_rust_binary(rollout_bin, flags, fused):
     r = dpcn("rollout", *flags, "--json", *(["--fused"] if fused else []))
     assert r.returncode == 0, r.stderr
     got = last_json(r.stdout)
-    assert set(got) == set(want)
+    assert list(got) == list(want)  # the same keys, in the same order
+    assert set(SUMMARY_FIELDS) <= set(got)
     assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
+    for k in CLOSE:  # None on both sides when nothing was solved
+        assert (got[k] is None) == (want[k] is None)
+        if want[k] is not None:
+            assert got[k] == pytest.approx(want[k], rel=1e-9, abs=1e-12)
     assert got["collisions"] == 0 and got["agent_steps_per_s"] > 0
 
 

@@ -4,7 +4,15 @@ import copy
 import csv
 import json
 
-from dpcn.eval.results import load_schema, make_result, validate, write_csv, write_json
+from dpcn.eval.results import (
+    SCHEMA_PATH,
+    derive_schema,
+    load_schema,
+    make_result,
+    validate,
+    write_csv,
+    write_json,
+)
 from dpcn.eval.runner import setting_record
 from dpcn.eval.suites import get_suite
 
@@ -135,3 +143,30 @@ def test_csv_has_numbers_and_config(tmp_path):
     write_csv(path, res, per_instance=True)
     rows = list(csv.DictReader(path.open()))
     assert [r["instance.index"] for r in rows] == ["0", "1"]
+
+
+def test_schema_file_agrees_with_the_core_names():
+    """schema.json's metric names and types are derived from the core's definitions
+    (summary keys, episode-record fields); the committed file must already say the same,
+    since other tools read it directly."""
+    with open(SCHEMA_PATH) as f:
+        raw = json.load(f)
+
+    def parts(schema):
+        setting = schema["properties"]["settings"]["items"]
+        return setting, setting["properties"]["per_instance"]["items"]
+
+    for a, b in zip(parts(raw), parts(derive_schema(raw)), strict=True):
+        missing = sorted(set(b["required"]) - set(a["required"]))
+        assert not missing, f"schema.json: add {missing} to required"
+        assert a["properties"] == b["properties"], "schema.json: metric types differ"
+
+
+def test_python_and_core_summaries_carry_the_same_keys():
+    from dpcn._core import EPISODE_FIELDS, SUMMARY_FIELDS
+    from dpcn.eval.metrics import RECORD_FIELDS, SUMMARY_KEYS, summarize
+
+    rec = {f: 0 for f in RECORD_FIELDS} | {"solved": True, "steps": 3, "agents": 2, "et": 0.1}
+    assert set(summarize([rec])) == set(SUMMARY_KEYS)
+    assert set(SUMMARY_KEYS) == {*SUMMARY_FIELDS, "et"}
+    assert set(RECORD_FIELDS) <= set(EPISODE_FIELDS)

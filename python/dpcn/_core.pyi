@@ -30,6 +30,8 @@ __all__ = [
     "VEC_LEN",
     "NUM_ACTIONS",
     "MAX_SET",
+    "EPISODE_FIELDS",
+    "SUMMARY_FIELDS",
     "__version__",
 ]
 
@@ -41,6 +43,12 @@ NUM_ACTIONS: int
 """Actions: 0 stay, 1 up, 2 down, 3 left, 4 right."""
 MAX_SET: int
 """Most members of a conflict set (5)."""
+EPISODE_FIELDS: list[str]
+"""Columns of ``World.take_episodes``, in order (the core's episode record)."""
+SUMMARY_FIELDS: list[str]
+"""Summary keys (the eval names: ``sr``, ``el``, ``tm``, ``rounds_per_step``, ...) that
+``dpcn-rollout --json``, ``dpcn rollout --json`` and ``dpcn eval`` report; ``dpcn eval``
+adds ``et``."""
 __version__: str
 
 _Path = str | PathLike[str]

@@ -1,4 +1,4 @@
-//! Metrics with one set of names everywhere (DESIGN §6) and the feasibility checker
+//! Metrics with one set of names everywhere (DESIGN §6, the eval names) and the feasibility checker
 //! that every executed plan must pass (as lacam3's `is_feasible_solution`).
 
 use crate::error::{Error, Result};
@@ -30,7 +30,43 @@ pub struct EpisodeRecord {
     pub reward: f64,
 }
 
+/// One column of episode records, typed as the binding hands it to NumPy.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Column {
+    Int(Vec<i64>),
+    Bool(Vec<bool>),
+    Float(Vec<f64>),
+}
+
 impl EpisodeRecord {
+    /// The field names, in column order: the one definition that the binding's
+    /// `take_episodes`, the Python per-instance records and the result schema follow.
+    pub const FIELDS: [&'static str; 13] = [
+        "env",
+        "episode",
+        "agents",
+        "solved",
+        "steps",
+        "moves",
+        "collisions",
+        "conflict_sets",
+        "decisions",
+        "rounds",
+        "resamples",
+        "fallbacks",
+        "reward",
+    ];
+
+    /// Negotiation counters summed per episode and reported per timestep
+    /// (`<field>_per_step` in the summary).
+    pub const PER_STEP: [&'static str; 5] = [
+        "conflict_sets",
+        "decisions",
+        "rounds",
+        "resamples",
+        "fallbacks",
+    ];
+
     pub fn add_report(&mut self, r: &StepReport) {
         self.conflict_sets += r.conflict_sets as u64;
         self.decisions += r.decisions as u64;
@@ -38,61 +74,155 @@ impl EpisodeRecord {
         self.resamples += r.resamples as u64;
         self.fallbacks += r.fallbacks as u64;
     }
+
+    /// Field `name` (one of `FIELDS`) of every record, as a column.
+    pub fn column(records: &[EpisodeRecord], name: &str) -> Option<Column> {
+        let int = |f: fn(&EpisodeRecord) -> i64| Column::Int(records.iter().map(f).collect());
+        Some(match name {
+            "env" => int(|r| r.env as i64),
+            "episode" => int(|r| r.episode as i64),
+            "agents" => int(|r| r.agents as i64),
+            "solved" => Column::Bool(records.iter().map(|r| r.solved).collect()),
+            "steps" => int(|r| r.steps as i64),
+            "moves" => int(|r| r.moves as i64),
+            "collisions" => int(|r| r.collisions as i64),
+            "conflict_sets" => int(|r| r.conflict_sets as i64),
+            "decisions" => int(|r| r.decisions as i64),
+            "rounds" => int(|r| r.rounds as i64),
+            "resamples" => int(|r| r.resamples as i64),
+            "fallbacks" => int(|r| r.fallbacks as i64),
+            "reward" => Column::Float(records.iter().map(|r| r.reward).collect()),
+            _ => return None,
+        })
+    }
+
+    fn per_step_count(&self, name: &str) -> u64 {
+        match name {
+            "conflict_sets" => self.conflict_sets,
+            "decisions" => self.decisions,
+            "rounds" => self.rounds,
+            "resamples" => self.resamples,
+            _ => self.fallbacks,
+        }
+    }
 }
 
-/// Aggregates over many episodes, as the rollout binary prints them.
+/// Aggregates over many episodes, under the names of the eval results (DESIGN §6,
+/// `dpcn eval`'s JSON): the binary's --json, `dpcn rollout --json` and `dpcn eval` all
+/// report these keys (`dpcn eval` adds `et`, the per-instance execution time).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Summary {
-    pub episodes: u64,
-    pub success_rate: f64,
-    /// Means over solved episodes (NaN when none solved).
-    pub mean_el: f64,
-    pub mean_tm: f64,
+    /// Episodes (instances) summarized.
+    pub instances: u64,
+    pub solved: u64,
+    /// SR: solved / instances (0 for none).
+    pub sr: f64,
+    /// EL and TM: mean and population std over solved episodes (None when none solved).
+    pub el: Option<f64>,
+    pub el_std: Option<f64>,
+    pub tm: Option<f64>,
+    pub tm_std: Option<f64>,
     pub collisions: u64,
-    /// Negotiation rounds per timestep.
-    pub mean_rounds: f64,
-    pub conflict_sets_per_step: f64,
-    pub fallbacks_per_step: f64,
+    /// Env-steps (timesteps over all episodes) and agent-steps.
+    pub steps: u64,
     pub agent_steps: u64,
-    pub env_steps: u64,
+    /// `EpisodeRecord::PER_STEP` totals over all episodes / `steps`, in that order.
+    pub per_step: [f64; 5],
+}
+
+impl Summary {
+    /// The keys of `fields()`, in order.
+    pub fn keys() -> Vec<String> {
+        let mut k: Vec<String> = [
+            "instances",
+            "solved",
+            "sr",
+            "el",
+            "el_std",
+            "tm",
+            "tm_std",
+            "collisions",
+            "steps",
+            "agent_steps",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        k.extend(
+            EpisodeRecord::PER_STEP
+                .iter()
+                .map(|f| format!("{f}_per_step")),
+        );
+        k
+    }
+
+    /// (key, value) pairs; None is a missing mean (JSON null).
+    pub fn fields(&self) -> Vec<(String, Option<f64>)> {
+        let mut v = vec![
+            Some(self.instances as f64),
+            Some(self.solved as f64),
+            Some(self.sr),
+            self.el,
+            self.el_std,
+            self.tm,
+            self.tm_std,
+            Some(self.collisions as f64),
+            Some(self.steps as f64),
+            Some(self.agent_steps as f64),
+        ];
+        v.extend(self.per_step.iter().map(|&x| Some(x)));
+        Summary::keys().into_iter().zip(v).collect()
+    }
+
+    pub fn rounds_per_step(&self) -> f64 {
+        self.per_step[2]
+    }
+    pub fn conflict_sets_per_step(&self) -> f64 {
+        self.per_step[0]
+    }
+    pub fn fallbacks_per_step(&self) -> f64 {
+        self.per_step[4]
+    }
+}
+
+/// Mean and population standard deviation (None, None for no values).
+fn mean_std(values: &[f64]) -> (Option<f64>, Option<f64>) {
+    if values.is_empty() {
+        return (None, None);
+    }
+    let n = values.len() as f64;
+    let m = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n;
+    (Some(m), Some(var.sqrt()))
 }
 
 pub fn summarize(records: &[EpisodeRecord]) -> Summary {
     let mut s = Summary {
-        episodes: records.len() as u64,
+        instances: records.len() as u64,
         ..Default::default()
     };
-    let (mut solved, mut el, mut tm) = (0u64, 0.0, 0.0);
-    let (mut rounds, mut sets, mut fallbacks) = (0u64, 0u64, 0u64);
+    let (mut el, mut tm) = (vec![], vec![]);
+    let mut counts = [0u64; 5];
     for r in records {
         if r.solved {
-            solved += 1;
-            el += r.steps as f64;
-            tm += r.moves as f64;
+            s.solved += 1;
+            el.push(r.steps as f64);
+            tm.push(r.moves as f64);
         }
         s.collisions += r.collisions;
-        s.env_steps += r.steps as u64;
+        s.steps += r.steps as u64;
         s.agent_steps += r.steps as u64 * r.agents as u64;
-        rounds += r.rounds;
-        sets += r.conflict_sets;
-        fallbacks += r.fallbacks;
+        for (c, f) in counts.iter_mut().zip(EpisodeRecord::PER_STEP) {
+            *c += r.per_step_count(f);
+        }
     }
-    let n = records.len().max(1) as f64;
-    s.success_rate = solved as f64 / n;
-    s.mean_el = if solved > 0 {
-        el / solved as f64
-    } else {
-        f64::NAN
-    };
-    s.mean_tm = if solved > 0 {
-        tm / solved as f64
-    } else {
-        f64::NAN
-    };
-    let steps = s.env_steps.max(1) as f64;
-    s.mean_rounds = rounds as f64 / steps;
-    s.conflict_sets_per_step = sets as f64 / steps;
-    s.fallbacks_per_step = fallbacks as f64 / steps;
+    s.sr = s.solved as f64 / records.len().max(1) as f64;
+    (s.el, s.el_std) = mean_std(&el);
+    (s.tm, s.tm_std) = mean_std(&tm);
+    let steps = s.steps.max(1) as f64;
+    for (p, &c) in s.per_step.iter_mut().zip(&counts) {
+        *p = c as f64 / steps;
+    }
     s
 }
 
@@ -193,6 +323,42 @@ pub fn is_valid_solution(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn summary_of_known_records_under_the_eval_names() {
+        let rec = |solved, steps, moves, rounds| EpisodeRecord {
+            agents: 2,
+            solved,
+            steps,
+            moves,
+            rounds,
+            ..Default::default()
+        };
+        let s = summarize(&[
+            rec(true, 10, 30, 4),
+            rec(false, 50, 7, 6),
+            rec(true, 20, 10, 0),
+        ]);
+        assert_eq!(
+            (s.instances, s.solved, s.steps, s.agent_steps),
+            (3, 2, 80, 160)
+        );
+        assert!((s.sr - 2.0 / 3.0).abs() < 1e-15);
+        assert_eq!((s.el, s.el_std), (Some(15.0), Some(5.0)));
+        assert_eq!((s.tm, s.tm_std), (Some(20.0), Some(10.0)));
+        assert_eq!(s.rounds_per_step(), 10.0 / 80.0);
+        let keys = Summary::keys();
+        assert_eq!(keys.len(), s.fields().len());
+        assert!(keys.iter().any(|k| k == "rounds_per_step"));
+        let none = summarize(&[rec(false, 5, 1, 0)]);
+        assert_eq!((none.el, none.tm, none.sr), (None, None, 0.0));
+        for name in EpisodeRecord::FIELDS {
+            assert!(
+                EpisodeRecord::column(&[rec(true, 1, 1, 1)], name).is_some(),
+                "{name}"
+            );
+        }
+    }
 
     #[test]
     fn checker_finds_each_violation() {

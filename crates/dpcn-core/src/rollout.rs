@@ -80,7 +80,7 @@ pub fn run(world: &mut World, opt: &RolloutOptions) -> Result<RolloutResult> {
     let summary = summarize(&records);
     Ok(RolloutResult {
         agent_steps_per_s: summary.agent_steps as f64 / step_seconds.max(1e-12),
-        env_steps_per_s: summary.env_steps as f64 / step_seconds.max(1e-12),
+        env_steps_per_s: summary.steps as f64 / step_seconds.max(1e-12),
         summary,
         records,
         step_seconds,

@@ -29,6 +29,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("VEC_LEN", dpcn_core::obs::VEC_LEN)?;
     m.add("NUM_ACTIONS", dpcn_core::grid::NUM_ACTIONS)?;
     m.add("MAX_SET", dpcn_core::negotiate::MAX_SET)?;
+    // Metric names (the eval names): episode-record columns and summary keys.
+    m.add(
+        "EPISODE_FIELDS",
+        dpcn_core::metrics::EpisodeRecord::FIELDS.to_vec(),
+    )?;
+    m.add("SUMMARY_FIELDS", dpcn_core::metrics::Summary::keys())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

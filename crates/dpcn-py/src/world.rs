@@ -5,6 +5,7 @@
 //! n = the set count returned by the last `conflict_sets`.
 
 use dpcn_core::grid::NUM_ACTIONS;
+use dpcn_core::metrics::{Column, EpisodeRecord};
 use dpcn_core::negotiate::{Mode, WinnerRule, MAX_SET};
 use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
 use dpcn_core::world::{World, WorldConfig};
@@ -216,25 +217,15 @@ impl PyWorld {
         let w = &mut self.inner;
         let recs = run(py, || Ok(w.take_episodes()))?;
         let d = PyDict::new(py);
-        macro_rules! col {
-            ($name:literal, $t:ty, $f:expr) => {
-                let v: Vec<$t> = recs.iter().map($f).collect();
-                d.set_item($name, v.into_pyarray(py))?;
-            };
+        for name in EpisodeRecord::FIELDS {
+            // The core's integer columns fit i64; numpy gets them as int64.
+            match EpisodeRecord::column(&recs, name) {
+                Some(Column::Int(v)) => d.set_item(name, v.into_pyarray(py))?,
+                Some(Column::Bool(v)) => d.set_item(name, v.into_pyarray(py))?,
+                Some(Column::Float(v)) => d.set_item(name, v.into_pyarray(py))?,
+                None => unreachable!("EpisodeRecord::FIELDS names a column"),
+            }
         }
-        col!("env", i32, |r| r.env as i32);
-        col!("episode", i64, |r| r.episode as i64);
-        col!("agents", i32, |r| r.agents as i32);
-        col!("solved", bool, |r| r.solved);
-        col!("steps", i32, |r| r.steps as i32);
-        col!("moves", i64, |r| r.moves as i64);
-        col!("collisions", i64, |r| r.collisions as i64);
-        col!("conflict_sets", i64, |r| r.conflict_sets as i64);
-        col!("decisions", i64, |r| r.decisions as i64);
-        col!("rounds", i64, |r| r.rounds as i64);
-        col!("resamples", i64, |r| r.resamples as i64);
-        col!("fallbacks", i64, |r| r.fallbacks as i64);
-        col!("reward", f64, |r| r.reward);
         Ok(d)
     }
 

@@ -22,8 +22,9 @@ import sys
 import time
 from typing import Any
 
+from dpcn._core import SUMMARY_FIELDS
 from dpcn.env import DPCNEnv, EnvConfig
-from dpcn.metrics import summarize
+from dpcn.eval.metrics import summarize
 
 WINNERS = ["max-id", "hr", "random"]
 
@@ -151,23 +152,16 @@ def run(args: argparse.Namespace) -> int:
     records.sort(key=lambda r: r["episode"])
     s = summarize(records)
     secs = max(step_seconds, 1e-12)
-    out = {
+    # The summary under the core's keys (the eval names; `et` is dpcn eval's alone), in
+    # the order of dpcn-rollout --json.
+    out: dict[str, Any] = {
         "agent_steps_per_s": s["agent_steps"] / secs,
-        "env_steps_per_s": s["env_steps"] / secs,
-        "success_rate": s["success_rate"],
-        "mean_el": s["mean_el"],
-        "mean_tm": s["mean_tm"],
-        "collisions": s["collisions"],
-        "mean_rounds": s["mean_rounds"],
-        "conflict_sets_per_step": s["conflict_sets_per_step"],
-        "fallbacks_per_step": s["fallbacks_per_step"],
+        "env_steps_per_s": s["steps"] / secs,
+        **{k: s[k] for k in SUMMARY_FIELDS},
         "threads": env.threads,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "reset_ms_mean": reset_seconds / max(started, 1) * 1e3,
         "step_seconds": step_seconds,
-        "episodes": s["episodes"],
-        "agent_steps": s["agent_steps"],
-        "env_steps": s["env_steps"],
         "agents": args.agents,
         "envs": args.envs,
         "map": args.map,
@@ -189,17 +183,21 @@ def run(args: argparse.Namespace) -> int:
     fmt = {
         "agent_steps_per_s": "{:,.0f}",
         "env_steps_per_s": "{:,.0f}",
-        "success_rate": "{:.3f}",
-        "mean_el": "{:.2f}",
-        "mean_tm": "{:.1f}",
-        "mean_rounds": "{:.4f}",
+        "sr": "{:.3f}",
+        "el": "{:.2f}",
+        "el_std": "{:.2f}",
+        "tm": "{:.1f}",
+        "tm_std": "{:.1f}",
+        "rounds_per_step": "{:.4f}",
+        "decisions_per_step": "{:.4f}",
+        "resamples_per_step": "{:.4f}",
         "conflict_sets_per_step": "{:.4f}",
         "fallbacks_per_step": "{:.5f}",
         "peak_rss_mb": "{:.1f}",
         "reset_ms_mean": "{:.3f}",
         "step_seconds": "{:.3f}",
     }
-    for key in list(out)[:16] + ["mode", "winner", "max_steps", "fov", "seed"]:
+    for key in [k for k in out if k not in ("map", "agents", "envs")]:
         v = out[key]
         table.add_row(key, fmt.get(key, "{}").format(v) if v is not None else "-")
     Console().print(table)

@@ -1,4 +1,6 @@
-"""Metrics of a setting from its per-instance records (DESIGN §6, appendix D.2).
+"""Metrics of a setting from its per-instance records (DESIGN §6, appendix D.2): the one
+Python `summarize`. Its keys are the core's summary keys (`_core.SUMMARY_FIELDS`, which
+`dpcn-rollout --json` and `dpcn rollout --json` report too) plus `et`.
 
 A per-instance record is a dict with at least `solved` (bool), `steps` (EL when solved,
 T otherwise), `moves` (executed non-stay actions: TM), `collisions`, `conflict_sets`,
@@ -19,9 +21,17 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
+from dpcn._core import EPISODE_FIELDS, SUMMARY_FIELDS
+
 Record = dict[str, Any]
 
-PER_STEP = ("conflict_sets", "decisions", "rounds", "resamples", "fallbacks")
+# Negotiation counters reported per timestep, in the core's order.
+PER_STEP = tuple(k.removesuffix("_per_step") for k in SUMMARY_FIELDS if k.endswith("_per_step"))
+# Fields of a per-instance record taken from the core's episode record: all but the env
+# slot and global episode index (bookkeeping) and the reward (not a paper metric).
+RECORD_FIELDS = tuple(f for f in EPISODE_FIELDS if f not in ("env", "episode", "reward"))
+# Keys of `summarize`: the core's, plus the execution time that only `dpcn eval` measures.
+SUMMARY_KEYS = (*SUMMARY_FIELDS, "et")
 
 
 def mean_std(values: Sequence[float]) -> tuple[float | None, float | None]:

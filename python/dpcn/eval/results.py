@@ -103,9 +103,50 @@ _TYPES = {
 }
 
 
+def _summary_property(key: str) -> dict[str, Any]:
+    if key == "sr":
+        return {"type": "number", "minimum": 0, "maximum": 1}
+    if key in ("el", "el_std", "tm", "tm_std", "et"):
+        return {"type": ["number", "null"], "minimum": 0}
+    if key.endswith("_per_step"):
+        return {"type": "number", "minimum": 0}
+    return {"type": "integer", "minimum": 0}
+
+
+def _record_property(field: str) -> dict[str, Any]:
+    if field == "solved":
+        return {"type": "boolean"}
+    if field == "agents":
+        return {"type": "integer", "minimum": 1}
+    if field == "et":
+        return {"type": "number", "minimum": 0}
+    return {"type": "integer", "minimum": 0}
+
+
+def derive_schema(schema: dict[str, Any]) -> dict[str, Any]:
+    """`schema` with its metric parts derived from the one definition of the names: the
+    summary keys (`metrics.SUMMARY_KEYS`, from the core) of each setting and the fields of
+    each per-instance record (`metrics.RECORD_FIELDS`, from the core's episode record, plus
+    `index` and `et`) are required, with their types. schema.json itself must already
+    agree (a test checks), so tools that read the file see the same."""
+    from dpcn.eval.metrics import RECORD_FIELDS, SUMMARY_KEYS
+
+    out = json.loads(json.dumps(schema))
+    setting = out["properties"]["settings"]["items"]
+    record = setting["properties"]["per_instance"]["items"]
+    for part, keys, prop in (
+        (setting, SUMMARY_KEYS, _summary_property),
+        (record, ("index", *RECORD_FIELDS, "et"), _record_property),
+    ):
+        part["required"] += [k for k in keys if k not in part["required"]]
+        for k in keys:
+            part["properties"][k] = prop(k)
+    return out
+
+
 def load_schema() -> dict[str, Any]:
     with open(SCHEMA_PATH) as f:
-        return json.load(f)
+        return derive_schema(json.load(f))
 
 
 def validate(value: Any, schema: dict[str, Any] | None = None) -> list[str]:

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from dpcn.eval import EvalError
-from dpcn.eval.metrics import summarize
+from dpcn.eval.metrics import RECORD_FIELDS, summarize
 from dpcn.eval.paper import reference
 from dpcn.eval.suites import Setting, build_instances, core_seed
 
@@ -33,18 +33,6 @@ POLICIES_HELP = "greedy | learned | checkpoint:PATH"
 WINNERS = ("pnse", "max-id", "hr", "random")
 DEFAULT_WINNER = "max-id"
 MODES = ("test", "train")
-RECORD_FIELDS = (
-    "solved",
-    "steps",
-    "moves",
-    "collisions",
-    "conflict_sets",
-    "decisions",
-    "rounds",
-    "resamples",
-    "fallbacks",
-    "agents",
-)
 
 
 @dataclass(frozen=True)

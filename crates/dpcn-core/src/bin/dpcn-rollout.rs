@@ -238,23 +238,52 @@ fn main_inner(argv: &[String]) -> Result<()> {
         "  agent_steps_per_s {:>14.0}   env_steps_per_s {:>12.0}",
         res.agent_steps_per_s, res.env_steps_per_s
     );
+    let f = |x: Option<f64>, p: usize| x.map_or("-".into(), |x| format!("{x:.p$}"));
     println!(
-        "  success_rate {:.3}   mean_el {:.2}   mean_tm {:.1}   collisions {}",
-        s.success_rate, s.mean_el, s.mean_tm, s.collisions
+        "  sr {:.3}   el {}   tm {}   collisions {}",
+        s.sr,
+        f(s.el, 2),
+        f(s.tm, 1),
+        s.collisions
     );
     println!(
-        "  mean_rounds {:.4}   conflict_sets_per_step {:.4}   fallbacks_per_step {:.5}",
-        s.mean_rounds, s.conflict_sets_per_step, s.fallbacks_per_step
+        "  rounds_per_step {:.4}   conflict_sets_per_step {:.4}   fallbacks_per_step {:.5}",
+        s.rounds_per_step(),
+        s.conflict_sets_per_step(),
+        s.fallbacks_per_step()
     );
     println!(
         "  reset_ms_mean {:.3}   step_seconds {:.3}   peak_rss_mb {:.1}",
         res.reset_ms_mean, res.step_seconds, rss
     );
     if a.json {
-        println!(
-            "{{\"agent_steps_per_s\": {}, \"env_steps_per_s\": {}, \"success_rate\": {}, \"mean_el\": {}, \"mean_tm\": {}, \"collisions\": {}, \"mean_rounds\": {}, \"conflict_sets_per_step\": {}, \"fallbacks_per_step\": {}, \"threads\": {}, \"peak_rss_mb\": {}, \"reset_ms_mean\": {}, \"step_seconds\": {}, \"episodes\": {}, \"agent_steps\": {}, \"env_steps\": {}, \"agents\": {}, \"envs\": {}, \"map\": \"{}\", \"mode\": \"{}\", \"winner\": \"{}\", \"policy\": \"{}\", \"max_steps\": {}, \"fov\": {}, \"seed\": {}, \"observe\": {}}}",
-            json_num(res.agent_steps_per_s), json_num(res.env_steps_per_s), json_num(s.success_rate), json_num(s.mean_el), json_num(s.mean_tm), s.collisions, json_num(s.mean_rounds), json_num(s.conflict_sets_per_step), json_num(s.fallbacks_per_step), world.threads(), json_num(rss), json_num(res.reset_ms_mean), json_num(res.step_seconds), s.episodes, s.agent_steps, s.env_steps, a.agents, a.envs, a.map.replace('\\', "\\\\").replace('"', "\\\""), a.mode.name(), a.winner.name(), a.policy, cfg.max_steps, cfg.fov, a.seed, a.observe
-        );
+        // Summary keys first (the eval names, as `dpcn rollout --json`), then the run's.
+        let mut out: Vec<(String, String)> = vec![
+            ("agent_steps_per_s".into(), json_num(res.agent_steps_per_s)),
+            ("env_steps_per_s".into(), json_num(res.env_steps_per_s)),
+        ];
+        for (k, v) in s.fields() {
+            out.push((k, v.map_or("null".into(), json_num)));
+        }
+        let text = |v: &str| format!("\"{}\"", v.replace('\\', "\\\\").replace('"', "\\\""));
+        out.extend([
+            ("threads".into(), world.threads().to_string()),
+            ("peak_rss_mb".into(), json_num(rss)),
+            ("reset_ms_mean".into(), json_num(res.reset_ms_mean)),
+            ("step_seconds".into(), json_num(res.step_seconds)),
+            ("agents".into(), a.agents.to_string()),
+            ("envs".into(), a.envs.to_string()),
+            ("map".into(), text(&a.map)),
+            ("mode".into(), text(a.mode.name())),
+            ("winner".into(), text(a.winner.name())),
+            ("policy".into(), text(&a.policy)),
+            ("max_steps".into(), cfg.max_steps.to_string()),
+            ("fov".into(), cfg.fov.to_string()),
+            ("seed".into(), a.seed.to_string()),
+            ("observe".into(), a.observe.to_string()),
+        ]);
+        let body: Vec<String> = out.iter().map(|(k, v)| format!("\"{k}\": {v}")).collect();
+        println!("{{{}}}", body.join(", "));
     }
     Ok(())
 }
