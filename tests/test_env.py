@@ -166,3 +166,33 @@ def test_config_errors():
     probs[7] = np.nan
     with pytest.raises(ValueError, match=r"`probs`\[7\]"):
         env.intend()
+
+
+@pytest.mark.parametrize("rule", ["max-id", "hr", "random"])
+def test_negotiate_by_name_is_one_core_call_equal_to_rounds_from_python(rule):
+    """env.negotiate("max-id") is the bound World.negotiate; driving the same rule round by
+    round from Python (a callable asking the core for its winners) must give the same
+    joint moves, episodes and decision-round counts."""
+    cfg = EnvConfig(map="random:12x12:0.3", agents=10, envs=3, episodes=6, seed=2, mode="test")
+    a, b = DPCNEnv(cfg), DPCNEnv(cfg)
+
+    def core_winners(sets):
+        w = b.winners[: sets.n]
+        b._world.builtin_winners(rule, w)
+        return w.copy()
+
+    a.reset()
+    b.reset()
+    total = 0
+    for _ in range(60):
+        a.greedy_probs()
+        b.greedy_probs()
+        a.intend()
+        b.intend()
+        ra, rb = a.negotiate(rule), b.negotiate(core_winners)
+        assert ra == rb
+        total += ra
+        ia, ib = a.step()[4], b.step()[4]
+        assert ia["episodes"] == ib["episodes"]
+        assert np.array_equal(a.positions(), b.positions())
+    assert total > 0, "the scene should need decisions"

@@ -156,7 +156,11 @@ def test_schema_file_agrees_with_the_core_names():
         setting = schema["properties"]["settings"]["items"]
         return setting, setting["properties"]["per_instance"]["items"]
 
-    for a, b in zip(parts(raw), parts(derive_schema(raw)), strict=True):
+    derived = derive_schema(raw)
+    for key in ("winner", "mode"):  # the core's lists
+        a, b = (s["properties"]["config"]["properties"][key]["enum"] for s in (raw, derived))
+        assert sorted(a) == sorted(b), f"schema.json: config.{key} enum"
+    for a, b in zip(parts(raw), parts(derived), strict=True):
         missing = sorted(set(b["required"]) - set(a["required"]))
         assert not missing, f"schema.json: add {missing} to required"
         assert a["properties"] == b["properties"], "schema.json: metric types differ"

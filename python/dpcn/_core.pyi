@@ -32,6 +32,11 @@ __all__ = [
     "MAX_SET",
     "EPISODE_FIELDS",
     "SUMMARY_FIELDS",
+    "WINNER_RULES",
+    "FIXED_WINNER_RULES",
+    "WINNER_HELP",
+    "MODES",
+    "MODE_HELP",
     "__version__",
 ]
 
@@ -45,6 +50,17 @@ MAX_SET: int
 """Most members of a conflict set (5)."""
 EPISODE_FIELDS: list[str]
 """Columns of ``World.take_episodes``, in order (the core's episode record)."""
+WINNER_RULES: list[str]
+"""Every winner rule (``pnse``, ``max-id``, ``hr``, ``random``): the core's one list,
+read by the CLI choices, the result schema and help texts."""
+FIXED_WINNER_RULES: list[str]
+"""The rules the core decides alone (all but ``pnse``)."""
+WINNER_HELP: dict[str, str]
+"""One help line per winner rule."""
+MODES: list[str]
+"""Negotiation modes (``train``: losers stay; ``test``: losers re-sample)."""
+MODE_HELP: dict[str, str]
+"""One help line per mode."""
 SUMMARY_FIELDS: list[str]
 """Summary keys (the eval names: ``sr``, ``el``, ``tm``, ``rounds_per_step``, ...) that
 ``dpcn-rollout --json``, ``dpcn rollout --json`` and ``dpcn eval`` report; ``dpcn eval``
@@ -245,8 +261,10 @@ class World:
         Raises:
             ShapeError: a winner outside its set's members (names ``winners`` and the set).
         """
-    def negotiate(self, rule: str) -> None:
-        """The whole negotiation with a fixed rule in every active env."""
+    def negotiate(self, rule: str) -> int:
+        """The whole negotiation with a fixed rule in every active env; returns the
+        decision rounds of the env that needed most (what driving it round by round
+        takes)."""
     def step(
         self,
         rewards: npt.NDArray[np.float32] | None,

@@ -264,16 +264,16 @@ class DPCNEnv:
         results equal the Rust-only path) or a callable mapping ``ConflictSets`` to n
         member indices (e.g. PNSE). Returns the number of decision rounds.
         """
+        if isinstance(rule, str):
+            # One core call, same result as the rounds below with the core's winners.
+            return self._world.negotiate(rule)
         rounds = 0
         while True:
             sets = self.conflict_sets()
             if sets.n == 0:
                 return rounds
             w = self.winners[: sets.n]
-            if isinstance(rule, str):
-                self._world.builtin_winners(rule, w)
-            else:
-                w[...] = rule(sets)
+            w[...] = rule(sets)
             self._world.resolve(w)
             rounds += 1
 

@@ -32,11 +32,21 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// Every mode, in the order CLIs list them.
+    pub const ALL: [Mode; 2] = [Mode::Train, Mode::Test];
+
     pub fn parse(s: &str) -> Result<Mode> {
-        match s {
-            "train" => Ok(Mode::Train),
-            "test" => Ok(Mode::Test),
-            _ => Err(Error::config("mode", s, "expected train or test")),
+        Mode::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| Error::config("mode", s, "expected train or test"))
+    }
+
+    /// One line for help texts.
+    pub fn help(self) -> &'static str {
+        match self {
+            Mode::Train => "losers stay",
+            Mode::Test => "losers re-sample",
         }
     }
 
@@ -63,17 +73,35 @@ pub enum WinnerRule {
 }
 
 impl WinnerRule {
+    /// Every rule, in the order CLIs list them: the one list the binding exports
+    /// (`dpcn._core.WINNER_RULES`) and every CLI choice, schema enum and help text uses.
+    pub const ALL: [WinnerRule; 4] = [
+        WinnerRule::Pnse,
+        WinnerRule::MaxId,
+        WinnerRule::Hr,
+        WinnerRule::Random,
+    ];
+
     pub fn parse(s: &str) -> Result<WinnerRule> {
-        match s {
-            "pnse" => Ok(WinnerRule::Pnse),
-            "max-id" => Ok(WinnerRule::MaxId),
-            "hr" => Ok(WinnerRule::Hr),
-            "random" => Ok(WinnerRule::Random),
-            _ => Err(Error::config(
-                "winner",
-                s,
-                "expected pnse, max-id, hr or random",
-            )),
+        WinnerRule::ALL
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| Error::config("winner", s, "expected pnse, max-id, hr or random"))
+    }
+
+    /// True for the rules the core decides alone (all but PNSE, whose winners come from
+    /// the network in Python).
+    pub fn is_fixed(self) -> bool {
+        self != WinnerRule::Pnse
+    }
+
+    /// One line for help texts.
+    pub fn help(self) -> &'static str {
+        match self {
+            WinnerRule::Pnse => "the learned pointer network (needs a learned policy)",
+            WinnerRule::MaxId => "highest agent id (the paper's DPCN-without-PNSE)",
+            WinnerRule::Hr => "agents in view / distance to goal (DPCN-with-HR)",
+            WinnerRule::Random => "uniform among the members",
         }
     }
 
@@ -500,10 +528,13 @@ impl Negotiation {
         }
     }
 
-    /// The whole negotiation with a fixed winner rule, inside Rust.
-    pub fn run(&mut self, rule: WinnerRule, view: &View, rng: &mut Rng) {
+    /// The whole negotiation with a fixed winner rule, inside Rust. Returns the number
+    /// of decision rounds (rounds that needed a winner from the rule).
+    pub fn run(&mut self, rule: WinnerRule, view: &View, rng: &mut Rng) -> usize {
         let mut winners = std::mem::take(&mut self.scratch_winners);
+        let mut rounds = 0;
         while self.next_decisions(view, rng) > 0 {
+            rounds += 1;
             winners.clear();
             for &d in &self.decisions {
                 winners.push(builtin_winner(rule, &self.sets[d as usize], view, rng));
@@ -511,6 +542,7 @@ impl Negotiation {
             self.resolve_round(&winners, view, rng);
         }
         self.scratch_winners = winners;
+        rounds
     }
 
     /// Fill `out` with the fixed rule's winners for the pending decision sets.

@@ -128,7 +128,9 @@ fn trajectory(w: &mut World, seed: u64, winners: Winners) -> (Vec<Vec<Cell>>, Ep
         w.greedy_probs(&mut probs).unwrap();
         w.intend(&probs, true).unwrap();
         match winners {
-            Winners::Rule(rule) => w.negotiate(rule).unwrap(),
+            Winners::Rule(rule) => {
+                w.negotiate(rule).unwrap();
+            }
             Winners::External => loop {
                 let k = w.conflict_sets(&mut se, &mut sm, &mut sk, &mut sc).unwrap();
                 if k == 0 {
@@ -500,4 +502,24 @@ fn resampled_loser_gets_collision_reward() {
     assert_eq!(w.envs[0].state.last_action, vec![2, 3]);
     assert_eq!(rw, vec![COLLISION, MOVE]);
     assert_eq!(w.envs[0].record.resamples, 1);
+}
+
+#[test]
+fn random_policy_rollouts_are_collision_free_and_deterministic() {
+    let opt = RolloutOptions {
+        seed: 1,
+        episodes: 8,
+        policy: BuiltinPolicy::Random,
+        rule: WinnerRule::MaxId,
+        sample: true,
+        observe: true,
+    };
+    let cfg = config(Mode::Test, 16, 64);
+    let a = run(&mut world("random:16x16:0.3", 12, 4, cfg.clone(), 1), &opt).unwrap();
+    let b = run(&mut world("random:16x16:0.3", 12, 4, cfg, 2), &opt).unwrap();
+    assert_eq!(a.records.len(), 8);
+    assert_same_records(&a.records, &b.records, "random policy");
+    assert!(a.records.iter().all(|r| r.collisions == 0));
+    // uniform actions keep running into each other and the walls
+    assert!(a.records.iter().map(|r| r.conflict_sets).sum::<u64>() > 0);
 }

@@ -7,7 +7,9 @@ mod error; // core Error -> Python exceptions; `run` (GIL released, panics caugh
 mod instance; // Instance, Source, read_map
 mod world; // World: the batched envs
 
+use dpcn_core::negotiate::{Mode, WinnerRule};
 use pyo3::prelude::*;
+use pyo3::types::IntoPyDict;
 
 /// Panics inside a core call, to prove a Rust panic surfaces as DpcnError.
 #[pyfunction]
@@ -35,6 +37,25 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         dpcn_core::metrics::EpisodeRecord::FIELDS.to_vec(),
     )?;
     m.add("SUMMARY_FIELDS", dpcn_core::metrics::Summary::keys())?;
+    // Winner rules and modes: the one list CLIs, the schema and help texts read.
+    let names = |rules: &[WinnerRule]| rules.iter().map(|r| r.name()).collect::<Vec<_>>();
+    let fixed: Vec<WinnerRule> = WinnerRule::ALL
+        .into_iter()
+        .filter(|r| r.is_fixed())
+        .collect();
+    m.add("WINNER_RULES", names(&WinnerRule::ALL))?;
+    m.add("FIXED_WINNER_RULES", names(&fixed))?;
+    let help: Vec<(&str, &str)> = WinnerRule::ALL
+        .iter()
+        .map(|r| (r.name(), r.help()))
+        .collect();
+    m.add("WINNER_HELP", help.into_py_dict(m.py())?)?;
+    m.add(
+        "MODES",
+        Mode::ALL.iter().map(|m| m.name()).collect::<Vec<_>>(),
+    )?;
+    let help: Vec<(&str, &str)> = Mode::ALL.iter().map(|m| (m.name(), m.help())).collect();
+    m.add("MODE_HELP", help.into_py_dict(m.py())?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -152,7 +152,7 @@ impl PyWorld {
         run(py, || w.resolve(winners))
     }
 
-    fn negotiate(&mut self, py: Python<'_>, rule: &str) -> PyResult<()> {
+    fn negotiate(&mut self, py: Python<'_>, rule: &str) -> PyResult<usize> {
         let rule = self::rule(py, rule)?;
         let w = &mut self.inner;
         run(py, || w.negotiate(rule))

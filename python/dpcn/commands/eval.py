@@ -7,15 +7,16 @@ import datetime
 import time
 from typing import Any
 
+from dpcn import _core
 from dpcn.eval import EvalError
 from dpcn.eval.suites import SUITES
 
 WINNER_HELP = (
-    "winner rule of a conflict set: pnse (the learned pointer network, the paper's DPCN; "
-    "needs a learned policy), max-id (highest agent id, the paper's 'DPCN-without-PNSE'), "
-    "hr (agents in view / distance to goal, 'DPCN-with-HR'), random (seeded). "
-    "Default: pnse with the shipped checkpoints (the full DPCN), max-id if none ships"
+    "winner rule of a conflict set: "
+    + "; ".join(f"{k}: {v}" for k, v in _core.WINNER_HELP.items())
+    + ". Default: pnse with the shipped checkpoints (the full DPCN), max-id if none ships"
 )
+MODE_HELP = "; ".join(f"{k}: {v}" for k, v in _core.MODE_HELP.items())
 
 
 def default_planner(policy: str | None, winner: str | None) -> tuple[str, str]:
@@ -64,9 +65,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "intention network shipped with the package) or checkpoint:PATH (one you trained "
         "with `dpcn train intention`). Default: learned when the package ships it",
     )
-    p.add_argument(
-        "--winner", default=None, choices=["pnse", "max-id", "hr", "random"], help=WINNER_HELP
-    )
+    p.add_argument("--winner", default=None, choices=_core.WINNER_RULES, help=WINNER_HELP)
     p.add_argument(
         "--pnse",
         default=None,
@@ -76,7 +75,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--mode",
         default="test",
-        choices=["test", "train"],
+        choices=_core.MODES,
         help="test: losers re-sample (the paper's evaluation); train: losers stay",
     )
     p.add_argument(

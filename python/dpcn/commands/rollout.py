@@ -22,11 +22,9 @@ import sys
 import time
 from typing import Any
 
-from dpcn._core import SUMMARY_FIELDS
+from dpcn._core import FIXED_WINNER_RULES, MODE_HELP, MODES, SUMMARY_FIELDS, WINNER_HELP
 from dpcn.env import DPCNEnv, EnvConfig
 from dpcn.eval.metrics import summarize
-
-WINNERS = ["max-id", "hr", "random"]
 
 
 def add_parser(subparsers: Any) -> None:
@@ -65,12 +63,17 @@ def add_parser(subparsers: Any) -> None:
         "--policy", default="greedy", choices=["greedy"], help="intention policy (only greedy)"
     )
     p.add_argument("--eps", type=float, default=0.05, help="greedy's share of random actions")
-    p.add_argument("--winner", default="max-id", choices=WINNERS, help="winner rule")
+    p.add_argument(
+        "--winner",
+        default="max-id",
+        choices=FIXED_WINNER_RULES,
+        help="winner rule: " + "; ".join(f"{k}: {WINNER_HELP[k]}" for k in FIXED_WINNER_RULES),
+    )
     p.add_argument(
         "--mode",
         default="test",
-        choices=["train", "test"],
-        help="train: losers stay; test: losers re-sample",
+        choices=MODES,
+        help="; ".join(f"{k}: {v}" for k, v in MODE_HELP.items()),
     )
     p.add_argument(
         "--max-rounds", type=int, default=16, help="negotiation rounds per timestep before fallback"

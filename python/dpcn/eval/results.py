@@ -129,9 +129,13 @@ def derive_schema(schema: dict[str, Any]) -> dict[str, Any]:
     each per-instance record (`metrics.RECORD_FIELDS`, from the core's episode record, plus
     `index` and `et`) are required, with their types. schema.json itself must already
     agree (a test checks), so tools that read the file see the same."""
+    from dpcn._core import MODES, WINNER_RULES
     from dpcn.eval.metrics import RECORD_FIELDS, SUMMARY_KEYS
 
     out = json.loads(json.dumps(schema))
+    config = out["properties"]["config"]["properties"]
+    config["winner"]["enum"] = list(WINNER_RULES)
+    config["mode"]["enum"] = list(MODES)
     setting = out["properties"]["settings"]["items"]
     record = setting["properties"]["per_instance"]["items"]
     for part, keys, prop in (

@@ -24,15 +24,17 @@ from typing import Any
 
 import numpy as np
 
+from dpcn._core import MODES as CORE_MODES
+from dpcn._core import WINNER_RULES
 from dpcn.eval import EvalError
 from dpcn.eval.metrics import RECORD_FIELDS, summarize
 from dpcn.eval.paper import reference
 from dpcn.eval.suites import Setting, build_instances, core_seed
 
 POLICIES_HELP = "greedy | learned | checkpoint:PATH"
-WINNERS = ("pnse", "max-id", "hr", "random")
+WINNERS = tuple(WINNER_RULES)  # the core's list
 DEFAULT_WINNER = "max-id"
-MODES = ("test", "train")
+MODES = tuple(CORE_MODES)
 
 
 @dataclass(frozen=True)

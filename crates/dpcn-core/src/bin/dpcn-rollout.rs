@@ -12,8 +12,20 @@ use dpcn_core::rollout::{peak_rss_mb, run, RolloutOptions};
 use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
 
-const HELP: &str = "\
-dpcn-rollout: run DPCN's engine headless (greedy policy, fixed winner rule)
+/// The help text; the winner rules and modes come from the core's lists.
+fn help() -> String {
+    let rules: Vec<String> = WinnerRule::ALL
+        .iter()
+        .filter(|r| r.is_fixed())
+        .map(|r| format!("                     {:<8} {}\n", r.name(), r.help()))
+        .collect();
+    let modes: Vec<String> = Mode::ALL
+        .iter()
+        .map(|m| format!("                     {:<8} {}\n", m.name(), m.help()))
+        .collect();
+    format!(
+        "\
+dpcn-rollout: run DPCN's engine headless (built-in policy, fixed winner rule)
 
 USAGE: dpcn-rollout [OPTIONS]
 
@@ -28,17 +40,22 @@ USAGE: dpcn-rollout [OPTIONS]
   --max-steps T      step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]
   --fov F            field of view, odd [default: 3]
   --threads J        worker threads, 0 = one per core [default: 0]
-  --policy P         greedy | expert (PIBT, the imitation teacher) [default: greedy]
+  --policy P         greedy | expert (PIBT, the imitation teacher) | random (uniform
+                     over the five actions) [default: greedy]
   --eps X            greedy's share of random actions [default: 0.05]
-  --winner RULE      max-id | hr | random [default: max-id]
-  --mode MODE        train (losers stay) | test (losers re-sample) [default: test]
-  --max-rounds R     negotiation rounds per timestep before the fallback [default: 16]
+  --winner RULE      winner rule of a conflict set [default: max-id]
+{}  --mode MODE        [default: test]
+{}  --max-rounds R     negotiation rounds per timestep before the fallback [default: 16]
   --seed S           seed [default: 0]
   --no-observe       skip building observations
   --argmax           take argmax intentions instead of sampling
   --json             print one final line of JSON
   -h, --help         this help
-";
+",
+        rules.concat(),
+        modes.concat()
+    )
+}
 
 struct Args {
     map: String,
@@ -124,10 +141,10 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
         return Err(Error::config(
             "--policy",
             &a.policy,
-            "headless runs take greedy or expert (PIBT); learned policies run through the Python package",
+            "headless runs take greedy, expert (PIBT) or random; learned policies run through the Python package",
         ));
     }
-    if a.winner == WinnerRule::Pnse {
+    if !a.winner.is_fixed() {
         return Err(Error::config(
             "--winner",
             "pnse",
@@ -192,7 +209,7 @@ fn json_num(x: f64) -> String {
 
 fn main_inner(argv: &[String]) -> Result<()> {
     let Some(a) = parse_args(argv)? else {
-        print!("{HELP}");
+        print!("{}", help());
         return Ok(());
     };
     let episodes = a.episodes.unwrap_or(2 * a.envs as u64);

@@ -177,10 +177,10 @@ impl Env {
             .builtin_winners(rule, &view, &mut self.nego_rng, out);
     }
 
-    /// The whole negotiation with a fixed rule.
-    pub fn negotiate(&mut self, cfg: &WorldConfig, rule: WinnerRule) {
+    /// The whole negotiation with a fixed rule; returns its decision rounds.
+    pub fn negotiate(&mut self, cfg: &WorldConfig, rule: WinnerRule) -> usize {
         let view = self.state.view(cfg.fov);
-        self.neg.run(rule, &view, &mut self.nego_rng);
+        self.neg.run(rule, &view, &mut self.nego_rng)
     }
 
     /// Execute the negotiated joint move; write rewards when asked. Returns true when
@@ -290,6 +290,7 @@ impl Env {
         match policy {
             BuiltinPolicy::Greedy => self.greedy_probs(cfg.greedy_eps, &mut p),
             BuiltinPolicy::Expert => self.expert_probs(cfg, &mut p),
+            BuiltinPolicy::Random => p.fill(1.0 / NUM_ACTIONS as f32),
         }
         let r = self.intend(cfg, &p, sample, 0);
         self.own_probs = p;

@@ -14,6 +14,8 @@ mod par;
 
 pub use env::Env;
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use rayon::prelude::*;
 
 use crate::error::{ensure_len, Error, Result};
@@ -87,6 +89,9 @@ pub enum BuiltinPolicy {
     Greedy,
     /// The PIBT expert planner (`expert.rs`).
     Expert,
+    /// Uniform over the five actions: the engine's own speed under random actions (as
+    /// `dpcn bench env` drives it from Python), with many conflicts and invalid moves.
+    Random,
 }
 
 impl BuiltinPolicy {
@@ -94,7 +99,12 @@ impl BuiltinPolicy {
         match s {
             "greedy" => Ok(BuiltinPolicy::Greedy),
             "expert" => Ok(BuiltinPolicy::Expert),
-            _ => Err(Error::config("policy", s, "expected greedy or expert")),
+            "random" => Ok(BuiltinPolicy::Random),
+            _ => Err(Error::config(
+                "policy",
+                s,
+                "expected greedy, expert or random",
+            )),
         }
     }
 
@@ -102,6 +112,7 @@ impl BuiltinPolicy {
         match self {
             BuiltinPolicy::Greedy => "greedy",
             BuiltinPolicy::Expert => "expert",
+            BuiltinPolicy::Random => "random",
         }
     }
 }
@@ -351,7 +362,7 @@ impl World {
 
     /// Winners of the pending decision sets by a fixed rule, as member indices.
     pub fn builtin_winners(&mut self, rule: WinnerRule, out: &mut [i32]) -> Result<()> {
-        if rule == WinnerRule::Pnse {
+        if !rule.is_fixed() {
             return Err(Error::config(
                 "winner",
                 "pnse",
@@ -439,9 +450,11 @@ impl World {
         r
     }
 
-    /// Run the whole negotiation with a fixed rule in every env.
-    pub fn negotiate(&mut self, rule: WinnerRule) -> Result<()> {
-        if rule == WinnerRule::Pnse {
+    /// Run the whole negotiation with a fixed rule in every env. Returns the decision
+    /// rounds of the env that needed most: what driving it round by round
+    /// (`conflict_sets` -> `builtin_winners` -> `resolve`) takes, with the same result.
+    pub fn negotiate(&mut self, rule: WinnerRule) -> Result<usize> {
+        if !rule.is_fixed() {
             return Err(Error::config(
                 "winner",
                 "pnse",
@@ -449,12 +462,14 @@ impl World {
             ));
         }
         let (cfg, work) = (&self.cfg, self.work(WORK_NEGOTIATE_NS));
+        let most = AtomicUsize::new(0);
         for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
             if env.active {
-                env.negotiate(cfg, rule);
+                most.fetch_max(env.negotiate(cfg, rule), Ordering::Relaxed);
             }
             Ok(())
-        })
+        })?;
+        Ok(most.into_inner())
     }
 
     /// Execute the joint move of every active env. `rewards` (one per agent) when
@@ -516,7 +531,7 @@ impl World {
         vec: &mut [f32],
         autoreset: bool,
     ) -> Result<()> {
-        if rule == WinnerRule::Pnse {
+        if !rule.is_fixed() {
             return Err(Error::config(
                 "winner",
                 "pnse",
