@@ -32,6 +32,10 @@ __all__ = [
     "MAX_SET",
     "EPISODE_FIELDS",
     "SUMMARY_FIELDS",
+    "OBS_CHANNEL_NAMES",
+    "VEC_FIELD_NAMES",
+    "ACTION_DELTAS",
+    "default_max_steps",
     "WINNER_RULES",
     "FIXED_WINNER_RULES",
     "WINNER_HELP",
@@ -50,6 +54,18 @@ MAX_SET: int
 """Most members of a conflict set (5)."""
 EPISODE_FIELDS: list[str]
 """Columns of ``World.take_episodes``, in order (the core's episode record)."""
+OBS_CHANNEL_NAMES: list[str]
+"""Observation channels in buffer order: agents, own_goal, other_goals, obstacles,
+heuristic_up, heuristic_down, heuristic_left, heuristic_right."""
+VEC_FIELD_NAMES: list[str]
+"""Fields of v_i in buffer order (``goal_dir_row`` ... ``on_goal``; ``goal_bfs`` is the
+shortest-path distance / (height + width))."""
+ACTION_DELTAS: list[tuple[int, int]]
+"""(row, col) offset of each action: stay, up, down, left, right."""
+
+def default_max_steps(height: int, width: int) -> int:
+    """The paper's step limit T: 256, 512 from 100 cells a side, 1024 above 150."""
+
 WINNER_RULES: list[str]
 """Every winner rule (``pnse``, ``max-id``, ``hr``, ``random``): the core's one list,
 read by the CLI choices, the result schema and help texts."""

@@ -27,7 +27,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dpcn._core import MAX_SET, NUM_ACTIONS, VEC_LEN, ConfigError, Instance, Source, World
+from dpcn._core import (
+    MAX_SET,
+    NUM_ACTIONS,
+    VEC_LEN,
+    ConfigError,
+    Instance,
+    Source,
+    World,
+    default_max_steps,
+)
 
 if TYPE_CHECKING:
     import torch
@@ -67,12 +76,6 @@ class EnvConfig:
     """seed of instances and all randomness"""
     episodes: int | None = None
     """episode budget over all envs; None = endless (as in training)"""
-
-
-def default_max_steps(height: int, width: int) -> int:
-    """The paper's step limit: 256 below 100x100, 512 from 100, 1024 above 150 a side."""
-    side = max(height, width)
-    return 1024 if side > 150 else 512 if side >= 100 else 256
 
 
 def build_sources(cfg: EnvConfig) -> list[Source]:

@@ -7,10 +7,61 @@
 //! (up, down, left, right): 1 where that move reaches a free cell one step closer to
 //! the agent's own goal. Outside the map every channel but 3 is 0.
 
-use crate::grid::{Cell, NONE};
+use crate::grid::{Cell, NONE, NUM_ACTIONS};
 use crate::state::View;
+use channel::{AGENTS, HEURISTIC, OBSTACLES, OTHER_GOALS, OWN_GOAL};
 
 pub const OBS_CHANNELS: usize = 8;
+
+/// Observation channels by name (index into the `OBS_CHANNELS` axis).
+pub mod channel {
+    pub const AGENTS: usize = 0;
+    pub const OWN_GOAL: usize = 1;
+    pub const OTHER_GOALS: usize = 2;
+    pub const OBSTACLES: usize = 3;
+    /// The first of the four heuristic maps, for actions 1..4 (up, down, left, right):
+    /// the map of action a is channel `HEURISTIC + a - 1`.
+    pub const HEURISTIC: usize = 4;
+}
+
+/// Channel names in buffer order (exported to Python as `OBS_CHANNEL_NAMES`).
+pub const OBS_CHANNEL_NAMES: [&str; OBS_CHANNELS] = [
+    "agents",
+    "own_goal",
+    "other_goals",
+    "obstacles",
+    "heuristic_up",
+    "heuristic_down",
+    "heuristic_left",
+    "heuristic_right",
+];
+
+/// Fields of v_i by name (index into the `VEC_LEN` axis).
+pub mod field {
+    /// Unit vector to the goal: row at `GOAL_DIR`, column at `GOAL_DIR + 1`.
+    pub const GOAL_DIR: usize = 0;
+    pub const GOAL_EUCLID: usize = 2;
+    pub const GOAL_BFS: usize = 3;
+    pub const LAST_REWARD: usize = 4;
+    /// One-hot of the last executed action: action a at `LAST_ACTION + a`.
+    pub const LAST_ACTION: usize = 5;
+    pub const ON_GOAL: usize = 10;
+}
+
+/// Field names in buffer order (exported to Python as `VEC_FIELD_NAMES`).
+pub const VEC_FIELD_NAMES: [&str; VEC_LEN] = [
+    "goal_dir_row",
+    "goal_dir_col",
+    "goal_euclid",
+    "goal_bfs",
+    "last_reward",
+    "last_action_stay",
+    "last_action_up",
+    "last_action_down",
+    "last_action_left",
+    "last_action_right",
+    "on_goal",
+];
 
 /// Fields of v_i, in order:
 /// 0-1 unit vector to the goal (row, col; 0 on the goal), 2 Euclidean distance to the
@@ -113,7 +164,8 @@ fn write_window3(inp: &View, i: usize, (pr, pc): (i32, i32), o: &mut [f32; 72]) 
     // 0.0 / 1.0 from an integer 0 / 1 without a branch (a float select would become
     // one): 1.0f32 is 0x3f80_0000.
     let f32_of = |b: bool| f32::from_bits((b as u32).wrapping_neg() & 0x3f80_0000);
-    o[18..27].fill(0.0);
+    const N: usize = 9;
+    o[OTHER_GOALS * N..(OTHER_GOALS + 1) * N].fill(0.0);
     for wr in 0..3 {
         // first cell of window row wr; interior, so the whole row is inside the map
         let rs = p + wr * w - w - 1;
@@ -126,18 +178,18 @@ fn write_window3(inp: &View, i: usize, (pr, pc): (i32, i32), o: &mut [f32; 72]) 
             let j = occ[wc];
             let agent = free & (j != NONE);
             let b = bits[wc] & (free as u8).wrapping_neg();
-            o[k] = f32_of(agent);
-            o[9 + k] = f32_of(free & (rs + wc == goal));
-            o[27 + k] = f32_of(!free);
-            o[36 + k] = f32_of(b & 1 != 0);
-            o[45 + k] = f32_of(b & 2 != 0);
-            o[54 + k] = f32_of(b & 4 != 0);
-            o[63 + k] = f32_of(b & 8 != 0);
+            o[AGENTS * N + k] = f32_of(agent);
+            o[OWN_GOAL * N + k] = f32_of(free & (rs + wc == goal));
+            o[OBSTACLES * N + k] = f32_of(!free);
+            o[HEURISTIC * N + k] = f32_of(b & 1 != 0);
+            o[(HEURISTIC + 1) * N + k] = f32_of(b & 2 != 0);
+            o[(HEURISTIC + 2) * N + k] = f32_of(b & 4 != 0);
+            o[(HEURISTIC + 3) * N + k] = f32_of(b & 8 != 0);
             if agent && j as usize != i {
                 let (gr, gc) = inp.goal_rc[j as usize];
                 let vr = (gr - pr).clamp(-1, 1) + 1;
                 let vc = (gc - pc).clamp(-1, 1) + 1;
-                o[18 + (vr * 3 + vc) as usize] = 1.0;
+                o[OTHER_GOALS * N + (vr * 3 + vc) as usize] = 1.0;
             }
         }
     }
@@ -164,33 +216,32 @@ fn write_window(inp: &View, i: usize, f: usize, o: &mut [f32]) {
             let c = pc + wc - h;
             let k = (wr * f as i32 + wc) as usize;
             if !interior && (r < 0 || c < 0 || r >= height || c >= width) {
-                o[3 * ff + k] = 1.0;
+                o[OBSTACLES * ff + k] = 1.0;
                 continue;
             }
             let cell = (r * width + c) as usize;
             if g.blocked[cell] {
-                o[3 * ff + k] = 1.0;
+                o[OBSTACLES * ff + k] = 1.0;
                 continue;
             }
             let j = inp.occ[cell];
             if j != NONE {
-                o[k] = 1.0;
+                o[AGENTS * ff + k] = 1.0;
                 if j as usize != i {
                     let (gr, gc) = inp.goal_rc[j as usize];
                     let vr = (gr - pr).clamp(-h, h) + h;
                     let vc = (gc - pc).clamp(-h, h) + h;
-                    o[2 * ff + (vr * f as i32 + vc) as usize] = 1.0;
+                    o[OTHER_GOALS * ff + (vr * f as i32 + vc) as usize] = 1.0;
                 }
             }
             if cell as Cell == goal {
-                o[ff + k] = 1.0;
+                o[OWN_GOAL * ff + k] = 1.0;
             }
             let bits = bits_of[cell];
             if bits != 0 {
-                o[4 * ff + k] = (bits & 1) as f32;
-                o[5 * ff + k] = ((bits >> 1) & 1) as f32;
-                o[6 * ff + k] = ((bits >> 2) & 1) as f32;
-                o[7 * ff + k] = ((bits >> 3) & 1) as f32;
+                for a in 0..NUM_ACTIONS - 1 {
+                    o[(HEURISTIC + a) * ff + k] = ((bits >> a) & 1) as f32;
+                }
             }
         }
     }
@@ -202,24 +253,25 @@ fn write_vector(inp: &View, i: usize, (pr, pc): (i32, i32), scale: (f32, f32), v
     let (gr, gc) = inp.goal_rc[i];
     let (dr, dc) = ((gr - pr) as f32, (gc - pc) as f32);
     let euclid = (dr * dr + dc * dc).sqrt();
+    use field::{GOAL_BFS, GOAL_DIR, GOAL_EUCLID, LAST_ACTION, LAST_REWARD, ON_GOAL};
     if euclid > 0.0 {
         let inv = 1.0 / euclid;
-        v[0] = dr * inv;
-        v[1] = dc * inv;
+        v[GOAL_DIR] = dr * inv;
+        v[GOAL_DIR + 1] = dc * inv;
     } else {
-        v[0] = 0.0;
-        v[1] = 0.0;
+        v[GOAL_DIR] = 0.0;
+        v[GOAL_DIR + 1] = 0.0;
     }
-    v[2] = euclid * scale.0;
+    v[GOAL_EUCLID] = euclid * scale.0;
     let field = inp.dist.field_of[i] as usize * inp.grid.cells();
     let d = inp.dist.dist[field + inp.pos[i] as usize];
-    v[3] = if d == NONE { 1.0 } else { d as f32 * scale.1 };
-    v[4] = inp.last_reward[i];
+    v[GOAL_BFS] = if d == NONE { 1.0 } else { d as f32 * scale.1 };
+    v[LAST_REWARD] = inp.last_reward[i];
     let last = inp.last_action[i] as usize;
-    for a in 0..5 {
-        v[5 + a] = if last == a { 1.0 } else { 0.0 };
+    for a in 0..NUM_ACTIONS {
+        v[LAST_ACTION + a] = if last == a { 1.0 } else { 0.0 };
     }
-    v[10] = if inp.pos[i] == inp.goals[i] { 1.0 } else { 0.0 };
+    v[ON_GOAL] = if inp.pos[i] == inp.goals[i] { 1.0 } else { 0.0 };
 }
 
 #[cfg(test)]
@@ -281,6 +333,32 @@ mod tests {
                 assert_eq!(fast, slow, "case {case} agent {i}");
             }
         }
+    }
+
+    #[test]
+    fn names_match_the_named_indices() {
+        use channel::*;
+        use field::*;
+        let ch = |c: usize| OBS_CHANNEL_NAMES[c];
+        assert_eq!((ch(AGENTS), ch(OWN_GOAL)), ("agents", "own_goal"));
+        assert_eq!(
+            (ch(OTHER_GOALS), ch(OBSTACLES)),
+            ("other_goals", "obstacles")
+        );
+        assert_eq!(
+            (ch(HEURISTIC), ch(HEURISTIC + 3)),
+            ("heuristic_up", "heuristic_right")
+        );
+        let f = |i: usize| VEC_FIELD_NAMES[i];
+        assert_eq!(
+            (f(GOAL_DIR), f(GOAL_EUCLID)),
+            ("goal_dir_row", "goal_euclid")
+        );
+        assert_eq!((f(GOAL_BFS), f(LAST_REWARD)), ("goal_bfs", "last_reward"));
+        assert_eq!(
+            (f(LAST_ACTION), f(ON_GOAL)),
+            ("last_action_stay", "on_goal")
+        );
     }
 
     #[test]

@@ -19,6 +19,13 @@ fn _debug_panic(py: Python<'_>) -> PyResult<()> {
     })
 }
 
+/// The paper's step limit T for a height x width map (256, 512 from 100 a side, 1024
+/// above 150).
+#[pyfunction]
+fn default_max_steps(height: usize, width: usize) -> u32 {
+    dpcn_core::world::default_max_steps(height, width)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     error::register(m)?;
@@ -56,6 +63,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     let help: Vec<(&str, &str)> = Mode::ALL.iter().map(|m| (m.name(), m.help())).collect();
     m.add("MODE_HELP", help.into_py_dict(m.py())?)?;
+    // Layout of the buffers: named observation channels and vector fields, action deltas.
+    m.add(
+        "OBS_CHANNEL_NAMES",
+        dpcn_core::obs::OBS_CHANNEL_NAMES.to_vec(),
+    )?;
+    m.add("VEC_FIELD_NAMES", dpcn_core::obs::VEC_FIELD_NAMES.to_vec())?;
+    m.add("ACTION_DELTAS", dpcn_core::grid::ACTION_DELTA.to_vec())?;
+    m.add_function(wrap_pyfunction!(default_max_steps, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -22,10 +22,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from dpcn._core import NUM_ACTIONS, OBS_CHANNELS, VEC_LEN
 from dpcn.nets.checkpoint import load_weights, read, versions
-
-NUM_ACTIONS = 5
-OBS_CHANNELS = 8
 
 
 @dataclass(frozen=True)
@@ -36,7 +34,7 @@ class NetConfig:
     encoder: str
     """"mlp" over the flattened view, or "conv" (SCRIMP's stack)"""
     fov: int = 3
-    vec_len: int = 11
+    vec_len: int = VEC_LEN
     obs_hidden: int = 128
     """MLP encoder width, or the last conv's channels (SCRIMP: 500)"""
     conv: tuple[int, ...] = ()

@@ -20,12 +20,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from dpcn._core import ACTION_DELTAS, MAX_SET, NUM_ACTIONS, VEC_FIELD_NAMES
 from dpcn.nets.checkpoint import load_weights, read, versions
 
-MAX_SET = 5
-# Row/col offset of each action (DESIGN §2): stay, up, down, left, right.
-ACTION_DELTA = torch.tensor([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], dtype=torch.float32)
-MEMBER_FEATURES = 5 + 2 + 1 + 1 + 2  # intention one-hot, offset, distance, stays, set kind
+# Row/col offset of each action (the core's, DESIGN §2): stay, up, down, left, right.
+ACTION_DELTA = torch.tensor(ACTION_DELTAS, dtype=torch.float32)
+# v_i's shortest-path distance to the goal, one of the member features.
+GOAL_BFS = VEC_FIELD_NAMES.index("goal_bfs")
+MEMBER_FEATURES = NUM_ACTIONS + 2 + 1 + 1 + 2  # intention one-hot, offset, distance, stays, kind
 
 
 @dataclass(frozen=True)
@@ -73,9 +75,9 @@ def set_inputs(sets, hidden: torch.Tensor, intentions: np.ndarray, vec: np.ndarr
     act = torch.from_numpy(intentions.astype(np.int64))[idx]
     # Each member's proposal leads it onto the contested cell (vertex) or the other's
     # cell (edge), so its offset to the contested cell is its move's delta.
-    onehot = nn.functional.one_hot(act, 5).float()
+    onehot = nn.functional.one_hot(act, NUM_ACTIONS).float()
     offset = ACTION_DELTA[act]
-    dist = torch.from_numpy(vec[:, 3])[idx].unsqueeze(-1)
+    dist = torch.from_numpy(vec[:, GOAL_BFS])[idx].unsqueeze(-1)
     stays = (act == 0).float().unsqueeze(-1)
     kind = nn.functional.one_hot(torch.from_numpy(sets.kind.astype(np.int64)), 2).float()
     kind = kind[:, None, :].expand(-1, MAX_SET, -1)

@@ -9,7 +9,7 @@ use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSo
 use dpcn_core::movingai::{read_map, read_scen};
 use dpcn_core::negotiate::{Mode, WinnerRule};
 use dpcn_core::rollout::{peak_rss_mb, run, RolloutOptions};
-use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
+use dpcn_core::world::{default_max_steps, BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
 
 /// The help text; the winner rules and modes come from the core's lists.
@@ -155,19 +155,6 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
         return Err(Error::config("--envs", 0, "must be at least 1"));
     }
     Ok(Some(a))
-}
-
-/// The default step limit of the paper: 256 below 100x100, 512 at 100x100, 1024 on the
-/// large benchmark maps.
-fn default_max_steps(height: usize, width: usize) -> u32 {
-    let side = height.max(width);
-    if side > 150 {
-        1024
-    } else if side >= 100 {
-        512
-    } else {
-        256
-    }
 }
 
 fn build_source(a: &Args, episodes: u64) -> Result<(InstanceSource, usize, usize)> {

@@ -82,6 +82,19 @@ impl WorldConfig {
     }
 }
 
+/// The paper's step limit T for a map: 256 below 100x100, 512 from 100 cells a side,
+/// 1024 above 150 (the large benchmark maps).
+pub fn default_max_steps(height: usize, width: usize) -> u32 {
+    let side = height.max(width);
+    if side > 150 {
+        1024
+    } else if side >= 100 {
+        512
+    } else {
+        256
+    }
+}
+
 /// Policies that run inside the core (headless rollouts, baselines, imitation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BuiltinPolicy {
