@@ -121,3 +121,20 @@ def test_errors_are_reported_not_raised(tmp_path):
     assert r.returncode == 2 and "missing.map" in r.stderr and "Traceback" not in r.stderr
     r = dpcn("rollout", "--fov", "4")
     assert r.returncode == 2 and "fov" in r.stderr
+
+
+def test_one_error_handler_for_every_command(tmp_path):
+    """cli.main turns user-facing errors of any command (core, evaluation, files) into one
+    line on stderr and exit code 2, never a traceback."""
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    wrong = tmp_path / "wrong.json"
+    wrong.write_text("{}")
+    for args, needle in [
+        (["plot", str(bad), "--out", str(tmp_path)], "not JSON"),
+        (["plot", str(wrong), "--out", str(tmp_path)], "not a dpcn eval result"),
+        (["eval", "--suite", "quick", "--settings", "no-such-setting", "--quiet"], "no-such"),
+    ]:
+        r = dpcn(*args)
+        assert r.returncode == 2, (args, r.stdout, r.stderr)
+        assert "error:" in r.stderr and needle in r.stderr and "Traceback" not in r.stderr

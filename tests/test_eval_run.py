@@ -88,7 +88,7 @@ def test_cli_refuses_pnse_without_a_network(capsys):
 
     rc = main(["eval", "--suite", "quick", "--policy", "greedy", "--winner", "pnse", "--quiet"])
     assert rc == 2
-    assert "hidden states" in capsys.readouterr().out
+    assert "hidden states" in capsys.readouterr().err  # the one handler: stderr
 
 
 def test_plot(tmp_path):

@@ -36,12 +36,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command. The one error handler of the CLI: a user-facing error (bad input
+    reported by the core, an evaluation error, a file that cannot be read or written)
+    becomes one line on stderr and exit code 2; anything else is a bug and keeps its
+    traceback."""
     args = build_parser().parse_args(argv)
     from dpcn import DpcnError
+    from dpcn.eval import EvalError
 
     try:
         return int(args.func(args) or 0)
-    except (DpcnError, OSError) as e:
+    except (DpcnError, EvalError, OSError) as e:
         print(f"dpcn {args.command}: error: {e}", file=sys.stderr)
         return 2
 

@@ -8,7 +8,6 @@ import time
 from typing import Any
 
 from dpcn import _core
-from dpcn.eval import EvalError
 from dpcn.eval.suites import SUITES
 
 WINNER_HELP = (
@@ -126,61 +125,57 @@ def run(args: argparse.Namespace) -> int:
     if not console.is_terminal:
         console = Console(width=200)  # logs and pipes: keep the wide table on one line
     args.policy, args.winner = default_planner(args.policy, args.winner)
-    try:
-        opt = RunOptions(
-            suite=args.suite,
-            seed=args.seed,
-            policy=args.policy,
-            winner=args.winner,
-            mode=args.mode,
-            threads=args.threads,
-            envs=args.envs,
-            sample=not args.argmax,
-            maps=args.maps,
-            pnse=args.pnse,
-        )
-        check_options(opt)
-        suite = get_suite(args.suite)
-        settings = select_settings(suite, parse_settings(args.settings), args.instances)
-        config: dict[str, Any] = {
-            "suite": suite.name,
-            "seed": args.seed,
-            "policy": args.policy,
-            "winner": args.winner,
-            "pnse": args.pnse,
-            "mode": args.mode,
-            "threads": args.threads,
-            "threads_used": None,
-            "envs": args.envs,
-            "sample": not args.argmax,
-            "fov": opt.fov,
-            "instances": args.instances,
-            "settings": parse_settings(args.settings),
-            "maps": args.maps,
-            "command": run_command(),
-            "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "versions": versions(),
-        }
-        records = []
-        t0 = time.perf_counter()
-        with Progress(
-            TextColumn("{task.description:<28}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=console,
-            disable=args.quiet,
-        ) as progress:
-            for s in settings:
-                rec = run_setting(s, opt, progress)
-                threads_used = rec.pop("threads_used", None)
-                if threads_used is not None:
-                    config["threads_used"] = threads_used
-                records.append(rec)
-        config["total_wall_s"] = time.perf_counter() - t0
-    except EvalError as e:
-        console.print(f"[red]error:[/red] {e}")
-        return 2
+    opt = RunOptions(
+        suite=args.suite,
+        seed=args.seed,
+        policy=args.policy,
+        winner=args.winner,
+        mode=args.mode,
+        threads=args.threads,
+        envs=args.envs,
+        sample=not args.argmax,
+        maps=args.maps,
+        pnse=args.pnse,
+    )
+    check_options(opt)
+    suite = get_suite(args.suite)
+    settings = select_settings(suite, parse_settings(args.settings), args.instances)
+    config: dict[str, Any] = {
+        "suite": suite.name,
+        "seed": args.seed,
+        "policy": args.policy,
+        "winner": args.winner,
+        "pnse": args.pnse,
+        "mode": args.mode,
+        "threads": args.threads,
+        "threads_used": None,
+        "envs": args.envs,
+        "sample": not args.argmax,
+        "fov": opt.fov,
+        "instances": args.instances,
+        "settings": parse_settings(args.settings),
+        "maps": args.maps,
+        "command": run_command(),
+        "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "versions": versions(),
+    }
+    records = []
+    t0 = time.perf_counter()
+    with Progress(
+        TextColumn("{task.description:<28}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        disable=args.quiet,
+    ) as progress:
+        for s in settings:
+            rec = run_setting(s, opt, progress)
+            threads_used = rec.pop("threads_used", None)
+            if threads_used is not None:
+                config["threads_used"] = threads_used
+            records.append(rec)
+    config["total_wall_s"] = time.perf_counter() - t0
     result = make_result(config, records)
     console.print(results_table(result))
     bt = benchmark_table(result)

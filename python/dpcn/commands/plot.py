@@ -26,14 +26,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dpcn.eval import EvalError
     from dpcn.eval.plot import plot_results
 
-    try:
-        files = plot_results(args.results, args.out)
-    except (EvalError, ValueError, OSError) as e:
-        print(f"error: {e}")
-        return 2
+    files = plot_results(args.results, args.out)
     for f in files:
         print(f"wrote {f}")
     return 0

@@ -149,7 +149,7 @@ def run_pnse(ns: argparse.Namespace) -> int:
 def run_curve(ns: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from dpcn.train.curve import main
+    from dpcn.eval.curve import main
 
     console = Console()
     rows = main(

@@ -6,7 +6,8 @@ Modules: `suites` (suites as data, instances as a pure function of suite, settin
 index and seed), `metrics` (pure functions over per-instance records), `runner`
 (drives `dpcn.env.DPCNEnv`), `results` (JSON, schema check, CSV), `report` (rich
 tables beside the paper's figures), `plot` (Figs. D1-D4), `export` (.map/.scen),
-`bench` (`dpcn bench env`).
+`bench` (`dpcn bench env`), `curve` (learning curves: checkpoints of a training run
+evaluated on fixed instances, `dpcn train curve`).
 """
 
 

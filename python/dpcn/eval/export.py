@@ -88,22 +88,17 @@ def export_command(args: Any) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from dpcn.eval import EvalError
     from dpcn.eval.suites import parse_settings
 
     console = Console()
-    try:
-        manifest = export_suite(
-            args.suite,
-            args.out,
-            settings=parse_settings(args.settings),
-            instances=args.instances,
-            seed=args.seed,
-            maps=args.maps,
-        )
-    except EvalError as e:
-        console.print(f"[red]error:[/red] {e}")
-        return 2
+    manifest = export_suite(
+        args.suite,
+        args.out,
+        settings=parse_settings(args.settings),
+        instances=args.instances,
+        seed=args.seed,
+        maps=args.maps,
+    )
     t = Table(title=f"suite {args.suite} (seed {args.seed}) -> {Path(args.out) / args.suite}")
     for col in ("setting", "agents", "size", "T", "instances"):
         t.add_column(col, justify="left" if col == "setting" else "right")

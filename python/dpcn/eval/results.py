@@ -82,11 +82,17 @@ def write_json(path: str | Path, result: dict[str, Any]) -> None:
 
 
 def load_json(path: str | Path) -> dict[str, Any]:
+    """Read and check an eval result; a file that is not one raises EvalError."""
+    from dpcn.eval import EvalError
+
     with open(path) as f:
-        result = json.load(f)
+        try:
+            result = json.load(f)
+        except json.JSONDecodeError as e:
+            raise EvalError(f"{path}: not JSON: {e}") from e
     errors = validate(result)
     if errors:
-        raise ValueError(f"{path}: not a dpcn eval result: " + "; ".join(errors[:5]))
+        raise EvalError(f"{path}: not a dpcn eval result: " + "; ".join(errors[:5]))
     return result
 
 
