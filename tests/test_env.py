@@ -196,3 +196,16 @@ def test_negotiate_by_name_is_one_core_call_equal_to_rounds_from_python(rule):
         assert ia["episodes"] == ib["episodes"]
         assert np.array_equal(a.positions(), b.positions())
     assert total > 0, "the scene should need decisions"
+
+
+def test_reset_seconds_counts_autoresets_and_restarts_at_reset():
+    env = DPCNEnv(EnvConfig(map="random:12x12:0.2", agents=4, envs=2, max_steps=3, seed=1))
+    env.reset()
+    first = env.reset_seconds()
+    assert first > 0  # the two initial loads
+    for _ in range(7):  # the step limit ends an episode every 3 steps: autoresets
+        env.greedy_probs()
+        env.step_fused()
+    assert env.reset_seconds() > first
+    env.reset()
+    assert env.reset_seconds() > 0

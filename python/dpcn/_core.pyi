@@ -321,6 +321,9 @@ class World:
         """Every agent's (row, col) into ``out`` i32 [A, 2]."""
     def goals(self, out: npt.NDArray[np.int32]) -> None:
         """Every agent's goal (row, col) into ``out`` i32 [A, 2]."""
+    def reset_seconds(self) -> float:
+        """Seconds all envs spent loading episodes since ``reset`` (auto-resets included;
+        summed over envs, so with several threads it exceeds the wall time they took)."""
     def active(self, out: npt.NDArray[np.uint8]) -> None:
         """1 for each env still running episodes, into ``out`` u8 [E]."""
     def instance(self, env: int) -> Instance:

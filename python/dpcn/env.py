@@ -324,6 +324,11 @@ class DPCNEnv:
         info = {"episodes": self.take_episodes(), "active": self.active}
         return self.obs, self.vec, self.rewards, self.dones, info
 
+    def reset_seconds(self) -> float:
+        """Seconds all envs spent loading episodes since ``reset``, auto-resets included
+        (summed over envs)."""
+        return self._world.reset_seconds()
+
     def take_episodes(self) -> list[dict[str, Any]]:
         """Episodes finished since the last call, as dicts (ordered by episode index)."""
         if not self._world.finished_count():

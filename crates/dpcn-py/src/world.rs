@@ -247,6 +247,11 @@ impl PyWorld {
         run(py, || w.goal_cells(out))
     }
 
+    /// Seconds all envs spent loading episodes since `reset` (auto-resets included).
+    fn reset_seconds(&self) -> f64 {
+        self.inner.reset_seconds()
+    }
+
     fn active(&self, out: &Bound<'_, PyAny>) -> PyResult<()> {
         let out = Buffers::new().output::<u8>(out, "out", &[self.e()])?;
         for (o, env) in out.iter_mut().zip(&self.inner.envs) {

@@ -6,10 +6,12 @@ probabilities from the core, negotiation round by round from Python (conflict_se
 built-in winners -> resolve), step with autoreset. ``--fused`` does a timestep in one
 core call instead (``step_fused``).
 
-Timing: ``reset()`` is timed apart; ``step_seconds`` covers everything else, including
-the autoresets that happen inside ``step`` (the Rust binary resets between waves, outside
-its step time, so its agent_steps_per_s excludes them; resets are a small share).
-``reset_ms_mean`` is the wall time of the initial ``reset()`` per env it started.
+Timing: ``reset()`` is timed apart; ``step_seconds`` is the step loop's wall time less
+the time the core spent in the autoresets inside ``step`` (as the Rust binary times its
+steps apart from its resets). The core reports reset time summed over envs; with several
+threads it is divided by the thread count before it is subtracted, so the Python figure
+is, if anything, understated. ``reset_ms_mean`` is the wall time of the initial
+``reset()`` per env it started.
 """
 
 from __future__ import annotations
@@ -124,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
     env.reset()
     reset_seconds = time.perf_counter() - t0
     started = int(env.active.sum())
+    loads_before = env.reset_seconds()
 
     records: list[dict[str, Any]] = []
     step_seconds = 0.0
@@ -152,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
                 records.extend(info["episodes"])
                 progress.update(task, completed=len(records))
 
+    autoreset = (env.reset_seconds() - loads_before) / max(env.threads, 1)
+    step_seconds = max(step_seconds - autoreset, 0.0)
     records.sort(key=lambda r: r["episode"])
     s = summarize(records)
     secs = max(step_seconds, 1e-12)

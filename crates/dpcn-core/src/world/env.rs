@@ -44,6 +44,8 @@ pub struct Env {
     pub finished: Vec<EpisodeRecord>,
     /// Seconds the last reset took.
     pub reset_seconds: f64,
+    /// Seconds spent in resets (`load`) since `World::reset`, auto-resets included.
+    pub reset_seconds_total: f64,
     /// Seconds this env spent stepping and resetting in a headless rollout, and its resets.
     pub rollout_seconds: (f64, f64, u64),
     intentions: Vec<u8>,
@@ -73,6 +75,7 @@ impl Env {
             record: EpisodeRecord::default(),
             finished: vec![],
             reset_seconds: 0.0,
+            reset_seconds_total: 0.0,
             rollout_seconds: (0.0, 0.0, 0),
             intentions: vec![0; agents],
             block: BlockScratch::default(),
@@ -98,6 +101,7 @@ impl Env {
         }
         self.load_instance(cfg, inst, seed, episode);
         self.reset_seconds = t0.elapsed().as_secs_f64();
+        self.reset_seconds_total += self.reset_seconds;
         Ok(())
     }
 

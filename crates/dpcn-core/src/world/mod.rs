@@ -225,6 +225,7 @@ impl World {
         let work = self.num_agents() * WORK_RESET_NS;
         for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
             env.finished.clear();
+            env.reset_seconds_total = 0.0;
             let g = env.index as u64;
             if total_episodes.is_some_and(|t| g >= t) {
                 env.active = false;
@@ -603,6 +604,12 @@ impl World {
                 Ok(())
             }
         })
+    }
+
+    /// Seconds all envs together spent loading episodes since `reset` (auto-resets
+    /// included): lets a caller time stepping apart from resets, as `rollout` does.
+    pub fn reset_seconds(&self) -> f64 {
+        self.envs.iter().map(|e| e.reset_seconds_total).sum()
     }
 
     /// How many finished episodes `take_episodes` would return now (cheap: lets a
