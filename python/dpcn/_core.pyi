@@ -191,6 +191,12 @@ class Source:
     def instances(instances: list[Instance]) -> Source:
         """A fixed list, cycled. Raises ConfigError (empty list, differing agent counts)."""
     @staticmethod
+    def build(map: str, scen: str | None, agents: int, count: int, seed: int) -> Source:
+        """The source of a run as the CLIs name it: a spec or a ``.map`` file, with an
+        optional ``.scen``; a ``.map`` without ``.scen`` gets ``count`` instances with
+        random agents from ``seed`` (as ``dpcn-rollout``). Raises ConfigError,
+        MapFormatError, OSError."""
+    @staticmethod
     def parse(spec: str, agents: int) -> Source:
         """``random:HxW:DENSITY``, ``random-independent:HxW:DENSITY`` or ``training``.
 

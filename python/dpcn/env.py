@@ -31,7 +31,6 @@ from dpcn._core import (
     MAX_SET,
     NUM_ACTIONS,
     VEC_LEN,
-    ConfigError,
     Instance,
     Source,
     World,
@@ -79,22 +78,14 @@ class EnvConfig:
 
 
 def build_sources(cfg: EnvConfig) -> list[Source]:
-    """One instance source per env, as ``dpcn-rollout`` builds them.
+    """One instance source per env, built by the core as ``dpcn-rollout`` builds it.
 
     A ``.map`` file without ``.scen`` gets random agents per episode: episode g draws them
     from the (cfg.seed, g) stream, exactly as the Rust binary does; the list holds
     ``cfg.episodes`` instances (``ENDLESS_MAP_INSTANCES`` when endless) and is cycled.
     """
-    if cfg.map.endswith(".map"):
-        if cfg.scen is not None:
-            src = Source.instances([Instance.from_files(cfg.map, cfg.scen, cfg.agents)])
-        else:
-            count = cfg.episodes if cfg.episodes is not None else ENDLESS_MAP_INSTANCES
-            src = Source.from_map(cfg.map, cfg.agents, count, cfg.seed)
-    else:
-        if cfg.scen is not None:
-            raise ConfigError(f"invalid config: scen = {cfg.scen}: needs map=FILE.map")
-        src = Source.parse(cfg.map, cfg.agents)
+    count = cfg.episodes if cfg.episodes is not None else ENDLESS_MAP_INSTANCES
+    src = Source.build(cfg.map, cfg.scen, cfg.agents, count, cfg.seed)
     return [src] * cfg.envs
 
 

@@ -194,6 +194,16 @@ const TRAINING_MAX_CELLS: usize = 40 * 40;
 
 impl InstanceSource {
     /// Agents per instance (a list: those of its first instance; 0 when empty).
+    /// (height, width) of the maps, when all maps of the source share one size
+    /// (None for the training sampler, whose sizes vary).
+    pub fn map_shape(&self) -> Option<(usize, usize)> {
+        match self {
+            InstanceSource::Random { height, width, .. } => Some((*height, *width)),
+            InstanceSource::Training { .. } => None,
+            InstanceSource::List(list) => list.first().map(|i| (i.grid.height, i.grid.width)),
+        }
+    }
+
     pub fn agents(&self) -> usize {
         match self {
             InstanceSource::Random { agents, .. } | InstanceSource::Training { agents } => *agents,
@@ -377,6 +387,43 @@ pub fn parse_source(spec: &str, agents: usize) -> Result<InstanceSource> {
     Ok(source)
 }
 
+/// The instance source of a run, as the CLIs name it: `map` is a source spec
+/// (`parse_source`) or a MovingAI `.map` file; `scen` the `.scen` with the starts and goals
+/// (its first `agents` rows; only with a `.map`). A `.map` without `.scen` gets `count`
+/// instances with random agents drawn from `seed` (`random_agents_list`). The one place
+/// that rule lives: `dpcn-rollout` and the Python env both call it.
+pub fn build_source(
+    map: &str,
+    scen: Option<&str>,
+    agents: usize,
+    count: u64,
+    seed: u64,
+) -> Result<InstanceSource> {
+    use std::path::Path;
+
+    use crate::movingai::{read_map, read_scen};
+    if map.ends_with(".map") {
+        let grid = Arc::new(read_map(Path::new(map))?);
+        return match scen {
+            Some(scen) => {
+                let entries = read_scen(Path::new(scen), &grid, Some(agents))?;
+                Ok(InstanceSource::List(Arc::new(vec![Instance::from_scen(
+                    grid, &entries,
+                )])))
+            }
+            None => random_agents_list(grid, agents, count, seed),
+        };
+    }
+    if let Some(scen) = scen {
+        return Err(Error::config(
+            "scen",
+            scen,
+            "needs map=FILE.map (--map FILE.map): a .scen belongs to a MovingAI map",
+        ));
+    }
+    parse_source(map, agents)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -431,6 +478,19 @@ mod tests {
         assert!(msg(inst(vec![0, 4], vec![2, 3])).contains("obstacle"));
         let e = msg(inst(vec![0, 1], vec![2, 2]));
         assert!(e.contains("`goals`[1]") && e.contains("agent 0"), "{e}");
+    }
+
+    #[test]
+    fn build_source_takes_specs_and_refuses_a_scen_without_a_map_file() {
+        let s = build_source("random:20x30:0.3", None, 5, 10, 0).unwrap();
+        assert_eq!((s.agents(), s.map_shape()), (5, Some((20, 30))));
+        assert_eq!(
+            build_source("training", None, 4, 1, 0).unwrap().map_shape(),
+            None
+        );
+        let e = build_source("random:8x8:0.1", Some("a.scen"), 2, 1, 0).unwrap_err();
+        assert!(e.to_string().contains("needs map=FILE.map"), "{e}");
+        assert!(build_source("nonsense", None, 2, 1, 0).is_err());
     }
 
     #[test]

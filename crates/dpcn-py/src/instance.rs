@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use dpcn_core::grid::{Cell, Grid};
-use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource};
+use dpcn_core::instance::{
+    build_source, parse_source, random_agents_list, Instance, InstanceSource,
+};
 use dpcn_core::mapgen::Placement;
 use dpcn_core::movingai::{read_map as core_read_map, read_scen, write_map, write_scen};
 use dpcn_core::Error;
@@ -272,6 +274,24 @@ impl PySource {
         checked(py, InstanceSource::List(Arc::new(list)))
     }
 
+    /// The source of a run as the CLIs name it (`dpcn_core::instance::build_source`):
+    /// a spec or a `.map` file, with an optional `.scen`; a `.map` without `.scen` gets
+    /// `count` instances with random agents from `seed`.
+    #[staticmethod]
+    #[pyo3(signature = (map, scen, agents, count, seed))]
+    fn build(
+        py: Python<'_>,
+        map: String,
+        scen: Option<String>,
+        agents: usize,
+        count: u64,
+        seed: u64,
+    ) -> PyResult<Self> {
+        run(py, || {
+            build_source(&map, scen.as_deref(), agents, count, seed).map(|inner| PySource { inner })
+        })
+    }
+
     #[staticmethod]
     fn parse(py: Python<'_>, spec: String, agents: usize) -> PyResult<Self> {
         run(py, || {
@@ -314,11 +334,7 @@ impl PySource {
     /// (height, width) of the maps, None for the training sampler (sizes vary).
     #[getter]
     fn map_shape(&self) -> Option<(usize, usize)> {
-        match &self.inner {
-            InstanceSource::Random { height, width, .. } => Some((*height, *width)),
-            InstanceSource::Training { .. } => None,
-            InstanceSource::List(list) => list.first().map(|i| (i.grid.height, i.grid.width)),
-        }
+        self.inner.map_shape()
     }
 
     fn __repr__(&self) -> String {

@@ -1,12 +1,9 @@
 //! dpcn-rollout: headless rollouts of the core with the built-in greedy policy and a
 //! fixed winner rule. Prints a short table, and with --json one final JSON line.
 
-use std::path::Path;
 use std::process::ExitCode;
-use std::sync::Arc;
 
-use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource};
-use dpcn_core::movingai::{read_map, read_scen};
+use dpcn_core::instance::build_source;
 use dpcn_core::negotiate::{Mode, WinnerRule};
 use dpcn_core::rollout::{peak_rss_mb, run, RolloutOptions};
 use dpcn_core::world::{default_max_steps, BuiltinPolicy, World, WorldConfig};
@@ -157,35 +154,6 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
     Ok(Some(a))
 }
 
-fn build_source(a: &Args, episodes: u64) -> Result<(InstanceSource, usize, usize)> {
-    if a.map.ends_with(".map") {
-        let grid = Arc::new(read_map(Path::new(&a.map))?);
-        let (h, w) = (grid.height, grid.width);
-        let list = match &a.scen {
-            Some(scen) => {
-                let entries = read_scen(Path::new(scen), &grid, Some(a.agents))?;
-                vec![Instance::from_scen(grid, &entries)]
-            }
-            None => return Ok((random_agents_list(grid, a.agents, episodes, a.seed)?, h, w)),
-        };
-        Ok((InstanceSource::List(Arc::new(list)), h, w))
-    } else {
-        if a.scen.is_some() {
-            return Err(Error::config(
-                "--scen",
-                a.scen.as_deref().unwrap_or(""),
-                "needs --map FILE.map",
-            ));
-        }
-        let src = parse_source(&a.map, a.agents)?;
-        let (h, w) = match &src {
-            InstanceSource::Random { height, width, .. } => (*height, *width),
-            _ => (40, 40),
-        };
-        Ok((src, h, w))
-    }
-}
-
 fn json_num(x: f64) -> String {
     if x.is_finite() {
         format!("{x}")
@@ -200,7 +168,8 @@ fn main_inner(argv: &[String]) -> Result<()> {
         return Ok(());
     };
     let episodes = a.episodes.unwrap_or(2 * a.envs as u64);
-    let (source, h, w) = build_source(&a, episodes)?;
+    let source = build_source(&a.map, a.scen.as_deref(), a.agents, episodes, a.seed)?;
+    let (h, w) = source.map_shape().unwrap_or((40, 40));
     let cfg = WorldConfig {
         fov: a.fov,
         max_steps: a.max_steps.unwrap_or_else(|| default_max_steps(h, w)),
