@@ -102,4 +102,4 @@ def test_resume_refuses_other_options(tmp_path):
     args = [a if a != "max-id" else "hr" for a in ARGS]
     r = dpcn(*args[:4], "1", *args[5:], "--json", str(part), "--resume")
     out, err = r.communicate(timeout=300)
-    assert r.returncode == 2 and "winner='max-id'" in out, out + err
+    assert r.returncode == 2 and "winner='max-id'" in err, out + err

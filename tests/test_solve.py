@@ -341,9 +341,9 @@ def test_eval_on_own_map_with_a_scen_glob(tmp_path):
 def test_eval_own_map_options_go_together(tmp_path, capsys):
     m = scen_files(tmp_path, [1])
     rc = main(["eval", "--map", str(m), "--agents", "4", "--quiet"])
-    assert rc == 2 and "go together" in capsys.readouterr().out
+    assert rc == 2 and "go together" in capsys.readouterr().err
     rc = main(["eval", "--map", str(m), "--scen", str(tmp_path / "nope-*.scen"), "--agents", "4"])
-    assert rc == 2 and "matches no file" in capsys.readouterr().out
+    assert rc == 2 and "matches no file" in capsys.readouterr().err
 
 
 def test_benchmark_loader_takes_even_scens_and_any_map(tmp_path):

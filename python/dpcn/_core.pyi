@@ -35,6 +35,17 @@ __all__ = [
     "VEC_LEN",
     "NUM_ACTIONS",
     "MAX_SET",
+    "EPISODE_FIELDS",
+    "SUMMARY_FIELDS",
+    "OBS_CHANNEL_NAMES",
+    "VEC_FIELD_NAMES",
+    "ACTION_DELTAS",
+    "default_max_steps",
+    "WINNER_RULES",
+    "FIXED_WINNER_RULES",
+    "WINNER_HELP",
+    "MODES",
+    "MODE_HELP",
     "__version__",
 ]
 
@@ -46,6 +57,35 @@ NUM_ACTIONS: int
 """Actions: 0 stay, 1 up, 2 down, 3 left, 4 right."""
 MAX_SET: int
 """Most members of a conflict set (5)."""
+EPISODE_FIELDS: list[str]
+"""Columns of ``World.take_episodes``, in order (the core's episode record)."""
+OBS_CHANNEL_NAMES: list[str]
+"""Observation channels in buffer order: agents, own_goal, other_goals, obstacles,
+heuristic_up, heuristic_down, heuristic_left, heuristic_right."""
+VEC_FIELD_NAMES: list[str]
+"""Fields of v_i in buffer order (``goal_dir_row`` ... ``on_goal``; ``goal_bfs`` is the
+shortest-path distance / (height + width))."""
+ACTION_DELTAS: list[tuple[int, int]]
+"""(row, col) offset of each action: stay, up, down, left, right."""
+
+def default_max_steps(height: int, width: int) -> int:
+    """The paper's step limit T: 256, 512 from 100 cells a side, 1024 above 150."""
+
+WINNER_RULES: list[str]
+"""Every winner rule (``pnse``, ``max-id``, ``hr``, ``random``): the core's one list,
+read by the CLI choices, the result schema and help texts."""
+FIXED_WINNER_RULES: list[str]
+"""The rules the core decides alone (all but ``pnse``)."""
+WINNER_HELP: dict[str, str]
+"""One help line per winner rule."""
+MODES: list[str]
+"""Negotiation modes (``train``: losers stay; ``test``: losers re-sample)."""
+MODE_HELP: dict[str, str]
+"""One help line per mode."""
+SUMMARY_FIELDS: list[str]
+"""Summary keys (the eval names: ``sr``, ``el``, ``tm``, ``rounds_per_step``, ...) that
+``dpcn-rollout --json``, ``dpcn rollout --json`` and ``dpcn eval`` report; ``dpcn eval``
+adds ``et``."""
 __version__: str
 
 _Path = str | PathLike[str]
@@ -174,6 +214,12 @@ class Source:
     def instances(instances: list[Instance]) -> Source:
         """A fixed list, cycled. Raises ConfigError (empty list, differing agent counts)."""
     @staticmethod
+    def build(map: str, scen: str | None, agents: int, count: int, seed: int) -> Source:
+        """The source of a run as the CLIs name it: a spec or a ``.map`` file, with an
+        optional ``.scen``; a ``.map`` without ``.scen`` gets ``count`` instances with
+        random agents from ``seed`` (as ``dpcn-rollout``). Raises ConfigError,
+        MapFormatError, OSError."""
+    @staticmethod
     def parse(spec: str, agents: int) -> Source:
         """``random:HxW:DENSITY``, ``random-independent:HxW:DENSITY`` or ``training``.
 
@@ -260,8 +306,10 @@ class World:
         Raises:
             ShapeError: a winner outside its set's members (names ``winners`` and the set).
         """
-    def negotiate(self, rule: str) -> None:
-        """The whole negotiation with a fixed rule in every active env."""
+    def negotiate(self, rule: str) -> int:
+        """The whole negotiation with a fixed rule in every active env; returns the
+        decision rounds of the env that needed most (what driving it round by round
+        takes)."""
     def step(
         self,
         rewards: npt.NDArray[np.float32] | None,
@@ -302,6 +350,9 @@ class World:
         """Every agent's (row, col) into ``out`` i32 [A, 2]."""
     def goals(self, out: npt.NDArray[np.int32]) -> None:
         """Every agent's goal (row, col) into ``out`` i32 [A, 2]."""
+    def reset_seconds(self) -> float:
+        """Seconds all envs spent loading episodes since ``reset`` (auto-resets included;
+        summed over envs, so with several threads it exceeds the wall time they took)."""
     def active(self, out: npt.NDArray[np.uint8]) -> None:
         """1 for each env still running episodes, into ``out`` u8 [E]."""
     def instance(self, env: int) -> Instance:

@@ -39,13 +39,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command. The one error handler of the CLI: a user-facing error (bad input
+    reported by the core, an evaluation error, a file that cannot be read or written)
+    becomes one line on stderr and exit code 2; anything else is a bug and keeps its
+    traceback."""
     args = build_parser().parse_args(argv)
     from dpcn import DpcnError
+    from dpcn.eval import EvalError
     from dpcn.nets.checkpoint import CheckpointError
 
     try:
         return int(args.func(args) or 0)
-    except (DpcnError, CheckpointError, OSError) as e:
+    except (DpcnError, CheckpointError, EvalError, OSError) as e:
         print(f"dpcn {args.command}: error: {e}", file=sys.stderr)
         return 2
 

@@ -31,12 +31,12 @@ from dpcn._core import (
     MAX_SET,
     NUM_ACTIONS,
     VEC_LEN,
-    ConfigError,
     Instance,
     ShapeError,
     Source,
     World,
     check_sizes,
+    default_max_steps,
 )
 
 if TYPE_CHECKING:
@@ -79,14 +79,8 @@ class EnvConfig:
     """episode budget over all envs; None = endless (as in training)"""
 
 
-def default_max_steps(height: int, width: int) -> int:
-    """The paper's step limit: 256 below 100x100, 512 from 100, 1024 above 150 a side."""
-    side = max(height, width)
-    return 1024 if side > 150 else 512 if side >= 100 else 256
-
-
 def build_sources(cfg: EnvConfig) -> list[Source]:
-    """One instance source per env, as ``dpcn-rollout`` builds them.
+    """One instance source per env, built by the core as ``dpcn-rollout`` builds it.
 
     A ``.map`` file without ``.scen`` gets random agents per episode: episode g draws them
     from the (cfg.seed, g) stream, exactly as the Rust binary does; the list holds
@@ -94,16 +88,8 @@ def build_sources(cfg: EnvConfig) -> list[Source]:
     """
     # Before `[src] * cfg.envs` or any instance is sized from these.
     check_sizes(cfg.envs, cfg.agents, cfg.fov)
-    if cfg.map.endswith(".map"):
-        if cfg.scen is not None:
-            src = Source.instances([Instance.from_files(cfg.map, cfg.scen, cfg.agents)])
-        else:
-            count = cfg.episodes if cfg.episodes is not None else ENDLESS_MAP_INSTANCES
-            src = Source.from_map(cfg.map, cfg.agents, count, cfg.seed)
-    else:
-        if cfg.scen is not None:
-            raise ConfigError(f"invalid config: scen = {cfg.scen}: needs map=FILE.map")
-        src = Source.parse(cfg.map, cfg.agents)
+    count = cfg.episodes if cfg.episodes is not None else ENDLESS_MAP_INSTANCES
+    src = Source.build(cfg.map, cfg.scen, cfg.agents, count, cfg.seed)
     return [src] * cfg.envs
 
 
@@ -301,16 +287,16 @@ class DPCNEnv:
         results equal the Rust-only path) or a callable mapping ``ConflictSets`` to n
         member indices (e.g. PNSE). Returns the number of decision rounds.
         """
+        if isinstance(rule, str):
+            # One core call, same result as the rounds below with the core's winners.
+            return self._world.negotiate(rule)
         rounds = 0
         while True:
             sets = self.conflict_sets()
             if sets.n == 0:
                 return rounds
             w = self.winners[: sets.n]
-            if isinstance(rule, str):
-                self._world.builtin_winners(rule, w)
-            else:
-                w[...] = checked_winners(rule(sets), sets)
+            w[...] = checked_winners(rule(sets), sets)
             self._world.resolve(w)
             rounds += 1
 
@@ -368,6 +354,11 @@ class DPCNEnv:
         self._world.active(self.active)
         info = {"episodes": self.take_episodes(), "active": self.active}
         return self.obs, self.vec, self.rewards, self.dones, info
+
+    def reset_seconds(self) -> float:
+        """Seconds all envs spent loading episodes since ``reset``, auto-resets included
+        (summed over envs)."""
+        return self._world.reset_seconds()
 
     def take_episodes(self) -> list[dict[str, Any]]:
         """Episodes finished since the last call, as dicts (ordered by episode index)."""

@@ -11,8 +11,9 @@ pub mod dist; // BFS distance fields and heuristic bits
 pub mod error; // the one Error type, with file/line/field context
 pub mod expert; // PIBT expert planner for imitation learning
 pub mod grid; // Grid, Cell, Action (DESIGN §2 conventions)
-pub mod instance; // random maps, training sampler, instances, instance sources
+pub mod instance; // instances, random agents, instance sources
 pub mod limits; // upper bounds on every buffer-sizing value (fov, envs, agents, cells)
+pub mod mapgen; // random and training maps, connected free space
 pub mod metrics; // per-episode records and the feasibility checker
 pub mod movingai; // .map/.scen parsing and writing: the only coordinate conversion
 pub mod negotiate; // conflict sets, winner rules, the round state machine (appendix B)
@@ -22,8 +23,9 @@ pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)
 pub mod rollout; // headless rollouts (used by the dpcn-rollout binary)
+pub mod state; // one env's state, and the borrowed View the rules read
 pub mod structured; // structured training maps: rooms, mazes, warehouse shelving, chokepoints
-pub mod world; // the batched world: many envs, rayon over envs
+pub mod world; // the batched world: one env's episode, the parallel scheduler, the batch API
 
 pub use error::{Error, Result};
 pub use grid::{Action, Cell, Grid};

@@ -10,7 +10,7 @@
 
 use crate::error::{Error, Result};
 use crate::grid::Grid;
-use crate::instance::connect_free_space;
+use crate::mapgen::connect_free_space;
 use crate::rng::Rng;
 
 /// The structured map families.
@@ -298,7 +298,7 @@ fn chokepoints(g: &mut Grid, rng: &mut Rng) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::instance::largest_component;
+    use crate::mapgen::largest_component;
 
     fn connected(g: &Grid) -> bool {
         largest_component(g).len() == g.free_cells()

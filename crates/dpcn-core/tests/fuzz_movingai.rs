@@ -3,7 +3,8 @@
 //! `Ok` or an `Err`, never a panic or an abort. The case count is set by
 //! `DPCN_FUZZ_CASES` (default 100,000; CI runs the default).
 
-use dpcn_core::movingai::{parse_ascii, parse_map, parse_scen};
+use dpcn_core::grid::parse_ascii;
+use dpcn_core::movingai::{parse_map, parse_scen};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, TestRunner};
 

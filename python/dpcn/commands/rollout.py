@@ -6,10 +6,12 @@ probabilities from the core, negotiation round by round from Python (conflict_se
 built-in winners -> resolve), step with autoreset. ``--fused`` does a timestep in one
 core call instead (``step_fused``).
 
-Timing: ``reset()`` is timed apart; ``step_seconds`` covers everything else, including
-the autoresets that happen inside ``step`` (the Rust binary resets between waves, outside
-its step time, so its agent_steps_per_s excludes them; resets are a small share).
-``reset_ms_mean`` is the wall time of the initial ``reset()`` per env it started.
+Timing: ``reset()`` is timed apart; ``step_seconds`` is the step loop's wall time less
+the time the core spent in the autoresets inside ``step`` (as the Rust binary times its
+steps apart from its resets). The core reports reset time summed over envs; with several
+threads it is divided by the thread count before it is subtracted, so the Python figure
+is, if anything, understated. ``reset_ms_mean`` is the wall time of the initial
+``reset()`` per env it started.
 """
 
 from __future__ import annotations
@@ -22,10 +24,9 @@ import sys
 import time
 from typing import Any
 
+from dpcn._core import FIXED_WINNER_RULES, MODE_HELP, MODES, SUMMARY_FIELDS, WINNER_HELP
 from dpcn.env import DPCNEnv, EnvConfig
-from dpcn.metrics import summarize
-
-WINNERS = ["max-id", "hr", "random"]
+from dpcn.eval.metrics import summarize
 
 
 def add_parser(subparsers: Any) -> None:
@@ -64,12 +65,17 @@ def add_parser(subparsers: Any) -> None:
         "--policy", default="greedy", choices=["greedy"], help="intention policy (only greedy)"
     )
     p.add_argument("--eps", type=float, default=0.05, help="greedy's share of random actions")
-    p.add_argument("--winner", default="max-id", choices=WINNERS, help="winner rule")
+    p.add_argument(
+        "--winner",
+        default="max-id",
+        choices=FIXED_WINNER_RULES,
+        help="winner rule: " + "; ".join(f"{k}: {WINNER_HELP[k]}" for k in FIXED_WINNER_RULES),
+    )
     p.add_argument(
         "--mode",
         default="test",
-        choices=["train", "test"],
-        help="train: losers stay; test: losers re-sample",
+        choices=MODES,
+        help="; ".join(f"{k}: {v}" for k, v in MODE_HELP.items()),
     )
     p.add_argument(
         "--max-rounds", type=int, default=16, help="negotiation rounds per timestep before fallback"
@@ -120,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
     env.reset()
     reset_seconds = time.perf_counter() - t0
     started = int(env.active.sum())
+    loads_before = env.reset_seconds()
 
     records: list[dict[str, Any]] = []
     step_seconds = 0.0
@@ -148,26 +155,21 @@ def run(args: argparse.Namespace) -> int:
                 records.extend(info["episodes"])
                 progress.update(task, completed=len(records))
 
+    autoreset = (env.reset_seconds() - loads_before) / max(env.threads, 1)
+    step_seconds = max(step_seconds - autoreset, 0.0)
     records.sort(key=lambda r: r["episode"])
     s = summarize(records)
     secs = max(step_seconds, 1e-12)
-    out = {
+    # The summary under the core's keys (the eval names; `et` is dpcn eval's alone), in
+    # the order of dpcn-rollout --json.
+    out: dict[str, Any] = {
         "agent_steps_per_s": s["agent_steps"] / secs,
-        "env_steps_per_s": s["env_steps"] / secs,
-        "success_rate": s["success_rate"],
-        "mean_el": s["mean_el"],
-        "mean_tm": s["mean_tm"],
-        "collisions": s["collisions"],
-        "mean_rounds": s["mean_rounds"],
-        "conflict_sets_per_step": s["conflict_sets_per_step"],
-        "fallbacks_per_step": s["fallbacks_per_step"],
+        "env_steps_per_s": s["steps"] / secs,
+        **{k: s[k] for k in SUMMARY_FIELDS},
         "threads": env.threads,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "reset_ms_mean": reset_seconds / max(started, 1) * 1e3,
         "step_seconds": step_seconds,
-        "episodes": s["episodes"],
-        "agent_steps": s["agent_steps"],
-        "env_steps": s["env_steps"],
         "agents": args.agents,
         "envs": args.envs,
         "map": args.map,
@@ -189,17 +191,21 @@ def run(args: argparse.Namespace) -> int:
     fmt = {
         "agent_steps_per_s": "{:,.0f}",
         "env_steps_per_s": "{:,.0f}",
-        "success_rate": "{:.3f}",
-        "mean_el": "{:.2f}",
-        "mean_tm": "{:.1f}",
-        "mean_rounds": "{:.4f}",
+        "sr": "{:.3f}",
+        "el": "{:.2f}",
+        "el_std": "{:.2f}",
+        "tm": "{:.1f}",
+        "tm_std": "{:.1f}",
+        "rounds_per_step": "{:.4f}",
+        "decisions_per_step": "{:.4f}",
+        "resamples_per_step": "{:.4f}",
         "conflict_sets_per_step": "{:.4f}",
         "fallbacks_per_step": "{:.5f}",
         "peak_rss_mb": "{:.1f}",
         "reset_ms_mean": "{:.3f}",
         "step_seconds": "{:.3f}",
     }
-    for key in list(out)[:16] + ["mode", "winner", "max_steps", "fov", "seed"]:
+    for key in [k for k in out if k not in ("map", "agents", "envs")]:
         v = out[key]
         table.add_row(key, fmt.get(key, "{}").format(v) if v is not None else "-")
     Console().print(table)

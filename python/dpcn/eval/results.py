@@ -92,11 +92,17 @@ def write_json(path: str | Path, result: dict[str, Any]) -> None:
 
 
 def load_json(path: str | Path) -> dict[str, Any]:
+    """Read and check an eval result; a file that is not one raises EvalError."""
+    from dpcn.eval import EvalError
+
     with open(path) as f:
-        result = json.load(f)
+        try:
+            result = json.load(f)
+        except json.JSONDecodeError as e:
+            raise EvalError(f"{path}: not JSON: {e}") from e
     errors = validate(result)
     if errors:
-        raise ValueError(f"{path}: not a dpcn eval result: " + "; ".join(errors[:5]))
+        raise EvalError(f"{path}: not a dpcn eval result: " + "; ".join(errors[:5]))
     return result
 
 
@@ -113,9 +119,54 @@ _TYPES = {
 }
 
 
+def _summary_property(key: str) -> dict[str, Any]:
+    if key == "sr":
+        return {"type": "number", "minimum": 0, "maximum": 1}
+    if key in ("el", "el_std", "tm", "tm_std", "et", "el_lb", "soc_lb", "soc", "el_over_lb"):
+        return {"type": ["number", "null"], "minimum": 0}
+    if key.endswith("_per_step"):
+        return {"type": "number", "minimum": 0}
+    return {"type": "integer", "minimum": 0}
+
+
+def _record_property(field: str) -> dict[str, Any]:
+    if field == "solved":
+        return {"type": "boolean"}
+    if field == "agents":
+        return {"type": "integer", "minimum": 1}
+    if field == "et":
+        return {"type": "number", "minimum": 0}
+    return {"type": "integer", "minimum": 0}
+
+
+def derive_schema(schema: dict[str, Any]) -> dict[str, Any]:
+    """`schema` with its metric parts derived from the one definition of the names: the
+    summary keys (`metrics.SUMMARY_KEYS`, from the core) of each setting and the fields of
+    each per-instance record (`metrics.RECORD_FIELDS`, from the core's episode record, plus
+    `index` and `et`) are required, with their types. schema.json itself must already
+    agree (a test checks), so tools that read the file see the same."""
+    from dpcn._core import MODES, WINNER_RULES
+    from dpcn.eval.metrics import RECORD_FIELDS, SUMMARY_KEYS
+
+    out = json.loads(json.dumps(schema))
+    config = out["properties"]["config"]["properties"]
+    config["winner"]["enum"] = list(WINNER_RULES)
+    config["mode"]["enum"] = list(MODES)
+    setting = out["properties"]["settings"]["items"]
+    record = setting["properties"]["per_instance"]["items"]
+    for part, keys, prop in (
+        (setting, SUMMARY_KEYS, _summary_property),
+        (record, ("index", *RECORD_FIELDS, "et"), _record_property),
+    ):
+        part["required"] += [k for k in keys if k not in part["required"]]
+        for k in keys:
+            part["properties"][k] = prop(k)
+    return out
+
+
 def load_schema() -> dict[str, Any]:
     with open(SCHEMA_PATH) as f:
-        return json.load(f)
+        return derive_schema(json.load(f))
 
 
 def validate(value: Any, schema: dict[str, Any] | None = None) -> list[str]:

@@ -25,32 +25,22 @@ from typing import Any
 
 import numpy as np
 
+from dpcn._core import MODES as CORE_MODES
+from dpcn._core import WINNER_RULES
 from dpcn.eval import EvalError
-from dpcn.eval.metrics import summarize
+from dpcn.eval.metrics import RECORD_FIELDS, summarize
 from dpcn.eval.paper import reference
 from dpcn.eval.suites import Setting, build_instances, core_seed, instance_files
 
-WINNERS = ("pnse", "max-id", "hr", "random")
+WINNERS = tuple(WINNER_RULES)  # the core's list
 DEFAULT_WINNER = "max-id"
-MODES = ("test", "train")
+MODES = tuple(CORE_MODES)
 ENGINES = ("auto", "torch", "native")
 ENGINE_HELP = (
     "who runs the learned planner: native (the whole timestep in Rust, PNSE included; "
     "needs .safetensors weights beside the checkpoints, see `dpcn export-weights`), torch "
     "(PyTorch from Python), or auto (native where the weights exist: the shipped "
     "checkpoints have them) (default: auto)"
-)
-RECORD_FIELDS = (
-    "solved",
-    "steps",
-    "moves",
-    "collisions",
-    "conflict_sets",
-    "decisions",
-    "rounds",
-    "resamples",
-    "fallbacks",
-    "agents",
 )
 
 

@@ -3,17 +3,28 @@
 
 use std::path::Path;
 use std::process::ExitCode;
-use std::sync::Arc;
 
-use dpcn_core::instance::{parse_source, random_agents_list, Instance, InstanceSource};
+use dpcn_core::instance::build_source;
 use dpcn_core::movingai::{read_map, read_scen, scen_map_mismatch};
 use dpcn_core::negotiate::{Mode, WinnerRule};
 use dpcn_core::rollout::{peak_rss_mb, run, RolloutOptions};
-use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
+use dpcn_core::world::{default_max_steps, BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
 
-const HELP: &str = "\
-dpcn-rollout: run DPCN's engine headless (greedy policy, fixed winner rule)
+/// The help text; the winner rules and modes come from the core's lists.
+fn help() -> String {
+    let rules: Vec<String> = WinnerRule::ALL
+        .iter()
+        .filter(|r| r.is_fixed())
+        .map(|r| format!("                     {:<8} {}\n", r.name(), r.help()))
+        .collect();
+    let modes: Vec<String> = Mode::ALL
+        .iter()
+        .map(|m| format!("                     {:<8} {}\n", m.name(), m.help()))
+        .collect();
+    format!(
+        "\
+dpcn-rollout: run DPCN's engine headless (built-in policy, fixed winner rule)
 
 USAGE: dpcn-rollout [OPTIONS]
 
@@ -28,17 +39,22 @@ USAGE: dpcn-rollout [OPTIONS]
   --max-steps T      step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]
   --fov F            field of view, odd [default: 3]
   --threads J        worker threads, 0 = one per core [default: 0]
-  --policy P         greedy | expert (PIBT, the imitation teacher) [default: greedy]
+  --policy P         greedy | expert (PIBT, the imitation teacher) | random (uniform
+                     over the five actions) [default: greedy]
   --eps X            greedy's share of random actions [default: 0.05]
-  --winner RULE      max-id | hr | random [default: max-id]
-  --mode MODE        train (losers stay) | test (losers re-sample) [default: test]
-  --max-rounds R     negotiation rounds per timestep before the fallback [default: 16]
+  --winner RULE      winner rule of a conflict set [default: max-id]
+{}  --mode MODE        [default: test]
+{}  --max-rounds R     negotiation rounds per timestep before the fallback [default: 16]
   --seed S           seed [default: 0]
   --no-observe       skip building observations
   --argmax           take argmax intentions instead of sampling
   --json             print one final line of JSON
   -h, --help         this help
-";
+",
+        rules.concat(),
+        modes.concat()
+    )
+}
 
 struct Args {
     map: String,
@@ -124,10 +140,10 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
         return Err(Error::config(
             "--policy",
             &a.policy,
-            "headless runs take greedy or expert (PIBT); learned policies run through the Python package",
+            "headless runs take greedy, expert (PIBT) or random; learned policies run through the Python package",
         ));
     }
-    if a.winner == WinnerRule::Pnse {
+    if !a.winner.is_fixed() {
         return Err(Error::config(
             "--winner",
             "pnse",
@@ -140,51 +156,6 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
     Ok(Some(a))
 }
 
-/// The default step limit of the paper: 256 below 100x100, 512 at 100x100, 1024 on the
-/// large benchmark maps.
-fn default_max_steps(height: usize, width: usize) -> u32 {
-    let side = height.max(width);
-    if side > 150 {
-        1024
-    } else if side >= 100 {
-        512
-    } else {
-        256
-    }
-}
-
-fn build_source(a: &Args, episodes: u64) -> Result<(InstanceSource, usize, usize)> {
-    if a.map.ends_with(".map") {
-        let grid = Arc::new(read_map(Path::new(&a.map))?);
-        let (h, w) = (grid.height, grid.width);
-        let list = match &a.scen {
-            Some(scen) => {
-                let entries = read_scen(Path::new(scen), &grid, Some(a.agents))?;
-                if let Some(msg) = scen_map_mismatch(&entries, Path::new(&a.map)) {
-                    eprintln!("dpcn-rollout: warning: {scen}: {msg}");
-                }
-                vec![Instance::from_scen(grid, &entries)]
-            }
-            None => return Ok((random_agents_list(grid, a.agents, episodes, a.seed)?, h, w)),
-        };
-        Ok((InstanceSource::List(Arc::new(list)), h, w))
-    } else {
-        if a.scen.is_some() {
-            return Err(Error::config(
-                "--scen",
-                a.scen.as_deref().unwrap_or(""),
-                "needs --map FILE.map",
-            ));
-        }
-        let src = parse_source(&a.map, a.agents)?;
-        let (h, w) = match &src {
-            InstanceSource::Random { height, width, .. } => (*height, *width),
-            _ => (40, 40),
-        };
-        Ok((src, h, w))
-    }
-}
-
 fn json_num(x: f64) -> String {
     if x.is_finite() {
         format!("{x}")
@@ -195,7 +166,7 @@ fn json_num(x: f64) -> String {
 
 fn main_inner(argv: &[String]) -> Result<()> {
     let Some(a) = parse_args(argv)? else {
-        print!("{HELP}");
+        print!("{}", help());
         return Ok(());
     };
     // Bound every size before anything is allocated from it.
@@ -203,7 +174,16 @@ fn main_inner(argv: &[String]) -> Result<()> {
     dpcn_core::limits::check_fov(a.fov)?;
     dpcn_core::limits::check_agents(a.agents, a.envs, a.fov)?;
     let episodes = a.episodes.unwrap_or(2 * a.envs as u64);
-    let (source, h, w) = build_source(&a, episodes)?;
+    let source = build_source(&a.map, a.scen.as_deref(), a.agents, episodes, a.seed)?;
+    if let (Some(scen), true) = (&a.scen, a.map.ends_with(".map")) {
+        // a warning, not an error: scens are often moved or renamed beside their maps
+        let grid = read_map(Path::new(&a.map))?;
+        let entries = read_scen(Path::new(scen), &grid, Some(a.agents))?;
+        if let Some(msg) = scen_map_mismatch(&entries, Path::new(&a.map)) {
+            eprintln!("dpcn-rollout: warning: {scen}: {msg}");
+        }
+    }
+    let (h, w) = source.map_shape().unwrap_or((40, 40));
     let cfg = WorldConfig {
         fov: a.fov,
         max_steps: a.max_steps.unwrap_or_else(|| default_max_steps(h, w)),
@@ -245,23 +225,52 @@ fn main_inner(argv: &[String]) -> Result<()> {
         "  agent_steps_per_s {:>14.0}   env_steps_per_s {:>12.0}",
         res.agent_steps_per_s, res.env_steps_per_s
     );
+    let f = |x: Option<f64>, p: usize| x.map_or("-".into(), |x| format!("{x:.p$}"));
     println!(
-        "  success_rate {:.3}   mean_el {:.2}   mean_tm {:.1}   collisions {}",
-        s.success_rate, s.mean_el, s.mean_tm, s.collisions
+        "  sr {:.3}   el {}   tm {}   collisions {}",
+        s.sr,
+        f(s.el, 2),
+        f(s.tm, 1),
+        s.collisions
     );
     println!(
-        "  mean_rounds {:.4}   conflict_sets_per_step {:.4}   fallbacks_per_step {:.5}",
-        s.mean_rounds, s.conflict_sets_per_step, s.fallbacks_per_step
+        "  rounds_per_step {:.4}   conflict_sets_per_step {:.4}   fallbacks_per_step {:.5}",
+        s.rounds_per_step(),
+        s.conflict_sets_per_step(),
+        s.fallbacks_per_step()
     );
     println!(
         "  reset_ms_mean {:.3}   step_seconds {:.3}   peak_rss_mb {:.1}",
         res.reset_ms_mean, res.step_seconds, rss
     );
     if a.json {
-        println!(
-            "{{\"agent_steps_per_s\": {}, \"env_steps_per_s\": {}, \"success_rate\": {}, \"mean_el\": {}, \"mean_tm\": {}, \"collisions\": {}, \"mean_rounds\": {}, \"conflict_sets_per_step\": {}, \"fallbacks_per_step\": {}, \"threads\": {}, \"peak_rss_mb\": {}, \"reset_ms_mean\": {}, \"step_seconds\": {}, \"episodes\": {}, \"agent_steps\": {}, \"env_steps\": {}, \"agents\": {}, \"envs\": {}, \"map\": \"{}\", \"mode\": \"{}\", \"winner\": \"{}\", \"policy\": \"{}\", \"max_steps\": {}, \"fov\": {}, \"seed\": {}, \"observe\": {}}}",
-            json_num(res.agent_steps_per_s), json_num(res.env_steps_per_s), json_num(s.success_rate), json_num(s.mean_el), json_num(s.mean_tm), s.collisions, json_num(s.mean_rounds), json_num(s.conflict_sets_per_step), json_num(s.fallbacks_per_step), world.threads(), json_num(rss), json_num(res.reset_ms_mean), json_num(res.step_seconds), s.episodes, s.agent_steps, s.env_steps, a.agents, a.envs, a.map.replace('\\', "\\\\").replace('"', "\\\""), a.mode.name(), a.winner.name(), a.policy, cfg.max_steps, cfg.fov, a.seed, a.observe
-        );
+        // Summary keys first (the eval names, as `dpcn rollout --json`), then the run's.
+        let mut out: Vec<(String, String)> = vec![
+            ("agent_steps_per_s".into(), json_num(res.agent_steps_per_s)),
+            ("env_steps_per_s".into(), json_num(res.env_steps_per_s)),
+        ];
+        for (k, v) in s.fields() {
+            out.push((k, v.map_or("null".into(), json_num)));
+        }
+        let text = |v: &str| format!("\"{}\"", v.replace('\\', "\\\\").replace('"', "\\\""));
+        out.extend([
+            ("threads".into(), world.threads().to_string()),
+            ("peak_rss_mb".into(), json_num(rss)),
+            ("reset_ms_mean".into(), json_num(res.reset_ms_mean)),
+            ("step_seconds".into(), json_num(res.step_seconds)),
+            ("agents".into(), a.agents.to_string()),
+            ("envs".into(), a.envs.to_string()),
+            ("map".into(), text(&a.map)),
+            ("mode".into(), text(a.mode.name())),
+            ("winner".into(), text(a.winner.name())),
+            ("policy".into(), text(&a.policy)),
+            ("max_steps".into(), cfg.max_steps.to_string()),
+            ("fov".into(), cfg.fov.to_string()),
+            ("seed".into(), a.seed.to_string()),
+            ("observe".into(), a.observe.to_string()),
+        ]);
+        let body: Vec<String> = out.iter().map(|(k, v)| format!("\"{k}\": {v}")).collect();
+        println!("{{{}}}", body.join(", "));
     }
     Ok(())
 }

@@ -15,7 +15,7 @@ use crate::error::{Error, Result};
 use crate::grid::NUM_ACTIONS;
 use crate::negotiate::WinnerRule;
 use crate::obs::VEC_LEN;
-use crate::world::{advance, World};
+use crate::world::World;
 
 /// Where PNSE reads the normalized shortest-path distance in v_i.
 const VEC_DIST: usize = 3;
@@ -167,11 +167,13 @@ impl NativePlanner {
                     }
                     env.apply_winners(cfg, &s.winners)?;
                 },
-                None => env.negotiate(cfg, rule),
+                None => {
+                    env.negotiate(cfg, rule);
+                }
             }
             if env.execute(cfg, None)? {
                 s.done = true;
-                advance(env, cfg, seed, stride, total)?;
+                env.advance(cfg, seed, stride, total)?;
             }
             Ok(())
         })?;
