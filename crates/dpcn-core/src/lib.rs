@@ -12,6 +12,7 @@ pub mod error; // the one Error type, with file/line/field context
 pub mod expert; // PIBT expert planner for imitation learning
 pub mod grid; // Grid, Cell, Action (DESIGN §2 conventions)
 pub mod instance; // random maps, training sampler, instances, instance sources
+pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator
 pub mod metrics; // per-episode records and the feasibility checker
 pub mod movingai; // .map/.scen parsing and writing: the only coordinate conversion
 pub mod negotiate; // conflict sets, winner rules, the round state machine (appendix B)
@@ -20,6 +21,7 @@ pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)
 pub mod rollout;
+pub mod teacher; // teachers: PIBT step or LaCAM plan with a cache (DESIGN §8)
 pub mod world; // the batched world: many envs, rayon over envs // headless rollouts (used by the dpcn-rollout binary)
 
 pub use error::{Error, Result};

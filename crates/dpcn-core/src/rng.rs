@@ -11,6 +11,7 @@ pub enum Stream {
     Policy = 2,
     Negotiation = 3,
     Expert = 4,
+    Teacher = 5,
 }
 
 fn splitmix64(state: &mut u64) -> u64 {

@@ -20,12 +20,14 @@ use crate::error::{ensure_len, Error, Result};
 use crate::expert::{one_hot, Pibt};
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::instance::{Instance, InstanceSource};
+use crate::lacam::Budget;
 use crate::metrics::EpisodeRecord;
 use crate::negotiate::{Mode, Negotiation, Phase, Scene, WinnerRule, DEFAULT_MAX_ROUNDS, MAX_SET};
 use crate::obs::{obs_len, write_observations, ObsInput, VEC_LEN};
 use crate::policy::{choose_intentions, greedy_probs, DEFAULT_GREEDY_EPS};
 use crate::reward::{compute_rewards, BlockScratch, RewardInput};
 use crate::rng::{Rng, Stream};
+use crate::teacher::{LacamTeacher, PlanLog, TeacherKind};
 
 /// Settings shared by all envs of a world; checked once in `World::new`.
 #[derive(Debug, Clone, PartialEq)]
@@ -89,6 +91,8 @@ pub enum BuiltinPolicy {
     Greedy,
     /// The PIBT expert planner (`expert.rs`).
     Expert,
+    /// LaCAM plans, followed through the negotiation (`teacher.rs`).
+    Lacam,
 }
 
 impl BuiltinPolicy {
@@ -96,7 +100,12 @@ impl BuiltinPolicy {
         match s {
             "greedy" => Ok(BuiltinPolicy::Greedy),
             "expert" => Ok(BuiltinPolicy::Expert),
-            _ => Err(Error::config("policy", s, "expected greedy or expert")),
+            "lacam" => Ok(BuiltinPolicy::Lacam),
+            _ => Err(Error::config(
+                "policy",
+                s,
+                "expected greedy, expert or lacam",
+            )),
         }
     }
 
@@ -104,6 +113,7 @@ impl BuiltinPolicy {
         match self {
             BuiltinPolicy::Greedy => "greedy",
             BuiltinPolicy::Expert => "expert",
+            BuiltinPolicy::Lacam => "lacam",
         }
     }
 }
@@ -135,6 +145,8 @@ pub struct Env {
     pub nego_rng: Rng,
     pub expert_rng: Rng,
     pub expert: Pibt,
+    // --- LaCAM teacher (issue 11) ---
+    pub teacher: LacamTeacher,
     pub neg: Negotiation,
     /// Running record of the current episode.
     pub record: EpisodeRecord,
@@ -179,6 +191,7 @@ impl Env {
             nego_rng: Rng::from_keys(&[0]),
             expert_rng: Rng::from_keys(&[0]),
             expert: Pibt::default(),
+            teacher: LacamTeacher::default(),
             neg: Negotiation::default(),
             record: EpisodeRecord::default(),
             finished: vec![],
@@ -238,6 +251,8 @@ impl Env {
         self.nego_rng = Rng::stream(seed, episode, Stream::Negotiation);
         self.expert_rng = Rng::stream(seed, episode, Stream::Expert);
         self.expert.reset(&self.dist, &self.pos);
+        self.teacher
+            .reset(Rng::stream(seed, episode, Stream::Teacher).next_u64());
         self.neg.mode = cfg.mode;
         self.neg.max_rounds = cfg.max_rounds;
         self.neg.phase = Phase::Idle;
@@ -289,6 +304,23 @@ impl Env {
             &self.occ,
             &self.dist,
             &mut self.expert_rng,
+            &mut act,
+        );
+        one_hot(&act, out);
+        self.intentions = act;
+    }
+
+    /// The LaCAM teacher's next joint move as one-hot p_i (`teacher.rs`).
+    pub fn lacam_probs(&mut self, out: &mut [f32]) {
+        let mut act = std::mem::take(&mut self.intentions);
+        let ids = (self.index as u32, self.episode, self.t);
+        self.teacher.actions(
+            &self.grid,
+            &self.dist,
+            &self.pos,
+            &self.goals,
+            &self.occ,
+            ids,
             &mut act,
         );
         one_hot(&act, out);
@@ -480,6 +512,7 @@ impl Env {
         match policy {
             BuiltinPolicy::Greedy => self.greedy_probs(cfg.greedy_eps, &mut p),
             BuiltinPolicy::Expert => self.expert_probs(&mut p),
+            BuiltinPolicy::Lacam => self.lacam_probs(&mut p),
         }
         let r = self.intend(cfg, &p, sample, 0);
         self.own_probs = p;
@@ -805,6 +838,41 @@ impl World {
             }
             Ok(())
         })
+    }
+
+    /// A teacher's joint move for every agent, as one-hot p_i: `pibt` (the expert, as
+    /// `expert_probs`) or `lacam` (a cached LaCAM plan, `teacher.rs`).
+    pub fn teacher_probs(&mut self, kind: TeacherKind, probs: &mut [f32]) -> Result<()> {
+        if kind == TeacherKind::Pibt {
+            return self.expert_probs(probs);
+        }
+        self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
+        let p = SharedMut::new(probs);
+        let (offsets, work) = (&self.offsets, self.work(WORK_EXPERT_NS));
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            if env.active {
+                let (a, n) = (offsets[env.index], env.agents);
+                // SAFETY: disjoint per-env ranges.
+                let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
+                env.lacam_probs(ps);
+            }
+            Ok(())
+        })
+    }
+
+    /// The LaCAM teacher's per-call budget, for every env.
+    pub fn set_teacher_budget(&mut self, budget: Budget) {
+        for env in &mut self.envs {
+            env.teacher.budget = budget;
+        }
+    }
+
+    /// Every LaCAM plan made since the last call, env by env.
+    pub fn take_teacher_log(&mut self) -> Vec<PlanLog> {
+        self.envs
+            .iter_mut()
+            .flat_map(|e| std::mem::take(&mut e.teacher.log))
+            .collect()
     }
 
     /// Choose intentions from p_i (sampled or argmax) and begin negotiation.

@@ -28,7 +28,10 @@ USAGE: dpcn-rollout [OPTIONS]
   --max-steps T      step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]
   --fov F            field of view, odd [default: 3]
   --threads J        worker threads, 0 = one per core [default: 0]
-  --policy P         greedy | expert (PIBT, the imitation teacher) [default: greedy]
+  --policy P         greedy | expert (PIBT, the imitation teacher) | lacam (complete,
+                     LaCAM plans through the negotiation) [default: greedy]
+  --lacam-nodes N    LaCAM node budget per plan, 0 = none [default: 1000000]
+  --lacam-seconds S  LaCAM time budget per plan, 0 = none [default: 30]
   --eps X            greedy's share of random actions [default: 0.05]
   --winner RULE      max-id | hr | random [default: max-id]
   --mode MODE        train (losers stay) | test (losers re-sample) [default: test]
@@ -58,6 +61,7 @@ struct Args {
     observe: bool,
     sample: bool,
     json: bool,
+    lacam: dpcn_core::lacam::Budget,
 }
 
 fn parse_num<T: std::str::FromStr>(flag: &str, v: &str) -> Result<T> {
@@ -84,6 +88,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
         observe: true,
         sample: true,
         json: false,
+        lacam: dpcn_core::lacam::Budget::default(),
     };
     let mut it = argv.iter();
     while let Some(flag) = it.next() {
@@ -111,6 +116,8 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
             "--no-observe" => a.observe = false,
             "--argmax" => a.sample = false,
             "--json" => a.json = true,
+            "--lacam-nodes" => a.lacam.max_nodes = parse_num(flag, &val()?)?,
+            "--lacam-seconds" => a.lacam.max_seconds = parse_num(flag, &val()?)?,
             other => {
                 return Err(Error::config(
                     "argument",
@@ -124,7 +131,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
         return Err(Error::config(
             "--policy",
             &a.policy,
-            "headless runs take greedy or expert (PIBT); learned policies run through the Python package",
+            "headless runs take greedy, expert (PIBT) or lacam; learned policies run through the Python package",
         ));
     }
     if a.winner == WinnerRule::Pnse {
@@ -214,7 +221,9 @@ fn main_inner(argv: &[String]) -> Result<()> {
         sample: a.sample,
         observe: a.observe,
     };
+    world.set_teacher_budget(a.lacam);
     let res = run(&mut world, &opt)?;
+    let lacam_json = lacam_report(&mut world, opt.policy);
     let s = &res.summary;
     let rss = peak_rss_mb();
     println!(
@@ -252,11 +261,60 @@ fn main_inner(argv: &[String]) -> Result<()> {
     );
     if a.json {
         println!(
-            "{{\"agent_steps_per_s\": {}, \"env_steps_per_s\": {}, \"success_rate\": {}, \"mean_el\": {}, \"mean_tm\": {}, \"collisions\": {}, \"mean_rounds\": {}, \"conflict_sets_per_step\": {}, \"fallbacks_per_step\": {}, \"threads\": {}, \"peak_rss_mb\": {}, \"reset_ms_mean\": {}, \"step_seconds\": {}, \"episodes\": {}, \"agent_steps\": {}, \"env_steps\": {}, \"agents\": {}, \"envs\": {}, \"map\": \"{}\", \"mode\": \"{}\", \"winner\": \"{}\", \"policy\": \"{}\", \"max_steps\": {}, \"fov\": {}, \"seed\": {}, \"observe\": {}}}",
-            json_num(res.agent_steps_per_s), json_num(res.env_steps_per_s), json_num(s.success_rate), json_num(s.mean_el), json_num(s.mean_tm), s.collisions, json_num(s.mean_rounds), json_num(s.conflict_sets_per_step), json_num(s.fallbacks_per_step), world.threads(), json_num(rss), json_num(res.reset_ms_mean), json_num(res.step_seconds), s.episodes, s.agent_steps, s.env_steps, a.agents, a.envs, a.map.replace('\\', "\\\\").replace('"', "\\\""), a.mode.name(), a.winner.name(), a.policy, cfg.max_steps, cfg.fov, a.seed, a.observe
+            "{{\"agent_steps_per_s\": {}, \"env_steps_per_s\": {}, \"success_rate\": {}, \"mean_el\": {}, \"mean_tm\": {}, \"collisions\": {}, \"mean_rounds\": {}, \"conflict_sets_per_step\": {}, \"fallbacks_per_step\": {}, \"threads\": {}, \"peak_rss_mb\": {}, \"reset_ms_mean\": {}, \"step_seconds\": {}, \"episodes\": {}, \"agent_steps\": {}, \"env_steps\": {}, \"agents\": {}, \"envs\": {}, \"map\": \"{}\", \"mode\": \"{}\", \"winner\": \"{}\", \"policy\": \"{}\", \"max_steps\": {}, \"fov\": {}, \"seed\": {}, \"observe\": {}{}}}",
+            json_num(res.agent_steps_per_s), json_num(res.env_steps_per_s), json_num(s.success_rate), json_num(s.mean_el), json_num(s.mean_tm), s.collisions, json_num(s.mean_rounds), json_num(s.conflict_sets_per_step), json_num(s.fallbacks_per_step), world.threads(), json_num(rss), json_num(res.reset_ms_mean), json_num(res.step_seconds), s.episodes, s.agent_steps, s.env_steps, a.agents, a.envs, a.map.replace('\\', "\\\\").replace('"', "\\\""), a.mode.name(), a.winner.name(), a.policy, cfg.max_steps, cfg.fov, a.seed, a.observe, lacam_json
         );
     }
     Ok(())
+}
+
+/// Time to a first solution per episode (the plan from the starts) and the plan
+/// quality against the makespan lower bound; printed, and returned as a JSON member.
+fn lacam_report(world: &mut World, policy: BuiltinPolicy) -> String {
+    if policy != BuiltinPolicy::Lacam {
+        return String::new();
+    }
+    let log = world.take_teacher_log();
+    let first: Vec<_> = log.iter().filter(|p| p.t == 0).collect();
+    let mut secs: Vec<f64> = first.iter().map(|p| p.outcome.seconds).collect();
+    secs.sort_by(f64::total_cmp);
+    let pick = |q: f64| {
+        secs.get(((secs.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    let solved: Vec<_> = first
+        .iter()
+        .filter(|p| p.outcome.status == dpcn_core::lacam::Status::Solved)
+        .collect();
+    let ratio = solved
+        .iter()
+        .map(|p| p.makespan as f64 / p.lb.max(1) as f64)
+        .sum::<f64>()
+        / solved.len().max(1) as f64;
+    println!(
+        "  lacam: plans {}  first plans solved {}/{}  first_solution_s median {:.4} max {:.4}  makespan/lb {:.3}",
+        log.len(),
+        solved.len(),
+        first.len(),
+        pick(0.5),
+        pick(1.0),
+        ratio
+    );
+    format!(
+        ", \"lacam\": {{\"plans\": {}, \"first_solved\": {}, \"first_plans\": {}, \"first_solution_s_median\": {}, \"first_solution_s_max\": {}, \"first_solution_s\": [{}], \"first_makespan_over_lb\": {}}}",
+        log.len(),
+        solved.len(),
+        first.len(),
+        json_num(pick(0.5)),
+        json_num(pick(1.0)),
+        first
+            .iter()
+            .map(|p| json_num(p.outcome.seconds))
+            .collect::<Vec<_>>()
+            .join(", "),
+        json_num(ratio)
+    )
 }
 
 fn main() -> ExitCode {

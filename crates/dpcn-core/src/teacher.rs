@@ -1,0 +1,270 @@
+//! Teachers (DESIGN §8): "the next joint move from this configuration" for one env.
+//! `pibt` is the expert (one PIBT step, `expert.rs`); `lacam` follows a LaCAM plan from
+//! the current positions. The LaCAM teacher caches its plan: as long as the env stays on
+//! the plan (the teacher's own trajectory), each step reads the next configuration; any
+//! deviation (a student's move, a lost negotiation) triggers a re-plan from where the
+//! agents are. A re-plan at timestep t uses the stream keyed by (seed, episode, t), so
+//! a plan is a function of (seed, episode, t, configuration) and a fresh teacher put in
+//! the same state gives the same actions.
+
+use crate::dist::DistTable;
+use crate::error::{Error, Result};
+use crate::expert::{action_between, Pibt};
+use crate::grid::{Cell, Grid, NONE};
+use crate::lacam::{Budget, Lacam, Outcome, Status};
+use crate::rng::Rng;
+
+/// Which teacher labels the moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TeacherKind {
+    /// PIBT, one step at a time (fast, incomplete).
+    Pibt,
+    /// LaCAM (complete), with a plan cache.
+    Lacam,
+}
+
+impl TeacherKind {
+    pub const NAMES: [&'static str; 2] = ["pibt", "lacam"];
+
+    pub fn parse(s: &str) -> Result<TeacherKind> {
+        match s {
+            "pibt" | "expert" => Ok(TeacherKind::Pibt),
+            "lacam" => Ok(TeacherKind::Lacam),
+            _ => Err(Error::config("teacher", s, "expected pibt or lacam")),
+        }
+    }
+}
+
+/// One LaCAM call of a teacher, for time-to-solution reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanLog {
+    pub env: u32,
+    pub episode: u64,
+    /// Timestep the plan starts from (0: from the starts).
+    pub t: u32,
+    pub outcome: Outcome,
+    /// Timesteps of the plan (0 unless solved).
+    pub makespan: u32,
+    /// Makespan lower bound from this configuration: max over agents of the BFS
+    /// distance to the goal.
+    pub lb: u32,
+}
+
+/// Per-env LaCAM teacher state.
+#[derive(Debug, Clone, Default)]
+pub struct LacamTeacher {
+    pub budget: Budget,
+    lacam: Lacam,
+    key: u64,
+    /// Index in the plan of the configuration the env should be in now.
+    cursor: usize,
+    has_plan: bool,
+    /// PIBT for the steps where LaCAM found no plan within its budget.
+    fallback: Pibt,
+    /// Every plan made since the last `take_log`.
+    pub log: Vec<PlanLog>,
+}
+
+impl LacamTeacher {
+    /// Start an episode; `key` is drawn from the episode's teacher stream.
+    pub fn reset(&mut self, key: u64) {
+        self.key = key;
+        self.has_plan = false;
+        self.cursor = 0;
+        self.fallback = Pibt::default();
+    }
+
+    /// Whether the cached plan continues from `pos` (no re-plan needed).
+    pub fn on_plan(&self, pos: &[Cell]) -> bool {
+        self.has_plan
+            && self.cursor + 1 < self.lacam.plan_steps()
+            && self.lacam.plan_config(self.cursor) == pos
+    }
+
+    /// The teacher's actions for every agent from `pos` at timestep `t`. Returns the
+    /// status of the plan followed (`BudgetExceeded`/`Unsolvable`: PIBT's step instead).
+    #[allow(clippy::too_many_arguments)]
+    pub fn actions(
+        &mut self,
+        grid: &Grid,
+        dist: &DistTable,
+        pos: &[Cell],
+        goals: &[Cell],
+        occ: &[u32],
+        ids: (u32, u64, u32),
+        actions: &mut [u8],
+    ) -> Status {
+        let (env, episode, t) = ids;
+        if pos == goals {
+            actions.fill(0);
+            return Status::Solved;
+        }
+        if !self.on_plan(pos) {
+            let mut rng = Rng::from_keys(&[self.key, t as u64]);
+            let outcome = self
+                .lacam
+                .solve(grid, dist, pos, goals, &mut rng, self.budget);
+            let lb = (0..pos.len())
+                .map(|i| dist.dist(i, pos[i]))
+                .filter(|&d| d != NONE)
+                .max()
+                .unwrap_or(0);
+            self.has_plan = outcome.status == Status::Solved;
+            self.cursor = 0;
+            self.log.push(PlanLog {
+                env,
+                episode,
+                t,
+                outcome,
+                makespan: self.lacam.plan_steps().saturating_sub(1) as u32,
+                lb,
+            });
+            if !self.has_plan {
+                let mut rng = Rng::from_keys(&[self.key, t as u64, 1]);
+                self.fallback
+                    .plan(grid, pos, goals, occ, dist, &mut rng, actions);
+                return outcome.status;
+            }
+        }
+        let next = self.lacam.plan_config(self.cursor + 1);
+        for i in 0..pos.len() {
+            actions[i] = action_between(grid, pos[i], next[i]);
+        }
+        self.cursor += 1;
+        Status::Solved
+    }
+
+    /// The cached plan (for tests and solution files): configurations from the last
+    /// re-plan on, `None` when there is none.
+    pub fn plan(&self) -> Option<Vec<Vec<Cell>>> {
+        self.has_plan.then(|| self.lacam.plan_paths())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::instance::{random_agents, random_grid, Placement};
+    use crate::metrics::validate_solution;
+
+    fn step(g: &Grid, pos: &mut [Cell], act: &[u8]) {
+        for i in 0..pos.len() {
+            pos[i] = g.step(pos[i], act[i] as usize).unwrap();
+        }
+    }
+
+    fn occ_of(g: &Grid, pos: &[Cell]) -> Vec<u32> {
+        let mut occ = vec![NONE; g.cells()];
+        for (i, &p) in pos.iter().enumerate() {
+            occ[p as usize] = i as u32;
+        }
+        occ
+    }
+
+    #[test]
+    fn plan_reuse_gives_the_fresh_plan_along_the_teachers_own_trajectory() {
+        let mut rng = Rng::from_keys(&[5]);
+        for k in 0..10u64 {
+            let g = random_grid(12, 12, 0.15, Placement::Exact, &mut rng).unwrap();
+            let (starts, goals) = random_agents(&g, 20, &mut rng).unwrap();
+            let mut d = DistTable::default();
+            d.rebuild(&g, &goals);
+            let mut teacher = LacamTeacher::default();
+            teacher.reset(k);
+            let mut pos = starts.clone();
+            let mut act = vec![0u8; pos.len()];
+            let mut trajectory = vec![pos.clone()];
+            let mut fresh: Option<Vec<Vec<Cell>>> = None;
+            for t in 0..200u32 {
+                if pos == goals {
+                    break;
+                }
+                let occ = occ_of(&g, &pos);
+                let s = teacher.actions(&g, &d, &pos, &goals, &occ, (0, k, t), &mut act);
+                assert_eq!(s, Status::Solved);
+                if t == 0 {
+                    fresh = teacher.plan();
+                }
+                step(&g, &mut pos, &act);
+                trajectory.push(pos.clone());
+            }
+            assert_eq!(
+                teacher.log.len(),
+                1,
+                "instance {k}: only the first call plans"
+            );
+            assert_eq!(Some(trajectory.clone()), fresh, "instance {k}");
+            validate_solution(&g, &starts, Some(&goals), &trajectory).unwrap();
+        }
+    }
+
+    #[test]
+    fn a_deviation_triggers_a_replan_from_where_the_agents_are() {
+        let g = Grid::from_ascii(".....\n.....\n.....\n").unwrap();
+        let starts = [g.cell(1, 0), g.cell(1, 4)];
+        let goals = [g.cell(1, 4), g.cell(1, 0)];
+        let mut d = DistTable::default();
+        d.rebuild(&g, &goals);
+        let mut teacher = LacamTeacher::default();
+        teacher.reset(9);
+        let mut act = [0u8; 2];
+        let occ = occ_of(&g, &starts);
+        teacher.actions(&g, &d, &starts, &goals, &occ, (0, 0, 0), &mut act);
+        // The env does not follow: everybody waited.
+        let occ = occ_of(&g, &starts);
+        teacher.actions(&g, &d, &starts, &goals, &occ, (0, 0, 1), &mut act);
+        assert_eq!(teacher.log.len(), 2);
+        assert_eq!(teacher.log[1].t, 1);
+        let plan = teacher.plan().unwrap();
+        validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
+    }
+
+    /// LaCAM through the env and the negotiation: its plans are collision-free, so with
+    /// one-hot p_i no conflict set ever forms; and results do not depend on threads.
+    #[test]
+    fn lacam_policy_runs_through_the_negotiation_without_conflicts_at_any_thread_count() {
+        use crate::instance::parse_source;
+        use crate::negotiate::WinnerRule;
+        use crate::rollout::{run, RolloutOptions};
+        use crate::world::{BuiltinPolicy, World, WorldConfig};
+        let mut results = vec![];
+        for threads in [1, 2] {
+            let src = parse_source("random:16x16:0.2", 24).unwrap();
+            let mut w = World::new(WorldConfig::default(), vec![src; 3], threads).unwrap();
+            let opt = RolloutOptions {
+                seed: 3,
+                episodes: 6,
+                policy: BuiltinPolicy::Lacam,
+                rule: WinnerRule::MaxId,
+                sample: true,
+                observe: false,
+            };
+            let res = run(&mut w, &opt).unwrap();
+            let log = w.take_teacher_log();
+            assert_eq!(log.iter().filter(|p| p.t == 0).count(), 6);
+            for r in &res.records {
+                assert!(r.solved, "{r:?}");
+                assert_eq!((r.conflict_sets, r.collisions, r.fallbacks), (0, 0, 0));
+            }
+            // Followed to the end: one plan per episode, and its makespan is the EL.
+            assert_eq!(log.len(), 6, "{log:?}");
+            for p in &log {
+                let r = res.records.iter().find(|r| r.episode == p.episode).unwrap();
+                assert_eq!(p.makespan, r.steps);
+                assert!(p.lb <= p.makespan);
+            }
+            results.push(res.records);
+        }
+        assert_eq!(results[0], results[1]);
+    }
+
+    #[test]
+    fn kinds_parse_and_reject_unknown_names() {
+        assert_eq!(TeacherKind::parse("lacam").unwrap(), TeacherKind::Lacam);
+        assert_eq!(TeacherKind::parse("pibt").unwrap(), TeacherKind::Pibt);
+        assert!(TeacherKind::parse("cbs")
+            .unwrap_err()
+            .to_string()
+            .contains("cbs"));
+    }
+}
