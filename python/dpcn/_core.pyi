@@ -10,7 +10,7 @@ made. Every call releases the GIL.
 """
 
 from os import PathLike
-from typing import final
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
@@ -210,6 +210,15 @@ class World:
     def expert_probs(self, probs: npt.NDArray[np.float32]) -> None:
         """Write the PIBT expert's joint move as one-hot p_i into ``probs`` f32 [A, 5].
         Call once per timestep: it advances the expert's priorities."""
+    def teacher_probs(self, kind: str, probs: npt.NDArray[np.float32]) -> None:
+        """Write a teacher's joint move as one-hot p_i into ``probs`` f32 [A, 5]: ``pibt``
+        (as ``expert_probs``) or ``lacam`` (the next step of a cached LaCAM plan from the
+        current positions; a deviation re-plans). Raises ConfigError for other names."""
+    def set_teacher_budget(self, max_nodes: int, max_seconds: float) -> None:
+        """LaCAM's budget per plan, every env (0 = no limit; default 1e6 nodes, 30 s)."""
+    def take_teacher_log(self) -> dict[str, Any]:
+        """Every LaCAM plan made since the last call, as columns: env, episode, t,
+        solved, status, seconds, nodes, makespan, lb (max BFS distance to the goals)."""
     def intend(self, probs: npt.NDArray[np.float32], sample: bool) -> None:
         """Choose intentions from ``probs`` f32 [A, 5] (sampled, or argmax) and begin
         negotiation in every active env.

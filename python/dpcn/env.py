@@ -240,6 +240,12 @@ class DPCNEnv:
         self._world.expert_probs(self.probs)
         return self.probs
 
+    def teacher_probs(self, kind: str = "lacam") -> np.ndarray:
+        """A teacher's joint move as one-hot p_i, written into ``probs``: ``"lacam"``
+        (complete; a cached plan, re-planned only when the env left it) or ``"pibt"``."""
+        self._world.teacher_probs(kind, self.probs)
+        return self.probs
+
     def intend(self, probs: np.ndarray | None = None, sample: bool = True) -> None:
         """Choose intentions from ``probs`` (default: the ``probs`` buffer), sampled or
         argmax, and begin negotiation. NaN or negative probabilities raise ShapeError

@@ -14,6 +14,9 @@ use crate::grid::{Cell, Grid, NONE};
 use crate::lacam::{Budget, Lacam, Outcome, Status};
 use crate::rng::Rng;
 
+/// PIBT steps between two LaCAM tries after one found no plan.
+pub const RETRY_AFTER: u32 = 8;
+
 /// Which teacher labels the moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TeacherKind {
@@ -59,6 +62,9 @@ pub struct LacamTeacher {
     /// Index in the plan of the configuration the env should be in now.
     cursor: usize,
     has_plan: bool,
+    /// After a search that found no plan, PIBT steps until this timestep before the
+    /// next try, so a hard state does not cost a full budget at every step.
+    retry_at: u32,
     /// PIBT for the steps where LaCAM found no plan within its budget.
     fallback: Pibt,
     /// Every plan made since the last `take_log`.
@@ -71,6 +77,7 @@ impl LacamTeacher {
         self.key = key;
         self.has_plan = false;
         self.cursor = 0;
+        self.retry_at = 0;
         self.fallback = Pibt::default();
     }
 
@@ -99,6 +106,12 @@ impl LacamTeacher {
             actions.fill(0);
             return Status::Solved;
         }
+        if !self.on_plan(pos) && t < self.retry_at {
+            let mut rng = Rng::from_keys(&[self.key, t as u64, 1]);
+            self.fallback
+                .plan(grid, pos, goals, occ, dist, &mut rng, actions);
+            return Status::BudgetExceeded;
+        }
         if !self.on_plan(pos) {
             let mut rng = Rng::from_keys(&[self.key, t as u64]);
             let outcome = self
@@ -120,6 +133,7 @@ impl LacamTeacher {
                 lb,
             });
             if !self.has_plan {
+                self.retry_at = t + RETRY_AFTER;
                 let mut rng = Rng::from_keys(&[self.key, t as u64, 1]);
                 self.fallback
                     .plan(grid, pos, goals, occ, dist, &mut rng, actions);

@@ -109,6 +109,67 @@ impl PyWorld {
         run(py, || w.expert_probs(probs))
     }
 
+    // --- teachers (issue 11: LaCAM) ---
+    fn teacher_probs(
+        &mut self,
+        py: Python<'_>,
+        kind: &str,
+        probs: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let kind = dpcn_core::teacher::TeacherKind::parse(kind).map_err(|e| to_py(py, e))?;
+        let probs = Buffers::new().output::<f32>(probs, "probs", &[self.a(), NUM_ACTIONS])?;
+        let w = &mut self.inner;
+        run(py, || w.teacher_probs(kind, probs))
+    }
+
+    #[pyo3(signature = (max_nodes, max_seconds))]
+    fn set_teacher_budget(
+        &mut self,
+        py: Python<'_>,
+        max_nodes: usize,
+        max_seconds: f64,
+    ) -> PyResult<()> {
+        if !(max_seconds.is_finite() && max_seconds >= 0.0) {
+            return Err(to_py(
+                py,
+                dpcn_core::Error::config(
+                    "max_seconds",
+                    max_seconds,
+                    "must be a finite number >= 0",
+                ),
+            ));
+        }
+        self.inner.set_teacher_budget(dpcn_core::lacam::Budget {
+            max_nodes,
+            max_seconds,
+        });
+        Ok(())
+    }
+
+    fn take_teacher_log<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let log = self.inner.take_teacher_log();
+        let d = PyDict::new(py);
+        macro_rules! col {
+            ($name:literal, $t:ty, $f:expr) => {
+                let v: Vec<$t> = log.iter().map($f).collect();
+                d.set_item($name, v.into_pyarray(py))?;
+            };
+        }
+        col!("env", i32, |p| p.env as i32);
+        col!("episode", i64, |p| p.episode as i64);
+        col!("t", i32, |p| p.t as i32);
+        col!("solved", bool, |p| p.outcome.status
+            == dpcn_core::lacam::Status::Solved);
+        col!("seconds", f64, |p| p.outcome.seconds);
+        col!("nodes", i64, |p| p.outcome.nodes as i64);
+        col!("makespan", i32, |p| p.makespan as i32);
+        col!("lb", i32, |p| p.lb as i32);
+        let status: Vec<&str> = log.iter().map(|p| p.outcome.status.name()).collect();
+        d.set_item("status", status)?;
+        Ok(d)
+    }
+    // --- end teachers ---
+
     fn intend(&mut self, py: Python<'_>, probs: &Bound<'_, PyAny>, sample: bool) -> PyResult<()> {
         let probs = Buffers::new().input::<f32>(probs, "probs", &[self.a(), NUM_ACTIONS])?;
         let w = &mut self.inner;

@@ -26,7 +26,7 @@ def default_planner(policy: str | None, winner: str | None) -> tuple[str, str]:
     if policy is None:
         policy = "learned" if INTENTION.is_file() else "greedy"
     if winner is None:
-        winner = "pnse" if policy != "greedy" and PNSE.is_file() else "max-id"
+        winner = "pnse" if policy not in ("greedy", "lacam") and PNSE.is_file() else "max-id"
     return policy, winner
 
 
@@ -59,10 +59,19 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--policy",
         default=None,
-        metavar="greedy|learned|checkpoint:PATH",
-        help="intention policy: greedy (built-in, on the heuristic channels), learned (the "
+        metavar="greedy|lacam|learned|checkpoint:PATH",
+        help="intention policy: greedy (built-in, on the heuristic channels), lacam (the "
+        "core's complete LaCAM planner, its plans executed through the same negotiation), "
+        "learned (the "
         "intention network shipped with the package) or checkpoint:PATH (one you trained "
         "with `dpcn train intention`). Default: learned when the package ships it",
+    )
+    p.add_argument(
+        "--lacam-seconds",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="--policy lacam: time budget of one LaCAM plan in seconds (default: 10)",
     )
     p.add_argument(
         "--winner", default=None, choices=["pnse", "max-id", "hr", "random"], help=WINNER_HELP
@@ -139,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
             sample=not args.argmax,
             maps=args.maps,
             pnse=args.pnse,
+            lacam_seconds=args.lacam_seconds,
         )
         check_options(opt)
         suite = get_suite(args.suite)

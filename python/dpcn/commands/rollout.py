@@ -61,7 +61,10 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--fov", type=int, default=3, help="field of view, odd")
     p.add_argument("--threads", type=int, default=0, help="worker threads, 0 = one per core")
     p.add_argument(
-        "--policy", default="greedy", choices=["greedy"], help="intention policy (only greedy)"
+        "--policy",
+        default="greedy",
+        choices=["greedy", "lacam"],
+        help="intention policy: greedy, or lacam (the core's complete planner as teacher)",
     )
     p.add_argument("--eps", type=float, default=0.05, help="greedy's share of random actions")
     p.add_argument("--winner", default="max-id", choices=WINNERS, help="winner rule")
@@ -136,7 +139,10 @@ def run(args: argparse.Namespace) -> int:
         task = progress.add_task("episodes", total=episodes)
         while env.active.any():
             t1 = time.perf_counter()
-            env.greedy_probs()
+            if args.policy == "lacam":
+                env.teacher_probs("lacam")
+            else:
+                env.greedy_probs()
             if args.fused:
                 _, _, _, _, info = env.step_fused(rule=args.winner, sample=sample)
             else:

@@ -29,7 +29,8 @@ from dpcn.eval.metrics import summarize
 from dpcn.eval.paper import reference
 from dpcn.eval.suites import Setting, build_instances, core_seed
 
-POLICIES_HELP = "greedy | learned | checkpoint:PATH"
+POLICIES_HELP = "greedy | lacam | learned | checkpoint:PATH"
+BUILTIN = ("greedy", "lacam")  # policies that run inside the core, no checkpoint
 WINNERS = ("pnse", "max-id", "hr", "random")
 DEFAULT_WINNER = "max-id"
 MODES = ("test", "train")
@@ -60,17 +61,18 @@ class RunOptions:
     fov: int = 3
     maps: str | None = None
     pnse: str | None = None  # PNSE checkpoint for --winner pnse (None: the shipped one)
+    lacam_seconds: float = 10.0  # LaCAM's time budget per plan (--policy lacam)
 
 
 def check_options(opt: RunOptions) -> None:
     """Fail before any work for choices that are not (yet) available."""
     p = opt.policy
-    if p not in ("greedy", "learned") and not p.startswith("checkpoint:"):
+    if p not in (*BUILTIN, "learned") and not p.startswith("checkpoint:"):
         raise EvalError(f"unknown --policy {p!r}; expected {POLICIES_HELP}")
-    if p != "greedy":
+    if p not in BUILTIN:
         checkpoint_path(p)  # fails early when the file is missing
     if opt.winner == "pnse":
-        if p == "greedy":
+        if p in BUILTIN:
             raise EvalError(
                 "--winner pnse reads the intention network's hidden states: "
                 "use --policy learned or checkpoint:PATH"
@@ -124,7 +126,7 @@ def make_winner(opt: RunOptions, env: Any, policy: Any) -> Any:
 
 def make_policy(opt: RunOptions, env: Any) -> Any:
     """None for greedy, else an IntentionPolicy over all agents of `env`."""
-    if opt.policy == "greedy":
+    if opt.policy in BUILTIN:
         return None
     from dpcn._core import VEC_LEN
     from dpcn.nets.intention import IntentionPolicy, load_checkpoint
@@ -183,13 +185,17 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     current = np.arange(envs)  # episode each env plays (>= n: idle)
     rows: dict[int, dict[str, Any]] = {}
     env.reset(seed)
+    if opt.policy == "lacam":
+        env._world.set_teacher_budget(0, opt.lacam_seconds)
     wall = 0.0
     max_calls = (setting.max_steps + 1) * (-(-n // envs)) + 8  # guard against a stuck loop
     calls = 0
     while len(rows) < n:
         active = current < n
         t0 = time.perf_counter()
-        if policy is None:
+        if opt.policy == "lacam":
+            probs = env.teacher_probs("lacam")
+        elif policy is None:
             probs = env.greedy_probs()
         else:
             probs, _ = policy.act(env)
@@ -233,9 +239,44 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
         if setting.kind == "benchmark":
             rec["scen"] = f"{setting.map}-random-{g + 1}.scen"
         per_instance.append(rec)
+    if opt.policy == "lacam":
+        add_lacam_fields(env, per_instance)
     rec = setting_record(setting, per_instance, wall, envs, seed)
+    if opt.policy == "lacam":
+        rec.update(lacam_summary(per_instance))
     rec["threads_used"] = int(env.threads)
     return rec
+
+
+def add_lacam_fields(env: Any, per_instance: list[dict[str, Any]]) -> None:
+    """Per instance: makespan lower bound `lb` (max BFS distance start -> goal), the
+    time of LaCAM's first plan (from the starts) `first_solution_s`, and `plans`."""
+    log = env._world.take_teacher_log()
+    for r in per_instance:
+        r["plans"] = 0
+    for k in range(len(log["episode"])):
+        g = int(log["episode"][k])
+        if g >= len(per_instance):
+            continue
+        r = per_instance[g]
+        r["plans"] += 1
+        if int(log["t"][k]) == 0:
+            r["lb"] = int(log["lb"][k])
+            r["first_solution_s"] = float(log["seconds"][k])
+            r["first_solved"] = bool(log["solved"][k])
+
+
+def lacam_summary(per_instance: list[dict[str, Any]]) -> dict[str, Any]:
+    """EL / LB over solved instances and first-solution times of a setting."""
+    ratios = [r["steps"] / max(r["lb"], 1) for r in per_instance if r["solved"] and "lb" in r]
+    times = [r["first_solution_s"] for r in per_instance if "first_solution_s" in r]
+    return {
+        "el_over_lb": float(np.mean(ratios)) if ratios else None,
+        "first_solution_s_mean": float(np.mean(times)) if times else None,
+        "first_solution_s_median": float(np.median(times)) if times else None,
+        "first_solution_s_max": float(np.max(times)) if times else None,
+        "replans_mean": float(np.mean([r["plans"] for r in per_instance])) - 1.0,
+    }
 
 
 def setting_record(

@@ -1,0 +1,55 @@
+"""The core's LaCAM teacher through the binding: one-hot p_i, executed through the same
+negotiation with no conflict (its plans are collision-free), every episode solved."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dpcn import ConfigError, DPCNEnv, EnvConfig
+
+DENSE = EnvConfig(map="random:16x16:0.2", agents=24, envs=3, episodes=6, seed=3)
+
+
+def run_lacam(cfg: EnvConfig) -> tuple[list[dict], dict]:
+    env = DPCNEnv(cfg)
+    env.reset()
+    episodes: list[dict] = []
+    while env.active.any():
+        p = env.teacher_probs("lacam")
+        live = np.repeat(env.active, cfg.agents)
+        assert np.all(p[live].sum(axis=1) == 1.0) and np.all(p[live].max(axis=1) == 1.0)
+        *_, info = env.step_fused(rule="max-id")
+        episodes += info["episodes"]
+    return episodes, env._world.take_teacher_log()
+
+
+def test_lacam_solves_every_episode_without_a_conflict():
+    episodes, log = run_lacam(DENSE)
+    assert len(episodes) == DENSE.episodes
+    for r in episodes:
+        assert r["solved"], r
+        assert r["conflict_sets"] == 0 and r["collisions"] == 0 and r["fallbacks"] == 0
+    # The plan cache: followed to the end, one plan per episode.
+    assert len(log["episode"]) == DENSE.episodes
+    assert all(s == "solved" for s in log["status"])
+    assert np.all(log["lb"] <= log["makespan"])
+    by_episode = {int(e): int(m) for e, m in zip(log["episode"], log["makespan"])}
+    assert {r["episode"]: r["steps"] for r in episodes} == by_episode
+
+
+def test_lacam_results_do_not_depend_on_threads():
+    one, _ = run_lacam(EnvConfig(**{**DENSE.__dict__, "threads": 1}))
+    two, _ = run_lacam(EnvConfig(**{**DENSE.__dict__, "threads": 2}))
+    key = lambda r: r["episode"]  # noqa: E731
+    assert sorted(one, key=key) == sorted(two, key=key)
+
+
+def test_unknown_teacher_and_bad_budget_are_config_errors():
+    env = DPCNEnv(DENSE)
+    env.reset()
+    with pytest.raises(ConfigError, match="cbs"):
+        env.teacher_probs("cbs")
+    with pytest.raises(ConfigError, match="max_seconds"):
+        env._world.set_teacher_budget(10, float("nan"))
+    assert env.teacher_probs("pibt").sum() == DENSE.agents * DENSE.envs
