@@ -13,7 +13,7 @@ def main(path: str) -> None:
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for s in d["settings"]:
 
-        def f(k: str, fmt: str) -> str:
+        def f(k: str, fmt: str, s: dict = s) -> str:
             v = s.get(k)
             return "-" if v is None else format(v, fmt)
 

@@ -34,7 +34,7 @@ def test_lacam_solves_every_episode_without_a_conflict():
     assert len(log["episode"]) == DENSE.episodes
     assert all(s == "solved" for s in log["status"])
     assert np.all(log["lb"] <= log["makespan"])
-    by_episode = {int(e): int(m) for e, m in zip(log["episode"], log["makespan"])}
+    by_episode = {int(e): int(m) for e, m in zip(log["episode"], log["makespan"], strict=True)}
     assert {r["episode"]: r["steps"] for r in episodes} == by_episode
 
 
