@@ -21,6 +21,7 @@ pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)
 pub mod rollout;
+pub mod shield; // PIBT shield: a policy's p_i order PIBT's candidates (issue 15)
 pub mod teacher; // teachers: PIBT step or LaCAM plan with a cache (DESIGN §8)
 pub mod world; // the batched world: many envs, rayon over envs // headless rollouts (used by the dpcn-rollout binary)
 
