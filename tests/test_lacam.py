@@ -53,3 +53,22 @@ def test_unknown_teacher_and_bad_budget_are_config_errors():
     with pytest.raises(ConfigError, match="max_seconds"):
         env._world.set_teacher_budget(10, float("nan"))
     assert env.teacher_probs("pibt").sum() == DENSE.agents * DENSE.envs
+
+
+def test_pibt_shield_turns_any_policy_into_conflict_free_moves():
+    cfg = EnvConfig(map="random:12x12:0.2", agents=20, envs=2, episodes=4, seed=4, max_steps=40)
+    env = DPCNEnv(cfg)
+    env.reset()
+    rng = np.random.default_rng(0)
+    episodes: list[dict] = []
+    while env.active.any():
+        env.probs[:] = rng.random(env.probs.shape, dtype=np.float32)
+        env._world.shield_probs("pibt", env.probs, True)
+        live = np.repeat(env.active, cfg.agents)
+        assert np.all(env.probs[live].sum(axis=1) == 1.0)
+        *_, info = env.step_fused(rule="max-id")
+        episodes += info["episodes"]
+    assert len(episodes) == cfg.episodes
+    assert all(r["conflict_sets"] == 0 and r["collisions"] == 0 for r in episodes)
+    with pytest.raises(ConfigError, match="shield"):
+        env._world.shield_probs("lacam", env.probs, True)

@@ -216,6 +216,10 @@ class World:
         current positions; a deviation re-plans). Raises ConfigError for other names."""
     def set_teacher_budget(self, max_nodes: int, max_seconds: float) -> None:
         """LaCAM's budget per plan, every env (0 = no limit; default 1e6 nodes, 30 s)."""
+    def shield_probs(self, kind: str, probs: npt.NDArray[np.float32], sample: bool) -> None:
+        """The PIBT shield (``kind="pibt"``): ``probs`` f32 [A, 5] holds the policy's p_i
+        and is overwritten with the shield's collision-free joint move as one-hot p_i
+        (candidates sorted by p_i, or sampled without replacement when ``sample``)."""
     def take_teacher_log(self) -> dict[str, Any]:
         """Every LaCAM plan made since the last call, as columns: env, episode, t,
         solved, status, seconds, nodes, makespan, lb (max BFS distance to the goals)."""

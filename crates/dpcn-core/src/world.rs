@@ -27,6 +27,7 @@ use crate::obs::{obs_len, write_observations, ObsInput, VEC_LEN};
 use crate::policy::{choose_intentions, greedy_probs, DEFAULT_GREEDY_EPS};
 use crate::reward::{compute_rewards, BlockScratch, RewardInput};
 use crate::rng::{Rng, Stream};
+use crate::shield::ProbOrder;
 use crate::teacher::{LacamTeacher, PlanLog, TeacherKind};
 
 /// Settings shared by all envs of a world; checked once in `World::new`.
@@ -324,6 +325,29 @@ impl Env {
             &mut act,
         );
         one_hot(&act, out);
+        self.intentions = act;
+    }
+
+    /// The PIBT shield (issue 15): `probs` holds the policy's p_i on entry and the
+    /// shield's collision-free joint move as one-hot p_i on return (`shield.rs`).
+    pub fn shield_pibt_probs(&mut self, probs: &mut [f32], sample: bool) {
+        let mut act = std::mem::take(&mut self.intentions);
+        let mut order = ProbOrder {
+            grid: &self.grid,
+            dist: &self.dist,
+            probs,
+            rng: sample.then_some(&mut self.expert_rng),
+        };
+        self.expert.plan_with(
+            &self.grid,
+            &self.pos,
+            &self.goals,
+            &self.occ,
+            &self.dist,
+            &mut order,
+            &mut act,
+        );
+        one_hot(&act, probs);
         self.intentions = act;
     }
 
@@ -855,6 +879,23 @@ impl World {
                 // SAFETY: disjoint per-env ranges.
                 let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
                 env.lacam_probs(ps);
+            }
+            Ok(())
+        })
+    }
+
+    /// The PIBT shield over every env: p_i in, the shield's one-hot joint move out.
+    /// Shares the expert's priorities (use one or the other in an episode).
+    pub fn shield_pibt_probs(&mut self, probs: &mut [f32], sample: bool) -> Result<()> {
+        self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
+        let p = SharedMut::new(probs);
+        let (offsets, work) = (&self.offsets, self.work(WORK_EXPERT_NS));
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            if env.active {
+                let (a, n) = (offsets[env.index], env.agents);
+                // SAFETY: disjoint per-env ranges.
+                let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
+                env.shield_pibt_probs(ps, sample);
             }
             Ok(())
         })

@@ -168,6 +168,23 @@ impl PyWorld {
         d.set_item("status", status)?;
         Ok(d)
     }
+    fn shield_probs(
+        &mut self,
+        py: Python<'_>,
+        kind: &str,
+        probs: &Bound<'_, PyAny>,
+        sample: bool,
+    ) -> PyResult<()> {
+        if kind != "pibt" {
+            return Err(to_py(
+                py,
+                dpcn_core::Error::config("shield", kind, "expected pibt (lacam: not yet bound)"),
+            ));
+        }
+        let probs = Buffers::new().output::<f32>(probs, "probs", &[self.a(), NUM_ACTIONS])?;
+        let w = &mut self.inner;
+        run(py, || w.shield_pibt_probs(probs, sample))
+    }
     // --- end teachers ---
 
     fn intend(&mut self, py: Python<'_>, probs: &Bound<'_, PyAny>, sample: bool) -> PyResult<()> {
