@@ -12,6 +12,7 @@ pub mod error; // the one Error type, with file/line/field context
 pub mod expert; // PIBT expert planner for imitation learning
 pub mod grid; // Grid, Cell, Action (DESIGN §2 conventions)
 pub mod instance; // instances, random agents, instance sources
+pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator
 pub mod limits; // upper bounds on every buffer-sizing value (fov, envs, agents, cells)
 pub mod mapgen; // random and training maps, connected free space
 pub mod metrics; // per-episode records and the feasibility checker
@@ -23,8 +24,10 @@ pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)
 pub mod rollout; // headless rollouts (used by the dpcn-rollout binary)
+pub mod shield; // PIBT shield: a policy's p_i order PIBT's candidates (issue 15)
 pub mod state; // one env's state, and the borrowed View the rules read
 pub mod structured; // structured training maps: rooms, mazes, warehouse shelving, chokepoints
+pub mod teacher; // teachers: PIBT step or LaCAM plan with a cache (DESIGN §8)
 pub mod world; // the batched world: one env's episode, the parallel scheduler, the batch API
 
 pub use error::{Error, Result};

@@ -64,11 +64,19 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--policy",
         default=None,
-        metavar="greedy|expert|learned|checkpoint:PATH",
+        metavar="greedy|expert|lacam|learned|checkpoint:PATH",
         help="intention policy: greedy (built-in, on the heuristic channels), expert (the "
-        "PIBT expert's joint move as intentions), learned (the intention network shipped "
-        "with the package) or checkpoint:PATH (one you trained with `dpcn train "
+        "PIBT expert's joint move as intentions), lacam (the core's complete LaCAM planner, "
+        "its plans executed through the same negotiation), learned (the intention network "
+        "shipped with the package) or checkpoint:PATH (one you trained with `dpcn train "
         "intention`). Default: learned when the package ships it",
+    )
+    p.add_argument(
+        "--lacam-seconds",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="--policy lacam: time budget of one LaCAM plan in seconds (default: 10)",
     )
     p.add_argument("--winner", default=None, choices=_core.WINNER_RULES, help=WINNER_HELP)
     p.add_argument(
@@ -197,6 +205,7 @@ def run(args: argparse.Namespace) -> int:
             maps=args.maps,
             pnse=args.pnse,
             engine=args.engine,
+            lacam_seconds=args.lacam_seconds,
         )
         check_options(opt)
         if args.suite == "files":

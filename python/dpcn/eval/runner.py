@@ -59,6 +59,11 @@ class CorePolicy:
         pass
 
 
+def _lacam(opt: RunOptions, env: Any) -> CorePolicy:
+    env._world.set_teacher_budget(0, opt.lacam_seconds)
+    return CorePolicy(lambda: env.teacher_probs("lacam"))
+
+
 def _learned(opt: RunOptions, env: Any) -> Any:
     from dpcn._core import VEC_LEN
     from dpcn.nets.intention import IntentionPolicy, load_checkpoint
@@ -81,6 +86,10 @@ POLICIES: dict[str, tuple[str, Callable[[RunOptions, Any], Any]]] = {
     "expert": (
         "the PIBT expert the intention network imitates (one-hot of its joint move)",
         lambda opt, env: CorePolicy(env.expert_probs),
+    ),
+    "lacam": (
+        "the core's complete LaCAM planner (its plans executed through the same negotiation)",
+        _lacam,
     ),
     "learned": ("the intention network shipped with the package", _learned),
 }
@@ -110,6 +119,7 @@ class RunOptions:
     maps: str | None = None
     pnse: str | None = None  # PNSE checkpoint for --winner pnse (None: the shipped one)
     engine: str = "auto"  # torch | native | auto (native where .safetensors weights exist)
+    lacam_seconds: float = 10.0  # LaCAM's time budget per plan (--policy lacam)
 
 
 def check_options(opt: RunOptions) -> None:
@@ -433,6 +443,9 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
             rec["scen_rows"] = setting.agents
         per_instance.append(rec)
     rec = setting_record(setting, per_instance, played.total_wall, envs, seed)
+    if opt.policy == "lacam":
+        add_lacam_fields(env, per_instance)
+        rec.update(lacam_summary(per_instance))
     rec["threads_used"] = int(env.threads)
     return rec
 
@@ -453,6 +466,35 @@ def instance_record(played: Played, g: int, instance: Any) -> dict[str, Any]:
     rec["soc"] = int(played.soc[g]) if played.soc[g] >= 0 else None
     rec["density"] = float(instance.density)
     return rec
+
+
+def add_lacam_fields(env: Any, per_instance: list[dict[str, Any]]) -> None:
+    """Per instance: the time of LaCAM's first plan (from the starts) `first_solution_s`,
+    whether it solved the instance, and `plans` (LaCAM calls)."""
+    log = env._world.take_teacher_log()
+    for r in per_instance:
+        r["plans"] = 0
+    for k in range(len(log["episode"])):
+        g = int(log["episode"][k])
+        if g >= len(per_instance):
+            continue
+        r = per_instance[g]
+        r["plans"] += 1
+        if int(log["t"][k]) == 0:
+            r["first_solution_s"] = float(log["seconds"][k])
+            r["first_solved"] = bool(log["solved"][k])
+
+
+def lacam_summary(per_instance: list[dict[str, Any]]) -> dict[str, Any]:
+    """First-solution times and re-plans of a setting (EL/LB is every setting's
+    `el_over_lb`)."""
+    times = [r["first_solution_s"] for r in per_instance if "first_solution_s" in r]
+    return {
+        "first_solution_s_mean": float(np.mean(times)) if times else None,
+        "first_solution_s_median": float(np.median(times)) if times else None,
+        "first_solution_s_max": float(np.max(times)) if times else None,
+        "replans_mean": float(np.mean([r["plans"] for r in per_instance])) - 1.0,
+    }
 
 
 def setting_record(

@@ -40,7 +40,10 @@ USAGE: dpcn-rollout [OPTIONS]
   --fov F            field of view, odd [default: 3]
   --threads J        worker threads, 0 = one per core [default: 0]
   --policy P         greedy | expert (PIBT, the imitation teacher) | random (uniform
-                     over the five actions) [default: greedy]
+                     over the five actions) | lacam (complete, LaCAM plans through the
+                     negotiation) [default: greedy]
+  --lacam-nodes N    LaCAM node budget per plan, 0 = none [default: 1000000]
+  --lacam-seconds S  LaCAM time budget per plan, 0 = none [default: 30]
   --eps X            greedy's share of random actions [default: 0.05]
   --winner RULE      winner rule of a conflict set [default: max-id]
 {}  --mode MODE        [default: test]
@@ -74,6 +77,7 @@ struct Args {
     observe: bool,
     sample: bool,
     json: bool,
+    lacam: dpcn_core::lacam::Budget,
 }
 
 fn parse_num<T: std::str::FromStr>(flag: &str, v: &str) -> Result<T> {
@@ -100,6 +104,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
         observe: true,
         sample: true,
         json: false,
+        lacam: dpcn_core::lacam::Budget::default(),
     };
     let mut it = argv.iter();
     while let Some(flag) = it.next() {
@@ -127,6 +132,8 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
             "--no-observe" => a.observe = false,
             "--argmax" => a.sample = false,
             "--json" => a.json = true,
+            "--lacam-nodes" => a.lacam.max_nodes = parse_num(flag, &val()?)?,
+            "--lacam-seconds" => a.lacam.max_seconds = parse_num(flag, &val()?)?,
             other => {
                 return Err(Error::config(
                     "argument",
@@ -140,7 +147,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
         return Err(Error::config(
             "--policy",
             &a.policy,
-            "headless runs take greedy, expert (PIBT) or random; learned policies run through the Python package",
+            "headless runs take greedy, expert (PIBT), random or lacam; learned policies run through the Python package",
         ));
     }
     if !a.winner.is_fixed() {
@@ -201,7 +208,9 @@ fn main_inner(argv: &[String]) -> Result<()> {
         sample: a.sample,
         observe: a.observe,
     };
+    world.set_teacher_budget(a.lacam);
     let res = run(&mut world, &opt)?;
+    let lacam_json = lacam_report(&mut world, opt.policy);
     let s = &res.summary;
     let rss = peak_rss_mb();
     println!(
@@ -270,9 +279,58 @@ fn main_inner(argv: &[String]) -> Result<()> {
             ("observe".into(), a.observe.to_string()),
         ]);
         let body: Vec<String> = out.iter().map(|(k, v)| format!("\"{k}\": {v}")).collect();
-        println!("{{{}}}", body.join(", "));
+        println!("{{{}{}}}", body.join(", "), lacam_json);
     }
     Ok(())
+}
+
+/// Time to a first solution per episode (the plan from the starts) and the plan
+/// quality against the makespan lower bound; printed, and returned as a JSON member.
+fn lacam_report(world: &mut World, policy: BuiltinPolicy) -> String {
+    if policy != BuiltinPolicy::Lacam {
+        return String::new();
+    }
+    let log = world.take_teacher_log();
+    let first: Vec<_> = log.iter().filter(|p| p.t == 0).collect();
+    let mut secs: Vec<f64> = first.iter().map(|p| p.outcome.seconds).collect();
+    secs.sort_by(f64::total_cmp);
+    let pick = |q: f64| {
+        secs.get(((secs.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    let solved: Vec<_> = first
+        .iter()
+        .filter(|p| p.outcome.status == dpcn_core::lacam::Status::Solved)
+        .collect();
+    let ratio = solved
+        .iter()
+        .map(|p| p.makespan as f64 / p.lb.max(1) as f64)
+        .sum::<f64>()
+        / solved.len().max(1) as f64;
+    println!(
+        "  lacam: plans {}  first plans solved {}/{}  first_solution_s median {:.4} max {:.4}  makespan/lb {:.3}",
+        log.len(),
+        solved.len(),
+        first.len(),
+        pick(0.5),
+        pick(1.0),
+        ratio
+    );
+    format!(
+        ", \"lacam\": {{\"plans\": {}, \"first_solved\": {}, \"first_plans\": {}, \"first_solution_s_median\": {}, \"first_solution_s_max\": {}, \"first_solution_s\": [{}], \"first_makespan_over_lb\": {}}}",
+        log.len(),
+        solved.len(),
+        first.len(),
+        json_num(pick(0.5)),
+        json_num(pick(1.0)),
+        first
+            .iter()
+            .map(|p| json_num(p.outcome.seconds))
+            .collect::<Vec<_>>()
+            .join(", "),
+        json_num(ratio)
+    )
 }
 
 fn main() -> ExitCode {

@@ -15,7 +15,9 @@ use crate::obs::{obs_len, write_observations, VEC_LEN};
 use crate::policy::{choose_intentions, greedy_probs};
 use crate::reward::{compute_rewards, BlockScratch};
 use crate::rng::{Rng, Stream};
+use crate::shield::ProbOrder;
 use crate::state::State;
+use crate::teacher::LacamTeacher;
 
 use super::{BuiltinPolicy, WorldConfig};
 
@@ -37,6 +39,8 @@ pub struct Env {
     pub nego_rng: Rng,
     pub expert_rng: Rng,
     pub expert: Pibt,
+    /// The LaCAM teacher with its plan cache (issue 11, `teacher.rs`).
+    pub teacher: LacamTeacher,
     pub neg: Negotiation,
     /// Running record of the current episode.
     pub record: EpisodeRecord,
@@ -71,6 +75,7 @@ impl Env {
             nego_rng: Rng::from_keys(&[0]),
             expert_rng: Rng::from_keys(&[0]),
             expert: Pibt::default(),
+            teacher: LacamTeacher::default(),
             neg: Negotiation::default(),
             record: EpisodeRecord::default(),
             finished: vec![],
@@ -114,6 +119,8 @@ impl Env {
         self.nego_rng = Rng::stream(seed, episode, Stream::Negotiation);
         self.expert_rng = Rng::stream(seed, episode, Stream::Expert);
         self.expert.reset(&self.state.dist, &self.state.pos);
+        self.teacher
+            .reset(Rng::stream(seed, episode, Stream::Teacher).next_u64());
         self.neg.mode = cfg.mode;
         self.neg.max_rounds = cfg.max_rounds;
         self.neg.phase = Phase::NoIntentions;
@@ -138,9 +145,54 @@ impl Env {
     /// timestep: it advances the expert's priorities.
     pub fn expert_probs(&mut self, cfg: &WorldConfig, out: &mut [f32]) {
         let view = self.state.view(cfg.fov);
-        self.expert
-            .plan(&view, &mut self.expert_rng, &mut self.intentions);
+        self.expert.plan(
+            view.grid,
+            view.pos,
+            view.goals,
+            view.occ,
+            view.dist,
+            &mut self.expert_rng,
+            &mut self.intentions,
+        );
         one_hot(&self.intentions, out);
+    }
+
+    /// The LaCAM teacher's next joint move as one-hot p_i (`teacher.rs`).
+    pub fn lacam_probs(&mut self, out: &mut [f32]) {
+        let s = &self.state;
+        let ids = (self.index as u32, self.episode, self.t);
+        self.teacher.actions(
+            &s.grid,
+            &s.dist,
+            &s.pos,
+            &s.goals,
+            &s.occ,
+            ids,
+            &mut self.intentions,
+        );
+        one_hot(&self.intentions, out);
+    }
+
+    /// The PIBT shield (issue 15): `probs` holds the policy's p_i on entry and the
+    /// shield's collision-free joint move as one-hot p_i on return (`shield.rs`).
+    pub fn shield_pibt_probs(&mut self, probs: &mut [f32], sample: bool) {
+        let s = &self.state;
+        let mut order = ProbOrder {
+            grid: &s.grid,
+            dist: &s.dist,
+            probs,
+            rng: sample.then_some(&mut self.expert_rng),
+        };
+        self.expert.plan_with(
+            &s.grid,
+            &s.pos,
+            &s.goals,
+            &s.occ,
+            &s.dist,
+            &mut order,
+            &mut self.intentions,
+        );
+        one_hot(&self.intentions, probs);
     }
 
     /// Choose intentions from p_i and start negotiation. `first_agent` is this env's
@@ -296,6 +348,7 @@ impl Env {
             BuiltinPolicy::Greedy => self.greedy_probs(cfg.greedy_eps, &mut p),
             BuiltinPolicy::Expert => self.expert_probs(cfg, &mut p),
             BuiltinPolicy::Random => p.fill(1.0 / NUM_ACTIONS as f32),
+            BuiltinPolicy::Lacam => self.lacam_probs(&mut p),
         }
         let r = self.intend(cfg, &p, sample, 0);
         self.own_probs = p;

@@ -21,10 +21,12 @@ use rayon::prelude::*;
 use crate::error::{ensure_len, Error, Result};
 use crate::grid::NUM_ACTIONS;
 use crate::instance::InstanceSource;
+use crate::lacam::Budget;
 use crate::metrics::EpisodeRecord;
 use crate::negotiate::{Mode, Phase, WinnerRule, DEFAULT_MAX_ROUNDS, MAX_SET};
 use crate::obs::{obs_len, VEC_LEN};
 use crate::policy::DEFAULT_GREEDY_EPS;
+use crate::teacher::{PlanLog, TeacherKind};
 use par::{for_each as for_each_env, SharedMut};
 
 /// Settings shared by all envs of a world; checked once in `World::new`.
@@ -99,6 +101,8 @@ pub enum BuiltinPolicy {
     /// Uniform over the five actions: the engine's own speed under random actions (as
     /// `dpcn bench env` drives it from Python), with many conflicts and invalid moves.
     Random,
+    /// LaCAM plans, followed through the negotiation (`teacher.rs`).
+    Lacam,
 }
 
 impl BuiltinPolicy {
@@ -107,10 +111,11 @@ impl BuiltinPolicy {
             "greedy" => Ok(BuiltinPolicy::Greedy),
             "expert" => Ok(BuiltinPolicy::Expert),
             "random" => Ok(BuiltinPolicy::Random),
+            "lacam" => Ok(BuiltinPolicy::Lacam),
             _ => Err(Error::config(
                 "policy",
                 s,
-                "expected greedy, expert or random",
+                "expected greedy, expert, random or lacam",
             )),
         }
     }
@@ -120,6 +125,7 @@ impl BuiltinPolicy {
             BuiltinPolicy::Greedy => "greedy",
             BuiltinPolicy::Expert => "expert",
             BuiltinPolicy::Random => "random",
+            BuiltinPolicy::Lacam => "lacam",
         }
     }
 }
@@ -282,6 +288,58 @@ impl World {
             }
             Ok(())
         })
+    }
+
+    /// A teacher's joint move for every agent, as one-hot p_i: `pibt` (the expert, as
+    /// `expert_probs`) or `lacam` (a cached LaCAM plan, `teacher.rs`).
+    pub fn teacher_probs(&mut self, kind: TeacherKind, probs: &mut [f32]) -> Result<()> {
+        if kind == TeacherKind::Pibt {
+            return self.expert_probs(probs);
+        }
+        self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
+        let p = SharedMut::new(probs);
+        let (offsets, work) = (&self.offsets, self.work(WORK_EXPERT_NS));
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            if env.active {
+                let (a, n) = (offsets[env.index], env.agents);
+                // SAFETY: disjoint per-env ranges.
+                let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
+                env.lacam_probs(ps);
+            }
+            Ok(())
+        })
+    }
+
+    /// The PIBT shield over every env: p_i in, the shield's one-hot joint move out.
+    /// Shares the expert's priorities (use one or the other in an episode).
+    pub fn shield_pibt_probs(&mut self, probs: &mut [f32], sample: bool) -> Result<()> {
+        self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
+        let p = SharedMut::new(probs);
+        let (offsets, work) = (&self.offsets, self.work(WORK_EXPERT_NS));
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            if env.active {
+                let (a, n) = (offsets[env.index], env.agents);
+                // SAFETY: disjoint per-env ranges.
+                let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
+                env.shield_pibt_probs(ps, sample);
+            }
+            Ok(())
+        })
+    }
+
+    /// The LaCAM teacher's per-call budget, for every env.
+    pub fn set_teacher_budget(&mut self, budget: Budget) {
+        for env in &mut self.envs {
+            env.teacher.budget = budget;
+        }
+    }
+
+    /// Every LaCAM plan made since the last call, env by env.
+    pub fn take_teacher_log(&mut self) -> Vec<PlanLog> {
+        self.envs
+            .iter_mut()
+            .flat_map(|e| std::mem::take(&mut e.teacher.log))
+            .collect()
     }
 
     /// Choose intentions from p_i (sampled or argmax) and begin negotiation.
