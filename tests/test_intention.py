@@ -240,3 +240,41 @@ def test_resume_trims_metrics_and_carries_elapsed_time(tmp_path):
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4]
     # the seconds column goes on from the checkpoint's elapsed time
     assert float(rows[2]["seconds"]) >= saved["extra"]["elapsed_s"]
+
+
+def test_dagger_with_the_lacam_teacher_on_mixed_maps_and_team_sizes(tmp_path):
+    """Issue 12's stage-1 set-up: the student drives, LaCAM labels, envs hold different
+    team sizes on paper and structured training maps; the cross-entropy falls."""
+    from dpcn.train.ppo import PPOArgs, make_env, train
+
+    kw = dict(
+        map="training-mixed",
+        agent_ladder="4,8",
+        envs=4,
+        rollout_steps=32,
+        imitation_share=1.0,
+        imitation_drive="policy",
+        teacher="lacam",
+        teacher_nodes=500,
+        learning_rate=3e-3,
+        seed=0,
+        checkpoint_every=1000,
+    )
+    env = make_env(PPOArgs(**kw))
+    assert list(np.diff(env.agent_offsets)) == [4, 8, 4, 8]
+    hist = train(PPOArgs(total_agent_steps=24 * 32 * 10, out=str(tmp_path / "d"), **kw))["history"]
+    assert all(h["kind"] == "imitation" for h in hist)
+    assert np.mean([h["il_loss"] for h in hist[-3:]]) < hist[0]["il_loss"]
+
+
+def test_training_sources_with_structured_maps():
+    from dpcn._core import Source
+
+    sides = {10, 25, 40}  # the paper's training sizes
+    plain = Source.parse("training", 4)
+    mixed = Source.parse("training-mixed", 4)
+    structured = Source.parse("training-structured", 4)
+    assert all(plain.instance(1, g).height in sides for g in range(30))
+    heights = [mixed.instance(1, g).height for g in range(60)]
+    assert any(h in sides for h in heights) and any(h not in sides for h in heights)
+    assert sum(structured.instance(1, g).height not in sides for g in range(30)) > 20

@@ -10,6 +10,7 @@ use crate::grid::{Cell, Grid, NONE};
 use crate::mapgen::{check_density, largest_component, random_grid, training_grid, Placement};
 use crate::movingai::ScenEntry;
 use crate::rng::{Rng, Stream};
+use crate::structured::training_structured_grid;
 
 /// One MAPF problem: a shared map and one start and goal per agent.
 #[derive(Debug, Clone)]
@@ -188,7 +189,12 @@ pub enum InstanceSource {
     /// The training sampler (`training_grid`). A map whose free region is smaller than
     /// `agents` is drawn again, so very large agent counts shift the size distribution
     /// towards the large worlds.
-    Training { agents: usize },
+    ///
+    /// `structured` is the share of maps drawn from the structured generators instead
+    /// (`structured.rs`: rooms, mazes, warehouse shelving, chokepoints; 10-64 a side):
+    /// 0 for the paper's distribution (`training`), 0.5 for `training-mixed`, 1 for
+    /// `training-structured`.
+    Training { agents: usize, structured: f64 },
     /// A fixed list, cycled (benchmark scenarios, exported suites).
     List(Arc<Vec<Instance>>),
     /// Random agents on one map, drawn lazily (`random_agents_list`): instance g of
@@ -225,7 +231,7 @@ impl InstanceSource {
     pub fn agents(&self) -> usize {
         match self {
             InstanceSource::Random { agents, .. }
-            | InstanceSource::Training { agents }
+            | InstanceSource::Training { agents, .. }
             | InstanceSource::OnMap { agents, .. } => *agents,
             InstanceSource::List(list) => list.first().map_or(0, Instance::agents),
         }
@@ -269,7 +275,7 @@ impl InstanceSource {
                 }
                 Ok(())
             }
-            InstanceSource::Training { agents } => {
+            InstanceSource::Training { agents, .. } => {
                 // Exact counts depend on the draw; maps too small are drawn again.
                 let bound = TRAINING_MAX_CELLS / 2;
                 if *agents == 0 || *agents > bound {
@@ -326,8 +332,15 @@ impl InstanceSource {
                 *placement == Placement::Independent,
                 |rng| random_grid(*height, *width, *density, *placement, rng),
             )?,
-            InstanceSource::Training { agents } => {
-                draw(&mut rng, *agents, true, |rng| Ok(training_grid(rng)))?
+            InstanceSource::Training { agents, structured } => {
+                draw(&mut rng, *agents, true, |rng| {
+                    // share 0 draws nothing extra, so `training` keeps its streams
+                    Ok(if *structured > 0.0 && rng.next_f64() < *structured {
+                        training_structured_grid(rng)
+                    } else {
+                        training_grid(rng)
+                    })
+                })?
             }
             InstanceSource::OnMap {
                 grid,
@@ -374,7 +387,7 @@ fn draw(
 }
 
 const SOURCE_HELP: &str =
-    "expected random:HxW:DENSITY, random-independent:HxW:DENSITY, training or a .map file";
+    "expected random:HxW:DENSITY, random-independent:HxW:DENSITY, training, training-mixed, training-structured or a .map file";
 
 /// A source from a CLI string: `random:40x40:0.3` (exact placement),
 /// `random-independent:40x40:0.3`, or `training`; validated before it is returned.
@@ -387,8 +400,13 @@ pub fn parse_source(spec: &str, agents: usize) -> Result<InstanceSource> {
         };
         Error::config("map", spec, msg)
     };
+    let training = |structured| InstanceSource::Training { agents, structured };
     let source = if spec == "training" {
-        InstanceSource::Training { agents }
+        training(0.0)
+    } else if spec == "training-mixed" {
+        training(0.5)
+    } else if spec == "training-structured" {
+        training(1.0)
     } else {
         let parts: Vec<&str> = spec.split(':').collect();
         let placement = match parts[0] {

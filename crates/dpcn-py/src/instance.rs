@@ -333,7 +333,13 @@ impl PySource {
 
     #[staticmethod]
     fn training(py: Python<'_>, agents: usize) -> PyResult<Self> {
-        checked(py, InstanceSource::Training { agents })
+        checked(
+            py,
+            InstanceSource::Training {
+                agents,
+                structured: 0.0,
+            },
+        )
     }
 
     #[staticmethod]
@@ -420,7 +426,9 @@ impl PySource {
                     Placement::Independent => "independent",
                 }
             ),
-            InstanceSource::Training { agents } => format!("Source.training({agents})"),
+            InstanceSource::Training { agents, structured } => {
+                format!("Source.training({agents}, structured={structured})")
+            }
             InstanceSource::List(list) => format!("Source.instances(<{} instances>)", list.len()),
             InstanceSource::OnMap {
                 grid,

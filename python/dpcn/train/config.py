@@ -47,6 +47,16 @@ class PPOArgs:
     """fraction of iterations that imitate the PIBT expert (0: plain PPO)"""
     imitation_drive: str = "expert"
     """who moves during imitation: expert (behaviour cloning) or policy (DAgger)"""
+    teacher: str = "pibt"
+    """who labels imitation data: pibt (the core's PIBT expert, fast, incomplete) or lacam
+    (the core's complete LaCAM, planned from the current positions with a plan cache)"""
+    teacher_nodes: int = 5000
+    """LaCAM teacher: configurations one plan may explore (a node budget, not a time
+    limit, so labels stay a function of the seed); past it the teacher takes PIBT steps
+    and re-tries 8 steps later"""
+    agent_ladder: str = ""
+    """comma list of team sizes given to the envs in turn (e.g. 8,16,32,64), overriding
+    --agents: every batch mixes agent densities"""
     blocking: bool = True
     """include the block term of the reward"""
     threads: int = 1

@@ -44,18 +44,28 @@ from dpcn.train.resume import open_metrics
 
 
 def make_env(args: PPOArgs) -> DPCNEnv:
-    return DPCNEnv(
-        EnvConfig(
-            map=args.map,
-            agents=args.agents,
-            envs=args.envs,
-            max_steps=args.episode_steps,
-            mode="train",
-            blocking=args.blocking,
-            threads=args.threads,
-            seed=args.seed,
-        )
+    cfg = EnvConfig(
+        map=args.map,
+        agents=args.agents,
+        envs=args.envs,
+        max_steps=args.episode_steps,
+        mode="train",
+        blocking=args.blocking,
+        threads=args.threads,
+        seed=args.seed,
     )
+    if not args.agent_ladder:
+        return DPCNEnv(cfg)
+    from dpcn._core import Source
+
+    ladder = [int(a) for a in args.agent_ladder.split(",")]
+    sources = [Source.parse(args.map, ladder[e % len(ladder)]) for e in range(args.envs)]
+    return DPCNEnv(cfg, sources=sources)
+
+
+def set_teacher(env: DPCNEnv, args: PPOArgs) -> None:
+    if args.teacher == "lacam":
+        env._world.set_teacher_budget(args.teacher_nodes, 0.0)
 
 
 def train(args: PPOArgs, progress=None) -> dict:
@@ -68,6 +78,7 @@ def train(args: PPOArgs, progress=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
 
     env = make_env(args)
+    set_teacher(env, args)
     A, E, S = env.num_agents, env.num_envs, args.rollout_steps
     net = IntentionNet(dataclasses.replace(SIZES[args.size], fov=env.fov))
     optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
@@ -87,7 +98,6 @@ def train(args: PPOArgs, progress=None) -> dict:
     layout = AgentLayout.from_offsets(env.agent_offsets)
     env_of_agent = torch.from_numpy(env.env_of_agent.astype(np.int64))
     mb_envs = E // args.minibatches
-    mb_layout = AgentLayout.from_offsets(env.agent_offsets[: mb_envs + 1])
 
     # ---- storage, allocated once ---------------------------------------------------
     obs = torch.zeros((S, *env.obs.shape))
@@ -149,7 +159,7 @@ def train(args: PPOArgs, progress=None) -> dict:
                 logits, value, _, state = net(env.obs_t, env.vec_t, state, layout)
             dist = torch.distributions.Categorical(logits=logits)
             if imitate:
-                expert[t] = torch.from_numpy(env.expert_probs().argmax(1))
+                expert[t] = torch.from_numpy(env.teacher_probs(args.teacher).argmax(1))
             if imitate and args.imitation_drive == "expert":
                 action = expert[t]
             else:
@@ -190,7 +200,12 @@ def train(args: PPOArgs, progress=None) -> dict:
             for w in torch.randperm(len(windows), generator=gen).tolist():
                 t0, t1 = windows[w]
                 for m in range(args.minibatches):
-                    idx = agents_of(env, perm[m * mb_envs : (m + 1) * mb_envs])
+                    mb = perm[m * mb_envs : (m + 1) * mb_envs]
+                    idx = agents_of(env, mb)
+                    # envs may hold different team sizes (--agent-ladder): lay out this
+                    # minibatch's envs as they are
+                    counts = np.diff(env.agent_offsets)[mb.numpy()]
+                    mb_layout = AgentLayout.from_offsets(np.concatenate([[0], np.cumsum(counts)]))
                     st0 = tuple(buf[t0, idx] for buf in stored)
                     logits_seq, value_seq = replay(
                         net, obs[t0:t1, idx], vec[t0:t1, idx], starts[t0:t1, idx], st0, mb_layout
