@@ -34,7 +34,7 @@ def default_planner(policy: str | None, winner: str | None) -> tuple[str, str]:
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.eval.runner import ENGINE_HELP, ENGINES
+    from dpcn.eval.runner import ENGINE_HELP, ENGINES, SHIELDS
 
     suites = "; ".join(f"{s.name}: {s.description}" for s in SUITES.values())
     p = subparsers.add_parser(
@@ -84,6 +84,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=None,
         metavar="PATH",
         help="PNSE checkpoint for --winner pnse (default: the one shipped with the package)",
+    )
+    p.add_argument(
+        "--shield",
+        default="none",
+        choices=list(SHIELDS),
+        help="none: the paper's DPCN (default); pibt: PIBT whose candidate moves per agent "
+        "are ordered by the policy's p_i (collision-free, issue 15); pibt-sample: that order "
+        "sampled without replacement",
     )
     p.add_argument(
         "--engine",
@@ -205,6 +213,7 @@ def run(args: argparse.Namespace) -> int:
             maps=args.maps,
             pnse=args.pnse,
             engine=args.engine,
+            shield=args.shield,
             lacam_seconds=args.lacam_seconds,
         )
         check_options(opt)
@@ -223,6 +232,7 @@ def run(args: argparse.Namespace) -> int:
             "winner": args.winner,
             "pnse": args.pnse,
             "engine": args.engine,
+            "shield": args.shield,
             "mode": args.mode,
             "threads": args.threads,
             "threads_used": None,

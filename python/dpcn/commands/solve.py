@@ -19,7 +19,7 @@ example:
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.eval.runner import ENGINE_HELP, ENGINES, WINNERS
+    from dpcn.eval.runner import ENGINE_HELP, ENGINES, SHIELDS, WINNERS
     from dpcn.solve import planners_help
 
     p = subparsers.add_parser(
@@ -61,6 +61,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--pnse", default=None, metavar="PATH", help="PNSE checkpoint (default: the shipped one)"
     )
     p.add_argument("--engine", default="auto", choices=list(ENGINES), help=ENGINE_HELP)
+    p.add_argument(
+        "--shield",
+        default="none",
+        choices=list(SHIELDS),
+        help="none: the paper's DPCN (default); pibt: PIBT whose candidate moves per agent "
+        "are ordered by the policy's p_i (collision-free, issue 15); pibt-sample: that order "
+        "sampled without replacement",
+    )
     p.add_argument(
         "--max-steps",
         type=int,
@@ -175,6 +183,7 @@ def run(args: argparse.Namespace) -> int:
                 pnse=args.pnse,
                 on_step=lambda t: progress.update(task, completed=t),
                 engine=args.engine,
+                shield=args.shield,
             )
     except EvalError as e:
         console.print(f"[red]error:[/red] {e}")

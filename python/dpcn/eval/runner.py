@@ -36,6 +36,10 @@ WINNERS = tuple(WINNER_RULES)  # the core's list
 DEFAULT_WINNER = "max-id"
 MODES = tuple(CORE_MODES)
 ENGINES = ("auto", "torch", "native")
+#: --shield: none (the paper's DPCN), or PIBT whose candidate order per agent comes from
+#: the policy's p_i (issue 15; CS-PIBT): pibt sorts them, pibt-sample samples the order
+#: without replacement. Collision-free by construction, so negotiation finds no conflict.
+SHIELDS = ("none", "pibt", "pibt-sample")
 ENGINE_HELP = (
     "who runs the learned planner: native (the whole timestep in Rust, PNSE included; "
     "needs .safetensors weights beside the checkpoints, see `dpcn export-weights`), torch "
@@ -120,6 +124,7 @@ class RunOptions:
     pnse: str | None = None  # PNSE checkpoint for --winner pnse (None: the shipped one)
     engine: str = "auto"  # torch | native | auto (native where .safetensors weights exist)
     lacam_seconds: float = 10.0  # LaCAM's time budget per plan (--policy lacam)
+    shield: str = "none"  # none | pibt | pibt-sample (SHIELDS)
 
 
 def check_options(opt: RunOptions) -> None:
@@ -140,6 +145,10 @@ def check_options(opt: RunOptions) -> None:
         raise EvalError(f"unknown --winner {opt.winner!r}; expected {' | '.join(WINNERS)}")
     if opt.mode not in MODES:
         raise EvalError(f"unknown --mode {opt.mode!r}; expected test | train")
+    if opt.shield not in SHIELDS:
+        raise EvalError(f"unknown --shield {opt.shield!r}; expected {' | '.join(SHIELDS)}")
+    if opt.shield != "none" and opt.engine == "native":
+        raise EvalError("--shield runs through the Python step loop: use --engine torch or auto")
     if opt.engine not in ENGINES:
         raise EvalError(f"unknown --engine {opt.engine!r}; expected {' | '.join(ENGINES)}")
     if opt.engine == "native":
@@ -203,7 +212,7 @@ def native_weights(opt: RunOptions, required: bool = False) -> tuple[str, str | 
 
 def make_native(opt: RunOptions) -> Any:
     """A _core.NativePlanner for `opt`, or None where torch runs the policy."""
-    if opt.engine == "torch" or policy_kind(opt.policy) != "learned":
+    if opt.engine == "torch" or opt.shield != "none" or policy_kind(opt.policy) != "learned":
         return None
     weights = native_weights(opt, required=opt.engine == "native")
     if weights is None:
@@ -252,7 +261,28 @@ def make_planner(opt: RunOptions, env: Any) -> tuple[Any, Any]:
     if native is not None:
         return NativeRun(native), opt.winner
     policy = make_policy(opt, env)
-    return policy, make_winner(opt, env, policy)
+    winner = make_winner(opt, env, policy)
+    if opt.shield != "none":
+        policy = ShieldedPolicy(policy, opt.shield)
+    return policy, winner
+
+
+class ShieldedPolicy:
+    """A policy behind the PIBT shield: its p_i order each agent's PIBT candidates (the
+    core's `shield.rs`), and the shield's collision-free joint move is what the env
+    executes (as one-hot intentions, through the same negotiation and metrics)."""
+
+    def __init__(self, inner: Any, shield: str):
+        self.inner, self.sample = inner, shield == "pibt-sample"
+        self.net = getattr(inner, "net", None)
+
+    def act(self, env: Any) -> tuple[np.ndarray, Any]:
+        probs, extra = self.inner.act(env)
+        env._world.shield_probs("pibt", probs, self.sample)
+        return probs, extra
+
+    def reset_done(self, dones: np.ndarray) -> None:
+        self.inner.reset_done(dones)
 
 
 def make_policy(opt: RunOptions, env: Any) -> Any:
