@@ -93,6 +93,37 @@ pub fn run(world: &mut World, opt: &RolloutOptions) -> Result<RolloutResult> {
     })
 }
 
+/// The whole DPCN planner in Rust (`nets::NativePlanner`: intention network, PNSE
+/// between negotiation rounds, execution), envs in lockstep with one parallel pass per
+/// timestep. Auto-resets happen inside the steps, so `step_seconds` includes them
+/// (`reset_seconds` is 0): the rate is a slight underestimate beside `run`'s.
+pub fn run_native(
+    world: &mut World,
+    planner: &mut crate::nets::NativePlanner,
+    seed: u64,
+    episodes: u64,
+) -> Result<RolloutResult> {
+    world.reset(seed, Some(episodes))?;
+    let mut dones = vec![0u8; world.num_envs()];
+    let t0 = Instant::now();
+    while world.envs.iter().any(|e| e.active) {
+        planner.step(world, &mut dones)?;
+    }
+    let step_seconds = t0.elapsed().as_secs_f64();
+    let mut records = world.take_episodes();
+    records.sort_by_key(|r| r.episode);
+    let summary = summarize(&records);
+    Ok(RolloutResult {
+        agent_steps_per_s: summary.agent_steps as f64 / step_seconds.max(1e-12),
+        env_steps_per_s: summary.steps as f64 / step_seconds.max(1e-12),
+        summary,
+        records,
+        step_seconds,
+        reset_seconds: 0.0,
+        reset_ms_mean: 0.0,
+    })
+}
+
 /// Peak resident memory of this process in MB (Linux; 0 elsewhere).
 pub fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")

@@ -7,7 +7,8 @@ use std::process::ExitCode;
 use dpcn_core::instance::build_source;
 use dpcn_core::movingai::{read_map, read_scen, scen_map_mismatch};
 use dpcn_core::negotiate::{Mode, WinnerRule};
-use dpcn_core::rollout::{peak_rss_mb, run, RolloutOptions};
+use dpcn_core::nets::{IntentionNet, NativePlanner, Pnse};
+use dpcn_core::rollout::{peak_rss_mb, run, run_native, RolloutOptions};
 use dpcn_core::world::{default_max_steps, BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
 
@@ -42,6 +43,9 @@ USAGE: dpcn-rollout [OPTIONS]
   --policy P         greedy | expert (PIBT, the imitation teacher) | random (uniform
                      over the five actions) | lacam (complete, LaCAM plans through the
                      negotiation) [default: greedy]
+                     | checkpoint:FILE.safetensors (the whole DPCN in Rust: intention
+                     network from `dpcn export-weights`, --winner pnse with --pnse FILE)
+  --pnse FILE        PNSE weights (.safetensors) for --winner pnse with a checkpoint
   --lacam-nodes N    LaCAM node budget per plan, 0 = none [default: 1000000]
   --lacam-seconds S  LaCAM time budget per plan, 0 = none [default: 30]
   --eps X            greedy's share of random actions [default: 0.05]
@@ -78,6 +82,7 @@ struct Args {
     sample: bool,
     json: bool,
     lacam: dpcn_core::lacam::Budget,
+    pnse: Option<String>,
 }
 
 fn parse_num<T: std::str::FromStr>(flag: &str, v: &str) -> Result<T> {
@@ -105,6 +110,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
         sample: true,
         json: false,
         lacam: dpcn_core::lacam::Budget::default(),
+        pnse: None,
     };
     let mut it = argv.iter();
     while let Some(flag) = it.next() {
@@ -124,6 +130,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
             "--fov" => a.fov = parse_num(flag, &val()?)?,
             "--threads" => a.threads = parse_num(flag, &val()?)?,
             "--policy" => a.policy = val()?,
+            "--pnse" => a.pnse = Some(val()?),
             "--eps" => a.eps = parse_num(flag, &val()?)?,
             "--winner" => a.winner = WinnerRule::parse(&val()?)?,
             "--mode" => a.mode = Mode::parse(&val()?)?,
@@ -143,18 +150,19 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>> {
             }
         }
     }
-    if BuiltinPolicy::parse(&a.policy).is_err() {
+    let native = a.policy.starts_with("checkpoint:");
+    if !native && BuiltinPolicy::parse(&a.policy).is_err() {
         return Err(Error::config(
             "--policy",
             &a.policy,
-            "headless runs take greedy, expert (PIBT), random or lacam; learned policies run through the Python package",
+            "headless runs take greedy, expert (PIBT), random, lacam or checkpoint:FILE.safetensors",
         ));
     }
-    if !a.winner.is_fixed() {
+    if !native && !a.winner.is_fixed() {
         return Err(Error::config(
             "--winner",
             "pnse",
-            "PNSE needs the Python package; use max-id, hr or random",
+            "PNSE reads the intention network's hidden states: use --policy checkpoint:FILE.safetensors --pnse FILE, or max-id, hr or random",
         ));
     }
     if a.envs == 0 {
@@ -200,17 +208,39 @@ fn main_inner(argv: &[String]) -> Result<()> {
         blocking: false,
     };
     let mut world = World::new(cfg.clone(), vec![source; a.envs], a.threads)?;
-    let opt = RolloutOptions {
-        seed: a.seed,
-        episodes,
-        policy: BuiltinPolicy::parse(&a.policy)?,
-        rule: a.winner,
-        sample: a.sample,
-        observe: a.observe,
+    let (res, lacam_json) = if let Some(file) = a.policy.strip_prefix("checkpoint:") {
+        // the whole DPCN in Rust from exported weights (docs/native.md)
+        let net = IntentionNet::read(file)?;
+        let pnse = match (&a.pnse, a.winner) {
+            (Some(p), WinnerRule::Pnse) => Some(Pnse::read(p)?),
+            (None, WinnerRule::Pnse) => {
+                return Err(Error::config(
+                    "--pnse",
+                    "",
+                    "--winner pnse needs --pnse FILE.safetensors",
+                ))
+            }
+            _ => None,
+        };
+        let mut planner = NativePlanner::new(net, pnse, a.winner, a.sample)?;
+        (
+            run_native(&mut world, &mut planner, a.seed, episodes)?,
+            String::new(),
+        )
+    } else {
+        let opt = RolloutOptions {
+            seed: a.seed,
+            episodes,
+            policy: BuiltinPolicy::parse(&a.policy)?,
+            rule: a.winner,
+            sample: a.sample,
+            observe: a.observe,
+        };
+        world.set_teacher_budget(a.lacam);
+        let res = run(&mut world, &opt)?;
+        let lacam_json = lacam_report(&mut world, opt.policy);
+        (res, lacam_json)
     };
-    world.set_teacher_budget(a.lacam);
-    let res = run(&mut world, &opt)?;
-    let lacam_json = lacam_report(&mut world, opt.policy);
     let s = &res.summary;
     let rss = peak_rss_mb();
     println!(
