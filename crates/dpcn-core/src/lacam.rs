@@ -44,6 +44,9 @@ pub struct Budget {
     pub max_seconds: f64,
 }
 
+/// Low-level constraints a search may create per high-level node of its budget.
+pub const CONSTRAINTS_PER_NODE: usize = 16;
+
 impl Default for Budget {
     fn default() -> Self {
         Budget {
@@ -224,6 +227,15 @@ impl Lacam {
             };
             self.expand_constraint(grid, node, c, rng);
             outcome.generated += 1;
+            // The node budget bounds the constraint tree too: a search whose successors
+            // keep landing on explored configurations creates constraints without new
+            // nodes, and its memory would otherwise grow without bound.
+            if budget.max_nodes > 0
+                && outcome.generated as usize
+                    >= budget.max_nodes.saturating_mul(CONSTRAINTS_PER_NODE)
+            {
+                break Status::BudgetExceeded;
+            }
             let node_depth = self.depth[node as usize];
             let generated = {
                 let mut cand = RankedOrder {
