@@ -231,8 +231,7 @@ impl Lacam {
             // keep landing on explored configurations creates constraints without new
             // nodes, and its memory would otherwise grow without bound.
             if budget.max_nodes > 0
-                && outcome.generated as usize
-                    >= budget.max_nodes.saturating_mul(CONSTRAINTS_PER_NODE)
+                && outcome.generated >= budget.max_nodes.saturating_mul(CONSTRAINTS_PER_NODE)
             {
                 break Status::BudgetExceeded;
             }

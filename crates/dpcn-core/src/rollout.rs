@@ -75,22 +75,33 @@ pub fn run(world: &mut World, opt: &RolloutOptions) -> Result<RolloutResult> {
     let step_share = busy_step / (busy_step + busy_reset).max(1e-12);
     let (step_seconds, reset_seconds) = (wall * step_share, wall * (1.0 - step_share));
     let reset_sum = busy_reset;
+    let reset_ms_mean = if resets > 0 {
+        reset_sum / resets as f64 * 1e3
+    } else {
+        0.0
+    };
+    Ok(result(world, step_seconds, reset_seconds, reset_ms_mean))
+}
+
+/// The finished episodes of `world`, summarized, with rates over `step_seconds`.
+fn result(
+    world: &mut World,
+    step_seconds: f64,
+    reset_seconds: f64,
+    reset_ms_mean: f64,
+) -> RolloutResult {
     let mut records = world.take_episodes();
     records.sort_by_key(|r| r.episode);
     let summary = summarize(&records);
-    Ok(RolloutResult {
+    RolloutResult {
         agent_steps_per_s: summary.agent_steps as f64 / step_seconds.max(1e-12),
         env_steps_per_s: summary.steps as f64 / step_seconds.max(1e-12),
         summary,
         records,
         step_seconds,
         reset_seconds,
-        reset_ms_mean: if resets > 0 {
-            reset_sum / resets as f64 * 1e3
-        } else {
-            0.0
-        },
-    })
+        reset_ms_mean,
+    }
 }
 
 /// The whole DPCN planner in Rust (`nets::NativePlanner`: intention network, PNSE
@@ -110,18 +121,7 @@ pub fn run_native(
         planner.step(world, &mut dones)?;
     }
     let step_seconds = t0.elapsed().as_secs_f64();
-    let mut records = world.take_episodes();
-    records.sort_by_key(|r| r.episode);
-    let summary = summarize(&records);
-    Ok(RolloutResult {
-        agent_steps_per_s: summary.agent_steps as f64 / step_seconds.max(1e-12),
-        env_steps_per_s: summary.steps as f64 / step_seconds.max(1e-12),
-        summary,
-        records,
-        step_seconds,
-        reset_seconds: 0.0,
-        reset_ms_mean: 0.0,
-    })
+    Ok(result(world, step_seconds, 0.0, 0.0))
 }
 
 /// Peak resident memory of this process in MB (Linux; 0 elsewhere).

@@ -34,7 +34,7 @@ def default_planner(policy: str | None, winner: str | None) -> tuple[str, str]:
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.eval.runner import ENGINE_HELP, ENGINES, SHIELDS
+    from dpcn.eval.runner import add_engine_arguments
 
     suites = "; ".join(f"{s.name}: {s.description}" for s in SUITES.values())
     p = subparsers.add_parser(
@@ -85,20 +85,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="PATH",
         help="PNSE checkpoint for --winner pnse (default: the one shipped with the package)",
     )
-    p.add_argument(
-        "--shield",
-        default="none",
-        choices=list(SHIELDS),
-        help="none: the paper's DPCN (default); pibt: PIBT whose candidate moves per agent "
-        "are ordered by the policy's p_i (collision-free, issue 15); pibt-sample: that order "
-        "sampled without replacement",
-    )
-    p.add_argument(
-        "--engine",
-        default="auto",
-        choices=list(ENGINES),
-        help=ENGINE_HELP,
-    )
+    add_engine_arguments(p)
     p.add_argument(
         "--mode",
         default="test",

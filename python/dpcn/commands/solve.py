@@ -19,7 +19,7 @@ example:
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.eval.runner import ENGINE_HELP, ENGINES, SHIELDS, WINNERS
+    from dpcn.eval.runner import WINNERS, add_engine_arguments
     from dpcn.solve import planners_help
 
     p = subparsers.add_parser(
@@ -60,15 +60,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--pnse", default=None, metavar="PATH", help="PNSE checkpoint (default: the shipped one)"
     )
-    p.add_argument("--engine", default="auto", choices=list(ENGINES), help=ENGINE_HELP)
-    p.add_argument(
-        "--shield",
-        default="none",
-        choices=list(SHIELDS),
-        help="none: the paper's DPCN (default); pibt: PIBT whose candidate moves per agent "
-        "are ordered by the policy's p_i (collision-free, issue 15); pibt-sample: that order "
-        "sampled without replacement",
-    )
+    add_engine_arguments(p)
     p.add_argument(
         "--max-steps",
         type=int,

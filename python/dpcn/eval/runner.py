@@ -40,6 +40,21 @@ ENGINES = ("auto", "torch", "native")
 #: the policy's p_i (issue 15; CS-PIBT): pibt sorts them, pibt-sample samples the order
 #: without replacement. Collision-free by construction, so negotiation finds no conflict.
 SHIELDS = ("none", "pibt", "pibt-sample")
+
+
+def add_engine_arguments(p: Any) -> None:
+    """--engine and --shield, shared by `dpcn eval` and `dpcn solve`."""
+    p.add_argument("--engine", default="auto", choices=list(ENGINES), help=ENGINE_HELP)
+    p.add_argument(
+        "--shield",
+        default="none",
+        choices=list(SHIELDS),
+        help="none: the paper's DPCN (default); pibt: PIBT whose candidate moves per agent "
+        "are ordered by the policy's p_i (collision-free, issue 15); pibt-sample: that order "
+        "sampled without replacement",
+    )
+
+
 ENGINE_HELP = (
     "who runs the learned planner: native (the whole timestep in Rust, PNSE included; "
     "needs .safetensors weights beside the checkpoints, see `dpcn export-weights`), torch "
