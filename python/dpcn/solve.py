@@ -101,6 +101,7 @@ def solve(
     pnse: str | None = None,
     on_step: Callable[[int], None] | None = None,
     engine: str = "auto",
+    shield: str = "none",
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
 
@@ -125,6 +126,7 @@ def solve(
         sample=sample,
         pnse=pnse,
         engine=engine,
+        shield=shield,
     )
     check_options(opt)
     t = max_steps if max_steps is not None else default_max_steps(instance.height, instance.width)
