@@ -10,13 +10,13 @@ directly rather than through another dependency; the Rust side reads it with the
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from dpcn.atomic import atomic_open
 
 KINDS = ("intention", "pnse")
 
@@ -38,21 +38,11 @@ def write_safetensors(path, tensors: dict[str, torch.Tensor], metadata: dict[str
         offset += len(data)
     head = json.dumps(header, separators=(",", ":")).encode()
     head += b" " * (-len(head) % 8)  # the format recommends 8-byte alignment of the data
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(np.uint64(len(head)).astype("<u8").tobytes())
-            f.write(head)
-            for b in blobs:
-                f.write(b)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path, "wb") as f:
+        f.write(np.uint64(len(head)).astype("<u8").tobytes())
+        f.write(head)
+        for b in blobs:
+            f.write(b)
 
 
 def export_weights(checkpoint, out) -> str:
