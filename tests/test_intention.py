@@ -267,6 +267,34 @@ def test_dagger_with_the_lacam_teacher_on_mixed_maps_and_team_sizes(tmp_path):
     assert np.mean([h["il_loss"] for h in hist[-3:]]) < hist[0]["il_loss"]
 
 
+def test_mixed_drive_and_map_mix(tmp_path):
+    """--imitation-drive mixed draws who drives per iteration; --map-mix gives every source
+    every rung of the ladder; a bad drive name is refused before any work."""
+    from dpcn.train.ppo import PPOArgs, env_sources, make_env, train
+
+    kw = dict(
+        map_mix="random:12x12:0.1,training-structured",
+        agent_ladder="3,5",
+        envs=4,
+        rollout_steps=16,
+        imitation_share=1.0,
+        imitation_drive="mixed",
+        dagger_share=0.5,
+        teacher="lacam",
+        teacher_nodes=300,
+        seed=0,
+        checkpoint_every=1000,
+    )
+    env = make_env(PPOArgs(**kw))
+    assert list(np.diff(env.agent_offsets)) == [3, 5, 3, 5]
+    maps = [spec for spec, _ in env_sources(PPOArgs(**kw))]
+    assert maps == ["random:12x12:0.1"] * 2 + ["training-structured"] * 2
+    hist = train(PPOArgs(total_agent_steps=16 * 16 * 4, out=str(tmp_path / "m"), **kw))["history"]
+    assert len(hist) == 4 and all(h["kind"] == "imitation" for h in hist)
+    with pytest.raises(ValueError, match="imitation-drive"):
+        train(PPOArgs(imitation_drive="polciy", out=str(tmp_path / "x")))
+
+
 def test_training_sources_with_structured_maps():
     from dpcn._core import Source
 

@@ -46,7 +46,11 @@ class PPOArgs:
     imitation_share: float = 0.7
     """fraction of iterations that imitate the PIBT expert (0: plain PPO)"""
     imitation_drive: str = "expert"
-    """who moves during imitation: expert (behaviour cloning) or policy (DAgger)"""
+    """who moves during imitation: expert (behaviour cloning), policy (DAgger), or mixed
+    (each imitation iteration drawn: the student drives with --dagger-share, else the
+    teacher; most data from the teacher's own trajectories, as the DAgger notes advise)"""
+    dagger_share: float = 0.25
+    """with --imitation-drive mixed: the share of imitation iterations the student drives"""
     teacher: str = "pibt"
     """who labels imitation data: pibt (the core's PIBT expert, fast, incomplete) or lacam
     (the core's complete LaCAM, planned from the current positions with a plan cache)"""
@@ -57,6 +61,10 @@ class PPOArgs:
     agent_ladder: str = ""
     """comma list of team sizes given to the envs in turn (e.g. 8,16,32,64), overriding
     --agents: every batch mixes agent densities"""
+    map_mix: str = ""
+    """comma list of instance sources (e.g. random:40x40:0.3,training-mixed), overriding
+    --map: env e gets source (e // len(ladder)) % len(mix), so every source meets every
+    rung of --agent-ladder"""
     blocking: bool = True
     """include the block term of the reward"""
     threads: int = 1

@@ -43,6 +43,13 @@ from dpcn.train.config import PPOArgs
 from dpcn.train.resume import open_metrics
 
 
+def env_sources(args: PPOArgs) -> list[tuple[str, int]]:
+    """(source spec, team size) of each env under --map-mix and --agent-ladder."""
+    ladder = [int(a) for a in args.agent_ladder.split(",")] if args.agent_ladder else [args.agents]
+    mix = args.map_mix.split(",") if args.map_mix else [args.map]
+    return [(mix[(e // len(ladder)) % len(mix)], ladder[e % len(ladder)]) for e in range(args.envs)]
+
+
 def make_env(args: PPOArgs) -> DPCNEnv:
     cfg = EnvConfig(
         map=args.map,
@@ -54,12 +61,11 @@ def make_env(args: PPOArgs) -> DPCNEnv:
         threads=args.threads,
         seed=args.seed,
     )
-    if not args.agent_ladder:
+    if not args.agent_ladder and not args.map_mix:
         return DPCNEnv(cfg)
     from dpcn._core import Source
 
-    ladder = [int(a) for a in args.agent_ladder.split(",")]
-    sources = [Source.parse(args.map, ladder[e % len(ladder)]) for e in range(args.envs)]
+    sources = [Source.parse(spec, agents) for spec, agents in env_sources(args)]
     return DPCNEnv(cfg, sources=sources)
 
 
@@ -68,7 +74,17 @@ def set_teacher(env: DPCNEnv, args: PPOArgs) -> None:
         env._world.set_teacher_budget(args.teacher_nodes, 0.0)
 
 
+def check_args(args: PPOArgs) -> None:
+    if args.imitation_drive not in ("expert", "policy", "mixed"):
+        raise ValueError(
+            f"--imitation-drive {args.imitation_drive!r}: expected expert, policy or mixed"
+        )
+    if not 0.0 <= args.dagger_share <= 1.0:
+        raise ValueError(f"--dagger-share {args.dagger_share}: expected a share in [0, 1]")
+
+
 def train(args: PPOArgs, progress=None) -> dict:
+    check_args(args)
     random.seed(args.seed)
     np.random.seed(args.seed)
     torch.manual_seed(args.seed)
@@ -144,6 +160,10 @@ def train(args: PPOArgs, progress=None) -> dict:
             break
         t_iter = time.time()
         imitate = torch.rand(1, generator=gen).item() < args.imitation_share
+        teacher_drives = args.imitation_drive == "expert" or (
+            args.imitation_drive == "mixed"
+            and torch.rand(1, generator=gen).item() >= args.dagger_share
+        )
         expert = torch.zeros((S, A), dtype=torch.long)
 
         # ---- ALGO LOGIC: roll out S steps -------------------------------------------
@@ -160,7 +180,7 @@ def train(args: PPOArgs, progress=None) -> dict:
             dist = torch.distributions.Categorical(logits=logits)
             if imitate:
                 expert[t] = torch.from_numpy(env.teacher_probs(args.teacher).argmax(1))
-            if imitate and args.imitation_drive == "expert":
+            if imitate and teacher_drives:
                 action = expert[t]
             else:
                 action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
