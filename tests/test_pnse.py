@@ -161,3 +161,39 @@ def test_stage2_learns_the_winner_that_solves_the_corridor(tmp_path):
     after = p_agent0_wins(res["checkpoint"])
     assert after > max(before, 0.5) + 0.2, (before, after)
     assert res["history"][-1]["sr"] > res["history"][0]["sr"] or res["history"][-1]["sr"] == 1
+
+
+def test_teacher_targets_pick_the_one_member_that_agrees():
+    from dpcn.train.reinforce import teacher_targets
+
+    members = np.array([[0, 1, -1, -1, -1], [2, 3, 4, -1, -1], [5, 6, -1, -1, -1]])
+    intentions = np.array([1, 2, 3, 3, 0, 4, 4])
+    teacher = np.array([0, 2, 3, 3, 1, 1, 2])  # set 1: two agree; set 2: none
+    assert teacher_targets(members, intentions, teacher).tolist() == [1, -1, -1]
+
+
+def test_supervised_warm_start_follows_the_teacher(tmp_path):
+    """Issue 12's PNSE warm start: LaCAM labels each conflict set's winner; PNSE's agreement
+    with those labels rises and the loss falls, then REINFORCE takes over."""
+    from dpcn.train.config import ReinforceArgs
+    from dpcn.train.reinforce import train
+
+    args = ReinforceArgs(
+        intention="greedy",
+        envs=8,
+        agents=2,
+        episode_steps=12,
+        total_updates=12,
+        warm_start_updates=10,
+        teacher="lacam",
+        learning_rate=3e-2,
+        out=str(tmp_path / "w"),
+        seed=0,
+        checkpoint_every=1000,
+    )
+    hist = train(args, sources=[corridor_source()] * 8)["history"]
+    kinds = [h["kind"] for h in hist]
+    assert kinds == ["supervised"] * 10 + ["reinforce"] * 2
+    assert hist[0]["loss"] > 0.5  # a coin at first: ln 2
+    assert np.mean([h["loss"] for h in hist[6:10]]) < 0.1
+    assert all(h["agreement"] == 1.0 for h in hist[6:10])

@@ -106,6 +106,14 @@ class ReinforceArgs:
     """discount of the team return (eq. C3)"""
     baseline: str = "none"
     """none (eq. C6 as written) or mean (subtract the batch mean weight)"""
+    warm_start_updates: int = 0
+    """updates of supervised warm start before REINFORCE: in each conflict set, the
+    member whose intention agrees with the teacher's next move is the target winner"""
+    teacher: str = "lacam"
+    """who labels the warm start: lacam (the core's complete planner, from the current
+    positions, plan cache) or pibt"""
+    teacher_nodes: int = 2000
+    """LaCAM teacher: configurations one plan may explore (past it, PIBT steps)"""
     width: int = 64
     """PNSE member embedding width"""
     blocking: bool = True

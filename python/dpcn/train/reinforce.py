@@ -7,6 +7,12 @@ then weights each decision of timestep t by its env's team return from t, divide
 number of super-agents K_t it had at t (eq. C6), and takes a gradient step on
 -sum(log pi(v_k | s_k) * weight). ``baseline="mean"`` subtracts the batch mean of the
 weights, an option to cut variance (measured against the plain form in docs/training.md).
+
+``warm_start_updates`` > 0 first trains PNSE by supervision (issue 12): the episode is
+played the same way (PNSE samples the winners), but at every decision the teacher's next
+move for each member is known, and the member whose proposal agrees with it is the
+target winner of its conflict set (sets where no member, or more than one, agrees carry
+no label); the loss is the cross-entropy of PNSE's pointer against that target.
 """
 
 from __future__ import annotations
@@ -41,6 +47,18 @@ def c6_weights(team_rewards: np.ndarray, supers: np.ndarray, gamma: float) -> np
         running = team_rewards[t] + gamma * running
         ret[t] = running
     return np.where(supers > 0, ret / np.maximum(supers, 1), 0.0)
+
+
+def teacher_targets(members: np.ndarray, intentions: np.ndarray, teacher: np.ndarray):
+    """Target winner of each conflict set: the one member whose current proposal is the
+    teacher's next move (-1 when none or several agree).
+
+    members [S, 5] (agent ids, -1 padding); intentions, teacher [A]: actions 0..4.
+    """
+    idx = np.maximum(members, 0)
+    agree = (members >= 0) & (intentions[idx] == teacher[idx])
+    one = agree.sum(1) == 1
+    return np.where(one, agree.argmax(1), -1)
 
 
 def reinforce_loss(logp_chosen: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -103,11 +121,24 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
         update = ck["step"]
         elapsed_before = float(ck["extra"].get("elapsed_s", 0.0))
     optimizer = torch.optim.Adam(pnse.parameters(), lr=args.learning_rate)
+    if args.warm_start_updates and args.teacher == "lacam":
+        env._world.set_teacher_budget(args.teacher_nodes, 0.0)
     E, T = env.num_envs, env.max_steps
     env_of_agent = env.env_of_agent
     log_f = open_metrics(
         out / "metrics.csv",
-        ["update", "episodes", "sr", "team_return", "decisions", "loss", "entropy", "seconds"],
+        [
+            "update",
+            "episodes",
+            "kind",
+            "sr",
+            "team_return",
+            "decisions",
+            "loss",
+            "entropy",
+            "agreement",
+            "seconds",
+        ],
         resume_at=update if args.resume else None,
     )
     log = csv.writer(log_f)
@@ -118,14 +149,17 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
         if args.time_limit_min and time.time() - t_start > args.time_limit_min * 60:
             break
         # ---- ALGO LOGIC: one episode per env -------------------------------------------
+        supervised = update < args.warm_start_updates
         env.reset(args.seed * 100_003 + update)
         policy = GreedyIntentions(env, hidden_dim) if greedy else IntentionPolicy(net, env)
         team = np.zeros((T, E))
         supers = np.zeros((T, E))
         alive = np.ones(E, bool)  # env still in this update's episode
-        dec_h, dec_f, dec_m, dec_w, dec_t, dec_e = [], [], [], [], [], []
+        dec_h, dec_f, dec_m, dec_w, dec_t, dec_e, dec_y = [], [], [], [], [], [], []
         solved = np.zeros(E, bool)
         for t in range(T):
+            if supervised:  # before act(): teacher_probs writes into env.probs
+                teacher = env.teacher_probs(args.teacher).argmax(1)
             probs, _ = policy.act(env)
             env.intend(probs, sample=True)
             while True:
@@ -133,6 +167,8 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
                 if sets.n == 0:
                     break
                 h, f, m = set_inputs(sets, policy.hidden, env.intentions(), env.vec)
+                if supervised:  # proposals as the sets were formed, before resolve()
+                    y = teacher_targets(sets.members, env.intentions(), teacher)
                 with torch.no_grad():
                     logp = pnse(h, f, m)
                 w = torch.multinomial(logp.exp(), 1, generator=gen).squeeze(1)
@@ -146,6 +182,8 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
                     dec_w.append(w[k])
                     dec_t.append(np.full(int(keep.sum()), t))
                     dec_e.append(sets.env[keep].copy())
+                    if supervised:
+                        dec_y.append(torch.from_numpy(y[keep]))
                     np.add.at(supers[t], sets.env[keep], 1)
             _, _, rew, dones, info = env.step(compute_rewards=True)
             team[t] = np.bincount(env_of_agent, weights=rew, minlength=E) * alive
@@ -158,16 +196,23 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
                 break
 
         # ---- ALGO LOGIC: the REINFORCE update ------------------------------------------
-        loss_v, ent_v, n_dec = float("nan"), float("nan"), 0
+        loss_v, ent_v, agree_v, n_dec, loss = float("nan"), float("nan"), float("nan"), 0, None
         if dec_h:
-            weights = c6_weights(team, supers, args.gamma)
-            t_idx, e_idx = np.concatenate(dec_t), np.concatenate(dec_e)
-            wts = torch.from_numpy(weights[t_idx, e_idx]).float()
-            if args.baseline == "mean":
-                wts = wts - wts.mean()
             logp = pnse(torch.cat(dec_h), torch.cat(dec_f), torch.cat(dec_m))
-            chosen = logp.gather(1, torch.cat(dec_w)[:, None]).squeeze(1)
-            loss = reinforce_loss(chosen, wts)
+            t_idx = np.concatenate(dec_t)
+            if supervised:
+                y = torch.cat(dec_y)
+                has = y >= 0
+                loss = torch.nn.functional.nll_loss(logp[has], y[has]) if has.any() else None
+                agree_v = float((logp[has].argmax(1) == y[has]).float().mean())
+            else:
+                weights = c6_weights(team, supers, args.gamma)
+                wts = torch.from_numpy(weights[t_idx, np.concatenate(dec_e)]).float()
+                if args.baseline == "mean":
+                    wts = wts - wts.mean()
+                chosen = logp.gather(1, torch.cat(dec_w)[:, None]).squeeze(1)
+                loss = reinforce_loss(chosen, wts)
+        if loss is not None:
             optimizer.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(pnse.parameters(), 1.0)
@@ -181,11 +226,13 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
         row = dict(
             update=update,
             episodes=update * E,
+            kind="supervised" if supervised else "reinforce",
             sr=float(solved.mean()),
             team_return=float(team.sum(0).mean()),
             decisions=n_dec,
             loss=loss_v,
             entropy=ent_v,
+            agreement=agree_v,
             seconds=time.time() - t_start,
         )
         log.writerow(list(row.values()))
