@@ -282,6 +282,9 @@ ROLLOUT_CASES = [
     ("envs-1e9", ["--envs", "1000000000"], "at most 65536"),
     ("huge-map", ["--map", "huge_h.map"], "too large"),
     ("random-20000^2", ["--map", "random:20000x20000:0.1"], "at most 4194304 cells"),
+    # a bad value names the flag and the value, at both entry points
+    ("winner-bogus", ["--winner", "bogus"], "--winner"),
+    ("agents-abc", ["--agents", "abc"], "'abc'"),
 ]
 
 

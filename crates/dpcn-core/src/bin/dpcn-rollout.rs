@@ -1,193 +1,322 @@
-//! dpcn-rollout: headless rollouts of the core with the built-in greedy policy and a
-//! fixed winner rule. Prints a short table, and with --json one final JSON line.
+//! dpcn-rollout: headless rollouts of the core with a built-in policy (or the exported
+//! DPCN) and a fixed winner rule. Prints a short table, and with --json one final JSON line.
+//!
+//! This file is argument parsing and printing only; the rollout itself is `rollout.rs`.
 
 use std::path::Path;
 use std::process::ExitCode;
 
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+use clap::Parser;
+use serde::{Serialize, Serializer};
+
 use dpcn_core::instance::build_source;
+use dpcn_core::lacam::{Budget, Status};
+use dpcn_core::metrics::Summary;
 use dpcn_core::movingai::{read_map, read_scen, scen_map_mismatch};
-use dpcn_core::negotiate::{Mode, WinnerRule};
+use dpcn_core::negotiate::{Mode, WinnerRule, DEFAULT_MAX_ROUNDS};
 use dpcn_core::nets::{IntentionNet, NativePlanner, Pnse};
+use dpcn_core::policy::DEFAULT_GREEDY_EPS;
 use dpcn_core::rollout::{peak_rss_mb, run, run_native, RolloutOptions};
 use dpcn_core::world::{default_max_steps, BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
 
-/// The help text; the winner rules and modes come from the core's lists.
-fn help() -> String {
-    let rules: Vec<String> = WinnerRule::ALL
-        .iter()
-        .filter(|r| r.is_fixed())
-        .map(|r| format!("                     {:<8} {}\n", r.name(), r.help()))
-        .collect();
-    let modes: Vec<String> = Mode::ALL
-        .iter()
-        .map(|m| format!("                     {:<8} {}\n", m.name(), m.help()))
-        .collect();
-    format!(
-        "\
-dpcn-rollout: run DPCN's engine headless (built-in policy, fixed winner rule)
+/// Run DPCN's engine headless (built-in policy, fixed winner rule)
+#[derive(Parser, Debug)]
+#[command(name = "dpcn-rollout")]
+struct Args {
+    /// random:HxW:DENSITY (exact obstacle count, then connected),
+    /// random-independent:HxW:DENSITY, training, or FILE.map
+    #[arg(
+        long,
+        verbatim_doc_comment,
+        value_name = "SPEC",
+        default_value = "random:40x40:0.3"
+    )]
+    map: String,
+    /// Agents' starts and goals (needs --map FILE.map); the first --agents rows are used
+    #[arg(long, value_name = "FILE.scen")]
+    scen: Option<String>,
+    /// Agents per env
+    #[arg(long, value_name = "N", default_value_t = 8)]
+    agents: usize,
+    /// Envs in the batch
+    #[arg(long, value_name = "E", default_value_t = 16)]
+    envs: usize,
+    /// Episodes over all envs together [default: 2 x envs]
+    #[arg(long, value_name = "K")]
+    episodes: Option<u64>,
+    /// Step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]
+    #[arg(long, value_name = "T")]
+    max_steps: Option<u32>,
+    /// Field of view, odd
+    #[arg(long, value_name = "F", default_value_t = 3)]
+    fov: usize,
+    /// Worker threads, 0 = one per core
+    #[arg(long, value_name = "J", default_value_t = 0)]
+    threads: usize,
+    /// greedy | expert (PIBT, the imitation teacher) | random (uniform over the five
+    /// actions) | lacam (complete, LaCAM plans through the negotiation)
+    /// | checkpoint:FILE.safetensors (the whole DPCN in Rust: intention network from
+    /// `dpcn export-weights`, --winner pnse with --pnse FILE)
+    #[arg(long, verbatim_doc_comment, value_name = "P", default_value = "greedy")]
+    policy: String,
+    /// PNSE weights (.safetensors) for --winner pnse with a checkpoint
+    #[arg(long, value_name = "FILE")]
+    pnse: Option<String>,
+    /// LaCAM node budget per plan, 0 = none
+    #[arg(long, value_name = "N", default_value_t = Budget::default().max_nodes)]
+    lacam_nodes: usize,
+    /// LaCAM time budget per plan, 0 = none
+    #[arg(long, value_name = "S", default_value_t = Budget::default().max_seconds)]
+    lacam_seconds: f64,
+    /// Greedy's share of random actions
+    #[arg(long, value_name = "X", default_value_t = DEFAULT_GREEDY_EPS)]
+    eps: f32,
+    /// Winner rule of a conflict set
+    #[arg(long, value_name = "RULE", default_value = "max-id", value_parser = winner_rules())]
+    winner: WinnerRule,
+    /// Negotiation mode
+    #[arg(long, value_name = "MODE", default_value = "test", value_parser = modes())]
+    mode: Mode,
+    /// Negotiation rounds per timestep before the fallback
+    #[arg(long, value_name = "R", default_value_t = DEFAULT_MAX_ROUNDS)]
+    max_rounds: u32,
+    /// Seed
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    seed: u64,
+    /// Skip building observations
+    #[arg(long)]
+    no_observe: bool,
+    /// Take argmax intentions instead of sampling
+    #[arg(long)]
+    argmax: bool,
+    /// Print one final line of JSON
+    #[arg(long)]
+    json: bool,
+}
 
-USAGE: dpcn-rollout [OPTIONS]
+/// A flag whose values are one of the core's lists (`WinnerRule::ALL`, `Mode::ALL`): the
+/// names and help lines in `--help` and in errors come from there.
+fn core_list<T: Clone + Send + Sync + 'static>(
+    all: &[T],
+    name: fn(&T) -> &'static str,
+    help: fn(&T) -> &'static str,
+    parse: fn(&str) -> Result<T>,
+) -> impl TypedValueParser<Value = T> {
+    let values: Vec<PossibleValue> = all
+        .iter()
+        .map(|v| PossibleValue::new(name(v)).help(help(v)))
+        .collect();
+    PossibleValuesParser::new(values).try_map(move |s| parse(&s))
+}
 
-  --map SPEC         random:HxW:DENSITY (exact obstacle count, then connected),
-                     random-independent:HxW:DENSITY, training, or FILE.map
-                     [default: random:40x40:0.3]
-  --scen FILE.scen   agents' starts and goals (needs --map FILE.map); the first
-                     --agents rows are used
-  --agents N         agents per env [default: 8]
-  --envs E           envs in the batch [default: 16]
-  --episodes K       episodes over all envs together [default: 2 x envs]
-  --max-steps T      step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]
-  --fov F            field of view, odd [default: 3]
-  --threads J        worker threads, 0 = one per core [default: 0]
-  --policy P         greedy | expert (PIBT, the imitation teacher) | random (uniform
-                     over the five actions) | lacam (complete, LaCAM plans through the
-                     negotiation) [default: greedy]
-                     | checkpoint:FILE.safetensors (the whole DPCN in Rust: intention
-                     network from `dpcn export-weights`, --winner pnse with --pnse FILE)
-  --pnse FILE        PNSE weights (.safetensors) for --winner pnse with a checkpoint
-  --lacam-nodes N    LaCAM node budget per plan, 0 = none [default: 1000000]
-  --lacam-seconds S  LaCAM time budget per plan, 0 = none [default: 30]
-  --eps X            greedy's share of random actions [default: 0.05]
-  --winner RULE      winner rule of a conflict set [default: max-id]
-{}  --mode MODE        [default: test]
-{}  --max-rounds R     negotiation rounds per timestep before the fallback [default: 16]
-  --seed S           seed [default: 0]
-  --no-observe       skip building observations
-  --argmax           take argmax intentions instead of sampling
-  --json             print one final line of JSON
-  -h, --help         this help
-",
-        rules.concat(),
-        modes.concat()
+fn winner_rules() -> impl TypedValueParser<Value = WinnerRule> {
+    core_list(
+        &WinnerRule::ALL,
+        |r| r.name(),
+        |r| r.help(),
+        WinnerRule::parse,
     )
 }
 
-struct Args {
-    map: String,
-    scen: Option<String>,
-    agents: usize,
-    envs: usize,
-    episodes: Option<u64>,
-    max_steps: Option<u32>,
-    fov: usize,
-    threads: usize,
-    policy: String,
-    eps: f32,
-    winner: WinnerRule,
-    mode: Mode,
-    max_rounds: u32,
-    seed: u64,
-    observe: bool,
-    sample: bool,
-    json: bool,
-    lacam: dpcn_core::lacam::Budget,
-    pnse: Option<String>,
+fn modes() -> impl TypedValueParser<Value = Mode> {
+    core_list(&Mode::ALL, |m| m.name(), |m| m.help(), Mode::parse)
 }
 
-fn parse_num<T: std::str::FromStr>(flag: &str, v: &str) -> Result<T> {
-    v.parse()
-        .map_err(|_| Error::config(flag, v, "not a valid number"))
+impl Args {
+    /// The checks clap cannot express (they span flags or read the policy name).
+    fn check(&self) -> Result<()> {
+        let native = self.policy.starts_with("checkpoint:");
+        if !native && BuiltinPolicy::parse(&self.policy).is_err() {
+            return Err(Error::config(
+                "--policy",
+                &self.policy,
+                "headless runs take greedy, expert (PIBT), random, lacam or checkpoint:FILE.safetensors",
+            ));
+        }
+        if !native && !self.winner.is_fixed() {
+            return Err(Error::config(
+                "--winner",
+                "pnse",
+                "PNSE reads the intention network's hidden states: use --policy checkpoint:FILE.safetensors --pnse FILE, or max-id, hr or random",
+            ));
+        }
+        if self.envs == 0 {
+            return Err(Error::config("--envs", 0, "must be at least 1"));
+        }
+        Ok(())
+    }
 }
 
-fn parse_args(argv: &[String]) -> Result<Option<Args>> {
-    let mut a = Args {
-        map: "random:40x40:0.3".into(),
-        scen: None,
-        agents: 8,
-        envs: 16,
-        episodes: None,
-        max_steps: None,
-        fov: 3,
-        threads: 0,
-        policy: "greedy".into(),
-        eps: dpcn_core::policy::DEFAULT_GREEDY_EPS,
-        winner: WinnerRule::MaxId,
-        mode: Mode::Test,
-        max_rounds: dpcn_core::negotiate::DEFAULT_MAX_ROUNDS,
-        seed: 0,
-        observe: true,
-        sample: true,
-        json: false,
-        lacam: dpcn_core::lacam::Budget::default(),
-        pnse: None,
-    };
-    let mut it = argv.iter();
-    while let Some(flag) = it.next() {
-        let mut val = || {
-            it.next()
-                .cloned()
-                .ok_or_else(|| Error::config(flag, "", "missing value"))
-        };
-        match flag.as_str() {
-            "-h" | "--help" => return Ok(None),
-            "--map" => a.map = val()?,
-            "--scen" => a.scen = Some(val()?),
-            "--agents" => a.agents = parse_num(flag, &val()?)?,
-            "--envs" => a.envs = parse_num(flag, &val()?)?,
-            "--episodes" => a.episodes = Some(parse_num(flag, &val()?)?),
-            "--max-steps" => a.max_steps = Some(parse_num(flag, &val()?)?),
-            "--fov" => a.fov = parse_num(flag, &val()?)?,
-            "--threads" => a.threads = parse_num(flag, &val()?)?,
-            "--policy" => a.policy = val()?,
-            "--pnse" => a.pnse = Some(val()?),
-            "--eps" => a.eps = parse_num(flag, &val()?)?,
-            "--winner" => a.winner = WinnerRule::parse(&val()?)?,
-            "--mode" => a.mode = Mode::parse(&val()?)?,
-            "--max-rounds" => a.max_rounds = parse_num(flag, &val()?)?,
-            "--seed" => a.seed = parse_num(flag, &val()?)?,
-            "--no-observe" => a.observe = false,
-            "--argmax" => a.sample = false,
-            "--json" => a.json = true,
-            "--lacam-nodes" => a.lacam.max_nodes = parse_num(flag, &val()?)?,
-            "--lacam-seconds" => a.lacam.max_seconds = parse_num(flag, &val()?)?,
-            other => {
-                return Err(Error::config(
-                    "argument",
-                    other,
-                    "unknown flag (see --help)",
-                ))
+/// A finite f64 as a JSON number (whole numbers without a fraction, as counts are),
+/// anything else as null.
+fn num<S: Serializer>(x: &f64, s: S) -> std::result::Result<S::Ok, S::Error> {
+    if !x.is_finite() {
+        s.serialize_none()
+    } else if x.fract() == 0.0 && x.abs() < 9.0e15 {
+        s.serialize_i64(*x as i64)
+    } else {
+        s.serialize_f64(*x)
+    }
+}
+
+/// The summary's (key, value) pairs in the core's order: the eval names, as
+/// `dpcn rollout --json` and `dpcn eval` write them.
+struct SummaryJson<'a>(&'a Summary);
+
+impl Serialize for SummaryJson<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        struct Num(Option<f64>);
+        impl Serialize for Num {
+            fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+                match self.0 {
+                    Some(x) => num(&x, s),
+                    None => s.serialize_none(),
+                }
             }
         }
-    }
-    let native = a.policy.starts_with("checkpoint:");
-    if !native && BuiltinPolicy::parse(&a.policy).is_err() {
-        return Err(Error::config(
-            "--policy",
-            &a.policy,
-            "headless runs take greedy, expert (PIBT), random, lacam or checkpoint:FILE.safetensors",
-        ));
-    }
-    if !native && !a.winner.is_fixed() {
-        return Err(Error::config(
-            "--winner",
-            "pnse",
-            "PNSE reads the intention network's hidden states: use --policy checkpoint:FILE.safetensors --pnse FILE, or max-id, hr or random",
-        ));
-    }
-    if a.envs == 0 {
-        return Err(Error::config("--envs", 0, "must be at least 1"));
-    }
-    Ok(Some(a))
-}
-
-fn json_num(x: f64) -> String {
-    if x.is_finite() {
-        format!("{x}")
-    } else {
-        "null".into()
+        let fields = self.0.fields();
+        let mut m = s.serialize_map(Some(fields.len()))?;
+        for (k, v) in fields {
+            m.serialize_entry(&k, &Num(v))?;
+        }
+        m.end()
     }
 }
 
-fn main_inner(argv: &[String]) -> Result<()> {
-    let Some(a) = parse_args(argv)? else {
-        print!("{}", help());
-        return Ok(());
+/// The final --json line: the speed, the summary, then the run's settings.
+#[derive(Serialize)]
+struct Report<'a> {
+    #[serde(serialize_with = "num")]
+    agent_steps_per_s: f64,
+    #[serde(serialize_with = "num")]
+    env_steps_per_s: f64,
+    #[serde(flatten)]
+    summary: SummaryJson<'a>,
+    threads: usize,
+    #[serde(serialize_with = "num")]
+    peak_rss_mb: f64,
+    #[serde(serialize_with = "num")]
+    reset_ms_mean: f64,
+    #[serde(serialize_with = "num")]
+    step_seconds: f64,
+    agents: usize,
+    envs: usize,
+    map: &'a str,
+    mode: &'static str,
+    winner: &'static str,
+    policy: &'a str,
+    max_steps: u32,
+    fov: usize,
+    seed: u64,
+    observe: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lacam: Option<LacamReport>,
+}
+
+/// Time to a first solution per episode (the plan from the starts) and the plan
+/// quality against the makespan lower bound (`--policy lacam`).
+#[derive(Serialize)]
+struct LacamReport {
+    plans: usize,
+    first_solved: usize,
+    first_plans: usize,
+    #[serde(serialize_with = "num")]
+    first_solution_s_median: f64,
+    #[serde(serialize_with = "num")]
+    first_solution_s_max: f64,
+    #[serde(serialize_with = "nums")]
+    first_solution_s: Vec<f64>,
+    #[serde(serialize_with = "num")]
+    first_makespan_over_lb: f64,
+}
+
+fn nums<S: Serializer>(xs: &[f64], s: S) -> std::result::Result<S::Ok, S::Error> {
+    use serde::ser::SerializeSeq;
+    struct N(f64);
+    impl Serialize for N {
+        fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+            num(&self.0, s)
+        }
+    }
+    let mut q = s.serialize_seq(Some(xs.len()))?;
+    for &x in xs {
+        q.serialize_element(&N(x))?;
+    }
+    q.end()
+}
+
+/// One line with ", " and ": " between items, as Python's `json.dumps` writes it (the
+/// line `dpcn rollout --json` prints for the same run).
+struct SpacedJson;
+
+impl serde_json::ser::Formatter for SpacedJson {
+    fn begin_object_key<W: ?Sized + std::io::Write>(
+        &mut self,
+        w: &mut W,
+        first: bool,
+    ) -> std::io::Result<()> {
+        if first {
+            Ok(())
+        } else {
+            w.write_all(b", ")
+        }
+    }
+    fn begin_object_value<W: ?Sized + std::io::Write>(&mut self, w: &mut W) -> std::io::Result<()> {
+        w.write_all(b": ")
+    }
+    fn begin_array_value<W: ?Sized + std::io::Write>(
+        &mut self,
+        w: &mut W,
+        first: bool,
+    ) -> std::io::Result<()> {
+        if first {
+            Ok(())
+        } else {
+            w.write_all(b", ")
+        }
+    }
+}
+
+fn lacam_report(world: &mut World) -> LacamReport {
+    let log = world.take_teacher_log();
+    let first: Vec<_> = log.iter().filter(|p| p.t == 0).collect();
+    let mut secs: Vec<f64> = first.iter().map(|p| p.outcome.seconds).collect();
+    secs.sort_by(f64::total_cmp);
+    let pick = |q: f64| {
+        secs.get(((secs.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
     };
+    let solved: Vec<_> = first
+        .iter()
+        .filter(|p| p.outcome.status == Status::Solved)
+        .collect();
+    let ratio = solved
+        .iter()
+        .map(|p| p.makespan as f64 / p.lb.max(1) as f64)
+        .sum::<f64>()
+        / solved.len().max(1) as f64;
+    LacamReport {
+        plans: log.len(),
+        first_solved: solved.len(),
+        first_plans: first.len(),
+        first_solution_s_median: pick(0.5),
+        first_solution_s_max: pick(1.0),
+        first_solution_s: first.iter().map(|p| p.outcome.seconds).collect(),
+        first_makespan_over_lb: ratio,
+    }
+}
+
+fn main_inner(a: &Args) -> Result<()> {
+    a.check()?;
     // Bound every size before anything is allocated from it.
     dpcn_core::limits::check_envs(a.envs)?;
     dpcn_core::limits::check_fov(a.fov)?;
     dpcn_core::limits::check_agents(a.agents, a.envs, a.fov)?;
+    let (winner, mode, observe, sample) = (a.winner, a.mode, !a.no_observe, !a.argmax);
     let episodes = a.episodes.unwrap_or(2 * a.envs as u64);
     let source = build_source(&a.map, a.scen.as_deref(), a.agents, episodes, a.seed)?;
     if let (Some(scen), true) = (&a.scen, a.map.ends_with(".map")) {
@@ -202,16 +331,16 @@ fn main_inner(argv: &[String]) -> Result<()> {
     let cfg = WorldConfig {
         fov: a.fov,
         max_steps: a.max_steps.unwrap_or_else(|| default_max_steps(h, w)),
-        mode: a.mode,
+        mode,
         max_rounds: a.max_rounds,
         greedy_eps: a.eps,
         blocking: false,
     };
     let mut world = World::new(cfg.clone(), vec![source; a.envs], a.threads)?;
-    let (res, lacam_json) = if let Some(file) = a.policy.strip_prefix("checkpoint:") {
+    let (res, lacam) = if let Some(file) = a.policy.strip_prefix("checkpoint:") {
         // the whole DPCN in Rust from exported weights (docs/native.md)
         let net = IntentionNet::read(file)?;
-        let pnse = match (&a.pnse, a.winner) {
+        let pnse = match (&a.pnse, winner) {
             (Some(p), WinnerRule::Pnse) => Some(Pnse::read(p)?),
             (None, WinnerRule::Pnse) => {
                 return Err(Error::config(
@@ -222,24 +351,27 @@ fn main_inner(argv: &[String]) -> Result<()> {
             }
             _ => None,
         };
-        let mut planner = NativePlanner::new(net, pnse, a.winner, a.sample)?;
+        let mut planner = NativePlanner::new(net, pnse, winner, sample)?;
         (
             run_native(&mut world, &mut planner, a.seed, episodes)?,
-            String::new(),
+            None,
         )
     } else {
         let opt = RolloutOptions {
             seed: a.seed,
             episodes,
             policy: BuiltinPolicy::parse(&a.policy)?,
-            rule: a.winner,
-            sample: a.sample,
-            observe: a.observe,
+            rule: winner,
+            sample,
+            observe,
         };
-        world.set_teacher_budget(a.lacam);
+        world.set_teacher_budget(Budget {
+            max_nodes: a.lacam_nodes,
+            max_seconds: a.lacam_seconds,
+        });
         let res = run(&mut world, &opt)?;
-        let lacam_json = lacam_report(&mut world, opt.policy);
-        (res, lacam_json)
+        let lacam = (opt.policy == BuiltinPolicy::Lacam).then(|| lacam_report(&mut world));
+        (res, lacam)
     };
     let s = &res.summary;
     let rss = peak_rss_mb();
@@ -253,12 +385,12 @@ fn main_inner(argv: &[String]) -> Result<()> {
     );
     println!(
         "  mode {}  winner {}  policy {}  max_steps {}  fov {}  observe {}",
-        a.mode.name(),
-        a.winner.name(),
+        mode.name(),
+        winner.name(),
         a.policy,
         cfg.max_steps,
         cfg.fov,
-        a.observe
+        observe
     );
     println!(
         "  agent_steps_per_s {:>14.0}   env_steps_per_s {:>12.0}",
@@ -282,90 +414,52 @@ fn main_inner(argv: &[String]) -> Result<()> {
         "  reset_ms_mean {:.3}   step_seconds {:.3}   peak_rss_mb {:.1}",
         res.reset_ms_mean, res.step_seconds, rss
     );
+    if let Some(l) = &lacam {
+        println!(
+            "  lacam: plans {}  first plans solved {}/{}  first_solution_s median {:.4} max {:.4}  makespan/lb {:.3}",
+            l.plans,
+            l.first_solved,
+            l.first_plans,
+            l.first_solution_s_median,
+            l.first_solution_s_max,
+            l.first_makespan_over_lb
+        );
+    }
     if a.json {
-        // Summary keys first (the eval names, as `dpcn rollout --json`), then the run's.
-        let mut out: Vec<(String, String)> = vec![
-            ("agent_steps_per_s".into(), json_num(res.agent_steps_per_s)),
-            ("env_steps_per_s".into(), json_num(res.env_steps_per_s)),
-        ];
-        for (k, v) in s.fields() {
-            out.push((k, v.map_or("null".into(), json_num)));
-        }
-        let text = |v: &str| format!("\"{}\"", v.replace('\\', "\\\\").replace('"', "\\\""));
-        out.extend([
-            ("threads".into(), world.threads().to_string()),
-            ("peak_rss_mb".into(), json_num(rss)),
-            ("reset_ms_mean".into(), json_num(res.reset_ms_mean)),
-            ("step_seconds".into(), json_num(res.step_seconds)),
-            ("agents".into(), a.agents.to_string()),
-            ("envs".into(), a.envs.to_string()),
-            ("map".into(), text(&a.map)),
-            ("mode".into(), text(a.mode.name())),
-            ("winner".into(), text(a.winner.name())),
-            ("policy".into(), text(&a.policy)),
-            ("max_steps".into(), cfg.max_steps.to_string()),
-            ("fov".into(), cfg.fov.to_string()),
-            ("seed".into(), a.seed.to_string()),
-            ("observe".into(), a.observe.to_string()),
-        ]);
-        let body: Vec<String> = out.iter().map(|(k, v)| format!("\"{k}\": {v}")).collect();
-        println!("{{{}{}}}", body.join(", "), lacam_json);
+        let report = Report {
+            agent_steps_per_s: res.agent_steps_per_s,
+            env_steps_per_s: res.env_steps_per_s,
+            summary: SummaryJson(s),
+            threads: world.threads(),
+            peak_rss_mb: rss,
+            reset_ms_mean: res.reset_ms_mean,
+            step_seconds: res.step_seconds,
+            agents: a.agents,
+            envs: a.envs,
+            map: &a.map,
+            mode: mode.name(),
+            winner: winner.name(),
+            policy: &a.policy,
+            max_steps: cfg.max_steps,
+            fov: cfg.fov,
+            seed: a.seed,
+            observe,
+            lacam,
+        };
+        let mut line = Vec::new();
+        let mut ser = serde_json::Serializer::with_formatter(&mut line, SpacedJson);
+        report
+            .serialize(&mut ser)
+            .map_err(|e| Error::config("--json", "", e.to_string()))?;
+        println!("{}", String::from_utf8_lossy(&line));
     }
     Ok(())
 }
 
-/// Time to a first solution per episode (the plan from the starts) and the plan
-/// quality against the makespan lower bound; printed, and returned as a JSON member.
-fn lacam_report(world: &mut World, policy: BuiltinPolicy) -> String {
-    if policy != BuiltinPolicy::Lacam {
-        return String::new();
-    }
-    let log = world.take_teacher_log();
-    let first: Vec<_> = log.iter().filter(|p| p.t == 0).collect();
-    let mut secs: Vec<f64> = first.iter().map(|p| p.outcome.seconds).collect();
-    secs.sort_by(f64::total_cmp);
-    let pick = |q: f64| {
-        secs.get(((secs.len() as f64 - 1.0) * q).round() as usize)
-            .copied()
-            .unwrap_or(f64::NAN)
-    };
-    let solved: Vec<_> = first
-        .iter()
-        .filter(|p| p.outcome.status == dpcn_core::lacam::Status::Solved)
-        .collect();
-    let ratio = solved
-        .iter()
-        .map(|p| p.makespan as f64 / p.lb.max(1) as f64)
-        .sum::<f64>()
-        / solved.len().max(1) as f64;
-    println!(
-        "  lacam: plans {}  first plans solved {}/{}  first_solution_s median {:.4} max {:.4}  makespan/lb {:.3}",
-        log.len(),
-        solved.len(),
-        first.len(),
-        pick(0.5),
-        pick(1.0),
-        ratio
-    );
-    format!(
-        ", \"lacam\": {{\"plans\": {}, \"first_solved\": {}, \"first_plans\": {}, \"first_solution_s_median\": {}, \"first_solution_s_max\": {}, \"first_solution_s\": [{}], \"first_makespan_over_lb\": {}}}",
-        log.len(),
-        solved.len(),
-        first.len(),
-        json_num(pick(0.5)),
-        json_num(pick(1.0)),
-        first
-            .iter()
-            .map(|p| json_num(p.outcome.seconds))
-            .collect::<Vec<_>>()
-            .join(", "),
-        json_num(ratio)
-    )
-}
-
 fn main() -> ExitCode {
-    let argv: Vec<String> = std::env::args().skip(1).collect();
-    match main_inner(&argv) {
+    // clap prints its own usage errors (naming the flag and the value) and exits with 2
+    let args = Args::parse();
+    match main_inner(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("dpcn-rollout: error: {e}");
