@@ -138,3 +138,36 @@ def test_one_error_handler_for_every_command(tmp_path):
         r = dpcn(*args)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
         assert "error:" in r.stderr and needle in r.stderr and "Traceback" not in r.stderr
+
+
+def test_train_flags_come_from_the_dataclasses(tmp_path):
+    """`dpcn train STAGE` flags are the fields of PPOArgs / ReinforceArgs (tyro), the shared
+    ones declared once on TrainArgs; --config FILE.json fills fields, flags given win."""
+    from dataclasses import fields
+
+    from dpcn.train.config import PPOArgs, ReinforceArgs, TrainArgs, from_cli
+
+    for stage, cls in (("intention", PPOArgs), ("pnse", ReinforceArgs)):
+        r = dpcn("train", stage, "--help")
+        assert r.returncode == 0, r.stderr
+        for f in fields(cls):
+            assert "--" + f.name.replace("_", "-") in r.stdout, (stage, f.name)
+        assert "--config" in r.stdout and "--no-blocking" in r.stdout
+    shared = {f.name for f in fields(TrainArgs)}
+    assert shared <= {f.name for f in fields(PPOArgs)} & {f.name for f in fields(ReinforceArgs)}
+    assert PPOArgs().out != ReinforceArgs().out  # each stage keeps its own defaults
+    cfg = tmp_path / "args.json"
+    cfg.write_text('{"seed": 4, "envs": 2, "imitation_drive": "mixed"}')
+    a = from_cli(PPOArgs, ["--envs", "3", "--config", str(cfg), "--no-blocking"], "p", "")
+    assert (a.seed, a.envs, a.imitation_drive, a.blocking) == (4, 3, "mixed", False)
+    cfg.write_text('{"sed": 4}')
+    for args, needle in [
+        (["--config", str(cfg)], "unknown fields ['sed']"),
+        (["--dagger-share", "3", "--out", str(tmp_path / "x")], "--dagger-share"),
+    ]:
+        r = dpcn("train", "intention", *args)
+        assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
+    r = dpcn("train", "intention", "--imitation-drive", "polciy")
+    assert r.returncode == 2 and "polciy" in r.stdout + r.stderr
+    r = dpcn("rollout", "--no-such-flag")
+    assert r.returncode == 2 and "unrecognized arguments: --no-such-flag" in r.stderr

@@ -43,14 +43,21 @@ def main(argv: list[str] | None = None) -> int:
     reported by the core, an evaluation error, a file that cannot be read or written)
     becomes one line on stderr and exit code 2; anything else is a bug and keeps its
     traceback."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    # `dpcn train STAGE` takes its flags from a dataclass (tyro): argparse leaves them
+    # unparsed for it; every other command refuses what it does not know, as parse_args.
+    args, rest = parser.parse_known_args(argv)
+    if rest and not getattr(args, "takes_flags", False):
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    args.flags = rest
     from dpcn import DpcnError
     from dpcn.eval import EvalError
     from dpcn.nets.checkpoint import CheckpointError
+    from dpcn.train.config import ArgsError
 
     try:
         return int(args.func(args) or 0)
-    except (DpcnError, CheckpointError, EvalError, OSError) as e:
+    except (DpcnError, CheckpointError, EvalError, ArgsError, OSError) as e:
         print(f"dpcn {args.command}: error: {e}", file=sys.stderr)
         return 2
 

@@ -4,42 +4,42 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
+
+#: The stage commands' descriptions: their flags are their dataclass's fields (tyro).
+INTENTION = (
+    "Stage 1: train the intention network with PPO, a share of the iterations imitating "
+    "the PIBT expert. Writes metrics.csv, args.json and checkpoints to --out.\n\n"
+    "Example: dpcn train intention --time-limit-min 10 --out runs/small"
+)
+PNSE = (
+    "Stage 2: train PNSE by REINFORCE with the shared return of eq. C6 (team discounted "
+    "return / number of super-agents), the intention network frozen (--intention CKPT; "
+    "default: the shipped one). Writes metrics.csv, args.json and checkpoints to --out.\n\n"
+    "Example: dpcn train pnse --intention runs/small/final.pt --out runs/pnse"
+)
 
 
 def add_parser(subparsers: Any) -> None:
-    from dpcn.train.args import add_dataclass_flags
-    from dpcn.train.config import PPOArgs, ReinforceArgs
-
     p = subparsers.add_parser(
         "train",
         help="train the networks (stage 1: intention, stage 2: pnse)",
         description="Train DPCN's networks. Stage 1: `dpcn train intention` trains the "
         "intention network by PPO with imitation of the PIBT expert; stage 2: `dpcn train "
-        "pnse` trains PNSE on top of it (docs/training.md).",
+        "pnse` trains PNSE on top of it (docs/training.md). Run `dpcn train STAGE --help` "
+        "for a stage's flags.",
     )
     sub = p.add_subparsers(dest="stage", metavar="STAGE", required=True)
+    # The stages hand their flags (and --help) to tyro, which reads them off PPOArgs /
+    # ReinforceArgs: argparse only routes here (cli.main passes the rest on as `flags`).
     pi = sub.add_parser(
-        "intention",
-        help="stage 1: the intention network (PPO + imitation)",
-        description="Stage 1: train the intention network with PPO, a share of the "
-        "iterations imitating the PIBT expert. Writes metrics.csv, args.json and "
-        "checkpoints to --out. Example: dpcn train intention --time-limit-min 10 "
-        "--out runs/small",
+        "intention", help="stage 1: the intention network (PPO + imitation)", add_help=False
     )
-    add_dataclass_flags(pi, PPOArgs)
-    pi.set_defaults(func=run_intention)
+    pi.set_defaults(func=run_intention, takes_flags=True)
     pp = sub.add_parser(
-        "pnse",
-        help="stage 2: PNSE (REINFORCE, intention network frozen)",
-        description="Stage 2: train PNSE by REINFORCE with the shared return of eq. C6 "
-        "(team discounted return / number of super-agents), the intention network frozen "
-        "(--intention CKPT; default: the shipped one). Writes metrics.csv and checkpoints "
-        "to --out. Example: dpcn train pnse --intention runs/small/final.pt --out runs/pnse",
+        "pnse", help="stage 2: PNSE (REINFORCE, intention network frozen)", add_help=False
     )
-    add_dataclass_flags(pp, ReinforceArgs)
-    pp.set_defaults(func=run_pnse)
+    pp.set_defaults(func=run_pnse, takes_flags=True)
     pc = sub.add_parser(
         "curve",
         help="learning curve of a stage-1 run (re-evaluates its checkpoints)",
@@ -71,12 +71,11 @@ def run_intention(ns: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
-    from dpcn.train.args import dataclass_from_args
-    from dpcn.train.config import PPOArgs
-    from dpcn.train.ppo import train
+    from dpcn.train.config import PPOArgs, from_cli
 
-    flags = {a.split("=")[0] for a in sys.argv if a.startswith("--")}
-    args = dataclass_from_args(PPOArgs, ns, flags)
+    args = from_cli(PPOArgs, ns.flags, "dpcn train intention", INTENTION)
+    from dpcn.train.ppo import train  # torch, after --help and bad flags are answered
+
     console = Console()
     table = Table(title="stage 1: intention network", show_header=False)
     for k, v in vars(args).items():
@@ -115,12 +114,11 @@ def run_pnse(ns: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from dpcn.train.args import dataclass_from_args
-    from dpcn.train.config import ReinforceArgs
+    from dpcn.train.config import ReinforceArgs, from_cli
+
+    args = from_cli(ReinforceArgs, ns.flags, "dpcn train pnse", PNSE)
     from dpcn.train.reinforce import train
 
-    flags = {a.split("=")[0] for a in sys.argv if a.startswith("--")}
-    args = dataclass_from_args(ReinforceArgs, ns, flags)
     console = Console()
     with Progress(
         TextColumn("[bold]pnse"),

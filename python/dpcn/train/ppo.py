@@ -1,7 +1,9 @@
 """Stage 1: the intention network by PPO with imitation of the PIBT expert.
 
 Read top to bottom like CleanRL's ppo.py: hyperparameters in ``PPOArgs``
-(``train/config.py``, so the CLI builds its flags without importing torch); then the
+(``train/config.py``, so the CLI builds its flags without importing torch), the seeding,
+metrics.csv, time budget and checkpoint cadence both trainers share in
+``train/common.py``; then the
 loop of appendix D.1 / Table D1: 16 envs x 8 agents from the training sampler, the
 negotiation in training mode with the max-id winner (losers stay), rewards of Table A1
 with blocking. Each iteration is either
@@ -19,12 +21,8 @@ updates, from the state stored at the start of the rollout (CleanRL's ppo_lstm).
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
-import random
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -39,8 +37,15 @@ from dpcn.nets.intention import (
     load_checkpoint,
     save_checkpoint,
 )
-from dpcn.train.config import PPOArgs
-from dpcn.train.resume import open_metrics
+from dpcn.train.common import (
+    Clock,
+    MetricsLog,
+    checkpoint_due,
+    elapsed_of,
+    run_dir,
+    seed_everything,
+)
+from dpcn.train.config import ArgsError, PPOArgs
 
 
 def env_sources(args: PPOArgs) -> list[tuple[str, int]]:
@@ -76,22 +81,17 @@ def set_teacher(env: DPCNEnv, args: PPOArgs) -> None:
 
 def check_args(args: PPOArgs) -> None:
     if args.imitation_drive not in ("expert", "policy", "mixed"):
-        raise ValueError(
+        raise ArgsError(
             f"--imitation-drive {args.imitation_drive!r}: expected expert, policy or mixed"
         )
     if not 0.0 <= args.dagger_share <= 1.0:
-        raise ValueError(f"--dagger-share {args.dagger_share}: expected a share in [0, 1]")
+        raise ArgsError(f"--dagger-share {args.dagger_share}: expected a share in [0, 1]")
 
 
 def train(args: PPOArgs, progress=None) -> dict:
     check_args(args)
-    random.seed(args.seed)
-    np.random.seed(args.seed)
-    torch.manual_seed(args.seed)
-    torch.set_num_threads(args.torch_threads)
-    gen = torch.Generator().manual_seed(args.seed)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    gen = seed_everything(args)
+    out = run_dir(args)
 
     env = make_env(args)
     set_teacher(env, args)
@@ -109,7 +109,7 @@ def train(args: PPOArgs, progress=None) -> dict:
         iteration = ck["extra"].get("iteration", 0)
         agent_steps = ck["step"]
         episodes_done = ck["extra"].get("episodes", 0)
-        elapsed_before = float(ck["extra"].get("elapsed_s", 0.0))
+        elapsed_before = elapsed_of(ck)
         gen.manual_seed(args.seed + iteration)
     layout = AgentLayout.from_offsets(env.agent_offsets)
     env_of_agent = torch.from_numpy(env.env_of_agent.astype(np.int64))
@@ -131,32 +131,12 @@ def train(args: PPOArgs, progress=None) -> dict:
     state = net.initial_state(A)
     next_start = torch.ones(A)
     recent: list[dict] = []
-    log_f = open_metrics(
-        out / "metrics.csv",
-        [
-            "iteration",
-            "agent_steps",
-            "episodes",
-            "kind",
-            "sr",
-            "reward",
-            "pg_loss",
-            "v_loss",
-            "entropy",
-            "il_loss",
-            "approx_kl",
-            "agent_steps_per_s",
-            "seconds",
-        ],
-        resume_at=iteration if args.resume else None,
-    )
-    log = csv.writer(log_f)
-    (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
-    t_start = time.time() - elapsed_before  # the time budget goes on after --resume
+    metrics = MetricsLog(out / "metrics.csv", resume_at=iteration if args.resume else None)
+    clock = Clock(args.time_limit_min, elapsed_before)
     history = []
 
     while agent_steps < args.total_agent_steps:
-        if args.time_limit_min and time.time() - t_start > args.time_limit_min * 60:
+        if clock.out_of_time():
             break
         t_iter = time.time()
         imitate = torch.rand(1, generator=gen).item() < args.imitation_share
@@ -273,14 +253,13 @@ def train(args: PPOArgs, progress=None) -> dict:
             il_loss=il_l,
             approx_kl=kl,
             agent_steps_per_s=sps,
-            seconds=time.time() - t_start,
+            seconds=clock.seconds(),
         )
-        log.writerow(list(row.values()))
-        log_f.flush()
+        metrics.write(row)
         history.append(row)
         if progress is not None:
             progress(row)
-        if iteration % args.checkpoint_every == 0:
+        if checkpoint_due(iteration, args.checkpoint_every):
             save(
                 out / f"ckpt_{agent_steps}.pt",
                 net,
@@ -289,7 +268,7 @@ def train(args: PPOArgs, progress=None) -> dict:
                 optimizer,
                 iteration,
                 episodes_done,
-                time.time() - t_start,
+                clock.seconds(),
             )
     save(
         out / "final.pt",
@@ -299,9 +278,9 @@ def train(args: PPOArgs, progress=None) -> dict:
         optimizer,
         iteration,
         episodes_done,
-        time.time() - t_start,
+        clock.seconds(),
     )
-    log_f.close()
+    metrics.close()
     return {
         "iterations": iteration,
         "agent_steps": agent_steps,

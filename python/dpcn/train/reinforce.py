@@ -1,6 +1,7 @@
 """Stage 2: PNSE by REINFORCE with the shared return of eq. C6 (appendix C).
 
-Read top to bottom: hyperparameters in ``ReinforceArgs`` (``train/config.py``); the
+Read top to bottom: hyperparameters in ``ReinforceArgs`` (``train/config.py``), the
+shared plumbing in ``train/common.py``; the
 intention network is loaded and frozen; each update plays one training episode in every
 env (training-mode negotiation: PNSE samples each decision set's winner, losers stay),
 then weights each decision of timestep t by its env's team return from t, divided by the
@@ -11,12 +12,7 @@ weights, an option to cut variance (measured against the plain form in docs/trai
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
-import random
-import time
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -25,8 +21,15 @@ from dpcn.env import DPCNEnv, EnvConfig
 from dpcn.nets.intention import IntentionPolicy, load_checkpoint
 from dpcn.nets.pnse import PNSE, PNSEConfig, save_checkpoint, set_inputs
 from dpcn.nets.pnse import load_checkpoint as load_pnse
+from dpcn.train.common import (
+    Clock,
+    MetricsLog,
+    checkpoint_due,
+    elapsed_of,
+    run_dir,
+    seed_everything,
+)
 from dpcn.train.config import ReinforceArgs
-from dpcn.train.resume import open_metrics
 
 
 def c6_weights(team_rewards: np.ndarray, supers: np.ndarray, gamma: float) -> np.ndarray:
@@ -67,13 +70,8 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
     """Run stage 2. ``sources``: instance sources per env instead of ``args.map``."""
     from dpcn.checkpoints import INTENTION
 
-    random.seed(args.seed)
-    np.random.seed(args.seed)
-    torch.manual_seed(args.seed)
-    torch.set_num_threads(args.torch_threads)
-    gen = torch.Generator().manual_seed(args.seed)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    gen = seed_everything(args)
+    out = run_dir(args)
     intention_path = args.intention or str(INTENTION)
     greedy = intention_path == "greedy"
     cfg = EnvConfig(
@@ -101,21 +99,15 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
         loaded, ck = load_pnse(args.resume, hidden_dim=hidden_dim)
         pnse.load_state_dict(loaded.state_dict())
         update = ck["step"]
-        elapsed_before = float(ck["extra"].get("elapsed_s", 0.0))
+        elapsed_before = elapsed_of(ck)
     optimizer = torch.optim.Adam(pnse.parameters(), lr=args.learning_rate)
     E, T = env.num_envs, env.max_steps
     env_of_agent = env.env_of_agent
-    log_f = open_metrics(
-        out / "metrics.csv",
-        ["update", "episodes", "sr", "team_return", "decisions", "loss", "entropy", "seconds"],
-        resume_at=update if args.resume else None,
-    )
-    log = csv.writer(log_f)
-    (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
-    t_start, history = time.time() - elapsed_before, []  # the budget goes on after --resume
+    metrics = MetricsLog(out / "metrics.csv", resume_at=update if args.resume else None)
+    clock, history = Clock(args.time_limit_min, elapsed_before), []
 
     while update < args.total_updates:
-        if args.time_limit_min and time.time() - t_start > args.time_limit_min * 60:
+        if clock.out_of_time():
             break
         # ---- ALGO LOGIC: one episode per env -------------------------------------------
         env.reset(args.seed * 100_003 + update)
@@ -186,21 +178,20 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
             decisions=n_dec,
             loss=loss_v,
             entropy=ent_v,
-            seconds=time.time() - t_start,
+            seconds=clock.seconds(),
         )
-        log.writerow(list(row.values()))
-        log_f.flush()
+        metrics.write(row)
         history.append(row)
         if progress is not None:
             progress(row)
-        if update % args.checkpoint_every == 0:
+        if checkpoint_due(update, args.checkpoint_every):
             save_checkpoint(
                 out / f"pnse_{update}.pt",
                 pnse,
                 args=dataclasses.asdict(args),
                 step=update,
                 intention=intention_path,
-                extra={"elapsed_s": time.time() - t_start},
+                extra={"elapsed_s": clock.seconds()},
             )
     save_checkpoint(
         out / "final.pt",
@@ -208,7 +199,7 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
         args=dataclasses.asdict(args),
         step=update,
         intention=intention_path,
-        extra={"elapsed_s": time.time() - t_start},
+        extra={"elapsed_s": clock.seconds()},
     )
-    log_f.close()
+    metrics.close()
     return {"updates": update, "history": history, "checkpoint": str(out / "final.pt")}

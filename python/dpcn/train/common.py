@@ -1,0 +1,101 @@
+"""The plumbing both trainers share, so that ppo.py and reinforce.py show only their
+algorithm: seeding, the run directory, the wall-clock budget that goes on after
+--resume, metrics.csv, and the checkpoint cadence.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import random
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dpcn.atomic import write_text
+from dpcn.train.config import TrainArgs
+
+
+def seed_everything(args: TrainArgs) -> torch.Generator:
+    """Seed Python, numpy and torch, set torch's threads, and return the generator the
+    trainer draws its own randomness from (sampling, minibatch order)."""
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.torch_threads)
+    return torch.Generator().manual_seed(args.seed)
+
+
+def run_dir(args: TrainArgs) -> Path:
+    """`--out`, created, with the run's hyperparameters in args.json (what `--config`
+    reads back)."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
+    return out
+
+
+def elapsed_of(checkpoint: dict[str, Any]) -> float:
+    """Wall seconds the run had spent when `checkpoint` was saved (0 for old files)."""
+    return float(checkpoint.get("extra", {}).get("elapsed_s", 0.0))
+
+
+class Clock:
+    """Wall time of a run, counted from before a --resume, against --time-limit-min."""
+
+    def __init__(self, time_limit_min: float, elapsed_before: float = 0.0):
+        self.start = time.time() - elapsed_before
+        self.limit_s = time_limit_min * 60
+
+    def seconds(self) -> float:
+        return time.time() - self.start
+
+    def out_of_time(self) -> bool:
+        return bool(self.limit_s) and self.seconds() > self.limit_s
+
+
+def checkpoint_due(count: int, every: int) -> bool:
+    """After iteration (or update) `count`: is this one of every `every`-th?"""
+    return every > 0 and count % every == 0
+
+
+class MetricsLog:
+    """metrics.csv: one row per iteration (or update), flushed as it is written, the
+    header from the first row's keys when the file is new.
+
+    With `resume_at` (the checkpoint's iteration), rows past it are removed first,
+    atomically: they came after the checkpoint and are about to be run again, and
+    `dpcn train curve` would read both copies."""
+
+    def __init__(self, path: Path, resume_at: int | None = None):
+        if resume_at is not None and path.is_file():
+            with open(path, newline="") as f:
+                rows = list(csv.reader(f))
+            kept = rows[:1] + [r for r in rows[1:] if r and _int(r[0]) <= resume_at]
+            if len(kept) != len(rows):
+                buf = io.StringIO()
+                csv.writer(buf).writerows(kept)
+                write_text(path, buf.getvalue())
+        self._f = open(path, "a", newline="")
+        self._csv = csv.writer(self._f)
+
+    def write(self, row: dict[str, Any]) -> None:
+        if self._f.tell() == 0:
+            self._csv.writerow(list(row))
+        self._csv.writerow(list(row.values()))
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def _int(s: str) -> int:
+    try:
+        return int(s)
+    except ValueError:
+        return 1 << 62  # a torn last line: drop it
