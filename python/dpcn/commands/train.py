@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from typing import Any
 
 #: The stage commands' descriptions: their flags are their dataclass's fields (tyro).
@@ -66,6 +67,11 @@ def add_parser(subparsers: Any) -> None:
     pc.set_defaults(func=run_curve)
 
 
+def main_rank() -> bool:
+    """Under torchrun only rank 0 prints (the trainers log and checkpoint there too)."""
+    return os.environ.get("RANK", "0") == "0"
+
+
 def run_intention(ns: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -76,7 +82,7 @@ def run_intention(ns: argparse.Namespace) -> int:
     args = from_cli(PPOArgs, ns.flags, "dpcn train intention", INTENTION)
     from dpcn.train.ppo import train  # torch, after --help and bad flags are answered
 
-    console = Console()
+    console = Console(quiet=not main_rank())
     table = Table(title="stage 1: intention network", show_header=False)
     for k, v in vars(args).items():
         table.add_row(k, str(v))
@@ -119,7 +125,7 @@ def run_pnse(ns: argparse.Namespace) -> int:
     args = from_cli(ReinforceArgs, ns.flags, "dpcn train pnse", PNSE)
     from dpcn.train.reinforce import train
 
-    console = Console()
+    console = Console(quiet=not main_rank())
     with Progress(
         TextColumn("[bold]pnse"),
         BarColumn(),

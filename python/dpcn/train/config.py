@@ -83,6 +83,8 @@ class PPOArgs(TrainArgs):
     """timesteps per gradient step, replayed from the recurrent state stored at its start"""
     imitation_share: float = 0.7
     """fraction of iterations that imitate the PIBT expert (0: plain PPO)"""
+    il_coef: float = 0.0
+    """PPO iterations: weight of the teacher's cross-entropy kept as an auxiliary loss"""
     imitation_drive: Literal["expert", "policy", "mixed"] = "expert"
     """who moves in imitation: expert (cloning), policy (DAgger), mixed (by --dagger-share)"""
     dagger_share: float = 0.25

@@ -15,8 +15,16 @@ with blocking. Each iteration is either
 * a PPO iteration: roll out ``rollout_steps`` steps with sampled intentions, GAE, then
   ``update_epochs`` epochs of clipped-ratio updates over minibatches of envs.
 
+With ``il_coef`` > 0 a PPO iteration also asks the teacher for its move at every step
+and adds ``il_coef`` x that cross-entropy to the PPO loss: fine-tuning with imitation kept
+as an auxiliary loss (issue 12).
+
 The recurrent state (h, c and the previous messages) is replayed in order during
 updates, from the state stored at the start of the rollout (CleanRL's ppo_lstm).
+
+Under ``torchrun --nproc_per_node N`` each rank collects from its own envs (seeds apart,
+``train/distributed.py``) and DDP averages the gradients; rank 0 logs and checkpoints,
+and ``agent_steps`` counts the experience of all ranks.
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ from dpcn.nets.intention import (
     load_checkpoint,
     save_checkpoint,
 )
+from dpcn.train import distributed
 from dpcn.train.common import (
     Clock,
     MetricsLog,
@@ -88,12 +97,27 @@ def check_args(args: PPOArgs) -> None:
         raise ArgsError(f"--dagger-share {args.dagger_share}: expected a share in [0, 1]")
 
 
+class Unroll(nn.Module):
+    """`replay` as one module call, so that DDP sees one forward per backward."""
+
+    def __init__(self, net: IntentionNet):
+        super().__init__()
+        self.net = net
+
+    def forward(self, obs, vec, starts, state, layout):
+        return replay(self.net, obs, vec, starts, state, layout)
+
+
 def train(args: PPOArgs, progress=None) -> dict:
     check_args(args)
-    gen = seed_everything(args)
-    out = run_dir(args)
+    ranks = distributed.setup()
+    seed_everything(args)
+    # Sampling and minibatch order per rank; the iteration's kind the same on every rank.
+    gen = torch.Generator().manual_seed(ranks.seed(args.seed))
+    decide = torch.Generator().manual_seed(args.seed)
+    out = run_dir(args) if ranks.main else None
 
-    env = make_env(args)
+    env = make_env(dataclasses.replace(args, seed=ranks.seed(args.seed)))
     set_teacher(env, args)
     A, E, S = env.num_agents, env.num_envs, args.rollout_steps
     net = IntentionNet(dataclasses.replace(SIZES[args.size], fov=env.fov))
@@ -110,7 +134,8 @@ def train(args: PPOArgs, progress=None) -> dict:
         agent_steps = ck["step"]
         episodes_done = ck["extra"].get("episodes", 0)
         elapsed_before = elapsed_of(ck)
-        gen.manual_seed(args.seed + iteration)
+        gen.manual_seed(ranks.seed(args.seed) + iteration)
+        decide.manual_seed(args.seed + iteration)
     layout = AgentLayout.from_offsets(env.agent_offsets)
     env_of_agent = torch.from_numpy(env.env_of_agent.astype(np.int64))
     mb_envs = E // args.minibatches
@@ -127,23 +152,26 @@ def train(args: PPOArgs, progress=None) -> dict:
     stored = [torch.zeros((S, A, d)) for d in (net.cfg.lstm, net.cfg.lstm, net.cfg.msg_dim)]
     eye = torch.eye(5)
 
-    env.reset(args.seed + iteration)
+    unroll = distributed.wrap(Unroll(net), ranks)
+    env.reset(ranks.seed(args.seed) + iteration)
     state = net.initial_state(A)
     next_start = torch.ones(A)
     recent: list[dict] = []
-    metrics = MetricsLog(out / "metrics.csv", resume_at=iteration if args.resume else None)
+    if ranks.main:
+        metrics = MetricsLog(out / "metrics.csv", resume_at=iteration if args.resume else None)
     clock = Clock(args.time_limit_min, elapsed_before)
     history = []
 
     while agent_steps < args.total_agent_steps:
-        if clock.out_of_time():
+        if distributed.agree(clock.out_of_time(), ranks):
             break
         t_iter = time.time()
-        imitate = torch.rand(1, generator=gen).item() < args.imitation_share
+        imitate = torch.rand(1, generator=decide).item() < args.imitation_share
         teacher_drives = args.imitation_drive == "expert" or (
             args.imitation_drive == "mixed"
-            and torch.rand(1, generator=gen).item() >= args.dagger_share
+            and torch.rand(1, generator=decide).item() >= args.dagger_share
         )
+        labelled = imitate or args.il_coef > 0
         expert = torch.zeros((S, A), dtype=torch.long)
 
         # ---- ALGO LOGIC: roll out S steps -------------------------------------------
@@ -158,7 +186,7 @@ def train(args: PPOArgs, progress=None) -> dict:
             with torch.no_grad():
                 logits, value, _, state = net(env.obs_t, env.vec_t, state, layout)
             dist = torch.distributions.Categorical(logits=logits)
-            if imitate:
+            if labelled:
                 expert[t] = torch.from_numpy(env.teacher_probs(args.teacher).argmax(1))
             if imitate and teacher_drives:
                 action = expert[t]
@@ -174,7 +202,8 @@ def train(args: PPOArgs, progress=None) -> dict:
             next_start = torch.from_numpy(dones.astype(np.float32))[env_of_agent]
             recent.extend(info["episodes"])
             episodes_done += len(info["episodes"])
-        agent_steps += S * A
+        agent_steps += S * A * ranks.world
+        t_update = time.time()
         recent = recent[-200:]
 
         # ---- ALGO LOGIC: the update ----------------------------------------------------
@@ -207,14 +236,17 @@ def train(args: PPOArgs, progress=None) -> dict:
                     counts = np.diff(env.agent_offsets)[mb.numpy()]
                     mb_layout = AgentLayout.from_offsets(np.concatenate([[0], np.cumsum(counts)]))
                     st0 = tuple(buf[t0, idx] for buf in stored)
-                    logits_seq, value_seq = replay(
-                        net, obs[t0:t1, idx], vec[t0:t1, idx], starts[t0:t1, idx], st0, mb_layout
+                    logits_seq, value_seq = unroll(
+                        obs[t0:t1, idx], vec[t0:t1, idx], starts[t0:t1, idx], st0, mb_layout
                     )
-                    if imitate:
-                        loss = nn.functional.cross_entropy(
+                    if labelled:
+                        il = nn.functional.cross_entropy(
                             logits_seq.reshape(-1, 5), expert[t0:t1, idx].reshape(-1)
                         )
-                        il_l = loss.item()
+                        il_l = il.item()
+                    if imitate:
+                        # 0 x value: every parameter takes part in the graph, as DDP expects
+                        loss = il + 0.0 * value_seq.sum()
                     else:
                         d = torch.distributions.Categorical(logits=logits_seq)
                         logratio = d.log_prob(actions[t0:t1, idx]) - logprobs[t0:t1, idx]
@@ -229,6 +261,8 @@ def train(args: PPOArgs, progress=None) -> dict:
                         v_loss = 0.5 * ((value_seq - returns[t0:t1, idx]) ** 2).mean()
                         entropy = d.entropy().mean()
                         loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
+                        if args.il_coef > 0:
+                            loss = loss + args.il_coef * il
                         pg_l, v_l, ent_l = pg_loss.item(), v_loss.item(), entropy.item()
                     optimizer.zero_grad()
                     loss.backward()
@@ -239,7 +273,7 @@ def train(args: PPOArgs, progress=None) -> dict:
 
         # ---- TRY NOT TO MODIFY: logging and checkpoints ---------------------------------
         sr = float(np.mean([e["solved"] for e in recent])) if recent else float("nan")
-        sps = S * A / (time.time() - t_iter)
+        sps = S * A * ranks.world / (time.time() - t_iter)
         row = dict(
             iteration=iteration,
             agent_steps=agent_steps,
@@ -253,8 +287,13 @@ def train(args: PPOArgs, progress=None) -> dict:
             il_loss=il_l,
             approx_kl=kl,
             agent_steps_per_s=sps,
+            # where an iteration's time goes (issue 12's profile): rollout vs update
+            collect_s=t_update - t_iter,
+            update_s=time.time() - t_update,
             seconds=clock.seconds(),
         )
+        if not ranks.main:
+            continue
         metrics.write(row)
         history.append(row)
         if progress is not None:
@@ -270,6 +309,15 @@ def train(args: PPOArgs, progress=None) -> dict:
                 episodes_done,
                 clock.seconds(),
             )
+    distributed.check_same_weights(net, ranks)
+    distributed.teardown(ranks)
+    if not ranks.main:
+        return {
+            "iterations": iteration,
+            "agent_steps": agent_steps,
+            "history": [],
+            "checkpoint": None,
+        }
     save(
         out / "final.pt",
         net,

@@ -14,6 +14,9 @@ played the same way (PNSE samples the winners), but at every decision the teache
 move for each member is known, and the member whose proposal agrees with it is the
 target winner of its conflict set (sets where no member, or more than one, agrees carry
 no label); the loss is the cross-entropy of PNSE's pointer against that target.
+
+Under ``torchrun --nproc_per_node N`` each rank plays its own envs (``train/distributed.py``)
+and DDP averages the gradients of the update; rank 0 logs and checkpoints.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from dpcn.env import DPCNEnv, EnvConfig
 from dpcn.nets.intention import IntentionPolicy, load_checkpoint
 from dpcn.nets.pnse import PNSE, PNSEConfig, save_checkpoint, set_inputs
 from dpcn.nets.pnse import load_checkpoint as load_pnse
+from dpcn.train import distributed
 from dpcn.train.common import (
     Clock,
     MetricsLog,
@@ -88,8 +92,10 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
     """Run stage 2. ``sources``: instance sources per env instead of ``args.map``."""
     from dpcn.checkpoints import INTENTION
 
-    gen = seed_everything(args)
-    out = run_dir(args)
+    ranks = distributed.setup()
+    seed_everything(args)
+    gen = torch.Generator().manual_seed(ranks.seed(args.seed))  # sampling, per rank
+    out = run_dir(args) if ranks.main else None
     intention_path = args.intention or str(INTENTION)
     greedy = intention_path == "greedy"
     cfg = EnvConfig(
@@ -100,7 +106,7 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
         mode="train",
         blocking=args.blocking,
         threads=args.threads,
-        seed=args.seed,
+        seed=ranks.seed(args.seed),
         greedy_eps=0.0 if greedy else 0.05,
     )
     env = DPCNEnv(cfg, sources=sources)
@@ -119,19 +125,21 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
         update = ck["step"]
         elapsed_before = elapsed_of(ck)
     optimizer = torch.optim.Adam(pnse.parameters(), lr=args.learning_rate)
+    model = distributed.wrap(pnse, ranks)  # the update's forward; play uses pnse itself
     if args.warm_start_updates and args.teacher == "lacam":
         env._world.set_teacher_budget(args.teacher_nodes, 0.0)
     E, T = env.num_envs, env.max_steps
     env_of_agent = env.env_of_agent
-    metrics = MetricsLog(out / "metrics.csv", resume_at=update if args.resume else None)
+    if ranks.main:
+        metrics = MetricsLog(out / "metrics.csv", resume_at=update if args.resume else None)
     clock, history = Clock(args.time_limit_min, elapsed_before), []
 
     while update < args.total_updates:
-        if clock.out_of_time():
+        if distributed.agree(clock.out_of_time(), ranks):
             break
         # ---- ALGO LOGIC: one episode per env -------------------------------------------
         supervised = update < args.warm_start_updates
-        env.reset(args.seed * 100_003 + update)
+        env.reset(ranks.seed(args.seed) * 100_003 + update)
         policy = GreedyIntentions(env, hidden_dim) if greedy else IntentionPolicy(net, env)
         team = np.zeros((T, E))
         supers = np.zeros((T, E))
@@ -177,14 +185,15 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
                 break
 
         # ---- ALGO LOGIC: the REINFORCE update ------------------------------------------
-        loss_v, ent_v, agree_v, n_dec, loss = float("nan"), float("nan"), float("nan"), 0, None
-        if dec_h:
-            logp = pnse(torch.cat(dec_h), torch.cat(dec_f), torch.cat(dec_m))
+        loss_v, ent_v, agree_v, n_dec = float("nan"), float("nan"), float("nan"), 0
+        y = torch.cat(dec_y) if dec_y else torch.zeros(0, dtype=torch.long)
+        has = y >= 0
+        # every rank steps, or none: a lone rank would wait in the all-reduce
+        if distributed.all_true(bool(dec_h) and (not supervised or bool(has.any())), ranks):
+            logp = model(torch.cat(dec_h), torch.cat(dec_f), torch.cat(dec_m))
             t_idx = np.concatenate(dec_t)
             if supervised:
-                y = torch.cat(dec_y)
-                has = y >= 0
-                loss = torch.nn.functional.nll_loss(logp[has], y[has]) if has.any() else None
+                loss = torch.nn.functional.nll_loss(logp[has], y[has])
                 agree_v = float((logp[has].argmax(1) == y[has]).float().mean())
             else:
                 weights = c6_weights(team, supers, args.gamma)
@@ -193,7 +202,6 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
                     wts = wts - wts.mean()
                 chosen = logp.gather(1, torch.cat(dec_w)[:, None]).squeeze(1)
                 loss = reinforce_loss(chosen, wts)
-        if loss is not None:
             optimizer.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(pnse.parameters(), 1.0)
@@ -216,6 +224,8 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
             agreement=agree_v,
             seconds=clock.seconds(),
         )
+        if not ranks.main:
+            continue
         metrics.write(row)
         history.append(row)
         if progress is not None:
@@ -229,6 +239,10 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
                 intention=intention_path,
                 extra={"elapsed_s": clock.seconds()},
             )
+    distributed.check_same_weights(pnse, ranks)
+    distributed.teardown(ranks)
+    if not ranks.main:
+        return {"updates": update, "history": [], "checkpoint": None}
     save_checkpoint(
         out / "final.pt",
         pnse,
