@@ -6,8 +6,8 @@
 
 use dpcn_core::grid::NUM_ACTIONS;
 use dpcn_core::negotiate::{SetKind, WinnerRule, MAX_SET};
-use dpcn_core::nets::pnse::Member;
-use dpcn_core::nets::{IntentionNet, NativePlanner, Pnse};
+use dpcn_core::nets::pnse::{Member, PnseScratch};
+use dpcn_core::nets::{IntentionNet, IntentionScratch, NativePlanner, Pnse};
 use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
 use pyo3::prelude::*;
 
@@ -62,7 +62,8 @@ impl PyNativeIntention {
         let hidden = b.output::<f32>(hidden, "hidden", &[n, l])?;
         let net = &self.inner;
         run(py, || {
-            net.forward(n, obs, vec, h, c, msg, logits, hidden);
+            let mut scratch = IntentionScratch::default();
+            net.forward(&mut scratch, n, obs, vec, h, c, msg, logits, hidden);
             Ok(())
         })
     }
@@ -150,6 +151,7 @@ impl PyNativePnse {
         }
         let net = &self.inner;
         run(py, || {
+            let mut scratch = PnseScratch::default();
             for k in 0..s {
                 let n = size[k] as usize;
                 let members: Vec<Member> = (0..n)
@@ -166,7 +168,7 @@ impl PyNativePnse {
                 };
                 let row = &mut out[k * MAX_SET..(k + 1) * MAX_SET];
                 row.fill(f32::NEG_INFINITY);
-                net.scores(&members, kind, row);
+                net.scores_with(&mut scratch, &members, kind, row);
             }
             Ok(())
         })

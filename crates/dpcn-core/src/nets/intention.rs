@@ -6,7 +6,8 @@
 //! One call runs one env's agents (attention never crosses envs); the world runs envs in
 //! parallel. The SCRIMP-width `paper` size (conv encoder) is not supported natively.
 
-use super::{exp, relu, sigmoid, sum, tanh, Linear, Weights};
+use super::gemm::{gemm_with, isa, round_up, Gemm, Isa, Store};
+use super::{exp, sigmoid, sum, tanh, Linear, Weights};
 use crate::error::{Error, Result};
 use crate::grid::NUM_ACTIONS;
 use crate::obs::{OBS_CHANNELS, VEC_LEN};
@@ -25,49 +26,65 @@ pub struct IntentionConfig {
     pub ffn: usize,
 }
 
-/// GTrXL's gate: mixes a sublayer's output y into the residual stream x.
+/// GTrXL's gate, mixing a sublayer's output y into the residual stream x, as two
+/// products over the concatenated input [y | x]: `rz` gives [r | z] (Wr y + Ur x and
+/// Wz y + Uz x + b), then `g` gives Wg y + Ug (sigmoid(r) * x) from [y | sigmoid(r) x].
 #[derive(Debug, Clone)]
 struct Gate {
-    wr: Linear,
-    ur: Linear,
-    wz: Linear,
-    uz: Linear,
-    wg: Linear,
-    ug: Linear,
+    rz: Linear,
+    g: Linear,
 }
 
 impl Gate {
     fn read(w: &Weights, p: &str, d: usize) -> Result<Gate> {
+        let lin = |name: &str, bias| w.linear(&format!("{p}.{name}"), d, d, bias);
+        let (wr, ur, wz, uz) = (
+            lin("wr", false)?,
+            lin("ur", false)?,
+            lin("wz", false)?,
+            lin("uz", true)?,
+        );
+        let (wg, ug) = (lin("wg", false)?, lin("ug", false)?);
         Ok(Gate {
-            wr: w.linear(&format!("{p}.wr"), d, d, false)?,
-            ur: w.linear(&format!("{p}.ur"), d, d, false)?,
-            wz: w.linear(&format!("{p}.wz"), d, d, false)?,
-            uz: w.linear(&format!("{p}.uz"), d, d, true)?,
-            wg: w.linear(&format!("{p}.wg"), d, d, false)?,
-            ug: w.linear(&format!("{p}.ug"), d, d, false)?,
+            rz: Linear::blocks(&[&[Some(&wr), Some(&ur)], &[Some(&wz), Some(&uz)]]),
+            g: Linear::blocks(&[&[Some(&wg), Some(&ug)]]),
         })
     }
 
-    /// (1 - z) x + z tanh(Wg y + Ug (r * x)), r and z sigmoid gates; into `out`.
-    fn forward(&self, x: &[f32], y: &[f32], n: usize, out: &mut [f32]) {
-        let len = x.len();
-        let mut r = vec![0.0; len];
-        let mut z = vec![0.0; len];
-        self.wr.forward(y, n, &mut r);
-        self.ur.forward_add(x, n, &mut r);
-        self.wz.forward(y, n, &mut z);
-        self.uz.forward_add(x, n, &mut z);
-        self.uz.bias_add(&mut z);
-        let mut rx = vec![0.0; len];
-        for i in 0..len {
-            rx[i] = sigmoid(r[i]) * x[i];
+    /// `xy` [n, 2l] holds [y | x] on entry (its x half is overwritten); `x` [n, l] is x
+    /// again. out = (1 - z) x + z tanh(g), r and z sigmoid gates.
+    #[inline(always)]
+    fn forward<const W: bool, const F: bool>(
+        &self,
+        n: usize,
+        xy: &mut [f32],
+        x: &[f32],
+        rz: &mut [f32],
+        g: &mut [f32],
+        out: &mut [f32],
+    ) {
+        let l = self.g.out;
+        gemm_with::<W, F>(&self.rz.op(n, xy, 2 * l, 2 * l, Store::Set), rz);
+        for ((xy, rz), x) in xy
+            .chunks_exact_mut(2 * l)
+            .zip(rz.chunks_exact(2 * l))
+            .zip(x.chunks_exact(l))
+        {
+            for ((rx, r), x) in xy[l..].iter_mut().zip(&rz[..l]).zip(x) {
+                *rx = sigmoid(*r) * x;
+            }
         }
-        let h = &mut r; // reuse
-        self.wg.forward(y, n, h);
-        self.ug.forward_add(&rx, n, h);
-        for i in 0..len {
-            let zi = sigmoid(z[i]);
-            out[i] = (1.0 - zi) * x[i] + zi * tanh(h[i]);
+        gemm_with::<W, F>(&self.g.op(n, xy, 2 * l, l, Store::Set), g);
+        for (((o, x), rz), g) in out
+            .chunks_exact_mut(l)
+            .zip(x.chunks_exact(l))
+            .zip(rz.chunks_exact(2 * l))
+            .zip(g.chunks_exact(l))
+        {
+            for (((o, x), z), g) in o.iter_mut().zip(x).zip(&rz[l..]).zip(g) {
+                let z = sigmoid(*z);
+                *o = (1.0 - z) * x + z * tanh(*g);
+            }
         }
     }
 }
@@ -80,11 +97,12 @@ pub struct IntentionNet {
     mix: Linear,
     res0: Linear,
     res2: Linear,
-    lstm_ih: Linear,
-    lstm_hh: Linear,
+    /// [W_ih | W_hh] over [x | h], bias b_ih + b_hh
+    lstm: Linear,
+    /// q pre-scaled by 1 / sqrt(head_dim) (a power of two for the shipped sizes)
     q: Linear,
-    k: Linear,
-    v: Linear,
+    /// [k; v] over the messages
+    kv: Linear,
     attn_out: Linear,
     gate1: Gate,
     ln_w: Vec<f32>,
@@ -155,29 +173,30 @@ impl IntentionNet {
         let view = OBS_CHANNELS * cfg.fov * cfg.fov;
         let d = cfg.heads * cfg.head_dim;
         let l = cfg.lstm;
-        let ih = Linear {
-            w: w.tensor("lstm.weight_ih", &[4 * l, cfg.width])?,
-            b: Some(w.tensor("lstm.bias_ih", &[4 * l])?),
-            inp: cfg.width,
-            out: 4 * l,
-        };
-        let hh = Linear {
-            w: w.tensor("lstm.weight_hh", &[4 * l, l])?,
-            b: Some(w.tensor("lstm.bias_hh", &[4 * l])?),
-            inp: l,
-            out: 4 * l,
-        };
+        let ih = Linear::from_torch(
+            &w.tensor("lstm.weight_ih", &[4 * l, cfg.width])?,
+            Some(&w.tensor("lstm.bias_ih", &[4 * l])?),
+            cfg.width,
+            4 * l,
+        );
+        let hh = Linear::from_torch(
+            &w.tensor("lstm.weight_hh", &[4 * l, l])?,
+            Some(&w.tensor("lstm.bias_hh", &[4 * l])?),
+            l,
+            4 * l,
+        );
+        let k = w.linear("k", cfg.msg_dim, d, true)?;
+        let v = w.linear("v", cfg.msg_dim, d, true)?;
         Ok(IntentionNet {
             obs_enc: w.linear("obs_enc.1", view, cfg.obs_hidden, true)?,
             vec_enc: w.linear("vec_enc.0", cfg.vec_len, cfg.vec_hidden, true)?,
             mix: w.linear("mix", cfg.obs_hidden + cfg.vec_hidden, cfg.width, true)?,
             res0: w.linear("res.0", cfg.width, cfg.width, true)?,
             res2: w.linear("res.2", cfg.width, cfg.width, true)?,
-            lstm_ih: ih,
-            lstm_hh: hh,
-            q: w.linear("q", l, d, true)?,
-            k: w.linear("k", cfg.msg_dim, d, true)?,
-            v: w.linear("v", cfg.msg_dim, d, true)?,
+            lstm: Linear::blocks(&[&[Some(&ih), Some(&hh)]]),
+            q: w.linear("q", l, d, true)?
+                .scaled(1.0 / (cfg.head_dim as f32).sqrt()),
+            kv: Linear::blocks(&[&[Some(&k)], &[Some(&v)]]),
             attn_out: w.linear("attn_out", d, l, true)?,
             gate1: Gate::read(w, "gate1", l)?,
             ln_w: w.tensor("ffn.0.weight", &[l])?,
@@ -199,10 +218,12 @@ impl IntentionNet {
     ///
     /// `obs` [n, 8*F*F], `vec` [n, V]; `h`, `c` [n, lstm] and `msg` [n, msg_dim] are the
     /// state before the step and are overwritten with the state after it. Writes the
-    /// intention logits [n, 5] and c_i [n, lstm] (PNSE's input).
+    /// intention logits [n, 5] and c_i [n, lstm] (PNSE's input). `scratch` is sized on
+    /// first use for n agents and reused (no allocation while n stays the same).
     #[allow(clippy::too_many_arguments)]
     pub fn forward(
         &self,
+        scratch: &mut IntentionScratch,
         n: usize,
         obs: &[f32],
         vec: &[f32],
@@ -213,117 +234,207 @@ impl IntentionNet {
         hidden: &mut [f32],
     ) {
         let cfg = &self.cfg;
-        let (oh, vh, wd, l) = (cfg.obs_hidden, cfg.vec_hidden, cfg.width, cfg.lstm);
+        assert!(
+            obs.len() == n * self.obs_len()
+                && vec.len() == n * cfg.vec_len
+                && h.len() == n * cfg.lstm
+                && c.len() == n * cfg.lstm
+                && msg.len() == n * cfg.msg_dim
+                && logits.len() == n * NUM_ACTIONS
+                && hidden.len() == n * cfg.lstm,
+            "IntentionNet::forward: buffer sizes disagree with n = {n}"
+        );
         if n == 0 {
             return;
         }
-        // encoders and the mix layer
-        let mut xo = vec![0.0; n * oh];
-        self.obs_enc.forward(obs, n, &mut xo);
-        relu(&mut xo);
-        let mut xv = vec![0.0; n * vh];
-        self.vec_enc.forward(vec, n, &mut xv);
-        relu(&mut xv);
-        let mut cat = vec![0.0; n * (oh + vh)];
-        for i in 0..n {
-            cat[i * (oh + vh)..i * (oh + vh) + oh].copy_from_slice(&xo[i * oh..(i + 1) * oh]);
-            cat[i * (oh + vh) + oh..(i + 1) * (oh + vh)].copy_from_slice(&xv[i * vh..(i + 1) * vh]);
+        scratch.ensure(cfg, n);
+        let io = Io {
+            obs,
+            vec,
+            h,
+            c,
+            msg,
+            logits,
+            hidden,
+        };
+        match isa() {
+            // SAFETY: isa() returned these only where the CPU has the features.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => unsafe { self.forward_avx512(n, io, scratch) },
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => unsafe { self.forward_avx2(n, io, scratch) },
+            _ => self.forward_impl::<false, false>(n, io, scratch),
         }
-        let mut x = vec![0.0; n * wd];
-        self.mix.forward(&cat, n, &mut x);
-        relu(&mut x);
-        // residual block: relu(x + W2 relu(W0 x))
-        let mut t = vec![0.0; n * wd];
-        self.res0.forward(&x, n, &mut t);
-        relu(&mut t);
-        let mut r = vec![0.0; n * wd];
-        self.res2.forward(&t, n, &mut r);
-        for i in 0..n * wd {
-            x[i] = (x[i] + r[i]).max(0.0);
-        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    unsafe fn forward_avx512(&self, n: usize, io: Io, s: &mut IntentionScratch) {
+        self.forward_impl::<true, true>(n, io, s)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn forward_avx2(&self, n: usize, io: Io, s: &mut IntentionScratch) {
+        self.forward_impl::<false, true>(n, io, s)
+    }
+
+    /// The forward pass, inlined into each instruction set's variant (`W`, `F`: see
+    /// `gemm_with`). Concatenations are column ranges of one buffer, written in place by
+    /// the products before them.
+    #[inline(always)]
+    fn forward_impl<const W: bool, const F: bool>(
+        &self,
+        n: usize,
+        io: Io,
+        s: &mut IntentionScratch,
+    ) {
+        let cfg = &self.cfg;
+        let (oh, vh, wd, l) = (cfg.obs_hidden, cfg.vec_hidden, cfg.width, cfg.lstm);
+        let Io {
+            obs,
+            vec,
+            h,
+            c,
+            msg,
+            logits,
+            hidden,
+        } = io;
+        // encoders into [xo | xv], the mix layer into the LSTM input [x | h]
+        let (cat, lin) = (oh + vh, wd + l);
+        let view = self.obs_len();
+        gemm_with::<W, F>(
+            &self.obs_enc.op(n, obs, view, cat, Store::SetRelu),
+            &mut s.cat,
+        );
+        gemm_with::<W, F>(
+            &self.vec_enc.op(n, vec, cfg.vec_len, cat, Store::SetRelu),
+            &mut s.cat[oh..],
+        );
+        gemm_with::<W, F>(
+            &self.mix.op(n, &s.cat, cat, lin, Store::SetRelu),
+            &mut s.lin,
+        );
+        // residual block: x = relu(x + W2 relu(W0 x) + b2)
+        gemm_with::<W, F>(&self.res0.op(n, &s.lin, lin, wd, Store::SetRelu), &mut s.t);
+        gemm_with::<W, F>(&self.res2.op(n, &s.t, wd, lin, Store::AddRelu), &mut s.lin);
         // LSTM cell, torch's gate order i, f, g, o
-        let mut gates = vec![0.0; n * 4 * l];
-        self.lstm_ih.forward(&x, n, &mut gates);
-        self.lstm_hh.forward_add(h, n, &mut gates);
-        self.lstm_hh.bias_add(&mut gates);
-        for a in 0..n {
-            let g = &gates[a * 4 * l..(a + 1) * 4 * l];
-            for j in 0..l {
-                let ig = sigmoid(g[j]);
-                let fg = sigmoid(g[l + j]);
-                let gg = tanh(g[2 * l + j]);
-                let og = sigmoid(g[3 * l + j]);
-                let cj = fg * c[a * l + j] + ig * gg;
-                c[a * l + j] = cj;
-                h[a * l + j] = og * tanh(cj);
+        for (row, h) in s.lin.chunks_exact_mut(lin).zip(h.chunks_exact(l)) {
+            row[wd..].copy_from_slice(h);
+        }
+        gemm_with::<W, F>(
+            &self.lstm.op(n, &s.lin, lin, 4 * l, Store::Set),
+            &mut s.gates,
+        );
+        for ((g, c), h) in s
+            .gates
+            .chunks_exact(4 * l)
+            .zip(c.chunks_exact_mut(l))
+            .zip(h.chunks_exact_mut(l))
+        {
+            let (gi, rest) = g.split_at(l);
+            let (gf, rest) = rest.split_at(l);
+            let (gg, go) = rest.split_at(l);
+            for (((((c, h), i), f), g), o) in c.iter_mut().zip(h).zip(gi).zip(gf).zip(gg).zip(go) {
+                let cj = sigmoid(*f) * *c + sigmoid(*i) * tanh(*g);
+                *c = cj;
+                *h = sigmoid(*o) * tanh(cj);
             }
         }
-        // attention of each agent's h over the previous messages of its env
-        let attn = self.attend(n, h, msg);
-        let mut y = vec![0.0; n * l];
-        self.gate1.forward(h, &attn, n, &mut y);
+        // attention, its projection into [y | x] of gate1
+        self.attend::<W, F>(n, h, msg, s);
+        gemm_with::<W, F>(
+            &self
+                .attn_out
+                .op(n, &s.att, cfg.heads * cfg.head_dim, 2 * l, Store::Set),
+            &mut s.xy,
+        );
+        for (row, h) in s.xy.chunks_exact_mut(2 * l).zip(h.chunks_exact(l)) {
+            row[l..].copy_from_slice(h);
+        }
+        self.gate1
+            .forward::<W, F>(n, &mut s.xy, h, &mut s.rz, &mut s.g, &mut s.y1);
         // gated FFN: LayerNorm, Linear, ReLU, Linear
-        let mut ln = vec![0.0; n * l];
-        for a in 0..n {
-            let row = &y[a * l..(a + 1) * l];
-            let mean = row.iter().sum::<f32>() / l as f32;
-            let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / l as f32;
-            let inv = 1.0 / (var + 1e-5).sqrt();
-            for j in 0..l {
-                ln[a * l + j] = (row[j] - mean) * inv * self.ln_w[j] + self.ln_b[j];
+        for ((ln, y), xy) in
+            s.ln.chunks_exact_mut(l)
+                .zip(s.y1.chunks_exact(l))
+                .zip(s.xy.chunks_exact_mut(2 * l))
+        {
+            let mean = sum(y) / l as f32;
+            let mut var = [0.0f32; 8];
+            for (k, v) in y.iter().enumerate() {
+                var[k % 8] += (v - mean) * (v - mean);
             }
+            let inv = 1.0 / (sum(&var) / l as f32 + 1e-5).sqrt();
+            for (((o, v), w), b) in ln.iter_mut().zip(y).zip(&self.ln_w).zip(&self.ln_b) {
+                *o = (v - mean) * inv * w + b;
+            }
+            xy[l..].copy_from_slice(y);
         }
-        let mut f1 = vec![0.0; n * cfg.ffn];
-        self.ffn1.forward(&ln, n, &mut f1);
-        relu(&mut f1);
-        let mut f2 = vec![0.0; n * l];
-        self.ffn2.forward(&f1, n, &mut f2);
-        self.gate2.forward(&y, &f2, n, hidden);
-        self.policy.forward(hidden, n, logits);
-        self.message.forward(hidden, n, msg);
+        gemm_with::<W, F>(
+            &self.ffn1.op(n, &s.ln, l, cfg.ffn, Store::SetRelu),
+            &mut s.f1,
+        );
+        gemm_with::<W, F>(
+            &self.ffn2.op(n, &s.f1, cfg.ffn, 2 * l, Store::Set),
+            &mut s.xy,
+        );
+        self.gate2
+            .forward::<W, F>(n, &mut s.xy, &s.y1, &mut s.rz, &mut s.g, hidden);
+        gemm_with::<W, F>(
+            &self.policy.op(n, hidden, l, NUM_ACTIONS, Store::Set),
+            logits,
+        );
+        gemm_with::<W, F>(&self.message.op(n, hidden, l, cfg.msg_dim, Store::Set), msg);
         for m in msg.iter_mut() {
             *m = tanh(*m);
         }
     }
 
-    /// Scaled dot-product attention, all heads, queries from `h`, keys and values from
-    /// the previous messages; then the output projection.
-    fn attend(&self, n: usize, h: &[f32], msg: &[f32]) -> Vec<f32> {
+    /// Scaled dot-product attention, all heads, queries from `h` (the scale is in q's
+    /// weights), keys and values from the previous messages; into `s.att` [n, d].
+    #[inline(always)]
+    fn attend<const W: bool, const F: bool>(
+        &self,
+        n: usize,
+        h: &[f32],
+        msg: &[f32],
+        s: &mut IntentionScratch,
+    ) {
         let cfg = &self.cfg;
         let (d, hd) = (cfg.heads * cfg.head_dim, cfg.head_dim);
-        let mut q = vec![0.0; n * d];
-        let mut k = vec![0.0; n * d];
-        let mut v = vec![0.0; n * d];
-        self.q.forward(h, n, &mut q);
-        self.k.forward(msg, n, &mut k);
-        self.v.forward(msg, n, &mut v);
-        let scale = 1.0 / (hd as f32).sqrt();
-        let mut out = vec![0.0; n * d];
-        let mut scores = vec![0.0; n * n];
+        let (np, hp) = (round_up(n), round_up(hd));
+        gemm_with::<W, F>(&self.q.op(n, h, cfg.lstm, d, Store::Set), &mut s.q);
+        gemm_with::<W, F>(
+            &self.kv.op(n, msg, cfg.msg_dim, 2 * d, Store::Set),
+            &mut s.kv,
+        );
         for head in 0..cfg.heads {
             let off = head * hd;
-            // SAFETY: q, k are [n, d] row-major; the head's columns start at `off` and
-            // span hd <= d - off; scores is [n, n]. Strides match those layouts.
-            unsafe {
-                matrixmultiply::sgemm(
-                    n,
-                    hd,
-                    n,
-                    scale,
-                    q.as_ptr().add(off),
-                    d as isize,
-                    1,
-                    k.as_ptr().add(off),
-                    1,
-                    d as isize,
-                    0.0,
-                    scores.as_mut_ptr(),
-                    n as isize,
-                    1,
-                );
+            // K_h^T [hd, np] and V_h [n, hp] (padding stays zero from `ensure`)
+            for (a, kv) in s.kv.chunks_exact(2 * d).enumerate() {
+                for j in 0..hd {
+                    s.kt[j * np + a] = kv[off + j];
+                }
+                s.vh[a * hp..a * hp + hd].copy_from_slice(&kv[d + off..d + off + hd]);
             }
-            for row in scores.chunks_exact_mut(n) {
-                let m = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let scores = Gemm {
+                rows: n,
+                k: hd,
+                cols: n,
+                cols_pad: np,
+                x: &s.q[off..],
+                ldx: d,
+                wt: &s.kt,
+                ldw: np,
+                b: &[],
+                ldy: np,
+                store: Store::Set,
+            };
+            gemm_with::<W, F>(&scores, &mut s.scores);
+            for row in s.scores.chunks_exact_mut(np) {
+                let row = &mut row[..n];
+                let m = max(row);
                 for x in row.iter_mut() {
                     *x = exp(*x - m);
                 }
@@ -332,28 +443,102 @@ impl IntentionNet {
                     *x *= inv;
                 }
             }
-            // SAFETY: scores [n, n]; v and out [n, d] with the head's columns at `off`.
-            unsafe {
-                matrixmultiply::sgemm(
-                    n,
-                    n,
-                    hd,
-                    1.0,
-                    scores.as_ptr(),
-                    n as isize,
-                    1,
-                    v.as_ptr().add(off),
-                    d as isize,
-                    1,
-                    0.0,
-                    out.as_mut_ptr().add(off),
-                    d as isize,
-                    1,
-                );
-            }
+            let weighted = Gemm {
+                rows: n,
+                k: n,
+                cols: hd,
+                cols_pad: hp,
+                x: &s.scores,
+                ldx: np,
+                wt: &s.vh,
+                ldw: hp,
+                b: &[],
+                ldy: d,
+                store: Store::Set,
+            };
+            gemm_with::<W, F>(&weighted, &mut s.att[off..]);
         }
-        let mut proj = vec![0.0; n * cfg.lstm];
-        self.attn_out.forward(&out, n, &mut proj);
-        proj
+    }
+}
+
+/// The caller's buffers of one forward call.
+struct Io<'a> {
+    obs: &'a [f32],
+    vec: &'a [f32],
+    h: &'a mut [f32],
+    c: &'a mut [f32],
+    msg: &'a mut [f32],
+    logits: &'a mut [f32],
+    hidden: &'a mut [f32],
+}
+
+/// The largest value, with independent lanes so it vectorizes (f32::max's NaN rules
+/// and a single running maximum don't).
+#[inline(always)]
+fn max(x: &[f32]) -> f32 {
+    let mut acc = [f32::NEG_INFINITY; 16];
+    let chunks = x.chunks_exact(16);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..16 {
+            acc[k] = if c[k] > acc[k] { c[k] } else { acc[k] };
+        }
+    }
+    let mut m = f32::NEG_INFINITY;
+    for &v in acc.iter().chain(rest) {
+        m = if v > m { v } else { m };
+    }
+    m
+}
+
+/// Every intermediate of one env's forward pass, sized for its agents once.
+#[derive(Debug, Clone, Default)]
+pub struct IntentionScratch {
+    n: usize,
+    cat: Vec<f32>,
+    lin: Vec<f32>,
+    t: Vec<f32>,
+    gates: Vec<f32>,
+    q: Vec<f32>,
+    kv: Vec<f32>,
+    kt: Vec<f32>,
+    vh: Vec<f32>,
+    scores: Vec<f32>,
+    att: Vec<f32>,
+    xy: Vec<f32>,
+    rz: Vec<f32>,
+    g: Vec<f32>,
+    y1: Vec<f32>,
+    ln: Vec<f32>,
+    f1: Vec<f32>,
+}
+
+impl IntentionScratch {
+    fn ensure(&mut self, cfg: &IntentionConfig, n: usize) {
+        if self.n == n && !self.cat.is_empty() {
+            return;
+        }
+        let (l, d) = (cfg.lstm, cfg.heads * cfg.head_dim);
+        let (np, hp) = (round_up(n), round_up(cfg.head_dim));
+        let z = |len: usize| vec![0.0f32; len];
+        *self = IntentionScratch {
+            n,
+            cat: z(n * (cfg.obs_hidden + cfg.vec_hidden)),
+            lin: z(n * (cfg.width + l)),
+            t: z(n * cfg.width),
+            gates: z(n * 4 * l),
+            q: z(n * d),
+            kv: z(n * 2 * d),
+            kt: z(cfg.head_dim * np),
+            vh: z(n * hp),
+            scores: z(n * np),
+            att: z(n * d),
+            xy: z(n * 2 * l),
+            rz: z(n * 2 * l),
+            g: z(n * l),
+            y1: z(n * l),
+            ln: z(n * l),
+            f1: z(n * cfg.ffn),
+        };
     }
 }

@@ -6,92 +6,147 @@
 //! step (tens to hundreds of agents per env) the cost is per-call overhead, not
 //! arithmetic: running them here, on the same threads as the world and without a round
 //! trip to Python per negotiation round, is what makes the full planner fast. Dense
-//! layers go through `matrixmultiply`'s sgemm (the only kernel that matters at these
-//! sizes); everything else is plain loops over rows.
+//! layers are one register-tiled kernel over weights laid out once at load (`gemm`),
+//! compiled per instruction set; everything else is plain loops over rows, written so
+//! they vectorize in those same variants.
 //!
 //! Layout mirrors `python/dpcn/nets/{intention,pnse}.py` exactly, weight names included,
 //! and parity with torch is tested from Python (`tests/test_native.py`).
 
+pub mod gemm;
 pub mod intention;
 pub mod planner;
 pub mod pnse;
 pub mod weights;
 
-pub use intention::{IntentionConfig, IntentionNet, IntentionState};
+use gemm::{Gemm, Store};
+pub use intention::{IntentionConfig, IntentionNet, IntentionScratch, IntentionState};
 pub use planner::NativePlanner;
 pub use pnse::{Pnse, PnseConfig, MEMBER_FEATURES};
 pub use weights::Weights;
 
-/// A dense layer y = x W^T + b, W stored row-major [out, in] as torch does.
+/// A dense layer y = x W^T + b, laid out once at load for the kernel: W^T [inp, pad]
+/// row-major (torch stores W [out, inp]), columns padded with zeros to `pad`, a multiple
+/// of [`gemm::LANES`]; the bias padded likewise (zeros where the layer has none).
 #[derive(Debug, Clone)]
 pub struct Linear {
-    pub w: Vec<f32>,
-    pub b: Option<Vec<f32>>,
+    pub wt: Vec<f32>,
+    pub b: Vec<f32>,
     pub inp: usize,
     pub out: usize,
+    pub pad: usize,
 }
 
 impl Linear {
-    /// `x` [n, inp] row-major into `y` [n, out]; `y` is overwritten.
+    /// From torch's layout: `w` [out, inp] row-major, `b` [out].
+    pub fn from_torch(w: &[f32], b: Option<&[f32]>, inp: usize, out: usize) -> Linear {
+        assert_eq!(w.len(), out * inp);
+        let pad = gemm::round_up(out);
+        let mut wt = vec![0.0; inp * pad];
+        for o in 0..out {
+            for k in 0..inp {
+                wt[k * pad + o] = w[o * inp + k];
+            }
+        }
+        let mut bias = vec![0.0; pad];
+        if let Some(b) = b {
+            bias[..out].copy_from_slice(b);
+        }
+        Linear {
+            wt,
+            b: bias,
+            inp,
+            out,
+            pad,
+        }
+    }
+
+    /// Several layers as one: `blocks[i][j]` maps input group j to output group i, so
+    /// y = [y_0 | y_1 | ..] with y_i = sum_j x_j W_ij^T + sum_j b_ij over x = [x_0 | x_1 | ..]
+    /// (`None`: a zero block). One product instead of several, same sums up to the order
+    /// of the bias additions.
+    pub fn blocks(blocks: &[&[Option<&Linear>]]) -> Linear {
+        let ncols = blocks[0].len();
+        let width = |j: usize| {
+            blocks
+                .iter()
+                .find_map(|row| row[j].map(|l| l.inp))
+                .expect("every input group has a layer")
+        };
+        let height = |row: &[Option<&Linear>]| {
+            row.iter()
+                .find_map(|l| l.map(|l| l.out))
+                .expect("every output group has a layer")
+        };
+        let inp: usize = (0..ncols).map(width).sum();
+        let out: usize = blocks.iter().map(|r| height(r)).sum();
+        let pad = gemm::round_up(out);
+        let mut wt = vec![0.0; inp * pad];
+        let mut b = vec![0.0; pad];
+        let mut o0 = 0;
+        for row in blocks {
+            assert_eq!(row.len(), ncols);
+            let h = height(row);
+            let mut k0 = 0;
+            for (j, l) in row.iter().enumerate() {
+                if let Some(l) = l {
+                    assert!(l.out == h && l.inp == width(j), "block sizes disagree");
+                    for k in 0..l.inp {
+                        wt[(k0 + k) * pad + o0..(k0 + k) * pad + o0 + h]
+                            .copy_from_slice(&l.wt[k * l.pad..k * l.pad + h]);
+                    }
+                    for o in 0..h {
+                        b[o0 + o] += l.b[o];
+                    }
+                }
+                k0 += width(j);
+            }
+            o0 += h;
+        }
+        Linear {
+            wt,
+            b,
+            inp,
+            out,
+            pad,
+        }
+    }
+
+    /// The same layer times `s` (weights and bias).
+    pub fn scaled(mut self, s: f32) -> Linear {
+        self.wt.iter_mut().for_each(|v| *v *= s);
+        self.b.iter_mut().for_each(|v| *v *= s);
+        self
+    }
+
+    /// The product's description: `rows` rows of x (stride `ldx`) into y (stride `ldy`).
+    #[inline(always)]
+    pub fn op<'a>(
+        &'a self,
+        rows: usize,
+        x: &'a [f32],
+        ldx: usize,
+        ldy: usize,
+        store: Store,
+    ) -> Gemm<'a> {
+        Gemm {
+            rows,
+            k: self.inp,
+            cols: self.out,
+            cols_pad: self.pad,
+            x,
+            ldx,
+            wt: &self.wt,
+            ldw: self.pad,
+            b: &self.b,
+            ldy,
+            store,
+        }
+    }
+
+    /// `x` [n, inp] row-major into `y` [n, out] (overwritten), with the bias.
     pub fn forward(&self, x: &[f32], n: usize, y: &mut [f32]) {
-        debug_assert_eq!(x.len(), n * self.inp);
-        debug_assert_eq!(y.len(), n * self.out);
-        if n == 0 {
-            return;
-        }
-        match &self.b {
-            Some(b) => {
-                for row in y.chunks_exact_mut(self.out) {
-                    row.copy_from_slice(b);
-                }
-            }
-            None => y.fill(0.0),
-        }
-        self.forward_add(x, n, y);
-    }
-
-    /// `y += x W^T` (no bias), for sums of several layers' outputs.
-    pub fn forward_add(&self, x: &[f32], n: usize, y: &mut [f32]) {
-        if n == 0 {
-            return;
-        }
-        // SAFETY: the slices hold n x inp, out x inp and n x out floats (checked above
-        // by the callers' buffer sizes), and the strides below describe exactly those
-        // row-major layouts (W^T read through column strides).
-        unsafe {
-            matrixmultiply::sgemm(
-                n,
-                self.inp,
-                self.out,
-                1.0,
-                x.as_ptr(),
-                self.inp as isize,
-                1,
-                self.w.as_ptr(),
-                1,
-                self.inp as isize,
-                1.0,
-                y.as_mut_ptr(),
-                self.out as isize,
-                1,
-            );
-        }
-    }
-
-    pub fn bias_add(&self, y: &mut [f32]) {
-        if let Some(b) = &self.b {
-            for row in y.chunks_exact_mut(self.out) {
-                for (v, bb) in row.iter_mut().zip(b) {
-                    *v += bb;
-                }
-            }
-        }
-    }
-}
-
-pub(crate) fn relu(x: &mut [f32]) {
-    for v in x {
-        *v = v.max(0.0);
+        gemm::gemm(&self.op(n, x, self.inp, self.out, Store::Set), y);
     }
 }
 
@@ -162,43 +217,78 @@ pub fn softmax(logits: &[f32], out: &mut [f32]) {
 mod tests {
     use super::*;
 
+    fn torch_layer(inp: usize, out: usize, seed: usize) -> (Vec<f32>, Vec<f32>) {
+        let w = (0..inp * out)
+            .map(|k| (((k + seed) * 37 % 11) as f32 - 5.0) / 7.0)
+            .collect();
+        let b = (0..out).map(|k| (k + seed) as f32 * 0.25 - 0.5).collect();
+        (w, b)
+    }
+
+    fn plain(w: &[f32], b: &[f32], x: &[f32], inp: usize, out: usize) -> Vec<f32> {
+        let n = x.len() / inp;
+        let mut y = vec![0.0; n * out];
+        for i in 0..n {
+            for o in 0..out {
+                y[i * out + o] = b[o]
+                    + (0..inp)
+                        .map(|k| x[i * inp + k] * w[o * inp + k])
+                        .sum::<f32>();
+            }
+        }
+        y
+    }
+
     #[test]
     fn linear_matches_a_plain_loop() {
         let (inp, out, n) = (7, 5, 9);
-        let w: Vec<f32> = (0..inp * out)
-            .map(|k| ((k * 37 % 11) as f32 - 5.0) / 7.0)
-            .collect();
-        let b: Vec<f32> = (0..out).map(|k| k as f32 * 0.25 - 0.5).collect();
+        let (w, b) = torch_layer(inp, out, 0);
         let x: Vec<f32> = (0..n * inp)
             .map(|k| ((k * 13 % 17) as f32 - 8.0) / 5.0)
             .collect();
-        let lin = Linear {
-            w: w.clone(),
-            b: Some(b.clone()),
-            inp,
-            out,
-        };
+        let lin = Linear::from_torch(&w, Some(&b), inp, out);
         let mut y = vec![f32::NAN; n * out];
         lin.forward(&x, n, &mut y);
-        for i in 0..n {
-            for o in 0..out {
-                let want: f32 = b[o]
-                    + (0..inp)
-                        .map(|k| x[i * inp + k] * w[o * inp + k])
-                        .sum::<f32>();
-                assert!((y[i * out + o] - want).abs() < 1e-5, "row {i} col {o}");
-            }
+        for (a, want) in y.iter().zip(plain(&w, &b, &x, inp, out)) {
+            assert!((a - want).abs() < 1e-5, "{a} vs {want}");
         }
-        // forward_add accumulates, bias_add adds the bias once more
-        lin.forward_add(&x, n, &mut y);
-        lin.bias_add(&mut y);
-        for i in 0..n {
-            for o in 0..out {
-                let once: f32 = b[o]
-                    + (0..inp)
-                        .map(|k| x[i * inp + k] * w[o * inp + k])
-                        .sum::<f32>();
-                assert!((y[i * out + o] - 2.0 * once).abs() < 1e-4);
+    }
+
+    /// [[A, B], [None, C]] over [x0 | x1] is [x0 A^T + x1 B^T + bA + bB | x1 C^T + bC].
+    #[test]
+    fn blocks_are_the_sum_of_their_layers() {
+        let (i0, i1, o0, o1, n) = (3, 4, 5, 6, 7);
+        let (wa, ba) = torch_layer(i0, o0, 1);
+        let (wb, bb) = torch_layer(i1, o0, 2);
+        let (wc, bc) = torch_layer(i1, o1, 3);
+        let (a, b, c) = (
+            Linear::from_torch(&wa, Some(&ba), i0, o0),
+            Linear::from_torch(&wb, Some(&bb), i1, o0),
+            Linear::from_torch(&wc, Some(&bc), i1, o1),
+        );
+        let fused = Linear::blocks(&[&[Some(&a), Some(&b)], &[None, Some(&c)]]);
+        assert_eq!((fused.inp, fused.out), (i0 + i1, o0 + o1));
+        let x0: Vec<f32> = (0..n * i0).map(|k| (k % 5) as f32 - 2.0).collect();
+        let x1: Vec<f32> = (0..n * i1).map(|k| (k % 7) as f32 * 0.5 - 1.0).collect();
+        let mut x = vec![];
+        for r in 0..n {
+            x.extend_from_slice(&x0[r * i0..(r + 1) * i0]);
+            x.extend_from_slice(&x1[r * i1..(r + 1) * i1]);
+        }
+        let mut y = vec![0.0; n * (o0 + o1)];
+        fused.forward(&x, n, &mut y);
+        let (ya, yb, yc) = (
+            plain(&wa, &ba, &x0, i0, o0),
+            plain(&wb, &bb, &x1, i1, o0),
+            plain(&wc, &bc, &x1, i1, o1),
+        );
+        for r in 0..n {
+            for o in 0..o0 {
+                let want = ya[r * o0 + o] + yb[r * o0 + o];
+                assert!((y[r * (o0 + o1) + o] - want).abs() < 1e-4);
+            }
+            for o in 0..o1 {
+                assert!((y[r * (o0 + o1) + o0 + o] - yc[r * o1 + o]).abs() < 1e-4);
             }
         }
     }

@@ -9,8 +9,8 @@
 
 use std::sync::Mutex;
 
-use super::pnse::Member;
-use super::{softmax, IntentionNet, Pnse};
+use super::pnse::{Member, PnseScratch};
+use super::{softmax, IntentionNet, IntentionScratch, Pnse};
 use crate::error::{Error, Result};
 use crate::grid::NUM_ACTIONS;
 use crate::negotiate::WinnerRule;
@@ -20,9 +20,12 @@ use crate::world::World;
 /// Where PNSE reads the normalized shortest-path distance in v_i.
 const VEC_DIST: usize = 3;
 
-/// What one env's agents carry between timesteps, plus scratch buffers.
+/// What one env's agents carry between timesteps, plus scratch buffers: all sized
+/// once for the env's agents, so a timestep allocates nothing.
 #[derive(Debug, Default)]
 struct EnvNet {
+    net: IntentionScratch,
+    pnse: PnseScratch,
     episode: Option<u64>,
     h: Vec<f32>,
     c: Vec<f32>,
@@ -44,6 +47,8 @@ pub struct NativePlanner {
     /// Sample intentions from p_i (true) or take the argmax.
     pub sample: bool,
     envs: Vec<Mutex<EnvNet>>,
+    /// The world's agent offsets (for error messages), copied when they change.
+    offsets: Vec<usize>,
 }
 
 impl NativePlanner {
@@ -68,6 +73,7 @@ impl NativePlanner {
             rule,
             sample,
             envs: Vec::new(),
+            offsets: Vec::new(),
         })
     }
 
@@ -97,7 +103,10 @@ impl NativePlanner {
                 .collect();
         }
         let (seed, total, stride) = (world.seed, world.total_episodes, world.num_envs() as u64);
-        let offsets = world.offsets.clone();
+        if self.offsets != world.offsets {
+            self.offsets.clone_from(&world.offsets);
+        }
+        let offsets = &self.offsets;
         let (net, pnse, rule, sample) =
             (&self.intention, self.pnse.as_ref(), self.rule, self.sample);
         let states = &self.envs;
@@ -111,8 +120,7 @@ impl NativePlanner {
                 return Ok(());
             }
             let n = env.agents;
-            if s.episode != Some(env.episode) || s.h.len() != n * l {
-                s.episode = Some(env.episode);
+            if s.h.len() != n * l {
                 s.h = vec![0.0; n * l];
                 s.c = vec![0.0; n * l];
                 s.msg = vec![0.0; n * net.cfg.msg_dim];
@@ -121,9 +129,15 @@ impl NativePlanner {
                 s.vec = vec![0.0; n * VEC_LEN];
                 s.logits = vec![0.0; n * NUM_ACTIONS];
                 s.probs = vec![0.0; n * NUM_ACTIONS];
+            } else if s.episode != Some(env.episode) {
+                s.h.fill(0.0);
+                s.c.fill(0.0);
+                s.msg.fill(0.0);
             }
+            s.episode = Some(env.episode);
             env.observe(cfg, &mut s.obs, &mut s.vec);
             net.forward(
+                &mut s.net,
                 n,
                 &s.obs,
                 &s.vec,
@@ -162,7 +176,7 @@ impl NativePlanner {
                                 dist: s.vec[m * VEC_LEN + VEC_DIST],
                             };
                         }
-                        let w = p.winner(&members[..set.len as usize], set.kind);
+                        let w = p.winner(&mut s.pnse, &members[..set.len as usize], set.kind);
                         s.winners.push(w as u8);
                     }
                     env.apply_winners(cfg, &s.winners)?;

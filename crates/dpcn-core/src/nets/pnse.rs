@@ -5,7 +5,8 @@
 //! v^T tanh(W1 e_j + W2 g) scores each member; the winner is the argmax (or a draw from
 //! the softmax) over the real members.
 
-use super::{relu, tanh, Linear, Weights};
+use super::gemm::{gemm, Store};
+use super::{tanh, Linear, Weights};
 use crate::error::{Error, Result};
 use crate::grid::{ACTION_DELTA, NUM_ACTIONS};
 use crate::negotiate::{SetKind, MAX_SET};
@@ -80,55 +81,83 @@ impl Pnse {
     /// The score of every member (the logits of the winner distribution), into
     /// `scores[..members.len()]`.
     pub fn scores(&self, members: &[Member], kind: SetKind, scores: &mut [f32]) {
-        let n = members.len();
-        debug_assert!(n <= MAX_SET);
-        let inp = self.cfg.hidden_dim + MEMBER_FEATURES;
-        let mut x = vec![0.0; inp * n];
-        fill_inputs(&mut x, members, kind, self.cfg.hidden_dim);
-        self.scores_from(&x, n, self.cfg.width, scores);
+        self.scores_with(&mut PnseScratch::default(), members, kind, scores);
     }
 
-    fn scores_from(&self, x: &[f32], n: usize, wd: usize, scores: &mut [f32]) {
-        let mut e1 = vec![0.0; n * wd];
-        self.enc0.forward(x, n, &mut e1);
-        relu(&mut e1);
-        let mut e = vec![0.0; n * wd];
-        self.enc2.forward(&e1, n, &mut e);
-        relu(&mut e);
-        let mut glimpse = vec![0.0; wd];
-        for row in e.chunks_exact(wd) {
-            for (g, v) in glimpse.iter_mut().zip(row) {
+    /// `scores` with caller-owned buffers (sized on first use, then reused).
+    pub fn scores_with(
+        &self,
+        s: &mut PnseScratch,
+        members: &[Member],
+        kind: SetKind,
+        scores: &mut [f32],
+    ) {
+        let n = members.len();
+        assert!(n <= MAX_SET && scores.len() >= n);
+        if n == 0 {
+            return;
+        }
+        let (hd, wd) = (self.cfg.hidden_dim, self.cfg.width);
+        let inp = hd + MEMBER_FEATURES;
+        if s.x.len() != MAX_SET * inp || s.e.len() != MAX_SET * wd {
+            *s = PnseScratch {
+                x: vec![0.0; MAX_SET * inp],
+                e1: vec![0.0; MAX_SET * wd],
+                e: vec![0.0; MAX_SET * wd],
+                wm: vec![0.0; MAX_SET * wd],
+                glimpse: vec![0.0; wd],
+                wg: vec![0.0; wd],
+            };
+        }
+        fill_inputs(&mut s.x, members, kind, hd);
+        gemm(&self.enc0.op(n, &s.x, inp, wd, Store::SetRelu), &mut s.e1);
+        gemm(&self.enc2.op(n, &s.e1, wd, wd, Store::SetRelu), &mut s.e);
+        s.glimpse.fill(0.0);
+        for row in s.e[..n * wd].chunks_exact(wd) {
+            for (g, v) in s.glimpse.iter_mut().zip(row) {
                 *g += v;
             }
         }
-        for g in glimpse.iter_mut() {
+        for g in s.glimpse.iter_mut() {
             *g /= n as f32;
         }
-        let mut wg = vec![0.0; wd];
-        self.w_glimpse.forward(&glimpse, 1, &mut wg);
-        let mut wm = vec![0.0; n * wd];
-        self.w_member.forward(&e, n, &mut wm);
-        for j in 0..n {
-            let mut s = 0.0;
-            for k in 0..wd {
-                s += self.v[k] * tanh(wm[j * wd + k] + wg[k]);
+        gemm(
+            &self.w_glimpse.op(1, &s.glimpse, wd, wd, Store::Set),
+            &mut s.wg,
+        );
+        gemm(&self.w_member.op(n, &s.e, wd, wd, Store::Set), &mut s.wm);
+        for (score, wm) in scores.iter_mut().zip(s.wm.chunks_exact(wd)).take(n) {
+            let mut acc = 0.0;
+            for ((v, m), g) in self.v.iter().zip(wm).zip(&s.wg) {
+                acc += v * tanh(m + g);
             }
-            scores[j] = s;
+            *score = acc;
         }
     }
 
     /// The member index with the highest score (ties: the first, as torch's argmax).
-    pub fn winner(&self, members: &[Member], kind: SetKind) -> usize {
-        let mut s = [0.0f32; MAX_SET];
-        self.scores(members, kind, &mut s);
+    pub fn winner(&self, s: &mut PnseScratch, members: &[Member], kind: SetKind) -> usize {
+        let mut sc = [0.0f32; MAX_SET];
+        self.scores_with(s, members, kind, &mut sc);
         let mut best = 0;
         for j in 1..members.len() {
-            if s[j] > s[best] {
+            if sc[j] > sc[best] {
                 best = j;
             }
         }
         best
     }
+}
+
+/// PNSE's intermediates for up to MAX_SET members.
+#[derive(Debug, Clone, Default)]
+pub struct PnseScratch {
+    x: Vec<f32>,
+    e1: Vec<f32>,
+    e: Vec<f32>,
+    wm: Vec<f32>,
+    glimpse: Vec<f32>,
+    wg: Vec<f32>,
 }
 
 fn fill_inputs(x: &mut [f32], members: &[Member], kind: SetKind, hd: usize) {

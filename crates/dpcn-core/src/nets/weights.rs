@@ -115,17 +115,15 @@ impl Weights {
         Ok(d.clone())
     }
 
-    /// A torch `nn.Linear` stored as `{prefix}.weight` [out, inp] and `{prefix}.bias`.
+    /// A torch `nn.Linear` stored as `{prefix}.weight` [out, inp] and `{prefix}.bias`,
+    /// laid out for the kernel.
     pub fn linear(&self, prefix: &str, inp: usize, out: usize, bias: bool) -> Result<Linear> {
-        Ok(Linear {
-            w: self.tensor(&format!("{prefix}.weight"), &[out, inp])?,
-            b: if bias {
-                Some(self.tensor(&format!("{prefix}.bias"), &[out])?)
-            } else {
-                None
-            },
-            inp,
-            out,
-        })
+        let w = self.tensor(&format!("{prefix}.weight"), &[out, inp])?;
+        let b = if bias {
+            Some(self.tensor(&format!("{prefix}.bias"), &[out])?)
+        } else {
+            None
+        };
+        Ok(Linear::from_torch(&w, b.as_deref(), inp, out))
     }
 }
