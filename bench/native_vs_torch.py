@@ -3,9 +3,13 @@ Python with torch against the same planner in Rust (``NativePlanner``), side by 
 one process, alternating the two engines on each repeat (issue 14's targets).
 
 Counts agent-steps per second over step time: every agent of every active env at every
-timestep. Prints a rich table and, with --json, one JSON object.
+timestep, per second of wall time and per second of this process's CPU time (all its
+threads). On a shared, oversubscribed machine the wall-time ratio understates what the
+multithreaded native path does with cores of its own; the CPU-time ratio is the work each
+engine spends per agent-step, which contention barely moves. Prints a rich table and,
+with --json, one JSON object.
 
-    python bench/native_vs_torch.py --repeats 3 --json
+    python bench/native_vs_torch.py --repeats 5 --steps 64 --json
 """
 
 from __future__ import annotations
@@ -45,18 +49,19 @@ def run_torch(spec, envs, agents, steps, threads) -> float:
     policy = IntentionPolicy(net, env)
     winner = PNSEWinner(pnse, env, policy)
     env.reset(0)
-    done_steps, t = 0, 0.0
+    done_steps, t, cpu = 0, 0.0, 0.0
     for _ in range(steps):
         active = int(env.active.sum()) if hasattr(env, "active") else envs
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         probs, _ = policy.act(env)
         env.intend(probs, True)
         env.negotiate(winner)
         env.step(compute_rewards=False)
         policy.reset_done(env.dones)
         t += time.perf_counter() - t0
+        cpu += time.process_time() - c0
         done_steps += active * agents
-    return done_steps / t
+    return done_steps / t, done_steps / cpu
 
 
 def run_native(spec, envs, agents, steps, threads) -> float:
@@ -65,14 +70,15 @@ def run_native(spec, envs, agents, steps, threads) -> float:
         str(INTENTION.with_suffix(".safetensors")), str(PNSE.with_suffix(".safetensors"))
     )
     env.reset(0)
-    done_steps, t = 0, 0.0
+    done_steps, t, cpu = 0, 0.0, 0.0
     for _ in range(steps):
         active = int(env.active.sum()) if hasattr(env, "active") else envs
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         env.step_native(planner, observe=False)
         t += time.perf_counter() - t0
+        cpu += time.process_time() - c0
         done_steps += active * agents
-    return done_steps / t
+    return done_steps / t, done_steps / cpu
 
 
 def main() -> None:
@@ -90,19 +96,23 @@ def main() -> None:
         for _ in range(args.repeats):
             tr.append(run_torch(spec, envs, agents, args.steps, args.threads))
             nt.append(run_native(spec, envs, agents, args.steps, args.threads))
-        t, n = statistics.median(tr), statistics.median(nt)
+        t, n = statistics.median(r[0] for r in tr), statistics.median(r[0] for r in nt)
+        tc, nc = statistics.median(r[1] for r in tr), statistics.median(r[1] for r in nt)
         rows.append(
             {
                 "config": name,
                 "torch_agent_steps_per_s": t,
                 "native_agent_steps_per_s": n,
                 "ratio": n / t,
-                "torch_runs": tr,
-                "native_runs": nt,
+                "torch_agent_steps_per_cpu_s": tc,
+                "native_agent_steps_per_cpu_s": nc,
+                "cpu_ratio": nc / tc,
+                "torch_runs": [r[0] for r in tr],
+                "native_runs": [r[0] for r in nt],
             }
         )
-    table = Table(title="full DPCN planner: agent-steps/s (median)")
-    for c in ("config", "torch", "native", "native / torch"):
+    table = Table(title="full DPCN planner: agent-steps per second (median)")
+    for c in ("config", "torch /s", "native /s", "ratio", "torch /cpu-s", "native /cpu-s", "ratio"):
         table.add_column(c)
     for r in rows:
         table.add_row(
@@ -110,10 +120,18 @@ def main() -> None:
             f"{r['torch_agent_steps_per_s']:.3g}",
             f"{r['native_agent_steps_per_s']:.3g}",
             f"{r['ratio']:.1f}x",
+            f"{r['torch_agent_steps_per_cpu_s']:.3g}",
+            f"{r['native_agent_steps_per_cpu_s']:.3g}",
+            f"{r['cpu_ratio']:.1f}x",
         )
     Console().print(table)
     if args.json:
-        meta = {"steps": args.steps, "threads": args.threads, "repeats": args.repeats}
+        meta = {
+            "steps": args.steps,
+            "threads": args.threads,
+            "torch_threads": args.torch_threads,
+            "repeats": args.repeats,
+        }
         print(json.dumps({"meta": meta, "rows": rows}))
 
 
