@@ -408,6 +408,27 @@ class NativeIntention:
         """One timestep for the n agents of one env: obs f32 [n, 8, F, F], vec f32
         [n, V]; h, c f32 [n, lstm] and msg f32 [n, msg_dim] updated in place; logits f32
         [n, 5] and hidden (c_i) f32 [n, lstm] written."""
+    def forward_world(
+        self,
+        world: World,
+        obs: npt.NDArray[np.float32],
+        vec: npt.NDArray[np.float32],
+        h: npt.NDArray[np.float32],
+        c: npt.NDArray[np.float32],
+        msg: npt.NDArray[np.float32],
+        logits: npt.NDArray[np.float32],
+        value: npt.NDArray[np.float32],
+        hidden: npt.NDArray[np.float32],
+    ) -> None:
+        """One timestep for every env of ``world`` (stage-1 collection), envs in
+        parallel on its threads, attention within each env; on the global agent axis A:
+        obs f32 [A, 8, F, F], vec f32 [A, V] in; h, c f32 [A, lstm], msg f32
+        [A, msg_dim] updated in place; logits f32 [A, 5], value f32 [A], hidden f32
+        [A, lstm] written."""
+    def set_weights(self, tensors: dict[str, npt.NDArray[np.float32]]) -> None:
+        """Replace the weights by a torch state dict as float32 arrays (same names and
+        shapes as the file; the architecture stays the file's). ConfigError when a tensor
+        is missing or misshapen."""
     @property
     def lstm(self) -> int: ...
     @property

@@ -37,6 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &mut msg,
             &mut logits,
             &mut hidden,
+            None,
         );
         best = best.min(t.elapsed().as_secs_f64());
     }

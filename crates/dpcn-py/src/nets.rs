@@ -6,8 +6,9 @@
 
 use dpcn_core::grid::NUM_ACTIONS;
 use dpcn_core::negotiate::{SetKind, WinnerRule, MAX_SET};
+use dpcn_core::nets::intention::WorldIo;
 use dpcn_core::nets::pnse::{Member, PnseScratch};
-use dpcn_core::nets::{IntentionNet, IntentionScratch, NativePlanner, Pnse};
+use dpcn_core::nets::{IntentionNet, IntentionScratch, NativePlanner, Pnse, Weights};
 use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
 use pyo3::prelude::*;
 
@@ -19,14 +20,93 @@ use crate::world::PyWorld;
 #[pyclass(name = "NativeIntention", module = "dpcn._core")]
 pub struct PyNativeIntention {
     inner: IntentionNet,
+    /// the file's metadata, for `set_weights`
+    file: Weights,
+    /// one per env of the last `forward_world` call
+    scratch: Vec<IntentionScratch>,
 }
 
 #[pymethods]
 impl PyNativeIntention {
     #[new]
     fn new(py: Python<'_>, path: &str) -> PyResult<Self> {
-        let inner = run(py, || IntentionNet::read(path))?;
-        Ok(PyNativeIntention { inner })
+        let (inner, file) = run(py, || {
+            let w = Weights::read(path)?;
+            let net = IntentionNet::from_weights(&w)?;
+            Ok((
+                net,
+                Weights::from_tensors(&w.file, &w.kind, w.config.clone(), Default::default()),
+            ))
+        })?;
+        Ok(PyNativeIntention {
+            inner,
+            file,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// Replace every weight by torch's tensors of the same names and shapes (a state
+    /// dict as float32 arrays: `{k: v.detach().numpy() for k, v in net.state_dict().items()}`),
+    /// the architecture staying that of the file: for a student whose weights change
+    /// after every update.
+    fn set_weights(
+        &mut self,
+        py: Python<'_>,
+        tensors: &Bound<'_, pyo3::types::PyDict>,
+    ) -> PyResult<()> {
+        let mut map = std::collections::HashMap::new();
+        for (k, v) in tensors.iter() {
+            let name: String = k.extract()?;
+            let shape: Vec<usize> = v.getattr("shape")?.extract()?;
+            let data = Buffers::new()
+                .input::<f32>(&v, "tensors[...]", &shape)
+                .map_err(|e| {
+                    pyo3::exceptions::PyValueError::new_err(format!("tensor {name}: {e}"))
+                })?
+                .to_vec();
+            map.insert(name, (shape, data));
+        }
+        let f = &self.file;
+        let w = Weights::from_tensors(&f.file, &f.kind, f.config.clone(), map);
+        self.inner = run(py, || IntentionNet::from_weights(&w))?;
+        Ok(())
+    }
+
+    /// One timestep for every env of `world` at once, envs in parallel on the world's
+    /// threads (attention within each env), on the global agent axis A: obs [A, 8, F, F],
+    /// vec [A, V] in; h, c [A, l] and msg [A, m] updated in place; logits [A, 5],
+    /// value [A] and hidden [A, l] written.
+    #[allow(clippy::too_many_arguments)]
+    fn forward_world(
+        &mut self,
+        py: Python<'_>,
+        world: &Bound<'_, PyWorld>,
+        obs: &Bound<'_, PyAny>,
+        vec: &Bound<'_, PyAny>,
+        h: &Bound<'_, PyAny>,
+        c: &Bound<'_, PyAny>,
+        msg: &Bound<'_, PyAny>,
+        logits: &Bound<'_, PyAny>,
+        value: &Bound<'_, PyAny>,
+        hidden: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let mut w = world.borrow_mut();
+        let a = *w.inner.offsets.last().unwrap_or(&0);
+        let cfg = &self.inner.cfg;
+        let (f, l) = (cfg.fov, cfg.lstm);
+        let mut b = Buffers::new();
+        let io = WorldIo {
+            obs: b.input::<f32>(obs, "obs", &[a, OBS_CHANNELS, f, f])?,
+            vec: b.input::<f32>(vec, "vec", &[a, VEC_LEN])?,
+            h: b.output::<f32>(h, "h", &[a, l])?,
+            c: b.output::<f32>(c, "c", &[a, l])?,
+            msg: b.output::<f32>(msg, "msg", &[a, cfg.msg_dim])?,
+            logits: b.output::<f32>(logits, "logits", &[a, NUM_ACTIONS])?,
+            value: b.output::<f32>(value, "value", &[a])?,
+            hidden: b.output::<f32>(hidden, "hidden", &[a, l])?,
+        };
+        let (net, scratch, world) = (&self.inner, &mut self.scratch, &mut w.inner);
+        run(py, || net.forward_world(world, scratch, io))
     }
 
     /// One timestep for the n agents of ONE env (attention spans exactly these agents).
@@ -63,7 +143,7 @@ impl PyNativeIntention {
         let net = &self.inner;
         run(py, || {
             let mut scratch = IntentionScratch::default();
-            net.forward(&mut scratch, n, obs, vec, h, c, msg, logits, hidden);
+            net.forward(&mut scratch, n, obs, vec, h, c, msg, logits, hidden, None);
             Ok(())
         })
     }

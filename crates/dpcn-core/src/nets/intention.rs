@@ -11,6 +11,7 @@ use super::{exp, sigmoid, sum, tanh, Linear, Weights};
 use crate::error::{Error, Result};
 use crate::grid::NUM_ACTIONS;
 use crate::obs::{OBS_CHANNELS, VEC_LEN};
+use crate::world::World;
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct IntentionConfig {
@@ -111,6 +112,8 @@ pub struct IntentionNet {
     ffn2: Linear,
     gate2: Gate,
     policy: Linear,
+    /// the critic (stage-1 training only; exports always carry it)
+    value: Option<Linear>,
     message: Linear,
 }
 
@@ -205,6 +208,11 @@ impl IntentionNet {
             ffn2: w.linear("ffn.3", cfg.ffn, l, true)?,
             gate2: Gate::read(w, "gate2", l)?,
             policy: w.linear("policy", l, NUM_ACTIONS, true)?,
+            value: if w.has("value.weight") {
+                Some(w.linear("value", l, 1, true)?)
+            } else {
+                None
+            },
             message: w.linear("message", l, cfg.msg_dim, true)?,
             cfg,
         })
@@ -218,7 +226,8 @@ impl IntentionNet {
     ///
     /// `obs` [n, 8*F*F], `vec` [n, V]; `h`, `c` [n, lstm] and `msg` [n, msg_dim] are the
     /// state before the step and are overwritten with the state after it. Writes the
-    /// intention logits [n, 5] and c_i [n, lstm] (PNSE's input). `scratch` is sized on
+    /// intention logits [n, 5], c_i [n, lstm] (PNSE's input) and, when asked for, the
+    /// critic's value [n] (an error if the weights have none). `scratch` is sized on
     /// first use for n agents and reused (no allocation while n stays the same).
     #[allow(clippy::too_many_arguments)]
     pub fn forward(
@@ -232,8 +241,15 @@ impl IntentionNet {
         msg: &mut [f32],
         logits: &mut [f32],
         hidden: &mut [f32],
+        value: Option<&mut [f32]>,
     ) {
         let cfg = &self.cfg;
+        assert!(
+            value
+                .as_ref()
+                .is_none_or(|v| v.len() == n && self.value.is_some()),
+            "IntentionNet::forward: value buffer of the wrong size, or no value head"
+        );
         assert!(
             obs.len() == n * self.obs_len()
                 && vec.len() == n * cfg.vec_len
@@ -256,6 +272,7 @@ impl IntentionNet {
             msg,
             logits,
             hidden,
+            value,
         };
         match isa() {
             // SAFETY: isa() returned these only where the CPU has the features.
@@ -299,6 +316,7 @@ impl IntentionNet {
             msg,
             logits,
             hidden,
+            value,
         } = io;
         // encoders into [xo | xv], the mix layer into the LSTM input [x | h]
         let (cat, lin) = (oh + vh, wd + l);
@@ -385,6 +403,9 @@ impl IntentionNet {
             &self.policy.op(n, hidden, l, NUM_ACTIONS, Store::Set),
             logits,
         );
+        if let (Some(head), Some(value)) = (&self.value, value) {
+            gemm_with::<W, F>(&head.op(n, hidden, l, 1, Store::Set), value);
+        }
         gemm_with::<W, F>(&self.message.op(n, hidden, l, cfg.msg_dim, Store::Set), msg);
         for m in msg.iter_mut() {
             *m = tanh(*m);
@@ -461,6 +482,111 @@ impl IntentionNet {
     }
 }
 
+/// Buffers on the global agent axis of a world (A agents over all envs, env-major as
+/// the world orders them): inputs `obs` [A, 8*F*F], `vec` [A, V]; state `h`, `c`
+/// [A, lstm], `msg` [A, msg_dim] read and overwritten; outputs `logits` [A, 5],
+/// `value` [A], `hidden` [A, lstm].
+pub struct WorldIo<'a> {
+    pub obs: &'a [f32],
+    pub vec: &'a [f32],
+    pub h: &'a mut [f32],
+    pub c: &'a mut [f32],
+    pub msg: &'a mut [f32],
+    pub logits: &'a mut [f32],
+    pub value: &'a mut [f32],
+    pub hidden: &'a mut [f32],
+}
+
+impl IntentionNet {
+    /// One timestep of every env of `world` (stage-1 collection: the student's forward
+    /// without torch), envs in parallel on the world's threads, each env's agents
+    /// attending only to each other. `scratch` holds one entry per env (resized here).
+    /// Results do not depend on the thread count: each env is one sequential forward.
+    pub fn forward_world(
+        &self,
+        world: &mut World,
+        scratch: &mut Vec<IntentionScratch>,
+        io: WorldIo,
+    ) -> Result<()> {
+        let cfg = &self.cfg;
+        let a = *world.offsets.last().unwrap_or(&0);
+        let (per, l, m) = (self.obs_len(), cfg.lstm, cfg.msg_dim);
+        for (name, len, want) in [
+            ("obs", io.obs.len(), a * per),
+            ("vec", io.vec.len(), a * cfg.vec_len),
+            ("h", io.h.len(), a * l),
+            ("c", io.c.len(), a * l),
+            ("msg", io.msg.len(), a * m),
+            ("logits", io.logits.len(), a * NUM_ACTIONS),
+            ("value", io.value.len(), a),
+            ("hidden", io.hidden.len(), a * l),
+        ] {
+            if len != want {
+                return Err(Error::Shape {
+                    name: name.into(),
+                    expected: want,
+                    actual: len,
+                });
+            }
+        }
+        if self.value.is_none() {
+            return Err(Error::config(
+                "weights",
+                "value",
+                "these weights have no value head (value.weight): export them again",
+            ));
+        }
+        if world.cfg.fov != cfg.fov {
+            return Err(Error::config(
+                "fov",
+                world.cfg.fov,
+                format!("the intention network was trained with fov {}", cfg.fov),
+            ));
+        }
+        scratch.resize_with(world.num_envs(), IntentionScratch::default);
+        // One disjoint set of slices per env, handed to the env's worker via a lock it
+        // alone takes.
+        let WorldIo {
+            obs,
+            vec,
+            mut h,
+            mut c,
+            mut msg,
+            mut logits,
+            mut value,
+            mut hidden,
+        } = io;
+        let mut parts = Vec::with_capacity(world.num_envs());
+        let offsets = world.offsets.clone();
+        for (w, s) in offsets.windows(2).zip(scratch.iter_mut()) {
+            let n = w[1] - w[0];
+            fn take<'b>(buf: &mut &'b mut [f32], len: usize) -> &'b mut [f32] {
+                let (head, tail) = std::mem::take(buf).split_at_mut(len);
+                *buf = tail;
+                head
+            }
+            parts.push(std::sync::Mutex::new((
+                s,
+                n,
+                &obs[w[0] * per..w[1] * per],
+                &vec[w[0] * cfg.vec_len..w[1] * cfg.vec_len],
+                take(&mut h, n * l),
+                take(&mut c, n * l),
+                take(&mut msg, n * m),
+                take(&mut logits, n * NUM_ACTIONS),
+                take(&mut value, n),
+                take(&mut hidden, n * l),
+            )));
+        }
+        world.par_envs(|env, _| {
+            let mut g = parts[env.index].lock().expect("one env, one lock holder");
+            let (s, n, obs, vec, h, c, msg, logits, value, hidden) = &mut *g;
+            self.forward(s, *n, obs, vec, h, c, msg, logits, hidden, Some(value));
+            Ok(())
+        })
+    }
+}
+
 /// The caller's buffers of one forward call.
 struct Io<'a> {
     obs: &'a [f32],
@@ -470,6 +596,7 @@ struct Io<'a> {
     msg: &'a mut [f32],
     logits: &'a mut [f32],
     hidden: &'a mut [f32],
+    value: Option<&'a mut [f32]>,
 }
 
 /// The largest value, with independent lanes so it vectorizes (f32::max's NaN rules

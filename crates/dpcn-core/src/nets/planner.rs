@@ -146,6 +146,7 @@ impl NativePlanner {
                 &mut s.msg,
                 &mut s.logits,
                 &mut s.hidden,
+                None,
             );
             for (lg, p) in s
                 .logits

@@ -100,6 +100,26 @@ impl Weights {
             .ok_or_else(|| bad(&self.file, format!("config has no string '{key}'")))
     }
 
+    /// Tensors given directly (torch's state dict, for weights that change during
+    /// training), with the metadata of the file they were first read from.
+    pub fn from_tensors(
+        file: &str,
+        kind: &str,
+        config: serde_json::Value,
+        tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
+    ) -> Weights {
+        Weights {
+            file: file.to_string(),
+            kind: kind.to_string(),
+            config,
+            tensors,
+        }
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        self.tensors.contains_key(name)
+    }
+
     /// The tensor `name` with exactly `shape`.
     pub fn tensor(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
         let (s, d) = self
