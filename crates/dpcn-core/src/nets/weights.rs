@@ -100,6 +100,26 @@ impl Weights {
             .ok_or_else(|| bad(&self.file, format!("config has no string '{key}'")))
     }
 
+    /// Tensors given directly (torch's state dict, for weights that change during
+    /// training), with the metadata of the file they were first read from.
+    pub fn from_tensors(
+        file: &str,
+        kind: &str,
+        config: serde_json::Value,
+        tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
+    ) -> Weights {
+        Weights {
+            file: file.to_string(),
+            kind: kind.to_string(),
+            config,
+            tensors,
+        }
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        self.tensors.contains_key(name)
+    }
+
     /// The tensor `name` with exactly `shape`.
     pub fn tensor(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
         let (s, d) = self
@@ -115,17 +135,15 @@ impl Weights {
         Ok(d.clone())
     }
 
-    /// A torch `nn.Linear` stored as `{prefix}.weight` [out, inp] and `{prefix}.bias`.
+    /// A torch `nn.Linear` stored as `{prefix}.weight` [out, inp] and `{prefix}.bias`,
+    /// laid out for the kernel.
     pub fn linear(&self, prefix: &str, inp: usize, out: usize, bias: bool) -> Result<Linear> {
-        Ok(Linear {
-            w: self.tensor(&format!("{prefix}.weight"), &[out, inp])?,
-            b: if bias {
-                Some(self.tensor(&format!("{prefix}.bias"), &[out])?)
-            } else {
-                None
-            },
-            inp,
-            out,
-        })
+        let w = self.tensor(&format!("{prefix}.weight"), &[out, inp])?;
+        let b = if bias {
+            Some(self.tensor(&format!("{prefix}.bias"), &[out])?)
+        } else {
+            None
+        };
+        Ok(Linear::from_torch(&w, b.as_deref(), inp, out))
     }
 }
