@@ -6,7 +6,9 @@ Python path (what a trainer or `dpcn eval` does each timestep, no Python loop ov
           next observations into the NumPy buffers, `info` with the finished episodes);
   random  a fixed uniform probability array handed to `env.step_fused` the same way;
   rounds  (information) `greedy_probs`, `intend`, `negotiate("max-id")` round by round from
-          Python (conflict_sets / builtin_winners / resolve), `step`, `observe`.
+          Python (conflict_sets / builtin_winners / resolve), `step`, `observe`;
+  cli     `dpcn rollout --fused` as a subprocess on the greedy run's `dpcn-rollout` flags (1024
+          timesteps per core call through `DPCNEnv.step_builtin`), against that run.
 Rust path: `dpcn-rollout --json` as a subprocess, greedy policy (`--eps 1` for random:
 uniform p_i), test mode, max-id, observations built, same map, agents, envs, threads.
 
@@ -38,7 +40,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 ROLLOUT = REPO / "target" / "release" / "dpcn-rollout"
 # Issue 3: the Python path keeps at least this share of the Rust-only agent-steps/s.
-TARGETS = {"16x8": 0.5, "2x256": 0.8}
+# Issue 13: `dpcn rollout --fused` (the CLI) keeps at least half of `dpcn-rollout`'s on the
+# 16x8 flags.
+TARGETS = {"16x8": 0.5, "2x256": 0.8, "cli": 0.5}
 
 
 @dataclass(frozen=True)
@@ -78,10 +82,20 @@ def rust_run(
     ]  # fmt: skip
     if policy == "random":
         cmd += ["--eps", "1"]
+    return run_json(cmd)
+
+
+def run_json(cmd: list[str]) -> dict[str, Any]:
     out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
     res = json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
     res["cmd"] = " ".join(cmd[1:])
     return res
+
+
+def cli_run(rust_cmd: str) -> dict[str, Any]:
+    """`dpcn rollout --fused` (the CLI, `DPCNEnv.step_builtin` underneath) on the flags
+    of a `dpcn-rollout` run."""
+    return run_json([sys.executable, "-m", "dpcn.cli", "rollout", *rust_cmd.split(), "--fused"])
 
 
 def make_env(cfg: Config, threads: int, seed: int) -> Any:
@@ -163,6 +177,7 @@ def bench(
                     cmds[p] = res["cmd"]
                 for p in policies:
                     reps[f"py_{p}"].append(python_run(env, p, n if p != "rounds" else n // 4))
+                reps.setdefault("cli", []).append(cli_run(cmds["greedy"])["agent_steps_per_s"])
                 log(
                     f"  {cfg.name} threads {threads} repeat {r + 1}/{repeats}: rust greedy "
                     f"{reps['rust_greedy'][-1]:.3g}, python greedy "
@@ -195,6 +210,12 @@ def bench(
                     "rust_repeats": reps[f"rust_{p}"],
                     "python_repeats": [v["agent_steps_per_s"] for v in reps[f"py_{p}"]],
                 }
+            rust = row["greedy"]["rust_agent_steps_per_s"]
+            row["cli"] = {
+                "python_agent_steps_per_s": med("cli"),
+                "ratio_to_rust_greedy": med("cli") / rust,
+                "repeats": reps["cli"],
+            }
             if rounds:
                 py = med("py_rounds")
                 row["rounds"] = {
@@ -250,13 +271,14 @@ def main(argv: list[str] | None = None) -> int:
     hdr = f"{'config':8} {'thr':>3} {'policy':7} {'rust':>10} {'python':>10} {'ratio':>6}"
     print(hdr + f" {'target':>6}   (agent-steps/s, medians)")
     for row in res["results"]:
-        for p in ("greedy", "random", "rounds"):
+        for p in ("greedy", "random", "cli", "rounds"):
             if p not in row:
                 continue
             d = row[p]
             rust = d.get("rust_agent_steps_per_s", row["greedy"]["rust_agent_steps_per_s"])
             ratio = d.get("ratio", d.get("ratio_to_rust_greedy"))
-            tgt = row["target_ratio"] if p != "rounds" else None
+            tgt = row["target_ratio"] if p in ("greedy", "random") else None
+            tgt = TARGETS["cli"] if p == "cli" and row["config"] == "16x8" else tgt
             ok = "" if tgt is None else (" ok" if ratio >= tgt else " MISS")
             tgt_s = "-" if tgt is None else f"{tgt:.0%}"
             print(

@@ -108,6 +108,41 @@ def test_fused_equals_round_by_round_and_python_rule():
     assert run_all(DPCNEnv(cfg), rule=max_id) == run_all(DPCNEnv(cfg), rule="max-id")
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("steps", [1, 7, 64])
+def test_many_timesteps_per_call_equal_the_lockstep_loop(steps, threads):
+    """step_builtin(K): each env plays K timesteps on its own in one call; the episodes
+    (and the last observations) are those of the lockstep greedy + step_fused loop."""
+    from dataclasses import replace
+
+    for rule, mode in (("max-id", "test"), ("random", "train")):
+        cfg = replace(SMALL, threads=threads, mode=mode, envs=5, episodes=13)
+        want = run_all(DPCNEnv(cfg), fused=True, rule=rule)
+        env = DPCNEnv(cfg)
+        env.reset()
+        got, calls, timesteps = [], 0, 0
+        while env.active.any():
+            obs, vec, dones, info = env.step_builtin("greedy", rule, True, steps)
+            got += info["episodes"]
+            calls += 1
+            timesteps += info["steps"]
+            assert int(dones.sum()) == len(info["episodes"])
+
+        # no rewards are computed on this path (the records' reward stays 0)
+        # and episodes finish in another order across calls
+        def drop(eps):
+            return sorted(
+                ({k: v for k, v in e.items() if k != "reward"} for e in eps),
+                key=lambda e: e["episode"],
+            )
+
+        assert drop(got) == drop(want) and len(got) == 13
+        assert timesteps == sum(e["steps"] for e in got)
+        assert calls <= -(-max(e["steps"] for e in got) * 3 // steps) + 1
+    with pytest.raises(ConfigError, match="pnse"):
+        env.step_builtin("greedy", "pnse", True, 4)
+
+
 def test_conflict_sets_views():
     env = DPCNEnv(EnvConfig(map="random:6x6:0.0", agents=20, envs=3, seed=1))
     env.reset()

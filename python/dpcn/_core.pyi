@@ -349,6 +349,23 @@ class World:
     ) -> None:
         """``intend`` + ``negotiate(rule)`` + ``step`` + ``observe`` (active envs) in one
         parallel pass; same results as those calls. Shapes as there."""
+    def step_builtin(
+        self,
+        policy: str,
+        rule: str,
+        sample: bool,
+        steps: int,
+        dones: npt.NDArray[np.uint8],
+        obs: npt.NDArray[np.float32] | None = None,
+        vec: npt.NDArray[np.float32] | None = None,
+    ) -> int:
+        """Up to ``steps`` timesteps per active env of a built-in ``policy`` (greedy,
+        expert, random, lacam) with the fixed ``rule``, in one parallel pass: each env
+        goes on by itself, with auto-reset and (given ``obs`` and ``vec``) the next
+        observation after every timestep. Same episodes as ``steps`` lockstep rounds of
+        the policy's probs + ``step_fused`` (no rewards: records' ``reward`` is 0).
+        ``dones`` u8 [E]: episodes each env finished in this call. Returns the timesteps
+        executed over all envs."""
     def finished_count(self) -> int:
         """How many episodes ``take_episodes`` would return now (cheap)."""
     def take_episodes(self) -> dict[str, npt.NDArray[np.generic]]:

@@ -345,6 +345,27 @@ class DPCNEnv:
         )
         return self._finish()
 
+    def step_builtin(
+        self,
+        policy: str = "greedy",
+        rule: str = "max-id",
+        sample: bool = True,
+        steps: int = 64,
+        observe: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Up to ``steps`` timesteps of a built-in policy (greedy, expert, random, lacam)
+        and a fixed rule in one core call, each env going on by itself with auto-reset
+        (the same episodes as ``steps`` rounds of the policy's probs and ``step_fused``):
+        headless rollouts at the engine's speed, with no per-timestep call from Python.
+        No rewards are computed (the episode records' ``reward`` is 0). Returns
+        ``(obs, vec, dones, info)``: ``dones[e]`` counts env e's finished episodes;
+        ``info["steps"]``: the timesteps executed over all envs."""
+        o = (self.obs, self.vec) if observe else (None, None)
+        n = self._world.step_builtin(policy, rule, sample, steps, self.dones, *o)
+        obs, vec, _, dones, info = self._finish()
+        info["steps"] = n
+        return obs, vec, dones, info
+
     def step_native(
         self, planner: Any, observe: bool = True
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:

@@ -8,7 +8,8 @@ use dpcn_core::grid::NUM_ACTIONS;
 use dpcn_core::metrics::{Column, EpisodeRecord};
 use dpcn_core::negotiate::{Mode, WinnerRule, MAX_SET};
 use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
-use dpcn_core::world::{World, WorldConfig};
+use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
+use dpcn_core::Error;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::exceptions::PyIndexError;
 use pyo3::prelude::*;
@@ -282,6 +283,43 @@ impl PyWorld {
         let w = &mut self.inner;
         run(py, || {
             w.step_fused(probs, sample, rule, rewards, dones, obs, vec, autoreset)
+        })
+    }
+
+    /// Up to `steps` timesteps of a built-in policy per env in one call (the core's
+    /// `World::step_builtin_many`); returns the timesteps executed over all envs.
+    #[pyo3(signature = (policy, rule, sample, steps, dones, obs=None, vec=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn step_builtin(
+        &mut self,
+        py: Python<'_>,
+        policy: &str,
+        rule: &str,
+        sample: bool,
+        steps: usize,
+        dones: &Bound<'_, PyAny>,
+        obs: Option<&Bound<'_, PyAny>>,
+        vec: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<u64> {
+        let policy = BuiltinPolicy::parse(policy).map_err(|e| to_py(py, e))?;
+        let rule = self::rule(py, rule)?;
+        let (a, e) = (self.a(), self.e());
+        let mut b = Buffers::new();
+        let dones = b.output::<u8>(dones, "dones", &[e])?;
+        let obs = match (obs, vec) {
+            (Some(o), Some(v)) => Some((
+                b.output::<f32>(o, "obs", &self.obs_dims())?,
+                b.output::<f32>(v, "vec", &[a, VEC_LEN])?,
+            )),
+            (None, None) => None,
+            _ => {
+                let msg = "obs and vec: give both (observations written) or neither";
+                return Err(to_py(py, Error::config("obs", "one of two", msg)));
+            }
+        };
+        let w = &mut self.inner;
+        run(py, || {
+            w.step_builtin_many(policy, rule, sample, steps, obs, dones)
         })
     }
 

@@ -3,8 +3,9 @@
 Same flags and, for the same flags, the same metrics as the Rust binary, but every
 timestep goes through :class:`dpcn.DPCNEnv`: observations into the NumPy buffers, greedy
 probabilities from the core, negotiation round by round from Python (conflict_sets ->
-built-in winners -> resolve), step with autoreset. ``--fused`` does a timestep in one
-core call instead (``step_fused``).
+built-in winners -> resolve), step with autoreset. ``--fused`` hands the core
+``--steps-per-call`` whole timesteps per call instead (``DPCNEnv.step_builtin``: each env
+plays them on by itself, so neither the pool dispatch nor Python is paid per timestep).
 
 Timing: ``reset()`` is timed apart; ``step_seconds`` is the step loop's wall time less
 the time the core spent in the autoresets inside ``step`` (as the Rust binary times its
@@ -91,11 +92,27 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--fused",
         action="store_true",
-        help="one core call per timestep (step_fused) instead of round-by-round negotiation "
-        "from Python; always observes",
+        help="the core runs the policy, negotiation, execution, auto-reset and observations "
+        "of --steps-per-call timesteps in one call (DPCNEnv.step_builtin), each env going on "
+        "by itself, instead of one Python call per stage and timestep",
+    )
+    p.add_argument(
+        "--steps-per-call",
+        type=_positive,
+        default=1024,
+        metavar="K",
+        help="with --fused: timesteps per env per core call (each call ends when every env "
+        "has played them, so fewer calls leave the threads fewer waits) [default: 1024]",
     )
     p.add_argument("--json", action="store_true", help="print one final line of JSON")
     p.set_defaults(func=run)
+
+
+def _positive(text: str) -> int:
+    k = int(text)
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"{k}: must be at least 1")
+    return k
 
 
 def _num(x: float) -> float | None:
@@ -146,13 +163,15 @@ def run(args: argparse.Namespace) -> int:
         task = progress.add_task("episodes", total=episodes)
         while env.active.any():
             t1 = time.perf_counter()
-            if args.policy == "lacam":
-                env.teacher_probs("lacam")
-            else:
-                env.greedy_probs()
             if args.fused:
-                _, _, _, _, info = env.step_fused(rule=args.winner, sample=sample)
+                _, _, _, info = env.step_builtin(
+                    args.policy, args.winner, sample, args.steps_per_call, observe
+                )
             else:
+                if args.policy == "lacam":
+                    env.teacher_probs("lacam")
+                else:
+                    env.greedy_probs()
                 env.intend(sample=sample)
                 env.negotiate(args.winner)
                 _, _, _, _, info = env.step(observe=observe)
@@ -185,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
         "max_steps": env.max_steps,
         "fov": args.fov,
         "seed": args.seed,
-        "observe": observe or args.fused,
+        "observe": observe,
     }
 
     table = Table(

@@ -669,6 +669,68 @@ impl World {
         })
     }
 
+    /// Up to `steps` whole timesteps of a built-in policy in every active env, in one
+    /// parallel pass: per env and timestep the policy's p_i, intentions, negotiation with
+    /// the fixed `rule`, execution, auto-reset, then (with `obs`) the next observation.
+    /// Each env goes on by itself (the envs never wait for each other between
+    /// timesteps), and the results equal `steps` rounds of the lockstep calls in that
+    /// order, since an env's episodes are a function of (seed, episode) alone.
+    /// `dones[e]` is the number of episodes env e finished in this call. Returns the
+    /// timesteps executed, over all envs.
+    pub fn step_builtin_many(
+        &mut self,
+        policy: BuiltinPolicy,
+        rule: WinnerRule,
+        sample: bool,
+        steps: usize,
+        obs: Option<(&mut [f32], &mut [f32])>,
+        dones: &mut [u8],
+    ) -> Result<u64> {
+        if !rule.is_fixed() {
+            return Err(Error::config(
+                "winner",
+                "pnse",
+                "PNSE winners come from the network; drive negotiation round by round",
+            ));
+        }
+        let per = self.obs_len();
+        if let Some((o, v)) = obs.as_ref() {
+            self.check_agent_buf("obs", o.len(), per)?;
+            self.check_agent_buf("vec", v.len(), VEC_LEN)?;
+        }
+        ensure_len("dones", dones.len(), self.num_envs())?;
+        let ov = obs.map(|(o, v)| (SharedMut::new(o), SharedMut::new(v)));
+        let d = SharedMut::new(dones);
+        let (cfg, offsets) = (&self.cfg, &self.offsets);
+        let per_step = WORK_GREEDY_NS + WORK_INTEND_NS + WORK_NEGOTIATE_NS + WORK_EXECUTE_NS;
+        let work = self.work(per_step + WORK_OBSERVE_NS).saturating_mul(steps);
+        let (seed, total, stride) = (self.seed, self.total_episodes, self.envs.len() as u64);
+        let executed = std::sync::atomic::AtomicU64::new(0);
+        for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
+            // SAFETY: every buffer range below belongs to this env alone.
+            let done_slot = unsafe { &mut d.range(env.index, 1)[0] };
+            *done_slot = 0;
+            let (a, n) = (offsets[env.index], env.agents);
+            let mut t = 0;
+            while t < steps && env.active {
+                if env.step_builtin(cfg, policy, rule, sample, false)? {
+                    *done_slot = done_slot.saturating_add(1);
+                    env.advance(cfg, seed, stride, total)?;
+                }
+                t += 1;
+                if let (Some((o, v)), true) = (ov, env.active) {
+                    // SAFETY: as above.
+                    let (os, vs) =
+                        unsafe { (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN)) };
+                    env.observe(cfg, os, vs);
+                }
+            }
+            executed.fetch_add(t as u64, Ordering::Relaxed);
+            Ok(())
+        })?;
+        Ok(executed.into_inner())
+    }
+
     /// Seconds all envs together spent loading episodes since `reset` (auto-resets
     /// included): lets a caller time stepping apart from resets, as `rollout` does.
     pub fn reset_seconds(&self) -> f64 {
