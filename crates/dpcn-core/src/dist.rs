@@ -54,6 +54,58 @@ pub fn bfs_into(grid: &Grid, goal: Cell, dist: &mut [u32], queue: &mut Vec<Cell>
     }
 }
 
+/// The free neighbours of every cell in action order (NONE off the map or blocked):
+/// made once per map, it spares the per-goal searches of a reset the row/column
+/// arithmetic and the obstacle lookups.
+pub fn neighbour_table_into(grid: &Grid, out: &mut Vec<[Cell; 4]>) {
+    out.clear();
+    out.extend((0..grid.cells() as Cell).map(|c| neighbours(grid, c)));
+}
+
+/// `bfs_into` and `heuristic_bits_into` in one pass (what every reset runs per goal):
+/// when a cell at distance d is taken from the queue, each free neighbour at distance
+/// d + 1 (found now or earlier in this layer) gets the bit of the move back towards it.
+/// BFS takes a layer's cells out before the next layer's, so that neighbour's distance
+/// is final then, and the bits equal `heuristic_bits_into`'s (a test checks it).
+/// `nb` is the map's `neighbour_table`, built once for all of its goals.
+pub fn bfs_bits_into(
+    grid: &Grid,
+    nb: &[[Cell; 4]],
+    goal: Cell,
+    dist: &mut [u32],
+    bits: &mut [u8],
+    queue: &mut Vec<Cell>,
+) {
+    dist.fill(NONE);
+    bits.fill(0);
+    queue.clear();
+    if !grid.is_free(goal) {
+        return;
+    }
+    dist[goal as usize] = 0;
+    queue.push(goal);
+    let mut head = 0;
+    while head < queue.len() {
+        let c = queue[head];
+        head += 1;
+        let d = dist[c as usize] + 1;
+        for (a, &n) in nb[c as usize].iter().enumerate() {
+            if n == NONE {
+                continue;
+            }
+            let dn = &mut dist[n as usize];
+            if *dn == NONE {
+                *dn = d;
+                queue.push(n);
+            }
+            if *dn == d {
+                // the move from n back to c is the opposite of a: up<->down, left<->right
+                bits[n as usize] |= 1 << (a ^ 1);
+            }
+        }
+    }
+}
+
 /// For every cell, bit `a-1` is set when action `a` (1..=4) leads to a free cell one
 /// step closer to the goal. Several bits may be set (several shortest paths).
 pub fn heuristic_bits_into(grid: &Grid, dist: &[u32], bits: &mut [u8]) {
@@ -84,6 +136,7 @@ pub struct DistTable {
     pub bits: Vec<u8>,
     goals: Vec<Cell>,
     queue: Vec<Cell>,
+    nb: Vec<[Cell; 4]>,
 }
 
 impl DistTable {
@@ -110,10 +163,11 @@ impl DistTable {
         let n = self.goals.len() * self.cells;
         self.dist.resize(n, NONE);
         self.bits.resize(n, 0);
+        neighbour_table_into(grid, &mut self.nb);
         for (f, &g) in self.goals.iter().enumerate() {
             let range = f * self.cells..(f + 1) * self.cells;
-            bfs_into(grid, g, &mut self.dist[range.clone()], &mut self.queue);
-            heuristic_bits_into(grid, &self.dist[range.clone()], &mut self.bits[range]);
+            let (dist, bits) = (&mut self.dist[range.clone()], &mut self.bits[range]);
+            bfs_bits_into(grid, &self.nb, g, dist, bits, &mut self.queue);
         }
     }
 
@@ -143,6 +197,29 @@ impl DistTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn one_pass_bits_equal_the_two_passes() {
+        use crate::rng::Rng;
+        for seed in 0..40u64 {
+            let mut rng = Rng::from_keys(&[seed, 99]);
+            let (h, w) = (1 + (seed % 7) as usize * 3, 1 + (seed % 5) as usize * 4);
+            let mut g = Grid::new(h, w).unwrap();
+            for b in g.blocked.iter_mut() {
+                *b = rng.next_f32() < 0.3;
+            }
+            let n = g.cells();
+            let (mut d1, mut b1, mut d2, mut b2) = (vec![0; n], vec![0; n], vec![0; n], vec![7; n]);
+            let (mut q, mut nb) = (Vec::new(), Vec::new());
+            neighbour_table_into(&g, &mut nb);
+            for goal in 0..n as Cell {
+                bfs_into(&g, goal, &mut d1, &mut q);
+                heuristic_bits_into(&g, &d1, &mut b1);
+                bfs_bits_into(&g, &nb, goal, &mut d2, &mut b2, &mut q);
+                assert_eq!((&d1, &b1), (&d2, &b2), "seed {seed} goal {goal}");
+            }
+        }
+    }
 
     #[test]
     fn bfs_and_bits_on_a_small_map() {

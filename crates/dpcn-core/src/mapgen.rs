@@ -6,7 +6,7 @@
 use std::collections::VecDeque;
 
 use crate::error::{Error, Result};
-use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::grid::{Cell, Grid, NONE};
 use crate::rng::Rng;
 
 /// How obstacles are placed on a random map.
@@ -35,12 +35,10 @@ fn components(grid: &Grid) -> (Vec<u32>, Vec<usize>) {
         stack.push(seed);
         while let Some(c) = stack.pop() {
             size += 1;
-            for a in 1..NUM_ACTIONS {
-                if let Some(n) = grid.step(c, a) {
-                    if label[n as usize] == NONE {
-                        label[n as usize] = l;
-                        stack.push(n);
-                    }
+            for n in neighbours(grid, c) {
+                if n != NONE && !grid.blocked[n as usize] && label[n as usize] == NONE {
+                    label[n as usize] = l;
+                    stack.push(n);
                 }
             }
         }
@@ -49,16 +47,22 @@ fn components(grid: &Grid) -> (Vec<u32>, Vec<usize>) {
     (label, sizes)
 }
 
-/// The 4 neighbours of `cell` inside the map, free or not.
-fn neighbours(grid: &Grid, cell: Cell) -> impl Iterator<Item = Cell> + '_ {
-    let (r, c) = grid.row_col(cell);
-    let (h, w) = (grid.height as i64, grid.width as i64);
-    crate::grid::ACTION_DELTA[1..]
-        .iter()
-        .filter_map(move |&(dr, dc)| {
-            let (nr, nc) = (r as i64 + dr as i64, c as i64 + dc as i64);
-            (nr >= 0 && nc >= 0 && nr < h && nc < w).then(|| (nr * w + nc) as Cell)
-        })
+/// The 4 neighbours of `cell` in action order (up, down, left, right), free or not;
+/// NONE off the map. Plain arithmetic: these loops run at every reset of a random map.
+#[inline(always)]
+fn neighbours(grid: &Grid, cell: Cell) -> [Cell; 4] {
+    let w = grid.width as u32;
+    let (r, c) = (cell / w, cell % w);
+    [
+        if r > 0 { cell - w } else { NONE },
+        if (r as usize) + 1 < grid.height {
+            cell + w
+        } else {
+            NONE
+        },
+        if c > 0 { cell - 1 } else { NONE },
+        if c + 1 < w { cell + 1 } else { NONE },
+    ]
 }
 
 /// Clear obstacles until the free cells form one 4-connected region.
@@ -96,6 +100,9 @@ pub fn connect_free_space(grid: &mut Grid) {
     while let Some(c) = deque.pop_front() {
         let d = cost[c as usize];
         for nb in neighbours(grid, c) {
+            if nb == NONE {
+                continue;
+            }
             let step = u32::from(grid.blocked[nb as usize]);
             if d + step < cost[nb as usize] {
                 cost[nb as usize] = d + step;
