@@ -168,23 +168,3 @@ def test_bad_weight_files_are_clear_errors(weights, tmp_path):
         _core.NativePlanner(str(tmp_path / "other.safetensors"), str(weights[1]))
     with pytest.raises(_core.ConfigError, match="needs PNSE weights"):
         _core.NativePlanner(str(weights[0]), None, "pnse")
-
-
-@pytest.mark.parametrize("shield", ["pibt", "pibt-sample"])
-def test_pibt_shield_is_collision_free_and_needs_no_negotiation(shield):
-    """Issue 15: the policy's p_i order PIBT's candidates; the joint move is
-    collision-free by construction, so the negotiation never sees a conflict set."""
-    suite = get_suite("ablation")
-    setting = select_settings(suite, ["32a_40x40_d30"], 6)[0]
-    rec = run_setting(
-        setting,
-        RunOptions(suite="ablation", policy="learned", winner="max-id", shield=shield, envs=3),
-    )
-    assert rec["collisions"] == 0
-    assert all(r["conflict_sets"] == 0 for r in rec["per_instance"])
-    assert rec["solved"] >= 1
-    with pytest.raises(Exception, match="--shield"):
-        run_setting(
-            setting,
-            RunOptions(suite="ablation", policy="learned", shield=shield, engine="native"),
-        )

@@ -46,6 +46,8 @@ __all__ = [
     "WINNER_HELP",
     "MODES",
     "MODE_HELP",
+    "SHIELDS",
+    "SHIELD_HELP",
     "__version__",
 ]
 
@@ -82,6 +84,11 @@ MODES: list[str]
 """Negotiation modes (``train``: losers stay; ``test``: losers re-sample)."""
 MODE_HELP: dict[str, str]
 """One help line per mode."""
+SHIELDS: list[str]
+"""Shields of the native planner (``none``, ``pibt``, ``pibt-sample``, ``lacam``): the
+core's one list, read by every ``--shield`` choice."""
+SHIELD_HELP: dict[str, str]
+"""One help line per shield."""
 SUMMARY_FIELDS: list[str]
 """Summary keys (the eval names: ``sr``, ``el``, ``tm``, ``rounds_per_step``, ...) that
 ``dpcn-rollout --json``, ``dpcn rollout --json`` and ``dpcn eval`` report; ``dpcn eval``
@@ -440,8 +447,23 @@ class NativePlanner:
     with PNSE (or a fixed rule) between rounds, execution and auto-reset."""
 
     def __new__(
-        cls, intention: str, pnse: str | None = None, winner: str = "pnse", sample: bool = True
-    ) -> NativePlanner: ...
+        cls,
+        intention: str,
+        pnse: str | None = None,
+        winner: str = "pnse",
+        sample: bool = True,
+        shield: str = "none",
+        lacam_seconds: float = 30.0,
+        lacam_nodes: int = 1_000_000,
+    ) -> NativePlanner:
+        """``shield``: one of ``SHIELDS`` (``none``: the paper's DPCN); ``lacam_seconds``,
+        ``lacam_nodes``: the LaCAM shield's budget per search, 0 for no limit.
+
+        Raises:
+            ConfigError: an unknown winner or shield, a negative budget, bad weights.
+        """
+    @property
+    def shield(self) -> str: ...
     def step(self, world: World, dones: npt.NDArray[np.uint8]) -> None:
         """One timestep of every env of ``world``; ``dones`` u8 [E] written."""
 

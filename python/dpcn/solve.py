@@ -102,12 +102,13 @@ def solve(
     on_step: Callable[[int], None] | None = None,
     engine: str = "auto",
     shield: str = "none",
+    lacam_seconds: float = 10.0,
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
 
     `max_steps` None: the paper's rule for the map size. `seed` fixes the intention
     sampling, re-sampling and random winners. `on_step(t)` runs after each timestep
-    (progress display).
+    (progress display). `shield`, `lacam_seconds`: as `dpcn eval --shield`.
 
     Raises:
         EvalError: an unknown planner or winner, a missing checkpoint.
@@ -127,6 +128,7 @@ def solve(
         pnse=pnse,
         engine=engine,
         shield=shield,
+        lacam_seconds=lacam_seconds,
     )
     check_options(opt)
     t = max_steps if max_steps is not None else default_max_steps(instance.height, instance.width)

@@ -31,8 +31,25 @@ use crate::expert::{
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::rng::Rng;
 
-/// A re-ranking hook for the generator's candidates: (node depth, agent, from, cells).
-pub type Rank<'a> = dyn FnMut(u32, usize, Cell, &mut [Cell]) + 'a;
+/// What ranks the generator's candidates node by node: PIBT's distance order alone
+/// ([`DistRanker`]), or a shield's policy evaluated on each node's configuration.
+pub trait NodeRanker {
+    /// Node `node` with configuration `q` was created as a successor of `parent`, whose
+    /// configuration is `from` (the root: `parent == NONE`, `from == q`). Called once per
+    /// node, parents before children.
+    fn node_created(&mut self, node: u32, parent: u32, from: &[Cell], q: &[Cell]);
+    /// Re-rank agent `i`'s candidate cells from `from` at node `node`; `cells` holds
+    /// PIBT's distance order on entry.
+    fn rank(&mut self, node: u32, i: usize, from: Cell, cells: &mut [Cell], rng: &mut Rng);
+}
+
+/// PIBT's own order, unchanged (the classical LaCAM).
+pub struct DistRanker;
+
+impl NodeRanker for DistRanker {
+    fn node_created(&mut self, _: u32, _: u32, _: &[Cell], _: &[Cell]) {}
+    fn rank(&mut self, _: u32, _: usize, _: Cell, _: &mut [Cell], _: &mut Rng) {}
+}
 
 /// Limits of one search. Zero means "no limit" for either.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -169,12 +186,11 @@ impl Lacam {
         rng: &mut Rng,
         budget: Budget,
     ) -> Outcome {
-        self.solve_with(grid, dist, starts, goals, rng, budget, &mut |_, _, _, _| {})
+        self.solve_with(grid, dist, starts, goals, rng, budget, &mut DistRanker)
     }
 
-    /// Search with a hook that may re-rank the generator's candidates: `rank(node_depth,
-    /// agent, from, cells)` is called after the distance order filled `cells` (a shield
-    /// puts a policy's preferences here; `node_depth` 0 is the start configuration).
+    /// Search with a ranker that may re-order the generator's candidates at every node
+    /// (a shield puts a policy's preferences here).
     #[allow(clippy::too_many_arguments)]
     pub fn solve_with(
         &mut self,
@@ -184,7 +200,7 @@ impl Lacam {
         goals: &[Cell],
         rng: &mut Rng,
         budget: Budget,
-        rank: &mut Rank<'_>,
+        ranker: &mut dyn NodeRanker,
     ) -> Outcome {
         let t0 = Instant::now();
         let n = starts.len();
@@ -202,6 +218,7 @@ impl Lacam {
         };
         initial_priorities(dist, starts, &mut self.prio_scratch);
         let root = self.push_node(starts, NONE);
+        ranker.node_created(root, NONE, starts, starts);
         self.open.push(root);
         if starts == goals {
             self.write_plan(root);
@@ -235,12 +252,13 @@ impl Lacam {
             {
                 break Status::BudgetExceeded;
             }
-            let node_depth = self.depth[node as usize];
             let generated = {
                 let mut cand = RankedOrder {
-                    inner: DistOrder { grid, dist, rng },
-                    rank: &mut *rank,
-                    depth: node_depth,
+                    grid,
+                    dist,
+                    rng: &mut *rng,
+                    ranker: &mut *ranker,
+                    node,
                 };
                 self.generate(grid, node, c, &mut cand)
             };
@@ -267,6 +285,13 @@ impl Lacam {
                 update_priority(&mut self.prio_scratch[i], at_goal);
             }
             let child = self.push_node_from_pibt(node, h);
+            let (p, q) = self.configs.split_at(child as usize * n);
+            ranker.node_created(
+                child,
+                node,
+                &p[node as usize * n..(node as usize + 1) * n],
+                q,
+            );
             if &self.configs[child as usize * n..(child as usize + 1) * n] == goals {
                 self.write_plan(child);
                 break Status::Solved;
@@ -462,17 +487,25 @@ impl Lacam {
     }
 }
 
-/// The distance order with a caller's re-ranking on top.
-struct RankedOrder<'a, 'r> {
-    inner: DistOrder<'a>,
-    rank: &'r mut Rank<'a>,
-    depth: u32,
+/// The distance order with a ranker's re-ordering on top.
+struct RankedOrder<'a> {
+    grid: &'a Grid,
+    dist: &'a DistTable,
+    rng: &'a mut Rng,
+    ranker: &'a mut dyn NodeRanker,
+    node: u32,
 }
 
-impl CandidateOrder for RankedOrder<'_, '_> {
+impl CandidateOrder for RankedOrder<'_> {
     fn order(&mut self, i: usize, from: Cell, out: &mut [Cell; NUM_ACTIONS]) -> usize {
-        let len = self.inner.order(i, from, out);
-        (self.rank)(self.depth, i, from, &mut out[..len]);
+        let mut inner = DistOrder {
+            grid: self.grid,
+            dist: self.dist,
+            rng: &mut *self.rng,
+        };
+        let len = inner.order(i, from, out);
+        self.ranker
+            .rank(self.node, i, from, &mut out[..len], &mut *self.rng);
         len
     }
 }

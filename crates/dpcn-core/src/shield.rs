@@ -1,14 +1,92 @@
-//! The PIBT shield (issue 15, core part; CS-PIBT, Veerapaneni et al., ICAPS 2024): a
-//! policy's p_i order each agent's PIBT candidates, PIBT's priority inheritance and
-//! priorities decide who yields, so the joint move is collision-free by construction
-//! while following the policy where it can. Candidates are sorted by p_i, or sampled
-//! without replacement in proportion to p_i (an exponential race); moves of
-//! probability 0 come last, nearer to the goal first.
+//! Shields (issue 15): a learned policy's preferences inside a planner that cannot
+//! collide (`pibt`) or that is also complete (`lacam`).
+//!
+//! `pibt` (CS-PIBT, Veerapaneni et al., ICAPS 2024): a policy's p_i order each agent's
+//! PIBT candidates, PIBT's priority inheritance and priorities decide who yields, so the
+//! joint move is collision-free by construction while following the policy where it can.
+//! Candidates are sorted by p_i, or sampled without replacement in proportion to p_i (an
+//! exponential race); moves of probability 0 come last, nearer to the goal first.
+//!
+//! `lacam` ([`LacamShield`]): LaCAM whose configuration generator is that policy-ordered
+//! PIBT. Every search node's p_i come from the intention network evaluated on the node's
+//! own configuration (observations written by the core's observation code from the
+//! node's positions, the LSTM state and messages carried from the parent node), so the
+//! search's first successors are the policy's choices. The network's state costs memory
+//! per node, so that search is bounded by [`NET_NODE_FLOATS`] floats' worth of nodes; if
+//! it finds no plan, classical LaCAM (PIBT's distance order) searches again from the same
+//! configuration with the rest of the budget, which keeps the shield complete and its
+//! memory bounded.
 
 use crate::dist::DistTable;
-use crate::expert::{sort_by_key, CandidateOrder};
-use crate::grid::{Cell, Grid, NUM_ACTIONS};
+use crate::error::{Error, Result};
+use crate::expert::{action_between, sort_by_key, CandidateOrder};
+use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::lacam::{Budget, Lacam, NodeRanker, Outcome, Status};
+use crate::nets::{softmax, IntentionNet};
+use crate::obs::{obs_len, write_observations, VEC_LEN};
+use crate::reward::{compute_rewards, BlockScratch};
 use crate::rng::Rng;
+use crate::state::{State, View};
+use crate::teacher::RETRY_AFTER;
+
+/// Which shield stands between the policy and the env.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shield {
+    /// The paper's DPCN: intentions negotiated, no shield.
+    None,
+    /// PIBT with candidates sorted by p_i.
+    Pibt,
+    /// PIBT with candidates sampled from p_i without replacement.
+    PibtSample,
+    /// LaCAM with the policy-ordered PIBT as configuration generator (complete).
+    Lacam,
+}
+
+impl Shield {
+    /// Every shield, in the order CLIs list them: the one list the binding exports
+    /// (`dpcn._core.SHIELDS`).
+    pub const ALL: [Shield; 4] = [
+        Shield::None,
+        Shield::Pibt,
+        Shield::PibtSample,
+        Shield::Lacam,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Shield::None => "none",
+            Shield::Pibt => "pibt",
+            Shield::PibtSample => "pibt-sample",
+            Shield::Lacam => "lacam",
+        }
+    }
+
+    /// One line for help texts.
+    pub fn help(self) -> &'static str {
+        match self {
+            Shield::None => "the paper's DPCN: intentions and negotiation, no shield",
+            Shield::Pibt => {
+                "PIBT whose candidate moves per agent are sorted by the policy's p_i \
+                 (collision-free)"
+            }
+            Shield::PibtSample => {
+                "PIBT whose candidate order per agent is sampled from p_i \
+                 without replacement (collision-free)"
+            }
+            Shield::Lacam => {
+                "LaCAM whose configuration generator is the policy-ordered PIBT, \
+                 the network evaluated at every search node (complete)"
+            }
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Shield> {
+        Shield::ALL
+            .into_iter()
+            .find(|x| x.name() == s)
+            .ok_or_else(|| Error::config("shield", s, "expected none, pibt, pibt-sample or lacam"))
+    }
+}
 
 /// Candidate order from p_i (5 floats per agent, action order).
 pub struct ProbOrder<'a> {
@@ -50,13 +128,341 @@ impl CandidateOrder for ProbOrder<'_> {
     }
 }
 
+/// Floats of network state (h, c, messages, p_i) one LaCAM shield search may hold for its
+/// nodes: 32 MB, e.g. 390 nodes at 128 agents with the shipped network.
+pub const NET_NODE_FLOATS: usize = 8 << 20;
+
+/// The network's state at the current configuration: the root of a search.
+pub struct RootNet<'a> {
+    pub h: &'a [f32],
+    pub c: &'a [f32],
+    pub msg: &'a [f32],
+    pub probs: &'a [f32],
+}
+
+/// Per-node network state of one search, in flat arenas indexed by slot, and the
+/// scratch buffers of one node's observation.
+#[derive(Debug, Clone, Default)]
+struct NodeNets {
+    slot_of: Vec<u32>,
+    slots: usize,
+    max_slots: usize,
+    h: Vec<f32>,
+    c: Vec<f32>,
+    msg: Vec<f32>,
+    probs: Vec<f32>,
+    occ: Vec<u32>,
+    last_action: Vec<u8>,
+    last_reward: Vec<f32>,
+    reward_out: Vec<f32>,
+    obs: Vec<f32>,
+    vec: Vec<f32>,
+    logits: Vec<f32>,
+    hidden: Vec<f32>,
+    block: BlockScratch,
+}
+
+/// The view of `state` with the agents at `q` (a search node's configuration).
+fn node_view<'a>(
+    st: &'a State,
+    q: &'a [Cell],
+    occ: &'a [u32],
+    last_action: &'a [u8],
+    last_reward: &'a [f32],
+    fov: usize,
+) -> View<'a> {
+    View {
+        grid: &st.grid,
+        pos: q,
+        goals: &st.goals,
+        goal_rc: &st.goal_rc,
+        occ,
+        dist: &st.dist,
+        last_reward,
+        last_action,
+        fov,
+    }
+}
+
+/// The LaCAM generator's ranking by the intention network (see the module comment).
+struct NetRanker<'a> {
+    net: &'a IntentionNet,
+    state: &'a State,
+    fov: usize,
+    root: RootNet<'a>,
+    nn: &'a mut NodeNets,
+}
+
+impl NetRanker<'_> {
+    /// A new slot with the state of `parent_slot` (NONE: the root's), or None when the
+    /// memory bound is reached.
+    fn new_slot(&mut self, parent_slot: u32) -> Option<usize> {
+        let nn = &mut *self.nn;
+        if nn.slots >= nn.max_slots {
+            return None;
+        }
+        let k = nn.slots;
+        nn.slots += 1;
+        let n = self.state.agents();
+        let (l, m) = (self.net.cfg.lstm, self.net.cfg.msg_dim);
+        for (arena, width, root) in [
+            (&mut nn.h, l, self.root.h),
+            (&mut nn.c, l, self.root.c),
+            (&mut nn.msg, m, self.root.msg),
+            (&mut nn.probs, NUM_ACTIONS, self.root.probs),
+        ] {
+            let w = n * width;
+            arena.resize((k + 1) * w, 0.0);
+            if parent_slot == NONE {
+                arena[k * w..].copy_from_slice(root);
+            } else {
+                arena.copy_within(
+                    parent_slot as usize * w..(parent_slot as usize + 1) * w,
+                    k * w,
+                );
+            }
+        }
+        Some(k)
+    }
+
+    /// Observe configuration `q` reached from `from` and run the network in slot `k`.
+    fn evaluate(&mut self, k: usize, from: &[Cell], q: &[Cell]) {
+        let nn = &mut *self.nn;
+        let st = self.state;
+        let n = q.len();
+        let (l, m) = (self.net.cfg.lstm, self.net.cfg.msg_dim);
+        if nn.occ.len() != st.grid.cells() {
+            nn.occ.clear();
+            nn.occ.resize(st.grid.cells(), NONE);
+        }
+        for (i, &c) in q.iter().enumerate() {
+            nn.occ[c as usize] = i as u32;
+        }
+        nn.last_action.clear();
+        nn.last_action
+            .extend((0..n).map(|i| action_between(&st.grid, from[i], q[i])));
+        nn.reward_out.resize(n, 0.0);
+        nn.last_reward.resize(n, 0.0);
+        nn.obs.resize(n * obs_len(self.fov), 0.0);
+        nn.vec.resize(n * VEC_LEN, 0.0);
+        nn.logits.resize(n * NUM_ACTIONS, 0.0);
+        nn.hidden.resize(n * l, 0.0);
+        // The planned move is collision-free, so its reward is Table A1's without a
+        // collision term; v_i reads it as the env's would after executing the move.
+        let fov = self.fov;
+        compute_rewards(
+            &node_view(st, q, &nn.occ, &nn.last_action, &nn.last_reward, fov),
+            &nn.last_action,
+            &nn.last_action,
+            false,
+            &mut nn.block,
+            &mut nn.reward_out,
+        );
+        let view = node_view(st, q, &nn.occ, &nn.last_action, &nn.reward_out, fov);
+        write_observations(&view, &mut nn.obs, &mut nn.vec);
+        for &c in q {
+            nn.occ[c as usize] = NONE;
+        }
+        self.net.forward(
+            n,
+            &nn.obs,
+            &nn.vec,
+            &mut nn.h[k * n * l..(k + 1) * n * l],
+            &mut nn.c[k * n * l..(k + 1) * n * l],
+            &mut nn.msg[k * n * m..(k + 1) * n * m],
+            &mut nn.logits,
+            &mut nn.hidden,
+        );
+        let p = &mut nn.probs[k * n * NUM_ACTIONS..(k + 1) * n * NUM_ACTIONS];
+        for (lg, pr) in nn
+            .logits
+            .chunks_exact(NUM_ACTIONS)
+            .zip(p.chunks_exact_mut(NUM_ACTIONS))
+        {
+            softmax(lg, pr);
+        }
+    }
+}
+
+impl NodeRanker for NetRanker<'_> {
+    fn node_created(&mut self, node: u32, parent: u32, from: &[Cell], q: &[Cell]) {
+        debug_assert_eq!(self.nn.slot_of.len(), node as usize);
+        let slot = if parent == NONE {
+            self.new_slot(NONE)
+        } else {
+            match self.nn.slot_of[parent as usize] {
+                NONE => None,
+                ps => self.new_slot(ps).inspect(|&k| self.evaluate(k, from, q)),
+            }
+        };
+        self.nn.slot_of.push(slot.map_or(NONE, |k| k as u32));
+    }
+
+    fn rank(&mut self, node: u32, i: usize, from: Cell, cells: &mut [Cell], _: &mut Rng) {
+        let slot = self.nn.slot_of[node as usize];
+        if slot == NONE {
+            return;
+        }
+        let base = (slot as usize * self.state.agents() + i) * NUM_ACTIONS;
+        let p = &self.nn.probs[base..base + NUM_ACTIONS];
+        let grid = &self.state.grid;
+        // Stable, so equal p_i keep PIBT's distance order.
+        cells.sort_by(|&a, &b| {
+            let pa = p[action_between(grid, from, a) as usize];
+            let pb = p[action_between(grid, from, b) as usize];
+            pb.total_cmp(&pa)
+        });
+    }
+}
+
+/// Per-env state of the LaCAM shield: the search, its plan and where the env is on it.
+/// Like the LaCAM teacher (`teacher.rs`) it follows its plan while the env stays on it,
+/// re-plans from where the agents are on any deviation, and after a search that found no
+/// plan within its budget lets the PIBT shield move for `RETRY_AFTER` steps.
+#[derive(Debug, Clone, Default)]
+pub struct LacamShield {
+    pub budget: Budget,
+    lacam: Lacam,
+    nets: NodeNets,
+    has_plan: bool,
+    cursor: usize,
+    retry_at: u32,
+    /// Every search since the last `take_shield_log`.
+    pub log: Vec<ShieldSearch>,
+}
+
+/// One search of the LaCAM shield.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShieldSearch {
+    pub env: u32,
+    pub episode: u64,
+    /// Timestep the search starts from (0: from the starts).
+    pub t: u32,
+    pub outcome: Outcome,
+    /// Nodes whose candidates the network ranked, and whether that first search found
+    /// the plan (false: classical LaCAM's second search did, or nothing did).
+    pub net_nodes: usize,
+    pub net_solved: bool,
+    /// Timesteps of the plan found (0 unless solved).
+    pub makespan: u32,
+}
+
+impl LacamShield {
+    /// Start an episode.
+    pub fn reset(&mut self) {
+        self.has_plan = false;
+        self.cursor = 0;
+        self.retry_at = 0;
+    }
+
+    fn on_plan(&self, pos: &[Cell]) -> bool {
+        self.has_plan
+            && self.cursor + 1 < self.lacam.plan_steps()
+            && self.lacam.plan_config(self.cursor) == pos
+    }
+
+    /// The shield's joint move from `state` at timestep `t` into `actions`; false when
+    /// there is no plan to follow (the caller then takes the PIBT shield's step). `rng`
+    /// is this timestep's stream, used only when a search runs.
+    #[allow(clippy::too_many_arguments)]
+    pub fn actions(
+        &mut self,
+        net: &IntentionNet,
+        state: &State,
+        fov: usize,
+        root: RootNet<'_>,
+        ids: (u32, u64, u32),
+        rng: &mut Rng,
+        actions: &mut [u8],
+    ) -> bool {
+        let (pos, goals) = (&state.pos, &state.goals);
+        let (env, episode, t) = ids;
+        if pos == goals {
+            actions.fill(0);
+            return true;
+        }
+        if !self.on_plan(pos) {
+            if t < self.retry_at {
+                return false;
+            }
+            let n = pos.len();
+            let per_node = n * (2 * net.cfg.lstm + net.cfg.msg_dim + NUM_ACTIONS);
+            let max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
+            self.nets.max_slots = max_slots;
+            self.nets.slots = 0;
+            self.nets.slot_of.clear();
+            let mut ranker = NetRanker {
+                net,
+                state,
+                fov,
+                root,
+                nn: &mut self.nets,
+            };
+            // The network ranks every node of a first search bounded by its memory; if
+            // that finds no plan, classical LaCAM (distance order) searches again from the
+            // same configuration with what is left of the budget, so the shield is
+            // complete and never slower than LaCAM by more than the first search.
+            let first = Budget {
+                max_nodes: match self.budget.max_nodes {
+                    0 => max_slots,
+                    b => b.min(max_slots),
+                },
+                max_seconds: self.budget.max_seconds,
+            };
+            let (grid, dist) = (&state.grid, &state.dist);
+            let mut outcome =
+                self.lacam
+                    .solve_with(grid, dist, pos, goals, rng, first, &mut ranker);
+            let rest = Budget {
+                max_nodes: match self.budget.max_nodes {
+                    0 => 0,
+                    b => b.saturating_sub(outcome.nodes).max(1),
+                },
+                max_seconds: if self.budget.max_seconds > 0.0 {
+                    (self.budget.max_seconds - outcome.seconds).max(1e-3)
+                } else {
+                    0.0
+                },
+            };
+            let net_status = outcome.status;
+            if net_status == Status::BudgetExceeded {
+                let second = self.lacam.solve(grid, dist, pos, goals, rng, rest);
+                outcome = Outcome {
+                    status: second.status,
+                    nodes: outcome.nodes + second.nodes,
+                    generated: outcome.generated + second.generated,
+                    seconds: outcome.seconds + second.seconds,
+                };
+            }
+            self.log.push(ShieldSearch {
+                env,
+                episode,
+                t,
+                outcome,
+                net_nodes: self.nets.slots,
+                net_solved: net_status == Status::Solved,
+                makespan: self.lacam.plan_steps().saturating_sub(1) as u32,
+            });
+            self.has_plan = outcome.status == Status::Solved;
+            self.cursor = 0;
+            if !self.has_plan {
+                self.retry_at = t + RETRY_AFTER;
+                return false;
+            }
+        }
+        let next = self.lacam.plan_config(self.cursor + 1);
+        for i in 0..pos.len() {
+            actions[i] = action_between(&state.grid, pos[i], next[i]);
+        }
+        self.cursor += 1;
+        true
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::expert::{action_between, Pibt};
-    use crate::grid::NONE;
+    use crate::expert::Pibt;
     use crate::instance::random_agents;
-    use crate::lacam::{Budget, Lacam, Status};
     use crate::mapgen::{random_grid, Placement};
     use crate::metrics::validate_solution;
 
@@ -153,13 +559,19 @@ mod tests {
         // LaCAM, which is complete, so the swap through the pocket is found.
         let mut probs = vec![0f32; 2 * NUM_ACTIONS];
         toward(&starts, &mut probs);
-        let mut rank = |_depth: u32, i: usize, from: Cell, cells: &mut [Cell]| {
-            cells.sort_by(|&a, &b| {
-                let pa = probs[i * NUM_ACTIONS + action_between(&g, from, a) as usize];
-                let pb = probs[i * NUM_ACTIONS + action_between(&g, from, b) as usize];
-                pb.total_cmp(&pa)
-            });
-        };
+        struct Fixed<'a>(&'a Grid, &'a [f32]);
+        impl NodeRanker for Fixed<'_> {
+            fn node_created(&mut self, _: u32, _: u32, _: &[Cell], _: &[Cell]) {}
+            fn rank(&mut self, _: u32, i: usize, from: Cell, cells: &mut [Cell], _: &mut Rng) {
+                let (g, probs) = (self.0, self.1);
+                cells.sort_by(|&a, &b| {
+                    let pa = probs[i * NUM_ACTIONS + action_between(g, from, a) as usize];
+                    let pb = probs[i * NUM_ACTIONS + action_between(g, from, b) as usize];
+                    pb.total_cmp(&pa)
+                });
+            }
+        }
+        let mut rank = Fixed(&g, &probs);
         let mut l = Lacam::default();
         let out = l.solve_with(
             &g,
@@ -172,5 +584,130 @@ mod tests {
         );
         assert_eq!(out.status, Status::Solved);
         validate_solution(&g, &starts, Some(&goals), &l.plan_paths()).unwrap();
+    }
+}
+
+/// The shields inside the native planner, with the shipped intention network.
+#[cfg(test)]
+mod native_tests {
+    use std::sync::Arc;
+
+    use super::Shield;
+    use crate::grid::Grid;
+    use crate::instance::{random_agents, Instance, InstanceSource};
+    use crate::mapgen::{random_grid, Placement};
+    use crate::metrics::EpisodeRecord;
+    use crate::negotiate::WinnerRule;
+    use crate::nets::{IntentionNet, NativePlanner};
+    use crate::rng::Rng;
+    use crate::rollout::run_native;
+    use crate::world::{World, WorldConfig};
+
+    fn shipped_net() -> IntentionNet {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../python/dpcn/checkpoints/intention_small.safetensors"
+        );
+        IntentionNet::read(path).unwrap()
+    }
+
+    fn play(insts: &[Instance], shield: Shield, threads: usize, envs: usize) -> Vec<EpisodeRecord> {
+        let cfg = WorldConfig {
+            max_steps: 128,
+            ..Default::default()
+        };
+        let src = InstanceSource::List(Arc::new(insts.to_vec()));
+        let mut w = World::new(cfg, vec![src; envs], threads).unwrap();
+        let mut p = NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
+        p.shield = shield;
+        // A node budget only: a time budget could end a search at one thread count and
+        // not at the other.
+        p.lacam_budget = crate::lacam::Budget {
+            max_nodes: 50_000,
+            max_seconds: 0.0,
+        };
+        let mut records = run_native(&mut w, &mut p, 5, insts.len() as u64)
+            .unwrap()
+            .records;
+        records.sort_by_key(|r| r.episode);
+        records
+    }
+
+    fn corridor_cases() -> Vec<Instance> {
+        // A corridor with one side pocket: the agents stand on each other's goals (next
+        // to each other, then at both ends), so one must wait in the pocket.
+        let g = Arc::new(Grid::from_ascii("@@.@@\n.....\n").unwrap());
+        let case = |a: (usize, usize), b: (usize, usize)| Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(a.0, a.1), g.cell(b.0, b.1)],
+            goals: vec![g.cell(b.0, b.1), g.cell(a.0, a.1)],
+        };
+        vec![case((1, 1), (1, 2)), case((1, 0), (1, 4))]
+    }
+
+    #[test]
+    fn native_shields_solve_the_corridor_swaps() {
+        let cases = corridor_cases();
+        let dpcn = play(&cases, Shield::None, 1, 1);
+        // Reported, not asserted: what the paper's planner does here.
+        eprintln!(
+            "pure DPCN: solved {:?}, steps {:?}",
+            dpcn.iter().map(|r| r.solved).collect::<Vec<_>>(),
+            dpcn.iter().map(|r| r.steps).collect::<Vec<_>>()
+        );
+        for shield in [Shield::Pibt, Shield::PibtSample, Shield::Lacam] {
+            for r in play(&cases, shield, 1, 1) {
+                assert!(r.solved, "{} on case {}: {r:?}", shield.name(), r.episode);
+                assert_eq!((r.collisions, r.conflict_sets), (0, 0));
+            }
+        }
+    }
+
+    fn fuzzed(count: u64) -> Vec<Instance> {
+        let mut rng = Rng::from_keys(&[77]);
+        (0..count)
+            .map(|k| {
+                // One agent count per world: 24 agents on 10x10 to 16x16 maps at 10-30%
+                // obstacles (dense on the small ones).
+                let side = 10 + (k % 4) as usize * 2;
+                let density = [0.1, 0.2, 0.3][k as usize % 3];
+                let g = random_grid(side, side, density, Placement::Exact, &mut rng).unwrap();
+                let (starts, goals) = random_agents(&g, 24, &mut rng).unwrap();
+                Instance {
+                    grid: Arc::new(g),
+                    starts,
+                    goals,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn shields_never_collide_and_do_not_depend_on_threads() {
+        let insts = fuzzed(12);
+        for shield in [Shield::Pibt, Shield::PibtSample, Shield::Lacam] {
+            let one = play(&insts, shield, 1, 3);
+            for r in &one {
+                // Collisions are counted by the env's execution, not assumed; a shield's
+                // joint move is collision-free, so no conflict set ever forms either.
+                assert_eq!(
+                    (r.collisions, r.conflict_sets),
+                    (0, 0),
+                    "{}: {r:?}",
+                    shield.name()
+                );
+            }
+            if shield == Shield::Lacam {
+                let solved = one.iter().filter(|r| r.solved).count();
+                assert_eq!(solved, insts.len(), "{one:?}");
+            }
+            let two = play(&insts, shield, 2, 3);
+            let key = |rs: &[EpisodeRecord]| -> Vec<(u64, bool, u32, u64)> {
+                rs.iter()
+                    .map(|r| (r.episode, r.solved, r.steps, r.moves))
+                    .collect()
+            };
+            assert_eq!(key(&one), key(&two), "{}", shield.name());
+        }
     }
 }

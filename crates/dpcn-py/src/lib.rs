@@ -62,6 +62,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         .map(|r| (r.name(), r.help()))
         .collect();
     m.add("WINNER_HELP", help.into_py_dict(m.py())?)?;
+    let shields = dpcn_core::shield::Shield::ALL;
+    m.add(
+        "SHIELDS",
+        shields.iter().map(|s| s.name()).collect::<Vec<_>>(),
+    )?;
+    let help: Vec<(&str, &str)> = shields.iter().map(|s| (s.name(), s.help())).collect();
+    m.add("SHIELD_HELP", help.into_py_dict(m.py())?)?;
     m.add(
         "MODES",
         Mode::ALL.iter().map(|m| m.name()).collect::<Vec<_>>(),

@@ -5,10 +5,12 @@
 //! S = conflict sets, E = envs of the world.
 
 use dpcn_core::grid::NUM_ACTIONS;
+use dpcn_core::lacam::Budget;
 use dpcn_core::negotiate::{SetKind, WinnerRule, MAX_SET};
 use dpcn_core::nets::pnse::Member;
 use dpcn_core::nets::{IntentionNet, NativePlanner, Pnse};
 use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
+use dpcn_core::shield::Shield;
 use pyo3::prelude::*;
 
 use crate::buffers::Buffers;
@@ -182,17 +184,30 @@ pub struct PyNativePlanner {
 #[pymethods]
 impl PyNativePlanner {
     /// `pnse`: a PNSE `.safetensors` file for `winner="pnse"`; other winners are the
-    /// fixed rules. `sample`: sample intentions from p_i (False: argmax).
+    /// fixed rules. `sample`: sample intentions from p_i (False: argmax). `shield`: one
+    /// of `SHIELDS`; `lacam_seconds`, `lacam_nodes`: the LaCAM shield's budget per
+    /// search (0: no limit).
     #[new]
-    #[pyo3(signature = (intention, pnse=None, winner="pnse", sample=true))]
+    #[pyo3(signature = (intention, pnse=None, winner="pnse", sample=true, shield="none", lacam_seconds=30.0, lacam_nodes=1_000_000))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         intention: &str,
         pnse: Option<&str>,
         winner: &str,
         sample: bool,
+        shield: &str,
+        lacam_seconds: f64,
+        lacam_nodes: usize,
     ) -> PyResult<Self> {
         let rule = WinnerRule::parse(winner).map_err(|e| to_py(py, e))?;
+        let shield = Shield::parse(shield).map_err(|e| to_py(py, e))?;
+        if !(lacam_seconds.is_finite() && lacam_seconds >= 0.0) {
+            return Err(config_error(
+                py,
+                format!("lacam_seconds = {lacam_seconds}: expected a number >= 0"),
+            ));
+        }
         let inner = run(py, || {
             let net = IntentionNet::read(intention)?;
             let p = match (rule, pnse) {
@@ -203,9 +218,20 @@ impl PyNativePlanner {
                 }
                 _ => None,
             };
-            NativePlanner::new(net, p, rule, sample)
+            let mut planner = NativePlanner::new(net, p, rule, sample)?;
+            planner.shield = shield;
+            planner.lacam_budget = Budget {
+                max_nodes: lacam_nodes,
+                max_seconds: lacam_seconds,
+            };
+            Ok(planner)
         })?;
         Ok(PyNativePlanner { inner })
+    }
+
+    #[getter]
+    fn shield(&self) -> &'static str {
+        self.inner.shield.name()
     }
 
     /// One timestep of every env of `world`; `dones` u8 [E] is written.

@@ -76,7 +76,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         type=float,
         default=10.0,
         metavar="S",
-        help="--policy lacam: time budget of one LaCAM plan in seconds (default: 10)",
+        help="--policy lacam and --shield lacam: time budget of one LaCAM search in seconds "
+        "(default: 10)",
     )
     p.add_argument("--winner", default=None, choices=_core.WINNER_RULES, help=WINNER_HELP)
     p.add_argument(

@@ -62,6 +62,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     add_engine_arguments(p)
     p.add_argument(
+        "--lacam-seconds",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="--planner lacam and --shield lacam: time budget of one LaCAM search in seconds "
+        "(default: 10)",
+    )
+    p.add_argument(
         "--max-steps",
         type=int,
         default=None,
@@ -176,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
                 on_step=lambda t: progress.update(task, completed=t),
                 engine=args.engine,
                 shield=args.shield,
+                lacam_seconds=args.lacam_seconds,
             )
     except EvalError as e:
         console.print(f"[red]error:[/red] {e}")

@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from dpcn._core import MODES as CORE_MODES
-from dpcn._core import WINNER_RULES
+from dpcn._core import SHIELD_HELP, WINNER_RULES
+from dpcn._core import SHIELDS as CORE_SHIELDS
 from dpcn.eval import EvalError
 from dpcn.eval.metrics import RECORD_FIELDS, summarize
 from dpcn.eval.paper import reference
@@ -36,23 +37,27 @@ WINNERS = tuple(WINNER_RULES)  # the core's list
 DEFAULT_WINNER = "max-id"
 MODES = tuple(CORE_MODES)
 ENGINES = ("auto", "torch", "native")
-#: --shield: none (the paper's DPCN), or PIBT whose candidate order per agent comes from
-#: the policy's p_i (issue 15; CS-PIBT): pibt sorts them, pibt-sample samples the order
-#: without replacement. Collision-free by construction, so negotiation finds no conflict.
-SHIELDS = ("none", "pibt", "pibt-sample")
+#: --shield (the core's list, issue 15): none (the paper's DPCN); pibt / pibt-sample:
+#: PIBT whose candidate order per agent comes from the policy's p_i (CS-PIBT), sorted or
+#: sampled without replacement; lacam: LaCAM with that PIBT as configuration generator
+#: (complete; native engine only). Collision-free by construction, so the negotiation
+#: that follows finds no conflict set.
+SHIELDS = tuple(CORE_SHIELDS)
+#: Shields the torch step loop can run (lacam evaluates the network at every search
+#: node, which only the native engine does).
+TORCH_SHIELDS = ("none", "pibt", "pibt-sample")
+
+
+def shield_help() -> str:
+    return "; ".join(f"{k}: {SHIELD_HELP[k]}" for k in SHIELDS) + (
+        " (lacam needs the native engine) (default: none)"
+    )
 
 
 def add_engine_arguments(p: Any) -> None:
     """--engine and --shield, shared by `dpcn eval` and `dpcn solve`."""
     p.add_argument("--engine", default="auto", choices=list(ENGINES), help=ENGINE_HELP)
-    p.add_argument(
-        "--shield",
-        default="none",
-        choices=list(SHIELDS),
-        help="none: the paper's DPCN (default); pibt: PIBT whose candidate moves per agent "
-        "are ordered by the policy's p_i (collision-free, issue 15); pibt-sample: that order "
-        "sampled without replacement",
-    )
+    p.add_argument("--shield", default="none", choices=list(SHIELDS), help=shield_help())
 
 
 ENGINE_HELP = (
@@ -139,7 +144,7 @@ class RunOptions:
     pnse: str | None = None  # PNSE checkpoint for --winner pnse (None: the shipped one)
     engine: str = "auto"  # torch | native | auto (native where .safetensors weights exist)
     lacam_seconds: float = 10.0  # LaCAM's time budget per plan (--policy lacam)
-    shield: str = "none"  # none | pibt | pibt-sample (SHIELDS)
+    shield: str = "none"  # SHIELDS; lacam uses lacam_seconds as its budget per search
 
 
 def check_options(opt: RunOptions) -> None:
@@ -162,8 +167,19 @@ def check_options(opt: RunOptions) -> None:
         raise EvalError(f"unknown --mode {opt.mode!r}; expected test | train")
     if opt.shield not in SHIELDS:
         raise EvalError(f"unknown --shield {opt.shield!r}; expected {' | '.join(SHIELDS)}")
-    if opt.shield != "none" and opt.engine == "native":
-        raise EvalError("--shield runs through the Python step loop: use --engine torch or auto")
+    if opt.shield not in TORCH_SHIELDS:
+        if policy_kind(p) != "learned":
+            raise EvalError(
+                f"--shield {opt.shield} evaluates the intention network at every search node: "
+                f"use --policy learned or checkpoint:PATH, not {p} (--policy lacam is LaCAM "
+                "with PIBT's distance order)"
+            )
+        if opt.engine == "torch":
+            raise EvalError(
+                f"--shield {opt.shield} evaluates the network at every search node, which "
+                "only the native engine does: use --engine native or auto"
+            )
+        native_weights(opt, required=True)
     if opt.engine not in ENGINES:
         raise EvalError(f"unknown --engine {opt.engine!r}; expected {' | '.join(ENGINES)}")
     if opt.engine == "native":
@@ -227,15 +243,23 @@ def native_weights(opt: RunOptions, required: bool = False) -> tuple[str, str | 
 
 def make_native(opt: RunOptions) -> Any:
     """A _core.NativePlanner for `opt`, or None where torch runs the policy."""
-    if opt.engine == "torch" or opt.shield != "none" or policy_kind(opt.policy) != "learned":
+    if opt.engine == "torch" or policy_kind(opt.policy) != "learned":
         return None
-    weights = native_weights(opt, required=opt.engine == "native")
+    required = opt.engine == "native" or opt.shield not in TORCH_SHIELDS
+    weights = native_weights(opt, required=required)
     if weights is None:
         return None
     from dpcn import _core
 
     try:
-        return _core.NativePlanner(weights[0], weights[1], opt.winner, opt.sample)
+        return _core.NativePlanner(
+            weights[0],
+            weights[1],
+            opt.winner,
+            opt.sample,
+            shield=opt.shield,
+            lacam_seconds=opt.lacam_seconds,
+        )
     except _core.DpcnError as e:
         raise EvalError(str(e)) from e
 
@@ -283,9 +307,10 @@ def make_planner(opt: RunOptions, env: Any) -> tuple[Any, Any]:
 
 
 class ShieldedPolicy:
-    """A policy behind the PIBT shield: its p_i order each agent's PIBT candidates (the
-    core's `shield.rs`), and the shield's collision-free joint move is what the env
-    executes (as one-hot intentions, through the same negotiation and metrics)."""
+    """A torch policy behind the PIBT shield (``--engine torch``; the native planner runs
+    its shields itself): its p_i order each agent's PIBT candidates (the core's
+    `shield.rs`), and the shield's collision-free joint move is what the env executes (as
+    one-hot intentions, through the same negotiation and metrics)."""
 
     def __init__(self, inner: Any, shield: str):
         self.inner, self.sample = inner, shield == "pibt-sample"

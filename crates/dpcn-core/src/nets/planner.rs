@@ -6,15 +6,23 @@
 //! Each agent's recurrent state (h, c, m) lives here, per env, and is zeroed whenever
 //! its env starts a new episode. Results are a function of (seed, episode) like every
 //! other rollout: the forward pass of an env depends only on that env.
+//!
+//! A shield (`shield.rs`, issue 15) may stand between p_i and the intentions: its
+//! collision-free joint move becomes one-hot p_i, so the negotiation that follows finds
+//! no conflict set and execution and metrics are the same code as for every planner.
 
 use std::sync::Mutex;
 
 use super::pnse::Member;
 use super::{softmax, IntentionNet, Pnse};
 use crate::error::{Error, Result};
+use crate::expert::one_hot;
 use crate::grid::NUM_ACTIONS;
+use crate::lacam::Budget;
 use crate::negotiate::WinnerRule;
 use crate::obs::VEC_LEN;
+use crate::rng::{Rng, Stream};
+use crate::shield::{LacamShield, RootNet, Shield, ShieldSearch};
 use crate::world::World;
 
 /// Where PNSE reads the normalized shortest-path distance in v_i.
@@ -34,6 +42,10 @@ struct EnvNet {
     probs: Vec<f32>,
     winners: Vec<u8>,
     done: bool,
+    lacam: LacamShield,
+    actions: Vec<u8>,
+    /// The episode's key of the LaCAM shield's streams.
+    key: u64,
 }
 
 pub struct NativePlanner {
@@ -43,6 +55,10 @@ pub struct NativePlanner {
     pub rule: WinnerRule,
     /// Sample intentions from p_i (true) or take the argmax.
     pub sample: bool,
+    /// Between p_i and the intentions (`Shield::None`: the paper's DPCN).
+    pub shield: Shield,
+    /// The LaCAM shield's budget per search.
+    pub lacam_budget: Budget,
     envs: Vec<Mutex<EnvNet>>,
 }
 
@@ -67,8 +83,17 @@ impl NativePlanner {
             pnse,
             rule,
             sample,
+            shield: Shield::None,
+            lacam_budget: Budget::default(),
             envs: Vec::new(),
         })
+    }
+
+    /// Every search of the LaCAM shield since the last call, env by env.
+    pub fn take_shield_log(&mut self) -> Vec<ShieldSearch> {
+        let envs = self.envs.iter_mut();
+        envs.flat_map(|s| std::mem::take(&mut s.get_mut().expect("no holder").lacam.log))
+            .collect()
     }
 
     /// One timestep of every active env; `dones[e]` is 1 where env e's episode ended
@@ -100,6 +125,7 @@ impl NativePlanner {
         let offsets = world.offsets.clone();
         let (net, pnse, rule, sample) =
             (&self.intention, self.pnse.as_ref(), self.rule, self.sample);
+        let (shield, budget) = (self.shield, self.lacam_budget);
         let states = &self.envs;
         let per = net.obs_len();
         let l = net.cfg.lstm;
@@ -121,6 +147,10 @@ impl NativePlanner {
                 s.vec = vec![0.0; n * VEC_LEN];
                 s.logits = vec![0.0; n * NUM_ACTIONS];
                 s.probs = vec![0.0; n * NUM_ACTIONS];
+                s.actions = vec![0; n];
+                s.lacam.reset();
+                s.lacam.budget = budget;
+                s.key = Rng::stream(seed, env.episode, Stream::Teacher).next_u64();
             }
             env.observe(cfg, &mut s.obs, &mut s.vec);
             net.forward(
@@ -139,6 +169,32 @@ impl NativePlanner {
                 .zip(s.probs.chunks_exact_mut(NUM_ACTIONS))
             {
                 softmax(lg, p);
+            }
+            let planned = shield == Shield::Lacam && {
+                let root = RootNet {
+                    h: &s.h,
+                    c: &s.c,
+                    msg: &s.msg,
+                    probs: &s.probs,
+                };
+                let mut rng = Rng::from_keys(&[s.key, env.t as u64]);
+                let ids = (env.index as u32, env.episode, env.t);
+                s.lacam.actions(
+                    net,
+                    &env.state,
+                    cfg.fov,
+                    root,
+                    ids,
+                    &mut rng,
+                    &mut s.actions,
+                )
+            };
+            if planned {
+                one_hot(&s.actions, &mut s.probs);
+            } else if shield != Shield::None {
+                // pibt, pibt-sample, and LaCAM's fallback steps (sampled, as the better
+                // of the two PIBT shields in docs/results.md).
+                env.shield_pibt_probs(&mut s.probs, shield != Shield::Pibt);
             }
             env.intend(cfg, &s.probs, sample, offsets[env.index])?;
             match pnse {

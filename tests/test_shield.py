@@ -1,0 +1,95 @@
+"""Shields of the native planner (issue 15): the intention network's p_i inside PIBT
+(`pibt`, `pibt-sample`) and inside LaCAM (`lacam`, complete), run by
+`_core.NativePlanner` and through `dpcn eval` / `dpcn solve`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dpcn import _core
+from dpcn.eval import EvalError
+from dpcn.eval.runner import SHIELDS, RunOptions, run_setting
+from dpcn.eval.suites import get_suite, select_settings
+from dpcn.solve import solve
+
+CORRIDOR = ["##.##", "....."]  # a corridor with one side pocket above its middle
+
+
+def corridor(starts):
+    blocked = np.array([[c == "#" for c in row] for row in CORRIDOR], bool)
+    return _core.Instance.from_arrays(blocked, starts, starts[::-1])
+
+
+def test_the_shield_list_is_the_cores():
+    assert SHIELDS == tuple(_core.SHIELDS) == ("none", "pibt", "pibt-sample", "lacam")
+    assert set(_core.SHIELD_HELP) == set(SHIELDS)
+    from dpcn.checkpoints import INTENTION
+
+    weights = str(Path(INTENTION).with_suffix(".safetensors"))
+    with pytest.raises(_core.ConfigError, match="shield"):
+        _core.NativePlanner(weights, shield="cbs")
+    with pytest.raises(_core.ConfigError, match="lacam_seconds"):
+        _core.NativePlanner(weights, shield="lacam", lacam_seconds=-1.0)
+    assert _core.NativePlanner(weights, winner="max-id", shield="lacam").shield == "lacam"
+
+
+@pytest.mark.parametrize("shield", ["pibt", "pibt-sample", "lacam"])
+@pytest.mark.parametrize("starts", [[[1, 1], [1, 2]], [[1, 0], [1, 4]]])
+def test_shields_swap_two_agents_through_the_side_pocket(shield, starts):
+    """Two agents on each other's goals (adjacent, then at both ends of the corridor):
+    one must wait in the pocket. (Pure DPCN solves both too, in 4 and 9 steps, with the
+    shipped network: see docs/results.md.)"""
+    inst = corridor(starts)
+    res = solve(inst, "learned", "max-id", max_steps=64, seed=1, shield=shield)
+    assert res.solved, (shield, res.el)
+    inst.validate_solution(res.paths)  # the core's checker: no collision, goals reached
+
+
+@pytest.mark.parametrize("shield", ["pibt", "pibt-sample", "lacam"])
+def test_shields_never_collide_and_do_not_depend_on_threads(shield):
+    """Seeded random ablation instances (40x40, 30% obstacles): no executed collision, no
+    conflict set, and the same episodes at 1 and 2 threads."""
+    setting = select_settings(get_suite("ablation"), ["32a_40x40_d30"], 4)[0]
+    recs = []
+    for threads in (1, 2):
+        opt = RunOptions(
+            suite="ablation",
+            policy="learned",
+            winner="max-id",
+            shield=shield,
+            envs=2,
+            threads=threads,
+            lacam_seconds=0,  # node budget only: a time budget could differ by threads
+        )
+        rec = run_setting(setting, opt)
+        assert rec["collisions"] == 0
+        assert all(r["conflict_sets"] == 0 for r in rec["per_instance"])
+        recs.append([(r["solved"], r["steps"], r["moves"]) for r in rec["per_instance"]])
+    assert recs[0] == recs[1]
+    if shield == "lacam":
+        assert all(s for s, _, _ in recs[0])
+
+
+def test_native_and_torch_pibt_shields_play_the_same_episodes():
+    setting = select_settings(get_suite("ablation"), ["32a_40x40_d30"], 3)[0]
+    out = {}
+    for engine in ("native", "torch"):
+        opt = RunOptions(
+            suite="ablation", policy="learned", winner="max-id", shield="pibt", engine=engine
+        )
+        rec = run_setting(setting, opt)
+        out[engine] = [(r["solved"], r["steps"], r["moves"]) for r in rec["per_instance"]]
+    assert out["native"] == out["torch"]
+
+
+def test_lacam_shield_needs_the_native_engine_and_the_network():
+    setting = select_settings(get_suite("ablation"), ["32a_40x40_d30"], 1)[0]
+    with pytest.raises(EvalError, match="native engine"):
+        run_setting(
+            setting, RunOptions(suite="ablation", policy="learned", shield="lacam", engine="torch")
+        )
+    with pytest.raises(EvalError, match="--policy learned"):
+        run_setting(setting, RunOptions(suite="ablation", policy="greedy", shield="lacam"))
