@@ -464,6 +464,11 @@ class NativePlanner:
         """
     @property
     def shield(self) -> str: ...
+    def take_shield_log(self) -> dict[str, Any]:
+        """Every search of the LaCAM shield since the last call, as columns: env, episode,
+        t, solved, net_solved (the network-ranked search found a plan), net_chosen (the env
+        follows it, not classical LaCAM's), seconds, nodes (both searches), net_nodes,
+        makespan."""
     def step(self, world: World, dones: npt.NDArray[np.uint8]) -> None:
         """One timestep of every env of ``world``; ``dones`` u8 [E] written."""
 

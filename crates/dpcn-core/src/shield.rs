@@ -12,10 +12,10 @@
 //! own configuration (observations written by the core's observation code from the
 //! node's positions, the LSTM state and messages carried from the parent node), so the
 //! search's first successors are the policy's choices. The network's state costs memory
-//! per node, so that search is bounded by [`NET_NODE_FLOATS`] floats' worth of nodes; if
-//! it finds no plan, classical LaCAM (PIBT's distance order) searches again from the same
-//! configuration with the rest of the budget, which keeps the shield complete and its
-//! memory bounded.
+//! per node, so that search is bounded by [`NET_NODE_FLOATS`] floats' worth of nodes;
+//! classical LaCAM (PIBT's distance order) then searches from the same configuration with
+//! the rest of the budget and the env follows the better of the two plans, which keeps
+//! the shield complete, its memory bounded and its plans no worse than LaCAM's.
 
 use crate::dist::DistTable;
 use crate::error::{Error, Result};
@@ -322,13 +322,28 @@ impl NodeRanker for NetRanker<'_> {
 #[derive(Debug, Clone, Default)]
 pub struct LacamShield {
     pub budget: Budget,
+    /// The network-ranked search and classical LaCAM's; the env follows the better plan.
     lacam: Lacam,
+    classic: Lacam,
+    use_net: bool,
     nets: NodeNets,
     has_plan: bool,
     cursor: usize,
     retry_at: u32,
     /// Every search since the last `take_shield_log`.
     pub log: Vec<ShieldSearch>,
+}
+
+/// (makespan, moves) of a search's last plan.
+fn plan_cost(l: &Lacam) -> (usize, usize) {
+    let steps = l.plan_steps();
+    let moves = (1..steps)
+        .map(|t| {
+            let (a, b) = (l.plan_config(t - 1), l.plan_config(t));
+            a.iter().zip(b).filter(|(x, y)| x != y).count()
+        })
+        .sum();
+    (steps, moves)
 }
 
 /// One search of the LaCAM shield.
@@ -343,6 +358,8 @@ pub struct ShieldSearch {
     /// the plan (false: classical LaCAM's second search did, or nothing did).
     pub net_nodes: usize,
     pub net_solved: bool,
+    /// The env follows the network-ranked search's plan (false: classical LaCAM's).
+    pub net_chosen: bool,
     /// Timesteps of the plan found (0 unless solved).
     pub makespan: u32,
 }
@@ -355,10 +372,18 @@ impl LacamShield {
         self.retry_at = 0;
     }
 
+    fn plan(&self) -> &Lacam {
+        if self.use_net {
+            &self.lacam
+        } else {
+            &self.classic
+        }
+    }
+
     fn on_plan(&self, pos: &[Cell]) -> bool {
         self.has_plan
-            && self.cursor + 1 < self.lacam.plan_steps()
-            && self.lacam.plan_config(self.cursor) == pos
+            && self.cursor + 1 < self.plan().plan_steps()
+            && self.plan().plan_config(self.cursor) == pos
     }
 
     /// The shield's joint move from `state` at timestep `t` into `actions`; false when
@@ -398,10 +423,13 @@ impl LacamShield {
                 root,
                 nn: &mut self.nets,
             };
-            // The network ranks every node of a first search bounded by its memory; if
-            // that finds no plan, classical LaCAM (distance order) searches again from the
-            // same configuration with what is left of the budget, so the shield is
-            // complete and never slower than LaCAM by more than the first search.
+            // The network ranks every node of a first search bounded by its memory. Then
+            // classical LaCAM (distance order) searches from the same configuration with
+            // what is left of the budget (at most 10x the nodes of the network's search,
+            // 10,000 at least, once that one found a plan), and the env follows the
+            // better plan: shorter, then fewer moves, the network's on a tie. So the
+            // shield is complete, and its plans are never worse than LaCAM's from the
+            // same configuration; the log says which search each plan came from.
             let first = Budget {
                 max_nodes: match self.budget.max_nodes {
                     0 => max_slots,
@@ -410,38 +438,58 @@ impl LacamShield {
                 max_seconds: self.budget.max_seconds,
             };
             let (grid, dist) = (&state.grid, &state.dist);
-            let mut outcome =
-                self.lacam
-                    .solve_with(grid, dist, pos, goals, rng, first, &mut ranker);
-            let rest = Budget {
+            let net = self
+                .lacam
+                .solve_with(grid, dist, pos, goals, rng, first, &mut ranker);
+            let net_ok = net.status == Status::Solved;
+            let mut rest = Budget {
                 max_nodes: match self.budget.max_nodes {
                     0 => 0,
-                    b => b.saturating_sub(outcome.nodes).max(1),
+                    b => b.saturating_sub(net.nodes).max(1),
                 },
                 max_seconds: if self.budget.max_seconds > 0.0 {
-                    (self.budget.max_seconds - outcome.seconds).max(1e-3)
+                    (self.budget.max_seconds - net.seconds).max(1e-3)
                 } else {
                     0.0
                 },
             };
-            let net_status = outcome.status;
-            if net_status == Status::BudgetExceeded {
-                let second = self.lacam.solve(grid, dist, pos, goals, rng, rest);
-                outcome = Outcome {
-                    status: second.status,
-                    nodes: outcome.nodes + second.nodes,
-                    generated: outcome.generated + second.generated,
-                    seconds: outcome.seconds + second.seconds,
+            if net_ok {
+                let cap = (10 * net.nodes).max(10_000);
+                rest.max_nodes = match rest.max_nodes {
+                    0 => cap,
+                    b => b.min(cap),
                 };
             }
+            let classic = self.classic.solve(grid, dist, pos, goals, rng, rest);
+            let classic_ok = classic.status == Status::Solved;
+            self.use_net =
+                net_ok && (!classic_ok || (plan_cost(&self.lacam) <= plan_cost(&self.classic)));
+            let status = if net_ok || classic_ok {
+                Status::Solved
+            } else if net.status == Status::Unsolvable || classic.status == Status::Unsolvable {
+                Status::Unsolvable
+            } else {
+                Status::BudgetExceeded
+            };
+            let outcome = Outcome {
+                status,
+                nodes: net.nodes + classic.nodes,
+                generated: net.generated + classic.generated,
+                seconds: net.seconds + classic.seconds,
+            };
             self.log.push(ShieldSearch {
                 env,
                 episode,
                 t,
                 outcome,
                 net_nodes: self.nets.slots,
-                net_solved: net_status == Status::Solved,
-                makespan: self.lacam.plan_steps().saturating_sub(1) as u32,
+                net_solved: net_ok,
+                net_chosen: net_ok && self.use_net,
+                makespan: if status == Status::Solved {
+                    self.plan().plan_steps().saturating_sub(1) as u32
+                } else {
+                    0
+                },
             });
             self.has_plan = outcome.status == Status::Solved;
             self.cursor = 0;
@@ -450,7 +498,7 @@ impl LacamShield {
                 return false;
             }
         }
-        let next = self.lacam.plan_config(self.cursor + 1);
+        let next = self.plan().plan_config(self.cursor + 1);
         for i in 0..pos.len() {
             actions[i] = action_between(&state.grid, pos[i], next[i]);
         }

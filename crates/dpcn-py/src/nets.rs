@@ -5,13 +5,15 @@
 //! S = conflict sets, E = envs of the world.
 
 use dpcn_core::grid::NUM_ACTIONS;
-use dpcn_core::lacam::Budget;
+use dpcn_core::lacam::{Budget, Status};
 use dpcn_core::negotiate::{SetKind, WinnerRule, MAX_SET};
 use dpcn_core::nets::pnse::Member;
 use dpcn_core::nets::{IntentionNet, NativePlanner, Pnse};
 use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
 use dpcn_core::shield::Shield;
+use numpy::IntoPyArray;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::buffers::Buffers;
 use crate::error::{config_error, run, to_py};
@@ -232,6 +234,29 @@ impl PyNativePlanner {
     #[getter]
     fn shield(&self) -> &'static str {
         self.inner.shield.name()
+    }
+
+    /// Every search of the LaCAM shield since the last call, as columns.
+    fn take_shield_log<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let log = self.inner.take_shield_log();
+        let d = PyDict::new(py);
+        macro_rules! col {
+            ($name:literal, $t:ty, $f:expr) => {
+                let v: Vec<$t> = log.iter().map($f).collect();
+                d.set_item($name, v.into_pyarray(py))?;
+            };
+        }
+        col!("env", i32, |p| p.env as i32);
+        col!("episode", i64, |p| p.episode as i64);
+        col!("t", i32, |p| p.t as i32);
+        col!("solved", bool, |p| p.outcome.status == Status::Solved);
+        col!("net_solved", bool, |p| p.net_solved);
+        col!("net_chosen", bool, |p| p.net_chosen);
+        col!("seconds", f64, |p| p.outcome.seconds);
+        col!("nodes", i64, |p| p.outcome.nodes as i64);
+        col!("net_nodes", i64, |p| p.net_nodes as i64);
+        col!("makespan", i32, |p| p.makespan as i32);
+        Ok(d)
     }
 
     /// One timestep of every env of `world`; `dones` u8 [E] is written.

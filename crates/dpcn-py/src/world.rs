@@ -179,7 +179,11 @@ impl PyWorld {
         if kind != "pibt" {
             return Err(to_py(
                 py,
-                dpcn_core::Error::config("shield", kind, "expected pibt (lacam: not yet bound)"),
+                dpcn_core::Error::config(
+                    "shield",
+                    kind,
+                    "expected pibt (the lacam shield runs inside NativePlanner)",
+                ),
             ));
         }
         let probs = Buffers::new().output::<f32>(probs, "probs", &[self.a(), NUM_ACTIONS])?;

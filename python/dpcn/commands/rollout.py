@@ -24,7 +24,14 @@ import sys
 import time
 from typing import Any
 
-from dpcn._core import FIXED_WINNER_RULES, MODE_HELP, MODES, SUMMARY_FIELDS, WINNER_HELP
+from dpcn._core import (
+    FIXED_WINNER_RULES,
+    MODE_HELP,
+    MODES,
+    SHIELDS,
+    SUMMARY_FIELDS,
+    WINNER_HELP,
+)
 from dpcn.env import DPCNEnv, EnvConfig
 from dpcn.eval.metrics import summarize
 
@@ -67,6 +74,16 @@ def add_parser(subparsers: Any) -> None:
         choices=["greedy", "lacam"],
         help="intention policy: greedy, or lacam (the core's complete planner as teacher)",
     )
+    p.add_argument(
+        "--shield",
+        default="none",
+        choices=SHIELDS,
+        help="none: the policy's p_i go to the negotiation (default); pibt / pibt-sample: "
+        "PIBT whose candidate moves are ordered by those p_i, sorted or sampled without "
+        "replacement (collision-free, issue 15); lacam needs the intention network: use "
+        "`dpcn eval`/`dpcn solve --shield lacam` or `dpcn-rollout --policy checkpoint:FILE "
+        "--shield lacam`",
+    )
     p.add_argument("--eps", type=float, default=0.05, help="greedy's share of random actions")
     p.add_argument(
         "--winner",
@@ -107,6 +124,15 @@ def run(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
+    if args.shield == "lacam":
+        print(
+            "error: --shield lacam evaluates the intention network at every search node; "
+            "dpcn rollout runs built-in policies only: use `dpcn eval --shield lacam`, "
+            "`dpcn solve --shield lacam` or `dpcn-rollout --policy checkpoint:FILE "
+            "--shield lacam`",
+            file=sys.stderr,
+        )
+        return 2
     episodes = args.episodes if args.episodes is not None else 2 * args.envs
     cfg = EnvConfig(
         map=args.map,
@@ -146,10 +172,9 @@ def run(args: argparse.Namespace) -> int:
         task = progress.add_task("episodes", total=episodes)
         while env.active.any():
             t1 = time.perf_counter()
-            if args.policy == "lacam":
-                env.teacher_probs("lacam")
-            else:
-                env.greedy_probs()
+            probs = env.teacher_probs("lacam") if args.policy == "lacam" else env.greedy_probs()
+            if args.shield != "none":
+                env._world.shield_probs("pibt", probs, args.shield == "pibt-sample")
             if args.fused:
                 _, _, _, _, info = env.step_fused(rule=args.winner, sample=sample)
             else:
@@ -182,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
         "mode": args.mode,
         "winner": args.winner,
         "policy": args.policy,
+        "shield": args.shield,
         "max_steps": env.max_steps,
         "fov": args.fov,
         "seed": args.seed,

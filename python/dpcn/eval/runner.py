@@ -514,8 +514,13 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
         per_instance.append(rec)
     rec = setting_record(setting, per_instance, played.total_wall, envs, seed)
     if opt.policy == "lacam":
-        add_lacam_fields(env, per_instance)
+        add_lacam_fields(env._world.take_teacher_log(), per_instance)
         rec.update(lacam_summary(per_instance))
+    elif opt.shield == "lacam" and isinstance(policy, NativeRun):
+        add_lacam_fields(policy.planner.take_shield_log(), per_instance)
+        rec.update(lacam_summary(per_instance))
+        plans = sum(r["plans"] for r in per_instance)
+        rec["net_plan_share"] = sum(r["net_plans"] for r in per_instance) / max(plans, 1)
     rec["threads_used"] = int(env.threads)
     return rec
 
@@ -538,18 +543,24 @@ def instance_record(played: Played, g: int, instance: Any) -> dict[str, Any]:
     return rec
 
 
-def add_lacam_fields(env: Any, per_instance: list[dict[str, Any]]) -> None:
-    """Per instance: the time of LaCAM's first plan (from the starts) `first_solution_s`,
-    whether it solved the instance, and `plans` (LaCAM calls)."""
-    log = env._world.take_teacher_log()
+def add_lacam_fields(log: dict[str, Any], per_instance: list[dict[str, Any]]) -> None:
+    """Per instance, from a LaCAM log (the teacher's or the LaCAM shield's): the time of
+    LaCAM's first plan (from the starts) `first_solution_s`, whether it solved the
+    instance, `plans` (LaCAM calls) and, for the shield, `net_plans` (plans followed
+    that came from the network-ranked search rather than classical LaCAM's)."""
+    shield = "net_chosen" in log
     for r in per_instance:
         r["plans"] = 0
+        if shield:
+            r["net_plans"] = 0
     for k in range(len(log["episode"])):
         g = int(log["episode"][k])
         if g >= len(per_instance):
             continue
         r = per_instance[g]
         r["plans"] += 1
+        if shield:
+            r["net_plans"] += int(log["net_chosen"][k])
         if int(log["t"][k]) == 0:
             r["first_solution_s"] = float(log["seconds"][k])
             r["first_solved"] = bool(log["solved"][k])

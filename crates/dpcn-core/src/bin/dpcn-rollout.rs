@@ -18,6 +18,7 @@ use dpcn_core::negotiate::{Mode, WinnerRule, DEFAULT_MAX_ROUNDS};
 use dpcn_core::nets::{IntentionNet, NativePlanner, Pnse};
 use dpcn_core::policy::DEFAULT_GREEDY_EPS;
 use dpcn_core::rollout::{peak_rss_mb, run, run_native, RolloutOptions};
+use dpcn_core::shield::Shield;
 use dpcn_core::world::{default_max_steps, BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
 
@@ -64,6 +65,10 @@ struct Args {
     /// PNSE weights (.safetensors) for --winner pnse with a checkpoint
     #[arg(long, value_name = "FILE")]
     pnse: Option<String>,
+    /// Between the intention network's p_i and the intentions (needs --policy
+    /// checkpoint:FILE; issue 15). The LaCAM shield's budget is --lacam-nodes/--lacam-seconds
+    #[arg(long, value_name = "SHIELD", default_value = "none", value_parser = shields())]
+    shield: Shield,
     /// LaCAM node budget per plan, 0 = none
     #[arg(long, value_name = "N", default_value_t = Budget::default().max_nodes)]
     lacam_nodes: usize,
@@ -120,6 +125,10 @@ fn winner_rules() -> impl TypedValueParser<Value = WinnerRule> {
     )
 }
 
+fn shields() -> impl TypedValueParser<Value = Shield> {
+    core_list(&Shield::ALL, |s| s.name(), |s| s.help(), Shield::parse)
+}
+
 fn modes() -> impl TypedValueParser<Value = Mode> {
     core_list(&Mode::ALL, |m| m.name(), |m| m.help(), Mode::parse)
 }
@@ -140,6 +149,13 @@ impl Args {
                 "--winner",
                 "pnse",
                 "PNSE reads the intention network's hidden states: use --policy checkpoint:FILE.safetensors --pnse FILE, or max-id, hr or random",
+            ));
+        }
+        if !native && self.shield != Shield::None {
+            return Err(Error::config(
+                "--shield",
+                self.shield.name(),
+                "a shield orders the intention network's p_i: use --policy checkpoint:FILE.safetensors (or `dpcn rollout --shield pibt` around the greedy policy)",
             ));
         }
         if self.envs == 0 {
@@ -208,6 +224,7 @@ struct Report<'a> {
     mode: &'static str,
     winner: &'static str,
     policy: &'a str,
+    shield: &'static str,
     max_steps: u32,
     fov: usize,
     seed: u64,
@@ -352,6 +369,11 @@ fn main_inner(a: &Args) -> Result<()> {
             _ => None,
         };
         let mut planner = NativePlanner::new(net, pnse, winner, sample)?;
+        planner.shield = a.shield;
+        planner.lacam_budget = Budget {
+            max_nodes: a.lacam_nodes,
+            max_seconds: a.lacam_seconds,
+        };
         (
             run_native(&mut world, &mut planner, a.seed, episodes)?,
             None,
@@ -384,10 +406,11 @@ fn main_inner(a: &Args) -> Result<()> {
         world.threads()
     );
     println!(
-        "  mode {}  winner {}  policy {}  max_steps {}  fov {}  observe {}",
+        "  mode {}  winner {}  policy {}  shield {}  max_steps {}  fov {}  observe {}",
         mode.name(),
         winner.name(),
         a.policy,
+        a.shield.name(),
         cfg.max_steps,
         cfg.fov,
         observe
@@ -440,6 +463,7 @@ fn main_inner(a: &Args) -> Result<()> {
             mode: mode.name(),
             winner: winner.name(),
             policy: &a.policy,
+            shield: a.shield.name(),
             max_steps: cfg.max_steps,
             fov: cfg.fov,
             seed: a.seed,
