@@ -33,13 +33,25 @@ def per_step(shield: str, args: argparse.Namespace, seed: int) -> float:
     weights = str(Path(INTENTION).with_suffix(".safetensors"))
     pnse = str(Path(PNSE).with_suffix(".safetensors"))
     planner = _core.NativePlanner(weights, pnse, "pnse", True, shield=shield)
-    steps, total = 0, 0.0
+    steps, total, shield_call = 0, 0.0, 0.0
     while env.active.any() and steps < args.steps:
         t0 = time.perf_counter()
         env.step_native(planner, observe=False)
         total += time.perf_counter() - t0
         steps += 1
+        if shield == "none":
+            # The PIBT shield's own work at this configuration (greedy p_i in place of
+            # the network's, sampled order): the planning cost the shield adds.
+            probs = env.greedy_probs()
+            t1 = time.perf_counter()
+            env._world.shield_probs("pibt", probs, True)
+            shield_call += time.perf_counter() - t1
+    if shield == "none":
+        PIBT_CALL.append(shield_call / max(steps, 1))
     return total / max(steps, 1)
+
+
+PIBT_CALL: list[float] = []
 
 
 def main() -> None:
@@ -64,6 +76,7 @@ def main() -> None:
         "config": vars(args),
         "ms_per_step": {s: 1e3 * m for s, m in med.items()},
         "ratio_to_none": {s: m / med["none"] for s, m in med.items()} if "none" in med else {},
+        "pibt_shield_call_ms": 1e3 * statistics.median(PIBT_CALL) if PIBT_CALL else None,
     }
     if args.json:
         print(json.dumps(out))
@@ -71,6 +84,8 @@ def main() -> None:
         for s in shields:
             ratio = out["ratio_to_none"].get(s, float("nan"))
             print(f"{s:12s} {1e3 * med[s]:8.2f} ms/step  x{ratio:.3f}")
+        if PIBT_CALL:
+            print(f"the PIBT shield call alone: {out['pibt_shield_call_ms']:.4f} ms/step")
 
 
 if __name__ == "__main__":

@@ -423,44 +423,34 @@ impl LacamShield {
                 root,
                 nn: &mut self.nets,
             };
-            // The network ranks every node of a first search bounded by its memory. Then
-            // classical LaCAM (distance order) searches from the same configuration with
-            // what is left of the budget (at most 10x the nodes of the network's search,
-            // 10,000 at least, once that one found a plan), and the env follows the
-            // better plan: shorter, then fewer moves, the network's on a tie. So the
-            // shield is complete, and its plans are never worse than LaCAM's from the
-            // same configuration; the log says which search each plan came from.
-            let first = Budget {
+            // Classical LaCAM (distance order) first, with half of the time budget (it
+            // takes milliseconds unless the instance is hard), then the search whose
+            // every node the network ranks, bounded by its memory and the rest of the
+            // budget; the env follows the better plan: shorter, then fewer moves, the
+            // network's on a tie. So the shield is complete, finds a plan wherever
+            // LaCAM does within half its budget, and its plans are never worse than
+            // LaCAM's from the same configuration; the log says whose plan it follows.
+            let (grid, dist) = (&state.grid, &state.dist);
+            let half = Budget {
+                max_nodes: self.budget.max_nodes,
+                max_seconds: self.budget.max_seconds / 2.0,
+            };
+            let classic = self.classic.solve(grid, dist, pos, goals, rng, half);
+            let second = Budget {
                 max_nodes: match self.budget.max_nodes {
                     0 => max_slots,
                     b => b.min(max_slots),
                 },
-                max_seconds: self.budget.max_seconds,
-            };
-            let (grid, dist) = (&state.grid, &state.dist);
-            let net = self
-                .lacam
-                .solve_with(grid, dist, pos, goals, rng, first, &mut ranker);
-            let net_ok = net.status == Status::Solved;
-            let mut rest = Budget {
-                max_nodes: match self.budget.max_nodes {
-                    0 => 0,
-                    b => b.saturating_sub(net.nodes).max(1),
-                },
                 max_seconds: if self.budget.max_seconds > 0.0 {
-                    (self.budget.max_seconds - net.seconds).max(1e-3)
+                    (self.budget.max_seconds - classic.seconds).max(1e-3)
                 } else {
                     0.0
                 },
             };
-            if net_ok {
-                let cap = (10 * net.nodes).max(10_000);
-                rest.max_nodes = match rest.max_nodes {
-                    0 => cap,
-                    b => b.min(cap),
-                };
-            }
-            let classic = self.classic.solve(grid, dist, pos, goals, rng, rest);
+            let net = self
+                .lacam
+                .solve_with(grid, dist, pos, goals, rng, second, &mut ranker);
+            let net_ok = net.status == Status::Solved;
             let classic_ok = classic.status == Status::Solved;
             self.use_net =
                 net_ok && (!classic_ok || (plan_cost(&self.lacam) <= plan_cost(&self.classic)));
