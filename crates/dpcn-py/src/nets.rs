@@ -5,12 +5,16 @@
 //! S = conflict sets, E = envs of the world.
 
 use dpcn_core::grid::NUM_ACTIONS;
+use dpcn_core::lacam::{Budget, Status};
 use dpcn_core::negotiate::{SetKind, WinnerRule, MAX_SET};
 use dpcn_core::nets::intention::WorldIo;
 use dpcn_core::nets::pnse::{Member, PnseScratch};
 use dpcn_core::nets::{IntentionNet, IntentionScratch, NativePlanner, Pnse, Weights};
 use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
+use dpcn_core::shield::Shield;
+use numpy::IntoPyArray;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::buffers::Buffers;
 use crate::error::{config_error, run, to_py};
@@ -264,17 +268,30 @@ pub struct PyNativePlanner {
 #[pymethods]
 impl PyNativePlanner {
     /// `pnse`: a PNSE `.safetensors` file for `winner="pnse"`; other winners are the
-    /// fixed rules. `sample`: sample intentions from p_i (False: argmax).
+    /// fixed rules. `sample`: sample intentions from p_i (False: argmax). `shield`: one
+    /// of `SHIELDS`; `lacam_seconds`, `lacam_nodes`: the LaCAM shield's budget per
+    /// search (0: no limit).
     #[new]
-    #[pyo3(signature = (intention, pnse=None, winner="pnse", sample=true))]
+    #[pyo3(signature = (intention, pnse=None, winner="pnse", sample=true, shield="none", lacam_seconds=30.0, lacam_nodes=1_000_000))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         intention: &str,
         pnse: Option<&str>,
         winner: &str,
         sample: bool,
+        shield: &str,
+        lacam_seconds: f64,
+        lacam_nodes: usize,
     ) -> PyResult<Self> {
         let rule = WinnerRule::parse(winner).map_err(|e| to_py(py, e))?;
+        let shield = Shield::parse(shield).map_err(|e| to_py(py, e))?;
+        if !(lacam_seconds.is_finite() && lacam_seconds >= 0.0) {
+            return Err(config_error(
+                py,
+                format!("lacam_seconds = {lacam_seconds}: expected a number >= 0"),
+            ));
+        }
         let inner = run(py, || {
             let net = IntentionNet::read(intention)?;
             let p = match (rule, pnse) {
@@ -285,9 +302,43 @@ impl PyNativePlanner {
                 }
                 _ => None,
             };
-            NativePlanner::new(net, p, rule, sample)
+            let mut planner = NativePlanner::new(net, p, rule, sample)?;
+            planner.shield = shield;
+            planner.lacam_budget = Budget {
+                max_nodes: lacam_nodes,
+                max_seconds: lacam_seconds,
+            };
+            Ok(planner)
         })?;
         Ok(PyNativePlanner { inner })
+    }
+
+    #[getter]
+    fn shield(&self) -> &'static str {
+        self.inner.shield.name()
+    }
+
+    /// Every search of the LaCAM shield since the last call, as columns.
+    fn take_shield_log<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let log = self.inner.take_shield_log();
+        let d = PyDict::new(py);
+        macro_rules! col {
+            ($name:literal, $t:ty, $f:expr) => {
+                let v: Vec<$t> = log.iter().map($f).collect();
+                d.set_item($name, v.into_pyarray(py))?;
+            };
+        }
+        col!("env", i32, |p| p.env as i32);
+        col!("episode", i64, |p| p.episode as i64);
+        col!("t", i32, |p| p.t as i32);
+        col!("solved", bool, |p| p.outcome.status == Status::Solved);
+        col!("net_solved", bool, |p| p.net_solved);
+        col!("net_chosen", bool, |p| p.net_chosen);
+        col!("seconds", f64, |p| p.outcome.seconds);
+        col!("nodes", i64, |p| p.outcome.nodes as i64);
+        col!("net_nodes", i64, |p| p.net_nodes as i64);
+        col!("makespan", i32, |p| p.makespan as i32);
+        Ok(d)
     }
 
     /// One timestep of every env of `world`; `dones` u8 [E] is written.
