@@ -42,7 +42,10 @@ def dpcn(*args: str, **kw) -> subprocess.Popen:
 # sent on the first progress line always lands inside the second setting, however busy
 # the machine (without it, a fast machine could finish all three first).
 SLOW_AFTER_FIRST = """
-import sys, time
+import signal, sys, time
+# A test run started in the background of a non-interactive shell inherits SIGINT as
+# ignored; the CLI under test must see Ctrl-C as a user's terminal delivers it.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import dpcn.eval.runner as runner
 from dpcn.cli import main
 real, calls = runner.run_setting, []
