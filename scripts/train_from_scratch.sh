@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# The shipped planner's recipe from nothing, on this machine's 2 cores (docs/training.md):
+#   1. behaviour cloning of the core's PIBT expert          30 min
+#   2. DAgger with PIBT labels                               12 min
+#   3. run 5: LaCAM imitation, teacher-driven 70% / DAgger 30%, paper worlds at the
+#      evaluation densities plus mixed training maps, teams 32-128       110 min
+#   4. PNSE: 50 updates of supervised warm start from LaCAM's winners  ~8 min
+# About 2 h 40 min in all. Usage:
+#   bash scripts/train_from_scratch.sh [OUT_DIR]      (default runs/scratch)
+# SCALE=0.02 shrinks every time budget (a smoke test of the chain in a few minutes).
+# The result: OUT_DIR/intention.pt and OUT_DIR/pnse.pt, with their .safetensors; to use
+# them: dpcn eval --policy checkpoint:OUT_DIR/intention.pt --pnse OUT_DIR/pnse.pt
+set -euo pipefail
+OUT=${1:-runs/scratch}
+SCALE=${SCALE:-1}
+DPCN=${DPCN:-dpcn}
+mins() { python3 -c "print(max(0.05, $1 * $SCALE))"; }
+mkdir -p "$OUT"
+
+$DPCN train intention --imitation-share 1.0 --time-limit-min "$(mins 30)" \
+    --total-agent-steps 100000000 --out "$OUT/bc" --seed 1 --checkpoint-every 25
+$DPCN train intention --init "$OUT/bc/final.pt" --imitation-share 1.0 \
+    --imitation-drive policy --learning-rate 5e-4 --time-limit-min "$(mins 12)" \
+    --total-agent-steps 100000000 --out "$OUT/dagger" --seed 2 --checkpoint-every 20
+$DPCN train intention --init "$OUT/dagger/final.pt" \
+    --imitation-share 1.0 --imitation-drive mixed --dagger-share 0.3 --teacher lacam \
+    --teacher-nodes 2000 --map-mix random:40x40:0.3,random:40x40:0.15,training-mixed \
+    --agent-ladder 32,64,128 --envs 18 --learning-rate 3e-4 --time-limit-min "$(mins 110)" \
+    --total-agent-steps 10000000000 --out "$OUT/lacam" --seed 11 --checkpoint-every 20
+cp "$OUT/lacam/final.pt" "$OUT/intention.pt"
+$DPCN train pnse --intention "$OUT/intention.pt" --map random:40x40:0.3 --agents 64 --envs 8 \
+    --warm-start-updates 50 --total-updates 50 --teacher lacam --teacher-nodes 2000 \
+    --time-limit-min "$(mins 10)" --seed 13 --out "$OUT/pnse" --checkpoint-every 25
+cp "$OUT/pnse/final.pt" "$OUT/pnse.pt"
+$DPCN export-weights "$OUT/intention.pt" "$OUT/intention.safetensors"
+$DPCN export-weights "$OUT/pnse.pt" "$OUT/pnse.safetensors"
+echo "done: $OUT/intention.pt $OUT/pnse.pt"
