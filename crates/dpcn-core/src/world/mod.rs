@@ -19,13 +19,14 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use crate::error::{ensure_len, Error, Result};
-use crate::grid::NUM_ACTIONS;
+use crate::grid::{Cell, NUM_ACTIONS};
 use crate::instance::InstanceSource;
 use crate::lacam::Budget;
 use crate::metrics::EpisodeRecord;
 use crate::negotiate::{Mode, Phase, WinnerRule, DEFAULT_MAX_ROUNDS, MAX_SET};
 use crate::obs::{obs_len, VEC_LEN};
 use crate::policy::DEFAULT_GREEDY_EPS;
+use crate::state::State;
 use crate::teacher::{PlanLog, TeacherKind};
 use par::{for_each as for_each_env, SharedMut};
 
@@ -771,24 +772,25 @@ impl World {
 
     /// Positions (row, col) of every agent, flattened.
     pub fn positions(&self, out: &mut [i32]) -> Result<()> {
-        self.check_agent_buf("positions", out.len(), 2)?;
-        for env in &self.envs {
-            let a = self.offsets[env.index];
-            for (i, &p) in env.state.pos.iter().enumerate() {
-                let (r, c) = env.state.grid.row_col(p);
-                out[(a + i) * 2] = r as i32;
-                out[(a + i) * 2 + 1] = c as i32;
-            }
-        }
-        Ok(())
+        self.write_row_cols("positions", out, |st| &st.pos)
     }
 
     /// Goals (row, col) of every agent, flattened.
     pub fn goal_cells(&self, out: &mut [i32]) -> Result<()> {
-        self.check_agent_buf("goals", out.len(), 2)?;
+        self.write_row_cols("goals", out, |st| &st.goals)
+    }
+
+    /// (row, col) of one cell per agent, `cells` picking which from each env's state.
+    fn write_row_cols(
+        &self,
+        name: &str,
+        out: &mut [i32],
+        cells: impl Fn(&State) -> &[Cell],
+    ) -> Result<()> {
+        self.check_agent_buf(name, out.len(), 2)?;
         for env in &self.envs {
             let a = self.offsets[env.index];
-            for (i, &p) in env.state.goals.iter().enumerate() {
+            for (i, &p) in cells(&env.state).iter().enumerate() {
                 let (r, c) = env.state.grid.row_col(p);
                 out[(a + i) * 2] = r as i32;
                 out[(a + i) * 2 + 1] = c as i32;
