@@ -62,14 +62,118 @@ pub fn sort_by_key(cells: &mut [Cell; NUM_ACTIONS], key: &mut [u64; NUM_ACTIONS]
 /// PIBT as a configuration generator: from positions `pos`, choose every agent's next
 /// cell with no vertex or swap conflict. Scratch is reused; `begin`/`end` bracket one
 /// generation so nothing is allocated per call once sizes are reached.
+///
+/// With the swap operation ([`PibtCore::run_with_swap`], lacam3's PIBT: Okumura,
+/// "Engineering LaCAM*", AAMAS 2024) an agent whose best cell is held by an agent that
+/// must come its way through a corridor (two agents head-on, or one parked on its goal
+/// in a dead end that another must enter) does not push it back and forth: it steps
+/// away and pulls the other into the cell it leaves, so the pair can reach a junction
+/// and exchange there. Plain PIBT livelocks on such pairs.
 #[derive(Debug, Clone, Default)]
 pub struct PibtCore {
     next: Vec<Cell>,
     /// Cell -> agent that will stand there next (NONE when free); cleared by `end`.
     reserved: Vec<u32>,
-    /// Each frame: (agent, parent or NONE, index of the next candidate to try).
-    stack: Vec<(u32, u32, u8)>,
+    stack: Vec<Frame>,
     cands: Vec<([Cell; NUM_ACTIONS], usize)>,
+}
+
+/// One call of PIBT's recursion on the explicit stack.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    agent: u32,
+    /// The agent that pushed this one (NONE for a root).
+    parent: u32,
+    /// Index of the next candidate to try.
+    k: u8,
+    /// The agent to pull into this one's cell if its first candidate succeeds (the swap
+    /// operation; NONE when no swap is required).
+    swap: u32,
+}
+
+/// The swap operation's view of the world: distances to the goals and who stands where.
+#[derive(Clone, Copy)]
+struct SwapView<'a> {
+    grid: &'a Grid,
+    dist: &'a DistTable,
+    occ: &'a [u32],
+}
+
+impl SwapView<'_> {
+    /// The exits of `v` when entered from `from`: neighbours other than `from`, not
+    /// counting dead ends where an agent rests on its goal (nobody needs to go there).
+    /// Returns how many and the last one.
+    fn exits(&self, v: Cell, from: Cell) -> (usize, Cell) {
+        let (mut n, mut last) = (0, NONE);
+        for a in 1..NUM_ACTIONS {
+            let Some(u) = self.grid.step(v, a) else {
+                continue;
+            };
+            if u == from || self.parked(u) {
+                continue;
+            }
+            n += 1;
+            last = u;
+        }
+        (n, last)
+    }
+
+    /// A dead-end cell whose agent stands on its goal.
+    fn parked(&self, u: Cell) -> bool {
+        let a = self.occ[u as usize];
+        a != NONE
+            && self.dist.dist(a as usize, u) == 0
+            && (1..NUM_ACTIONS)
+                .filter(|&d| self.grid.step(u, d).is_some())
+                .count()
+                == 1
+    }
+
+    /// Must `pusher` (at `v_pusher`, wanting `v_puller`) and `puller` exchange? Walks
+    /// the corridor ahead while the pusher keeps getting closer to its goal; a junction
+    /// on the way means they can pass there by ordinary PIBT moves.
+    fn required(&self, pusher: usize, puller: usize, v_pusher: Cell, v_puller: Cell) -> bool {
+        let d = |a: usize, v: Cell| self.dist.dist(a, v);
+        let (mut vp, mut vl) = (v_pusher, v_puller);
+        // Distances strictly fall along the walk, so it ends; the cap is a safeguard.
+        for _ in 0..self.grid.cells() {
+            if d(pusher, vl) >= d(pusher, vp) {
+                break;
+            }
+            let (n, exit) = self.exits(vl, vp);
+            if n >= 2 {
+                return false;
+            }
+            if n == 0 {
+                break;
+            }
+            vp = vl;
+            vl = exit;
+        }
+        d(puller, vp) < d(puller, vl) && (d(pusher, vp) == 0 || d(pusher, vl) < d(pusher, vp))
+    }
+
+    /// Can the pair reach a junction by the puller walking backwards from `v_puller`
+    /// (away from `v_pusher`) along the corridor?
+    fn possible(&self, v_pusher: Cell, v_puller: Cell) -> bool {
+        let (mut vp, mut vl) = (v_pusher, v_puller);
+        for _ in 0..self.grid.cells() {
+            if vl == v_pusher {
+                // Round a loop of corridor cells: no junction.
+                return false;
+            }
+            let (n, exit) = self.exits(vl, vp);
+            if n >= 2 {
+                return true;
+            }
+            if n == 0 {
+                return false;
+            }
+            vp = vl;
+            vl = exit;
+        }
+        false
+    }
 }
 
 impl PibtCore {
@@ -109,14 +213,114 @@ impl PibtCore {
         order: &[u32],
         cand: &mut impl CandidateOrder,
     ) -> bool {
+        self.run_inner(grid, None, pos, occ, order, cand)
+    }
+
+    /// [`PibtCore::run`] with the swap operation (see the type's docs); `dist` holds the
+    /// distances to the goals that decide whether a swap is required.
+    pub fn run_with_swap(
+        &mut self,
+        grid: &Grid,
+        dist: &DistTable,
+        pos: &[Cell],
+        occ: &[u32],
+        order: &[u32],
+        cand: &mut impl CandidateOrder,
+    ) -> bool {
+        self.run_inner(grid, Some(dist), pos, occ, order, cand)
+    }
+
+    fn run_inner(
+        &mut self,
+        grid: &Grid,
+        dist: Option<&DistTable>,
+        pos: &[Cell],
+        occ: &[u32],
+        order: &[u32],
+        cand: &mut impl CandidateOrder,
+    ) -> bool {
         debug_assert_eq!(occ.len(), grid.cells());
+        let view = dist.map(|dist| SwapView { grid, dist, occ });
         for &i in order {
             let i = i as usize;
-            if self.next[i] == NONE && !self.solve(i, pos, occ, cand) {
+            if self.next[i] == NONE && !self.solve(i, pos, occ, view, cand) {
                 return false;
             }
         }
         true
+    }
+
+    /// A new frame for agent `i` (pushed by `parent`): its candidates, and with the
+    /// swap operation the agent to pull, in which case the candidates are tried in
+    /// reverse (step away from the agent that must come through).
+    fn push_frame(
+        &mut self,
+        i: usize,
+        parent: u32,
+        pos: &[Cell],
+        view: Option<SwapView<'_>>,
+        cand: &mut impl CandidateOrder,
+    ) {
+        let mut c = [NONE; NUM_ACTIONS];
+        let len = cand.order(i, pos[i], &mut c);
+        let mut swap = NONE;
+        if let Some(view) = view {
+            swap = self.swap_agent(i, pos, &c[..len], view);
+            if swap != NONE {
+                c[..len].reverse();
+            }
+        }
+        self.stack.push(Frame {
+            agent: i as u32,
+            parent,
+            k: 0,
+            swap,
+        });
+        self.cands.push((c, len));
+    }
+
+    /// lacam3's test for the swap operation: the agent holding `i`'s best cell must
+    /// come `i`'s way (pull it), or, to clear the corridor ahead, a neighbour of `i`
+    /// must take `i`'s cell once `i` has moved on (c.f. push and swap).
+    fn swap_agent(&self, i: usize, pos: &[Cell], cs: &[Cell], view: SwapView<'_>) -> u32 {
+        let Some(&best) = cs.first() else {
+            return NONE;
+        };
+        let j = view.occ[best as usize];
+        if j != NONE
+            && j as usize != i
+            && self.next[j as usize] == NONE
+            && view.required(i, j as usize, pos[i], pos[j as usize])
+            && view.possible(pos[j as usize], pos[i])
+        {
+            return j;
+        }
+        if best != pos[i] {
+            for a in 1..NUM_ACTIONS {
+                let Some(u) = view.grid.step(pos[i], a) else {
+                    continue;
+                };
+                let k = view.occ[u as usize];
+                if k != NONE
+                    && best != pos[k as usize]
+                    && view.required(k as usize, i, pos[i], best)
+                    && view.possible(best, pos[i])
+                {
+                    return k;
+                }
+            }
+        }
+        NONE
+    }
+
+    /// The swap operation's pull, once agent `i` has left its cell by its first
+    /// candidate: the swap agent takes that cell if it is still undecided and free.
+    fn pull(&mut self, i: usize, swap: u32, pos: &[Cell]) {
+        let v = pos[i] as usize;
+        if swap != NONE && self.next[swap as usize] == NONE && self.reserved[v] == NONE {
+            self.next[swap as usize] = pos[i];
+            self.reserved[v] = swap;
+        }
     }
 
     /// The cells chosen by the last generation (NONE for agents not placed).
@@ -141,20 +345,22 @@ impl PibtCore {
         root: usize,
         pos: &[Cell],
         occ: &[u32],
+        view: Option<SwapView<'_>>,
         cand: &mut impl CandidateOrder,
     ) -> bool {
         self.stack.clear();
         self.cands.clear();
-        self.stack.push((root as u32, NONE, 0));
-        let mut c = [NONE; NUM_ACTIONS];
-        let len = cand.order(root, pos[root], &mut c);
-        self.cands.push((c, len));
+        self.push_frame(root, NONE, pos, view, cand);
         let mut child_result: Option<bool> = None;
-        while let Some(&(i, parent, k)) = self.stack.last() {
-            let i = i as usize;
+        while let Some(&frame) = self.stack.last() {
+            let i = frame.agent as usize;
             let depth = self.stack.len() - 1;
             if let Some(ok) = child_result.take() {
                 if ok {
+                    // The child made room; we hold the candidate before `k`.
+                    if frame.k == 1 {
+                        self.pull(i, frame.swap, pos);
+                    }
                     self.stack.pop();
                     self.cands.pop();
                     child_result = Some(true);
@@ -163,7 +369,7 @@ impl PibtCore {
                 // The child failed and now stays on the cell we wanted; try our next one.
             }
             let (cs, len) = self.cands[depth];
-            let mut k = k as usize;
+            let mut k = frame.k as usize;
             let mut pushed = false;
             while k < len {
                 let v = cs[k];
@@ -173,7 +379,7 @@ impl PibtCore {
                 }
                 let j = occ[v as usize];
                 // Never swap with the agent that pushed us.
-                if parent != NONE && j == parent {
+                if frame.parent != NONE && j == frame.parent {
                     continue;
                 }
                 if j != NONE && j as usize != i && self.next[j as usize] == pos[i] {
@@ -182,13 +388,13 @@ impl PibtCore {
                 self.next[i] = v;
                 self.reserved[v as usize] = i as u32;
                 if j != NONE && j as usize != i && self.next[j as usize] == NONE {
-                    self.stack.last_mut().unwrap().2 = k as u8;
-                    self.stack.push((j, i as u32, 0));
-                    let mut c = [NONE; NUM_ACTIONS];
-                    let len = cand.order(j as usize, pos[j as usize], &mut c);
-                    self.cands.push((c, len));
+                    self.stack.last_mut().unwrap().k = k as u8;
+                    self.push_frame(j as usize, i as u32, pos, view, cand);
                     pushed = true;
                     break;
+                }
+                if k == 1 {
+                    self.pull(i, frame.swap, pos);
                 }
                 self.stack.pop();
                 self.cands.pop();
@@ -219,6 +425,9 @@ impl PibtCore {
 #[derive(Debug, Clone, Default)]
 pub struct Pibt {
     pub priority: Vec<f32>,
+    /// PIBT with the swap operation ([`PibtCore::run_with_swap`]). Off for the expert,
+    /// whose labels (and the golden digests built on them) are classic PIBT's.
+    pub swap: bool,
     order: Vec<u32>,
     core: PibtCore,
 }
@@ -316,7 +525,12 @@ impl Pibt {
         priority_order(&self.priority, &mut self.order);
         self.core.begin(grid.cells(), n);
         // Without fixed agents every root finds a cell (its own at worst).
-        let ok = self.core.run(grid, pos, occ, &self.order, cand);
+        let ok = if self.swap {
+            self.core
+                .run_with_swap(grid, dist, pos, occ, &self.order, cand)
+        } else {
+            self.core.run(grid, pos, occ, &self.order, cand)
+        };
         debug_assert!(ok);
         let next = self.core.next();
         for i in 0..n {
@@ -350,10 +564,24 @@ mod tests {
     }
 
     fn solve(g: &Grid, starts: &[Cell], goals: &[Cell], limit: usize) -> Vec<Vec<Cell>> {
+        solve_opt(g, starts, goals, limit, false, 1)
+    }
+
+    fn solve_opt(
+        g: &Grid,
+        starts: &[Cell],
+        goals: &[Cell],
+        limit: usize,
+        swap: bool,
+        seed: u64,
+    ) -> Vec<Vec<Cell>> {
         let mut d = DistTable::default();
         d.rebuild(g, goals);
-        let mut p = Pibt::default();
-        let mut rng = Rng::from_keys(&[1]);
+        let mut p = Pibt {
+            swap,
+            ..Pibt::default()
+        };
+        let mut rng = Rng::from_keys(&[seed]);
         let mut pos = starts.to_vec();
         let mut path = vec![pos.clone()];
         let mut act = vec![0u8; pos.len()];
@@ -388,5 +616,55 @@ mod tests {
         let goals = [g.cell(0, 3), g.cell(0, 0)];
         let path = solve(&g, &starts, &goals, 30);
         validate_solution(&g, &starts, Some(&goals), &path).unwrap();
+    }
+
+    /// Whether the run reached the goals (and every step was a valid joint move).
+    fn reaches(g: &Grid, starts: &[Cell], goals: &[Cell], swap: bool, seed: u64) -> bool {
+        let path = solve_opt(g, starts, goals, 200, swap, seed);
+        validate_solution(g, starts, None, &path).unwrap();
+        path.last().unwrap() == goals
+    }
+
+    #[test]
+    fn the_swap_operation_passes_a_pair_through_a_corridor_where_pibt_livelocks() {
+        // Head-on in a corridor whose only passing place is a side pocket.
+        let g = Grid::from_ascii("@@.@@\n.....\n").unwrap();
+        let starts = [g.cell(1, 0), g.cell(1, 4)];
+        let goals = [g.cell(1, 4), g.cell(1, 0)];
+        for seed in 0..8 {
+            assert!(!reaches(&g, &starts, &goals, false, seed), "seed {seed}");
+            assert!(reaches(&g, &starts, &goals, true, seed), "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn the_swap_operation_lets_an_agent_parked_on_its_goal_in_a_dead_end_make_way() {
+        // Agent 1 rests on its goal at the mouth of a dead end whose tip is agent 0's
+        // goal: it must step out and come back after agent 0 went in. Plain PIBT
+        // pushes it deeper and the two push each other back and forth.
+        let g = Grid::from_ascii("...\n@.@\n@.@\n").unwrap();
+        let starts = [g.cell(0, 0), g.cell(1, 1)];
+        let goals = [g.cell(2, 1), g.cell(1, 1)];
+        for seed in 0..8 {
+            assert!(!reaches(&g, &starts, &goals, false, seed), "seed {seed}");
+            assert!(reaches(&g, &starts, &goals, true, seed), "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn pibt_with_swap_keeps_every_step_valid_on_random_dense_maps() {
+        use crate::instance::random_agents;
+        use crate::mapgen::{random_grid, Placement};
+        let mut rng = Rng::from_keys(&[7]);
+        let mut reached = [0usize; 2];
+        for k in 0..30u64 {
+            let g = random_grid(10, 10, 0.25, Placement::Exact, &mut rng).unwrap();
+            let (starts, goals) = random_agents(&g, 20, &mut rng).unwrap();
+            for (s, swap) in [false, true].into_iter().enumerate() {
+                reached[s] += reaches(&g, &starts, &goals, swap, k) as usize;
+            }
+        }
+        eprintln!("reached without / with swap: {reached:?}");
+        assert!(reached[1] >= reached[0], "{reached:?}");
     }
 }

@@ -61,6 +61,21 @@ pub struct Budget {
     pub max_seconds: f64,
 }
 
+/// How the search generates and refines; the defaults are the planner of `--policy lacam`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Options {
+    /// PIBT with the swap operation as the configuration generator (lacam3's default):
+    /// pairs that must pass each other in a corridor exchange by pulling, instead of the
+    /// search backtracking through their push-backs.
+    pub swap: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options { swap: true }
+    }
+}
+
 /// Low-level constraints a search may create per high-level node of its budget.
 pub const CONSTRAINTS_PER_NODE: usize = 16;
 
@@ -146,6 +161,7 @@ fn config_hash(q: &[Cell]) -> u64 {
 /// The search state; keep one per env and reuse it (its arenas keep their capacity).
 #[derive(Debug, Clone, Default)]
 pub struct Lacam {
+    pub options: Options,
     n: usize,
     configs: Vec<Cell>,
     priority: Vec<f32>,
@@ -260,7 +276,7 @@ impl Lacam {
                     ranker: &mut *ranker,
                     node,
                 };
-                self.generate(grid, node, c, &mut cand)
+                self.generate(grid, dist, node, c, &mut cand)
             };
             if !generated {
                 continue;
@@ -429,7 +445,14 @@ impl Lacam {
 
     /// Run the generator from `node` under constraint chain `c`; on success the
     /// configuration is in `self.pibt.next()`.
-    fn generate(&mut self, grid: &Grid, node: u32, c: u32, cand: &mut impl CandidateOrder) -> bool {
+    fn generate(
+        &mut self,
+        grid: &Grid,
+        dist: &DistTable,
+        node: u32,
+        c: u32,
+        cand: &mut impl CandidateOrder,
+    ) -> bool {
         let n = self.n;
         let base = node as usize * n;
         let q = &self.configs[base..base + n];
@@ -445,9 +468,13 @@ impl Lacam {
             k = con.parent;
         }
         if ok {
-            ok = self
-                .pibt
-                .run(grid, q, &self.occ, &self.order[base..base + n], cand);
+            let order = &self.order[base..base + n];
+            ok = if self.options.swap {
+                self.pibt
+                    .run_with_swap(grid, dist, q, &self.occ, order, cand)
+            } else {
+                self.pibt.run(grid, q, &self.occ, order, cand)
+            };
         }
         self.pibt.end();
         for &p in q {
@@ -519,19 +546,46 @@ mod tests {
     use crate::metrics::validate_solution;
 
     fn lacam(g: &Grid, starts: &[Cell], goals: &[Cell], seed: u64) -> (Outcome, Vec<Vec<Cell>>) {
+        lacam_opt(g, starts, goals, seed, Options::default())
+    }
+
+    fn lacam_opt(
+        g: &Grid,
+        starts: &[Cell],
+        goals: &[Cell],
+        seed: u64,
+        options: Options,
+    ) -> (Outcome, Vec<Vec<Cell>>) {
         let mut d = DistTable::default();
         d.rebuild(g, goals);
-        let mut l = Lacam::default();
+        let mut l = Lacam {
+            options,
+            ..Lacam::default()
+        };
         let mut rng = Rng::from_keys(&[seed]);
         let out = l.solve(g, &d, starts, goals, &mut rng, Budget::default());
         (out, l.plan_paths())
     }
 
+    const NO_SWAP: Options = Options { swap: false };
+
+    /// Solved, and validly, with the swap operation and without; the plan with it.
     fn solved(g: &Grid, starts: &[Cell], goals: &[Cell]) -> Vec<Vec<Cell>> {
-        let (out, plan) = lacam(g, starts, goals, 1);
-        assert_eq!(out.status, Status::Solved, "{out:?}");
-        validate_solution(g, starts, Some(goals), &plan).unwrap();
-        plan
+        solved_both(g, starts, goals).0
+    }
+
+    /// The plan with the swap operation, and the nodes created with and without it.
+    fn solved_both(g: &Grid, starts: &[Cell], goals: &[Cell]) -> (Vec<Vec<Cell>>, [usize; 2]) {
+        let mut plans = vec![];
+        let mut nodes = [0; 2];
+        for (k, options) in [Options::default(), NO_SWAP].into_iter().enumerate() {
+            let (out, plan) = lacam_opt(g, starts, goals, 1, options);
+            assert_eq!(out.status, Status::Solved, "{options:?}: {out:?}");
+            validate_solution(g, starts, Some(goals), &plan).unwrap();
+            nodes[k] = out.nodes;
+            plans.push(plan);
+        }
+        (plans.swap_remove(0), nodes)
     }
 
     /// Does PIBT alone reach the goals within `limit` steps?
@@ -598,6 +652,28 @@ mod tests {
     }
 
     #[test]
+    fn lets_an_agent_parked_on_its_goal_in_a_dead_end_make_way() {
+        // Agent 1 rests on its goal at the mouth of the dead end whose tip is agent 0's
+        // goal (PIBT alone livelocks; PIBT with swap solves it, see expert.rs).
+        let g = Grid::from_ascii("...\n@.@\n@.@\n").unwrap();
+        let starts = [g.cell(0, 0), g.cell(1, 1)];
+        let goals = [g.cell(2, 1), g.cell(1, 1)];
+        assert!(!pibt_solves(&g, &starts, &goals, 200));
+        let plan = solved(&g, &starts, &goals);
+        // Out of the way, agent 0 past it, back in: at least 4 steps.
+        assert!(plan.len() >= 5, "{plan:?}");
+        // Deeper: three agents parked on their goals along a dead end, a fourth must
+        // reach the tip.
+        let g = Grid::from_ascii(".....\n@@.@@\n@@.@@\n@@.@@\n@@.@@\n").unwrap();
+        let starts = [g.cell(0, 0), g.cell(1, 2), g.cell(2, 2), g.cell(3, 2)];
+        let goals = [g.cell(4, 2), g.cell(1, 2), g.cell(2, 2), g.cell(3, 2)];
+        let (_, nodes) = solved_both(&g, &starts, &goals);
+        // With the swap the generator walks the parked agents out and back; without it
+        // the search must find every such move by backtracking.
+        assert!(nodes[0] < nodes[1], "nodes with / without swap: {nodes:?}");
+    }
+
+    #[test]
     fn reports_unsolvable_instances() {
         // Two agents swapping in a corridor with no room to pass.
         let g = Grid::from_ascii("...\n").unwrap();
@@ -610,8 +686,11 @@ mod tests {
         let g = Grid::from_ascii("..\n..\n").unwrap();
         let starts = [g.cell(0, 0), g.cell(0, 1), g.cell(1, 1)];
         let goals = [g.cell(0, 1), g.cell(0, 0), g.cell(1, 1)];
-        let (out, _) = lacam(&g, &starts, &goals, 3);
-        assert_eq!(out.status, Status::Unsolvable, "{out:?}");
+        for options in [Options::default(), NO_SWAP] {
+            let (out, plan) = lacam_opt(&g, &starts, &goals, 3, options);
+            assert_eq!(out.status, Status::Unsolvable, "{options:?}: {out:?}");
+            assert!(plan.is_empty());
+        }
     }
 
     #[test]
