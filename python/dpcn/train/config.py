@@ -95,6 +95,8 @@ class PPOArgs(TrainArgs):
     """comma list of sources (over --map), crossed with --agent-ladder's team sizes"""
     init: str = ""
     """checkpoint to start from (weights only), e.g. to fine-tune with PPO"""
+    collect_engine: Literal["auto", "native", "torch"] = "auto"
+    """the forward when collecting: native (Rust, small size), torch; auto: native if it can"""
 
 
 @dataclass

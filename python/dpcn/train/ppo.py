@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -55,6 +56,7 @@ from dpcn.train.common import (
     seed_everything,
 )
 from dpcn.train.config import ArgsError, PPOArgs
+from dpcn.train.student import ENGINES, State, Student, make_student
 
 
 def env_sources(args: PPOArgs) -> list[tuple[str, int]]:
@@ -93,8 +95,91 @@ def check_args(args: PPOArgs) -> None:
         raise ArgsError(
             f"--imitation-drive {args.imitation_drive!r}: expected expert, policy or mixed"
         )
+    if args.collect_engine not in ENGINES:
+        raise ArgsError(
+            f"--collect-engine {args.collect_engine!r}: expected one of {', '.join(ENGINES)}"
+        )
     if not 0.0 <= args.dagger_share <= 1.0:
         raise ArgsError(f"--dagger-share {args.dagger_share}: expected a share in [0, 1]")
+
+
+@dataclass
+class Rollout:
+    """One iteration's experience, [S, A, ...] per timestep and agent, allocated once."""
+
+    obs: torch.Tensor
+    vec: torch.Tensor
+    actions: torch.Tensor
+    logprobs: torch.Tensor
+    rewards: torch.Tensor
+    starts: torch.Tensor
+    """1 where the agent's episode starts at this step"""
+    values: torch.Tensor
+    expert: torch.Tensor
+    """the teacher's action (labelled iterations)"""
+    stored: list[torch.Tensor]
+    """(h, c, m) before each step's forward pass: replay windows start from these"""
+
+    @staticmethod
+    def allocate(steps: int, env: DPCNEnv, net: IntentionNet) -> Rollout:
+        S, A, z = steps, env.num_agents, torch.zeros
+        return Rollout(
+            obs=z((S, *env.obs.shape)),
+            vec=z((S, *env.vec.shape)),
+            actions=z((S, A), dtype=torch.long),
+            logprobs=z((S, A)),
+            rewards=z((S, A)),
+            starts=z((S, A)),
+            values=z((S, A)),
+            expert=z((S, A), dtype=torch.long),
+            stored=[z((S, A, d)) for d in (net.cfg.lstm, net.cfg.lstm, net.cfg.msg_dim)],
+        )
+
+
+def collect(
+    env: DPCNEnv,
+    student: Student,
+    ro: Rollout,
+    state: State,
+    next_start: torch.Tensor,
+    *,
+    imitate: bool,
+    teacher_drives: bool,
+    labelled: bool,
+    teacher: str,
+    gen: torch.Generator,
+) -> tuple[State, torch.Tensor, list[dict]]:
+    """Roll out len(ro.obs) steps into ``ro``; returns the recurrent state, the episode
+    starts of the next step and the finished episodes."""
+    eye = torch.eye(5)
+    env_of_agent = torch.from_numpy(env.env_of_agent.astype(np.int64))
+    episodes: list[dict] = []
+    for t in range(ro.obs.shape[0]):
+        ro.obs[t].copy_(env.obs_t)
+        ro.vec[t].copy_(env.vec_t)
+        ro.starts[t] = next_start
+        keep = (1 - next_start)[:, None]
+        state = tuple(s * keep for s in state)
+        for buf, s in zip(ro.stored, state, strict=True):
+            buf[t] = s
+        logits, value, state = student(env, state)
+        dist = torch.distributions.Categorical(logits=logits)
+        if labelled:
+            ro.expert[t] = torch.from_numpy(env.teacher_probs(teacher).argmax(1))
+        if imitate and teacher_drives:
+            action = ro.expert[t]
+        else:
+            action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
+        ro.actions[t], ro.logprobs[t], ro.values[t] = action, dist.log_prob(action), value
+        # One-hot p_i: the engine executes exactly the action sampled here.
+        env.probs_t.copy_(eye[action])
+        env.intend(sample=False)
+        env.negotiate("max-id")
+        _, _, rew, dones, info = env.step(compute_rewards=True)
+        ro.rewards[t] = torch.from_numpy(rew)
+        next_start = torch.from_numpy(dones.astype(np.float32))[env_of_agent]
+        episodes.extend(info["episodes"])
+    return state, next_start, episodes
 
 
 class Unroll(nn.Module):
@@ -137,20 +222,10 @@ def train(args: PPOArgs, progress=None) -> dict:
         gen.manual_seed(ranks.seed(args.seed) + iteration)
         decide.manual_seed(args.seed + iteration)
     layout = AgentLayout.from_offsets(env.agent_offsets)
-    env_of_agent = torch.from_numpy(env.env_of_agent.astype(np.int64))
     mb_envs = E // args.minibatches
 
-    # ---- storage, allocated once ---------------------------------------------------
-    obs = torch.zeros((S, *env.obs.shape))
-    vec = torch.zeros((S, *env.vec.shape))
-    actions = torch.zeros((S, A), dtype=torch.long)
-    logprobs = torch.zeros((S, A))
-    rewards = torch.zeros((S, A))
-    starts = torch.zeros((S, A))  # 1 where the agent's episode starts at this step
-    values = torch.zeros((S, A))
-    # (h, c, m) before each step's forward pass: replay windows start from these.
-    stored = [torch.zeros((S, A, d)) for d in (net.cfg.lstm, net.cfg.lstm, net.cfg.msg_dim)]
-    eye = torch.eye(5)
+    ro = Rollout.allocate(S, env, net)
+    student = make_student(args.collect_engine, net, env)
 
     unroll = distributed.wrap(Unroll(net), ranks)
     env.reset(ranks.seed(args.seed) + iteration)
@@ -172,36 +247,22 @@ def train(args: PPOArgs, progress=None) -> dict:
             and torch.rand(1, generator=decide).item() >= args.dagger_share
         )
         labelled = imitate or args.il_coef > 0
-        expert = torch.zeros((S, A), dtype=torch.long)
 
         # ---- ALGO LOGIC: roll out S steps -------------------------------------------
-        for t in range(S):
-            obs[t].copy_(env.obs_t)
-            vec[t].copy_(env.vec_t)
-            starts[t] = next_start
-            keep = (1 - next_start)[:, None]
-            state = tuple(s * keep for s in state)
-            for buf, s in zip(stored, state, strict=True):
-                buf[t] = s
-            with torch.no_grad():
-                logits, value, _, state = net(env.obs_t, env.vec_t, state, layout)
-            dist = torch.distributions.Categorical(logits=logits)
-            if labelled:
-                expert[t] = torch.from_numpy(env.teacher_probs(args.teacher).argmax(1))
-            if imitate and teacher_drives:
-                action = expert[t]
-            else:
-                action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
-            actions[t], logprobs[t], values[t] = action, dist.log_prob(action), value
-            # One-hot p_i: the engine executes exactly the action sampled here.
-            env.probs_t.copy_(eye[action])
-            env.intend(sample=False)
-            env.negotiate("max-id")
-            _, _, rew, dones, info = env.step(compute_rewards=True)
-            rewards[t] = torch.from_numpy(rew)
-            next_start = torch.from_numpy(dones.astype(np.float32))[env_of_agent]
-            recent.extend(info["episodes"])
-            episodes_done += len(info["episodes"])
+        state, next_start, episodes = collect(
+            env,
+            student,
+            ro,
+            state,
+            next_start,
+            imitate=imitate,
+            teacher_drives=teacher_drives,
+            labelled=labelled,
+            teacher=args.teacher,
+            gen=gen,
+        )
+        recent.extend(episodes)
+        episodes_done += len(episodes)
         agent_steps += S * A * ranks.world
         t_update = time.time()
         recent = recent[-200:]
@@ -219,9 +280,15 @@ def train(args: PPOArgs, progress=None) -> dict:
                     layout,
                 )[1]
             advantages = gae(
-                rewards, values, starts, next_value, next_start, args.gamma, args.gae_lambda
+                ro.rewards,
+                ro.values,
+                ro.starts,
+                next_value,
+                next_start,
+                args.gamma,
+                args.gae_lambda,
             )
-            returns = advantages + values
+            returns = advantages + ro.values
         net.train()
         windows = [(w, min(w + args.bptt, S)) for w in range(0, S, args.bptt)]
         for _epoch in range(args.update_epochs):
@@ -235,13 +302,17 @@ def train(args: PPOArgs, progress=None) -> dict:
                     # minibatch's envs as they are
                     counts = np.diff(env.agent_offsets)[mb.numpy()]
                     mb_layout = AgentLayout.from_offsets(np.concatenate([[0], np.cumsum(counts)]))
-                    st0 = tuple(buf[t0, idx] for buf in stored)
+                    st0 = tuple(buf[t0, idx] for buf in ro.stored)
                     logits_seq, value_seq = unroll(
-                        obs[t0:t1, idx], vec[t0:t1, idx], starts[t0:t1, idx], st0, mb_layout
+                        ro.obs[t0:t1, idx],
+                        ro.vec[t0:t1, idx],
+                        ro.starts[t0:t1, idx],
+                        st0,
+                        mb_layout,
                     )
                     if labelled:
                         il = nn.functional.cross_entropy(
-                            logits_seq.reshape(-1, 5), expert[t0:t1, idx].reshape(-1)
+                            logits_seq.reshape(-1, 5), ro.expert[t0:t1, idx].reshape(-1)
                         )
                         il_l = il.item()
                     if imitate:
@@ -249,7 +320,7 @@ def train(args: PPOArgs, progress=None) -> dict:
                         loss = il + 0.0 * value_seq.sum()
                     else:
                         d = torch.distributions.Categorical(logits=logits_seq)
-                        logratio = d.log_prob(actions[t0:t1, idx]) - logprobs[t0:t1, idx]
+                        logratio = d.log_prob(ro.actions[t0:t1, idx]) - ro.logprobs[t0:t1, idx]
                         ratio = logratio.exp()
                         with torch.no_grad():
                             kl = ((ratio - 1) - logratio).mean().item()
@@ -269,6 +340,7 @@ def train(args: PPOArgs, progress=None) -> dict:
                     nn.utils.clip_grad_norm_(net.parameters(), args.max_grad_norm)
                     optimizer.step()
         net.eval()
+        student.sync(net)
         iteration += 1
 
         # ---- TRY NOT TO MODIFY: logging and checkpoints ---------------------------------
@@ -280,7 +352,7 @@ def train(args: PPOArgs, progress=None) -> dict:
             episodes=episodes_done,
             kind="imitation" if imitate else "ppo",
             sr=sr,
-            reward=float(rewards.mean()),
+            reward=float(ro.rewards.mean()),
             pg_loss=pg_l,
             v_loss=v_l,
             entropy=ent_l,
