@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     args.flags = rest
     from dpcn import DpcnError
     from dpcn.eval import EvalError
-    from dpcn.nets.checkpoint import CheckpointError
+    from dpcn.nets import CheckpointError
     from dpcn.train.config import ArgsError
 
     try:

@@ -15,11 +15,9 @@ import torch
 from torch.torch_version import TorchVersion
 
 from dpcn.atomic import write_with
+from dpcn.nets import CheckpointError  # declared without torch, for the CLI's handler
 
-
-class CheckpointError(ValueError):
-    """A checkpoint file that cannot be used: unreadable, truncated, of another kind, or
-    missing a key; the message names the file."""
+__all__ = ["CheckpointError", "build_config", "load_weights", "read", "save", "versions"]
 
 
 def versions() -> dict[str, str]:
