@@ -356,20 +356,24 @@ def test_benchmark_loader_takes_even_scens_and_any_map(tmp_path):
     assert [Path(f).name for _, f in files] == ["mymap-even-1.scen", "mymap-even-2.scen"]
 
 
-def test_native_solve_does_not_import_torch(tmp_path):
+def test_native_solve_and_eval_do_not_import_torch(tmp_path):
     """The native planner runs without torch (issue 14's memory target: torch's import
-    alone is about 0.5 GB resident), so `dpcn solve --engine native` must not load it."""
+    alone is about 0.5 GB resident), so `dpcn solve` and `dpcn eval --json` with
+    `--engine native` must not load it; the results still record torch's version."""
     import subprocess
     import sys
 
     inst = _core.Instance.random(12, 12, 0.1, 6, seed=2, index=1)
     m, s = write_instance(tmp_path, inst)
+    js = tmp_path / "r.json"
+    common = f"'--map', {str(m)!r}, '--scen', {str(s)!r}, '--agents', '6', '--engine', 'native'"
     code = (
         "import sys; from dpcn.cli import main; "
-        f"rc = main(['solve', '--map', {str(m)!r}, '--scen', {str(s)!r}, '--agents', '6', "
-        "'--engine', 'native', '--quiet']); "
-        "print('torch' in sys.modules, rc)"
+        f"rc = main(['solve', {common}, '--quiet']); "
+        f"rc2 = main(['eval', {common}, '--quiet', '--json', {str(js)!r}]); "
+        "print('torch' in sys.modules, rc, rc2)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    torch_loaded, rc = out.stdout.split()[-2:]
-    assert rc in ("0", "1") and torch_loaded == "False", out.stdout
+    torch_loaded, rc, rc2 = out.stdout.split()[-3:]
+    assert rc in ("0", "1") and rc2 == "0" and torch_loaded == "False", out.stdout
+    assert json.loads(js.read_text())["config"]["versions"]["torch"]

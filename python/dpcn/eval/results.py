@@ -32,9 +32,15 @@ def versions() -> dict[str, Any]:
         "git_dirty": None,
     }
     try:
-        import torch
+        # Without importing torch (0.5 GB resident), which native evaluations never
+        # load: the loaded module's version where a torch policy ran, else the
+        # installed distribution's (no local tag such as +cpu).
+        if "torch" in sys.modules:
+            out["torch"] = str(sys.modules["torch"].__version__)
+        else:
+            from importlib.metadata import version
 
-        out["torch"] = torch.__version__
+            out["torch"] = version("torch")
     except Exception:  # torch is optional for the greedy harness
         pass
     out["git_commit"], out["git_dirty"] = _git_state()
