@@ -22,6 +22,10 @@ as an auxiliary loss (issue 12).
 The recurrent state (h, c and the previous messages) is replayed in order during
 updates, from the state stored at the start of the rollout (CleanRL's ppo_lstm).
 
+Collection runs the student's no-grad forward in Rust by default (``--collect-engine``,
+``train/student.py``; issue 14), its weights copied from torch after every update; torch
+does the updates.
+
 Under ``torchrun --nproc_per_node N`` each rank collects from its own envs (seeds apart,
 ``train/distributed.py``) and DDP averages the gradients; rank 0 logs and checkpoints,
 and ``agent_steps`` counts the experience of all ranks.
