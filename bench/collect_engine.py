@@ -5,6 +5,13 @@ the iterations after the first of every repeat (agent-steps/s, collect_s, update
 metrics.csv).
 
     python bench/collect_engine.py --seconds 30 --repeats 2 --configs 0,1 --json
+
+`--in-process` instead times, in this process, one rollout of 64 steps with each engine
+and then the same update windows (replay + backward, no optimizer step) after it,
+engines alternating, in wall and CPU seconds: whether an engine changes the update's
+cost, apart from the machine's load.
+
+    python bench/collect_engine.py --in-process --agents 32 --repeats 4
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from rich.console import Console
@@ -67,13 +75,87 @@ def summary(rows: list[dict]) -> dict:
     }
 
 
+def in_process(agents: int, envs: int, repeats: int) -> list[dict]:
+    import numpy as np
+    import torch
+
+    from dpcn.nets.intention import SIZES, AgentLayout, IntentionNet
+    from dpcn.train.config import PPOArgs
+    from dpcn.train.ppo import Rollout, agents_of, collect, make_env, replay
+    from dpcn.train.student import make_student
+
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    net = IntentionNet(SIZES["small"])
+    env = make_env(PPOArgs(agents=agents, envs=envs, seed=1))
+    env.reset(1)
+    ro = Rollout.allocate(64, env, net)
+    students = {e: make_student(e, net, env) for e in ENGINES}
+    state, starts = net.initial_state(env.num_agents), torch.ones(env.num_agents)
+    half = torch.arange(envs // 2)
+    idx = agents_of(env, half)
+    layout = AgentLayout.from_offsets(np.arange(len(half) + 1) * agents)
+    rows = []
+    for rep in range(repeats):
+        for e, student in students.items():
+            t, c = time.perf_counter(), time.process_time()
+            state, starts, _ = collect(
+                env,
+                student,
+                ro,
+                state,
+                starts,
+                imitate=True,
+                teacher_drives=True,
+                labelled=True,
+                teacher="pibt",
+                gen=torch.Generator().manual_seed(rep),
+            )
+            collect_wall, collect_cpu = time.perf_counter() - t, time.process_time() - c
+            t, c = time.perf_counter(), time.process_time()
+            for w in range(0, 64, 16):
+                st0 = tuple(b[w, idx] for b in ro.stored)
+                win = slice(w, w + 16)
+                logits, _ = replay(
+                    net, ro.obs[win, idx], ro.vec[win, idx], ro.starts[win, idx], st0, layout
+                )
+                logits.sum().backward()
+            rows.append(
+                {
+                    "engine": e,
+                    "repeat": rep,
+                    "collect_wall_s": collect_wall,
+                    "collect_cpu_s": collect_cpu,
+                    "update_wall_s": time.perf_counter() - t,
+                    "update_cpu_s": time.process_time() - c,
+                }
+            )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--seconds", type=float, default=45.0, help="wall time per run")
     ap.add_argument("--repeats", type=int, default=2, help="runs per engine, alternating")
     ap.add_argument("--configs", default=",".join(str(i) for i in range(len(CONFIGS))))
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--in-process", action="store_true", help="see above")
+    ap.add_argument("--agents", type=int, default=32, help="--in-process: agents per env")
+    ap.add_argument("--envs", type=int, default=16, help="--in-process: envs")
     args = ap.parse_args()
+    if args.in_process:
+        rows = in_process(args.agents, args.envs, args.repeats)
+        table = Table(title=f"{args.envs} envs x {args.agents}: one rollout, then the update")
+        for col in ("engine", "collect wall s", "collect CPU s", "update wall s", "update CPU s"):
+            table.add_column(col)
+        for e in ENGINES:
+            mine = [r for r in rows if r["engine"] == e]
+            keys = ("collect_wall_s", "collect_cpu_s", "update_wall_s", "update_cpu_s")
+            table.add_row(e, *(f"{statistics.median(r[k] for r in mine):.3f}" for k in keys))
+        Console().print(table)
+        if args.json:
+            print(json.dumps({"meta": vars(args), "rows": rows}))
+        return
     names = [list(CONFIGS)[int(i)] for i in args.configs.split(",")]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
