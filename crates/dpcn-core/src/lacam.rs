@@ -20,7 +20,7 @@
 //! constraint's cells are tried) comes from the caller's stream, so a plan is a function
 //! of (instance, start configuration, stream).
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::hash::{BuildHasherDefault, Hasher};
 use std::time::Instant;
 
@@ -68,11 +68,23 @@ pub struct Options {
     /// pairs that must pass each other in a corridor exchange by pulling, instead of the
     /// search backtracking through their push-backs.
     pub swap: bool,
+    /// LaCAM* (Okumura, IJCAI 2023): after the first solution keep searching while the
+    /// budget lasts, keep the graph of transitions between explored configurations,
+    /// rewrite parents whenever a shorter way to a configuration appears, prune nodes
+    /// that cannot beat the best plan, and return the shortest plan found (makespan:
+    /// one per timestep). Ends early, with a plan optimal over the explored graph, when
+    /// nothing is left to prune. Off by default: the search stops at the first solution.
+    /// Under a time budget the refined plan depends on how far the search got, so it is
+    /// a function of the seed only with a node budget (`max_seconds = 0`).
+    pub refine: bool,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Options { swap: true }
+        Options {
+            swap: true,
+            refine: false,
+        }
     }
 }
 
@@ -183,6 +195,15 @@ pub struct Lacam {
     order_scratch: Vec<u32>,
     /// The last solution: `plan_steps` configurations of n cells, start first.
     plan: Vec<Cell>,
+    /// Configurations in the first solution of the last search (before refinement).
+    first_steps: usize,
+    /// Refinement only: each node's makespan lower bound (max distance to the goals),
+    /// its outgoing transitions (head of a list in `edges`: (to, next)), and the queue
+    /// of the parent rewriting.
+    h: Vec<u32>,
+    adj_head: Vec<u32>,
+    edges: Vec<(u32, u32)>,
+    rewire_queue: VecDeque<u32>,
 }
 
 impl std::fmt::Debug for IdHasher {
@@ -233,26 +254,46 @@ impl Lacam {
             seconds: 0.0,
         };
         initial_priorities(dist, starts, &mut self.prio_scratch);
+        let refine = self.options.refine;
         let root = self.push_node(starts, NONE);
+        if refine {
+            self.push_refine_data(dist, root);
+        }
         ranker.node_created(root, NONE, starts, starts);
         self.open.push(root);
         if starts == goals {
             self.write_plan(root);
+            self.first_steps = 1;
             outcome.nodes = 1;
             outcome.seconds = t0.elapsed().as_secs_f64();
             return outcome;
         }
+        // The best goal node so far (refinement only; without it the first one ends
+        // the search).
+        let mut goal = NONE;
+        // Once a plan exists, running out of budget or of nodes to try ends refinement.
+        let ended = |goal: u32, otherwise: Status| {
+            if goal != NONE {
+                Status::Solved
+            } else {
+                otherwise
+            }
+        };
         let mut iter: u64 = 0;
         let status = loop {
             let Some(&node) = self.open.last() else {
-                break Status::Unsolvable;
+                break ended(goal, Status::Unsolvable);
             };
             iter += 1;
             if budget.max_seconds > 0.0
                 && iter.is_multiple_of(64)
                 && t0.elapsed().as_secs_f64() > budget.max_seconds
             {
-                break Status::BudgetExceeded;
+                break ended(goal, Status::BudgetExceeded);
+            }
+            if goal != NONE && !self.may_improve(node, goal) {
+                self.open.pop();
+                continue;
             }
             let Some(c) = self.pop_constraint(node) else {
                 self.open.pop();
@@ -266,7 +307,7 @@ impl Lacam {
             if budget.max_nodes > 0
                 && outcome.generated >= budget.max_nodes.saturating_mul(CONSTRAINTS_PER_NODE)
             {
-                break Status::BudgetExceeded;
+                break ended(goal, Status::BudgetExceeded);
             }
             let generated = {
                 let mut cand = RankedOrder {
@@ -283,13 +324,19 @@ impl Lacam {
             }
             let (h, found) = self.lookup();
             if let Some(old) = found {
+                if refine {
+                    self.add_edge(node, old);
+                    self.rewire(node, goal);
+                }
                 // Seen before: go back there (LaCAM*'s re-insertion keeps the DFS moving
                 // instead of retrying this node's constraints first).
-                self.open.push(old);
+                if goal == NONE || self.may_improve(old, goal) {
+                    self.open.push(old);
+                }
                 continue;
             }
             if budget.max_nodes > 0 && self.parent.len() >= budget.max_nodes {
-                break Status::BudgetExceeded;
+                break ended(goal, Status::BudgetExceeded);
             }
             // Child priorities: the parent's, advanced by one step of PIBT's rule.
             let base = node as usize * n;
@@ -301,6 +348,10 @@ impl Lacam {
                 update_priority(&mut self.prio_scratch[i], at_goal);
             }
             let child = self.push_node_from_pibt(node, h);
+            if refine {
+                self.push_refine_data(dist, child);
+                self.add_edge(node, child);
+            }
             let (p, q) = self.configs.split_at(child as usize * n);
             ranker.node_created(
                 child,
@@ -309,11 +360,23 @@ impl Lacam {
                 q,
             );
             if &self.configs[child as usize * n..(child as usize + 1) * n] == goals {
-                self.write_plan(child);
-                break Status::Solved;
+                self.first_steps = self.depth[child as usize] as usize + 1;
+                if !refine {
+                    self.write_plan(child);
+                    break Status::Solved;
+                }
+                // The goal configuration is created once; shorter ways to it come from
+                // rewriting parents.
+                goal = child;
+                continue;
             }
-            self.open.push(child);
+            if goal == NONE || self.may_improve(child, goal) {
+                self.open.push(child);
+            }
         };
+        if goal != NONE {
+            self.write_plan(goal);
+        }
         outcome.status = status;
         outcome.nodes = self.parent.len();
         outcome.seconds = t0.elapsed().as_secs_f64();
@@ -323,6 +386,16 @@ impl Lacam {
     /// Number of configurations in the last plan (timesteps + 1); 0 without a plan.
     pub fn plan_steps(&self) -> usize {
         self.plan.len().checked_div(self.n).unwrap_or(0)
+    }
+
+    /// Configurations in the first solution of the last search (`plan_steps` unless
+    /// refinement shortened the plan); 0 without a plan.
+    pub fn first_plan_steps(&self) -> usize {
+        if self.plan.is_empty() {
+            0
+        } else {
+            self.first_steps
+        }
     }
 
     /// Configuration `t` of the last plan.
@@ -350,6 +423,55 @@ impl Lacam {
         self.constraints.clear();
         self.explored.clear();
         self.open.clear();
+        self.first_steps = 0;
+        self.h.clear();
+        self.adj_head.clear();
+        self.edges.clear();
+    }
+
+    /// Node `node`'s makespan lower bound and an empty transition list (refinement).
+    fn push_refine_data(&mut self, dist: &DistTable, node: u32) {
+        let n = self.n;
+        let q = &self.configs[node as usize * n..(node as usize + 1) * n];
+        let h = (0..n).map(|i| dist.dist(i, q[i])).max().unwrap_or(0);
+        self.h.push(h);
+        self.adj_head.push(NONE);
+    }
+
+    /// Whether a plan through `node` could be shorter than the one to `goal`.
+    fn may_improve(&self, node: u32, goal: u32) -> bool {
+        (self.depth[node as usize] as u64 + self.h[node as usize] as u64)
+            < self.depth[goal as usize] as u64
+    }
+
+    fn add_edge(&mut self, from: u32, to: u32) {
+        let e = self.edges.len() as u32;
+        self.edges.push((to, self.adj_head[from as usize]));
+        self.adj_head[from as usize] = e;
+    }
+
+    /// LaCAM*'s parent rewriting after a transition out of `from` was added: shortest
+    /// timesteps from the start over the explored transitions (unit costs, so a FIFO
+    /// queue is Dijkstra). Nodes that became promising again go back on the stack.
+    fn rewire(&mut self, from: u32, goal: u32) {
+        self.rewire_queue.clear();
+        self.rewire_queue.push_back(from);
+        while let Some(u) = self.rewire_queue.pop_front() {
+            let g = self.depth[u as usize] + 1;
+            let mut e = self.adj_head[u as usize];
+            while e != NONE {
+                let (v, next) = self.edges[e as usize];
+                if g < self.depth[v as usize] {
+                    self.depth[v as usize] = g;
+                    self.parent[v as usize] = u;
+                    self.rewire_queue.push_back(v);
+                    if goal != NONE && v != goal && self.may_improve(v, goal) {
+                        self.open.push(v);
+                    }
+                }
+                e = next;
+            }
+        }
     }
 
     /// A new node for configuration `q` with priorities in `prio_scratch`, registered in
@@ -567,7 +689,10 @@ mod tests {
         (out, l.plan_paths())
     }
 
-    const NO_SWAP: Options = Options { swap: false };
+    const NO_SWAP: Options = Options {
+        swap: false,
+        refine: false,
+    };
 
     /// Solved, and validly, with the swap operation and without; the plan with it.
     fn solved(g: &Grid, starts: &[Cell], goals: &[Cell]) -> Vec<Vec<Cell>> {
@@ -739,5 +864,124 @@ mod tests {
         }
         eprintln!("solved, unsolvable, over budget: {stats:?}");
         assert!(stats[0] >= 30, "{stats:?}");
+    }
+
+    #[test]
+    fn refinement_never_lengthens_the_first_solution_and_often_shortens_it() {
+        let mut rng = Rng::from_keys(&[43]);
+        let mut l = Lacam::default();
+        let mut r = Lacam {
+            options: Options {
+                refine: true,
+                ..Options::default()
+            },
+            ..Lacam::default()
+        };
+        let mut d = DistTable::default();
+        // A node budget only, so the refined plan is a function of the stream.
+        let budget = Budget {
+            max_nodes: 5_000,
+            max_seconds: 0.0,
+        };
+        let (mut shorter, mut solved) = (0, 0);
+        for k in 0..30u64 {
+            let size = 6 + (k % 4) as usize;
+            let g = random_grid(size, size, 0.2, Placement::Exact, &mut rng).unwrap();
+            let agents = (g.free_cells() / 4).max(2);
+            let (starts, goals) = random_agents(&g, agents, &mut rng).unwrap();
+            d.rebuild(&g, &goals);
+            let first = l.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
+            let out = r.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
+            if first.status == Status::Unsolvable {
+                assert_eq!(out.status, Status::Unsolvable, "instance {k}");
+                continue;
+            }
+            if first.status != Status::Solved {
+                continue;
+            }
+            assert_eq!(out.status, Status::Solved, "instance {k}: {out:?}");
+            solved += 1;
+            let plan = r.plan_paths();
+            validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
+            assert!(r.plan_steps() <= r.first_plan_steps(), "instance {k}");
+            // Rewriting parents before the first goal only shortens it too.
+            assert!(r.first_plan_steps() <= l.plan_steps(), "instance {k}");
+            assert_eq!(l.first_plan_steps(), l.plan_steps());
+            shorter += (r.plan_steps() < l.plan_steps()) as usize;
+            // Makespan lower bound: the farthest agent.
+            let lb = (0..starts.len())
+                .map(|i| d.dist(i, starts[i]))
+                .max()
+                .unwrap();
+            assert!(r.plan_steps() as u32 > lb);
+            let again = r.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
+            assert_eq!(
+                again,
+                Outcome {
+                    seconds: again.seconds,
+                    ..out
+                }
+            );
+            assert_eq!(r.plan_paths(), plan, "instance {k}");
+        }
+        eprintln!("refinement shortened {shorter} of {solved} plans");
+        assert!(solved >= 20 && shorter >= 1, "{shorter} of {solved}");
+    }
+
+    #[test]
+    fn refinement_reaches_the_optimum_on_a_small_instance() {
+        // Five agents on a 2x3 grid with one free cell, each going to the far side: the
+        // first solutions shuffle them around for 4-13 steps; the optimum is the lower
+        // bound, 3 steps, and exhausting the search finds it from every seed.
+        let g = Grid::from_ascii("...\n...\n").unwrap();
+        let starts = [
+            g.cell(0, 0),
+            g.cell(0, 1),
+            g.cell(0, 2),
+            g.cell(1, 2),
+            g.cell(1, 1),
+        ];
+        let goals = [
+            g.cell(1, 2),
+            g.cell(1, 1),
+            g.cell(1, 0),
+            g.cell(0, 0),
+            g.cell(0, 1),
+        ];
+        let mut d = DistTable::default();
+        d.rebuild(&g, &goals);
+        let mut steps = vec![];
+        for seed in 0..6 {
+            let mut r = Lacam {
+                options: Options {
+                    refine: true,
+                    ..Options::default()
+                },
+                ..Lacam::default()
+            };
+            let budget = Budget {
+                max_nodes: 0,
+                max_seconds: 0.0,
+            };
+            let out = r.solve(
+                &g,
+                &d,
+                &starts,
+                &goals,
+                &mut Rng::from_keys(&[seed]),
+                budget,
+            );
+            assert_eq!(out.status, Status::Solved);
+            validate_solution(&g, &starts, Some(&goals), &r.plan_paths()).unwrap();
+            steps.push((r.first_plan_steps(), r.plan_steps()));
+        }
+        eprintln!("first / refined configurations per seed: {steps:?}");
+        let lb = (0..starts.len())
+            .map(|i| d.dist(i, starts[i]))
+            .max()
+            .unwrap();
+        assert_eq!(lb, 3);
+        assert!(steps.iter().all(|s| s.1 == 4), "{steps:?}");
+        assert!(steps.iter().any(|s| s.0 > 4), "{steps:?}");
     }
 }

@@ -11,7 +11,7 @@ use crate::dist::DistTable;
 use crate::error::{Error, Result};
 use crate::expert::{action_between, Pibt};
 use crate::grid::{Cell, Grid, NONE};
-use crate::lacam::{Budget, Lacam, Outcome, Status};
+use crate::lacam::{Budget, Lacam, Options, Outcome, Status};
 use crate::rng::Rng;
 
 /// PIBT steps between two LaCAM tries after one found no plan.
@@ -79,6 +79,12 @@ impl LacamTeacher {
         self.cursor = 0;
         self.retry_at = 0;
         self.fallback = Pibt::default();
+    }
+
+    /// How LaCAM searches (swap operation, LaCAM* refinement); the next plan uses it.
+    pub fn set_options(&mut self, options: Options) {
+        self.lacam.options = options;
+        self.has_plan = false;
     }
 
     /// Whether the cached plan continues from `pos` (no re-plan needed).

@@ -11,7 +11,7 @@ use clap::Parser;
 use serde::{Serialize, Serializer};
 
 use dpcn_core::instance::build_source;
-use dpcn_core::lacam::{Budget, Status};
+use dpcn_core::lacam::{Budget, Options, Status};
 use dpcn_core::metrics::Summary;
 use dpcn_core::movingai::{read_map, read_scen, scen_map_mismatch};
 use dpcn_core::negotiate::{Mode, WinnerRule, DEFAULT_MAX_ROUNDS};
@@ -75,6 +75,15 @@ struct Args {
     /// LaCAM time budget per plan, 0 = none
     #[arg(long, value_name = "S", default_value_t = Budget::default().max_seconds)]
     lacam_seconds: f64,
+    /// --policy lacam: LaCAM* refinement, keep searching after the first solution within
+    /// the budget and follow the shortest plan found (use --lacam-seconds 0 and a node
+    /// budget for runs that depend on the seed only)
+    #[arg(long)]
+    lacam_refine: bool,
+    /// --policy lacam: PIBT without the swap operation as LaCAM's generator (the
+    /// classic LaCAM, for comparisons)
+    #[arg(long)]
+    lacam_no_swap: bool,
     /// Greedy's share of random actions
     #[arg(long, value_name = "X", default_value_t = DEFAULT_GREEDY_EPS)]
     eps: f32,
@@ -390,6 +399,10 @@ fn main_inner(a: &Args) -> Result<()> {
         world.set_teacher_budget(Budget {
             max_nodes: a.lacam_nodes,
             max_seconds: a.lacam_seconds,
+        });
+        world.set_teacher_options(Options {
+            swap: !a.lacam_no_swap,
+            refine: a.lacam_refine,
         });
         let res = run(&mut world, &opt)?;
         let lacam = (opt.policy == BuiltinPolicy::Lacam).then(|| lacam_report(&mut world));

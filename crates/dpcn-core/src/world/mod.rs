@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use crate::error::{ensure_len, Error, Result};
 use crate::grid::{Cell, NUM_ACTIONS};
 use crate::instance::InstanceSource;
-use crate::lacam::Budget;
+use crate::lacam::{Budget, Options};
 use crate::metrics::EpisodeRecord;
 use crate::negotiate::{Mode, Phase, WinnerRule, DEFAULT_MAX_ROUNDS, MAX_SET};
 use crate::obs::{obs_len, VEC_LEN};
@@ -332,6 +332,13 @@ impl World {
     pub fn set_teacher_budget(&mut self, budget: Budget) {
         for env in &mut self.envs {
             env.teacher.budget = budget;
+        }
+    }
+
+    /// How the LaCAM teacher searches (`lacam::Options`), for every env.
+    pub fn set_teacher_options(&mut self, options: Options) {
+        for env in &mut self.envs {
+            env.teacher.set_options(options);
         }
     }
 
