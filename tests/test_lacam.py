@@ -11,8 +11,12 @@ from dpcn import ConfigError, DPCNEnv, EnvConfig
 DENSE = EnvConfig(map="random:16x16:0.2", agents=24, envs=3, episodes=6, seed=3)
 
 
-def run_lacam(cfg: EnvConfig) -> tuple[list[dict], dict]:
+def run_lacam(cfg: EnvConfig, **options: bool) -> tuple[list[dict], dict]:
     env = DPCNEnv(cfg)
+    if options:
+        # A node budget only, so refined plans are a function of the seed.
+        env._world.set_teacher_budget(3000, 0.0)
+        env._world.set_teacher_options(**options)
     env.reset()
     episodes: list[dict] = []
     while env.active.any():
@@ -43,6 +47,23 @@ def test_lacam_results_do_not_depend_on_threads():
     two, _ = run_lacam(EnvConfig(**{**DENSE.__dict__, "threads": 2}))
     key = lambda r: r["episode"]  # noqa: E731
     assert sorted(one, key=key) == sorted(two, key=key)
+
+
+def test_refinement_never_lengthens_a_plan_and_the_classic_generator_still_solves():
+    cfg = EnvConfig(map="random:10x10:0.2", agents=22, envs=2, episodes=6, seed=5)
+    first, log_first = run_lacam(cfg, swap=True, refine=False)
+    refined, log_refined = run_lacam(cfg, swap=True, refine=True)
+    classic, _ = run_lacam(cfg, swap=False, refine=False)
+    for runs in (first, refined, classic):
+        assert len(runs) == cfg.episodes and all(r["solved"] for r in runs)
+    steps = lambda runs: {r["episode"]: r["steps"] for r in runs}  # noqa: E731
+    a, b = steps(first), steps(refined)
+    assert all(b[e] <= a[e] for e in a), (a, b)
+    # Refinement ran (its whole node budget) and shortened at least one plan.
+    assert sum(b.values()) < sum(a.values()), (a, b)
+    assert np.all(log_refined["nodes"] > log_first["nodes"])
+    assert np.all(log_refined["lb"] <= log_refined["makespan"])
+    assert len(log_first["episode"]) == len(log_refined["episode"]) == cfg.episodes
 
 
 def test_unknown_teacher_and_bad_budget_are_config_errors():

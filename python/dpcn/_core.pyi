@@ -292,6 +292,11 @@ class World:
         current positions; a deviation re-plans). Raises ConfigError for other names."""
     def set_teacher_budget(self, max_nodes: int, max_seconds: float) -> None:
         """LaCAM's budget per plan, every env (0 = no limit; default 1e6 nodes, 30 s)."""
+    def set_teacher_options(self, swap: bool = True, refine: bool = False) -> None:
+        """How the LaCAM teacher searches, every env: ``swap``: PIBT with the swap
+        operation as the generator (the default); ``refine``: LaCAM* refinement, keep
+        searching after the first solution within the budget and follow the shortest
+        plan found (a function of the seed only under a node budget)."""
     def shield_probs(self, kind: str, probs: npt.NDArray[np.float32], sample: bool) -> None:
         """The PIBT shield (``kind="pibt"``): ``probs`` f32 [A, 5] holds the policy's p_i
         and is overwritten with the shield's collision-free joint move as one-hot p_i

@@ -103,12 +103,13 @@ def solve(
     engine: str = "auto",
     shield: str = "none",
     lacam_seconds: float = 10.0,
+    lacam_refine: bool = False,
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
 
     `max_steps` None: the paper's rule for the map size. `seed` fixes the intention
     sampling, re-sampling and random winners. `on_step(t)` runs after each timestep
-    (progress display). `shield`, `lacam_seconds`: as `dpcn eval --shield`.
+    (progress display). `shield`, `lacam_seconds`, `lacam_refine`: as `dpcn eval`.
 
     Raises:
         EvalError: an unknown planner or winner, a missing checkpoint.
@@ -129,6 +130,7 @@ def solve(
         engine=engine,
         shield=shield,
         lacam_seconds=lacam_seconds,
+        lacam_refine=lacam_refine,
     )
     check_options(opt)
     t = max_steps if max_steps is not None else default_max_steps(instance.height, instance.width)

@@ -148,6 +148,12 @@ impl PyWorld {
         Ok(())
     }
 
+    #[pyo3(signature = (swap=true, refine=false))]
+    fn set_teacher_options(&mut self, swap: bool, refine: bool) {
+        self.inner
+            .set_teacher_options(dpcn_core::lacam::Options { swap, refine });
+    }
+
     fn take_teacher_log<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let log = self.inner.take_teacher_log();
         let d = PyDict::new(py);

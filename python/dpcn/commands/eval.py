@@ -79,6 +79,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="--policy lacam and --shield lacam: time budget of one LaCAM search in seconds "
         "(default: 10)",
     )
+    p.add_argument(
+        "--lacam-refine",
+        action="store_true",
+        help="--policy lacam: LaCAM* refinement, keep searching after the first solution "
+        "for the whole --lacam-seconds and follow the shortest plan found (off: the first "
+        "solution; the refined plan depends on how far the search got in that time)",
+    )
     p.add_argument("--winner", default=None, choices=_core.WINNER_RULES, help=WINNER_HELP)
     p.add_argument(
         "--pnse",
@@ -203,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
             engine=args.engine,
             shield=args.shield,
             lacam_seconds=args.lacam_seconds,
+            lacam_refine=args.lacam_refine,
         )
         check_options(opt)
         if args.suite == "files":

@@ -70,6 +70,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "(default: 10)",
     )
     p.add_argument(
+        "--lacam-refine",
+        action="store_true",
+        help="--planner lacam: LaCAM* refinement, keep searching after the first solution "
+        "for the whole --lacam-seconds and follow the shortest plan found (off: the first "
+        "solution; the refined plan depends on how far the search got in that time)",
+    )
+    p.add_argument(
         "--max-steps",
         type=int,
         default=None,
@@ -185,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
                 engine=args.engine,
                 shield=args.shield,
                 lacam_seconds=args.lacam_seconds,
+                lacam_refine=args.lacam_refine,
             )
     except EvalError as e:
         console.print(f"[red]error:[/red] {e}")

@@ -85,6 +85,7 @@ class CorePolicy:
 
 def _lacam(opt: RunOptions, env: Any) -> CorePolicy:
     env._world.set_teacher_budget(0, opt.lacam_seconds)
+    env._world.set_teacher_options(swap=True, refine=opt.lacam_refine)
     return CorePolicy(lambda: env.teacher_probs("lacam"))
 
 
@@ -144,6 +145,7 @@ class RunOptions:
     pnse: str | None = None  # PNSE checkpoint for --winner pnse (None: the shipped one)
     engine: str = "auto"  # torch | native | auto (native where .safetensors weights exist)
     lacam_seconds: float = 10.0  # LaCAM's time budget per plan (--policy lacam)
+    lacam_refine: bool = False  # --policy lacam: LaCAM* refinement within lacam_seconds
     shield: str = "none"  # SHIELDS; lacam uses lacam_seconds as its budget per search
 
 
