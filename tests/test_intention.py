@@ -242,6 +242,29 @@ def test_resume_trims_metrics_and_carries_elapsed_time(tmp_path):
     assert float(rows[2]["seconds"]) >= saved["extra"]["elapsed_s"]
 
 
+def test_resume_takes_the_learning_rate_from_the_command_line(tmp_path):
+    import torch
+
+    from dpcn.train.config import PPOArgs
+    from dpcn.train.ppo import train
+
+    kw = dict(map="random:10x10:0.1", agents=3, envs=2, rollout_steps=16, seed=5)
+    kw.update(imitation_share=1.0, checkpoint_every=1)
+    train(PPOArgs(total_agent_steps=3 * 2 * 16, out=str(tmp_path / "a"), **kw))
+    ck = tmp_path / "a" / f"ckpt_{3 * 2 * 16}.pt"
+    saved = torch.load(ck, weights_only=True)["optimizer"]
+    assert saved["param_groups"][0]["lr"] == PPOArgs().learning_rate
+    out = tmp_path / "b"
+    train(
+        PPOArgs(
+            total_agent_steps=3 * 2 * 16 * 2, out=str(out), resume=str(ck), learning_rate=1e-5, **kw
+        )
+    )
+    resumed = torch.load(out / f"ckpt_{3 * 2 * 16 * 2}.pt", weights_only=True)["optimizer"]
+    assert resumed["param_groups"][0]["lr"] == 1e-5
+    assert resumed["state"]  # Adam's moments came along
+
+
 def test_dagger_with_the_lacam_teacher_on_mixed_maps_and_team_sizes(tmp_path):
     """Issue 12's stage-1 set-up: the student drives, LaCAM labels, envs hold different
     team sizes on paper and structured training maps; the cross-entropy falls."""

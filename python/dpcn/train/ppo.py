@@ -219,6 +219,10 @@ def train(args: PPOArgs, progress=None) -> dict:
         net.load_state_dict(loaded.state_dict())
         if ck.get("optimizer"):
             optimizer.load_state_dict(ck["optimizer"])
+            # Adam's moments carry over, the rate comes from the command line, so a run
+            # can continue at a lower rate (load_state_dict would restore the old one).
+            for group in optimizer.param_groups:
+                group["lr"] = args.learning_rate
         iteration = ck["extra"].get("iteration", 0)
         agent_steps = ck["step"]
         episodes_done = ck["extra"].get("episodes", 0)
