@@ -503,10 +503,12 @@ class NativePlanner:
     @property
     def shield(self) -> str: ...
     def take_shield_log(self) -> dict[str, Any]:
-        """Every search of the LaCAM shield since the last call, as columns: env, episode,
-        t, solved, net_solved (the network-ranked search found a plan), net_chosen (the env
-        follows it, not classical LaCAM's), seconds, nodes (both searches), net_nodes,
-        makespan."""
+        """Every plan of the LaCAM shield since the last call, as columns: env, episode,
+        t, solved (the trajectory followed reaches the goals), net_solved (the
+        network-ranked search found a plan within the step limit), net_chosen (the env
+        follows it, not the reference: LaCAM alone played to the step limit), seconds and
+        nodes (every search), net_nodes, makespan, reference_searches, reference_solved,
+        reference_steps, reference_moves (the reference's EL and TM)."""
     def step(self, world: World, dones: npt.NDArray[np.uint8]) -> None:
         """One timestep of every env of ``world``; ``dones`` u8 [E] written."""
 

@@ -8,14 +8,18 @@
 //! exponential race); moves of probability 0 come last, nearer to the goal first.
 //!
 //! `lacam` ([`LacamShield`]): LaCAM whose configuration generator is that policy-ordered
-//! PIBT. Every search node's p_i come from the intention network evaluated on the node's
-//! own configuration (observations written by the core's observation code from the
-//! node's positions, the LSTM state and messages carried from the parent node), so the
-//! search's first successors are the policy's choices. The network's state costs memory
-//! per node, so that search is bounded by [`NET_NODE_FLOATS`] floats' worth of nodes;
-//! classical LaCAM (PIBT's distance order) then searches from the same configuration with
-//! the rest of the budget and the env follows the better of the two plans, which keeps
-//! the shield complete, its memory bounded and its plans no worse than LaCAM's.
+//! PIBT, measured against the core's LaCAM. Every search node's p_i come from the
+//! intention network evaluated on the node's own configuration (observations written by
+//! the core's observation code from the node's positions, the LSTM state and messages
+//! carried from the parent node), so the search's first successors are the policy's
+//! choices. The network's state costs memory per node, so only the first
+//! [`NET_NODE_FLOATS`] floats' worth of nodes are ranked by it; later nodes keep PIBT's
+//! distance order. Before that search, the shield plays the core's LaCAM policy (what
+//! `--policy lacam` executes) offline to the step limit, and the env follows the
+//! network-ranked plan only where it is no worse in EL and TM (and better in one) or
+//! where LaCAM alone does not reach the goals: SR, EL and TM are never worse than
+//! LaCAM's on the same instance, by construction, and the learned preferences decide
+//! where they find a better plan.
 
 use crate::dist::DistTable;
 use crate::error::{Error, Result};
@@ -27,7 +31,7 @@ use crate::obs::{obs_len, write_observations, VEC_LEN};
 use crate::reward::{compute_rewards, BlockScratch};
 use crate::rng::Rng;
 use crate::state::{State, View};
-use crate::teacher::RETRY_AFTER;
+use crate::teacher::LacamTeacher;
 
 /// Which shield stands between the policy and the env.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -318,52 +322,74 @@ impl NodeRanker for NetRanker<'_> {
     }
 }
 
-/// Per-env state of the LaCAM shield: the search, its plan and where the env is on it.
-/// Like the LaCAM teacher (`teacher.rs`) it follows its plan while the env stays on it,
-/// re-plans from where the agents are on any deviation, and after a search that found no
-/// plan within its budget lets the PIBT shield move for `RETRY_AFTER` steps.
+/// Per-env state of the LaCAM shield (see the module comment).
+///
+/// At the start of an episode (and on any deviation from its trajectory, which a shield
+/// never causes) the shield first plays the core's LaCAM policy (`--policy lacam`: the
+/// LaCAM teacher of `teacher.rs`, same per-episode key, same budget, its PIBT steps
+/// after a search that found nothing) to the step limit, offline: that is the reference
+/// trajectory, exactly what LaCAM alone executes on the instance (with a node budget;
+/// a time budget may end a search at another point). Then the network-ranked search
+/// runs from the same configuration with its own budget, and the env follows its plan
+/// only where it reaches the goals within the step limit and is no worse than the
+/// reference in both EL (timesteps) and TM (moves) and better in one, or where the
+/// reference does not reach the goals. So SR, EL and TM are never worse than LaCAM's on
+/// the same instance, by construction.
 #[derive(Debug, Clone, Default)]
 pub struct LacamShield {
     pub budget: Budget,
-    /// The network-ranked search and classical LaCAM's; the env follows the better plan.
+    /// The network-ranked search.
     lacam: Lacam,
-    classic: Lacam,
-    use_net: bool,
+    /// LaCAM alone, played offline for the reference trajectory.
+    teacher: LacamTeacher,
     nets: NodeNets,
+    /// The trajectory followed: configurations from timestep `start` on.
+    traj: Vec<Cell>,
+    start: u32,
     has_plan: bool,
-    cursor: usize,
-    retry_at: u32,
-    /// Every search since the last `take_shield_log`.
+    occ: Vec<u32>,
+    pos: Vec<Cell>,
+    act: Vec<u8>,
+    /// Every plan since the last `take_shield_log`.
     pub log: Vec<ShieldSearch>,
 }
 
-/// (makespan, moves) of a search's last plan.
-fn plan_cost(l: &Lacam) -> (usize, usize) {
-    let steps = l.plan_steps();
+/// A trajectory's EL and TM: (timesteps, moves) of `traj` (configurations of n cells).
+fn traj_cost(traj: &[Cell], n: usize) -> (usize, usize) {
+    let steps = traj.len() / n.max(1);
     let moves = (1..steps)
         .map(|t| {
-            let (a, b) = (l.plan_config(t - 1), l.plan_config(t));
+            let (a, b) = (&traj[(t - 1) * n..t * n], &traj[t * n..(t + 1) * n]);
             a.iter().zip(b).filter(|(x, y)| x != y).count()
         })
         .sum();
-    (steps, moves)
+    (steps.saturating_sub(1), moves)
 }
 
-/// One search of the LaCAM shield.
+/// One plan of the LaCAM shield: the reference (LaCAM alone) and the network-ranked
+/// search from the same configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShieldSearch {
     pub env: u32,
     pub episode: u64,
-    /// Timestep the search starts from (0: from the starts).
+    /// Timestep the plan starts from (0: from the starts).
     pub t: u32,
+    /// Both searches together: solved when the trajectory followed reaches the goals
+    /// within the step limit; nodes and seconds of every search (the reference's
+    /// re-plans included).
     pub outcome: Outcome,
-    /// Nodes whose candidates the network ranked, and whether that first search found
-    /// the plan (false: classical LaCAM's second search did, or nothing did).
+    /// LaCAM searches of the reference (1 unless its first search found nothing).
+    pub reference_searches: u32,
+    /// The reference reaches the goals within the step limit, and its (EL, TM).
+    pub reference_solved: bool,
+    pub reference_cost: (u32, u64),
+    /// Nodes whose candidates the network ranked, and whether the network-ranked
+    /// search found a plan within its budget and the step limit.
     pub net_nodes: usize,
     pub net_solved: bool,
-    /// The env follows the network-ranked search's plan (false: classical LaCAM's).
+    /// The env follows the network-ranked plan (false: the reference).
     pub net_chosen: bool,
-    /// Timesteps of the plan found (0 unless solved).
+    /// Timesteps of the trajectory followed from `t` (0 unless solved).
     pub makespan: u32,
 }
 
@@ -371,27 +397,90 @@ impl LacamShield {
     /// Start an episode.
     pub fn reset(&mut self) {
         self.has_plan = false;
-        self.cursor = 0;
-        self.retry_at = 0;
+        self.traj.clear();
+        self.start = 0;
     }
 
-    fn plan(&self) -> &Lacam {
-        if self.use_net {
-            &self.lacam
-        } else {
-            &self.classic
-        }
-    }
-
-    fn on_plan(&self, pos: &[Cell]) -> bool {
+    fn on_plan(&self, pos: &[Cell], t: u32) -> bool {
+        let n = pos.len();
+        let k = (t - self.start.min(t)) as usize;
         self.has_plan
-            && self.cursor + 1 < self.plan().plan_steps()
-            && self.plan().plan_config(self.cursor) == pos
+            && t >= self.start
+            && (k + 2) * n <= self.traj.len()
+            && &self.traj[k * n..(k + 1) * n] == pos
+    }
+
+    /// Play the core's LaCAM policy from `pos` at timestep `t0` to the goals or the
+    /// step limit into `self.traj`; returns (reached the goals, searches, outcome).
+    fn play_reference(
+        &mut self,
+        state: &State,
+        t0: u32,
+        key: u64,
+        max_steps: u32,
+        ids: (u32, u64),
+    ) -> (bool, u32, Outcome) {
+        let (grid, dist, goals) = (&state.grid, &state.dist, &state.goals);
+        let n = state.pos.len();
+        self.teacher.budget = self.budget;
+        self.teacher.reset(key);
+        self.teacher.log.clear();
+        self.pos.clear();
+        self.pos.extend_from_slice(&state.pos);
+        self.act.resize(n, 0);
+        self.occ.clear();
+        self.occ.resize(grid.cells(), NONE);
+        for (i, &c) in self.pos.iter().enumerate() {
+            self.occ[c as usize] = i as u32;
+        }
+        self.traj.clear();
+        self.traj.extend_from_slice(&self.pos);
+        let mut t = t0;
+        while t < max_steps && self.pos != *goals {
+            self.teacher.actions(
+                grid,
+                dist,
+                &self.pos,
+                goals,
+                &self.occ,
+                (ids.0, ids.1, t),
+                &mut self.act,
+            );
+            // PIBT's and LaCAM's joint moves are collision-free: executing them is
+            // moving every agent.
+            for &c in &self.pos {
+                self.occ[c as usize] = NONE;
+            }
+            for (i, (p, &a)) in self.pos.iter_mut().zip(&self.act).enumerate() {
+                *p = grid.step(*p, a as usize).unwrap_or(*p);
+                self.occ[*p as usize] = i as u32;
+            }
+            self.traj.extend_from_slice(&self.pos);
+            t += 1;
+        }
+        for &c in &self.pos {
+            self.occ[c as usize] = NONE;
+        }
+        let mut sum = Outcome {
+            status: Status::Solved,
+            nodes: 0,
+            generated: 0,
+            seconds: 0.0,
+        };
+        for p in &self.teacher.log {
+            sum.nodes += p.outcome.nodes;
+            sum.generated += p.outcome.generated;
+            sum.seconds += p.outcome.seconds;
+        }
+        let searches = self.teacher.log.len() as u32;
+        self.teacher.log.clear();
+        (self.pos == *goals, searches, sum)
     }
 
     /// The shield's joint move from `state` at timestep `t` into `actions`; false when
-    /// there is no plan to follow (the caller then takes the PIBT shield's step). `rng`
-    /// is this timestep's stream, used only when a search runs.
+    /// there is no trajectory to follow (the caller then takes the PIBT shield's step;
+    /// it does not happen before the step limit). `key` is the episode's teacher key
+    /// (the one `--policy lacam` uses), `max_steps` the env's step limit.
     #[allow(clippy::too_many_arguments)]
     pub fn actions(
         &mut self,
@@ -400,7 +489,8 @@ impl LacamShield {
         fov: usize,
         root: RootNet<'_>,
         ids: (u32, u64, u32),
-        rng: &mut Rng,
+        key: u64,
+        max_steps: u32,
         actions: &mut [u8],
     ) -> bool {
         let (pos, goals) = (&state.pos, &state.goals);
@@ -409,14 +499,16 @@ impl LacamShield {
             actions.fill(0);
             return true;
         }
-        if !self.on_plan(pos) {
-            if t < self.retry_at {
-                return false;
-            }
+        if !self.on_plan(pos, t) {
             let n = pos.len();
+            let (ref_solved, searches, ref_out) =
+                self.play_reference(state, t, key, max_steps, (env, episode));
+            let ref_cost = traj_cost(&self.traj, n);
+            // The network-ranked search: its own budget of the same size; the network
+            // is evaluated on the first nodes only (memory: NET_NODE_FLOATS), the
+            // nodes past them keep PIBT's distance order.
             let per_node = n * (2 * net.cfg.lstm + net.cfg.msg_dim + NUM_ACTIONS);
-            let max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
-            self.nets.max_slots = max_slots;
+            self.nets.max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
             self.nets.slots = 0;
             self.nets.slot_of.clear();
             let mut ranker = NetRanker {
@@ -426,76 +518,66 @@ impl LacamShield {
                 root,
                 nn: &mut self.nets,
             };
-            // Classical LaCAM (distance order) first, with half of the time budget (it
-            // takes milliseconds unless the instance is hard), then the search whose
-            // every node the network ranks, bounded by its memory and the rest of the
-            // budget; the env follows the better plan: shorter, then fewer moves, the
-            // network's on a tie. So the shield is complete, finds a plan wherever
-            // LaCAM does within half its budget, and its plans are never worse than
-            // LaCAM's from the same configuration; the log says whose plan it follows.
+            let mut rng = Rng::from_keys(&[key, t as u64, 2]);
             let (grid, dist) = (&state.grid, &state.dist);
-            let half = Budget {
-                max_nodes: self.budget.max_nodes,
-                max_seconds: self.budget.max_seconds / 2.0,
+            let net_out =
+                self.lacam
+                    .solve_with(grid, dist, pos, goals, &mut rng, self.budget, &mut ranker);
+            let limit = (max_steps - t) as usize;
+            let net_ok = net_out.status == Status::Solved
+                && self.lacam.plan_steps().saturating_sub(1) <= limit;
+            let net_chosen = net_ok && {
+                let steps = self.lacam.plan_steps();
+                let (el, tm) = traj_cost(&self.lacam.plan_paths().concat(), n);
+                debug_assert_eq!(el + 1, steps);
+                !ref_solved || (el <= ref_cost.0 && tm <= ref_cost.1 && (el, tm) != ref_cost)
             };
-            let classic = self.classic.solve(grid, dist, pos, goals, rng, half);
-            let second = Budget {
-                max_nodes: match self.budget.max_nodes {
-                    0 => max_slots,
-                    b => b.min(max_slots),
-                },
-                max_seconds: if self.budget.max_seconds > 0.0 {
-                    (self.budget.max_seconds - classic.seconds).max(1e-3)
-                } else {
-                    0.0
-                },
-            };
-            let net = self
-                .lacam
-                .solve_with(grid, dist, pos, goals, rng, second, &mut ranker);
-            let net_ok = net.status == Status::Solved;
-            let classic_ok = classic.status == Status::Solved;
-            self.use_net =
-                net_ok && (!classic_ok || (plan_cost(&self.lacam) <= plan_cost(&self.classic)));
-            let status = if net_ok || classic_ok {
-                Status::Solved
-            } else if net.status == Status::Unsolvable || classic.status == Status::Unsolvable {
-                Status::Unsolvable
-            } else {
-                Status::BudgetExceeded
-            };
+            if net_chosen {
+                self.traj.clear();
+                for k in 0..self.lacam.plan_steps() {
+                    self.traj.extend_from_slice(self.lacam.plan_config(k));
+                }
+            }
+            let solved = ref_solved || net_ok;
             let outcome = Outcome {
-                status,
-                nodes: net.nodes + classic.nodes,
-                generated: net.generated + classic.generated,
-                seconds: net.seconds + classic.seconds,
+                status: if solved {
+                    Status::Solved
+                } else {
+                    Status::BudgetExceeded
+                },
+                nodes: ref_out.nodes + net_out.nodes,
+                generated: ref_out.generated + net_out.generated,
+                seconds: ref_out.seconds + net_out.seconds,
             };
             self.log.push(ShieldSearch {
                 env,
                 episode,
                 t,
                 outcome,
+                reference_searches: searches,
+                reference_solved: ref_solved,
+                reference_cost: (ref_cost.0 as u32, ref_cost.1 as u64),
                 net_nodes: self.nets.slots,
                 net_solved: net_ok,
-                net_chosen: net_ok && self.use_net,
-                makespan: if status == Status::Solved {
-                    self.plan().plan_steps().saturating_sub(1) as u32
+                net_chosen,
+                makespan: if solved {
+                    traj_cost(&self.traj, n).0 as u32
                 } else {
                     0
                 },
             });
-            self.has_plan = outcome.status == Status::Solved;
-            self.cursor = 0;
-            if !self.has_plan {
-                self.retry_at = t + RETRY_AFTER;
+            self.start = t;
+            self.has_plan = self.traj.len() >= 2 * n;
+            if !self.on_plan(pos, t) {
                 return false;
             }
         }
-        let next = self.plan().plan_config(self.cursor + 1);
-        for i in 0..pos.len() {
+        let n = pos.len();
+        let k = (t - self.start) as usize + 1;
+        let next = &self.traj[k * n..(k + 1) * n];
+        for i in 0..n {
             actions[i] = action_between(&state.grid, pos[i], next[i]);
         }
-        self.cursor += 1;
         true
     }
 }
@@ -705,6 +787,51 @@ mod native_tests {
                     continue;
                 }
                 assert!(r.solved, "{} on case {}: {r:?}", shield.name(), r.episode);
+            }
+        }
+    }
+
+    /// LaCAM alone (`--policy lacam`) on `insts` with the node budget of `play`.
+    fn lacam_alone(insts: &[Instance], envs: usize) -> Vec<EpisodeRecord> {
+        let cfg = WorldConfig {
+            max_steps: 128,
+            ..Default::default()
+        };
+        let src = InstanceSource::List(Arc::new(insts.to_vec()));
+        let mut w = World::new(cfg, vec![src; envs], 1).unwrap();
+        w.set_teacher_budget(crate::lacam::Budget {
+            max_nodes: 50_000,
+            max_seconds: 0.0,
+        });
+        let opt = crate::rollout::RolloutOptions {
+            seed: 5,
+            episodes: insts.len() as u64,
+            policy: crate::world::BuiltinPolicy::Lacam,
+            rule: WinnerRule::MaxId,
+            sample: true,
+            observe: false,
+        };
+        let mut records = crate::rollout::run(&mut w, &opt).unwrap().records;
+        records.sort_by_key(|r| r.episode);
+        records
+    }
+
+    #[test]
+    fn the_lacam_shield_is_never_worse_than_lacam_alone() {
+        // The same instances, seed and node budget for LaCAM alone and the shield, per
+        // episode: the shield solves what LaCAM solves, in no more timesteps (EL) and no
+        // more moves (TM).
+        for insts in [fuzzed(12), corridor_cases()] {
+            let lacam = lacam_alone(&insts, 3);
+            let shield = play(&insts, Shield::Lacam, 1, 3);
+            assert_eq!(lacam.len(), shield.len());
+            for (l, s) in lacam.iter().zip(&shield) {
+                assert_eq!(l.episode, s.episode);
+                assert!(s.solved || !l.solved, "{s:?} vs LaCAM {l:?}");
+                if l.solved {
+                    let better = s.steps <= l.steps && s.moves <= l.moves;
+                    assert!(better, "{s:?} vs LaCAM {l:?}");
+                }
             }
         }
     }

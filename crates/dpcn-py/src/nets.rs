@@ -338,6 +338,10 @@ impl PyNativePlanner {
         col!("nodes", i64, |p| p.outcome.nodes as i64);
         col!("net_nodes", i64, |p| p.net_nodes as i64);
         col!("makespan", i32, |p| p.makespan as i32);
+        col!("reference_searches", i32, |p| p.reference_searches as i32);
+        col!("reference_solved", bool, |p| p.reference_solved);
+        col!("reference_steps", i32, |p| p.reference_cost.0 as i32);
+        col!("reference_moves", i64, |p| p.reference_cost.1 as i64);
         Ok(d)
     }
 

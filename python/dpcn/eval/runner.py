@@ -258,7 +258,10 @@ def make_native(opt: RunOptions) -> Any:
             opt.winner,
             opt.sample,
             shield=opt.shield,
+            # The budget of --policy lacam (_lacam above): the LaCAM shield's reference
+            # is that policy's trajectory.
             lacam_seconds=opt.lacam_seconds,
+            lacam_nodes=0,
         )
     except _core.DpcnError as e:
         raise EvalError(str(e)) from e

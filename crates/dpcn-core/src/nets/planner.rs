@@ -194,7 +194,6 @@ impl NativePlanner {
                     msg: &s.msg,
                     probs: &s.probs,
                 };
-                let mut rng = Rng::from_keys(&[s.key, env.t as u64]);
                 let ids = (env.index as u32, env.episode, env.t);
                 s.lacam.actions(
                     net,
@@ -202,15 +201,16 @@ impl NativePlanner {
                     cfg.fov,
                     root,
                     ids,
-                    &mut rng,
+                    s.key,
+                    cfg.max_steps,
                     &mut s.actions,
                 )
             };
             if planned {
                 one_hot(&s.actions, &mut s.probs);
             } else if shield != Shield::None {
-                // pibt, pibt-sample, and LaCAM's fallback steps (sampled, as the better
-                // of the two PIBT shields in docs/results.md).
+                // pibt, pibt-sample, and the LaCAM shield's steps without a trajectory
+                // (none before the step limit; sampled, the better PIBT shield).
                 env.shield_pibt_probs(&mut s.probs, shield != Shield::Pibt);
             }
             env.intend(cfg, &s.probs, sample, offsets[env.index])?;
