@@ -92,17 +92,43 @@ impl Shield {
     }
 }
 
+/// Timesteps without progress (no new closest distance to the goal since it was last on
+/// the goal) after which the sorted `pibt` shield samples an agent's order from p_i
+/// (as `pibt-sample` does) instead of sorting it: the sorted order is deterministic, so
+/// two agents that push each other back and forth (a corridor swap) would repeat the
+/// same cycle forever; sampling breaks it. Picked on seed-1 ablation instances among
+/// 2, 3, 4 and 8, and over mixing the stalled agents' p_i with the uniform distribution
+/// (docs/results.md).
+pub const STALL_STEPS: u32 = 3;
+
+/// Which agents' candidate orders are sampled from p_i rather than sorted by it.
+#[derive(Debug, Clone, Copy)]
+pub enum Sampling<'a> {
+    /// None: sorted by p_i.
+    Never,
+    /// Every agent (`pibt-sample`).
+    Always,
+    /// Agents whose entry (timesteps without progress) is at least [`STALL_STEPS`].
+    Stalled(&'a [u32]),
+}
+
 /// Candidate order from p_i (5 floats per agent, action order).
 pub struct ProbOrder<'a> {
     pub grid: &'a Grid,
     pub dist: &'a DistTable,
     pub probs: &'a [f32],
-    /// Sample without replacement from this stream; `None`: sort by p_i.
-    pub rng: Option<&'a mut Rng>,
+    /// Who samples; the samples come from `rng`.
+    pub sampling: Sampling<'a>,
+    pub rng: &'a mut Rng,
 }
 
 impl CandidateOrder for ProbOrder<'_> {
     fn order(&mut self, i: usize, from: Cell, out: &mut [Cell; NUM_ACTIONS]) -> usize {
+        let sample = match self.sampling {
+            Sampling::Never => false,
+            Sampling::Always => true,
+            Sampling::Stalled(s) => s[i] >= STALL_STEPS,
+        };
         let mut key = [0u64; NUM_ACTIONS];
         let mut len = 0;
         for a in 0..NUM_ACTIONS {
@@ -114,9 +140,10 @@ impl CandidateOrder for ProbOrder<'_> {
             // order of an exponential race is sampling without replacement); then the
             // distance to the goal.
             let primary: u64 = if p > 0.0 {
-                let k = match self.rng.as_deref_mut() {
-                    None => 1.0 - p,
-                    Some(r) => -(1.0 - r.next_f64()).ln() / p,
+                let k = if sample {
+                    -(1.0 - self.rng.next_f64()).ln() / p
+                } else {
+                    1.0 - p
                 };
                 (k.clamp(0.0, 4e6) * 1e6) as u64
             } else {
@@ -132,11 +159,47 @@ impl CandidateOrder for ProbOrder<'_> {
     }
 }
 
+/// Per agent, timesteps without progress toward its goal (see [`STALL_STEPS`]): `best`
+/// holds the closest distance reached since the agent was last on its goal. Call once
+/// per timestep before planning; `reset` at the episode's start.
+#[derive(Debug, Clone, Default)]
+pub struct Progress {
+    pub best: Vec<u32>,
+    pub stall: Vec<u32>,
+}
+
+impl Progress {
+    pub fn update(&mut self, dist: &DistTable, pos: &[Cell], goals: &[Cell], reset: bool) {
+        if reset || self.best.len() != pos.len() {
+            self.best.clear();
+            self.best
+                .extend((0..pos.len()).map(|i| dist.dist(i, pos[i])));
+            self.stall.clear();
+            self.stall.resize(pos.len(), 0);
+            return;
+        }
+        for i in 0..pos.len() {
+            let d = dist.dist(i, pos[i]);
+            if pos[i] == goals[i] {
+                // On the goal: progress made; once pushed off, any step back counts.
+                self.best[i] = u32::MAX;
+                self.stall[i] = 0;
+            } else if d < self.best[i] {
+                self.best[i] = d;
+                self.stall[i] = 0;
+            } else {
+                self.stall[i] += 1;
+            }
+        }
+    }
+}
+
 /// Floats of network state (h, c, messages, p_i) one LaCAM shield search may hold for its
 /// nodes: 32 MB, e.g. 390 nodes at 128 agents with the shipped network.
 pub const NET_NODE_FLOATS: usize = 8 << 20;
 
 /// The network's state at the current configuration: the root of a search.
+#[derive(Clone, Copy)]
 pub struct RootNet<'a> {
     pub h: &'a [f32],
     pub c: &'a [f32],
@@ -196,7 +259,29 @@ struct NetRanker<'a> {
     fov: usize,
     root: RootNet<'a>,
     nn: &'a mut NodeNets,
+    ranking: Ranking,
 }
+
+/// How a network-ranked search orders a node's candidates by the node's p_i.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ranking {
+    /// Highest p_i first.
+    Sorted,
+    /// PIBT's distance order, p_i breaking its ties.
+    TieBreak,
+    /// Sampled from p_i without replacement.
+    Sampled,
+}
+
+/// The network-ranked searches of one plan, in order; each runs only while the ones
+/// before it ended within their budget (on a hard configuration one search that runs
+/// out is enough). Four: eight gave the same EL/LB on seed-1 64a 30% (1.061 vs 1.062).
+pub const RANKINGS: [Ranking; 4] = [
+    Ranking::Sorted,
+    Ranking::TieBreak,
+    Ranking::Sampled,
+    Ranking::Sampled,
+];
 
 impl NetRanker<'_> {
     /// A new slot with the state of `parent_slot` (NONE: the root's), or None when the
@@ -305,7 +390,7 @@ impl NodeRanker for NetRanker<'_> {
         self.nn.slot_of.push(slot.map_or(NONE, |k| k as u32));
     }
 
-    fn rank(&mut self, node: u32, i: usize, from: Cell, cells: &mut [Cell], _: &mut Rng) {
+    fn rank(&mut self, node: u32, i: usize, from: Cell, cells: &mut [Cell], rng: &mut Rng) {
         let slot = self.nn.slot_of[node as usize];
         if slot == NONE {
             return;
@@ -313,12 +398,32 @@ impl NodeRanker for NetRanker<'_> {
         let base = (slot as usize * self.state.agents() + i) * NUM_ACTIONS;
         let p = &self.nn.probs[base..base + NUM_ACTIONS];
         let grid = &self.state.grid;
-        // Stable, so equal p_i keep PIBT's distance order.
-        cells.sort_by(|&a, &b| {
-            let pa = p[action_between(grid, from, a) as usize];
-            let pb = p[action_between(grid, from, b) as usize];
-            pb.total_cmp(&pa)
-        });
+        let pr = |c: Cell| p[action_between(grid, from, c) as usize];
+        // Stable sorts, so equal keys keep PIBT's distance order.
+        match self.ranking {
+            Ranking::Sorted => cells.sort_by(|&a, &b| pr(b).total_cmp(&pr(a))),
+            Ranking::TieBreak => {
+                let d = |c: Cell| self.state.dist.dist(i, c);
+                cells.sort_by(|&a, &b| d(a).cmp(&d(b)).then(pr(b).total_cmp(&pr(a))));
+            }
+            Ranking::Sampled => {
+                // An exponential race: sampling without replacement in proportion to p_i.
+                let mut key = [0f64; NUM_ACTIONS];
+                for (k, &c) in key.iter_mut().zip(cells.iter()) {
+                    let e = -(1.0 - rng.next_f64()).ln();
+                    *k = e / (pr(c) as f64).max(1e-9);
+                }
+                let len = cells.len();
+                for x in 1..len {
+                    let mut y = x;
+                    while y > 0 && key[y - 1] > key[y] {
+                        key.swap(y - 1, y);
+                        cells.swap(y - 1, y);
+                        y -= 1;
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -350,6 +455,9 @@ pub struct LacamShield {
     occ: Vec<u32>,
     pos: Vec<Cell>,
     act: Vec<u8>,
+    /// A network-ranked plan, and the best one so far.
+    cand: Vec<Cell>,
+    best: Vec<Cell>,
     /// Every plan since the last `take_shield_log`.
     pub log: Vec<ShieldSearch>,
 }
@@ -383,8 +491,8 @@ pub struct ShieldSearch {
     /// The reference reaches the goals within the step limit, and its (EL, TM).
     pub reference_solved: bool,
     pub reference_cost: (u32, u64),
-    /// Nodes whose candidates the network ranked, and whether the network-ranked
-    /// search found a plan within its budget and the step limit.
+    /// Nodes whose candidates the network ranked (all searches), and whether a
+    /// network-ranked search found a plan within its budget and the step limit.
     pub net_nodes: usize,
     pub net_solved: bool,
     /// The env follows the network-ranked plan (false: the reference).
@@ -504,39 +612,72 @@ impl LacamShield {
             let (ref_solved, searches, ref_out) =
                 self.play_reference(state, t, key, max_steps, (env, episode));
             let ref_cost = traj_cost(&self.traj, n);
-            // The network-ranked search: its own budget of the same size; the network
-            // is evaluated on the first nodes only (memory: NET_NODE_FLOATS), the
-            // nodes past them keep PIBT's distance order.
+            // The network-ranked searches (RANKINGS): each with its own budget of the
+            // reference's size; the network is evaluated on the first nodes only
+            // (memory: NET_NODE_FLOATS), the nodes past them keep PIBT's distance order.
+            // The best plan (EL, then TM) that reaches the goals within the step limit
+            // and is no worse than the reference in both, and better in one, is kept;
+            // any solved plan where the reference does not reach the goals.
             let per_node = n * (2 * net.cfg.lstm + net.cfg.msg_dim + NUM_ACTIONS);
-            self.nets.max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
-            self.nets.slots = 0;
-            self.nets.slot_of.clear();
-            let mut ranker = NetRanker {
-                net,
-                state,
-                fov,
-                root,
-                nn: &mut self.nets,
-            };
-            let mut rng = Rng::from_keys(&[key, t as u64, 2]);
-            let (grid, dist) = (&state.grid, &state.dist);
-            let net_out =
-                self.lacam
-                    .solve_with(grid, dist, pos, goals, &mut rng, self.budget, &mut ranker);
             let limit = (max_steps - t) as usize;
-            let net_ok = net_out.status == Status::Solved
-                && self.lacam.plan_steps().saturating_sub(1) <= limit;
-            let net_chosen = net_ok && {
-                let steps = self.lacam.plan_steps();
-                let (el, tm) = traj_cost(&self.lacam.plan_paths().concat(), n);
-                debug_assert_eq!(el + 1, steps);
-                !ref_solved || (el <= ref_cost.0 && tm <= ref_cost.1 && (el, tm) != ref_cost)
+            let (grid, dist) = (&state.grid, &state.dist);
+            let mut best: Option<(usize, usize)> = None;
+            let mut net_out = Outcome {
+                status: Status::BudgetExceeded,
+                nodes: 0,
+                generated: 0,
+                seconds: 0.0,
             };
-            if net_chosen {
-                self.traj.clear();
-                for k in 0..self.lacam.plan_steps() {
-                    self.traj.extend_from_slice(self.lacam.plan_config(k));
+            let (mut net_ok, mut net_nodes) = (false, 0);
+            for (j, &ranking) in RANKINGS.iter().enumerate() {
+                self.nets.max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
+                self.nets.slots = 0;
+                self.nets.slot_of.clear();
+                let mut ranker = NetRanker {
+                    net,
+                    state,
+                    fov,
+                    root,
+                    nn: &mut self.nets,
+                    ranking,
+                };
+                let mut rng = Rng::from_keys(&[key, t as u64, 2 + j as u64]);
+                let out = self.lacam.solve_with(
+                    grid,
+                    dist,
+                    pos,
+                    goals,
+                    &mut rng,
+                    self.budget,
+                    &mut ranker,
+                );
+                net_nodes += self.nets.slots;
+                net_out.nodes += out.nodes;
+                net_out.generated += out.generated;
+                net_out.seconds += out.seconds;
+                if out.status != Status::Solved {
+                    break;
                 }
+                let steps = self.lacam.plan_steps();
+                if steps.saturating_sub(1) > limit {
+                    continue;
+                }
+                net_ok = true;
+                self.cand.clear();
+                for k in 0..steps {
+                    self.cand.extend_from_slice(self.lacam.plan_config(k));
+                }
+                let cost = traj_cost(&self.cand, n);
+                let fits = !ref_solved
+                    || (cost.0 <= ref_cost.0 && cost.1 <= ref_cost.1 && cost != ref_cost);
+                if fits && best.is_none_or(|b| cost < b) {
+                    best = Some(cost);
+                    std::mem::swap(&mut self.best, &mut self.cand);
+                }
+            }
+            let net_chosen = best.is_some();
+            if net_chosen {
+                std::mem::swap(&mut self.traj, &mut self.best);
             }
             let solved = ref_solved || net_ok;
             let outcome = Outcome {
@@ -557,7 +698,7 @@ impl LacamShield {
                 reference_searches: searches,
                 reference_solved: ref_solved,
                 reference_cost: (ref_cost.0 as u32, ref_cost.1 as u64),
-                net_nodes: self.nets.slots,
+                net_nodes,
                 net_solved: net_ok,
                 net_chosen,
                 makespan: if solved {
@@ -618,7 +759,12 @@ mod tests {
                 grid: g,
                 dist: &d,
                 probs: &probs,
-                rng: sample.then_some(&mut rng),
+                sampling: if sample {
+                    Sampling::Always
+                } else {
+                    Sampling::Never
+                },
+                rng: &mut rng,
             };
             pibt.plan_with(g, &pos, goals, &occ, &d, &mut order, &mut act);
             for i in 0..pos.len() {
@@ -781,11 +927,6 @@ mod native_tests {
         for shield in [Shield::Pibt, Shield::PibtSample, Shield::Lacam] {
             for r in play(&cases, shield, 1, 1) {
                 assert_eq!((r.collisions, r.conflict_sets), (0, 0));
-                // The sorted order is deterministic: with the shipped network (run 5) it
-                // livelocks at the corridor's ends as PIBT's own order can (docs/results.md).
-                if shield == Shield::Pibt && r.episode == 1 {
-                    continue;
-                }
                 assert!(r.solved, "{} on case {}: {r:?}", shield.name(), r.episode);
             }
         }

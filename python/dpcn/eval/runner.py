@@ -550,7 +550,9 @@ def add_lacam_fields(log: dict[str, Any], per_instance: list[dict[str, Any]]) ->
     """Per instance, from a LaCAM log (the teacher's or the LaCAM shield's): the time of
     LaCAM's first plan (from the starts) `first_solution_s`, whether it solved the
     instance, `plans` (LaCAM calls) and, for the shield, `net_plans` (plans followed
-    that came from the network-ranked search rather than classical LaCAM's)."""
+    that came from the network-ranked search rather than the reference) and the
+    reference's outcome from the starts (`reference_solved`, `_steps`, `_moves`: LaCAM
+    alone's episode)."""
     shield = "net_chosen" in log
     for r in per_instance:
         r["plans"] = 0
@@ -567,6 +569,11 @@ def add_lacam_fields(log: dict[str, Any], per_instance: list[dict[str, Any]]) ->
         if int(log["t"][k]) == 0:
             r["first_solution_s"] = float(log["seconds"][k])
             r["first_solved"] = bool(log["solved"][k])
+            if shield:
+                # The shield's reference from the starts: LaCAM alone's episode.
+                r["reference_solved"] = bool(log["reference_solved"][k])
+                r["reference_steps"] = int(log["reference_steps"][k])
+                r["reference_moves"] = int(log["reference_moves"][k])
 
 
 def lacam_summary(per_instance: list[dict[str, Any]]) -> dict[str, Any]:

@@ -15,7 +15,7 @@ use crate::obs::{obs_len, write_observations, VEC_LEN};
 use crate::policy::{choose_intentions, greedy_probs};
 use crate::reward::{compute_rewards, BlockScratch};
 use crate::rng::{Rng, Stream};
-use crate::shield::ProbOrder;
+use crate::shield::{ProbOrder, Progress, Sampling};
 use crate::state::State;
 use crate::teacher::LacamTeacher;
 
@@ -41,6 +41,8 @@ pub struct Env {
     pub expert: Pibt,
     /// The LaCAM teacher with its plan cache (issue 11, `teacher.rs`).
     pub teacher: LacamTeacher,
+    /// Per-agent progress for the sorted PIBT shield's stall rule (`shield.rs`).
+    pub progress: Progress,
     pub neg: Negotiation,
     /// Running record of the current episode.
     pub record: EpisodeRecord,
@@ -76,6 +78,7 @@ impl Env {
             expert_rng: Rng::from_keys(&[0]),
             expert: Pibt::default(),
             teacher: LacamTeacher::default(),
+            progress: Progress::default(),
             neg: Negotiation::default(),
             record: EpisodeRecord::default(),
             finished: vec![],
@@ -177,11 +180,17 @@ impl Env {
     /// shield's collision-free joint move as one-hot p_i on return (`shield.rs`).
     pub fn shield_pibt_probs(&mut self, probs: &mut [f32], sample: bool) {
         let s = &self.state;
+        self.progress.update(&s.dist, &s.pos, &s.goals, self.t == 0);
         let mut order = ProbOrder {
             grid: &s.grid,
             dist: &s.dist,
             probs,
-            rng: sample.then_some(&mut self.expert_rng),
+            sampling: if sample {
+                Sampling::Always
+            } else {
+                Sampling::Stalled(&self.progress.stall)
+            },
+            rng: &mut self.expert_rng,
         };
         self.expert.plan_with(
             &s.grid,
