@@ -43,6 +43,7 @@ ADJACENT, ENDS = [[1, 1], [1, 2]], [[1, 0], [1, 4]]
     "shield, starts",
     [
         ("pibt", ADJACENT),
+        ("pibt", ENDS),
         ("pibt-sample", ADJACENT),
         ("pibt-sample", ENDS),
         ("lacam", ADJACENT),
@@ -51,9 +52,9 @@ ADJACENT, ENDS = [[1, 1], [1, 2]], [[1, 0], [1, 4]]
 )
 def test_shields_swap_two_agents_through_the_side_pocket(shield, starts):
     """Two agents on each other's goals (adjacent, then at both ends of the corridor):
-    one must wait in the pocket. The sorted `pibt` order is left out at the ends: it is
-    deterministic, and with the shipped network (run 5) it livelocks there as PIBT's own
-    order can; the sampled order and LaCAM solve both (docs/results.md)."""
+    one must wait in the pocket. At the ends the sorted `pibt` order alone livelocks with
+    the shipped network (run 5), as PIBT's own order can; its stall rule (an agent without
+    progress for `STALL_STEPS` samples its order) breaks the cycle (docs/results.md)."""
     inst = corridor(starts)
     res = solve(inst, "learned", "max-id", max_steps=64, seed=1, shield=shield)
     assert res.solved, (shield, res.el)
@@ -74,7 +75,7 @@ def test_shields_never_collide_and_do_not_depend_on_threads(shield):
             shield=shield,
             envs=2,
             threads=threads,
-            lacam_seconds=0,  # node budget only: a time budget could differ by threads
+            lacam_seconds=0,  # no time budget (none at all, as --policy lacam): same by threads
         )
         rec = run_setting(setting, opt)
         assert rec["collisions"] == 0
@@ -83,6 +84,24 @@ def test_shields_never_collide_and_do_not_depend_on_threads(shield):
     assert recs[0] == recs[1]
     if shield == "lacam":
         assert all(s for s, _, _ in recs[0])
+
+
+def test_lacam_shield_is_never_worse_than_lacam_alone():
+    """Per instance, the LaCAM shield solves what `--policy lacam` solves, in no more
+    timesteps (EL) and moves (TM): its reference is that policy's episode."""
+    setting = select_settings(get_suite("ablation"), ["64a_40x40_d30"], 4)[0]
+    out = {}
+    for name, policy, shield in (("lacam", "lacam", "none"), ("shield", "learned", "lacam")):
+        opt = RunOptions(
+            suite="ablation", policy=policy, winner="max-id", shield=shield, lacam_seconds=0
+        )
+        out[name] = run_setting(setting, opt)["per_instance"]
+    for lac, sh in zip(out["lacam"], out["shield"], strict=True):
+        assert sh["solved"] or not lac["solved"], (sh, lac)
+        if lac["solved"]:
+            assert sh["steps"] <= lac["steps"] and sh["moves"] <= lac["moves"], (sh, lac)
+        assert sh["reference_solved"] == lac["solved"]
+        assert (sh["reference_steps"], sh["reference_moves"]) == (lac["steps"], lac["moves"])
 
 
 def test_native_and_torch_pibt_shields_play_the_same_episodes():
