@@ -70,16 +70,17 @@ impl Shield {
         match self {
             Shield::None => "the paper's DPCN: intentions and negotiation, no shield",
             Shield::Pibt => {
-                "PIBT whose candidate moves per agent are sorted by the policy's p_i \
-                 (collision-free)"
+                "PIBT whose candidate moves per agent are sorted by the policy's p_i, \
+                 sampled from p_i for an agent without progress for 3 steps (collision-free)"
             }
             Shield::PibtSample => {
                 "PIBT whose candidate order per agent is sampled from p_i \
                  without replacement (collision-free)"
             }
             Shield::Lacam => {
-                "LaCAM whose configuration generator is the policy-ordered PIBT, \
-                 the network evaluated at every search node (complete)"
+                "LaCAM whose configuration generator is the policy-ordered PIBT, the \
+                 network evaluated at the search nodes; its plan is followed where it beats \
+                 LaCAM alone's in EL and TM (complete, never worse than LaCAM)"
             }
         }
     }
