@@ -192,6 +192,10 @@ impl Env {
             },
             rng: &mut self.expert_rng,
         };
+        // The shields use lacam3's swap operation (it unties the corridor swaps where
+        // PIBT's pushes livelock; docs/results.md); the expert's own steps keep classic
+        // PIBT, whose labels the golden digests pin.
+        let swap = std::mem::replace(&mut self.expert.swap, true);
         self.expert.plan_with(
             &s.grid,
             &s.pos,
@@ -201,6 +205,7 @@ impl Env {
             &mut order,
             &mut self.intentions,
         );
+        self.expert.swap = swap;
         one_hot(&self.intentions, probs);
     }
 
