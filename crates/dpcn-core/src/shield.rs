@@ -8,14 +8,18 @@
 //! exponential race); moves of probability 0 come last, nearer to the goal first.
 //!
 //! `lacam` ([`LacamShield`]): LaCAM whose configuration generator is that policy-ordered
-//! PIBT. Every search node's p_i come from the intention network evaluated on the node's
-//! own configuration (observations written by the core's observation code from the
-//! node's positions, the LSTM state and messages carried from the parent node), so the
-//! search's first successors are the policy's choices. The network's state costs memory
-//! per node, so that search is bounded by [`NET_NODE_FLOATS`] floats' worth of nodes;
-//! classical LaCAM (PIBT's distance order) then searches from the same configuration with
-//! the rest of the budget and the env follows the better of the two plans, which keeps
-//! the shield complete, its memory bounded and its plans no worse than LaCAM's.
+//! PIBT, measured against the core's LaCAM. Every search node's p_i come from the
+//! intention network evaluated on the node's own configuration (observations written by
+//! the core's observation code from the node's positions, the LSTM state and messages
+//! carried from the parent node), so the search's first successors are the policy's
+//! choices. The network's state costs memory per node, so only the first
+//! [`NET_NODE_FLOATS`] floats' worth of nodes are ranked by it; later nodes keep PIBT's
+//! distance order. Before that search, the shield plays the core's LaCAM policy (what
+//! `--policy lacam` executes) offline to the step limit, and the env follows the
+//! network-ranked plan only where it is no worse in EL and TM (and better in one) or
+//! where LaCAM alone does not reach the goals: SR, EL and TM are never worse than
+//! LaCAM's on the same instance, by construction, and the learned preferences decide
+//! where they find a better plan.
 
 use crate::dist::DistTable;
 use crate::error::{Error, Result};
@@ -27,7 +31,7 @@ use crate::obs::{obs_len, write_observations, VEC_LEN};
 use crate::reward::{compute_rewards, BlockScratch};
 use crate::rng::Rng;
 use crate::state::{State, View};
-use crate::teacher::RETRY_AFTER;
+use crate::teacher::LacamTeacher;
 
 /// Which shield stands between the policy and the env.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -66,16 +70,17 @@ impl Shield {
         match self {
             Shield::None => "the paper's DPCN: intentions and negotiation, no shield",
             Shield::Pibt => {
-                "PIBT whose candidate moves per agent are sorted by the policy's p_i \
-                 (collision-free)"
+                "PIBT whose candidate moves per agent are sorted by the policy's p_i, \
+                 sampled from p_i for an agent without progress for 3 steps (collision-free)"
             }
             Shield::PibtSample => {
                 "PIBT whose candidate order per agent is sampled from p_i \
                  without replacement (collision-free)"
             }
             Shield::Lacam => {
-                "LaCAM whose configuration generator is the policy-ordered PIBT, \
-                 the network evaluated at every search node (complete)"
+                "LaCAM whose configuration generator is the policy-ordered PIBT, the \
+                 network evaluated at the search nodes; its plan is followed where it beats \
+                 LaCAM alone's in EL and TM (complete, never worse than LaCAM)"
             }
         }
     }
@@ -88,17 +93,43 @@ impl Shield {
     }
 }
 
+/// Timesteps without progress (no new closest distance to the goal since it was last on
+/// the goal) after which the sorted `pibt` shield samples an agent's order from p_i
+/// (as `pibt-sample` does) instead of sorting it: the sorted order is deterministic, so
+/// two agents that push each other back and forth (a corridor swap) would repeat the
+/// same cycle forever; sampling breaks it. Picked on seed-1 ablation instances among
+/// 2, 3, 4 and 8, and over mixing the stalled agents' p_i with the uniform distribution
+/// (docs/results.md).
+pub const STALL_STEPS: u32 = 3;
+
+/// Which agents' candidate orders are sampled from p_i rather than sorted by it.
+#[derive(Debug, Clone, Copy)]
+pub enum Sampling<'a> {
+    /// None: sorted by p_i.
+    Never,
+    /// Every agent (`pibt-sample`).
+    Always,
+    /// Agents whose entry (timesteps without progress) is at least [`STALL_STEPS`].
+    Stalled(&'a [u32]),
+}
+
 /// Candidate order from p_i (5 floats per agent, action order).
 pub struct ProbOrder<'a> {
     pub grid: &'a Grid,
     pub dist: &'a DistTable,
     pub probs: &'a [f32],
-    /// Sample without replacement from this stream; `None`: sort by p_i.
-    pub rng: Option<&'a mut Rng>,
+    /// Who samples; the samples come from `rng`.
+    pub sampling: Sampling<'a>,
+    pub rng: &'a mut Rng,
 }
 
 impl CandidateOrder for ProbOrder<'_> {
     fn order(&mut self, i: usize, from: Cell, out: &mut [Cell; NUM_ACTIONS]) -> usize {
+        let sample = match self.sampling {
+            Sampling::Never => false,
+            Sampling::Always => true,
+            Sampling::Stalled(s) => s[i] >= STALL_STEPS,
+        };
         let mut key = [0u64; NUM_ACTIONS];
         let mut len = 0;
         for a in 0..NUM_ACTIONS {
@@ -110,9 +141,10 @@ impl CandidateOrder for ProbOrder<'_> {
             // order of an exponential race is sampling without replacement); then the
             // distance to the goal.
             let primary: u64 = if p > 0.0 {
-                let k = match self.rng.as_deref_mut() {
-                    None => 1.0 - p,
-                    Some(r) => -(1.0 - r.next_f64()).ln() / p,
+                let k = if sample {
+                    -(1.0 - self.rng.next_f64()).ln() / p
+                } else {
+                    1.0 - p
                 };
                 (k.clamp(0.0, 4e6) * 1e6) as u64
             } else {
@@ -128,11 +160,47 @@ impl CandidateOrder for ProbOrder<'_> {
     }
 }
 
+/// Per agent, timesteps without progress toward its goal (see [`STALL_STEPS`]): `best`
+/// holds the closest distance reached since the agent was last on its goal. Call once
+/// per timestep before planning; `reset` at the episode's start.
+#[derive(Debug, Clone, Default)]
+pub struct Progress {
+    pub best: Vec<u32>,
+    pub stall: Vec<u32>,
+}
+
+impl Progress {
+    pub fn update(&mut self, dist: &DistTable, pos: &[Cell], goals: &[Cell], reset: bool) {
+        if reset || self.best.len() != pos.len() {
+            self.best.clear();
+            self.best
+                .extend((0..pos.len()).map(|i| dist.dist(i, pos[i])));
+            self.stall.clear();
+            self.stall.resize(pos.len(), 0);
+            return;
+        }
+        for i in 0..pos.len() {
+            let d = dist.dist(i, pos[i]);
+            if pos[i] == goals[i] {
+                // On the goal: progress made; once pushed off, any step back counts.
+                self.best[i] = u32::MAX;
+                self.stall[i] = 0;
+            } else if d < self.best[i] {
+                self.best[i] = d;
+                self.stall[i] = 0;
+            } else {
+                self.stall[i] += 1;
+            }
+        }
+    }
+}
+
 /// Floats of network state (h, c, messages, p_i) one LaCAM shield search may hold for its
 /// nodes: 32 MB, e.g. 390 nodes at 128 agents with the shipped network.
 pub const NET_NODE_FLOATS: usize = 8 << 20;
 
 /// The network's state at the current configuration: the root of a search.
+#[derive(Clone, Copy)]
 pub struct RootNet<'a> {
     pub h: &'a [f32],
     pub c: &'a [f32],
@@ -192,7 +260,29 @@ struct NetRanker<'a> {
     fov: usize,
     root: RootNet<'a>,
     nn: &'a mut NodeNets,
+    ranking: Ranking,
 }
+
+/// How a network-ranked search orders a node's candidates by the node's p_i.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ranking {
+    /// Highest p_i first.
+    Sorted,
+    /// PIBT's distance order, p_i breaking its ties.
+    TieBreak,
+    /// Sampled from p_i without replacement.
+    Sampled,
+}
+
+/// The network-ranked searches of one plan, in order; each runs only while the ones
+/// before it ended within their budget (on a hard configuration one search that runs
+/// out is enough). Four: eight gave the same EL/LB on seed-1 64a 30% (1.061 vs 1.062).
+pub const RANKINGS: [Ranking; 4] = [
+    Ranking::Sorted,
+    Ranking::TieBreak,
+    Ranking::Sampled,
+    Ranking::Sampled,
+];
 
 impl NetRanker<'_> {
     /// A new slot with the state of `parent_slot` (NONE: the root's), or None when the
@@ -301,7 +391,7 @@ impl NodeRanker for NetRanker<'_> {
         self.nn.slot_of.push(slot.map_or(NONE, |k| k as u32));
     }
 
-    fn rank(&mut self, node: u32, i: usize, from: Cell, cells: &mut [Cell], _: &mut Rng) {
+    fn rank(&mut self, node: u32, i: usize, from: Cell, cells: &mut [Cell], rng: &mut Rng) {
         let slot = self.nn.slot_of[node as usize];
         if slot == NONE {
             return;
@@ -309,61 +399,106 @@ impl NodeRanker for NetRanker<'_> {
         let base = (slot as usize * self.state.agents() + i) * NUM_ACTIONS;
         let p = &self.nn.probs[base..base + NUM_ACTIONS];
         let grid = &self.state.grid;
-        // Stable, so equal p_i keep PIBT's distance order.
-        cells.sort_by(|&a, &b| {
-            let pa = p[action_between(grid, from, a) as usize];
-            let pb = p[action_between(grid, from, b) as usize];
-            pb.total_cmp(&pa)
-        });
+        let pr = |c: Cell| p[action_between(grid, from, c) as usize];
+        // Stable sorts, so equal keys keep PIBT's distance order.
+        match self.ranking {
+            Ranking::Sorted => cells.sort_by(|&a, &b| pr(b).total_cmp(&pr(a))),
+            Ranking::TieBreak => {
+                let d = |c: Cell| self.state.dist.dist(i, c);
+                cells.sort_by(|&a, &b| d(a).cmp(&d(b)).then(pr(b).total_cmp(&pr(a))));
+            }
+            Ranking::Sampled => {
+                // An exponential race: sampling without replacement in proportion to p_i.
+                let mut key = [0f64; NUM_ACTIONS];
+                for (k, &c) in key.iter_mut().zip(cells.iter()) {
+                    let e = -(1.0 - rng.next_f64()).ln();
+                    *k = e / (pr(c) as f64).max(1e-9);
+                }
+                let len = cells.len();
+                for x in 1..len {
+                    let mut y = x;
+                    while y > 0 && key[y - 1] > key[y] {
+                        key.swap(y - 1, y);
+                        cells.swap(y - 1, y);
+                        y -= 1;
+                    }
+                }
+            }
+        }
     }
 }
 
-/// Per-env state of the LaCAM shield: the search, its plan and where the env is on it.
-/// Like the LaCAM teacher (`teacher.rs`) it follows its plan while the env stays on it,
-/// re-plans from where the agents are on any deviation, and after a search that found no
-/// plan within its budget lets the PIBT shield move for `RETRY_AFTER` steps.
+/// Per-env state of the LaCAM shield (see the module comment).
+///
+/// At the start of an episode (and on any deviation from its trajectory, which a shield
+/// never causes) the shield first plays the core's LaCAM policy (`--policy lacam`: the
+/// LaCAM teacher of `teacher.rs`, same per-episode key, same budget, its PIBT steps
+/// after a search that found nothing) to the step limit, offline: that is the reference
+/// trajectory, exactly what LaCAM alone executes on the instance (with a node budget;
+/// a time budget may end a search at another point). Then the network-ranked search
+/// runs from the same configuration with its own budget, and the env follows its plan
+/// only where it reaches the goals within the step limit and is no worse than the
+/// reference in both EL (timesteps) and TM (moves) and better in one, or where the
+/// reference does not reach the goals. So SR, EL and TM are never worse than LaCAM's on
+/// the same instance, by construction.
 #[derive(Debug, Clone, Default)]
 pub struct LacamShield {
     pub budget: Budget,
-    /// The network-ranked search and classical LaCAM's; the env follows the better plan.
+    /// The network-ranked search.
     lacam: Lacam,
-    classic: Lacam,
-    use_net: bool,
+    /// LaCAM alone, played offline for the reference trajectory.
+    teacher: LacamTeacher,
     nets: NodeNets,
+    /// The trajectory followed: configurations from timestep `start` on.
+    traj: Vec<Cell>,
+    start: u32,
     has_plan: bool,
-    cursor: usize,
-    retry_at: u32,
-    /// Every search since the last `take_shield_log`.
+    occ: Vec<u32>,
+    pos: Vec<Cell>,
+    act: Vec<u8>,
+    /// A network-ranked plan, and the best one so far.
+    cand: Vec<Cell>,
+    best: Vec<Cell>,
+    /// Every plan since the last `take_shield_log`.
     pub log: Vec<ShieldSearch>,
 }
 
-/// (makespan, moves) of a search's last plan.
-fn plan_cost(l: &Lacam) -> (usize, usize) {
-    let steps = l.plan_steps();
+/// A trajectory's EL and TM: (timesteps, moves) of `traj` (configurations of n cells).
+fn traj_cost(traj: &[Cell], n: usize) -> (usize, usize) {
+    let steps = traj.len() / n.max(1);
     let moves = (1..steps)
         .map(|t| {
-            let (a, b) = (l.plan_config(t - 1), l.plan_config(t));
+            let (a, b) = (&traj[(t - 1) * n..t * n], &traj[t * n..(t + 1) * n]);
             a.iter().zip(b).filter(|(x, y)| x != y).count()
         })
         .sum();
-    (steps, moves)
+    (steps.saturating_sub(1), moves)
 }
 
-/// One search of the LaCAM shield.
+/// One plan of the LaCAM shield: the reference (LaCAM alone) and the network-ranked
+/// search from the same configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShieldSearch {
     pub env: u32,
     pub episode: u64,
-    /// Timestep the search starts from (0: from the starts).
+    /// Timestep the plan starts from (0: from the starts).
     pub t: u32,
+    /// Both searches together: solved when the trajectory followed reaches the goals
+    /// within the step limit; nodes and seconds of every search (the reference's
+    /// re-plans included).
     pub outcome: Outcome,
-    /// Nodes whose candidates the network ranked, and whether that first search found
-    /// the plan (false: classical LaCAM's second search did, or nothing did).
+    /// LaCAM searches of the reference (1 unless its first search found nothing).
+    pub reference_searches: u32,
+    /// The reference reaches the goals within the step limit, and its (EL, TM).
+    pub reference_solved: bool,
+    pub reference_cost: (u32, u64),
+    /// Nodes whose candidates the network ranked (all searches), and whether a
+    /// network-ranked search found a plan within its budget and the step limit.
     pub net_nodes: usize,
     pub net_solved: bool,
-    /// The env follows the network-ranked search's plan (false: classical LaCAM's).
+    /// The env follows the network-ranked plan (false: the reference).
     pub net_chosen: bool,
-    /// Timesteps of the plan found (0 unless solved).
+    /// Timesteps of the trajectory followed from `t` (0 unless solved).
     pub makespan: u32,
 }
 
@@ -371,27 +506,90 @@ impl LacamShield {
     /// Start an episode.
     pub fn reset(&mut self) {
         self.has_plan = false;
-        self.cursor = 0;
-        self.retry_at = 0;
+        self.traj.clear();
+        self.start = 0;
     }
 
-    fn plan(&self) -> &Lacam {
-        if self.use_net {
-            &self.lacam
-        } else {
-            &self.classic
-        }
-    }
-
-    fn on_plan(&self, pos: &[Cell]) -> bool {
+    fn on_plan(&self, pos: &[Cell], t: u32) -> bool {
+        let n = pos.len();
+        let k = (t - self.start.min(t)) as usize;
         self.has_plan
-            && self.cursor + 1 < self.plan().plan_steps()
-            && self.plan().plan_config(self.cursor) == pos
+            && t >= self.start
+            && (k + 2) * n <= self.traj.len()
+            && &self.traj[k * n..(k + 1) * n] == pos
+    }
+
+    /// Play the core's LaCAM policy from `pos` at timestep `t0` to the goals or the
+    /// step limit into `self.traj`; returns (reached the goals, searches, outcome).
+    fn play_reference(
+        &mut self,
+        state: &State,
+        t0: u32,
+        key: u64,
+        max_steps: u32,
+        ids: (u32, u64),
+    ) -> (bool, u32, Outcome) {
+        let (grid, dist, goals) = (&state.grid, &state.dist, &state.goals);
+        let n = state.pos.len();
+        self.teacher.budget = self.budget;
+        self.teacher.reset(key);
+        self.teacher.log.clear();
+        self.pos.clear();
+        self.pos.extend_from_slice(&state.pos);
+        self.act.resize(n, 0);
+        self.occ.clear();
+        self.occ.resize(grid.cells(), NONE);
+        for (i, &c) in self.pos.iter().enumerate() {
+            self.occ[c as usize] = i as u32;
+        }
+        self.traj.clear();
+        self.traj.extend_from_slice(&self.pos);
+        let mut t = t0;
+        while t < max_steps && self.pos != *goals {
+            self.teacher.actions(
+                grid,
+                dist,
+                &self.pos,
+                goals,
+                &self.occ,
+                (ids.0, ids.1, t),
+                &mut self.act,
+            );
+            // PIBT's and LaCAM's joint moves are collision-free: executing them is
+            // moving every agent.
+            for &c in &self.pos {
+                self.occ[c as usize] = NONE;
+            }
+            for (i, (p, &a)) in self.pos.iter_mut().zip(&self.act).enumerate() {
+                *p = grid.step(*p, a as usize).unwrap_or(*p);
+                self.occ[*p as usize] = i as u32;
+            }
+            self.traj.extend_from_slice(&self.pos);
+            t += 1;
+        }
+        for &c in &self.pos {
+            self.occ[c as usize] = NONE;
+        }
+        let mut sum = Outcome {
+            status: Status::Solved,
+            nodes: 0,
+            generated: 0,
+            seconds: 0.0,
+        };
+        for p in &self.teacher.log {
+            sum.nodes += p.outcome.nodes;
+            sum.generated += p.outcome.generated;
+            sum.seconds += p.outcome.seconds;
+        }
+        let searches = self.teacher.log.len() as u32;
+        self.teacher.log.clear();
+        (self.pos == *goals, searches, sum)
     }
 
     /// The shield's joint move from `state` at timestep `t` into `actions`; false when
-    /// there is no plan to follow (the caller then takes the PIBT shield's step). `rng`
-    /// is this timestep's stream, used only when a search runs.
+    /// there is no trajectory to follow (the caller then takes the PIBT shield's step;
+    /// it does not happen before the step limit). `key` is the episode's teacher key
+    /// (the one `--policy lacam` uses), `max_steps` the env's step limit.
     #[allow(clippy::too_many_arguments)]
     pub fn actions(
         &mut self,
@@ -400,7 +598,8 @@ impl LacamShield {
         fov: usize,
         root: RootNet<'_>,
         ids: (u32, u64, u32),
-        rng: &mut Rng,
+        key: u64,
+        max_steps: u32,
         actions: &mut [u8],
     ) -> bool {
         let (pos, goals) = (&state.pos, &state.goals);
@@ -409,93 +608,118 @@ impl LacamShield {
             actions.fill(0);
             return true;
         }
-        if !self.on_plan(pos) {
-            if t < self.retry_at {
-                return false;
-            }
+        if !self.on_plan(pos, t) {
             let n = pos.len();
+            let (ref_solved, searches, ref_out) =
+                self.play_reference(state, t, key, max_steps, (env, episode));
+            let ref_cost = traj_cost(&self.traj, n);
+            // The network-ranked searches (RANKINGS): each with its own budget of the
+            // reference's size; the network is evaluated on the first nodes only
+            // (memory: NET_NODE_FLOATS), the nodes past them keep PIBT's distance order.
+            // The best plan (EL, then TM) that reaches the goals within the step limit
+            // and is no worse than the reference in both, and better in one, is kept;
+            // any solved plan where the reference does not reach the goals.
             let per_node = n * (2 * net.cfg.lstm + net.cfg.msg_dim + NUM_ACTIONS);
-            let max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
-            self.nets.max_slots = max_slots;
-            self.nets.slots = 0;
-            self.nets.slot_of.clear();
-            let mut ranker = NetRanker {
-                net,
-                state,
-                fov,
-                root,
-                nn: &mut self.nets,
-            };
-            // Classical LaCAM (distance order) first, with half of the time budget (it
-            // takes milliseconds unless the instance is hard), then the search whose
-            // every node the network ranks, bounded by its memory and the rest of the
-            // budget; the env follows the better plan: shorter, then fewer moves, the
-            // network's on a tie. So the shield is complete, finds a plan wherever
-            // LaCAM does within half its budget, and its plans are never worse than
-            // LaCAM's from the same configuration; the log says whose plan it follows.
+            let limit = (max_steps - t) as usize;
             let (grid, dist) = (&state.grid, &state.dist);
-            let half = Budget {
-                max_nodes: self.budget.max_nodes,
-                max_seconds: self.budget.max_seconds / 2.0,
+            let mut best: Option<(usize, usize)> = None;
+            let mut net_out = Outcome {
+                status: Status::BudgetExceeded,
+                nodes: 0,
+                generated: 0,
+                seconds: 0.0,
             };
-            let classic = self.classic.solve(grid, dist, pos, goals, rng, half);
-            let second = Budget {
-                max_nodes: match self.budget.max_nodes {
-                    0 => max_slots,
-                    b => b.min(max_slots),
-                },
-                max_seconds: if self.budget.max_seconds > 0.0 {
-                    (self.budget.max_seconds - classic.seconds).max(1e-3)
-                } else {
-                    0.0
-                },
-            };
-            let net = self
-                .lacam
-                .solve_with(grid, dist, pos, goals, rng, second, &mut ranker);
-            let net_ok = net.status == Status::Solved;
-            let classic_ok = classic.status == Status::Solved;
-            self.use_net =
-                net_ok && (!classic_ok || (plan_cost(&self.lacam) <= plan_cost(&self.classic)));
-            let status = if net_ok || classic_ok {
-                Status::Solved
-            } else if net.status == Status::Unsolvable || classic.status == Status::Unsolvable {
-                Status::Unsolvable
-            } else {
-                Status::BudgetExceeded
-            };
+            let (mut net_ok, mut net_nodes) = (false, 0);
+            for (j, &ranking) in RANKINGS.iter().enumerate() {
+                self.nets.max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
+                self.nets.slots = 0;
+                self.nets.slot_of.clear();
+                let mut ranker = NetRanker {
+                    net,
+                    state,
+                    fov,
+                    root,
+                    nn: &mut self.nets,
+                    ranking,
+                };
+                let mut rng = Rng::from_keys(&[key, t as u64, 2 + j as u64]);
+                let out = self.lacam.solve_with(
+                    grid,
+                    dist,
+                    pos,
+                    goals,
+                    &mut rng,
+                    self.budget,
+                    &mut ranker,
+                );
+                net_nodes += self.nets.slots;
+                net_out.nodes += out.nodes;
+                net_out.generated += out.generated;
+                net_out.seconds += out.seconds;
+                if out.status != Status::Solved {
+                    break;
+                }
+                let steps = self.lacam.plan_steps();
+                if steps.saturating_sub(1) > limit {
+                    continue;
+                }
+                net_ok = true;
+                self.cand.clear();
+                for k in 0..steps {
+                    self.cand.extend_from_slice(self.lacam.plan_config(k));
+                }
+                let cost = traj_cost(&self.cand, n);
+                let fits = !ref_solved
+                    || (cost.0 <= ref_cost.0 && cost.1 <= ref_cost.1 && cost != ref_cost);
+                if fits && best.is_none_or(|b| cost < b) {
+                    best = Some(cost);
+                    std::mem::swap(&mut self.best, &mut self.cand);
+                }
+            }
+            let net_chosen = best.is_some();
+            if net_chosen {
+                std::mem::swap(&mut self.traj, &mut self.best);
+            }
+            let solved = ref_solved || net_ok;
             let outcome = Outcome {
-                status,
-                nodes: net.nodes + classic.nodes,
-                generated: net.generated + classic.generated,
-                seconds: net.seconds + classic.seconds,
+                status: if solved {
+                    Status::Solved
+                } else {
+                    Status::BudgetExceeded
+                },
+                nodes: ref_out.nodes + net_out.nodes,
+                generated: ref_out.generated + net_out.generated,
+                seconds: ref_out.seconds + net_out.seconds,
             };
             self.log.push(ShieldSearch {
                 env,
                 episode,
                 t,
                 outcome,
-                net_nodes: self.nets.slots,
+                reference_searches: searches,
+                reference_solved: ref_solved,
+                reference_cost: (ref_cost.0 as u32, ref_cost.1 as u64),
+                net_nodes,
                 net_solved: net_ok,
-                net_chosen: net_ok && self.use_net,
-                makespan: if status == Status::Solved {
-                    self.plan().plan_steps().saturating_sub(1) as u32
+                net_chosen,
+                makespan: if solved {
+                    traj_cost(&self.traj, n).0 as u32
                 } else {
                     0
                 },
             });
-            self.has_plan = outcome.status == Status::Solved;
-            self.cursor = 0;
-            if !self.has_plan {
-                self.retry_at = t + RETRY_AFTER;
+            self.start = t;
+            self.has_plan = self.traj.len() >= 2 * n;
+            if !self.on_plan(pos, t) {
                 return false;
             }
         }
-        let next = self.plan().plan_config(self.cursor + 1);
-        for i in 0..pos.len() {
+        let n = pos.len();
+        let k = (t - self.start) as usize + 1;
+        let next = &self.traj[k * n..(k + 1) * n];
+        for i in 0..n {
             actions[i] = action_between(&state.grid, pos[i], next[i]);
         }
-        self.cursor += 1;
         true
     }
 }
@@ -536,7 +760,12 @@ mod tests {
                 grid: g,
                 dist: &d,
                 probs: &probs,
-                rng: sample.then_some(&mut rng),
+                sampling: if sample {
+                    Sampling::Always
+                } else {
+                    Sampling::Never
+                },
+                rng: &mut rng,
             };
             pibt.plan_with(g, &pos, goals, &occ, &d, &mut order, &mut act);
             for i in 0..pos.len() {
@@ -699,12 +928,52 @@ mod native_tests {
         for shield in [Shield::Pibt, Shield::PibtSample, Shield::Lacam] {
             for r in play(&cases, shield, 1, 1) {
                 assert_eq!((r.collisions, r.conflict_sets), (0, 0));
-                // The sorted order is deterministic: with the shipped network (run 5) it
-                // livelocks at the corridor's ends as PIBT's own order can (docs/results.md).
-                if shield == Shield::Pibt && r.episode == 1 {
-                    continue;
-                }
                 assert!(r.solved, "{} on case {}: {r:?}", shield.name(), r.episode);
+            }
+        }
+    }
+
+    /// LaCAM alone (`--policy lacam`) on `insts` with the node budget of `play`.
+    fn lacam_alone(insts: &[Instance], envs: usize) -> Vec<EpisodeRecord> {
+        let cfg = WorldConfig {
+            max_steps: 128,
+            ..Default::default()
+        };
+        let src = InstanceSource::List(Arc::new(insts.to_vec()));
+        let mut w = World::new(cfg, vec![src; envs], 1).unwrap();
+        w.set_teacher_budget(crate::lacam::Budget {
+            max_nodes: 50_000,
+            max_seconds: 0.0,
+        });
+        let opt = crate::rollout::RolloutOptions {
+            seed: 5,
+            episodes: insts.len() as u64,
+            policy: crate::world::BuiltinPolicy::Lacam,
+            rule: WinnerRule::MaxId,
+            sample: true,
+            observe: false,
+        };
+        let mut records = crate::rollout::run(&mut w, &opt).unwrap().records;
+        records.sort_by_key(|r| r.episode);
+        records
+    }
+
+    #[test]
+    fn the_lacam_shield_is_never_worse_than_lacam_alone() {
+        // The same instances, seed and node budget for LaCAM alone and the shield, per
+        // episode: the shield solves what LaCAM solves, in no more timesteps (EL) and no
+        // more moves (TM).
+        for insts in [fuzzed(12), corridor_cases()] {
+            let lacam = lacam_alone(&insts, 3);
+            let shield = play(&insts, Shield::Lacam, 1, 3);
+            assert_eq!(lacam.len(), shield.len());
+            for (l, s) in lacam.iter().zip(&shield) {
+                assert_eq!(l.episode, s.episode);
+                assert!(s.solved || !l.solved, "{s:?} vs LaCAM {l:?}");
+                if l.solved {
+                    let better = s.steps <= l.steps && s.moves <= l.moves;
+                    assert!(better, "{s:?} vs LaCAM {l:?}");
+                }
             }
         }
     }
