@@ -42,14 +42,15 @@ impl CandidateOrder for DistOrder<'_> {
                 len += 1;
             }
         }
-        sort_by_key(out, &mut key, len);
+        sort_by_key(&mut out[..len], &mut key[..len]);
         len
     }
 }
 
-/// Insertion sort of `cells[..len]` by `key` (at most five entries).
-pub fn sort_by_key(cells: &mut [Cell; NUM_ACTIONS], key: &mut [u64; NUM_ACTIONS], len: usize) {
-    for x in 1..len {
+/// Stable insertion sort of `cells` by `key`, both of one length (at most five entries).
+pub fn sort_by_key(cells: &mut [Cell], key: &mut [u64]) {
+    debug_assert_eq!(cells.len(), key.len());
+    for x in 1..cells.len() {
         let mut y = x;
         while y > 0 && key[y - 1] > key[y] {
             key.swap(y - 1, y);

@@ -155,7 +155,7 @@ impl CandidateOrder for ProbOrder<'_> {
             out[len] = v;
             len += 1;
         }
-        sort_by_key(out, &mut key, len);
+        sort_by_key(&mut out[..len], &mut key[..len]);
         len
     }
 }
@@ -409,20 +409,15 @@ impl NodeRanker for NetRanker<'_> {
             }
             Ranking::Sampled => {
                 // An exponential race: sampling without replacement in proportion to p_i.
-                let mut key = [0f64; NUM_ACTIONS];
+                // Non-negative floats order like their bit patterns (`+ 0.0` turns a
+                // -0.0 into +0.0), so the integer sort serves.
+                let mut key = [0u64; NUM_ACTIONS];
                 for (k, &c) in key.iter_mut().zip(cells.iter()) {
                     let e = -(1.0 - rng.next_f64()).ln();
-                    *k = e / (pr(c) as f64).max(1e-9);
+                    *k = (e / (pr(c) as f64).max(1e-9) + 0.0).to_bits();
                 }
                 let len = cells.len();
-                for x in 1..len {
-                    let mut y = x;
-                    while y > 0 && key[y - 1] > key[y] {
-                        key.swap(y - 1, y);
-                        cells.swap(y - 1, y);
-                        y -= 1;
-                    }
-                }
+                sort_by_key(cells, &mut key[..len]);
             }
         }
     }
