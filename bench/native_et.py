@@ -10,6 +10,16 @@ core thread that is the planner's own time). `--policy lacam` reports the core L
 first-solution times from the same run instead.
 
     python bench/native_et.py --instances 30 --json et.json
+
+With `--lacam3 BIN --manifest M` (a lacam3 binary you built, and the manifest of
+`dpcn instances export --suite paper-random --instances N`: the same instances), LaCAM3
+also runs on each setting's instances right after ours, in the same run, and its
+first-solution time (its own wall clock, distance tables included) stands beside our
+wall ET; see bench/lacam3_side_by_side.py for how it is called.
+
+    dpcn instances export --suite paper-random --instances 10 --out /tmp/inst
+    python bench/native_et.py --instances 10 --lacam3 /tmp/lacam3/lacam3_bin \
+        --manifest /tmp/inst/paper-random/manifest.json --json et.json
 """
 
 from __future__ import annotations
@@ -17,8 +27,10 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
 import types
+from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
@@ -46,7 +58,19 @@ def main() -> None:
     ap.add_argument("--policy", default="learned", help="learned (native DPCN) or lacam")
     ap.add_argument("--lacam-seconds", type=float, default=1.0)
     ap.add_argument("--json", default=None, help="write the rows here")
+    ap.add_argument("--lacam3", default=None, help="a lacam3 binary to run on the same instances")
+    ap.add_argument("--manifest", default=None, help="with --lacam3: manifest.json of the export")
     args = ap.parse_args()
+    if bool(args.lacam3) != bool(args.manifest):
+        ap.error("--lacam3 and --manifest go together")
+    exported = {}
+    if args.manifest:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from lacam3_side_by_side import lacam3
+
+        root = Path(args.manifest).parent
+        for m in json.loads(Path(args.manifest).read_text())["settings"]:
+            exported[m["setting"]] = [(root / f["map"], root / f["scen"]) for f in m["files"]]
     lacam = args.policy == "lacam"
     opt = RunOptions(
         suite="paper-random",
@@ -77,11 +101,21 @@ def main() -> None:
         }
         if lacam:
             row["first_solution_s_median"] = rec_cpu.get("first_solution_s_median")
+        if args.lacam3:
+            files = exported.get(s.name, [])[: len(wall)]
+            if len(files) < len(wall):
+                need = f"{s.name} has {len(files)} instances, {len(wall)} needed"
+                sys.exit(f"{args.manifest}: {need}")
+            runs = [lacam3(args.lacam3, m, sc, s.agents, 10.0) for m, sc in files]
+            t = [r["first_s"] for r in runs if r["solved"]]
+            row["lacam3_measured_median"] = statistics.median(t) if t else None
+            row["lacam3_sr"] = sum(r["solved"] for r in runs) / len(runs)
         rows.append(row)
         Console().print(row)
     table = Table(title=f"paper-random, {args.policy}, one instance at a time (seconds)")
     cols = ["setting", "n", "SR", "CPU ET median (solved)", "CPU ET mean", "wall ET median"]
     cols += ["LaCAM first solution median"] if lacam else []
+    cols += ["LaCAM3 measured median", "wall ET / LaCAM3"] if args.lacam3 else []
     for c in cols + ["LaCAM3 (issue 11)"]:
         table.add_column(c)
     for r in rows:
@@ -89,6 +123,9 @@ def main() -> None:
         cells = [r["setting"], str(r["instances"]), f"{r['sr']:.2f}"]
         cells += [f(r["cpu_et_median_solved"]), f(r["cpu_et_mean"]), f(r["wall_et_median"])]
         cells += [f"{r['first_solution_s_median']:.4f}"] if lacam else []
+        if args.lacam3:
+            t = r["lacam3_measured_median"]
+            cells += [f(t), f"{r['wall_et_median'] / t:.2f}x" if t else "-"]
         table.add_row(*cells, r["lacam3"])
     Console().print(table)
     if args.json:
