@@ -161,12 +161,21 @@ impl CandidateOrder for ProbOrder<'_> {
 }
 
 /// Per agent, timesteps without progress toward its goal (see [`STALL_STEPS`]): `best`
-/// holds the closest distance reached since the agent was last on its goal. Call once
-/// per timestep before planning; `reset` at the episode's start.
+/// holds the closest distance reached since the agent last settled on its goal (stood
+/// on it at two timesteps in a row). Call once per timestep before planning; `reset` at
+/// the episode's start.
+///
+/// A visit of one timestep to the goal is not progress: in the livelocks the sorted
+/// shield left on paper-random 256a (docs/results.md), two agents next to each other's
+/// goals cycle with period 4, each on its goal for one timestep per cycle and pushed off
+/// it at the next; counting those visits as progress kept the stall counter below
+/// [`STALL_STEPS`] forever.
 #[derive(Debug, Clone, Default)]
 pub struct Progress {
     pub best: Vec<u32>,
     pub stall: Vec<u32>,
+    /// On the goal at the previous update.
+    pub on_goal: Vec<bool>,
 }
 
 impl Progress {
@@ -177,12 +186,16 @@ impl Progress {
                 .extend((0..pos.len()).map(|i| dist.dist(i, pos[i])));
             self.stall.clear();
             self.stall.resize(pos.len(), 0);
+            self.on_goal.clear();
+            self.on_goal
+                .extend(pos.iter().zip(goals).map(|(p, g)| p == g));
             return;
         }
         for i in 0..pos.len() {
             let d = dist.dist(i, pos[i]);
-            if pos[i] == goals[i] {
-                // On the goal: progress made; once pushed off, any step back counts.
+            let on_goal = pos[i] == goals[i];
+            if on_goal && self.on_goal[i] {
+                // Settled on the goal: once pushed off, any step back counts.
                 self.best[i] = u32::MAX;
                 self.stall[i] = 0;
             } else if d < self.best[i] {
@@ -191,6 +204,7 @@ impl Progress {
             } else {
                 self.stall[i] += 1;
             }
+            self.on_goal[i] = on_goal;
         }
     }
 }
@@ -790,6 +804,36 @@ mod tests {
             };
             let path = roll(&g, &starts, &goals, &mut random_policy, k % 2 == 0, 60);
             validate_solution(&g, &starts, None, &path).unwrap();
+        }
+    }
+
+    #[test]
+    fn a_goal_visited_once_per_cycle_is_not_progress() {
+        // The livelock of paper-random 256a: an agent cycles with period 4 through its
+        // goal, on it for one timestep per cycle. Its stall count must reach
+        // STALL_STEPS; an agent that settles on its goal, is pushed off for a step and
+        // comes back must not count as stalled.
+        let g = Grid::from_ascii("@@.@@\n.....\n").unwrap();
+        let goal = [g.cell(1, 1)];
+        let mut d = DistTable::default();
+        d.rebuild(&g, &goal);
+        let cycle = [g.cell(1, 2), g.cell(1, 3), g.cell(1, 2), g.cell(1, 1)];
+        let mut pr = Progress::default();
+        pr.update(&d, &[g.cell(1, 3)], &goal, true);
+        let mut most = 0;
+        for t in 0..16 {
+            pr.update(&d, &[cycle[t % 4]], &goal, false);
+            most = most.max(pr.stall[0]);
+        }
+        assert!(most >= STALL_STEPS, "{most}");
+        let visit = [g.cell(1, 1), g.cell(1, 1), g.cell(1, 2), g.cell(1, 1)];
+        let mut pr = Progress::default();
+        pr.update(&d, &[g.cell(1, 2)], &goal, true);
+        for _ in 0..4 {
+            for &c in &visit {
+                pr.update(&d, &[c], &goal, false);
+                assert!(pr.stall[0] < STALL_STEPS, "{pr:?}");
+            }
         }
     }
 
