@@ -440,13 +440,10 @@ impl World {
 
     /// Winners of the pending decision sets by a fixed rule, as member indices.
     pub fn builtin_winners(&mut self, rule: WinnerRule, out: &mut [i32]) -> Result<()> {
-        if !rule.is_fixed() {
-            return Err(Error::config(
-                "winner",
-                "pnse",
-                "PNSE winners come from the network; use a fixed rule here",
-            ));
-        }
+        fixed_rule_only(
+            rule,
+            "PNSE winners come from the network; use a fixed rule here",
+        )?;
         let total = *self.set_offsets.last().unwrap();
         ensure_len("winners", out.len(), total)?;
         let w = SharedMut::new(out);
@@ -532,13 +529,10 @@ impl World {
     /// rounds of the env that needed most: what driving it round by round
     /// (`conflict_sets` -> `builtin_winners` -> `resolve`) takes, with the same result.
     pub fn negotiate(&mut self, rule: WinnerRule) -> Result<usize> {
-        if !rule.is_fixed() {
-            return Err(Error::config(
-                "winner",
-                "pnse",
-                "PNSE winners come from the network; drive negotiation round by round",
-            ));
-        }
+        fixed_rule_only(
+            rule,
+            "PNSE winners come from the network; drive negotiation round by round",
+        )?;
         for env in &self.envs {
             env.check_intended("negotiate")?;
         }
@@ -616,13 +610,10 @@ impl World {
         vec: &mut [f32],
         autoreset: bool,
     ) -> Result<()> {
-        if !rule.is_fixed() {
-            return Err(Error::config(
-                "winner",
-                "pnse",
-                "PNSE winners come from the network; drive negotiation round by round",
-            ));
-        }
+        fixed_rule_only(
+            rule,
+            "PNSE winners come from the network; drive negotiation round by round",
+        )?;
         let per = self.obs_len();
         self.check_agent_buf("probs", probs.len(), NUM_ACTIONS)?;
         self.check_agent_buf("obs", obs.len(), per)?;
@@ -694,13 +685,10 @@ impl World {
         obs: Option<(&mut [f32], &mut [f32])>,
         dones: &mut [u8],
     ) -> Result<u64> {
-        if !rule.is_fixed() {
-            return Err(Error::config(
-                "winner",
-                "pnse",
-                "PNSE winners come from the network; drive negotiation round by round",
-            ));
-        }
+        fixed_rule_only(
+            rule,
+            "PNSE winners come from the network; drive negotiation round by round",
+        )?;
         let per = self.obs_len();
         if let Some((o, v)) = obs.as_ref() {
             self.check_agent_buf("obs", o.len(), per)?;
@@ -815,6 +803,16 @@ impl World {
         let envs = &mut self.envs;
         self.pool
             .install(|| envs.par_iter_mut().try_for_each(|env| f(env, cfg)))
+    }
+}
+
+/// The calls that pick winners themselves take only a fixed rule: PNSE's winners come
+/// from the network, between negotiation rounds driven from outside.
+fn fixed_rule_only(rule: WinnerRule, msg: &str) -> Result<()> {
+    if rule.is_fixed() {
+        Ok(())
+    } else {
+        Err(Error::config("winner", "pnse", msg))
     }
 }
 
