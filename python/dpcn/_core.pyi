@@ -48,6 +48,8 @@ __all__ = [
     "MODE_HELP",
     "SHIELDS",
     "SHIELD_HELP",
+    "SHIELD_TIES",
+    "SHIELD_TIES_HELP",
     "__version__",
 ]
 
@@ -89,6 +91,13 @@ SHIELDS: list[str]
 core's one list, read by every ``--shield`` choice."""
 SHIELD_HELP: dict[str, str]
 """One help line per shield."""
+SHIELD_TIES: list[str]
+"""How the PIBT shields break ties of equal priority (``distance``: the initial distance
+to the goal, PIBT's own; ``pnse``: PNSE's winner probability within the conflict sets the
+agents' most likely intentions would form): the core's one list, read by every
+``--shield-ties`` choice."""
+SHIELD_TIES_HELP: dict[str, str]
+"""One help line per tie-break."""
 SUMMARY_FIELDS: list[str]
 """Summary keys (the eval names: ``sr``, ``el``, ``tm``, ``rounds_per_step``, ...) that
 ``dpcn-rollout --json``, ``dpcn rollout --json`` and ``dpcn eval`` report; ``dpcn eval``
@@ -498,15 +507,22 @@ class NativePlanner:
         shield: str = "none",
         lacam_seconds: float = 30.0,
         lacam_nodes: int = 1_000_000,
+        shield_ties: str = "distance",
     ) -> NativePlanner:
-        """``shield``: one of ``SHIELDS`` (``none``: the paper's DPCN); ``lacam_seconds``,
-        ``lacam_nodes``: the LaCAM shield's budget per search, 0 for no limit.
+        """``pnse``: PNSE weights, read for ``winner="pnse"`` or ``shield_ties="pnse"``.
+        ``shield``: one of ``SHIELDS`` (``none``: the paper's DPCN); ``shield_ties``: one
+        of ``SHIELD_TIES`` (``pnse`` needs ``pnse`` and ``shield`` ``pibt`` or
+        ``pibt-sample``); ``lacam_seconds``, ``lacam_nodes``: the LaCAM shield's budget
+        per search, 0 for no limit.
 
         Raises:
-            ConfigError: an unknown winner or shield, a negative budget, bad weights.
+            ConfigError: an unknown winner, shield or tie-break, PNSE ties without PNSE
+                weights or a PIBT shield, a negative budget, bad weights.
         """
     @property
     def shield(self) -> str: ...
+    @property
+    def shield_ties(self) -> str: ...
     def take_shield_log(self) -> dict[str, Any]:
         """Every plan of the LaCAM shield since the last call, as columns: env, episode,
         t, solved (the trajectory followed reaches the goals), net_solved (the

@@ -102,6 +102,7 @@ def solve(
     on_step: Callable[[int], None] | None = None,
     engine: str = "auto",
     shield: str = "none",
+    shield_ties: str = "distance",
     lacam_seconds: float = 10.0,
     lacam_refine: bool = False,
 ) -> SolveResult:
@@ -109,7 +110,7 @@ def solve(
 
     `max_steps` None: the paper's rule for the map size. `seed` fixes the intention
     sampling, re-sampling and random winners. `on_step(t)` runs after each timestep
-    (progress display). `shield`, `lacam_seconds`, `lacam_refine`: as `dpcn eval`.
+    (progress display). `shield`, `shield_ties`, `lacam_seconds`, `lacam_refine`: as `dpcn eval`.
 
     Raises:
         EvalError: an unknown planner or winner, a missing checkpoint.
@@ -129,6 +130,7 @@ def solve(
         pnse=pnse,
         engine=engine,
         shield=shield,
+        shield_ties=shield_ties,
         lacam_seconds=lacam_seconds,
         lacam_refine=lacam_refine,
     )

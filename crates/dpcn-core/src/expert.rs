@@ -430,6 +430,8 @@ pub struct Pibt {
     /// whose labels (and the golden digests built on them) are classic PIBT's.
     pub swap: bool,
     order: Vec<u32>,
+    /// This timestep's priorities with another tie-break ([`Pibt::plan_with_ties`]).
+    keyed: Vec<f32>,
     core: PibtCore,
 }
 
@@ -519,11 +521,45 @@ impl Pibt {
         cand: &mut impl CandidateOrder,
         actions: &mut [u8],
     ) {
+        self.plan_with_ties(grid, pos, goals, occ, dist, cand, None, actions);
+    }
+
+    /// [`Pibt::plan_with`] with this timestep's tie-break: where `ties[i]` is in [0, 1),
+    /// agent i is ordered by its priority's integer part (timesteps since the goal) plus
+    /// `ties[i]` in place of its own fraction; elsewhere (negative) by its priority.
+    /// The priorities kept across timesteps are not changed by it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn plan_with_ties(
+        &mut self,
+        grid: &Grid,
+        pos: &[Cell],
+        goals: &[Cell],
+        occ: &[u32],
+        dist: &DistTable,
+        cand: &mut impl CandidateOrder,
+        ties: Option<&[f32]>,
+        actions: &mut [u8],
+    ) {
         let n = pos.len();
         if self.priority.len() != n {
             self.reset(dist, pos);
         }
-        priority_order(&self.priority, &mut self.order);
+        match ties {
+            None => priority_order(&self.priority, &mut self.order),
+            Some(ties) => {
+                debug_assert_eq!(ties.len(), n);
+                self.keyed.clear();
+                self.keyed
+                    .extend(self.priority.iter().zip(ties).map(|(&p, &t)| {
+                        if (0.0..1.0).contains(&t) {
+                            p.trunc() + t
+                        } else {
+                            p
+                        }
+                    }));
+                priority_order(&self.keyed, &mut self.order);
+            }
+        }
         self.core.begin(grid.cells(), n);
         // Without fixed agents every root finds a cell (its own at worst).
         let ok = if self.swap {

@@ -326,6 +326,34 @@ impl Negotiation {
         self.target[agent] = options[chosen];
     }
 
+    /// The conflict sets (eq. B1) that `intentions` would form in a first negotiation
+    /// round, without starting a negotiation: intentions into an obstacle or off the map
+    /// count as stay (training mode's rule, so no stream is drawn), and `forced` follows
+    /// training mode. A PIBT shield's PNSE tie-break reads them (`shield::PnseTies`);
+    /// buffers are reused, so a call allocates nothing once sizes are reached.
+    pub fn first_round_sets(&mut self, view: &View, intentions: &[u8]) -> &[ConflictSet] {
+        let n = view.pos.len();
+        let cells = view.grid.cells();
+        debug_assert_eq!(intentions.len(), n);
+        self.mode = Mode::Train;
+        self.target.resize(n, 0);
+        self.next_in_cell.resize(n, NONE);
+        if self.cell_stamp.len() != cells {
+            self.cell_stamp = vec![0; cells];
+            self.cell_head = vec![NONE; cells];
+            self.cell_count = vec![0; cells];
+            self.stamp = 0;
+        }
+        for i in 0..n {
+            self.target[i] = view
+                .grid
+                .step(view.pos[i], intentions[i] as usize)
+                .unwrap_or(view.pos[i]);
+        }
+        self.find_sets(view);
+        &self.sets
+    }
+
     /// Build the conflict sets of the current proposals (eq. B1).
     fn find_sets(&mut self, view: &View) {
         let n = view.pos.len();

@@ -26,7 +26,10 @@ use crate::error::{Error, Result};
 use crate::expert::{action_between, sort_by_key, CandidateOrder};
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::lacam::{Budget, Lacam, NodeRanker, Outcome, Status};
-use crate::nets::{softmax, IntentionNet, IntentionScratch};
+use crate::negotiate::{Negotiation, MAX_SET};
+use crate::nets::planner::VEC_DIST;
+use crate::nets::pnse::{Member, PnseScratch};
+use crate::nets::{softmax, IntentionNet, IntentionScratch, Pnse};
 use crate::obs::{obs_len, write_observations, VEC_LEN};
 use crate::reward::{compute_rewards, BlockScratch};
 use crate::rng::Rng;
@@ -206,6 +209,185 @@ impl Progress {
             }
             self.on_goal[i] = on_goal;
         }
+    }
+}
+
+/// How a PIBT shield breaks ties between agents of equal PIBT priority (equal time since
+/// the goal was last reached, the priority's integer part).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ShieldTies {
+    /// The initial distance to the goal (PIBT's own tie-break), kept all episode.
+    #[default]
+    Distance,
+    /// PNSE's scores reorder the members of each conflict set the agents' most likely
+    /// intentions would form this timestep ([`PnseTies`]); other agents keep the
+    /// distance order.
+    Pnse,
+}
+
+impl ShieldTies {
+    /// Every tie-break, in the order CLIs list them (`dpcn._core.SHIELD_TIES`).
+    pub const ALL: [ShieldTies; 2] = [ShieldTies::Distance, ShieldTies::Pnse];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ShieldTies::Distance => "distance",
+            ShieldTies::Pnse => "pnse",
+        }
+    }
+
+    /// One line for help texts.
+    pub fn help(self) -> &'static str {
+        match self {
+            ShieldTies::Distance => {
+                "the initial distance to the goal, farther first (PIBT's own tie-break)"
+            }
+            ShieldTies::Pnse => {
+                "PNSE's scores order the members of each conflict set the agents' most \
+                 likely intentions would form, likely winners first; other agents keep the \
+                 distance order (needs PNSE weights; pibt and pibt-sample only)"
+            }
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<ShieldTies> {
+        ShieldTies::ALL
+            .into_iter()
+            .find(|x| x.name() == s)
+            .ok_or_else(|| Error::config("shield-ties", s, "expected distance or pnse"))
+    }
+
+    /// Clear errors for combinations that cannot work: PNSE ties need PNSE weights and a
+    /// shield whose priorities they break (`pibt`, `pibt-sample`; the `lacam` shield's
+    /// generator keeps LaCAM's own priorities).
+    pub fn check(self, shield: Shield, has_pnse: bool) -> Result<()> {
+        if self == ShieldTies::Distance {
+            return Ok(());
+        }
+        if !matches!(shield, Shield::Pibt | Shield::PibtSample) {
+            return Err(Error::config(
+                "shield-ties",
+                self.name(),
+                format!(
+                    "PNSE breaks the ties of PIBT shield priorities: use --shield pibt or \
+                     pibt-sample, not {}",
+                    shield.name()
+                ),
+            ));
+        }
+        if !has_pnse {
+            return Err(Error::config(
+                "shield-ties",
+                self.name(),
+                "PNSE tie-breaking needs PNSE weights (--pnse FILE)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// PNSE tie-breaking for the PIBT shields (issue 15: "priorities as in PIBT, ties broken
+/// by PNSE scores where a PNSE is given"). A shield never forms conflict sets itself, so
+/// each timestep the sets that the agents' most likely intentions (argmax p_i over the
+/// executable moves, the top of the sorted shield's candidate lists) would form in a
+/// first negotiation round (eq. B1, the negotiation's own code) are scored by PNSE as
+/// the negotiation scores a set (same member features). Within each set, the members'
+/// tie-break fractions (the fraction of the PIBT priority, [0, 0.5] from the initial
+/// distance) are dealt out again in the order of PNSE's scores: the likeliest winner
+/// takes the highest fraction of the set, the next the second, and so on (an agent in
+/// two sets: the sets in turn). The integer part (timesteps since the goal) is PIBT's
+/// and every other agent keeps its fraction, so PNSE only decides the order among
+/// agents of equal waiting time that want one cell (or each other's cells), and the
+/// fractions are for this timestep only (the priorities kept across timesteps are not
+/// changed).
+///
+/// The other design measured (docs/results.md): members' fractions 0.5 + 0.49 q (q the
+/// softmax of the set's scores), above every distance fraction, so contested agents go
+/// before all others of equal waiting time. It moved the distance order more and had
+/// the worse EL/LB of the two.
+///
+/// No stream is drawn (the same seed gives the same run at any thread count) and the
+/// buffers are reused.
+#[derive(Debug, Clone, Default)]
+pub struct PnseTies {
+    neg: Negotiation,
+    intentions: Vec<u8>,
+    pnse: PnseScratch,
+    /// Per agent: this timestep's tie-break fraction, or a negative value for an agent
+    /// in no conflict set (it keeps its priority).
+    pub ties: Vec<f32>,
+}
+
+impl PnseTies {
+    /// This timestep's tie-break fractions from p_i (5 per agent), c_i (`hidden`, `l` per
+    /// agent), v_i (`vec`, [`VEC_LEN`] per agent: PNSE reads the distance) and the PIBT
+    /// priorities (`priority`, whose fractions are dealt out again).
+    #[allow(clippy::too_many_arguments)]
+    pub fn compute(
+        &mut self,
+        pnse: &Pnse,
+        view: &View,
+        probs: &[f32],
+        hidden: &[f32],
+        l: usize,
+        vec: &[f32],
+        priority: &[f32],
+    ) -> &[f32] {
+        let n = view.pos.len();
+        debug_assert_eq!(priority.len(), n);
+        self.intentions.clear();
+        self.intentions.extend((0..n).map(|i| {
+            let p = &probs[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS];
+            let mut best = 0;
+            for a in 1..NUM_ACTIONS {
+                if view.grid.step(view.pos[i], a).is_some() && p[a] > p[best] {
+                    best = a;
+                }
+            }
+            best as u8
+        }));
+        self.ties.clear();
+        self.ties.resize(n, -1.0);
+        let Self {
+            neg,
+            intentions,
+            pnse: scratch,
+            ties,
+        } = self;
+        for set in neg.first_round_sets(view, intentions) {
+            let ms = set.members();
+            let len = ms.len();
+            let mut members = [Member {
+                hidden: &[],
+                intention: 0,
+                dist: 0.0,
+            }; MAX_SET];
+            let mut frac = [0f32; MAX_SET];
+            for (j, &m) in ms.iter().enumerate() {
+                let m = m as usize;
+                members[j] = Member {
+                    hidden: &hidden[m * l..(m + 1) * l],
+                    intention: intentions[m],
+                    dist: vec[m * VEC_LEN + VEC_DIST],
+                };
+                frac[j] = if ties[m] >= 0.0 {
+                    ties[m]
+                } else {
+                    priority[m].fract()
+                };
+            }
+            let mut scores = [0f32; MAX_SET];
+            pnse.scores_with(scratch, &members[..len], set.kind, &mut scores);
+            // Highest fraction to the highest score; equal scores by member order (ids
+            // ascend), so the result is a function of the scores alone.
+            frac[..len].sort_by(|a, b| b.total_cmp(a));
+            let mut rank = [0usize, 1, 2, 3, 4];
+            rank[..len].sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+            for (&j, &f) in rank[..len].iter().zip(&frac[..len]) {
+                ties[ms[j] as usize] = f;
+            }
+        }
+        &self.ties
     }
 }
 

@@ -69,6 +69,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     let help: Vec<(&str, &str)> = shields.iter().map(|s| (s.name(), s.help())).collect();
     m.add("SHIELD_HELP", help.into_py_dict(m.py())?)?;
+    let ties = dpcn_core::shield::ShieldTies::ALL;
+    m.add(
+        "SHIELD_TIES",
+        ties.iter().map(|s| s.name()).collect::<Vec<_>>(),
+    )?;
+    let help: Vec<(&str, &str)> = ties.iter().map(|s| (s.name(), s.help())).collect();
+    m.add("SHIELD_TIES_HELP", help.into_py_dict(m.py())?)?;
     m.add(
         "MODES",
         Mode::ALL.iter().map(|m| m.name()).collect::<Vec<_>>(),

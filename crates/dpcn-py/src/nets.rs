@@ -11,7 +11,7 @@ use dpcn_core::nets::intention::WorldIo;
 use dpcn_core::nets::pnse::{Member, PnseScratch};
 use dpcn_core::nets::{IntentionNet, IntentionScratch, NativePlanner, Pnse, Weights};
 use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
-use dpcn_core::shield::Shield;
+use dpcn_core::shield::{Shield, ShieldTies};
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -267,12 +267,13 @@ pub struct PyNativePlanner {
 
 #[pymethods]
 impl PyNativePlanner {
-    /// `pnse`: a PNSE `.safetensors` file for `winner="pnse"`; other winners are the
-    /// fixed rules. `sample`: sample intentions from p_i (False: argmax). `shield`: one
-    /// of `SHIELDS`; `lacam_seconds`, `lacam_nodes`: the LaCAM shield's budget per
-    /// search (0: no limit).
+    /// `pnse`: a PNSE `.safetensors` file for `winner="pnse"` or `shield_ties="pnse"`;
+    /// other winners are the fixed rules. `sample`: sample intentions from p_i (False:
+    /// argmax). `shield`: one of `SHIELDS`; `shield_ties`: one of `SHIELD_TIES`, how the
+    /// PIBT shields break ties of equal priority; `lacam_seconds`, `lacam_nodes`: the
+    /// LaCAM shield's budget per search (0: no limit).
     #[new]
-    #[pyo3(signature = (intention, pnse=None, winner="pnse", sample=true, shield="none", lacam_seconds=30.0, lacam_nodes=1_000_000))]
+    #[pyo3(signature = (intention, pnse=None, winner="pnse", sample=true, shield="none", lacam_seconds=30.0, lacam_nodes=1_000_000, shield_ties="distance"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -283,9 +284,13 @@ impl PyNativePlanner {
         shield: &str,
         lacam_seconds: f64,
         lacam_nodes: usize,
+        shield_ties: &str,
     ) -> PyResult<Self> {
         let rule = WinnerRule::parse(winner).map_err(|e| to_py(py, e))?;
         let shield = Shield::parse(shield).map_err(|e| to_py(py, e))?;
+        let ties = ShieldTies::parse(shield_ties).map_err(|e| to_py(py, e))?;
+        ties.check(shield, pnse.is_some())
+            .map_err(|e| to_py(py, e))?;
         if !(lacam_seconds.is_finite() && lacam_seconds >= 0.0) {
             return Err(config_error(
                 py,
@@ -294,8 +299,9 @@ impl PyNativePlanner {
         }
         let inner = run(py, || {
             let net = IntentionNet::read(intention)?;
-            let p = match (rule, pnse) {
-                (WinnerRule::Pnse, Some(path)) => {
+            let wants_pnse = rule == WinnerRule::Pnse || ties == ShieldTies::Pnse;
+            let p = match (wants_pnse, pnse) {
+                (true, Some(path)) => {
                     let p = Pnse::read(path)?;
                     p.check_hidden(net.cfg.lstm, path)?;
                     Some(p)
@@ -304,6 +310,7 @@ impl PyNativePlanner {
             };
             let mut planner = NativePlanner::new(net, p, rule, sample)?;
             planner.shield = shield;
+            planner.shield_ties = ties;
             planner.lacam_budget = Budget {
                 max_nodes: lacam_nodes,
                 max_seconds: lacam_seconds,
@@ -316,6 +323,11 @@ impl PyNativePlanner {
     #[getter]
     fn shield(&self) -> &'static str {
         self.inner.shield.name()
+    }
+
+    #[getter]
+    fn shield_ties(&self) -> &'static str {
+        self.inner.shield_ties.name()
     }
 
     /// Every search of the LaCAM shield since the last call, as columns.

@@ -209,6 +209,7 @@ def run(args: argparse.Namespace) -> int:
             pnse=args.pnse,
             engine=args.engine,
             shield=args.shield,
+            shield_ties=args.shield_ties,
             lacam_seconds=args.lacam_seconds,
             lacam_refine=args.lacam_refine,
         )
@@ -229,6 +230,7 @@ def run(args: argparse.Namespace) -> int:
             "pnse": args.pnse,
             "engine": args.engine,
             "shield": args.shield,
+            "shield_ties": args.shield_ties,
             "mode": args.mode,
             "threads": args.threads,
             "threads_used": None,

@@ -191,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
                 on_step=lambda t: progress.update(task, completed=t),
                 engine=args.engine,
                 shield=args.shield,
+                shield_ties=args.shield_ties,
                 lacam_seconds=args.lacam_seconds,
                 lacam_refine=args.lacam_refine,
             )

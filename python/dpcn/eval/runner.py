@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from dpcn._core import MODES as CORE_MODES
-from dpcn._core import SHIELD_HELP, WINNER_RULES
+from dpcn._core import SHIELD_HELP, SHIELD_TIES_HELP, WINNER_RULES
+from dpcn._core import SHIELD_TIES as CORE_SHIELD_TIES
 from dpcn._core import SHIELDS as CORE_SHIELDS
 from dpcn.eval import EvalError
 from dpcn.eval.metrics import RECORD_FIELDS, summarize
@@ -46,6 +47,11 @@ SHIELDS = tuple(CORE_SHIELDS)
 #: Shields the torch step loop can run (lacam evaluates the network at every search
 #: node, which only the native engine does).
 TORCH_SHIELDS = ("none", "pibt", "pibt-sample")
+#: --shield-ties (the core's list): how the PIBT shields break ties of equal priority
+#: (equal time since the goal): distance (PIBT's initial-distance fractions) or pnse
+#: (PNSE's winner probabilities within the conflict sets the agents' most likely
+#: intentions would form; native engine, pibt and pibt-sample only).
+SHIELD_TIES = tuple(CORE_SHIELD_TIES)
 
 
 def shield_help() -> str:
@@ -54,10 +60,22 @@ def shield_help() -> str:
     )
 
 
+def shield_ties_help() -> str:
+    return (
+        "how --shield pibt / pibt-sample order agents of equal PIBT priority (equal time "
+        "since the goal): "
+        + "; ".join(f"{k}: {SHIELD_TIES_HELP[k]}" for k in SHIELD_TIES)
+        + " (pnse: native engine, the PNSE of --pnse or the shipped one) (default: distance)"
+    )
+
+
 def add_engine_arguments(p: Any) -> None:
-    """--engine and --shield, shared by `dpcn eval` and `dpcn solve`."""
+    """--engine, --shield and --shield-ties, shared by `dpcn eval` and `dpcn solve`."""
     p.add_argument("--engine", default="auto", choices=list(ENGINES), help=ENGINE_HELP)
     p.add_argument("--shield", default="none", choices=list(SHIELDS), help=shield_help())
+    p.add_argument(
+        "--shield-ties", default="distance", choices=list(SHIELD_TIES), help=shield_ties_help()
+    )
 
 
 ENGINE_HELP = (
@@ -147,6 +165,7 @@ class RunOptions:
     lacam_seconds: float = 10.0  # LaCAM's time budget per plan (--policy lacam)
     lacam_refine: bool = False  # --policy lacam: LaCAM* refinement within lacam_seconds
     shield: str = "none"  # SHIELDS; lacam uses lacam_seconds as its budget per search
+    shield_ties: str = "distance"  # SHIELD_TIES; pnse reads the PNSE of `pnse`
 
 
 def check_options(opt: RunOptions) -> None:
@@ -182,6 +201,28 @@ def check_options(opt: RunOptions) -> None:
                 "only the native engine does: use --engine native or auto"
             )
         native_weights(opt, required=True)
+    if opt.shield_ties not in SHIELD_TIES:
+        raise EvalError(
+            f"unknown --shield-ties {opt.shield_ties!r}; expected {' | '.join(SHIELD_TIES)}"
+        )
+    if opt.shield_ties == "pnse":
+        if opt.shield not in ("pibt", "pibt-sample"):
+            raise EvalError(
+                "--shield-ties pnse breaks the ties of the PIBT shields' priorities: use "
+                f"--shield pibt or pibt-sample, not {opt.shield}"
+            )
+        if policy_kind(p) != "learned":
+            raise EvalError(
+                "--shield-ties pnse reads the intention network's hidden states: use "
+                f"--policy learned or checkpoint:PATH, not {p}"
+            )
+        if opt.engine == "torch":
+            raise EvalError(
+                "--shield-ties pnse runs PNSE inside the native planner: use --engine "
+                "native or auto"
+            )
+        pnse_path(opt)
+        native_weights(opt, required=True)
     if opt.engine not in ENGINES:
         raise EvalError(f"unknown --engine {opt.engine!r}; expected {' | '.join(ENGINES)}")
     if opt.engine == "native":
@@ -216,7 +257,8 @@ def pnse_path(opt: RunOptions) -> str:
 
     path = Path(opt.pnse) if opt.pnse else Path(PNSE)
     if not path.is_file():
-        raise EvalError(f"--winner pnse: no PNSE checkpoint at {path}")
+        flag = "--winner pnse" if opt.winner == "pnse" else "--shield-ties pnse"
+        raise EvalError(f"{flag}: no PNSE checkpoint at {path}")
     return str(path)
 
 
@@ -229,7 +271,7 @@ def native_weights(opt: RunOptions, required: bool = False) -> tuple[str, str | 
     if policy_kind(opt.policy) != "learned":
         return None
     files = [Path(checkpoint_path(opt.policy))]
-    if opt.winner == "pnse":
+    if opt.winner == "pnse" or opt.shield_ties == "pnse":
         files.append(Path(pnse_path(opt)))
     found = [f if f.suffix == ".safetensors" else f.with_suffix(".safetensors") for f in files]
     missing = [str(f) for f in found if not f.is_file()]
@@ -247,7 +289,9 @@ def make_native(opt: RunOptions) -> Any:
     """A _core.NativePlanner for `opt`, or None where torch runs the policy."""
     if opt.engine == "torch" or policy_kind(opt.policy) != "learned":
         return None
-    required = opt.engine == "native" or opt.shield not in TORCH_SHIELDS
+    required = (
+        opt.engine == "native" or opt.shield not in TORCH_SHIELDS or opt.shield_ties == "pnse"
+    )
     weights = native_weights(opt, required=required)
     if weights is None:
         return None
@@ -260,6 +304,7 @@ def make_native(opt: RunOptions) -> Any:
             opt.winner,
             opt.sample,
             shield=opt.shield,
+            shield_ties=opt.shield_ties,
             # The budget of --policy lacam (_lacam above): the LaCAM shield's reference
             # is that policy's trajectory.
             lacam_seconds=opt.lacam_seconds,

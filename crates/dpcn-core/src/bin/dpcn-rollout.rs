@@ -18,7 +18,7 @@ use dpcn_core::negotiate::{Mode, WinnerRule, DEFAULT_MAX_ROUNDS};
 use dpcn_core::nets::{IntentionNet, NativePlanner, Pnse};
 use dpcn_core::policy::DEFAULT_GREEDY_EPS;
 use dpcn_core::rollout::{peak_rss_mb, run, run_native, RolloutOptions};
-use dpcn_core::shield::Shield;
+use dpcn_core::shield::{Shield, ShieldTies};
 use dpcn_core::world::{default_max_steps, BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
 
@@ -62,13 +62,16 @@ struct Args {
     /// `dpcn export-weights`, --winner pnse with --pnse FILE)
     #[arg(long, verbatim_doc_comment, value_name = "P", default_value = "greedy")]
     policy: String,
-    /// PNSE weights (.safetensors) for --winner pnse with a checkpoint
+    /// PNSE weights (.safetensors) for --winner pnse or --shield-ties pnse with a checkpoint
     #[arg(long, value_name = "FILE")]
     pnse: Option<String>,
     /// Between the intention network's p_i and the intentions (needs --policy
     /// checkpoint:FILE; issue 15). The LaCAM shield's budget is --lacam-nodes/--lacam-seconds
     #[arg(long, value_name = "SHIELD", default_value = "none", value_parser = shields())]
     shield: Shield,
+    /// How --shield pibt / pibt-sample break ties of equal PIBT priority (pnse needs --pnse)
+    #[arg(long, value_name = "TIES", default_value = "distance", value_parser = shield_ties())]
+    shield_ties: ShieldTies,
     /// LaCAM node budget per plan, 0 = none
     #[arg(long, value_name = "N", default_value_t = Budget::default().max_nodes)]
     lacam_nodes: usize,
@@ -138,6 +141,15 @@ fn shields() -> impl TypedValueParser<Value = Shield> {
     core_list(&Shield::ALL, |s| s.name(), |s| s.help(), Shield::parse)
 }
 
+fn shield_ties() -> impl TypedValueParser<Value = ShieldTies> {
+    core_list(
+        &ShieldTies::ALL,
+        |s| s.name(),
+        |s| s.help(),
+        ShieldTies::parse,
+    )
+}
+
 fn modes() -> impl TypedValueParser<Value = Mode> {
     core_list(&Mode::ALL, |m| m.name(), |m| m.help(), Mode::parse)
 }
@@ -165,6 +177,15 @@ impl Args {
                 "--shield",
                 self.shield.name(),
                 "a shield orders the intention network's p_i: use --policy checkpoint:FILE.safetensors (or `dpcn rollout --shield pibt` around the greedy policy)",
+            ));
+        }
+        if native {
+            self.shield_ties.check(self.shield, self.pnse.is_some())?;
+        } else if self.shield_ties != ShieldTies::Distance {
+            return Err(Error::config(
+                "--shield-ties",
+                self.shield_ties.name(),
+                "PNSE reads the intention network's hidden states: use --policy checkpoint:FILE.safetensors --pnse FILE",
             ));
         }
         if self.envs == 0 {
@@ -234,6 +255,7 @@ struct Report<'a> {
     winner: &'static str,
     policy: &'a str,
     shield: &'static str,
+    shield_ties: &'static str,
     max_steps: u32,
     fov: usize,
     seed: u64,
@@ -366,8 +388,10 @@ fn main_inner(a: &Args) -> Result<()> {
     let (res, lacam) = if let Some(file) = a.policy.strip_prefix("checkpoint:") {
         // the whole DPCN in Rust from exported weights (docs/native.md)
         let net = IntentionNet::read(file)?;
+        let ties = a.shield_ties == ShieldTies::Pnse;
         let pnse = match (&a.pnse, winner) {
             (Some(p), WinnerRule::Pnse) => Some(Pnse::read(p)?),
+            (Some(p), _) if ties => Some(Pnse::read(p)?),
             (None, WinnerRule::Pnse) => {
                 return Err(Error::config(
                     "--pnse",
@@ -379,6 +403,8 @@ fn main_inner(a: &Args) -> Result<()> {
         };
         let mut planner = NativePlanner::new(net, pnse, winner, sample)?;
         planner.shield = a.shield;
+        planner.shield_ties = a.shield_ties;
+        planner.check_shield()?;
         planner.lacam_budget = Budget {
             max_nodes: a.lacam_nodes,
             max_seconds: a.lacam_seconds,
@@ -419,11 +445,12 @@ fn main_inner(a: &Args) -> Result<()> {
         world.threads()
     );
     println!(
-        "  mode {}  winner {}  policy {}  shield {}  max_steps {}  fov {}  observe {}",
+        "  mode {}  winner {}  policy {}  shield {}  shield_ties {}  max_steps {}  fov {}  observe {}",
         mode.name(),
         winner.name(),
         a.policy,
         a.shield.name(),
+        a.shield_ties.name(),
         cfg.max_steps,
         cfg.fov,
         observe
@@ -477,6 +504,7 @@ fn main_inner(a: &Args) -> Result<()> {
             winner: winner.name(),
             policy: &a.policy,
             shield: a.shield.name(),
+            shield_ties: a.shield_ties.name(),
             max_steps: cfg.max_steps,
             fov: cfg.fov,
             seed: a.seed,

@@ -22,11 +22,11 @@ use crate::lacam::Budget;
 use crate::negotiate::WinnerRule;
 use crate::obs::VEC_LEN;
 use crate::rng::{Rng, Stream};
-use crate::shield::{LacamShield, RootNet, Shield, ShieldSearch};
+use crate::shield::{LacamShield, PnseTies, RootNet, Shield, ShieldSearch, ShieldTies};
 use crate::world::World;
 
 /// Where PNSE reads the normalized shortest-path distance in v_i.
-const VEC_DIST: usize = 3;
+pub(crate) const VEC_DIST: usize = 3;
 
 /// What one env's agents carry between timesteps, plus scratch buffers: all sized
 /// once for the env's agents, so a timestep allocates nothing.
@@ -46,6 +46,8 @@ struct EnvNet {
     winners: Vec<u8>,
     done: bool,
     lacam: LacamShield,
+    /// The PIBT shields' PNSE tie-break (`ShieldTies::Pnse`).
+    ties: PnseTies,
     actions: Vec<u8>,
     /// The episode's key of the LaCAM shield's streams.
     key: u64,
@@ -53,13 +55,17 @@ struct EnvNet {
 
 pub struct NativePlanner {
     pub intention: IntentionNet,
-    /// PNSE picks winners when given; otherwise `rule` does.
+    /// PNSE: picks the winners where `rule` is `Pnse` (otherwise `rule` does), and
+    /// breaks the PIBT shields' priority ties where `shield_ties` is `Pnse`.
     pub pnse: Option<Pnse>,
     pub rule: WinnerRule,
     /// Sample intentions from p_i (true) or take the argmax.
     pub sample: bool,
     /// Between p_i and the intentions (`Shield::None`: the paper's DPCN).
     pub shield: Shield,
+    /// How the PIBT shields break ties of equal priority (`ShieldTies::Pnse` needs
+    /// `pnse` and a PIBT shield: [`NativePlanner::check_shield`]).
+    pub shield_ties: ShieldTies,
     /// The LaCAM shield's budget per search.
     pub lacam_budget: Budget,
     envs: Vec<Mutex<EnvNet>>,
@@ -89,10 +95,17 @@ impl NativePlanner {
             rule,
             sample,
             shield: Shield::None,
+            shield_ties: ShieldTies::Distance,
             lacam_budget: Budget::default(),
             envs: Vec::new(),
             offsets: Vec::new(),
         })
+    }
+
+    /// Clear errors for a shield and tie-break that do not fit together (checked by
+    /// `step` too; call it after setting them to fail before any work).
+    pub fn check_shield(&self) -> Result<()> {
+        self.shield_ties.check(self.shield, self.pnse.is_some())
     }
 
     /// Every search of the LaCAM shield since the last call, env by env.
@@ -122,6 +135,7 @@ impl NativePlanner {
                 ),
             ));
         }
+        self.check_shield()?;
         if self.envs.len() != world.num_envs() {
             self.envs = (0..world.num_envs())
                 .map(|_| Mutex::new(EnvNet::default()))
@@ -135,6 +149,12 @@ impl NativePlanner {
         let (net, pnse, rule, sample) =
             (&self.intention, self.pnse.as_ref(), self.rule, self.sample);
         let (shield, budget) = (self.shield, self.lacam_budget);
+        let tie_pnse = match self.shield_ties {
+            ShieldTies::Pnse => pnse,
+            ShieldTies::Distance => None,
+        };
+        // PNSE picks winners only for --winner pnse: it may be loaded for the ties alone.
+        let pnse = pnse.filter(|_| rule == WinnerRule::Pnse);
         let states = &self.envs;
         let per = net.obs_len();
         let l = net.cfg.lstm;
@@ -211,7 +231,19 @@ impl NativePlanner {
             } else if shield != Shield::None {
                 // pibt, pibt-sample, and the LaCAM shield's steps without a trajectory
                 // (none before the step limit; sampled, the better PIBT shield).
-                env.shield_pibt_probs(&mut s.probs, shield != Shield::Pibt);
+                let ties = tie_pnse.map(|p| {
+                    let view = env.state.view(cfg.fov);
+                    &*s.ties.compute(
+                        p,
+                        &view,
+                        &s.probs,
+                        &s.hidden,
+                        l,
+                        &s.vec,
+                        &env.expert.priority,
+                    )
+                });
+                env.shield_pibt_probs(&mut s.probs, shield != Shield::Pibt, ties);
             }
             env.intend(cfg, &s.probs, sample, offsets[env.index])?;
             match pnse {

@@ -178,7 +178,9 @@ impl Env {
 
     /// The PIBT shield (issue 15): `probs` holds the policy's p_i on entry and the
     /// shield's collision-free joint move as one-hot p_i on return (`shield.rs`).
-    pub fn shield_pibt_probs(&mut self, probs: &mut [f32], sample: bool) {
+    /// `ties`: this timestep's tie-break fractions of the priorities (PNSE's,
+    /// `shield::PnseTies`; None: the distance fractions).
+    pub fn shield_pibt_probs(&mut self, probs: &mut [f32], sample: bool, ties: Option<&[f32]>) {
         let s = &self.state;
         self.progress.update(&s.dist, &s.pos, &s.goals, self.t == 0);
         let mut order = ProbOrder {
@@ -196,13 +198,14 @@ impl Env {
         // PIBT's pushes livelock; docs/results.md); the expert's own steps keep classic
         // PIBT, whose labels the golden digests pin.
         let swap = std::mem::replace(&mut self.expert.swap, true);
-        self.expert.plan_with(
+        self.expert.plan_with_ties(
             &s.grid,
             &s.pos,
             &s.goals,
             &s.occ,
             &s.dist,
             &mut order,
+            ties,
             &mut self.intentions,
         );
         self.expert.swap = swap;

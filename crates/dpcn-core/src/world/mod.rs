@@ -322,7 +322,7 @@ impl World {
                 let (a, n) = (offsets[env.index], env.agents);
                 // SAFETY: disjoint per-env ranges.
                 let ps = unsafe { p.range(a * NUM_ACTIONS, n * NUM_ACTIONS) };
-                env.shield_pibt_probs(ps, sample);
+                env.shield_pibt_probs(ps, sample, None);
             }
             Ok(())
         })
