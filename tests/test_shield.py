@@ -124,3 +124,112 @@ def test_lacam_shield_needs_the_native_engine_and_the_network():
         )
     with pytest.raises(EvalError, match="--policy learned"):
         run_setting(setting, RunOptions(suite="ablation", policy="greedy", shield="lacam"))
+
+
+def test_shield_ties_are_the_cores_and_bad_combinations_are_refused():
+    """--shield-ties pnse (PNSE breaks the PIBT shields' priority ties) needs PNSE weights
+    and a PIBT shield; each wrong combination is a ConfigError naming what to change."""
+    from dpcn.checkpoints import INTENTION, PNSE
+    from dpcn.eval.runner import SHIELD_TIES
+
+    assert SHIELD_TIES == tuple(_core.SHIELD_TIES) == ("distance", "pnse")
+    assert set(_core.SHIELD_TIES_HELP) == set(SHIELD_TIES)
+    weights = str(Path(INTENTION).with_suffix(".safetensors"))
+    pnse = str(Path(PNSE).with_suffix(".safetensors"))
+    with pytest.raises(_core.ConfigError, match="needs PNSE weights"):
+        _core.NativePlanner(weights, None, "max-id", shield="pibt", shield_ties="pnse")
+    for shield in ("none", "lacam"):
+        with pytest.raises(_core.ConfigError, match="pibt or pibt-sample"):
+            _core.NativePlanner(weights, pnse, "max-id", shield=shield, shield_ties="pnse")
+    with pytest.raises(_core.ConfigError, match="distance or pnse"):
+        _core.NativePlanner(weights, pnse, "max-id", shield="pibt", shield_ties="random")
+    p = _core.NativePlanner(weights, pnse, "max-id", shield="pibt-sample", shield_ties="pnse")
+    assert (p.shield, p.shield_ties) == ("pibt-sample", "pnse")
+    setting = select_settings(get_suite("ablation"), ["32a_40x40_d30"], 1)[0]
+    for opt, needle in [
+        (RunOptions(suite="ablation", policy="learned", shield_ties="pnse"), "--shield pibt"),
+        (
+            RunOptions(suite="ablation", policy="learned", shield="lacam", shield_ties="pnse"),
+            "--shield pibt",
+        ),
+        (
+            RunOptions(
+                suite="ablation",
+                policy="learned",
+                shield="pibt",
+                shield_ties="pnse",
+                engine="torch",
+            ),
+            "native",
+        ),
+        (
+            RunOptions(suite="ablation", policy="greedy", shield="pibt", shield_ties="pnse"),
+            "--policy learned",
+        ),
+        (
+            RunOptions(
+                suite="ablation",
+                policy="learned",
+                shield="pibt",
+                shield_ties="pnse",
+                pnse="/nonexistent/pnse.pt",
+            ),
+            "--shield-ties pnse: no PNSE checkpoint",
+        ),
+    ]:
+        with pytest.raises(EvalError, match=needle):
+            run_setting(setting, opt)
+
+
+@pytest.mark.parametrize("shield", ["pibt", "pibt-sample"])
+def test_pnse_ties_never_collide_and_do_not_depend_on_threads(shield):
+    """The PIBT shields with PNSE's tie-break (the shipped PNSE): no executed collision, no
+    conflict set, the same episodes at 1 and 2 threads."""
+    setting = select_settings(get_suite("ablation"), ["32a_40x40_d30"], 4)[0]
+    recs = []
+    for threads in (1, 2):
+        opt = RunOptions(
+            suite="ablation",
+            policy="learned",
+            winner="max-id",
+            shield=shield,
+            shield_ties="pnse",
+            envs=2,
+            threads=threads,
+        )
+        rec = run_setting(setting, opt)
+        assert rec["collisions"] == 0
+        assert all(r["conflict_sets"] == 0 for r in rec["per_instance"])
+        recs.append([(r["solved"], r["steps"], r["moves"]) for r in rec["per_instance"]])
+    assert recs[0] == recs[1]
+
+
+def test_shield_ties_flag_at_the_clis():
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    for cmd in ("eval", "solve"):
+        r = subprocess.run(
+            [sys.executable, "-m", "dpcn.cli", cmd, "--help"], capture_output=True, text=True
+        )
+        assert r.returncode == 0 and "--shield-ties" in r.stdout, r.stderr
+    r = subprocess.run(
+        [sys.executable, "-m", "dpcn.cli", "eval", "--suite", "quick", "--quiet"]
+        + ["--shield-ties", "pnse"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "--shield pibt or pibt-sample" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+    exe = root / "target" / "release" / "dpcn-rollout"
+    if not exe.is_file():
+        pytest.skip("dpcn-rollout not built (cargo build --release -p dpcn-core)")
+    from dpcn.checkpoints import INTENTION
+
+    weights = str(Path(INTENTION).with_suffix(".safetensors"))
+    base = [str(exe), "--policy", f"checkpoint:{weights}", "--shield-ties", "pnse"]
+    r = subprocess.run([*base, "--shield", "pibt"], capture_output=True, text=True)
+    assert r.returncode == 2 and "needs PNSE weights" in r.stderr, r.stderr
+    r = subprocess.run([str(exe), "--shield-ties", "pnse"], capture_output=True, text=True)
+    assert r.returncode == 2 and "hidden states" in r.stderr, r.stderr

@@ -1078,18 +1078,158 @@ mod tests {
     }
 }
 
+/// PNSE tie-breaking of the PIBT shields' priorities, with a hand-built PNSE.
+#[cfg(test)]
+mod tie_tests {
+    use std::collections::HashMap;
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::expert::Pibt;
+    use crate::instance::Instance;
+    use crate::nets::{Weights, MEMBER_FEATURES};
+
+    /// A PNSE of width 1 whose score of a member is tanh(relu(c_i[0])): the member with
+    /// the larger first hidden unit is the likelier winner.
+    fn first_unit_pnse(hd: usize) -> Pnse {
+        let mut t: HashMap<String, (Vec<usize>, Vec<f32>)> = HashMap::new();
+        let inp = hd + MEMBER_FEATURES;
+        let mut enc0 = vec![0.0; inp];
+        enc0[0] = 1.0;
+        t.insert("encode.0.weight".into(), (vec![1, inp], enc0));
+        t.insert("encode.0.bias".into(), (vec![1], vec![0.0]));
+        t.insert("encode.2.weight".into(), (vec![1, 1], vec![1.0]));
+        t.insert("encode.2.bias".into(), (vec![1], vec![0.0]));
+        t.insert("w_member.weight".into(), (vec![1, 1], vec![1.0]));
+        t.insert("w_glimpse.weight".into(), (vec![1, 1], vec![0.0]));
+        t.insert("w_glimpse.bias".into(), (vec![1], vec![0.0]));
+        t.insert("v.weight".into(), (vec![1, 1], vec![1.0]));
+        let cfg = serde_json::json!({"hidden_dim": hd, "width": 1});
+        Pnse::from_weights(&Weights::from_tensors("hand-built", "pnse", cfg, t)).unwrap()
+    }
+
+    /// Agent 0 (3 from its goal) and agent 1 (2 from its goal) both want the centre of a
+    /// 3x4 room; agent 2 stands apart. Their PIBT priorities tie in the integer part
+    /// (timesteps since the goal: 0), and the distance fractions put agent 0 first.
+    /// Returns who takes the centre, with the distance ties or with PNSE's, agent k's
+    /// first hidden unit being `units[k]`; and the tie-break fractions used.
+    fn who_takes_the_centre(units: Option<[f32; 3]>) -> (usize, Vec<f32>) {
+        let g = Arc::new(Grid::from_ascii("....\n....\n....\n").unwrap());
+        let centre = g.cell(1, 1);
+        let inst = Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(1, 0), g.cell(0, 1), g.cell(0, 3)],
+            goals: vec![g.cell(1, 3), g.cell(2, 1), g.cell(2, 3)],
+        };
+        let state = State::new(inst);
+        let n = 3;
+        // Everyone's p_i: the move toward the goal (agent 0 right, 1 down, 2 down).
+        let mut probs = vec![0.05f32; n * NUM_ACTIONS];
+        for (i, a) in [4usize, 2, 2].into_iter().enumerate() {
+            probs[i * NUM_ACTIONS + a] = 0.8;
+        }
+        let mut pibt = Pibt::default();
+        pibt.swap = true;
+        pibt.reset(&state.dist, &state.pos);
+        let frac: Vec<f32> = pibt.priority.iter().map(|p| p.fract()).collect();
+        assert!(frac[0] > frac[1], "{frac:?}");
+        let mut tie = PnseTies::default();
+        let hd = 2;
+        let ties = units.map(|u| {
+            let hidden: Vec<f32> = (0..n * hd)
+                .map(|k| if k % hd == 0 { u[k / hd] } else { 0.0 })
+                .collect();
+            let vec = vec![0.0; n * VEC_LEN];
+            let pnse = first_unit_pnse(hd);
+            let view = state.view(3);
+            tie.compute(&pnse, &view, &probs, &hidden, hd, &vec, &pibt.priority)
+                .to_vec()
+        });
+        let mut rng = Rng::from_keys(&[3]);
+        let mut order = ProbOrder {
+            grid: &state.grid,
+            dist: &state.dist,
+            probs: &probs,
+            sampling: Sampling::Never,
+            rng: &mut rng,
+        };
+        let before = pibt.priority.clone();
+        let mut act = vec![0u8; n];
+        let v = state.view(3);
+        pibt.plan_with_ties(
+            v.grid,
+            v.pos,
+            v.goals,
+            v.occ,
+            v.dist,
+            &mut order,
+            ties.as_deref(),
+            &mut act,
+        );
+        // The tie-break is this timestep's only: the priorities kept are PIBT's.
+        for (b, a) in before.iter().zip(&pibt.priority) {
+            assert_eq!(*a, b + 1.0);
+        }
+        let next: Vec<Cell> = (0..n)
+            .map(|i| g.step(state.pos[i], act[i] as usize).unwrap())
+            .collect();
+        let who = (0..n).filter(|&i| next[i] == centre).collect::<Vec<_>>();
+        assert_eq!(who.len(), 1, "{next:?}");
+        (who[0], ties.unwrap_or_default())
+    }
+
+    #[test]
+    fn pnse_scores_decide_who_of_two_tied_agents_goes_first() {
+        let (who, _) = who_takes_the_centre(None);
+        assert_eq!(who, 0, "the distance fraction puts the farther agent first");
+        // PNSE prefers agent 1: it takes agent 0's (higher) fraction and the centre.
+        let (who, ties) = who_takes_the_centre(Some([0.1, 2.0, 5.0]));
+        assert_eq!(who, 1, "{ties:?}");
+        // PNSE prefers agent 0: the distance order's choice, now PNSE's.
+        let (who, kept) = who_takes_the_centre(Some([2.0, 0.1, 0.0]));
+        assert_eq!(who, 0, "{kept:?}");
+        // The two members' fractions are exchanged; agent 2 is in no conflict set.
+        assert_eq!((ties[0], ties[1]), (kept[1], kept[0]));
+        assert!(kept[0] > kept[1], "{kept:?}");
+        assert!(ties[2] < 0.0 && kept[2] < 0.0, "{ties:?} {kept:?}");
+    }
+
+    #[test]
+    fn pnse_ties_need_pnse_weights_and_a_pibt_shield() {
+        for shield in Shield::ALL {
+            ShieldTies::Distance.check(shield, false).unwrap();
+        }
+        ShieldTies::Pnse.check(Shield::Pibt, true).unwrap();
+        ShieldTies::Pnse.check(Shield::PibtSample, true).unwrap();
+        for shield in [Shield::None, Shield::Lacam] {
+            let err = ShieldTies::Pnse
+                .check(shield, true)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("--shield pibt or pibt-sample"), "{err}");
+        }
+        let err = ShieldTies::Pnse
+            .check(Shield::Pibt, false)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("needs PNSE weights"), "{err}");
+        let err = ShieldTies::parse("random").unwrap_err().to_string();
+        assert!(err.contains("distance or pnse"), "{err}");
+    }
+}
+
 /// The shields inside the native planner, with the shipped intention network.
 #[cfg(test)]
 mod native_tests {
     use std::sync::Arc;
 
-    use super::Shield;
+    use super::{Shield, ShieldTies};
     use crate::grid::Grid;
     use crate::instance::{random_agents, Instance, InstanceSource};
     use crate::mapgen::{random_grid, Placement};
     use crate::metrics::EpisodeRecord;
     use crate::negotiate::WinnerRule;
-    use crate::nets::{IntentionNet, NativePlanner};
+    use crate::nets::{IntentionNet, NativePlanner, Pnse};
     use crate::rng::Rng;
     use crate::rollout::run_native;
     use crate::world::{World, WorldConfig};
@@ -1102,15 +1242,36 @@ mod native_tests {
         IntentionNet::read(path).unwrap()
     }
 
+    fn shipped_pnse() -> Pnse {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../python/dpcn/checkpoints/pnse.safetensors"
+        );
+        Pnse::read(path).unwrap()
+    }
+
     fn play(insts: &[Instance], shield: Shield, threads: usize, envs: usize) -> Vec<EpisodeRecord> {
+        play_with(insts, shield, None, threads, envs)
+    }
+
+    /// `play` with PNSE loaded and these tie-breaks (winners stay max-id's).
+    fn play_with(
+        insts: &[Instance],
+        shield: Shield,
+        ties: Option<ShieldTies>,
+        threads: usize,
+        envs: usize,
+    ) -> Vec<EpisodeRecord> {
         let cfg = WorldConfig {
             max_steps: 128,
             ..Default::default()
         };
         let src = InstanceSource::List(Arc::new(insts.to_vec()));
         let mut w = World::new(cfg, vec![src; envs], threads).unwrap();
-        let mut p = NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
+        let pnse = ties.map(|_| shipped_pnse());
+        let mut p = NativePlanner::new(shipped_net(), pnse, WinnerRule::MaxId, true).unwrap();
         p.shield = shield;
+        p.shield_ties = ties.unwrap_or_default();
         // A node budget only: a time budget could end a search at one thread count and
         // not at the other.
         p.lacam_budget = crate::lacam::Budget {
@@ -1245,5 +1406,57 @@ mod native_tests {
             };
             assert_eq!(key(&one), key(&two), "{}", shield.name());
         }
+    }
+
+    fn key(rs: &[EpisodeRecord]) -> Vec<(u64, bool, u32, u64)> {
+        rs.iter()
+            .map(|r| (r.episode, r.solved, r.steps, r.moves))
+            .collect()
+    }
+
+    #[test]
+    fn pnse_ties_never_collide_and_do_not_depend_on_threads() {
+        let insts = fuzzed(12);
+        for shield in [Shield::Pibt, Shield::PibtSample] {
+            let one = play_with(&insts, shield, Some(ShieldTies::Pnse), 1, 3);
+            for r in &one {
+                assert_eq!(
+                    (r.collisions, r.conflict_sets),
+                    (0, 0),
+                    "{}: {r:?}",
+                    shield.name()
+                );
+            }
+            let two = play_with(&insts, shield, Some(ShieldTies::Pnse), 2, 3);
+            assert_eq!(key(&one), key(&two), "{}", shield.name());
+            // PNSE loaded but the distance ties: the run without PNSE, exactly (PNSE
+            // picks no winners under max-id and breaks no ties).
+            let kept = play_with(&insts, shield, Some(ShieldTies::Distance), 1, 3);
+            let plain = play(&insts, shield, 1, 3);
+            assert_eq!(key(&kept), key(&plain), "{}", shield.name());
+            // And the PNSE ties do change the runs somewhere (they are not a no-op).
+            assert_ne!(key(&one), key(&plain), "{}", shield.name());
+        }
+    }
+
+    #[test]
+    fn pnse_ties_without_pnse_or_with_another_shield_are_refused() {
+        let insts = corridor_cases();
+        let src = InstanceSource::List(Arc::new(insts.clone()));
+        let mut w = World::new(WorldConfig::default(), vec![src; 1], 1).unwrap();
+        w.reset(5, Some(insts.len() as u64)).unwrap();
+        let mut dones = vec![0u8; 1];
+        let mut p = NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
+        p.shield = Shield::Pibt;
+        p.shield_ties = ShieldTies::Pnse;
+        let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
+        assert!(err.contains("needs PNSE weights"), "{err}");
+        let mut p =
+            NativePlanner::new(shipped_net(), Some(shipped_pnse()), WinnerRule::MaxId, true)
+                .unwrap();
+        p.shield = Shield::Lacam;
+        p.shield_ties = ShieldTies::Pnse;
+        let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
+        assert!(err.contains("--shield pibt or pibt-sample"), "{err}");
     }
 }

@@ -983,3 +983,39 @@ fn apply_winners_errors_name_winners() {
     assert_eq!(neg.next_decisions(&view, &mut rng), 0);
     assert_eq!(neg.target, fx.cells(&[(2, 2), (2, 3), (0, 0), (0, 1)]));
 }
+
+#[test]
+fn first_round_sets_are_the_negotiations_first_round_without_starting_one() {
+    // Agent 5's intention leads off the map: it stays, as in training mode, so agent 0
+    // moving onto its cell forms a set with it (forced: the stayer); agents 1 and 2 want
+    // one cell, agents 3 and 4 swap.
+    let fx = Fx::new(
+        "....\n....\n",
+        &[(0, 0), (0, 2), (1, 1), (1, 2), (1, 3), (1, 0)],
+    );
+    let intentions = [D, L, U, R, L, L];
+    let view = fx.view();
+    let mut scratch = Negotiation::default();
+    let sets = scratch.first_round_sets(&view, &intentions).to_vec();
+    let members: Vec<(SetKind, Vec<u32>, Option<u8>)> = sets
+        .iter()
+        .map(|s| (s.kind, s.members().to_vec(), s.forced))
+        .collect();
+    assert_eq!(
+        members,
+        vec![
+            (SetKind::Vertex, vec![1, 2], None),
+            (SetKind::Vertex, vec![0, 5], Some(1)),
+            (SetKind::Edge, vec![3, 4], None),
+        ]
+    );
+    assert_eq!(sets[0].cell, fx.c(0, 1));
+    // The same sets as the first round of a training-mode negotiation.
+    let mut neg = Negotiation::new(Mode::Train, DEFAULT_MAX_ROUNDS);
+    let mut rng = Rng::from_keys(&[1]);
+    neg.begin(&view, &intentions, &onehot(&intentions), &mut rng);
+    assert_eq!(neg.next_decisions(&view, &mut rng), 2);
+    assert_eq!(neg.sets, sets);
+    // Reused: a call with no conflict forms no set.
+    assert!(scratch.first_round_sets(&view, &[S; 6]).is_empty());
+}
