@@ -230,10 +230,12 @@ impl NativePlanner {
                 one_hot(&s.actions, &mut s.probs);
             } else if shield != Shield::None {
                 // pibt, pibt-sample, and the LaCAM shield's steps without a trajectory
-                // (none before the step limit; sampled, the better PIBT shield).
+                // (none before the step limit; sampled, the better PIBT shield). PNSE ties
+                // only with pibt and pibt-sample (`check_shield`), read from this
+                // timestep's p_i, c_i and v_i before the shield overwrites p_i.
                 let ties = tie_pnse.map(|p| {
                     let view = env.state.view(cfg.fov);
-                    &*s.ties.compute(
+                    s.ties.compute(
                         p,
                         &view,
                         &s.probs,
