@@ -234,6 +234,8 @@ def run(args: argparse.Namespace) -> int:
         "winner": args.winner,
         "policy": args.policy,
         "shield": args.shield,
+        # dpcn-rollout's key; built-in policies have no hidden states for PNSE ties
+        "shield_ties": "distance",
         "max_steps": env.max_steps,
         "fov": args.fov,
         "seed": args.seed,
