@@ -26,7 +26,10 @@ use crate::error::{Error, Result};
 use crate::expert::{action_between, sort_by_key, CandidateOrder};
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::lacam::{Budget, Lacam, NodeRanker, Outcome, Status};
-use crate::nets::{softmax, IntentionNet, IntentionScratch};
+use crate::negotiate::{Negotiation, MAX_SET};
+use crate::nets::planner::VEC_DIST;
+use crate::nets::pnse::{Member, PnseScratch};
+use crate::nets::{softmax, IntentionNet, IntentionScratch, Pnse};
 use crate::obs::{obs_len, write_observations, VEC_LEN};
 use crate::reward::{compute_rewards, BlockScratch};
 use crate::rng::Rng;
@@ -206,6 +209,185 @@ impl Progress {
             }
             self.on_goal[i] = on_goal;
         }
+    }
+}
+
+/// How a PIBT shield breaks ties between agents of equal PIBT priority (equal time since
+/// the goal was last reached, the priority's integer part).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ShieldTies {
+    /// The initial distance to the goal (PIBT's own tie-break), kept all episode.
+    #[default]
+    Distance,
+    /// PNSE's scores reorder the members of each conflict set the agents' most likely
+    /// intentions would form this timestep ([`PnseTies`]); other agents keep the
+    /// distance order.
+    Pnse,
+}
+
+impl ShieldTies {
+    /// Every tie-break, in the order CLIs list them (`dpcn._core.SHIELD_TIES`).
+    pub const ALL: [ShieldTies; 2] = [ShieldTies::Distance, ShieldTies::Pnse];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ShieldTies::Distance => "distance",
+            ShieldTies::Pnse => "pnse",
+        }
+    }
+
+    /// One line for help texts.
+    pub fn help(self) -> &'static str {
+        match self {
+            ShieldTies::Distance => {
+                "the initial distance to the goal, farther first (PIBT's own tie-break)"
+            }
+            ShieldTies::Pnse => {
+                "PNSE's scores order the members of each conflict set the agents' most \
+                 likely intentions would form, likely winners first; other agents keep the \
+                 distance order (needs PNSE weights; pibt and pibt-sample only)"
+            }
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<ShieldTies> {
+        ShieldTies::ALL
+            .into_iter()
+            .find(|x| x.name() == s)
+            .ok_or_else(|| Error::config("shield-ties", s, "expected distance or pnse"))
+    }
+
+    /// Clear errors for combinations that cannot work: PNSE ties need PNSE weights and a
+    /// shield whose priorities they break (`pibt`, `pibt-sample`; the `lacam` shield's
+    /// generator keeps LaCAM's own priorities).
+    pub fn check(self, shield: Shield, has_pnse: bool) -> Result<()> {
+        if self == ShieldTies::Distance {
+            return Ok(());
+        }
+        if !matches!(shield, Shield::Pibt | Shield::PibtSample) {
+            return Err(Error::config(
+                "shield-ties",
+                self.name(),
+                format!(
+                    "PNSE breaks the ties of PIBT shield priorities: use --shield pibt or \
+                     pibt-sample, not {}",
+                    shield.name()
+                ),
+            ));
+        }
+        if !has_pnse {
+            return Err(Error::config(
+                "shield-ties",
+                self.name(),
+                "PNSE tie-breaking needs PNSE weights (--pnse FILE)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// PNSE tie-breaking for the PIBT shields (issue 15: "priorities as in PIBT, ties broken
+/// by PNSE scores where a PNSE is given"). A shield never forms conflict sets itself, so
+/// each timestep the sets that the agents' most likely intentions (argmax p_i over the
+/// executable moves, the top of the sorted shield's candidate lists) would form in a
+/// first negotiation round (eq. B1, the negotiation's own code) are scored by PNSE as
+/// the negotiation scores a set (same member features). Within each set, the members'
+/// tie-break fractions (the fraction of the PIBT priority, [0, 0.5] from the initial
+/// distance) are dealt out again in the order of PNSE's scores: the likeliest winner
+/// takes the highest fraction of the set, the next the second, and so on (an agent in
+/// two sets: the sets in turn). The integer part (timesteps since the goal) is PIBT's
+/// and every other agent keeps its fraction, so PNSE only decides the order among
+/// agents of equal waiting time that want one cell (or each other's cells), and the
+/// fractions are for this timestep only (the priorities kept across timesteps are not
+/// changed).
+///
+/// The other design measured (docs/results.md): members' fractions 0.5 + 0.49 q (q the
+/// softmax of the set's scores), above every distance fraction, so contested agents go
+/// before all others of equal waiting time. It moved the distance order more and had
+/// the worse EL/LB of the two.
+///
+/// No stream is drawn (the same seed gives the same run at any thread count) and the
+/// buffers are reused.
+#[derive(Debug, Clone, Default)]
+pub struct PnseTies {
+    neg: Negotiation,
+    intentions: Vec<u8>,
+    pnse: PnseScratch,
+    /// Per agent: this timestep's tie-break fraction, or a negative value for an agent
+    /// in no conflict set (it keeps its priority).
+    pub ties: Vec<f32>,
+}
+
+impl PnseTies {
+    /// This timestep's tie-break fractions from p_i (5 per agent), c_i (`hidden`, `l` per
+    /// agent), v_i (`vec`, [`VEC_LEN`] per agent: PNSE reads the distance) and the PIBT
+    /// priorities (`priority`, whose fractions are dealt out again).
+    #[allow(clippy::too_many_arguments)]
+    pub fn compute(
+        &mut self,
+        pnse: &Pnse,
+        view: &View,
+        probs: &[f32],
+        hidden: &[f32],
+        l: usize,
+        vec: &[f32],
+        priority: &[f32],
+    ) -> &[f32] {
+        let n = view.pos.len();
+        debug_assert_eq!(priority.len(), n);
+        self.intentions.clear();
+        self.intentions.extend((0..n).map(|i| {
+            let p = &probs[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS];
+            let mut best = 0;
+            for a in 1..NUM_ACTIONS {
+                if view.grid.step(view.pos[i], a).is_some() && p[a] > p[best] {
+                    best = a;
+                }
+            }
+            best as u8
+        }));
+        self.ties.clear();
+        self.ties.resize(n, -1.0);
+        let Self {
+            neg,
+            intentions,
+            pnse: scratch,
+            ties,
+        } = self;
+        for set in neg.first_round_sets(view, intentions) {
+            let ms = set.members();
+            let len = ms.len();
+            let mut members = [Member {
+                hidden: &[],
+                intention: 0,
+                dist: 0.0,
+            }; MAX_SET];
+            let mut frac = [0f32; MAX_SET];
+            for (j, &m) in ms.iter().enumerate() {
+                let m = m as usize;
+                members[j] = Member {
+                    hidden: &hidden[m * l..(m + 1) * l],
+                    intention: intentions[m],
+                    dist: vec[m * VEC_LEN + VEC_DIST],
+                };
+                frac[j] = if ties[m] >= 0.0 {
+                    ties[m]
+                } else {
+                    priority[m].fract()
+                };
+            }
+            let mut scores = [0f32; MAX_SET];
+            pnse.scores_with(scratch, &members[..len], set.kind, &mut scores);
+            // Highest fraction to the highest score; equal scores by member order (ids
+            // ascend), so the result is a function of the scores alone.
+            frac[..len].sort_by(|a, b| b.total_cmp(a));
+            let mut rank = [0usize, 1, 2, 3, 4];
+            rank[..len].sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+            for (&j, &f) in rank[..len].iter().zip(&frac[..len]) {
+                ties[ms[j] as usize] = f;
+            }
+        }
+        &self.ties
     }
 }
 
@@ -896,18 +1078,158 @@ mod tests {
     }
 }
 
+/// PNSE tie-breaking of the PIBT shields' priorities, with a hand-built PNSE.
+#[cfg(test)]
+mod tie_tests {
+    use std::collections::HashMap;
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::expert::Pibt;
+    use crate::instance::Instance;
+    use crate::nets::{Weights, MEMBER_FEATURES};
+
+    /// A PNSE of width 1 whose score of a member is tanh(relu(c_i[0])): the member with
+    /// the larger first hidden unit is the likelier winner.
+    fn first_unit_pnse(hd: usize) -> Pnse {
+        let mut t: HashMap<String, (Vec<usize>, Vec<f32>)> = HashMap::new();
+        let inp = hd + MEMBER_FEATURES;
+        let mut enc0 = vec![0.0; inp];
+        enc0[0] = 1.0;
+        t.insert("encode.0.weight".into(), (vec![1, inp], enc0));
+        t.insert("encode.0.bias".into(), (vec![1], vec![0.0]));
+        t.insert("encode.2.weight".into(), (vec![1, 1], vec![1.0]));
+        t.insert("encode.2.bias".into(), (vec![1], vec![0.0]));
+        t.insert("w_member.weight".into(), (vec![1, 1], vec![1.0]));
+        t.insert("w_glimpse.weight".into(), (vec![1, 1], vec![0.0]));
+        t.insert("w_glimpse.bias".into(), (vec![1], vec![0.0]));
+        t.insert("v.weight".into(), (vec![1, 1], vec![1.0]));
+        let cfg = serde_json::json!({"hidden_dim": hd, "width": 1});
+        Pnse::from_weights(&Weights::from_tensors("hand-built", "pnse", cfg, t)).unwrap()
+    }
+
+    /// Agent 0 (3 from its goal) and agent 1 (2 from its goal) both want the centre of a
+    /// 3x4 room; agent 2 stands apart. Their PIBT priorities tie in the integer part
+    /// (timesteps since the goal: 0), and the distance fractions put agent 0 first.
+    /// Returns who takes the centre, with the distance ties or with PNSE's, agent k's
+    /// first hidden unit being `units[k]`; and the tie-break fractions used.
+    fn who_takes_the_centre(units: Option<[f32; 3]>) -> (usize, Vec<f32>) {
+        let g = Arc::new(Grid::from_ascii("....\n....\n....\n").unwrap());
+        let centre = g.cell(1, 1);
+        let inst = Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(1, 0), g.cell(0, 1), g.cell(0, 3)],
+            goals: vec![g.cell(1, 3), g.cell(2, 1), g.cell(2, 3)],
+        };
+        let state = State::new(inst);
+        let n = 3;
+        // Everyone's p_i: the move toward the goal (agent 0 right, 1 down, 2 down).
+        let mut probs = vec![0.05f32; n * NUM_ACTIONS];
+        for (i, a) in [4usize, 2, 2].into_iter().enumerate() {
+            probs[i * NUM_ACTIONS + a] = 0.8;
+        }
+        let mut pibt = Pibt::default();
+        pibt.swap = true;
+        pibt.reset(&state.dist, &state.pos);
+        let frac: Vec<f32> = pibt.priority.iter().map(|p| p.fract()).collect();
+        assert!(frac[0] > frac[1], "{frac:?}");
+        let mut tie = PnseTies::default();
+        let hd = 2;
+        let ties = units.map(|u| {
+            let hidden: Vec<f32> = (0..n * hd)
+                .map(|k| if k % hd == 0 { u[k / hd] } else { 0.0 })
+                .collect();
+            let vec = vec![0.0; n * VEC_LEN];
+            let pnse = first_unit_pnse(hd);
+            let view = state.view(3);
+            tie.compute(&pnse, &view, &probs, &hidden, hd, &vec, &pibt.priority)
+                .to_vec()
+        });
+        let mut rng = Rng::from_keys(&[3]);
+        let mut order = ProbOrder {
+            grid: &state.grid,
+            dist: &state.dist,
+            probs: &probs,
+            sampling: Sampling::Never,
+            rng: &mut rng,
+        };
+        let before = pibt.priority.clone();
+        let mut act = vec![0u8; n];
+        let v = state.view(3);
+        pibt.plan_with_ties(
+            v.grid,
+            v.pos,
+            v.goals,
+            v.occ,
+            v.dist,
+            &mut order,
+            ties.as_deref(),
+            &mut act,
+        );
+        // The tie-break is this timestep's only: the priorities kept are PIBT's.
+        for (b, a) in before.iter().zip(&pibt.priority) {
+            assert_eq!(*a, b + 1.0);
+        }
+        let next: Vec<Cell> = (0..n)
+            .map(|i| g.step(state.pos[i], act[i] as usize).unwrap())
+            .collect();
+        let who = (0..n).filter(|&i| next[i] == centre).collect::<Vec<_>>();
+        assert_eq!(who.len(), 1, "{next:?}");
+        (who[0], ties.unwrap_or_default())
+    }
+
+    #[test]
+    fn pnse_scores_decide_who_of_two_tied_agents_goes_first() {
+        let (who, _) = who_takes_the_centre(None);
+        assert_eq!(who, 0, "the distance fraction puts the farther agent first");
+        // PNSE prefers agent 1: it takes agent 0's (higher) fraction and the centre.
+        let (who, ties) = who_takes_the_centre(Some([0.1, 2.0, 5.0]));
+        assert_eq!(who, 1, "{ties:?}");
+        // PNSE prefers agent 0: the distance order's choice, now PNSE's.
+        let (who, kept) = who_takes_the_centre(Some([2.0, 0.1, 0.0]));
+        assert_eq!(who, 0, "{kept:?}");
+        // The two members' fractions are exchanged; agent 2 is in no conflict set.
+        assert_eq!((ties[0], ties[1]), (kept[1], kept[0]));
+        assert!(kept[0] > kept[1], "{kept:?}");
+        assert!(ties[2] < 0.0 && kept[2] < 0.0, "{ties:?} {kept:?}");
+    }
+
+    #[test]
+    fn pnse_ties_need_pnse_weights_and_a_pibt_shield() {
+        for shield in Shield::ALL {
+            ShieldTies::Distance.check(shield, false).unwrap();
+        }
+        ShieldTies::Pnse.check(Shield::Pibt, true).unwrap();
+        ShieldTies::Pnse.check(Shield::PibtSample, true).unwrap();
+        for shield in [Shield::None, Shield::Lacam] {
+            let err = ShieldTies::Pnse
+                .check(shield, true)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("--shield pibt or pibt-sample"), "{err}");
+        }
+        let err = ShieldTies::Pnse
+            .check(Shield::Pibt, false)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("needs PNSE weights"), "{err}");
+        let err = ShieldTies::parse("random").unwrap_err().to_string();
+        assert!(err.contains("distance or pnse"), "{err}");
+    }
+}
+
 /// The shields inside the native planner, with the shipped intention network.
 #[cfg(test)]
 mod native_tests {
     use std::sync::Arc;
 
-    use super::Shield;
+    use super::{Shield, ShieldTies};
     use crate::grid::Grid;
     use crate::instance::{random_agents, Instance, InstanceSource};
     use crate::mapgen::{random_grid, Placement};
     use crate::metrics::EpisodeRecord;
     use crate::negotiate::WinnerRule;
-    use crate::nets::{IntentionNet, NativePlanner};
+    use crate::nets::{IntentionNet, NativePlanner, Pnse};
     use crate::rng::Rng;
     use crate::rollout::run_native;
     use crate::world::{World, WorldConfig};
@@ -920,15 +1242,36 @@ mod native_tests {
         IntentionNet::read(path).unwrap()
     }
 
+    fn shipped_pnse() -> Pnse {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../python/dpcn/checkpoints/pnse.safetensors"
+        );
+        Pnse::read(path).unwrap()
+    }
+
     fn play(insts: &[Instance], shield: Shield, threads: usize, envs: usize) -> Vec<EpisodeRecord> {
+        play_with(insts, shield, None, threads, envs)
+    }
+
+    /// `play` with PNSE loaded and these tie-breaks (winners stay max-id's).
+    fn play_with(
+        insts: &[Instance],
+        shield: Shield,
+        ties: Option<ShieldTies>,
+        threads: usize,
+        envs: usize,
+    ) -> Vec<EpisodeRecord> {
         let cfg = WorldConfig {
             max_steps: 128,
             ..Default::default()
         };
         let src = InstanceSource::List(Arc::new(insts.to_vec()));
         let mut w = World::new(cfg, vec![src; envs], threads).unwrap();
-        let mut p = NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
+        let pnse = ties.map(|_| shipped_pnse());
+        let mut p = NativePlanner::new(shipped_net(), pnse, WinnerRule::MaxId, true).unwrap();
         p.shield = shield;
+        p.shield_ties = ties.unwrap_or_default();
         // A node budget only: a time budget could end a search at one thread count and
         // not at the other.
         p.lacam_budget = crate::lacam::Budget {
@@ -1063,5 +1406,57 @@ mod native_tests {
             };
             assert_eq!(key(&one), key(&two), "{}", shield.name());
         }
+    }
+
+    fn key(rs: &[EpisodeRecord]) -> Vec<(u64, bool, u32, u64)> {
+        rs.iter()
+            .map(|r| (r.episode, r.solved, r.steps, r.moves))
+            .collect()
+    }
+
+    #[test]
+    fn pnse_ties_never_collide_and_do_not_depend_on_threads() {
+        let insts = fuzzed(12);
+        for shield in [Shield::Pibt, Shield::PibtSample] {
+            let one = play_with(&insts, shield, Some(ShieldTies::Pnse), 1, 3);
+            for r in &one {
+                assert_eq!(
+                    (r.collisions, r.conflict_sets),
+                    (0, 0),
+                    "{}: {r:?}",
+                    shield.name()
+                );
+            }
+            let two = play_with(&insts, shield, Some(ShieldTies::Pnse), 2, 3);
+            assert_eq!(key(&one), key(&two), "{}", shield.name());
+            // PNSE loaded but the distance ties: the run without PNSE, exactly (PNSE
+            // picks no winners under max-id and breaks no ties).
+            let kept = play_with(&insts, shield, Some(ShieldTies::Distance), 1, 3);
+            let plain = play(&insts, shield, 1, 3);
+            assert_eq!(key(&kept), key(&plain), "{}", shield.name());
+            // And the PNSE ties do change the runs somewhere (they are not a no-op).
+            assert_ne!(key(&one), key(&plain), "{}", shield.name());
+        }
+    }
+
+    #[test]
+    fn pnse_ties_without_pnse_or_with_another_shield_are_refused() {
+        let insts = corridor_cases();
+        let src = InstanceSource::List(Arc::new(insts.clone()));
+        let mut w = World::new(WorldConfig::default(), vec![src; 1], 1).unwrap();
+        w.reset(5, Some(insts.len() as u64)).unwrap();
+        let mut dones = vec![0u8; 1];
+        let mut p = NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
+        p.shield = Shield::Pibt;
+        p.shield_ties = ShieldTies::Pnse;
+        let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
+        assert!(err.contains("needs PNSE weights"), "{err}");
+        let mut p =
+            NativePlanner::new(shipped_net(), Some(shipped_pnse()), WinnerRule::MaxId, true)
+                .unwrap();
+        p.shield = Shield::Lacam;
+        p.shield_ties = ShieldTies::Pnse;
+        let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
+        assert!(err.contains("--shield pibt or pibt-sample"), "{err}");
     }
 }
