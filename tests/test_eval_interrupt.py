@@ -106,3 +106,27 @@ def test_resume_refuses_other_options(tmp_path):
     r = dpcn(*args[:4], "1", *args[5:], "--json", str(part), "--resume")
     out, err = r.communicate(timeout=300)
     assert r.returncode == 2 and "winner='max-id'" in err, out + err
+
+
+def test_resume_refuses_another_shield_and_reads_old_results_as_no_shield(tmp_path):
+    from dpcn.commands.eval import EvalError, resume_records
+
+    path = tmp_path / "r.json"
+    p = dpcn(*ARGS[:4], "1", *ARGS[5:], "--json", str(path))
+    p.communicate(timeout=300)
+    assert p.returncode == 0
+    result = json.loads(path.read_text())
+    config = dict(result["config"])
+    assert (config["shield"], config["shield_ties"]) == ("none", "distance")
+    # A result written before the shield keys existed was made without a shield.
+    del result["config"]["shield"], result["config"]["shield_ties"]
+    path.write_text(json.dumps(result))
+    records, _ = resume_records(str(path), config, [])
+    assert len(records) == 0  # no setting asked for: nothing kept, and no error
+    for key, value in (("shield", "pibt"), ("shield_ties", "pnse")):
+        try:
+            resume_records(str(path), {**config, key: value}, [])
+        except EvalError as e:
+            assert f"{key}={value!r}" in str(e)
+        else:
+            raise AssertionError(f"--resume accepted another {key}")

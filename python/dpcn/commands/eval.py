@@ -315,7 +315,21 @@ def run(args: argparse.Namespace) -> int:
 
 #: Config keys that must match for --resume to continue a partial result: everything
 #: that changes a setting's numbers (threads do not: results are thread-independent).
-RESUME_KEYS = ("suite", "seed", "policy", "winner", "pnse", "mode", "envs", "sample", "fov")
+RESUME_KEYS = (
+    "suite",
+    "seed",
+    "policy",
+    "winner",
+    "pnse",
+    "shield",
+    "shield_ties",
+    "mode",
+    "envs",
+    "sample",
+    "fov",
+)
+#: What a result written before a key existed was made with.
+RESUME_DEFAULTS = {"shield": "none", "shield_ties": "distance"}
 
 
 def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[str, Any]], float]:
@@ -332,9 +346,10 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
     except ValueError as e:  # also json.JSONDecodeError
         raise EvalError(f"--resume: {path} is not a readable eval result: {e}") from e
     for key in RESUME_KEYS:
-        if old["config"].get(key) != config.get(key):
+        was = old["config"].get(key, RESUME_DEFAULTS.get(key))
+        if was != config.get(key):
             raise EvalError(
-                f"--resume: {path} was made with {key}={old['config'].get(key)!r}, "
+                f"--resume: {path} was made with {key}={was!r}, "
                 f"this run has {key}={config.get(key)!r}; use the same options"
             )
     names = {s.name: s.instances for s in settings}
