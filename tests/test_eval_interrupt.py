@@ -120,9 +120,10 @@ def test_resume_refuses_another_shield_and_reads_old_results_as_no_shield(tmp_pa
     assert (config["shield"], config["shield_ties"]) == ("none", "distance")
     # A result written before the shield keys existed was made without a shield.
     del result["config"]["shield"], result["config"]["shield_ties"]
+    result["settings"] = []
     path.write_text(json.dumps(result))
     records, _ = resume_records(str(path), config, [])
-    assert len(records) == 0  # no setting asked for: nothing kept, and no error
+    assert records == []  # accepted: the defaults stand in for the missing keys
     for key, value in (("shield", "pibt"), ("shield_ties", "pnse")):
         try:
             resume_records(str(path), {**config, key: value}, [])
