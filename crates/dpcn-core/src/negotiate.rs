@@ -259,12 +259,7 @@ impl Negotiation {
         self.loser.clear();
         self.loser.resize(n, false);
         self.next_in_cell.resize(n, NONE);
-        if self.cell_stamp.len() != cells {
-            self.cell_stamp = vec![0; cells];
-            self.cell_head = vec![NONE; cells];
-            self.cell_count = vec![0; cells];
-            self.stamp = 0;
-        }
+        self.size_cells(cells);
         self.round = 0;
         self.report = StepReport::default();
         self.sets.clear();
@@ -326,6 +321,16 @@ impl Negotiation {
         self.target[agent] = options[chosen];
     }
 
+    /// The per-cell buffers, sized for a map of `cells` (reallocated only when it changes).
+    fn size_cells(&mut self, cells: usize) {
+        if self.cell_stamp.len() != cells {
+            self.cell_stamp = vec![0; cells];
+            self.cell_head = vec![NONE; cells];
+            self.cell_count = vec![0; cells];
+            self.stamp = 0;
+        }
+    }
+
     /// The conflict sets (eq. B1) that `intentions` would form in a first negotiation
     /// round, without starting a negotiation: intentions into an obstacle or off the map
     /// count as stay (training mode's rule, so no stream is drawn), and `forced` follows
@@ -338,12 +343,7 @@ impl Negotiation {
         self.mode = Mode::Train;
         self.target.resize(n, 0);
         self.next_in_cell.resize(n, NONE);
-        if self.cell_stamp.len() != cells {
-            self.cell_stamp = vec![0; cells];
-            self.cell_head = vec![NONE; cells];
-            self.cell_count = vec![0; cells];
-            self.stamp = 0;
-        }
+        self.size_cells(cells);
         for i in 0..n {
             self.target[i] = view
                 .grid

@@ -1383,29 +1383,35 @@ mod native_tests {
     fn shields_never_collide_and_do_not_depend_on_threads() {
         let insts = fuzzed(12);
         for shield in [Shield::Pibt, Shield::PibtSample, Shield::Lacam] {
-            let one = play(&insts, shield, 1, 3);
-            for r in &one {
-                // Collisions are counted by the env's execution, not assumed; a shield's
-                // joint move is collision-free, so no conflict set ever forms either.
-                assert_eq!(
-                    (r.collisions, r.conflict_sets),
-                    (0, 0),
-                    "{}: {r:?}",
-                    shield.name()
-                );
-            }
+            let one = collision_free_at_1_and_2_threads(&insts, shield, None);
             if shield == Shield::Lacam {
                 let solved = one.iter().filter(|r| r.solved).count();
                 assert_eq!(solved, insts.len(), "{one:?}");
             }
-            let two = play(&insts, shield, 2, 3);
-            let key = |rs: &[EpisodeRecord]| -> Vec<(u64, bool, u32, u64)> {
-                rs.iter()
-                    .map(|r| (r.episode, r.solved, r.steps, r.moves))
-                    .collect()
-            };
-            assert_eq!(key(&one), key(&two), "{}", shield.name());
         }
+    }
+
+    /// One thread's records, after checking that they have no collision and equal two
+    /// threads'.
+    fn collision_free_at_1_and_2_threads(
+        insts: &[Instance],
+        shield: Shield,
+        ties: Option<ShieldTies>,
+    ) -> Vec<EpisodeRecord> {
+        let one = play_with(insts, shield, ties, 1, 3);
+        for r in &one {
+            // Collisions are counted by the env's execution, not assumed; a shield's
+            // joint move is collision-free, so no conflict set ever forms either.
+            assert_eq!(
+                (r.collisions, r.conflict_sets),
+                (0, 0),
+                "{}: {r:?}",
+                shield.name()
+            );
+        }
+        let two = play_with(insts, shield, ties, 2, 3);
+        assert_eq!(key(&one), key(&two), "{}", shield.name());
+        one
     }
 
     fn key(rs: &[EpisodeRecord]) -> Vec<(u64, bool, u32, u64)> {
@@ -1418,17 +1424,7 @@ mod native_tests {
     fn pnse_ties_never_collide_and_do_not_depend_on_threads() {
         let insts = fuzzed(12);
         for shield in [Shield::Pibt, Shield::PibtSample] {
-            let one = play_with(&insts, shield, Some(ShieldTies::Pnse), 1, 3);
-            for r in &one {
-                assert_eq!(
-                    (r.collisions, r.conflict_sets),
-                    (0, 0),
-                    "{}: {r:?}",
-                    shield.name()
-                );
-            }
-            let two = play_with(&insts, shield, Some(ShieldTies::Pnse), 2, 3);
-            assert_eq!(key(&one), key(&two), "{}", shield.name());
+            let one = collision_free_at_1_and_2_threads(&insts, shield, Some(ShieldTies::Pnse));
             // PNSE loaded but the distance ties: the run without PNSE, exactly (PNSE
             // picks no winners under max-id and breaks no ties).
             let kept = play_with(&insts, shield, Some(ShieldTies::Distance), 1, 3);
