@@ -6,10 +6,8 @@
 #      evaluation densities plus mixed training maps, teams 32-128       110 min
 #   4. run 8a: run 5 resumed with the same flags                          33 min
 #   5. run 8c: from 8a at lr 1e-4, the student driving half the iterations  70 min
-#   6. run 10a: 8c resumed, two of the four map entries at 40x40 30%        37 min
-#   7. run 10b: 10a resumed at lr 3e-5                                      65 min
-#   8. PNSE: 50 updates of supervised warm start from LaCAM's winners  ~8 min
-# About 6 h 10 min in all (over issue 12's 3 hours: docs/training.md). Usage:
+#   6. PNSE: 50 updates of supervised warm start from LaCAM's winners  ~8 min
+# About 4 h 25 min in all (over issue 12's 3 hours: docs/training.md). Usage:
 #   bash scripts/train_from_scratch.sh [OUT_DIR]      (default runs/scratch)
 # SCALE=0.02 shrinks every time budget (a smoke test of the chain in a few minutes).
 # The result: OUT_DIR/intention.pt and OUT_DIR/pnse.pt, with their .safetensors; to use
@@ -39,13 +37,7 @@ $DPCN train intention --resume "$OUT/lacam/final.pt" "${LACAM_FLAGS[@]}" --dagge
     --learning-rate 3e-4 --time-limit-min "$(mins 143)" --out "$OUT/lacam-8a" --seed 11
 $DPCN train intention --init "$OUT/lacam-8a/final.pt" "${LACAM_FLAGS[@]}" --dagger-share 0.5 \
     --learning-rate 1e-4 --time-limit-min "$(mins 70)" --out "$OUT/lacam-8c" --seed 12
-# 10a and 10b: 8c resumed (its clock, 70 minutes, carries on) with more 30% worlds
-MIX10=random:40x40:0.3,training-mixed,random:40x40:0.15,random:40x40:0.3
-$DPCN train intention --resume "$OUT/lacam-8c/final.pt" "${LACAM_FLAGS[@]}" --map-mix "$MIX10" \
-    --dagger-share 0.5 --learning-rate 1e-4 --time-limit-min "$(mins 107)" --out "$OUT/lacam-10a" --seed 14
-$DPCN train intention --resume "$OUT/lacam-10a/final.pt" "${LACAM_FLAGS[@]}" --map-mix "$MIX10" \
-    --dagger-share 0.5 --learning-rate 3e-5 --time-limit-min "$(mins 172)" --out "$OUT/lacam-10b" --seed 16
-cp "$OUT/lacam-10b/final.pt" "$OUT/intention.pt"
+cp "$OUT/lacam-8c/final.pt" "$OUT/intention.pt"
 $DPCN train pnse --intention "$OUT/intention.pt" --map random:40x40:0.3 --agents 64 --envs 8 \
     --warm-start-updates 50 --total-updates 50 --teacher lacam --teacher-nodes 2000 \
     --time-limit-min "$(mins 10)" --seed 13 --out "$OUT/pnse" --checkpoint-every 25
