@@ -381,7 +381,7 @@ impl PnseTies {
             // Highest fraction to the highest score; equal scores by member order (ids
             // ascend), so the result is a function of the scores alone.
             frac[..len].sort_by(|a, b| b.total_cmp(a));
-            let mut rank = [0usize, 1, 2, 3, 4];
+            let mut rank: [usize; MAX_SET] = std::array::from_fn(|j| j);
             rank[..len].sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
             for (&j, &f) in rank[..len].iter().zip(&frac[..len]) {
                 ties[ms[j] as usize] = f;

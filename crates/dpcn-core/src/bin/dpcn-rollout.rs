@@ -404,7 +404,6 @@ fn main_inner(a: &Args) -> Result<()> {
         let mut planner = NativePlanner::new(net, pnse, winner, sample)?;
         planner.shield = a.shield;
         planner.shield_ties = a.shield_ties;
-        planner.check_shield()?;
         planner.lacam_budget = Budget {
             max_nodes: a.lacam_nodes,
             max_seconds: a.lacam_seconds,
