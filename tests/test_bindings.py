@@ -295,8 +295,8 @@ def test_world_properties():
     assert (
         list(cols)
         == (
-            "env episode agents solved steps moves collisions conflict_sets decisions rounds "
-            "resamples fallbacks reward"
+            "env episode agents solved on_goal steps moves collisions conflict_sets decisions "
+            "rounds resamples fallbacks reward"
         ).split()
     )
 

@@ -65,3 +65,14 @@ def test_empty():
     s = summarize([])
     assert s["sr"] == 0.0 and s["et"] is None and s["rounds_per_step"] == 0.0
     assert mean_std([]) == (None, None)
+
+
+def test_off_goal_unsolved_counts_agents_short_in_unsolved_instances():
+    records = [
+        rec(True, 10, 30, on_goal=4),
+        rec(False, 256, 900, on_goal=3),  # 1 of 4 short
+        rec(False, 256, 900, on_goal=0),  # 4 of 4 short
+        rec(False, 256, 900),  # written before on_goal existed: left out
+    ]
+    assert summarize(records)["off_goal_unsolved"] == 2.5
+    assert summarize(records[:1])["off_goal_unsolved"] is None

@@ -23,6 +23,7 @@ def tiny_result():
         {
             "index": 0,
             "solved": True,
+            "on_goal": 16,
             "steps": 12,
             "moves": 80,
             "collisions": 0,
@@ -38,6 +39,7 @@ def tiny_result():
         {
             "index": 1,
             "solved": False,
+            "on_goal": 14,
             "steps": 256,
             "moves": 900,
             "collisions": 0,
@@ -112,6 +114,21 @@ def test_result_follows_schema(tmp_path):
     assert validate(json.loads(path.read_text())) == []
     s = res["settings"][0]
     assert s["sr"] == 0.5 and s["el"] == 12.0 and s["tm"] == 80.0
+    assert s["off_goal_unsolved"] == 2.0  # the unsolved instance: 16 agents, 14 on goal
+
+
+def test_results_written_before_on_goal_still_validate():
+    """Result files from before `on_goal` / `off_goal_unsolved` (every committed one under
+    results/) must stay readable by reports and --resume; a wrong type is still caught."""
+    res = tiny_result()
+    old = copy.deepcopy(res)
+    del old["settings"][0]["off_goal_unsolved"]
+    for r in old["settings"][0]["per_instance"]:
+        del r["on_goal"]
+    assert validate(old) == []
+    bad = copy.deepcopy(res)
+    bad["settings"][0]["per_instance"][0]["on_goal"] = -1
+    assert any("on_goal" in e for e in validate(bad))
 
 
 def test_validator_catches_errors():

@@ -82,6 +82,12 @@ def test_cli_quick_end_to_end(tmp_path, capsys):
     ]
     assert all(len(s["per_instance"]) == 3 for s in res["settings"])
     assert cs.read_text().count("\n") == 4
+    for s in res["settings"]:
+        per = s["per_instance"]
+        assert all(0 <= r["on_goal"] <= r["agents"] for r in per)
+        assert all(r["on_goal"] == r["agents"] for r in per if r["solved"])
+        short = [r["agents"] - r["on_goal"] for r in per if not r["solved"]]
+        assert s["off_goal_unsolved"] == (sum(short) / len(short) if short else None)
     out = capsys.readouterr().out
     assert "16a_20x20_d30" in out
 

@@ -391,7 +391,8 @@ class World:
         """How many episodes ``take_episodes`` would return now (cheap)."""
     def take_episodes(self) -> dict[str, npt.NDArray[np.generic]]:
         """Episodes finished since the last call, ordered by episode, as columns:
-        env i32, episode i64, agents i32, solved bool, steps i32, moves i64,
+        env i32, episode i64, agents i32, solved bool, on_goal i64 (agents on their
+        goals at the end), steps i32, moves i64,
         collisions i64, conflict_sets i64, decisions i64, rounds i64, resamples i64,
         fallbacks i64, reward f64."""
     def intentions(self, out: npt.NDArray[np.int32]) -> None:

@@ -16,6 +16,10 @@ pub struct EpisodeRecord {
     pub agents: u32,
     /// All agents on their goals at once within the step limit.
     pub solved: bool,
+    /// Agents on their goals when the episode ended: all of them when solved; for an
+    /// unsolved one, how close it came (a few agents short is a livelock at the goals,
+    /// many short a jam).
+    pub on_goal: u32,
     /// Timesteps taken (EL when solved; the step limit otherwise).
     pub steps: u32,
     /// Total moves: executed non-stay actions (TM).
@@ -42,11 +46,12 @@ pub enum Column {
 impl EpisodeRecord {
     /// The field names, in column order: the one definition that the binding's
     /// `take_episodes`, the Python per-instance records and the result schema follow.
-    pub const FIELDS: [&'static str; 13] = [
+    pub const FIELDS: [&'static str; 14] = [
         "env",
         "episode",
         "agents",
         "solved",
+        "on_goal",
         "steps",
         "moves",
         "collisions",
@@ -84,6 +89,7 @@ impl EpisodeRecord {
             "episode" => int(|r| r.episode as i64),
             "agents" => int(|r| r.agents as i64),
             "solved" => Column::Bool(records.iter().map(|r| r.solved).collect()),
+            "on_goal" => int(|r| r.on_goal as i64),
             "steps" => int(|r| r.steps as i64),
             "moves" => int(|r| r.moves as i64),
             "collisions" => int(|r| r.collisions as i64),
@@ -129,6 +135,9 @@ pub struct Summary {
     pub agent_steps: u64,
     /// `EpisodeRecord::PER_STEP` totals over all episodes / `steps`, in that order.
     pub per_step: [f64; 5],
+    /// Mean number of agents off their goals at the end of the unsolved episodes (None
+    /// when every episode was solved).
+    pub off_goal_unsolved: Option<f64>,
 }
 
 impl Summary {
@@ -145,6 +154,7 @@ impl Summary {
             "collisions",
             "steps",
             "agent_steps",
+            "off_goal_unsolved",
         ]
         .iter()
         .map(|s| s.to_string())
@@ -170,6 +180,7 @@ impl Summary {
             Some(self.collisions as f64),
             Some(self.steps as f64),
             Some(self.agent_steps as f64),
+            self.off_goal_unsolved,
         ];
         v.extend(self.per_step.iter().map(|&x| Some(x)));
         Summary::keys().into_iter().zip(v).collect()
@@ -202,13 +213,15 @@ pub fn summarize(records: &[EpisodeRecord]) -> Summary {
         instances: records.len() as u64,
         ..Default::default()
     };
-    let (mut el, mut tm) = (vec![], vec![]);
+    let (mut el, mut tm, mut off) = (vec![], vec![], vec![]);
     let mut counts = [0u64; 5];
     for r in records {
         if r.solved {
             s.solved += 1;
             el.push(r.steps as f64);
             tm.push(r.moves as f64);
+        } else {
+            off.push(r.agents.saturating_sub(r.on_goal) as f64);
         }
         s.collisions += r.collisions;
         s.steps += r.steps as u64;
@@ -220,6 +233,7 @@ pub fn summarize(records: &[EpisodeRecord]) -> Summary {
     s.sr = s.solved as f64 / records.len().max(1) as f64;
     (s.el, s.el_std) = mean_std(&el);
     (s.tm, s.tm_std) = mean_std(&tm);
+    s.off_goal_unsolved = mean_std(&off).0;
     let steps = s.steps.max(1) as f64;
     for (p, &c) in s.per_step.iter_mut().zip(&counts) {
         *p = c as f64 / steps;
@@ -353,11 +367,25 @@ mod tests {
         let rec = |solved, steps, moves, rounds| EpisodeRecord {
             agents: 2,
             solved,
+            on_goal: if solved { 2 } else { 1 },
             steps,
             moves,
             rounds,
             ..Default::default()
         };
+        let s = summarize(&[
+            rec(true, 10, 30, 4),
+            rec(false, 50, 7, 6),
+            rec(true, 20, 10, 0),
+            EpisodeRecord {
+                agents: 5,
+                steps: 0,
+                ..Default::default()
+            },
+        ]);
+        // unsolved: 1 of 2 agents off, then 5 of 5 (an episode that never moved)
+        assert_eq!(s.off_goal_unsolved, Some(3.0));
+        assert_eq!(summarize(&[rec(true, 1, 1, 1)]).off_goal_unsolved, None);
         let s = summarize(&[
             rec(true, 10, 30, 4),
             rec(false, 50, 7, 6),

@@ -202,6 +202,19 @@ fn no_executed_collision_property() {
                     .map(|p| p[0].iter().zip(&p[1]).filter(|(a, b)| a != b).count() as u64)
                     .sum();
                 assert_eq!(rec.moves, moved, "TM counts executed moves");
+                let last = paths.last().unwrap();
+                let on_goal = last
+                    .iter()
+                    .zip(&env.state.goals)
+                    .filter(|(p, g)| p == g)
+                    .count();
+                assert_eq!(
+                    rec.on_goal as usize, on_goal,
+                    "on_goal at the episode's end"
+                );
+                if rec.solved {
+                    assert_eq!(on_goal, rec.agents as usize);
+                }
                 fallbacks[m] += rec.fallbacks;
                 if mode == Mode::Test {
                     resamples += rec.resamples;

@@ -139,6 +139,7 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "conflict_sets": int(res.record.get("conflict_sets", 0)),
         "rounds": int(res.record.get("rounds", 0)),
         "fallbacks": int(res.record.get("fallbacks", 0)),
+        "on_goal": int(res.record.get("on_goal", 0)),
     }
 
 
@@ -209,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
     rows = [
         ("planner", res.planner),
         ("SR (all agents at goal)", "1 (solved)" if res.solved else "0 (not solved)"),
+        ("agents on their goals at the end", f"{m['on_goal']} / {m['agents']}"),
         ("EL (makespan)", str(res.el)),
         ("makespan LB", str(res.el_lb)),
         ("EL / LB", ratio),

@@ -17,6 +17,10 @@ T otherwise), `moves` (executed non-stay actions: TM), `collisions`, `conflict_s
   of the BFS distances start -> goal), when the records carry them.
 - soc: mean sum of costs over solved instances; el_over_lb: mean of EL / el_lb over the
   solved instances (instances with el_lb = 0 left out); None when nothing qualifies.
+- off_goal_unsolved: mean number of agents off their goals at the end of the unsolved
+  instances (`agents - on_goal`; records without `on_goal`, written before it existed,
+  are left out); None when every instance was solved. A few agents short is a livelock
+  around the goals, many short a jam.
 """
 
 from __future__ import annotations
@@ -38,6 +42,9 @@ RECORD_FIELDS = tuple(f for f in EPISODE_FIELDS if f not in ("env", "episode", "
 # and the lower bounds and sum of costs (`bounds`), computed from the per-instance records.
 EVAL_ONLY_KEYS = ("et", "el_lb", "soc_lb", "soc", "el_over_lb")
 SUMMARY_KEYS = (*SUMMARY_FIELDS, *EVAL_ONLY_KEYS)
+# Keys added after results were first written: a result file may lack them (the schema
+# does not require them), so reports and --resume read older files as they are.
+LATER_KEYS = ("on_goal", "off_goal_unsolved")
 
 
 def mean_std(values: Sequence[float]) -> tuple[float | None, float | None]:
@@ -77,6 +84,16 @@ def per_step(records: Sequence[Record], field: str) -> float:
     return sum(int(r.get(field, 0)) for r in records) / steps if steps else 0.0
 
 
+def off_goal_unsolved(records: Sequence[Record]) -> float | None:
+    """Mean agents off their goals at the end of the unsolved instances (None: none)."""
+    off = [
+        float(int(r["agents"]) - int(r["on_goal"]))
+        for r in records
+        if not r["solved"] and r.get("on_goal") is not None
+    ]
+    return mean_std(off)[0]
+
+
 def summarize(records: Sequence[Record]) -> dict[str, Any]:
     """All metrics of one setting, under the names the JSON result uses."""
     el, el_std = episode_length(records)
@@ -93,6 +110,7 @@ def summarize(records: Sequence[Record]) -> dict[str, Any]:
         "collisions": sum(int(r["collisions"]) for r in records),
         "steps": sum(int(r["steps"]) for r in records),
         "agent_steps": sum(int(r["steps"]) * int(r["agents"]) for r in records),
+        "off_goal_unsolved": off_goal_unsolved(records),
     }
     for f in PER_STEP:
         out[f"{f}_per_step"] = per_step(records, f)

@@ -128,7 +128,18 @@ _TYPES = {
 def _summary_property(key: str) -> dict[str, Any]:
     if key == "sr":
         return {"type": "number", "minimum": 0, "maximum": 1}
-    if key in ("el", "el_std", "tm", "tm_std", "et", "el_lb", "soc_lb", "soc", "el_over_lb"):
+    if key in (
+        "el",
+        "el_std",
+        "tm",
+        "tm_std",
+        "et",
+        "el_lb",
+        "soc_lb",
+        "soc",
+        "el_over_lb",
+        "off_goal_unsolved",
+    ):
         return {"type": ["number", "null"], "minimum": 0}
     if key.endswith("_per_step"):
         return {"type": "number", "minimum": 0}
@@ -149,10 +160,11 @@ def derive_schema(schema: dict[str, Any]) -> dict[str, Any]:
     """`schema` with its metric parts derived from the one definition of the names: the
     summary keys (`metrics.SUMMARY_KEYS`, from the core) of each setting and the fields of
     each per-instance record (`metrics.RECORD_FIELDS`, from the core's episode record, plus
-    `index` and `et`) are required, with their types. schema.json itself must already
+    `index` and `et`) are required, with their types, except `metrics.LATER_KEYS` (typed,
+    not required: results written before them stay readable). schema.json itself must already
     agree (a test checks), so tools that read the file see the same."""
     from dpcn._core import MODES, WINNER_RULES
-    from dpcn.eval.metrics import RECORD_FIELDS, SUMMARY_KEYS
+    from dpcn.eval.metrics import LATER_KEYS, RECORD_FIELDS, SUMMARY_KEYS
 
     out = json.loads(json.dumps(schema))
     config = out["properties"]["config"]["properties"]
@@ -164,7 +176,7 @@ def derive_schema(schema: dict[str, Any]) -> dict[str, Any]:
         (setting, SUMMARY_KEYS, _summary_property),
         (record, ("index", *RECORD_FIELDS, "et"), _record_property),
     ):
-        part["required"] += [k for k in keys if k not in part["required"]]
+        part["required"] += [k for k in keys if k not in part["required"] + list(LATER_KEYS)]
         for k in keys:
             part["properties"][k] = prop(k)
     return out

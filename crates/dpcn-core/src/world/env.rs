@@ -334,6 +334,8 @@ impl Env {
         let done = solved || self.t >= cfg.max_steps;
         if done {
             self.record.solved = solved;
+            self.record.on_goal =
+                st.pos.iter().zip(&st.goals).filter(|(p, g)| p == g).count() as u32;
             self.record.steps = self.t;
             self.finished.push(self.record);
         }
