@@ -131,3 +131,35 @@ def test_resume_refuses_another_shield_and_reads_old_results_as_no_shield(tmp_pa
             assert f"{key}={value!r}" in str(e)
         else:
             raise AssertionError(f"--resume accepted another {key}")
+
+
+def test_resume_checks_the_lacam_budget_only_where_lacam_runs(tmp_path):
+    from dpcn.commands.eval import EvalError, resume_records
+
+    path = tmp_path / "r.json"
+    p = dpcn(*ARGS[:4], "1", *ARGS[5:], "--json", str(path))
+    p.communicate(timeout=300)
+    assert p.returncode == 0
+    result = json.loads(path.read_text())
+    config = dict(result["config"])
+    assert (config["lacam_seconds"], config["lacam_refine"]) == (10.0, False)
+    # written before the keys existed: LaCAM's defaults
+    del result["config"]["lacam_seconds"], result["config"]["lacam_refine"]
+    result["settings"] = []
+    path.write_text(json.dumps(result))
+    other = {**config, "lacam_seconds": 2.0}
+    assert resume_records(str(path), other, [])[0] == []  # no LaCAM: the budget is moot
+    for lacam in ({"policy": "lacam"}, {"shield": "lacam"}):
+        old = json.loads(path.read_text())
+        old["config"].update(lacam)
+        path.write_text(json.dumps(old))
+        assert resume_records(str(path), {**config, **lacam}, [])[0] == []
+        for key, value in (("lacam_seconds", 2.0), ("lacam_refine", True)):
+            try:
+                resume_records(str(path), {**config, **lacam, key: value}, [])
+            except EvalError as e:
+                assert f"{key}={value!r}" in str(e)
+            else:
+                raise AssertionError(f"--resume accepted another {key} with {lacam}")
+        old["config"] = {k: v for k, v in result["config"].items()}
+        path.write_text(json.dumps(old))

@@ -231,6 +231,8 @@ def run(args: argparse.Namespace) -> int:
             "engine": args.engine,
             "shield": args.shield,
             "shield_ties": args.shield_ties,
+            "lacam_seconds": args.lacam_seconds,
+            "lacam_refine": args.lacam_refine,
             "mode": args.mode,
             "threads": args.threads,
             "threads_used": None,
@@ -329,7 +331,15 @@ RESUME_KEYS = (
     "fov",
 )
 #: What a result written before a key existed was made with.
-RESUME_DEFAULTS = {"shield": "none", "shield_ties": "distance"}
+RESUME_DEFAULTS = {
+    "shield": "none",
+    "shield_ties": "distance",
+    "lacam_seconds": 10.0,
+    "lacam_refine": False,
+}
+#: Keys that change the numbers only where LaCAM runs (--policy lacam, --shield lacam):
+#: elsewhere a partial result made with another value is the same result.
+LACAM_RESUME_KEYS = ("lacam_seconds", "lacam_refine")
 
 
 def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[str, Any]], float]:
@@ -345,7 +355,8 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
         old = load_json(path)
     except ValueError as e:  # also json.JSONDecodeError
         raise EvalError(f"--resume: {path} is not a readable eval result: {e}") from e
-    for key in RESUME_KEYS:
+    uses_lacam = config.get("policy") == "lacam" or config.get("shield") == "lacam"
+    for key in RESUME_KEYS + (LACAM_RESUME_KEYS if uses_lacam else ()):
         was = old["config"].get(key, RESUME_DEFAULTS.get(key))
         if was != config.get(key):
             raise EvalError(
