@@ -108,15 +108,20 @@ def test_resume_refuses_other_options(tmp_path):
     assert r.returncode == 2 and "winner='max-id'" in err, out + err
 
 
-def test_resume_refuses_another_shield_and_reads_old_results_as_no_shield(tmp_path):
-    from dpcn.commands.eval import EvalError, resume_records
-
+def one_setting_result(tmp_path):
+    """A finished one-instance result: its path, its JSON and a copy of its config."""
     path = tmp_path / "r.json"
     p = dpcn(*ARGS[:4], "1", *ARGS[5:], "--json", str(path))
     p.communicate(timeout=300)
     assert p.returncode == 0
     result = json.loads(path.read_text())
-    config = dict(result["config"])
+    return path, result, dict(result["config"])
+
+
+def test_resume_refuses_another_shield_and_reads_old_results_as_no_shield(tmp_path):
+    from dpcn.commands.eval import EvalError, resume_records
+
+    path, result, config = one_setting_result(tmp_path)
     assert (config["shield"], config["shield_ties"]) == ("none", "distance")
     # A result written before the shield keys existed was made without a shield.
     del result["config"]["shield"], result["config"]["shield_ties"]
@@ -136,12 +141,7 @@ def test_resume_refuses_another_shield_and_reads_old_results_as_no_shield(tmp_pa
 def test_resume_checks_the_lacam_budget_only_where_lacam_runs(tmp_path):
     from dpcn.commands.eval import EvalError, resume_records
 
-    path = tmp_path / "r.json"
-    p = dpcn(*ARGS[:4], "1", *ARGS[5:], "--json", str(path))
-    p.communicate(timeout=300)
-    assert p.returncode == 0
-    result = json.loads(path.read_text())
-    config = dict(result["config"])
+    path, result, config = one_setting_result(tmp_path)
     assert (config["lacam_seconds"], config["lacam_refine"]) == (10.0, False)
     # written before the keys existed: LaCAM's defaults
     del result["config"]["lacam_seconds"], result["config"]["lacam_refine"]
