@@ -81,6 +81,23 @@ def test_policy_is_an_alias_of_planner(tmp_path):
     assert a["planner"] == b["planner"] == "greedy+max-id" and a["el"] == b["el"]
 
 
+def test_unsolved_run_says_how_many_agents_are_off_and_points_at_the_shields(tmp_path, capsys):
+    inst = _core.Instance.random(16, 16, 0.2, 12, seed=3, index=0)
+    m, s = write_instance(tmp_path, inst)
+    rc, out, js = solve_cli(tmp_path, m, s, 12, "--planner", "greedy", "--max-steps", "2")
+    assert rc == 1 and not js["solved"]
+    last = read_solution(out).paths[-1]
+    assert js["on_goal"] == int(np.all(last == inst.goals, axis=1).sum())
+    off = js["agents"] - js["on_goal"]
+    assert off >= 1
+    out = capsys.readouterr().out
+    assert f"{off} agent(s) off their goals" in out and "--shield lacam" in out
+    # solved: all on goal, no hint
+    rc, _, js = solve_cli(tmp_path, m, s, 12, "--planner", "expert")
+    assert js["solved"] and js["on_goal"] == 12
+    assert "off their goals" not in capsys.readouterr().out
+
+
 def test_unknown_planner_fails_clearly(tmp_path, capsys):
     inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
     m, s = write_instance(tmp_path, inst)

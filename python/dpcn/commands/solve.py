@@ -229,6 +229,15 @@ def run(args: argparse.Namespace) -> int:
     for k, v in rows:
         t.add_row(k, v)
     console.print(t)
+    if not res.solved and args.shield == "none" and res.policy not in ("lacam", "expert"):
+        # The usual way pure DPCN fails is a few agents trading places near their goals
+        # or a jam in a corridor; the shields keep the network and fix exactly that.
+        console.print(
+            f"not solved within {limit} timesteps: "
+            f"{m['agents'] - m['on_goal']} agent(s) off their goals. `--shield pibt` or "
+            "`--shield lacam` (complete) keep the network's preferences and make the joint "
+            "move with PIBT or LaCAM (README, 'Solution quality')."
+        )
     if args.out:
         header = make_header(
             inst,
