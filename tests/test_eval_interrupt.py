@@ -163,3 +163,20 @@ def test_resume_checks_the_lacam_budget_only_where_lacam_runs(tmp_path):
                 raise AssertionError(f"--resume accepted another {key} with {lacam}")
         old["config"] = {k: v for k, v in result["config"].items()}
         path.write_text(json.dumps(old))
+
+
+def test_resume_refuses_settings_run_under_another_step_limit(tmp_path):
+    from dpcn.commands.eval import EvalError, resume_records
+    from dpcn.eval.suites import get_suite, select_settings
+
+    path, result, config = one_setting_result(tmp_path)
+    quick = get_suite("quick")
+    same = select_settings(quick, None, 1)
+    assert len(resume_records(str(path), config, same)[0]) == len(result["settings"])
+    longer = select_settings(quick, None, 1, max_steps=512)
+    try:
+        resume_records(str(path), config, longer)
+    except EvalError as e:
+        assert "T=256" in str(e)
+    else:
+        raise AssertionError("--resume accepted settings run under another --max-steps")

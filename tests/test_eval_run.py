@@ -132,3 +132,28 @@ def test_plot(tmp_path):
     names = sorted(f.name for f in files)
     assert names == ["ablation.png", "et_by_density.png", "sr_by_density.png"]
     assert all(f.stat().st_size > 1000 for f in files)
+
+
+def test_cli_max_steps_on_a_suite_keeps_the_instances(tmp_path):
+    """--max-steps with --suite: the same instances and random streams under another T,
+    so the episodes match timestep for timestep up to the shorter limit: what the short
+    run solved, the long one solved in as many steps."""
+    from dpcn.cli import main
+
+    runs = {}
+    for t in (8, 256):
+        js = tmp_path / f"r{t}.json"
+        args = ["eval", "--suite", "quick", "--settings", "16a_20x20_d30", "--instances", "6"]
+        args += ["--policy", "greedy", "--winner", "max-id", "--argmax", "--quiet"]
+        assert main([*args, "--max-steps", str(t), "--json", str(js)]) in (0, None)
+        runs[t] = json.loads(js.read_text())["settings"][0]
+    short, long = runs[8], runs[256]
+    assert (short["max_steps"], long["max_steps"]) == (8, 256)
+    assert all(r["steps"] <= 8 for r in short["per_instance"])
+    assert [r["el_lb"] for r in short["per_instance"]] == [r["el_lb"] for r in long["per_instance"]]
+    for a, b in zip(short["per_instance"], long["per_instance"], strict=True):
+        if a["solved"]:
+            assert b["solved"] and b["steps"] == a["steps"]
+        else:
+            assert b["steps"] > 8
+    assert long["sr"] > short["sr"]

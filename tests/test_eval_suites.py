@@ -53,6 +53,10 @@ def test_filters():
         select_settings(q, ["nope"])
     b = select_settings(get_suite("benchmark"), None, 100)
     assert all(x.instances == 25 for x in b)
+    long = select_settings(q, ["16a_20x20_d30"], 3, max_steps=1024)
+    assert [(c.name, c.instances, c.max_steps) for c in long] == [("16a_20x20_d30", 3, 1024)]
+    with pytest.raises(EvalError, match="--max-steps must be at least 1, got 0"):
+        select_settings(q, None, None, max_steps=0)
     with pytest.raises(EvalError, match="unknown suite"):
         get_suite("paper")
     assert set(SUITES) == {"paper-random", "benchmark", "ablation", "quick"}

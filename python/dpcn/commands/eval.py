@@ -139,7 +139,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--max-steps",
         type=int,
         metavar="T",
-        help="step limit (default: 256 below 100 a side, 512 from 100, 1024 above 150)",
+        help="step limit T. With --suite: every setting keeps its instances and takes this T "
+        "instead of the paper's (256; 512 at 100x100; 1024 on ht_chantry and warehouse), to "
+        "see how SR grows with time (the paper columns stay the paper's, at its T). Own map: "
+        "default 256 below 100 a side, 512 from 100, 1024 above 150",
     )
     p.add_argument(
         "--json",
@@ -194,8 +197,6 @@ def run(args: argparse.Namespace) -> int:
                 raise EvalError("--map, --scen and --agents go together")
             custom = files_settings(args.map, args.scen, parse_agents(args.agents), args.max_steps)
             args.suite = "files"
-        elif args.max_steps is not None:
-            raise EvalError("--max-steps goes with --map/--scen/--agents")
         opt = RunOptions(
             suite=args.suite,
             seed=args.seed,
@@ -218,7 +219,9 @@ def run(args: argparse.Namespace) -> int:
             suite = Suite("files", f"{args.map} with {args.scen}", tuple(custom))
         else:
             suite = get_suite(args.suite)
-        settings = select_settings(suite, parse_settings(args.settings), args.instances)
+        settings = select_settings(
+            suite, parse_settings(args.settings), args.instances, args.max_steps
+        )
         order = {s.name: k for k, s in enumerate(settings)}
         if args.resume and not args.json:
             raise EvalError("--resume needs --json FILE: the partial result to continue")
@@ -363,14 +366,15 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
                 f"--resume: {path} was made with {key}={was!r}, "
                 f"this run has {key}={config.get(key)!r}; use the same options"
             )
-    names = {s.name: s.instances for s in settings}
+    names = {s.name: (s.instances, s.max_steps) for s in settings}
     kept = []
     for rec in old["settings"]:
         n = names.get(rec["setting"])
-        if n is None or rec.get("instances") != n:
+        if n is None or (rec.get("instances"), rec.get("max_steps")) != n:
             raise EvalError(
                 f"--resume: {path} holds setting {rec['setting']!r} with "
-                f"{rec.get('instances')} instances, which this run does not have"
+                f"{rec.get('instances')} instances and T={rec.get('max_steps')}, which this "
+                "run does not have"
             )
         kept.append(rec)
     return kept, float(old["config"].get("total_wall_s") or 0.0)

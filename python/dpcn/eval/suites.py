@@ -170,12 +170,17 @@ def get_suite(name: str) -> Suite:
 
 
 def select_settings(
-    suite: Suite, settings: list[str] | None = None, instances: int | None = None
+    suite: Suite,
+    settings: list[str] | None = None,
+    instances: int | None = None,
+    max_steps: int | None = None,
 ) -> list[Setting]:
-    """The settings to run, in suite order, with the `--settings` and `--instances` filters.
+    """The settings to run, in suite order, with the `--settings`, `--instances` and
+    `--max-steps` filters.
 
     `instances` replaces each setting's count (benchmark settings are capped at their 25
-    scenario files)."""
+    scenario files); `max_steps` each setting's T (the instances stay the same: they are a
+    function of the setting's name, index and seed)."""
     if settings:
         wanted = [suite.setting(n).name for n in settings]  # raises on unknown names
         chosen = [s for s in suite.settings if s.name in wanted]
@@ -190,6 +195,10 @@ def select_settings(
             )
             for s in chosen
         ]
+    if max_steps is not None:
+        if max_steps < 1:
+            raise EvalError(f"--max-steps must be at least 1, got {max_steps}")
+        chosen = [replace(s, max_steps=max_steps) for s in chosen]
     return chosen
 
 
