@@ -150,9 +150,7 @@ def test_resume_checks_the_lacam_budget_only_where_lacam_runs(tmp_path):
     other = {**config, "lacam_seconds": 2.0}
     assert resume_records(str(path), other, [])[0] == []  # no LaCAM: the budget is moot
     for lacam in ({"policy": "lacam"}, {"shield": "lacam"}):
-        old = json.loads(path.read_text())
-        old["config"].update(lacam)
-        path.write_text(json.dumps(old))
+        path.write_text(json.dumps({**result, "config": {**result["config"], **lacam}}))
         assert resume_records(str(path), {**config, **lacam}, [])[0] == []
         for key, value in (("lacam_seconds", 2.0), ("lacam_refine", True)):
             try:
@@ -161,8 +159,6 @@ def test_resume_checks_the_lacam_budget_only_where_lacam_runs(tmp_path):
                 assert f"{key}={value!r}" in str(e)
             else:
                 raise AssertionError(f"--resume accepted another {key} with {lacam}")
-        old["config"] = {k: v for k, v in result["config"].items()}
-        path.write_text(json.dumps(old))
 
 
 def test_resume_refuses_settings_run_under_another_step_limit(tmp_path):

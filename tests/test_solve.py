@@ -84,7 +84,7 @@ def test_policy_is_an_alias_of_planner(tmp_path):
 def test_unsolved_run_says_how_many_agents_are_off_and_points_at_the_shields(tmp_path, capsys):
     inst = _core.Instance.random(16, 16, 0.2, 12, seed=3, index=0)
     m, s = write_instance(tmp_path, inst)
-    rc, out, js = solve_cli(tmp_path, m, s, 12, "--planner", "greedy", "--max-steps", "2")
+    rc, out, js = solve_cli(tmp_path, m, s, 12, "--planner", "dpcn", "--max-steps", "2")
     assert rc == 1 and not js["solved"]
     last = read_solution(out).paths[-1]
     assert js["on_goal"] == int(np.all(last == inst.goals, axis=1).sum())
@@ -92,7 +92,9 @@ def test_unsolved_run_says_how_many_agents_are_off_and_points_at_the_shields(tmp
     assert off >= 1
     out = capsys.readouterr().out
     assert f"{off} agent(s) off their goals" in out and "--shield lacam" in out
-    # solved: all on goal, no hint
+    # no network to keep (greedy): no hint; solved: all on goal, no hint
+    solve_cli(tmp_path, m, s, 12, "--planner", "greedy", "--max-steps", "2")
+    assert "off their goals" not in capsys.readouterr().out
     rc, _, js = solve_cli(tmp_path, m, s, 12, "--planner", "expert")
     assert js["solved"] and js["on_goal"] == 12
     assert "off their goals" not in capsys.readouterr().out

@@ -150,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
 
     from dpcn import _core
     from dpcn.env import default_max_steps
+    from dpcn.eval.runner import policy_kind
     from dpcn.solution import make_header, write_solution
     from dpcn.solve import solve
 
@@ -229,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
     for k, v in rows:
         t.add_row(k, v)
     console.print(t)
-    if not res.solved and args.shield == "none" and res.policy not in ("lacam", "expert"):
+    if not res.solved and args.shield == "none" and policy_kind(res.policy) == "learned":
         # The usual way pure DPCN fails is a few agents trading places near their goals
         # or a jam in a corridor; the shields keep the network and fix exactly that.
         console.print(
