@@ -25,10 +25,10 @@ use std::hash::{BuildHasherDefault, Hasher};
 use std::time::Instant;
 
 use crate::dist::DistTable;
-use crate::expert::{
+use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::pibt::{
     initial_priorities, priority_order, update_priority, CandidateOrder, DistOrder, PibtCore,
 };
-use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::rng::Rng;
 
 /// What ranks the generator's candidates node by node: PIBT's distance order alone
@@ -662,10 +662,10 @@ impl CandidateOrder for RankedOrder<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::expert::Pibt;
     use crate::instance::random_agents;
     use crate::mapgen::{random_grid, Placement};
     use crate::metrics::validate_solution;
+    use crate::pibt::Pibt;
 
     fn lacam(g: &Grid, starts: &[Cell], goals: &[Cell], seed: u64) -> (Outcome, Vec<Vec<Cell>>) {
         lacam_opt(g, starts, goals, seed, Options::default())

@@ -9,7 +9,6 @@
 
 pub mod dist; // BFS distance fields and heuristic bits
 pub mod error; // the one Error type, with file/line/field context
-pub mod expert; // PIBT expert planner for imitation learning
 pub mod grid; // Grid, Cell, Action (DESIGN §2 conventions)
 pub mod instance; // instances, random agents, instance sources
 pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator
@@ -20,14 +19,15 @@ pub mod movingai; // .map/.scen parsing and writing: the only coordinate convers
 pub mod negotiate; // conflict sets, winner rules, the round state machine (appendix B)
 pub mod nets; // native inference of the intention network and PNSE (safetensors weights)
 pub mod obs; // 8 x F x F observations and the vector v_i (appendix A)
+pub mod pibt; // PIBT (priority inheritance with backtracking): the generator, the expert
 pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)
 pub mod rollout; // headless rollouts (used by the dpcn-rollout binary)
-pub mod shield; // PIBT shield: a policy's p_i order PIBT's candidates (issue 15)
+pub mod shield; // the shield choices and the PIBT shield (CS-PIBT)
 pub mod state; // one env's state, and the borrowed View the rules read
 pub mod structured; // structured training maps: rooms, mazes, warehouse shelving, chokepoints
-pub mod teacher; // teachers: PIBT step or LaCAM plan with a cache (DESIGN §8)
+pub mod teacher; // teachers: a PIBT step or a cached LaCAM plan per timestep
 pub mod world; // the batched world: one env's episode, the parallel scheduler, the batch API
 
 pub use error::{Error, Result};

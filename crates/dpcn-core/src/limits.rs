@@ -55,8 +55,9 @@ pub fn check_envs(envs: usize) -> Result<()> {
 }
 
 /// Agents of one env (`per_env`) and of the whole world, and the observation buffer
-/// they need at field of view `fov`.
-pub fn check_agents(per_env: usize, envs: usize, fov: usize) -> Result<()> {
+/// they need at `obs_floats` floats per agent (`obs::obs_len(fov)`: the caller knows
+/// the layout, so this file stays a leaf).
+pub fn check_agents(per_env: usize, envs: usize, obs_floats: usize) -> Result<()> {
     if per_env > MAX_AGENTS {
         return Err(over("agents", per_env, MAX_AGENTS));
     }
@@ -70,22 +71,18 @@ pub fn check_agents(per_env: usize, envs: usize, fov: usize) -> Result<()> {
                 format!("{MAX_AGENTS} agents in one world"),
             )
         })?;
-    check_obs(total, fov)
+    check_obs(total, obs_floats)
 }
 
-/// The observation buffer of `agents` agents at field of view `fov`.
-pub fn check_obs(agents: usize, fov: usize) -> Result<()> {
-    let floats = fov
-        .checked_mul(fov)
-        .and_then(|f| f.checked_mul(crate::obs::OBS_CHANNELS))
-        .and_then(|f| f.checked_mul(agents));
-    match floats {
+/// The observation buffer of `agents` agents at `obs_floats` floats each.
+pub fn check_obs(agents: usize, obs_floats: usize) -> Result<()> {
+    match obs_floats.checked_mul(agents) {
         Some(n) if n <= MAX_OBS_FLOATS => Ok(()),
         _ => Err(Error::config(
             "fov",
-            fov,
+            format!("{obs_floats} observation floats per agent"),
             format!(
-                "{agents} agents x 8 x {fov} x {fov} floats exceed the observation buffer limit of {MAX_OBS_FLOATS} floats"
+                "{agents} agents x {obs_floats} floats exceed the observation buffer limit of {MAX_OBS_FLOATS} floats"
             ),
         )),
     }
@@ -119,10 +116,10 @@ mod tests {
     fn envs_and_agents_use_checked_products() {
         assert!(msg(check_envs(1_000_000_000)).contains("at most 65536"));
         assert!(msg(check_envs(0)).contains("at least one"));
-        assert!(check_agents(8, 16, 3).is_ok());
-        assert!(msg(check_agents(usize::MAX / 2, 3, 3)).contains("agents"));
-        assert!(msg(check_agents(1 << 19, 4, 3)).contains("agents x envs"));
-        assert!(msg(check_obs(1 << 20, 63)).contains("observation buffer"));
+        assert!(check_agents(8, 16, 72).is_ok());
+        assert!(msg(check_agents(usize::MAX / 2, 3, 72)).contains("agents"));
+        assert!(msg(check_agents(1 << 19, 4, 72)).contains("agents x envs"));
+        assert!(msg(check_obs(1 << 20, 8 * 63 * 63)).contains("observation buffer"));
         assert_eq!(cells_within(usize::MAX, 2, MAX_CELLS), None);
         assert_eq!(cells_within(4, 5, MAX_CELLS), Some(20));
     }

@@ -9,9 +9,9 @@
 
 use crate::dist::DistTable;
 use crate::error::{Error, Result};
-use crate::expert::{action_between, Pibt};
 use crate::grid::{Cell, Grid, NONE};
 use crate::lacam::{Budget, Lacam, Options, Outcome, Status};
+use crate::pibt::{action_between, Pibt};
 use crate::rng::Rng;
 
 /// PIBT steps between two LaCAM tries after one found no plan.

@@ -460,6 +460,6 @@ pub fn check_sizes(py: Python<'_>, envs: usize, agents: usize, fov: usize) -> Py
     run(py, || {
         dpcn_core::limits::check_envs(envs)?;
         dpcn_core::limits::check_fov(fov)?;
-        dpcn_core::limits::check_agents(agents, envs, fov)
+        dpcn_core::limits::check_agents(agents, envs, dpcn_core::obs::obs_len(fov))
     })
 }

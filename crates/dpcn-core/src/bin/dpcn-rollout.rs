@@ -363,7 +363,7 @@ fn main_inner(a: &Args) -> Result<()> {
     // Bound every size before anything is allocated from it.
     dpcn_core::limits::check_envs(a.envs)?;
     dpcn_core::limits::check_fov(a.fov)?;
-    dpcn_core::limits::check_agents(a.agents, a.envs, a.fov)?;
+    dpcn_core::limits::check_agents(a.agents, a.envs, dpcn_core::obs::obs_len(a.fov))?;
     let (winner, mode, observe, sample) = (a.winner, a.mode, !a.no_observe, !a.argmax);
     let episodes = a.episodes.unwrap_or(2 * a.envs as u64);
     let source = build_source(&a.map, a.scen.as_deref(), a.agents, episodes, a.seed)?;

@@ -15,8 +15,10 @@
 
 pub mod gemm;
 pub mod intention;
+pub mod lacam_shield;
 pub mod planner;
 pub mod pnse;
+pub mod shield_ties;
 pub mod weights;
 
 use gemm::{Gemm, Store};

@@ -7,26 +7,25 @@
 //! its env starts a new episode. Results are a function of (seed, episode) like every
 //! other rollout: the forward pass of an env depends only on that env.
 //!
-//! A shield (`shield.rs`, issue 15) may stand between p_i and the intentions: its
+//! A shield (`shield.rs`, `lacam_shield.rs`) may stand between p_i and the intentions: its
 //! collision-free joint move becomes one-hot p_i, so the negotiation that follows finds
 //! no conflict set and execution and metrics are the same code as for every planner.
 
 use std::sync::Mutex;
 
+use super::lacam_shield::{LacamShield, RootNet, ShieldSearch};
 use super::pnse::{Member, PnseScratch};
+use super::shield_ties::PnseTies;
 use super::{softmax, IntentionNet, IntentionScratch, Pnse};
 use crate::error::{Error, Result};
-use crate::expert::one_hot;
 use crate::grid::NUM_ACTIONS;
 use crate::lacam::Budget;
 use crate::negotiate::WinnerRule;
-use crate::obs::VEC_LEN;
+use crate::obs::{field, VEC_LEN};
+use crate::pibt::one_hot;
 use crate::rng::{Rng, Stream};
-use crate::shield::{LacamShield, PnseTies, RootNet, Shield, ShieldSearch, ShieldTies};
+use crate::shield::{Shield, ShieldTies};
 use crate::world::World;
-
-/// Where PNSE reads the normalized shortest-path distance in v_i.
-pub(crate) const VEC_DIST: usize = 3;
 
 /// What one env's agents carry between timesteps, plus scratch buffers: all sized
 /// once for the env's agents, so a timestep allocates nothing.
@@ -266,7 +265,7 @@ impl NativePlanner {
                             members[j] = Member {
                                 hidden: &s.hidden[m * l..(m + 1) * l],
                                 intention: env.neg.intention[m],
-                                dist: s.vec[m * VEC_LEN + VEC_DIST],
+                                dist: s.vec[m * VEC_LEN + field::GOAL_BFS],
                             };
                         }
                         let w = p.winner(&mut s.pnse, &members[..set.len as usize], set.kind);

@@ -6,12 +6,12 @@
 use std::time::Instant;
 
 use crate::error::{Error, Result};
-use crate::expert::{one_hot, Pibt};
 use crate::grid::{NONE, NUM_ACTIONS};
 use crate::instance::{Instance, InstanceSource};
 use crate::metrics::EpisodeRecord;
 use crate::negotiate::{Negotiation, Phase, WinnerRule};
 use crate::obs::{obs_len, write_observations, VEC_LEN};
+use crate::pibt::{one_hot, Pibt};
 use crate::policy::{choose_intentions, greedy_probs};
 use crate::reward::{compute_rewards, BlockScratch};
 use crate::rng::{Rng, Stream};

@@ -168,7 +168,7 @@ impl World {
             s.validate()?;
             agents = agents.saturating_add(s.agents());
         }
-        crate::limits::check_agents(agents, 1, cfg.fov)?;
+        crate::limits::check_agents(agents, 1, crate::obs::obs_len(cfg.fov))?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()

@@ -1,0 +1,778 @@
+//! The LaCAM shield: LaCAM (Okumura, "LaCAM: Search-Based Algorithm for Quick
+//! Multi-Agent Pathfinding", AAAI 2023) whose configuration generator is PIBT with each
+//! node's candidates ranked by the intention network evaluated on that node's own
+//! configuration. Its plan is followed only where it beats LaCAM alone's (complete,
+//! never worse than LaCAM in SR, EL and TM on the same instance).
+
+use crate::grid::{Cell, NONE, NUM_ACTIONS};
+use crate::lacam::{Budget, Lacam, NodeRanker, Outcome, Status};
+use crate::nets::{softmax, IntentionNet, IntentionScratch};
+use crate::obs::{obs_len, write_observations, VEC_LEN};
+use crate::pibt::{action_between, sort_by_key};
+use crate::reward::{compute_rewards, BlockScratch};
+use crate::rng::Rng;
+use crate::state::{State, View};
+use crate::teacher::LacamTeacher;
+
+/// Floats of network state (h, c, messages, p_i) one LaCAM shield search may hold for its
+/// nodes: 32 MB, e.g. 390 nodes at 128 agents with the shipped network.
+pub const NET_NODE_FLOATS: usize = 8 << 20;
+
+/// The network's state at the current configuration: the root of a search.
+#[derive(Clone, Copy)]
+pub struct RootNet<'a> {
+    pub h: &'a [f32],
+    pub c: &'a [f32],
+    pub msg: &'a [f32],
+    pub probs: &'a [f32],
+}
+
+/// Per-node network state of one search, in flat arenas indexed by slot, and the
+/// scratch buffers of one node's observation.
+#[derive(Debug, Clone, Default)]
+struct NodeNets {
+    slot_of: Vec<u32>,
+    slots: usize,
+    max_slots: usize,
+    h: Vec<f32>,
+    c: Vec<f32>,
+    msg: Vec<f32>,
+    probs: Vec<f32>,
+    occ: Vec<u32>,
+    last_action: Vec<u8>,
+    last_reward: Vec<f32>,
+    reward_out: Vec<f32>,
+    obs: Vec<f32>,
+    vec: Vec<f32>,
+    logits: Vec<f32>,
+    hidden: Vec<f32>,
+    block: BlockScratch,
+    net: IntentionScratch,
+}
+
+/// The view of `state` with the agents at `q` (a search node's configuration).
+fn node_view<'a>(
+    st: &'a State,
+    q: &'a [Cell],
+    occ: &'a [u32],
+    last_action: &'a [u8],
+    last_reward: &'a [f32],
+    fov: usize,
+) -> View<'a> {
+    View {
+        grid: &st.grid,
+        pos: q,
+        goals: &st.goals,
+        goal_rc: &st.goal_rc,
+        occ,
+        dist: &st.dist,
+        last_reward,
+        last_action,
+        fov,
+    }
+}
+
+/// The LaCAM generator's ranking by the intention network (see the module comment).
+struct NetRanker<'a> {
+    net: &'a IntentionNet,
+    state: &'a State,
+    fov: usize,
+    root: RootNet<'a>,
+    nn: &'a mut NodeNets,
+    ranking: Ranking,
+}
+
+/// How a network-ranked search orders a node's candidates by the node's p_i.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ranking {
+    /// Highest p_i first.
+    Sorted,
+    /// PIBT's distance order, p_i breaking its ties.
+    TieBreak,
+    /// Sampled from p_i without replacement.
+    Sampled,
+}
+
+/// The network-ranked searches of one plan, in order; each runs only while the ones
+/// before it ended within their budget (on a hard configuration one search that runs
+/// out is enough). Four: eight gave the same EL/LB on seed-1 64a 30% (1.061 vs 1.062).
+pub const RANKINGS: [Ranking; 4] = [
+    Ranking::Sorted,
+    Ranking::TieBreak,
+    Ranking::Sampled,
+    Ranking::Sampled,
+];
+
+impl NetRanker<'_> {
+    /// A new slot with the state of `parent_slot` (NONE: the root's), or None when the
+    /// memory bound is reached.
+    fn new_slot(&mut self, parent_slot: u32) -> Option<usize> {
+        let nn = &mut *self.nn;
+        if nn.slots >= nn.max_slots {
+            return None;
+        }
+        let k = nn.slots;
+        nn.slots += 1;
+        let n = self.state.agents();
+        let (l, m) = (self.net.cfg.lstm, self.net.cfg.msg_dim);
+        for (arena, width, root) in [
+            (&mut nn.h, l, self.root.h),
+            (&mut nn.c, l, self.root.c),
+            (&mut nn.msg, m, self.root.msg),
+            (&mut nn.probs, NUM_ACTIONS, self.root.probs),
+        ] {
+            let w = n * width;
+            arena.resize((k + 1) * w, 0.0);
+            if parent_slot == NONE {
+                arena[k * w..].copy_from_slice(root);
+            } else {
+                arena.copy_within(
+                    parent_slot as usize * w..(parent_slot as usize + 1) * w,
+                    k * w,
+                );
+            }
+        }
+        Some(k)
+    }
+
+    /// Observe configuration `q` reached from `from` and run the network in slot `k`.
+    fn evaluate(&mut self, k: usize, from: &[Cell], q: &[Cell]) {
+        let nn = &mut *self.nn;
+        let st = self.state;
+        let n = q.len();
+        let (l, m) = (self.net.cfg.lstm, self.net.cfg.msg_dim);
+        if nn.occ.len() != st.grid.cells() {
+            nn.occ.clear();
+            nn.occ.resize(st.grid.cells(), NONE);
+        }
+        for (i, &c) in q.iter().enumerate() {
+            nn.occ[c as usize] = i as u32;
+        }
+        nn.last_action.clear();
+        nn.last_action
+            .extend((0..n).map(|i| action_between(&st.grid, from[i], q[i])));
+        nn.reward_out.resize(n, 0.0);
+        nn.last_reward.resize(n, 0.0);
+        nn.obs.resize(n * obs_len(self.fov), 0.0);
+        nn.vec.resize(n * VEC_LEN, 0.0);
+        nn.logits.resize(n * NUM_ACTIONS, 0.0);
+        nn.hidden.resize(n * l, 0.0);
+        // The planned move is collision-free, so its reward is Table A1's without a
+        // collision term; v_i reads it as the env's would after executing the move.
+        let fov = self.fov;
+        compute_rewards(
+            &node_view(st, q, &nn.occ, &nn.last_action, &nn.last_reward, fov),
+            &nn.last_action,
+            &nn.last_action,
+            false,
+            &mut nn.block,
+            &mut nn.reward_out,
+        );
+        let view = node_view(st, q, &nn.occ, &nn.last_action, &nn.reward_out, fov);
+        write_observations(&view, &mut nn.obs, &mut nn.vec);
+        for &c in q {
+            nn.occ[c as usize] = NONE;
+        }
+        self.net.forward(
+            &mut nn.net,
+            n,
+            &nn.obs,
+            &nn.vec,
+            &mut nn.h[k * n * l..(k + 1) * n * l],
+            &mut nn.c[k * n * l..(k + 1) * n * l],
+            &mut nn.msg[k * n * m..(k + 1) * n * m],
+            &mut nn.logits,
+            &mut nn.hidden,
+            None,
+        );
+        let p = &mut nn.probs[k * n * NUM_ACTIONS..(k + 1) * n * NUM_ACTIONS];
+        for (lg, pr) in nn
+            .logits
+            .chunks_exact(NUM_ACTIONS)
+            .zip(p.chunks_exact_mut(NUM_ACTIONS))
+        {
+            softmax(lg, pr);
+        }
+    }
+}
+
+impl NodeRanker for NetRanker<'_> {
+    fn node_created(&mut self, node: u32, parent: u32, from: &[Cell], q: &[Cell]) {
+        debug_assert_eq!(self.nn.slot_of.len(), node as usize);
+        let slot = if parent == NONE {
+            self.new_slot(NONE)
+        } else {
+            match self.nn.slot_of[parent as usize] {
+                NONE => None,
+                ps => self.new_slot(ps).inspect(|&k| self.evaluate(k, from, q)),
+            }
+        };
+        self.nn.slot_of.push(slot.map_or(NONE, |k| k as u32));
+    }
+
+    fn rank(&mut self, node: u32, i: usize, from: Cell, cells: &mut [Cell], rng: &mut Rng) {
+        let slot = self.nn.slot_of[node as usize];
+        if slot == NONE {
+            return;
+        }
+        let base = (slot as usize * self.state.agents() + i) * NUM_ACTIONS;
+        let p = &self.nn.probs[base..base + NUM_ACTIONS];
+        let grid = &self.state.grid;
+        let pr = |c: Cell| p[action_between(grid, from, c) as usize];
+        // Stable sorts, so equal keys keep PIBT's distance order.
+        match self.ranking {
+            Ranking::Sorted => cells.sort_by(|&a, &b| pr(b).total_cmp(&pr(a))),
+            Ranking::TieBreak => {
+                let d = |c: Cell| self.state.dist.dist(i, c);
+                cells.sort_by(|&a, &b| d(a).cmp(&d(b)).then(pr(b).total_cmp(&pr(a))));
+            }
+            Ranking::Sampled => {
+                // An exponential race: sampling without replacement in proportion to p_i.
+                // Non-negative floats order like their bit patterns (`+ 0.0` turns a
+                // -0.0 into +0.0), so the integer sort serves.
+                let mut key = [0u64; NUM_ACTIONS];
+                for (k, &c) in key.iter_mut().zip(cells.iter()) {
+                    let e = -(1.0 - rng.next_f64()).ln();
+                    *k = (e / (pr(c) as f64).max(1e-9) + 0.0).to_bits();
+                }
+                let len = cells.len();
+                sort_by_key(cells, &mut key[..len]);
+            }
+        }
+    }
+}
+
+/// Per-env state of the LaCAM shield (see the module comment).
+///
+/// At the start of an episode (and on any deviation from its trajectory, which a shield
+/// never causes) the shield first plays the core's LaCAM policy (`--policy lacam`: the
+/// LaCAM teacher of `teacher.rs`, same per-episode key, same budget, its PIBT steps
+/// after a search that found nothing) to the step limit, offline: that is the reference
+/// trajectory, exactly what LaCAM alone executes on the instance (with a node budget;
+/// a time budget may end a search at another point). Then the network-ranked search
+/// runs from the same configuration with its own budget, and the env follows its plan
+/// only where it reaches the goals within the step limit and is no worse than the
+/// reference in both EL (timesteps) and TM (moves) and better in one, or where the
+/// reference does not reach the goals. So SR, EL and TM are never worse than LaCAM's on
+/// the same instance, by construction.
+#[derive(Debug, Clone, Default)]
+pub struct LacamShield {
+    pub budget: Budget,
+    /// The network-ranked search.
+    lacam: Lacam,
+    /// LaCAM alone, played offline for the reference trajectory.
+    teacher: LacamTeacher,
+    nets: NodeNets,
+    /// The trajectory followed: configurations from timestep `start` on.
+    traj: Vec<Cell>,
+    start: u32,
+    has_plan: bool,
+    occ: Vec<u32>,
+    pos: Vec<Cell>,
+    act: Vec<u8>,
+    /// A network-ranked plan, and the best one so far.
+    cand: Vec<Cell>,
+    best: Vec<Cell>,
+    /// Every plan since the last `take_shield_log`.
+    pub log: Vec<ShieldSearch>,
+}
+
+/// A trajectory's EL and TM: (timesteps, moves) of `traj` (configurations of n cells).
+fn traj_cost(traj: &[Cell], n: usize) -> (usize, usize) {
+    let steps = traj.len() / n.max(1);
+    let moves = (1..steps)
+        .map(|t| {
+            let (a, b) = (&traj[(t - 1) * n..t * n], &traj[t * n..(t + 1) * n]);
+            a.iter().zip(b).filter(|(x, y)| x != y).count()
+        })
+        .sum();
+    (steps.saturating_sub(1), moves)
+}
+
+/// One plan of the LaCAM shield: the reference (LaCAM alone) and the network-ranked
+/// search from the same configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShieldSearch {
+    pub env: u32,
+    pub episode: u64,
+    /// Timestep the plan starts from (0: from the starts).
+    pub t: u32,
+    /// Both searches together: solved when the trajectory followed reaches the goals
+    /// within the step limit; nodes and seconds of every search (the reference's
+    /// re-plans included).
+    pub outcome: Outcome,
+    /// LaCAM searches of the reference (1 unless its first search found nothing).
+    pub reference_searches: u32,
+    /// The reference reaches the goals within the step limit, and its (EL, TM).
+    pub reference_solved: bool,
+    pub reference_cost: (u32, u64),
+    /// Nodes whose candidates the network ranked (all searches), and whether a
+    /// network-ranked search found a plan within its budget and the step limit.
+    pub net_nodes: usize,
+    pub net_solved: bool,
+    /// The env follows the network-ranked plan (false: the reference).
+    pub net_chosen: bool,
+    /// Timesteps of the trajectory followed from `t` (0 unless solved).
+    pub makespan: u32,
+}
+
+impl LacamShield {
+    /// Start an episode.
+    pub fn reset(&mut self) {
+        self.has_plan = false;
+        self.traj.clear();
+        self.start = 0;
+    }
+
+    fn on_plan(&self, pos: &[Cell], t: u32) -> bool {
+        let n = pos.len();
+        let k = (t - self.start.min(t)) as usize;
+        self.has_plan
+            && t >= self.start
+            && (k + 2) * n <= self.traj.len()
+            && &self.traj[k * n..(k + 1) * n] == pos
+    }
+
+    /// Play the core's LaCAM policy from `pos` at timestep `t0` to the goals or the
+    /// step limit into `self.traj`; returns (reached the goals, searches, outcome).
+    fn play_reference(
+        &mut self,
+        state: &State,
+        t0: u32,
+        key: u64,
+        max_steps: u32,
+        ids: (u32, u64),
+    ) -> (bool, u32, Outcome) {
+        let (grid, dist, goals) = (&state.grid, &state.dist, &state.goals);
+        let n = state.pos.len();
+        self.teacher.budget = self.budget;
+        self.teacher.reset(key);
+        self.teacher.log.clear();
+        self.pos.clear();
+        self.pos.extend_from_slice(&state.pos);
+        self.act.resize(n, 0);
+        self.occ.clear();
+        self.occ.resize(grid.cells(), NONE);
+        for (i, &c) in self.pos.iter().enumerate() {
+            self.occ[c as usize] = i as u32;
+        }
+        self.traj.clear();
+        self.traj.extend_from_slice(&self.pos);
+        let mut t = t0;
+        while t < max_steps && self.pos != *goals {
+            self.teacher.actions(
+                grid,
+                dist,
+                &self.pos,
+                goals,
+                &self.occ,
+                (ids.0, ids.1, t),
+                &mut self.act,
+            );
+            // PIBT's and LaCAM's joint moves are collision-free: executing them is
+            // moving every agent.
+            for &c in &self.pos {
+                self.occ[c as usize] = NONE;
+            }
+            for (i, (p, &a)) in self.pos.iter_mut().zip(&self.act).enumerate() {
+                *p = grid.step(*p, a as usize).unwrap_or(*p);
+                self.occ[*p as usize] = i as u32;
+            }
+            self.traj.extend_from_slice(&self.pos);
+            t += 1;
+        }
+        for &c in &self.pos {
+            self.occ[c as usize] = NONE;
+        }
+        let mut sum = Outcome {
+            status: Status::Solved,
+            nodes: 0,
+            generated: 0,
+            seconds: 0.0,
+        };
+        for p in &self.teacher.log {
+            sum.nodes += p.outcome.nodes;
+            sum.generated += p.outcome.generated;
+            sum.seconds += p.outcome.seconds;
+        }
+        let searches = self.teacher.log.len() as u32;
+        self.teacher.log.clear();
+        (self.pos == *goals, searches, sum)
+    }
+
+    /// The shield's joint move from `state` at timestep `t` into `actions`; false when
+    /// there is no trajectory to follow (the caller then takes the PIBT shield's step;
+    /// it does not happen before the step limit). `key` is the episode's teacher key
+    /// (the one `--policy lacam` uses), `max_steps` the env's step limit.
+    #[allow(clippy::too_many_arguments)]
+    pub fn actions(
+        &mut self,
+        net: &IntentionNet,
+        state: &State,
+        fov: usize,
+        root: RootNet<'_>,
+        ids: (u32, u64, u32),
+        key: u64,
+        max_steps: u32,
+        actions: &mut [u8],
+    ) -> bool {
+        let (pos, goals) = (&state.pos, &state.goals);
+        let (env, episode, t) = ids;
+        if pos == goals {
+            actions.fill(0);
+            return true;
+        }
+        if !self.on_plan(pos, t) {
+            let n = pos.len();
+            let (ref_solved, searches, ref_out) =
+                self.play_reference(state, t, key, max_steps, (env, episode));
+            let ref_cost = traj_cost(&self.traj, n);
+            // The network-ranked searches (RANKINGS): each with its own budget of the
+            // reference's size; the network is evaluated on the first nodes only
+            // (memory: NET_NODE_FLOATS), the nodes past them keep PIBT's distance order.
+            // The best plan (EL, then TM) that reaches the goals within the step limit
+            // and is no worse than the reference in both, and better in one, is kept;
+            // any solved plan where the reference does not reach the goals.
+            let per_node = n * (2 * net.cfg.lstm + net.cfg.msg_dim + NUM_ACTIONS);
+            let limit = (max_steps - t) as usize;
+            let (grid, dist) = (&state.grid, &state.dist);
+            let mut best: Option<(usize, usize)> = None;
+            let mut net_out = Outcome {
+                status: Status::BudgetExceeded,
+                nodes: 0,
+                generated: 0,
+                seconds: 0.0,
+            };
+            let (mut net_ok, mut net_nodes) = (false, 0);
+            for (j, &ranking) in RANKINGS.iter().enumerate() {
+                self.nets.max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
+                self.nets.slots = 0;
+                self.nets.slot_of.clear();
+                let mut ranker = NetRanker {
+                    net,
+                    state,
+                    fov,
+                    root,
+                    nn: &mut self.nets,
+                    ranking,
+                };
+                let mut rng = Rng::from_keys(&[key, t as u64, 2 + j as u64]);
+                let out = self.lacam.solve_with(
+                    grid,
+                    dist,
+                    pos,
+                    goals,
+                    &mut rng,
+                    self.budget,
+                    &mut ranker,
+                );
+                net_nodes += self.nets.slots;
+                net_out.nodes += out.nodes;
+                net_out.generated += out.generated;
+                net_out.seconds += out.seconds;
+                if out.status != Status::Solved {
+                    break;
+                }
+                let steps = self.lacam.plan_steps();
+                if steps.saturating_sub(1) > limit {
+                    continue;
+                }
+                net_ok = true;
+                self.cand.clear();
+                for k in 0..steps {
+                    self.cand.extend_from_slice(self.lacam.plan_config(k));
+                }
+                let cost = traj_cost(&self.cand, n);
+                let fits = !ref_solved
+                    || (cost.0 <= ref_cost.0 && cost.1 <= ref_cost.1 && cost != ref_cost);
+                if fits && best.is_none_or(|b| cost < b) {
+                    best = Some(cost);
+                    std::mem::swap(&mut self.best, &mut self.cand);
+                }
+            }
+            let net_chosen = best.is_some();
+            if net_chosen {
+                std::mem::swap(&mut self.traj, &mut self.best);
+            }
+            let solved = ref_solved || net_ok;
+            let outcome = Outcome {
+                status: if solved {
+                    Status::Solved
+                } else {
+                    Status::BudgetExceeded
+                },
+                nodes: ref_out.nodes + net_out.nodes,
+                generated: ref_out.generated + net_out.generated,
+                seconds: ref_out.seconds + net_out.seconds,
+            };
+            self.log.push(ShieldSearch {
+                env,
+                episode,
+                t,
+                outcome,
+                reference_searches: searches,
+                reference_solved: ref_solved,
+                reference_cost: (ref_cost.0 as u32, ref_cost.1 as u64),
+                net_nodes,
+                net_solved: net_ok,
+                net_chosen,
+                makespan: if solved {
+                    traj_cost(&self.traj, n).0 as u32
+                } else {
+                    0
+                },
+            });
+            self.start = t;
+            self.has_plan = self.traj.len() >= 2 * n;
+            if !self.on_plan(pos, t) {
+                return false;
+            }
+        }
+        let n = pos.len();
+        let k = (t - self.start) as usize + 1;
+        let next = &self.traj[k * n..(k + 1) * n];
+        for i in 0..n {
+            actions[i] = action_between(&state.grid, pos[i], next[i]);
+        }
+        true
+    }
+}
+
+/// The shields inside the native planner, with the shipped intention network.
+#[cfg(test)]
+mod native_tests {
+    use std::sync::Arc;
+
+    use crate::grid::Grid;
+    use crate::instance::{random_agents, Instance, InstanceSource};
+    use crate::mapgen::{random_grid, Placement};
+    use crate::metrics::EpisodeRecord;
+    use crate::negotiate::WinnerRule;
+    use crate::nets::{IntentionNet, NativePlanner, Pnse};
+    use crate::rng::Rng;
+    use crate::rollout::run_native;
+    use crate::shield::{Shield, ShieldTies};
+    use crate::world::{World, WorldConfig};
+
+    fn shipped_net() -> IntentionNet {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../python/dpcn/checkpoints/intention_small.safetensors"
+        );
+        IntentionNet::read(path).unwrap()
+    }
+
+    fn shipped_pnse() -> Pnse {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../python/dpcn/checkpoints/pnse.safetensors"
+        );
+        Pnse::read(path).unwrap()
+    }
+
+    fn play(insts: &[Instance], shield: Shield, threads: usize, envs: usize) -> Vec<EpisodeRecord> {
+        play_with(insts, shield, None, threads, envs)
+    }
+
+    /// `play` with PNSE loaded and these tie-breaks (winners stay max-id's).
+    fn play_with(
+        insts: &[Instance],
+        shield: Shield,
+        ties: Option<ShieldTies>,
+        threads: usize,
+        envs: usize,
+    ) -> Vec<EpisodeRecord> {
+        let cfg = WorldConfig {
+            max_steps: 128,
+            ..Default::default()
+        };
+        let src = InstanceSource::List(Arc::new(insts.to_vec()));
+        let mut w = World::new(cfg, vec![src; envs], threads).unwrap();
+        let pnse = ties.map(|_| shipped_pnse());
+        let mut p = NativePlanner::new(shipped_net(), pnse, WinnerRule::MaxId, true).unwrap();
+        p.shield = shield;
+        p.shield_ties = ties.unwrap_or_default();
+        // A node budget only: a time budget could end a search at one thread count and
+        // not at the other.
+        p.lacam_budget = crate::lacam::Budget {
+            max_nodes: 50_000,
+            max_seconds: 0.0,
+        };
+        let mut records = run_native(&mut w, &mut p, 5, insts.len() as u64)
+            .unwrap()
+            .records;
+        records.sort_by_key(|r| r.episode);
+        records
+    }
+
+    fn corridor_cases() -> Vec<Instance> {
+        // A corridor with one side pocket: the agents stand on each other's goals (next
+        // to each other, then at both ends), so one must wait in the pocket.
+        let g = Arc::new(Grid::from_ascii("@@.@@\n.....\n").unwrap());
+        let case = |a: (usize, usize), b: (usize, usize)| Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(a.0, a.1), g.cell(b.0, b.1)],
+            goals: vec![g.cell(b.0, b.1), g.cell(a.0, a.1)],
+        };
+        vec![case((1, 1), (1, 2)), case((1, 0), (1, 4))]
+    }
+
+    #[test]
+    fn native_shields_solve_the_corridor_swaps() {
+        let cases = corridor_cases();
+        let dpcn = play(&cases, Shield::None, 1, 1);
+        // Reported, not asserted: what the paper's planner does here.
+        eprintln!(
+            "pure DPCN: solved {:?}, steps {:?}",
+            dpcn.iter().map(|r| r.solved).collect::<Vec<_>>(),
+            dpcn.iter().map(|r| r.steps).collect::<Vec<_>>()
+        );
+        for shield in [Shield::Pibt, Shield::PibtSample, Shield::Lacam] {
+            for r in play(&cases, shield, 1, 1) {
+                assert_eq!((r.collisions, r.conflict_sets), (0, 0));
+                assert!(r.solved, "{} on case {}: {r:?}", shield.name(), r.episode);
+            }
+        }
+    }
+
+    /// LaCAM alone (`--policy lacam`) on `insts` with the node budget of `play`.
+    fn lacam_alone(insts: &[Instance], envs: usize) -> Vec<EpisodeRecord> {
+        let cfg = WorldConfig {
+            max_steps: 128,
+            ..Default::default()
+        };
+        let src = InstanceSource::List(Arc::new(insts.to_vec()));
+        let mut w = World::new(cfg, vec![src; envs], 1).unwrap();
+        w.set_teacher_budget(crate::lacam::Budget {
+            max_nodes: 50_000,
+            max_seconds: 0.0,
+        });
+        let opt = crate::rollout::RolloutOptions {
+            seed: 5,
+            episodes: insts.len() as u64,
+            policy: crate::world::BuiltinPolicy::Lacam,
+            rule: WinnerRule::MaxId,
+            sample: true,
+            observe: false,
+        };
+        let mut records = crate::rollout::run(&mut w, &opt).unwrap().records;
+        records.sort_by_key(|r| r.episode);
+        records
+    }
+
+    #[test]
+    fn the_lacam_shield_is_never_worse_than_lacam_alone() {
+        // The same instances, seed and node budget for LaCAM alone and the shield, per
+        // episode: the shield solves what LaCAM solves, in no more timesteps (EL) and no
+        // more moves (TM).
+        for insts in [fuzzed(12), corridor_cases()] {
+            let lacam = lacam_alone(&insts, 3);
+            let shield = play(&insts, Shield::Lacam, 1, 3);
+            assert_eq!(lacam.len(), shield.len());
+            for (l, s) in lacam.iter().zip(&shield) {
+                assert_eq!(l.episode, s.episode);
+                assert!(s.solved || !l.solved, "{s:?} vs LaCAM {l:?}");
+                if l.solved {
+                    let better = s.steps <= l.steps && s.moves <= l.moves;
+                    assert!(better, "{s:?} vs LaCAM {l:?}");
+                }
+            }
+        }
+    }
+
+    fn fuzzed(count: u64) -> Vec<Instance> {
+        let mut rng = Rng::from_keys(&[77]);
+        (0..count)
+            .map(|k| {
+                // One agent count per world: 24 agents on 10x10 to 16x16 maps at 10-30%
+                // obstacles (dense on the small ones).
+                let side = 10 + (k % 4) as usize * 2;
+                let density = [0.1, 0.2, 0.3][k as usize % 3];
+                let g = random_grid(side, side, density, Placement::Exact, &mut rng).unwrap();
+                let (starts, goals) = random_agents(&g, 24, &mut rng).unwrap();
+                Instance {
+                    grid: Arc::new(g),
+                    starts,
+                    goals,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn shields_never_collide_and_do_not_depend_on_threads() {
+        let insts = fuzzed(12);
+        for shield in [Shield::Pibt, Shield::PibtSample, Shield::Lacam] {
+            let one = collision_free_at_1_and_2_threads(&insts, shield, None);
+            if shield == Shield::Lacam {
+                let solved = one.iter().filter(|r| r.solved).count();
+                assert_eq!(solved, insts.len(), "{one:?}");
+            }
+        }
+    }
+
+    /// One thread's records, after checking that they have no collision and equal two
+    /// threads'.
+    fn collision_free_at_1_and_2_threads(
+        insts: &[Instance],
+        shield: Shield,
+        ties: Option<ShieldTies>,
+    ) -> Vec<EpisodeRecord> {
+        let one = play_with(insts, shield, ties, 1, 3);
+        for r in &one {
+            // Collisions are counted by the env's execution, not assumed; a shield's
+            // joint move is collision-free, so no conflict set ever forms either.
+            assert_eq!(
+                (r.collisions, r.conflict_sets),
+                (0, 0),
+                "{}: {r:?}",
+                shield.name()
+            );
+        }
+        let two = play_with(insts, shield, ties, 2, 3);
+        assert_eq!(key(&one), key(&two), "{}", shield.name());
+        one
+    }
+
+    fn key(rs: &[EpisodeRecord]) -> Vec<(u64, bool, u32, u64)> {
+        rs.iter()
+            .map(|r| (r.episode, r.solved, r.steps, r.moves))
+            .collect()
+    }
+
+    #[test]
+    fn pnse_ties_never_collide_and_do_not_depend_on_threads() {
+        let insts = fuzzed(12);
+        for shield in [Shield::Pibt, Shield::PibtSample] {
+            let one = collision_free_at_1_and_2_threads(&insts, shield, Some(ShieldTies::Pnse));
+            // PNSE loaded but the distance ties: the run without PNSE, exactly (PNSE
+            // picks no winners under max-id and breaks no ties).
+            let kept = play_with(&insts, shield, Some(ShieldTies::Distance), 1, 3);
+            let plain = play(&insts, shield, 1, 3);
+            assert_eq!(key(&kept), key(&plain), "{}", shield.name());
+            // And the PNSE ties do change the runs somewhere (they are not a no-op).
+            assert_ne!(key(&one), key(&plain), "{}", shield.name());
+        }
+    }
+
+    #[test]
+    fn pnse_ties_without_pnse_or_with_another_shield_are_refused() {
+        let insts = corridor_cases();
+        let src = InstanceSource::List(Arc::new(insts.clone()));
+        let mut w = World::new(WorldConfig::default(), vec![src; 1], 1).unwrap();
+        w.reset(5, Some(insts.len() as u64)).unwrap();
+        let mut dones = vec![0u8; 1];
+        let mut p = NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
+        p.shield = Shield::Pibt;
+        p.shield_ties = ShieldTies::Pnse;
+        let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
+        assert!(err.contains("needs PNSE weights"), "{err}");
+        let mut p =
+            NativePlanner::new(shipped_net(), Some(shipped_pnse()), WinnerRule::MaxId, true)
+                .unwrap();
+        p.shield = Shield::Lacam;
+        p.shield_ties = ShieldTies::Pnse;
+        let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
+        assert!(err.contains("--shield pibt or pibt-sample"), "{err}");
+    }
+}
