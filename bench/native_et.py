@@ -36,7 +36,8 @@ from rich.console import Console
 from rich.table import Table
 
 from dpcn.eval import runner
-from dpcn.eval.runner import RunOptions, run_setting
+from dpcn.eval.planner import RunOptions
+from dpcn.eval.runner import run_setting
 from dpcn.eval.suites import get_suite, select_settings
 
 #: Issue 11: LaCAM3's first-solution CPU time on this machine, by agent count (s).

@@ -67,7 +67,9 @@ def run_torch(spec, envs, agents, steps, threads) -> float:
 def run_native(spec, envs, agents, steps, threads) -> float:
     env = make_env(spec, envs, agents, threads)
     planner = _core.NativePlanner(
-        str(INTENTION.with_suffix(".safetensors")), str(PNSE.with_suffix(".safetensors"))
+        _core.PlannerSpec(),
+        str(INTENTION.with_suffix(".safetensors")),
+        str(PNSE.with_suffix(".safetensors")),
     )
     env.reset(0)
     done_steps, t, cpu = 0, 0.0, 0.0

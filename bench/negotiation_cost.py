@@ -17,7 +17,7 @@ import torch
 
 from dpcn import _core
 from dpcn.env import DPCNEnv, EnvConfig
-from dpcn.eval.runner import RunOptions, make_policy, make_winner
+from dpcn.eval.planner import RunOptions, make_policy, make_winner
 from dpcn.eval.suites import build_instances, core_seed, get_suite, select_settings
 
 

@@ -32,7 +32,7 @@ def per_step(shield: str, args: argparse.Namespace, seed: int) -> float:
     env.reset(seed)
     weights = str(Path(INTENTION).with_suffix(".safetensors"))
     pnse = str(Path(PNSE).with_suffix(".safetensors"))
-    planner = _core.NativePlanner(weights, pnse, "pnse", True, shield=shield)
+    planner = _core.NativePlanner(_core.PlannerSpec(shield=shield), weights, pnse)
     steps, total, shield_call = 0, 0.0, 0.0
     while env.active.any() and steps < args.steps:
         t0 = time.perf_counter()
@@ -44,7 +44,7 @@ def per_step(shield: str, args: argparse.Namespace, seed: int) -> float:
             # the network's, sampled order): the planning cost the shield adds.
             probs = env.greedy_probs()
             t1 = time.perf_counter()
-            env._world.shield_probs("pibt", probs, True)
+            env.shield_probs("pibt-sample", probs)
             shield_call += time.perf_counter() - t1
     if shield == "none":
         PIBT_CALL.append(shield_call / max(steps, 1))

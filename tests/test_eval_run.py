@@ -5,8 +5,9 @@ import json
 import pytest
 
 from dpcn.eval import EvalError
+from dpcn.eval.planner import RunOptions, check_options
 from dpcn.eval.results import validate
-from dpcn.eval.runner import RunOptions, check_options, run_setting
+from dpcn.eval.runner import run_setting
 from dpcn.eval.suites import get_suite, select_settings
 
 

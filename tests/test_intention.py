@@ -170,7 +170,8 @@ def test_imitation_lowers_the_cross_entropy(tmp_path):
 
 
 def test_eval_with_a_checkpoint(tmp_path):
-    from dpcn.eval.runner import RunOptions, run_setting
+    from dpcn.eval.planner import RunOptions
+    from dpcn.eval.runner import run_setting
     from dpcn.eval.suites import get_suite
 
     net = IntentionNet(dataclasses.replace(SIZES["small"]))

@@ -71,7 +71,7 @@ def test_unknown_teacher_and_bad_budget_are_config_errors():
     env.reset()
     with pytest.raises(ConfigError, match="cbs"):
         env.teacher_probs("cbs")
-    with pytest.raises(ConfigError, match="max_seconds"):
+    with pytest.raises(ConfigError, match="lacam-seconds"):
         env._world.set_teacher_budget(10, float("nan"))
     assert env.teacher_probs("pibt").sum() == DENSE.agents * DENSE.envs
 
@@ -84,7 +84,7 @@ def test_pibt_shield_turns_any_policy_into_conflict_free_moves():
     episodes: list[dict] = []
     while env.active.any():
         env.probs[:] = rng.random(env.probs.shape, dtype=np.float32)
-        env._world.shield_probs("pibt", env.probs, True)
+        env.shield_probs("pibt-sample", env.probs)
         live = np.repeat(env.active, cfg.agents)
         assert np.all(env.probs[live].sum(axis=1) == 1.0)
         *_, info = env.step_fused(rule="max-id")
@@ -92,4 +92,4 @@ def test_pibt_shield_turns_any_policy_into_conflict_free_moves():
     assert len(episodes) == cfg.episodes
     assert all(r["conflict_sets"] == 0 and r["collisions"] == 0 for r in episodes)
     with pytest.raises(ConfigError, match="shield"):
-        env._world.shield_probs("lacam", env.probs, True)
+        env.shield_probs("lacam", env.probs)

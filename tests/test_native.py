@@ -11,7 +11,8 @@ import torch
 
 from dpcn import _core
 from dpcn.checkpoints import INTENTION, PNSE
-from dpcn.eval.runner import RunOptions, run_setting
+from dpcn.eval.planner import RunOptions
+from dpcn.eval.runner import run_setting
 from dpcn.eval.suites import get_suite, select_settings
 from dpcn.nets import pnse as pnse_mod
 from dpcn.nets.export import export_weights
@@ -165,6 +166,8 @@ def test_bad_weight_files_are_clear_errors(weights, tmp_path):
     save_checkpoint(tmp_path / "other.pt", other, args={}, step=0)
     export_weights(tmp_path / "other.pt", tmp_path / "other.safetensors")
     with pytest.raises(_core.ConfigError, match="PNSE reads hidden states of size 64"):
-        _core.NativePlanner(str(tmp_path / "other.safetensors"), str(weights[1]))
+        _core.NativePlanner(
+            _core.PlannerSpec(), str(tmp_path / "other.safetensors"), str(weights[1])
+        )
     with pytest.raises(_core.ConfigError, match="needs PNSE weights"):
-        _core.NativePlanner(str(weights[0]), None, "pnse")
+        _core.NativePlanner(_core.PlannerSpec(), str(weights[0]), None)

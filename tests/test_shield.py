@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from dpcn import _core
+from dpcn._core import SHIELDS
 from dpcn.eval import EvalError
-from dpcn.eval.runner import SHIELDS, RunOptions, run_setting
+from dpcn.eval.planner import RunOptions
+from dpcn.eval.runner import run_setting
 from dpcn.eval.suites import get_suite, select_settings
 from dpcn.solve import solve
 
@@ -24,16 +26,17 @@ def corridor(starts):
 
 
 def test_the_shield_list_is_the_cores():
-    assert SHIELDS == tuple(_core.SHIELDS) == ("none", "pibt", "pibt-sample", "lacam")
+    assert tuple(SHIELDS) == ("none", "pibt", "pibt-sample", "lacam")
     assert set(_core.SHIELD_HELP) == set(SHIELDS)
     from dpcn.checkpoints import INTENTION
 
     weights = str(Path(INTENTION).with_suffix(".safetensors"))
     with pytest.raises(_core.ConfigError, match="shield"):
-        _core.NativePlanner(weights, shield="cbs")
-    with pytest.raises(_core.ConfigError, match="lacam_seconds"):
-        _core.NativePlanner(weights, shield="lacam", lacam_seconds=-1.0)
-    assert _core.NativePlanner(weights, winner="max-id", shield="lacam").shield == "lacam"
+        _core.PlannerSpec(shield="cbs")
+    with pytest.raises(_core.ConfigError, match="lacam-seconds"):
+        _core.PlannerSpec(shield="lacam", lacam_seconds=-1.0)
+    spec = _core.PlannerSpec(winner="max-id", shield="lacam")
+    assert _core.NativePlanner(spec, weights).spec.to_dict()["shield"] == "lacam"
 
 
 ADJACENT, ENDS = [[1, 1], [1, 2]], [[1, 0], [1, 4]]
@@ -129,22 +132,25 @@ def test_lacam_shield_needs_the_native_engine_and_the_network():
 def test_shield_ties_are_the_cores_and_bad_combinations_are_refused():
     """--shield-ties pnse (PNSE breaks the PIBT shields' priority ties) needs PNSE weights
     and a PIBT shield; each wrong combination is a ConfigError naming what to change."""
+    from dpcn._core import SHIELD_TIES
     from dpcn.checkpoints import INTENTION, PNSE
-    from dpcn.eval.runner import SHIELD_TIES
 
-    assert SHIELD_TIES == tuple(_core.SHIELD_TIES) == ("distance", "pnse")
+    assert tuple(SHIELD_TIES) == ("distance", "pnse")
     assert set(_core.SHIELD_TIES_HELP) == set(SHIELD_TIES)
     weights = str(Path(INTENTION).with_suffix(".safetensors"))
     pnse = str(Path(PNSE).with_suffix(".safetensors"))
+    ties = _core.PlannerSpec(winner="max-id", shield="pibt", shield_ties="pnse")
     with pytest.raises(_core.ConfigError, match="needs PNSE weights"):
-        _core.NativePlanner(weights, None, "max-id", shield="pibt", shield_ties="pnse")
+        _core.NativePlanner(ties, weights, None)
     for shield in ("none", "lacam"):
         with pytest.raises(_core.ConfigError, match="pibt or pibt-sample"):
-            _core.NativePlanner(weights, pnse, "max-id", shield=shield, shield_ties="pnse")
+            _core.PlannerSpec(winner="max-id", shield=shield, shield_ties="pnse")
     with pytest.raises(_core.ConfigError, match="distance or pnse"):
-        _core.NativePlanner(weights, pnse, "max-id", shield="pibt", shield_ties="random")
-    p = _core.NativePlanner(weights, pnse, "max-id", shield="pibt-sample", shield_ties="pnse")
-    assert (p.shield, p.shield_ties) == ("pibt-sample", "pnse")
+        _core.PlannerSpec(winner="max-id", shield="pibt", shield_ties="random")
+    spec = _core.PlannerSpec(winner="max-id", shield="pibt-sample", shield_ties="pnse")
+    p = _core.NativePlanner(spec, weights, pnse)
+    d = p.spec.to_dict()
+    assert (d["shield"], d["shield_ties"]) == ("pibt-sample", "pnse")
     setting = select_settings(get_suite("ablation"), ["32a_40x40_d30"], 1)[0]
     for opt, needle in [
         (RunOptions(suite="ablation", policy="learned", shield_ties="pnse"), "--shield pibt"),
@@ -232,4 +238,8 @@ def test_shield_ties_flag_at_the_clis():
     r = subprocess.run([*base, "--shield", "pibt"], capture_output=True, text=True)
     assert r.returncode == 2 and "needs PNSE weights" in r.stderr, r.stderr
     r = subprocess.run([str(exe), "--shield-ties", "pnse"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--shield pibt or pibt-sample" in r.stderr, r.stderr
+    r = subprocess.run(
+        [str(exe), "--shield", "pibt", "--shield-ties", "pnse"], capture_output=True, text=True
+    )
     assert r.returncode == 2 and "hidden states" in r.stderr, r.stderr

@@ -78,7 +78,7 @@ def test_policy_is_an_alias_of_planner(tmp_path):
     m, s = write_instance(tmp_path, inst)
     _, _, a = solve_cli(tmp_path, m, s, 4, "--policy", "greedy")
     _, _, b = solve_cli(tmp_path, m, s, 4, "--planner", "greedy")
-    assert a["planner"] == b["planner"] == "greedy+max-id" and a["el"] == b["el"]
+    assert a["planner"]["name"] == b["planner"]["name"] == "greedy+max-id" and a["el"] == b["el"]
 
 
 def test_unsolved_run_says_how_many_agents_are_off_and_points_at_the_shields(tmp_path, capsys):
@@ -108,7 +108,8 @@ def test_unknown_planner_fails_clearly(tmp_path, capsys):
 
 
 def test_play_soc_matches_the_recorded_plan():
-    from dpcn.eval.runner import RunOptions, make_env, make_policy, play
+    from dpcn.eval.planner import RunOptions, make_policy
+    from dpcn.eval.runner import make_env, play
 
     inst = _core.Instance.random(16, 16, 0.2, 10, seed=9, index=0)
     opt = RunOptions(suite="t", policy="greedy", winner="max-id")
@@ -309,7 +310,7 @@ def test_room_30_agents_full_planner(tmp_path):
 
     gif = tmp_path / "room.gif"
     rc, out, js = solve_cli(tmp_path, ROOM, ROOM_SCEN, 30, "--animate", str(gif))
-    assert js["planner"] == "learned+pnse"
+    assert js["planner"]["name"] == "learned+pnse"
     assert rc == 0 and js["solved"]
     assert read_solution(out).makespan == js["el"]
     assert validate_cli(ROOM, ROOM_SCEN, 30, out) == 0

@@ -29,6 +29,11 @@ __all__ = [
     "NativeIntention",
     "NativePnse",
     "NativePlanner",
+    "PlannerSpec",
+    "default_winner",
+    "PLANNER_DEFAULTS",
+    "ENGINES",
+    "ENGINE_HELP",
     "check_sizes",
     "_debug_panic",
     "OBS_CHANNELS",
@@ -98,6 +103,17 @@ agents' most likely intentions would form): the core's one list, read by every
 ``--shield-ties`` choice."""
 SHIELD_TIES_HELP: dict[str, str]
 """One help line per tie-break."""
+PLANNER_DEFAULTS: dict[str, Any]
+"""The core's default of every ``PlannerSpec`` field (the full DPCN), by field name."""
+ENGINES: list[str]
+"""Who runs a learned policy (``auto``, ``torch``, ``native``)."""
+ENGINE_HELP: dict[str, str]
+"""One help line per engine."""
+
+def default_winner(policy: str) -> str:
+    """The winner rule a policy gets when none is named: ``pnse`` for the intention
+    network (``learned``, ``checkpoint:PATH``), ``max-id`` otherwise."""
+
 SUMMARY_FIELDS: list[str]
 """Summary keys (the eval names: ``sr``, ``el``, ``tm``, ``rounds_per_step``, ...) that
 ``dpcn-rollout --json``, ``dpcn rollout --json`` and ``dpcn eval`` report; ``dpcn eval``
@@ -300,16 +316,19 @@ class World:
         (as ``expert_probs``) or ``lacam`` (the next step of a cached LaCAM plan from the
         current positions; a deviation re-plans). Raises ConfigError for other names."""
     def set_teacher_budget(self, max_nodes: int, max_seconds: float) -> None:
-        """LaCAM's budget per plan, every env (0 = no limit; default 1e6 nodes, 30 s)."""
+        """The LaCAM teacher's budget, every env (0 = no limit; the default is
+        ``PLANNER_DEFAULTS``' ``lacam_nodes`` and ``lacam_seconds``)."""
+    def set_lacam(self, spec: PlannerSpec) -> None:
+        """LaCAM's budget and options from ``spec`` (``--policy lacam``), every env."""
     def set_teacher_options(self, swap: bool = True, refine: bool = False) -> None:
         """How the LaCAM teacher searches, every env: ``swap``: PIBT with the swap
         operation as the generator (the default); ``refine``: LaCAM* refinement, keep
         searching after the first solution within the budget and follow the shortest
         plan found (a function of the seed only under a node budget)."""
-    def shield_probs(self, kind: str, probs: npt.NDArray[np.float32], sample: bool) -> None:
-        """The PIBT shield (``kind="pibt"``): ``probs`` f32 [A, 5] holds the policy's p_i
-        and is overwritten with the shield's collision-free joint move as one-hot p_i
-        (candidates sorted by p_i, or sampled without replacement when ``sample``)."""
+    def shield_probs(self, shield: str, probs: npt.NDArray[np.float32]) -> None:
+        """A PIBT shield (``pibt`` or ``pibt-sample``): ``probs`` f32 [A, 5] holds the
+        policy's p_i and is overwritten with the shield's collision-free joint move as
+        one-hot p_i (candidates sorted by p_i, or sampled without replacement)."""
     def take_teacher_log(self) -> dict[str, Any]:
         """Every LaCAM plan made since the last call, as columns: env, episode, t,
         solved, status, seconds, nodes, makespan, lb (max BFS distance to the goals)."""
@@ -499,31 +518,16 @@ class NativePlanner:
     """The whole DPCN planner in Rust: observations, intention network, negotiation
     with PNSE (or a fixed rule) between rounds, execution and auto-reset."""
 
-    def __new__(
-        cls,
-        intention: str,
-        pnse: str | None = None,
-        winner: str = "pnse",
-        sample: bool = True,
-        shield: str = "none",
-        lacam_seconds: float = 30.0,
-        lacam_nodes: int = 1_000_000,
-        shield_ties: str = "distance",
-    ) -> NativePlanner:
-        """``pnse``: PNSE weights, read for ``winner="pnse"`` or ``shield_ties="pnse"``.
-        ``shield``: one of ``SHIELDS`` (``none``: the paper's DPCN); ``shield_ties``: one
-        of ``SHIELD_TIES`` (``pnse`` needs ``pnse`` and ``shield`` ``pibt`` or
-        ``pibt-sample``); ``lacam_seconds``, ``lacam_nodes``: the LaCAM shield's budget
-        per search, 0 for no limit.
+    def __new__(cls, spec: PlannerSpec, intention: str, pnse: str | None = None) -> NativePlanner:
+        """The planner ``spec`` names, with the intention network from ``intention`` and
+        PNSE from ``pnse`` (``.safetensors``; read only where the spec needs it).
 
         Raises:
-            ConfigError: an unknown winner, shield or tie-break, PNSE ties without PNSE
-                weights or a PIBT shield, a negative budget, bad weights.
+            ConfigError: PNSE needed but not given, weights that do not fit each other.
         """
     @property
-    def shield(self) -> str: ...
-    @property
-    def shield_ties(self) -> str: ...
+    def spec(self) -> PlannerSpec:
+        """The planner this engine runs."""
     def take_shield_log(self) -> dict[str, Any]:
         """Every plan of the LaCAM shield since the last call, as columns: env, episode,
         t, solved (the trajectory followed reaches the goals), net_solved (the
@@ -533,6 +537,44 @@ class NativePlanner:
         reference_steps, reference_moves (the reference's EL and TM)."""
     def step(self, world: World, dones: npt.NDArray[np.uint8]) -> None:
         """One timestep of every env of ``world``; ``dones`` u8 [E] written."""
+
+@final
+class PlannerSpec:
+    """The whole planner of a run, parsed and checked by the core once: any
+    combination that cannot run is refused here, naming its flag."""
+
+    def __new__(
+        cls,
+        *,
+        policy: str | None = None,
+        winner: str | None = None,
+        pnse: str | None = None,
+        shield: str | None = None,
+        shield_ties: str | None = None,
+        lacam_seconds: float | None = None,
+        lacam_nodes: int | None = None,
+        lacam_refine: bool | None = None,
+        lacam_swap: bool | None = None,
+        sample: bool | None = None,
+        engine: str | None = None,
+    ) -> PlannerSpec:
+        """Each field by name; ``None`` or absent: the core's default (``winner``: the
+        policy's, see ``default_winner``).
+
+        Raises:
+            ConfigError: an unknown field or value, or a combination that cannot run.
+        """
+    @property
+    def name(self) -> str:
+        """A short name for tables and plan headers, e.g. ``learned+pnse+shield-lacam``."""
+    @property
+    def needs_pnse(self) -> bool:
+        """PNSE weights are read (the winner or the shields' tie-break)."""
+    @property
+    def needs_native(self) -> bool:
+        """Only the native engine runs it (the LaCAM shield, PNSE ties, native)."""
+    def to_dict(self) -> dict[str, Any]:
+        """Every field by name: the ``planner`` object of result files."""
 
 def read_map(path: _Path) -> tuple[int, int, npt.NDArray[np.bool_]]:
     """Read a ``.map`` file: (height, width, blocked bool [H, W]).

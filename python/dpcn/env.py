@@ -269,6 +269,27 @@ class DPCNEnv:
         self._world.teacher_probs(kind, self.probs)
         return self.probs
 
+    def lacam_probs(self) -> np.ndarray:
+        """The core's LaCAM planner's joint move as one-hot p_i (``--policy lacam``: a
+        cached plan, re-planned only when the env left it), written into ``probs``."""
+        self._world.teacher_probs("lacam", self.probs)
+        return self.probs
+
+    def set_lacam(self, spec: Any) -> None:
+        """LaCAM's budget and options from a ``_core.PlannerSpec``, for every env."""
+        self._world.set_lacam(spec)
+
+    def lacam_log(self) -> dict[str, np.ndarray]:
+        """Every LaCAM plan made since the last call, as columns (env, episode, t,
+        solved, seconds, nodes, makespan, lb, status)."""
+        return self._world.take_teacher_log()
+
+    def shield_probs(self, shield: str, probs: np.ndarray) -> np.ndarray:
+        """A PIBT shield (``pibt`` or ``pibt-sample``) around ``probs``: its
+        collision-free joint move as one-hot p_i, written into ``probs``."""
+        self._world.shield_probs(shield, probs)
+        return probs
+
     def intend(self, probs: np.ndarray | None = None, sample: bool = True) -> None:
         """Choose intentions from ``probs`` (default: the ``probs`` buffer), sampled or
         argmax, and begin negotiation. NaN or negative probabilities raise ShapeError

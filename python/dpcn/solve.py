@@ -22,14 +22,15 @@ from typing import Any
 import numpy as np
 
 from dpcn.eval import EvalError
-from dpcn.eval.runner import (
+from dpcn.eval.planner import (
+    PLANNER_FIELDS,
     RunOptions,
     check_options,
-    make_env,
+    default_planner,
     make_planner,
-    play,
     policies_help,
 )
+from dpcn.eval.runner import make_env, play
 from dpcn.solution import costs, lower_bounds
 
 #: `--planner dpcn`: the paper's full planner (shipped intention network + PNSE).
@@ -39,8 +40,6 @@ FULL_PLANNER = "dpcn"
 def planner_choice(planner: str | None, winner: str | None) -> tuple[str, str]:
     """(policy, winner) of a --planner/--winner pair; None and `dpcn` mean the shipped
     full DPCN, the default of `dpcn eval` too."""
-    from dpcn.commands.eval import default_planner
-
     if planner == FULL_PLANNER:
         planner = None
     return default_planner(planner, winner)
@@ -78,6 +77,10 @@ class SolveResult:
     winner: str
     record: dict[str, Any]
     """the core's episode record (collisions, conflict sets, rounds, fallbacks, ...)"""
+    spec: dict[str, Any]
+    """the planner that made the plan: every field of the core's PlannerSpec, and `name`"""
+    max_steps: int
+    """the step limit used"""
 
     @property
     def el_over_lb(self) -> float | None:
@@ -85,7 +88,8 @@ class SolveResult:
 
     @property
     def planner(self) -> str:
-        return f"{self.policy}+{self.winner}"
+        """The planner's name, shield included (e.g. `learned+pnse+shield-lacam`)."""
+        return str(self.spec["name"])
 
 
 def solve(
@@ -96,27 +100,28 @@ def solve(
     max_steps: int | None = None,
     seed: int = 0,
     mode: str = "test",
-    sample: bool = True,
     threads: int = 1,
-    pnse: str | None = None,
     on_step: Callable[[int], None] | None = None,
-    engine: str = "auto",
-    shield: str = "none",
-    shield_ties: str = "distance",
-    lacam_seconds: float = 10.0,
-    lacam_refine: bool = False,
+    **options: Any,
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
 
     `max_steps` None: the paper's rule for the map size. `seed` fixes the intention
     sampling, re-sampling and random winners. `on_step(t)` runs after each timestep
-    (progress display). `shield`, `shield_ties`, `lacam_seconds`, `lacam_refine`: as `dpcn eval`.
+    (progress display). `options`: the planner's other fields, as `dpcn eval` takes
+    them (`shield`, `shield_ties`, `engine`, `pnse`, `lacam_seconds`, `lacam_nodes`,
+    `lacam_refine`, `sample`, ...; `PLANNER_FIELDS`), with the core's defaults.
 
     Raises:
-        EvalError: an unknown planner or winner, a missing checkpoint.
+        EvalError: an unknown planner, winner or option, a missing checkpoint.
     """
     from dpcn.env import default_max_steps
 
+    unknown = sorted(set(options) - set(PLANNER_FIELDS))
+    if unknown:
+        raise EvalError(
+            f"unknown planner option {unknown[0]!r}; expected {', '.join(PLANNER_FIELDS)}"
+        )
     policy, winner = planner_choice(planner, winner)
     opt = RunOptions(
         suite="solve",
@@ -126,13 +131,7 @@ def solve(
         mode=mode,
         threads=threads,
         envs=1,
-        sample=sample,
-        pnse=pnse,
-        engine=engine,
-        shield=shield,
-        shield_ties=shield_ties,
-        lacam_seconds=lacam_seconds,
-        lacam_refine=lacam_refine,
+        **options,
     )
     check_options(opt)
     t = max_steps if max_steps is not None else default_max_steps(instance.height, instance.width)
@@ -161,6 +160,8 @@ def solve(
         policy=policy,
         winner=winner,
         record=dict(rec),
+        spec=opt.planner(),
+        max_steps=t,
     )
 
 

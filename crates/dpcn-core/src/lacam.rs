@@ -93,9 +93,10 @@ pub const CONSTRAINTS_PER_NODE: usize = 16;
 
 impl Default for Budget {
     fn default() -> Self {
+        // The one LaCAM budget default of every entry point.
         Budget {
-            max_nodes: 1_000_000,
-            max_seconds: 30.0,
+            max_nodes: 0,
+            max_seconds: 10.0,
         }
     }
 }

@@ -20,6 +20,7 @@ pub mod negotiate; // conflict sets, winner rules, the round state machine (appe
 pub mod nets; // native inference of the intention network and PNSE (safetensors weights)
 pub mod obs; // 8 x F x F observations and the vector v_i (appendix A)
 pub mod pibt; // PIBT (priority inheritance with backtracking): the generator, the expert
+pub mod planner; // the planner's specification, parsed and checked once
 pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)

@@ -232,34 +232,6 @@ impl ShieldTies {
             .find(|x| x.name() == s)
             .ok_or_else(|| Error::config("shield-ties", s, "expected distance or pnse"))
     }
-
-    /// Clear errors for combinations that cannot work: PNSE ties need PNSE weights and a
-    /// shield whose priorities they break (`pibt`, `pibt-sample`; the `lacam` shield's
-    /// generator keeps LaCAM's own priorities).
-    pub fn check(self, shield: Shield, has_pnse: bool) -> Result<()> {
-        if self == ShieldTies::Distance {
-            return Ok(());
-        }
-        if !matches!(shield, Shield::Pibt | Shield::PibtSample) {
-            return Err(Error::config(
-                "shield-ties",
-                self.name(),
-                format!(
-                    "PNSE breaks the ties of PIBT shield priorities: use --shield pibt or \
-                     pibt-sample, not {}",
-                    shield.name()
-                ),
-            ));
-        }
-        if !has_pnse {
-            return Err(Error::config(
-                "shield-ties",
-                self.name(),
-                "PNSE tie-breaking needs PNSE weights (--pnse FILE)",
-            ));
-        }
-        Ok(())
-    }
 }
 
 #[cfg(test)]

@@ -6,6 +6,7 @@ mod buffers; // numpy argument checks -> slices (dtype, contiguity, shape, alias
 mod error; // core Error -> Python exceptions; `run` (GIL released, panics caught)
 mod instance; // Instance, Source, read_map
 mod nets; // NativeIntention, NativePnse, NativePlanner: inference without torch
+mod planner; // PlannerSpec: the planner's configuration, checked by the core
 mod world; // World: the batched envs
 
 use dpcn_core::negotiate::{Mode, WinnerRule};
@@ -36,6 +37,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<nets::PyNativeIntention>()?;
     m.add_class::<nets::PyNativePnse>()?;
     m.add_class::<nets::PyNativePlanner>()?;
+    m.add_class::<planner::PyPlannerSpec>()?;
+    m.add_function(wrap_pyfunction!(planner::py_default_winner, m)?)?;
+    m.add("PLANNER_DEFAULTS", planner::defaults(m.py())?)?;
+    m.add(
+        "ENGINES",
+        planner::engines().iter().map(|e| e.0).collect::<Vec<_>>(),
+    )?;
+    m.add("ENGINE_HELP", planner::engines().into_py_dict(m.py())?)?;
     m.add_function(wrap_pyfunction!(instance::read_map, m)?)?;
     m.add_function(wrap_pyfunction!(instance::check_sizes, m)?)?;
     m.add_function(wrap_pyfunction!(_debug_panic, m)?)?;

@@ -5,19 +5,19 @@
 //! S = conflict sets, E = envs of the world.
 
 use dpcn_core::grid::NUM_ACTIONS;
-use dpcn_core::lacam::{Budget, Status};
-use dpcn_core::negotiate::{SetKind, WinnerRule, MAX_SET};
+use dpcn_core::lacam::Status;
+use dpcn_core::negotiate::{SetKind, MAX_SET};
 use dpcn_core::nets::intention::WorldIo;
 use dpcn_core::nets::pnse::{Member, PnseScratch};
 use dpcn_core::nets::{IntentionNet, IntentionScratch, NativePlanner, Pnse, Weights};
 use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
-use dpcn_core::shield::{Shield, ShieldTies};
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::buffers::Buffers;
-use crate::error::{config_error, run, to_py};
+use crate::error::{config_error, run};
+use crate::planner::PyPlannerSpec;
 use crate::world::PyWorld;
 
 /// The intention network read from a `.safetensors` file (`dpcn export-weights`).
@@ -267,67 +267,38 @@ pub struct PyNativePlanner {
 
 #[pymethods]
 impl PyNativePlanner {
-    /// `pnse`: a PNSE `.safetensors` file for `winner="pnse"` or `shield_ties="pnse"`;
-    /// other winners are the fixed rules. `sample`: sample intentions from p_i (False:
-    /// argmax). `shield`: one of `SHIELDS`; `shield_ties`: one of `SHIELD_TIES`, how the
-    /// PIBT shields break ties of equal priority; `lacam_seconds`, `lacam_nodes`: the
-    /// LaCAM shield's budget per search (0: no limit).
+    /// The planner `spec` names, with its intention network from `intention` and PNSE
+    /// from `pnse` (`.safetensors` files; PNSE is read only where the spec needs it).
     #[new]
-    #[pyo3(signature = (intention, pnse=None, winner="pnse", sample=true, shield="none", lacam_seconds=30.0, lacam_nodes=1_000_000, shield_ties="distance"))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (spec, intention, pnse=None))]
     fn new(
         py: Python<'_>,
+        spec: &PyPlannerSpec,
         intention: &str,
         pnse: Option<&str>,
-        winner: &str,
-        sample: bool,
-        shield: &str,
-        lacam_seconds: f64,
-        lacam_nodes: usize,
-        shield_ties: &str,
     ) -> PyResult<Self> {
-        let rule = WinnerRule::parse(winner).map_err(|e| to_py(py, e))?;
-        let shield = Shield::parse(shield).map_err(|e| to_py(py, e))?;
-        let ties = ShieldTies::parse(shield_ties).map_err(|e| to_py(py, e))?;
-        ties.check(shield, pnse.is_some())
-            .map_err(|e| to_py(py, e))?;
-        if !(lacam_seconds.is_finite() && lacam_seconds >= 0.0) {
-            return Err(config_error(
-                py,
-                format!("lacam_seconds = {lacam_seconds}: expected a number >= 0"),
-            ));
-        }
+        let spec = spec.inner.clone();
         let inner = run(py, || {
             let net = IntentionNet::read(intention)?;
-            let wants_pnse = rule == WinnerRule::Pnse || ties == ShieldTies::Pnse;
-            let p = match (wants_pnse, pnse) {
-                (true, Some(path)) => {
+            let p = match pnse {
+                Some(path) if spec.needs_pnse() => {
                     let p = Pnse::read(path)?;
                     p.check_hidden(net.cfg.lstm, path)?;
                     Some(p)
                 }
                 _ => None,
             };
-            let mut planner = NativePlanner::new(net, p, rule, sample)?;
-            planner.shield = shield;
-            planner.shield_ties = ties;
-            planner.lacam_budget = Budget {
-                max_nodes: lacam_nodes,
-                max_seconds: lacam_seconds,
-            };
-            Ok(planner)
+            NativePlanner::new(net, p, spec)
         })?;
         Ok(PyNativePlanner { inner })
     }
 
+    /// The planner this engine runs.
     #[getter]
-    fn shield(&self) -> &'static str {
-        self.inner.shield.name()
-    }
-
-    #[getter]
-    fn shield_ties(&self) -> &'static str {
-        self.inner.shield_ties.name()
+    fn spec(&self) -> PyPlannerSpec {
+        PyPlannerSpec {
+            inner: self.inner.spec.clone(),
+        }
     }
 
     /// Every search of the LaCAM shield since the last call, as columns.

@@ -135,9 +135,9 @@ impl PyWorld {
             return Err(to_py(
                 py,
                 dpcn_core::Error::config(
-                    "max_seconds",
+                    "lacam-seconds",
                     max_seconds,
-                    "must be a finite number >= 0",
+                    "must be a finite number of seconds >= 0 (0: no time limit)",
                 ),
             ));
         }
@@ -146,6 +146,13 @@ impl PyWorld {
             max_seconds,
         });
         Ok(())
+    }
+
+    /// The LaCAM budget and options of `spec` for the world's LaCAM (`--policy lacam`,
+    /// and the LaCAM teacher that shares its code).
+    fn set_lacam(&mut self, spec: &crate::planner::PyPlannerSpec) {
+        self.inner.set_teacher_budget(spec.inner.lacam);
+        self.inner.set_teacher_options(spec.inner.lacam_options);
     }
 
     #[pyo3(signature = (swap=true, refine=false))]
@@ -176,23 +183,29 @@ impl PyWorld {
         d.set_item("status", status)?;
         Ok(d)
     }
+    /// A PIBT shield's collision-free joint move from `probs` (the policy's p_i), as
+    /// one-hot p_i written back: `shield` is `pibt` or `pibt-sample` (the LaCAM shield
+    /// runs inside NativePlanner).
     fn shield_probs(
         &mut self,
         py: Python<'_>,
-        kind: &str,
+        shield: &str,
         probs: &Bound<'_, PyAny>,
-        sample: bool,
     ) -> PyResult<()> {
-        if kind != "pibt" {
-            return Err(to_py(
-                py,
-                dpcn_core::Error::config(
-                    "shield",
-                    kind,
-                    "expected pibt (the lacam shield runs inside NativePlanner)",
-                ),
-            ));
-        }
+        use dpcn_core::shield::Shield;
+        let sample =
+            match Shield::parse(shield).map_err(|e| to_py(py, e))? {
+                Shield::Pibt => false,
+                Shield::PibtSample => true,
+                other => return Err(to_py(
+                    py,
+                    dpcn_core::Error::config(
+                        "shield",
+                        other.name(),
+                        "expected pibt or pibt-sample (the lacam shield runs inside NativePlanner)",
+                    ),
+                )),
+            };
         let probs = Buffers::new().output::<f32>(probs, "probs", &[self.a(), NUM_ACTIONS])?;
         let w = &mut self.inner;
         run(py, || w.shield_pibt_probs(probs, sample))

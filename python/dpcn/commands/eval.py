@@ -9,32 +9,14 @@ from typing import Any
 
 from dpcn import _core
 from dpcn.eval import EvalError
+from dpcn.eval.planner import PLANNER_DEFAULTS, PLANNER_FIELDS
 from dpcn.eval.suites import SUITES
 
-WINNER_HELP = (
-    "winner rule of a conflict set: "
-    + "; ".join(f"{k}: {v}" for k, v in _core.WINNER_HELP.items())
-    + ". Default: pnse with the shipped checkpoints (the full DPCN), max-id if none ships"
-)
 MODE_HELP = "; ".join(f"{k}: {v}" for k, v in _core.MODE_HELP.items())
 
 
-def default_planner(policy: str | None, winner: str | None) -> tuple[str, str]:
-    """No planner flags: the full DPCN (shipped intention network + PNSE) when the
-    package ships both checkpoints; otherwise the best that ships."""
-    from dpcn.checkpoints import INTENTION, PNSE
-    from dpcn.eval.runner import policy_kind
-
-    if policy is None:
-        policy = "learned" if INTENTION.is_file() else "greedy"
-    if winner is None:
-        # PNSE reads the intention network's hidden states: only learned policies have them.
-        winner = "pnse" if policy_kind(policy) == "learned" and PNSE.is_file() else "max-id"
-    return policy, winner
-
-
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.eval.runner import add_engine_arguments
+    from dpcn.commands.flags import add_planner_arguments
 
     suites = "; ".join(f"{s.name}: {s.description}" for s in SUITES.values())
     p = subparsers.add_parser(
@@ -61,47 +43,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="run the first N instances of each setting (benchmark: at most 25)",
     )
     p.add_argument("--seed", type=int, default=0, help="suite seed (default: 0)")
-    p.add_argument(
-        "--policy",
-        default=None,
-        metavar="greedy|expert|lacam|learned|checkpoint:PATH",
-        help="intention policy: greedy (built-in, on the heuristic channels), expert (the "
-        "PIBT expert's joint move as intentions), lacam (the core's complete LaCAM planner, "
-        "its plans executed through the same negotiation), learned (the intention network "
-        "shipped with the package) or checkpoint:PATH (one you trained with `dpcn train "
-        "intention`). Default: learned when the package ships it",
-    )
-    p.add_argument(
-        "--lacam-seconds",
-        type=float,
-        default=10.0,
-        metavar="S",
-        help="--policy lacam and --shield lacam: time budget of one LaCAM search in seconds "
-        "(default: 10)",
-    )
-    p.add_argument(
-        "--lacam-refine",
-        action="store_true",
-        help="--policy lacam: LaCAM* refinement, keep searching after the first solution "
-        "for the whole --lacam-seconds and follow the shortest plan found (off: the first "
-        "solution; the refined plan depends on how far the search got in that time)",
-    )
-    p.add_argument("--winner", default=None, choices=_core.WINNER_RULES, help=WINNER_HELP)
-    p.add_argument(
-        "--pnse",
-        default=None,
-        metavar="PATH",
-        help="PNSE checkpoint for --winner pnse (default: the one shipped with the package)",
-    )
-    add_engine_arguments(p)
+    add_planner_arguments(p)
     p.add_argument(
         "--mode",
         default="test",
         choices=_core.MODES,
         help="test: losers re-sample (the paper's evaluation); train: losers stay",
-    )
-    p.add_argument(
-        "--argmax", action="store_true", help="take argmax intentions instead of sampling from p_i"
     )
     p.add_argument(
         "--threads",
@@ -175,9 +122,11 @@ def run(args: argparse.Namespace) -> int:
     )
 
     from dpcn.atomic import check_writable
+    from dpcn.commands.flags import planner_options
+    from dpcn.eval.planner import RunOptions, check_options, default_planner
     from dpcn.eval.report import benchmark_table, results_table
     from dpcn.eval.results import make_result, run_command, versions, write_csv, write_json
-    from dpcn.eval.runner import RunOptions, check_options, run_setting
+    from dpcn.eval.runner import run_setting
     from dpcn.eval.suites import (
         Suite,
         files_settings,
@@ -200,19 +149,11 @@ def run(args: argparse.Namespace) -> int:
         opt = RunOptions(
             suite=args.suite,
             seed=args.seed,
-            policy=args.policy,
-            winner=args.winner,
             mode=args.mode,
             threads=args.threads,
             envs=args.envs,
-            sample=not args.argmax,
             maps=args.maps,
-            pnse=args.pnse,
-            engine=args.engine,
-            shield=args.shield,
-            shield_ties=args.shield_ties,
-            lacam_seconds=args.lacam_seconds,
-            lacam_refine=args.lacam_refine,
+            **planner_options(args),
         )
         check_options(opt)
         if args.suite == "files":
@@ -227,24 +168,11 @@ def run(args: argparse.Namespace) -> int:
             raise EvalError("--resume needs --json FILE: the partial result to continue")
         config: dict[str, Any] = {
             "suite": suite.name,
-            "seed": args.seed,
-            "policy": args.policy,
-            "winner": args.winner,
-            "pnse": args.pnse,
-            "engine": args.engine,
-            "shield": args.shield,
-            "shield_ties": args.shield_ties,
-            "lacam_seconds": args.lacam_seconds,
-            "lacam_refine": args.lacam_refine,
-            "mode": args.mode,
-            "threads": args.threads,
+            **{k: v for k, v in opt.config().items() if k != "suite"},
+            "planner": opt.planner(),
             "threads_used": None,
-            "envs": args.envs,
-            "sample": not args.argmax,
-            "fov": opt.fov,
             "instances": args.instances,
             "settings": parse_settings(args.settings),
-            "maps": args.maps,
             "map": args.map,
             "scen": args.scen,
             "command": run_command(),
@@ -319,30 +247,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 #: Config keys that must match for --resume to continue a partial result: everything
-#: that changes a setting's numbers (threads do not: results are thread-independent).
-RESUME_KEYS = (
-    "suite",
-    "seed",
-    "policy",
-    "winner",
-    "pnse",
-    "shield",
-    "shield_ties",
-    "mode",
-    "envs",
-    "sample",
-    "fov",
+#: that changes a setting's numbers (threads do not: results are thread-independent;
+#: the engine does not: native and torch give the same results).
+RESUME_KEYS = ("suite", "seed", "mode", "envs", "fov") + tuple(
+    k for k in PLANNER_FIELDS if k != "engine" and not k.startswith("lacam_")
 )
-#: What a result written before a key existed was made with.
-RESUME_DEFAULTS = {
-    "shield": "none",
-    "shield_ties": "distance",
-    "lacam_seconds": 10.0,
-    "lacam_refine": False,
-}
+#: What a result written before a key existed was made with: the core's defaults.
+RESUME_DEFAULTS = dict(PLANNER_DEFAULTS)
 #: Keys that change the numbers only where LaCAM runs (--policy lacam, --shield lacam):
 #: elsewhere a partial result made with another value is the same result.
-LACAM_RESUME_KEYS = ("lacam_seconds", "lacam_refine")
+LACAM_RESUME_KEYS = tuple(k for k in PLANNER_FIELDS if k.startswith("lacam_"))
 
 
 def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[str, Any]], float]:

@@ -2,8 +2,8 @@
 
 Same flags and, for the same flags, the same metrics as the Rust binary, but every
 timestep goes through :class:`dpcn.DPCNEnv`: observations into the NumPy buffers, greedy
-probabilities from the core, negotiation round by round from Python (conflict_sets ->
-built-in winners -> resolve), step with autoreset. ``--fused`` hands the core
+probabilities from the core, the negotiation in one core call
+(``DPCNEnv.negotiate``), step with autoreset. ``--fused`` hands the core
 ``--steps-per-call`` whole timesteps per call instead (``DPCNEnv.step_builtin``: each env
 plays them on by itself, so neither the pool dispatch nor Python is paid per timestep).
 
@@ -35,6 +35,7 @@ from dpcn._core import (
 )
 from dpcn.env import DPCNEnv, EnvConfig
 from dpcn.eval.metrics import summarize
+from dpcn.eval.planner import PLANNER_DEFAULTS
 
 
 def add_parser(subparsers: Any) -> None:
@@ -79,11 +80,21 @@ def add_parser(subparsers: Any) -> None:
         "--shield",
         default="none",
         choices=SHIELDS,
-        help="none: the policy's p_i go to the negotiation (default); pibt / pibt-sample: "
-        "PIBT whose candidate moves are ordered by those p_i, sorted or sampled without "
-        "replacement (collision-free, issue 15); lacam needs the intention network: use "
-        "`dpcn eval`/`dpcn solve --shield lacam` or `dpcn-rollout --policy checkpoint:FILE "
-        "--shield lacam`",
+        help="none: the policy's p_i go to the negotiation; pibt / pibt-sample: PIBT whose "
+        "candidate moves are ordered by those p_i, sorted or sampled (collision-free); lacam "
+        "needs the intention network: `dpcn eval`/`dpcn solve --shield lacam`",
+    )
+    p.add_argument(
+        "--lacam-seconds",
+        type=float,
+        default=PLANNER_DEFAULTS["lacam_seconds"],
+        help="--policy lacam: LaCAM's time budget in seconds, 0 for none",
+    )
+    p.add_argument(
+        "--lacam-nodes",
+        type=int,
+        default=PLANNER_DEFAULTS["lacam_nodes"],
+        help="--policy lacam: LaCAM's node budget, 0 for none",
     )
     p.add_argument("--eps", type=float, default=0.05, help="greedy's share of random actions")
     p.add_argument(
@@ -141,19 +152,25 @@ def run(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
-    if args.shield == "lacam":
-        print(
-            "error: --shield lacam evaluates the intention network at every search node; "
-            "dpcn rollout runs built-in policies only: use `dpcn eval --shield lacam`, "
-            "`dpcn solve --shield lacam` or `dpcn-rollout --policy checkpoint:FILE "
-            "--shield lacam`",
-            file=sys.stderr,
+    from dpcn import _core
+
+    try:
+        spec = _core.PlannerSpec(
+            policy=args.policy,
+            winner=args.winner,
+            shield=args.shield,
+            lacam_seconds=args.lacam_seconds,
+            lacam_nodes=args.lacam_nodes,
+            sample=not args.argmax,
         )
+    except _core.DpcnError as e:
+        print(f"dpcn rollout: error: {e}", file=sys.stderr)
         return 2
     if args.shield != "none" and args.fused:
         print(
-            "error: --fused runs the core's built-in policies without a shield; drop --fused "
-            "to put the PIBT shield between the policy and the negotiation",
+            "dpcn rollout: error: --fused runs the core's built-in policies without a "
+            "shield; drop --fused to put the PIBT shield between the policy and the "
+            "negotiation",
             file=sys.stderr,
         )
         return 2
@@ -173,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
         episodes=episodes,
     )
     env = DPCNEnv(cfg)
+    env.set_lacam(spec)
     sample, observe = not args.argmax, not args.no_observe
 
     t0 = time.perf_counter()
@@ -201,9 +219,9 @@ def run(args: argparse.Namespace) -> int:
                     args.policy, args.winner, sample, args.steps_per_call, observe
                 )
             else:
-                probs = env.teacher_probs("lacam") if args.policy == "lacam" else env.greedy_probs()
+                probs = env.lacam_probs() if args.policy == "lacam" else env.greedy_probs()
                 if args.shield != "none":
-                    env._world.shield_probs("pibt", probs, args.shield == "pibt-sample")
+                    env.shield_probs(args.shield, probs)
                 env.intend(sample=sample)
                 env.negotiate(args.winner)
                 _, _, _, _, info = env.step(observe=observe)
@@ -240,6 +258,7 @@ def run(args: argparse.Namespace) -> int:
         "fov": args.fov,
         "seed": args.seed,
         "observe": observe,
+        "planner": {**spec.to_dict(), "name": spec.name},
     }
 
     table = Table(

@@ -19,8 +19,8 @@ example:
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.eval.runner import WINNERS, add_engine_arguments
-    from dpcn.solve import planners_help
+    from dpcn.commands.flags import add_planner_arguments
+    from dpcn.solve import FULL_PLANNER
 
     p = subparsers.add_parser(
         "solve",
@@ -41,41 +41,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--agents", required=True, type=int, metavar="N", help="use the first N scen rows"
     )
-    p.add_argument(
-        "--planner",
-        "--policy",
-        dest="planner",
-        default=None,
-        metavar="NAME",
-        help=f"{planners_help()}. --planner and --policy are the same option and take "
-        "the values of `dpcn eval --policy`; dpcn (the default) is the shipped intention "
-        "network with the shipped PNSE winner, the same planner `dpcn eval` runs by default",
-    )
-    p.add_argument(
-        "--winner",
-        default=None,
-        choices=list(WINNERS),
-        help="winner rule of a conflict set (default: pnse for learned policies, else max-id)",
-    )
-    p.add_argument(
-        "--pnse", default=None, metavar="PATH", help="PNSE checkpoint (default: the shipped one)"
-    )
-    add_engine_arguments(p)
-    p.add_argument(
-        "--lacam-seconds",
-        type=float,
-        default=10.0,
-        metavar="S",
-        help="--planner lacam and --shield lacam: time budget of one LaCAM search in seconds "
-        "(default: 10)",
-    )
-    p.add_argument(
-        "--lacam-refine",
-        action="store_true",
-        help="--planner lacam: LaCAM* refinement, keep searching after the first solution "
-        "for the whole --lacam-seconds and follow the shortest plan found (off: the first "
-        "solution; the refined plan depends on how far the search got in that time)",
-    )
+    add_planner_arguments(p, full_planner=FULL_PLANNER)
     p.add_argument(
         "--max-steps",
         type=int,
@@ -90,7 +56,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         choices=["test", "train"],
         help="test: losers re-sample (default); train: losers stay",
     )
-    p.add_argument("--argmax", action="store_true", help="argmax intentions instead of sampling")
     p.add_argument(
         "--threads", type=int, default=1, help="core worker threads (default 1: one instance)"
     )
@@ -123,14 +88,14 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "soc_lb": res.soc_lb,
         "el_over_lb": res.el_over_lb,
         "wall_s": res.wall_s,
-        "planner": res.planner,
+        "planner": res.spec,
         "map": str(args.map),
         "scen": str(args.scen),
         "agents": args.agents,
         "policy": res.policy,
         "winner": res.winner,
         "seed": args.seed,
-        "max_steps": args.max_steps,
+        "max_steps": res.max_steps,
         "mode": args.mode,
         "setup_s": res.setup_s,
         "step_s_mean": float(st.mean()) if len(st) else 0.0,
@@ -149,8 +114,9 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from dpcn import _core
+    from dpcn.commands.flags import planner_options
     from dpcn.env import default_max_steps
-    from dpcn.eval.runner import policy_kind
+    from dpcn.eval.planner import policy_kind
     from dpcn.solution import make_header, write_solution
     from dpcn.solve import solve
 
@@ -180,22 +146,17 @@ def run(args: argparse.Namespace) -> int:
     task = progress.add_task("solve", total=limit)
     try:
         with progress:
+            opts = planner_options(args)
             res = solve(
                 inst,
-                args.planner,
-                args.winner,
+                opts.pop("policy"),
+                opts.pop("winner"),
                 max_steps=args.max_steps,
                 seed=args.seed,
                 mode=args.mode,
-                sample=not args.argmax,
                 threads=args.threads,
-                pnse=args.pnse,
                 on_step=lambda t: progress.update(task, completed=t),
-                engine=args.engine,
-                shield=args.shield,
-                shield_ties=args.shield_ties,
-                lacam_seconds=args.lacam_seconds,
-                lacam_refine=args.lacam_refine,
+                **opts,
             )
     except EvalError as e:
         console.print(f"[red]error:[/red] {e}")

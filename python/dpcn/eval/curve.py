@@ -12,7 +12,8 @@ import json
 import re
 from pathlib import Path
 
-from dpcn.eval.runner import RunOptions, run_setting
+from dpcn.eval.planner import RunOptions
+from dpcn.eval.runner import run_setting
 from dpcn.eval.suites import get_suite, select_settings
 
 

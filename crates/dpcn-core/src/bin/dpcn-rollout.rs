@@ -16,6 +16,9 @@ use dpcn_core::metrics::Summary;
 use dpcn_core::movingai::{read_map, read_scen, scen_map_mismatch};
 use dpcn_core::negotiate::{Mode, WinnerRule, DEFAULT_MAX_ROUNDS};
 use dpcn_core::nets::{IntentionNet, NativePlanner, Pnse};
+use dpcn_core::planner::{
+    default_winner, Engine, PlannerSpec, PolicyKind, Value, CHECKPOINT_PREFIX,
+};
 use dpcn_core::policy::DEFAULT_GREEDY_EPS;
 use dpcn_core::rollout::{peak_rss_mb, run, run_native, RolloutOptions};
 use dpcn_core::shield::{Shield, ShieldTies};
@@ -72,10 +75,10 @@ struct Args {
     /// How --shield pibt / pibt-sample break ties of equal PIBT priority (pnse needs --pnse)
     #[arg(long, value_name = "TIES", default_value = "distance", value_parser = shield_ties())]
     shield_ties: ShieldTies,
-    /// LaCAM node budget per plan, 0 = none
+    /// LaCAM node budget per solve, 0 = none
     #[arg(long, value_name = "N", default_value_t = Budget::default().max_nodes)]
     lacam_nodes: usize,
-    /// LaCAM time budget per plan, 0 = none
+    /// LaCAM time budget (seconds) per solve, 0 = none
     #[arg(long, value_name = "S", default_value_t = Budget::default().max_seconds)]
     lacam_seconds: f64,
     /// --policy lacam: LaCAM* refinement, keep searching after the first solution within
@@ -90,9 +93,9 @@ struct Args {
     /// Greedy's share of random actions
     #[arg(long, value_name = "X", default_value_t = DEFAULT_GREEDY_EPS)]
     eps: f32,
-    /// Winner rule of a conflict set
-    #[arg(long, value_name = "RULE", default_value = "max-id", value_parser = winner_rules())]
-    winner: WinnerRule,
+    /// Winner rule of a conflict set [default: pnse for a network, else max-id]
+    #[arg(long, value_name = "RULE", value_parser = winner_rules())]
+    winner: Option<WinnerRule>,
     /// Negotiation mode
     #[arg(long, value_name = "MODE", default_value = "test", value_parser = modes())]
     mode: Mode,
@@ -155,43 +158,51 @@ fn modes() -> impl TypedValueParser<Value = Mode> {
 }
 
 impl Args {
-    /// The checks clap cannot express (they span flags or read the policy name).
-    fn check(&self) -> Result<()> {
-        let native = self.policy.starts_with("checkpoint:");
-        if !native && BuiltinPolicy::parse(&self.policy).is_err() {
+    /// The planner these flags name, checked by the core's one compatibility check.
+    fn spec(&self) -> Result<PlannerSpec> {
+        let spec = PlannerSpec {
+            policy: self.policy.clone(),
+            pnse: self.pnse.clone(),
+            winner: self.winner.unwrap_or_else(|| default_winner(&self.policy)),
+            shield: self.shield,
+            shield_ties: self.shield_ties,
+            lacam: Budget {
+                max_nodes: self.lacam_nodes,
+                max_seconds: self.lacam_seconds,
+            },
+            lacam_options: Options {
+                swap: !self.lacam_no_swap,
+                refine: self.lacam_refine,
+            },
+            sample: !self.argmax,
+            engine: if self.policy.starts_with(CHECKPOINT_PREFIX) {
+                Engine::Native
+            } else {
+                Engine::Auto
+            },
+        };
+        spec.check()?;
+        // What this binary alone cannot run: the shipped network's path is the Python
+        // package's, and its built-in rollouts have no shield.
+        let native = self.policy.starts_with(CHECKPOINT_PREFIX);
+        if spec.policy_kind()? == PolicyKind::Network && !native {
             return Err(Error::config(
-                "--policy",
+                "policy",
                 &self.policy,
-                "headless runs take greedy, expert (PIBT), random, lacam or checkpoint:FILE.safetensors",
+                "dpcn-rollout takes checkpoint:FILE.safetensors for a network (`dpcn rollout` runs the shipped one)",
             ));
         }
-        if !native && !self.winner.is_fixed() {
+        if !native && spec.shield != Shield::None {
             return Err(Error::config(
-                "--winner",
-                "pnse",
-                "PNSE reads the intention network's hidden states: use --policy checkpoint:FILE.safetensors --pnse FILE, or max-id, hr or random",
-            ));
-        }
-        if !native && self.shield != Shield::None {
-            return Err(Error::config(
-                "--shield",
-                self.shield.name(),
-                "a shield orders the intention network's p_i: use --policy checkpoint:FILE.safetensors (or `dpcn rollout --shield pibt` around the greedy policy)",
-            ));
-        }
-        if native {
-            self.shield_ties.check(self.shield, self.pnse.is_some())?;
-        } else if self.shield_ties != ShieldTies::Distance {
-            return Err(Error::config(
-                "--shield-ties",
-                self.shield_ties.name(),
-                "PNSE reads the intention network's hidden states: use --policy checkpoint:FILE.safetensors --pnse FILE",
+                "shield",
+                spec.shield.name(),
+                "a shield orders the intention network's p_i here: use --policy checkpoint:FILE.safetensors (or `dpcn rollout --shield pibt` around a built-in policy)",
             ));
         }
         if self.envs == 0 {
-            return Err(Error::config("--envs", 0, "must be at least 1"));
+            return Err(Error::config("envs", 0, "must be at least 1"));
         }
-        Ok(())
+        Ok(spec)
     }
 }
 
@@ -260,8 +271,28 @@ struct Report<'a> {
     fov: usize,
     seed: u64,
     observe: bool,
+    /// Every field of the planner's spec, and its name.
+    planner: serde_json::Value,
     #[serde(skip_serializing_if = "Option::is_none")]
     lacam: Option<LacamReport>,
+}
+
+/// The spec as the JSON object every entry point writes (`planner`).
+fn planner_json(spec: &PlannerSpec) -> serde_json::Value {
+    use serde_json::Value as J;
+    let mut m = serde_json::Map::new();
+    for (k, v) in spec.fields() {
+        let v = match v {
+            Value::Text(s) => J::from(s),
+            Value::Bool(b) => J::from(b),
+            Value::Float(x) => J::from(x),
+            Value::Int(n) => J::from(n),
+            Value::Null => J::Null,
+        };
+        m.insert(k.into(), v);
+    }
+    m.insert("name".into(), J::from(spec.name()));
+    J::Object(m)
 }
 
 /// Time to a first solution per episode (the plan from the starts) and the plan
@@ -359,12 +390,12 @@ fn lacam_report(world: &mut World) -> LacamReport {
 }
 
 fn main_inner(a: &Args) -> Result<()> {
-    a.check()?;
+    let spec = a.spec()?;
     // Bound every size before anything is allocated from it.
     dpcn_core::limits::check_envs(a.envs)?;
     dpcn_core::limits::check_fov(a.fov)?;
     dpcn_core::limits::check_agents(a.agents, a.envs, dpcn_core::obs::obs_len(a.fov))?;
-    let (winner, mode, observe, sample) = (a.winner, a.mode, !a.no_observe, !a.argmax);
+    let (winner, mode, observe, sample) = (spec.winner, a.mode, !a.no_observe, spec.sample);
     let episodes = a.episodes.unwrap_or(2 * a.envs as u64);
     let source = build_source(&a.map, a.scen.as_deref(), a.agents, episodes, a.seed)?;
     if let (Some(scen), true) = (&a.scen, a.map.ends_with(".map")) {
@@ -388,26 +419,11 @@ fn main_inner(a: &Args) -> Result<()> {
     let (res, lacam) = if let Some(file) = a.policy.strip_prefix("checkpoint:") {
         // the whole DPCN in Rust from exported weights (docs/native.md)
         let net = IntentionNet::read(file)?;
-        let ties = a.shield_ties == ShieldTies::Pnse;
-        let pnse = match (&a.pnse, winner) {
-            (Some(p), WinnerRule::Pnse) => Some(Pnse::read(p)?),
-            (Some(p), _) if ties => Some(Pnse::read(p)?),
-            (None, WinnerRule::Pnse) => {
-                return Err(Error::config(
-                    "--pnse",
-                    "",
-                    "--winner pnse needs --pnse FILE.safetensors",
-                ))
-            }
+        let pnse = match &a.pnse {
+            Some(p) if spec.needs_pnse() => Some(Pnse::read(p)?),
             _ => None,
         };
-        let mut planner = NativePlanner::new(net, pnse, winner, sample)?;
-        planner.shield = a.shield;
-        planner.shield_ties = a.shield_ties;
-        planner.lacam_budget = Budget {
-            max_nodes: a.lacam_nodes,
-            max_seconds: a.lacam_seconds,
-        };
+        let mut planner = NativePlanner::new(net, pnse, spec.clone())?;
         (
             run_native(&mut world, &mut planner, a.seed, episodes)?,
             None,
@@ -421,14 +437,8 @@ fn main_inner(a: &Args) -> Result<()> {
             sample,
             observe,
         };
-        world.set_teacher_budget(Budget {
-            max_nodes: a.lacam_nodes,
-            max_seconds: a.lacam_seconds,
-        });
-        world.set_teacher_options(Options {
-            swap: !a.lacam_no_swap,
-            refine: a.lacam_refine,
-        });
+        world.set_teacher_budget(spec.lacam);
+        world.set_teacher_options(spec.lacam_options);
         let res = run(&mut world, &opt)?;
         let lacam = (opt.policy == BuiltinPolicy::Lacam).then(|| lacam_report(&mut world));
         (res, lacam)
@@ -508,6 +518,7 @@ fn main_inner(a: &Args) -> Result<()> {
             fov: cfg.fov,
             seed: a.seed,
             observe,
+            planner: planner_json(&spec),
             lacam,
         };
         let mut line = Vec::new();

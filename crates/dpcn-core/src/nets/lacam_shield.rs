@@ -549,6 +549,7 @@ mod native_tests {
     use crate::metrics::EpisodeRecord;
     use crate::negotiate::WinnerRule;
     use crate::nets::{IntentionNet, NativePlanner, Pnse};
+    use crate::planner::PlannerSpec;
     use crate::rng::Rng;
     use crate::rollout::run_native;
     use crate::shield::{Shield, ShieldTies};
@@ -589,15 +590,19 @@ mod native_tests {
         let src = InstanceSource::List(Arc::new(insts.to_vec()));
         let mut w = World::new(cfg, vec![src; envs], threads).unwrap();
         let pnse = ties.map(|_| shipped_pnse());
-        let mut p = NativePlanner::new(shipped_net(), pnse, WinnerRule::MaxId, true).unwrap();
-        p.shield = shield;
-        p.shield_ties = ties.unwrap_or_default();
-        // A node budget only: a time budget could end a search at one thread count and
-        // not at the other.
-        p.lacam_budget = crate::lacam::Budget {
-            max_nodes: 50_000,
-            max_seconds: 0.0,
+        let spec = PlannerSpec {
+            winner: WinnerRule::MaxId,
+            shield,
+            shield_ties: ties.unwrap_or_default(),
+            // A node budget only: a time budget could end a search at one thread count
+            // and not at the other.
+            lacam: crate::lacam::Budget {
+                max_nodes: 50_000,
+                max_seconds: 0.0,
+            },
+            ..PlannerSpec::default()
         };
+        let mut p = NativePlanner::new(shipped_net(), pnse, spec).unwrap();
         let mut records = run_native(&mut w, &mut p, 5, insts.len() as u64)
             .unwrap()
             .records;
@@ -762,16 +767,19 @@ mod native_tests {
         let mut w = World::new(WorldConfig::default(), vec![src; 1], 1).unwrap();
         w.reset(5, Some(insts.len() as u64)).unwrap();
         let mut dones = vec![0u8; 1];
-        let mut p = NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
-        p.shield = Shield::Pibt;
-        p.shield_ties = ShieldTies::Pnse;
-        let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
-        assert!(err.contains("needs PNSE weights"), "{err}");
-        let mut p =
-            NativePlanner::new(shipped_net(), Some(shipped_pnse()), WinnerRule::MaxId, true)
-                .unwrap();
-        p.shield = Shield::Lacam;
-        p.shield_ties = ShieldTies::Pnse;
+        let spec = PlannerSpec {
+            winner: WinnerRule::MaxId,
+            shield: Shield::Pibt,
+            shield_ties: ShieldTies::Pnse,
+            ..PlannerSpec::default()
+        };
+        let err = NativePlanner::new(shipped_net(), None, spec.clone())
+            .err()
+            .unwrap();
+        assert!(err.to_string().contains("needs PNSE weights"), "{err}");
+        // A field changed after `new` is caught by `step`.
+        let mut p = NativePlanner::new(shipped_net(), Some(shipped_pnse()), spec).unwrap();
+        p.spec.shield = Shield::Lacam;
         let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
         assert!(err.contains("--shield pibt or pibt-sample"), "{err}");
     }

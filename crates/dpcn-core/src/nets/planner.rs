@@ -19,10 +19,10 @@ use super::shield_ties::PnseTies;
 use super::{softmax, IntentionNet, IntentionScratch, Pnse};
 use crate::error::{Error, Result};
 use crate::grid::NUM_ACTIONS;
-use crate::lacam::Budget;
 use crate::negotiate::WinnerRule;
 use crate::obs::{field, VEC_LEN};
 use crate::pibt::one_hot;
+use crate::planner::PlannerSpec;
 use crate::rng::{Rng, Stream};
 use crate::shield::{Shield, ShieldTies};
 use crate::world::World;
@@ -54,19 +54,12 @@ struct EnvNet {
 
 pub struct NativePlanner {
     pub intention: IntentionNet,
-    /// PNSE: picks the winners where `rule` is `Pnse` (otherwise `rule` does), and
-    /// breaks the PIBT shields' priority ties where `shield_ties` is `Pnse`.
+    /// PNSE: picks the winners where the spec's winner is `Pnse`, and breaks the PIBT
+    /// shields' priority ties where its `shield_ties` is `Pnse`.
     pub pnse: Option<Pnse>,
-    pub rule: WinnerRule,
-    /// Sample intentions from p_i (true) or take the argmax.
-    pub sample: bool,
-    /// Between p_i and the intentions (`Shield::None`: the paper's DPCN).
-    pub shield: Shield,
-    /// How the PIBT shields break ties of equal priority (`ShieldTies::Pnse` needs
-    /// `pnse` and a PIBT shield: [`NativePlanner::check_shield`]).
-    pub shield_ties: ShieldTies,
-    /// The LaCAM shield's budget per search.
-    pub lacam_budget: Budget,
+    /// What this planner runs (policy, winner, shield, ties, LaCAM budget, sampling);
+    /// checked again by `step`, so a field changed after `new` cannot slip through.
+    pub spec: PlannerSpec,
     envs: Vec<Mutex<EnvNet>>,
     /// The world's agent offsets (for error messages), copied when they change.
     offsets: Vec<usize>,
@@ -76,35 +69,38 @@ impl NativePlanner {
     pub fn new(
         intention: IntentionNet,
         pnse: Option<Pnse>,
-        rule: WinnerRule,
-        sample: bool,
+        spec: PlannerSpec,
     ) -> Result<NativePlanner> {
-        if let Some(p) = &pnse {
-            p.check_hidden(intention.cfg.lstm, "the PNSE weights")?;
-        } else if rule == WinnerRule::Pnse {
-            return Err(Error::config(
-                "winner",
-                "pnse",
-                "the native planner needs PNSE weights for --winner pnse",
-            ));
-        }
-        Ok(NativePlanner {
+        let planner = NativePlanner {
             intention,
             pnse,
-            rule,
-            sample,
-            shield: Shield::None,
-            shield_ties: ShieldTies::Distance,
-            lacam_budget: Budget::default(),
+            spec,
             envs: Vec::new(),
             offsets: Vec::new(),
-        })
+        };
+        planner.check()?;
+        Ok(planner)
     }
 
-    /// Clear errors for a shield and tie-break that do not fit together (checked by
-    /// `step` too; call it after setting them to fail before any work).
-    pub fn check_shield(&self) -> Result<()> {
-        self.shield_ties.check(self.shield, self.pnse.is_some())
+    /// The spec's own check, and the weights it needs.
+    pub fn check(&self) -> Result<()> {
+        self.spec.check()?;
+        match &self.pnse {
+            Some(p) => p.check_hidden(self.intention.cfg.lstm, "the PNSE weights"),
+            None if self.spec.needs_pnse() => {
+                let flag = if self.spec.winner == WinnerRule::Pnse {
+                    "--winner pnse"
+                } else {
+                    "--shield-ties pnse"
+                };
+                Err(Error::config(
+                    "pnse",
+                    "",
+                    format!("{flag} needs PNSE weights (--pnse FILE)"),
+                ))
+            }
+            None => Ok(()),
+        }
     }
 
     /// Every search of the LaCAM shield since the last call, env by env.
@@ -134,7 +130,7 @@ impl NativePlanner {
                 ),
             ));
         }
-        self.check_shield()?;
+        self.check()?;
         if self.envs.len() != world.num_envs() {
             self.envs = (0..world.num_envs())
                 .map(|_| Mutex::new(EnvNet::default()))
@@ -145,10 +141,15 @@ impl NativePlanner {
             self.offsets.clone_from(&world.offsets);
         }
         let offsets = &self.offsets;
-        let (net, pnse, rule, sample) =
-            (&self.intention, self.pnse.as_ref(), self.rule, self.sample);
-        let (shield, budget) = (self.shield, self.lacam_budget);
-        let tie_pnse = match self.shield_ties {
+        let spec = &self.spec;
+        let (net, pnse, rule, sample) = (
+            &self.intention,
+            self.pnse.as_ref(),
+            spec.winner,
+            spec.sample,
+        );
+        let (shield, budget) = (spec.shield, spec.lacam);
+        let tie_pnse = match spec.shield_ties {
             ShieldTies::Pnse => pnse,
             ShieldTies::Distance => None,
         };
@@ -230,7 +231,7 @@ impl NativePlanner {
             } else if shield != Shield::None {
                 // pibt, pibt-sample, and the LaCAM shield's steps without a trajectory
                 // (none before the step limit; sampled, the better PIBT shield). PNSE ties
-                // only with pibt and pibt-sample (`check_shield`), read from this
+                // only with pibt and pibt-sample (`PlannerSpec::check`), read from this
                 // timestep's p_i, c_i and v_i before the shield overwrites p_i.
                 let ties = tie_pnse.map(|p| {
                     let view = env.state.view(cfg.fov);

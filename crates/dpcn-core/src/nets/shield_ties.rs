@@ -126,7 +126,7 @@ mod tie_tests {
     use crate::nets::{Weights, MEMBER_FEATURES};
     use crate::pibt::Pibt;
     use crate::rng::Rng;
-    use crate::shield::{ProbOrder, Sampling, Shield, ShieldTies};
+    use crate::shield::{ProbOrder, Sampling, ShieldTies};
     use crate::state::State;
 
     /// A PNSE of width 1 whose score of a member is tanh(relu(c_i[0])): the member with
@@ -235,24 +235,7 @@ mod tie_tests {
     }
 
     #[test]
-    fn pnse_ties_need_pnse_weights_and_a_pibt_shield() {
-        for shield in Shield::ALL {
-            ShieldTies::Distance.check(shield, false).unwrap();
-        }
-        ShieldTies::Pnse.check(Shield::Pibt, true).unwrap();
-        ShieldTies::Pnse.check(Shield::PibtSample, true).unwrap();
-        for shield in [Shield::None, Shield::Lacam] {
-            let err = ShieldTies::Pnse
-                .check(shield, true)
-                .unwrap_err()
-                .to_string();
-            assert!(err.contains("--shield pibt or pibt-sample"), "{err}");
-        }
-        let err = ShieldTies::Pnse
-            .check(Shield::Pibt, false)
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("needs PNSE weights"), "{err}");
+    fn an_unknown_tie_break_names_the_choices() {
         let err = ShieldTies::parse("random").unwrap_err().to_string();
         assert!(err.contains("distance or pnse"), "{err}");
     }

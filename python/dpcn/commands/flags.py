@@ -1,0 +1,102 @@
+"""The planner's flags, one spelling, one list of values and one default (the core's)
+for every command that runs a planner: `dpcn eval`, `dpcn solve`, `dpcn rollout`.
+
+A flag per field of the core's `PlannerSpec`; `planner_options(args)` turns them back
+into `RunOptions` keywords. Adding a planner option: the core's spec, its flag here,
+and its docs.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from dpcn import _core
+from dpcn.eval.planner import PLANNER_DEFAULTS, PLANNER_FIELDS, policies_help
+
+D = PLANNER_DEFAULTS
+
+
+def _choices(help_of: dict[str, str]) -> str:
+    return "; ".join(f"{k}: {v}" for k, v in help_of.items())
+
+
+def add_planner_arguments(p: argparse.ArgumentParser, *, full_planner: str | None = None) -> None:
+    """--policy, --winner, --pnse, --shield, --shield-ties, --engine, --lacam-seconds,
+    --lacam-nodes, --lacam-refine, --argmax. `full_planner` (solve's `dpcn`) adds that
+    name and the `--planner` spelling."""
+    g = p.add_argument_group("planner (defaults: the full DPCN, the shipped networks)")
+    names = ["--policy"] if full_planner is None else ["--planner", "--policy"]
+    values = policies_help() if full_planner is None else f"{full_planner} | {policies_help()}"
+    g.add_argument(
+        *names,
+        dest="policy",
+        default=None,
+        metavar="NAME",
+        help=f"{values}. learned: the shipped intention network (the default); greedy, "
+        "expert (PIBT), lacam: the core's planners; checkpoint:PATH: one you trained",
+    )
+    g.add_argument(
+        "--winner",
+        default=None,
+        choices=_core.WINNER_RULES,
+        help=f"who wins a conflict set: {_choices(_core.WINNER_HELP)} "
+        "(default: pnse for a learned policy, else max-id)",
+    )
+    g.add_argument(
+        "--pnse",
+        default=None,
+        metavar="PATH",
+        help="PNSE checkpoint for --winner pnse and --shield-ties pnse (default: the shipped one)",
+    )
+    g.add_argument(
+        "--shield",
+        default=D["shield"],
+        choices=_core.SHIELDS,
+        help=f"{_choices(_core.SHIELD_HELP)} (default: {D['shield']})",
+    )
+    g.add_argument(
+        "--shield-ties",
+        default=D["shield_ties"],
+        choices=_core.SHIELD_TIES,
+        help=f"{_choices(_core.SHIELD_TIES_HELP)} (default: {D['shield_ties']})",
+    )
+    g.add_argument(
+        "--engine",
+        default=D["engine"],
+        choices=_core.ENGINES,
+        help=f"who runs a learned policy: {_choices(_core.ENGINE_HELP)} (default: {D['engine']})",
+    )
+    g.add_argument(
+        "--lacam-seconds",
+        type=float,
+        default=D["lacam_seconds"],
+        metavar="S",
+        help="--policy lacam and --shield lacam: LaCAM's time budget in seconds, 0 for none "
+        f"(default: {D['lacam_seconds']:g})",
+    )
+    g.add_argument(
+        "--lacam-nodes",
+        type=int,
+        default=D["lacam_nodes"],
+        metavar="N",
+        help="--policy lacam and --shield lacam: LaCAM's node budget, 0 for none "
+        f"(default: {D['lacam_nodes']})",
+    )
+    g.add_argument(
+        "--lacam-refine",
+        action="store_true",
+        help="--policy lacam: LaCAM* refinement, keep searching after the first solution "
+        "within the budget and follow the shortest plan found",
+    )
+    g.add_argument(
+        "--argmax", action="store_true", help="take argmax intentions instead of sampling p_i"
+    )
+
+
+def planner_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The `RunOptions` keywords of the planner flags (policy and winner as given:
+    `default_planner` fills what is None)."""
+    opts = {k: getattr(args, k) for k in PLANNER_FIELDS if hasattr(args, k)}
+    opts["sample"] = not args.argmax
+    return opts

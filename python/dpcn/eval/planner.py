@@ -1,0 +1,287 @@
+"""The planner of a run, assembled from its options: `RunOptions`, the policies, the
+native engine and the shields.
+
+Which combinations can run is the core's `PlannerSpec` check (`RunOptions.spec`); this
+module adds what only Python knows: checkpoint files, exported weights, and which
+policies the torch step loop runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dpcn import _core
+from dpcn.eval import EvalError
+
+#: The core's defaults of the planner's fields (one default per option, everywhere).
+PLANNER_DEFAULTS: dict[str, Any] = dict(_core.PLANNER_DEFAULTS)
+#: The planner's fields (the core's, in its order): `RunOptions` has each, the result's
+#: `planner` object and the `--resume` keys are made of them.
+PLANNER_FIELDS: tuple[str, ...] = tuple(PLANNER_DEFAULTS)
+CHECKPOINT_PREFIX = "checkpoint:"  # checkpoint:PATH: an intention network you trained
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """One run's options: the planner's fields (defaults from the core), then the
+    batch's. `winner=None` takes the core's default for the policy (pnse for the
+    intention network, max-id otherwise)."""
+
+    suite: str
+    seed: int = 0
+    policy: str = "greedy"
+    winner: str | None = None
+    mode: str = "test"
+    threads: int = 0  # 0: one per core
+    envs: int = 16  # lockstep envs per setting (capped at the instance count)
+    sample: bool = PLANNER_DEFAULTS["sample"]
+    fov: int = 3
+    maps: str | None = None
+    pnse: str | None = None  # PNSE checkpoint (None: the shipped one)
+    engine: str = PLANNER_DEFAULTS["engine"]
+    lacam_seconds: float = PLANNER_DEFAULTS["lacam_seconds"]
+    lacam_nodes: int = PLANNER_DEFAULTS["lacam_nodes"]
+    lacam_refine: bool = PLANNER_DEFAULTS["lacam_refine"]
+    lacam_swap: bool = PLANNER_DEFAULTS["lacam_swap"]
+    shield: str = PLANNER_DEFAULTS["shield"]
+    shield_ties: str = PLANNER_DEFAULTS["shield_ties"]
+
+    def __post_init__(self) -> None:
+        if self.winner is None:
+            object.__setattr__(self, "winner", _core.default_winner(self.policy))
+
+    def spec(self) -> Any:
+        """The core's `PlannerSpec` of these options; an EvalError where it refuses."""
+        try:
+            return _core.PlannerSpec(**{k: getattr(self, k) for k in PLANNER_FIELDS})
+        except _core.DpcnError as e:
+            raise EvalError(str(e)) from e
+
+    def planner(self) -> dict[str, Any]:
+        """The result files' `planner` object: every field, and the planner's name."""
+        d = {k: getattr(self, k) for k in PLANNER_FIELDS}
+        d["name"] = self.spec().name
+        return d
+
+    def config(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def default_planner(policy: str | None, winner: str | None) -> tuple[str, str]:
+    """No planner flags: the full DPCN (shipped intention network + PNSE) where the
+    package ships both checkpoints; otherwise the best that ships."""
+    from dpcn.checkpoints import INTENTION, PNSE
+
+    if policy is None:
+        policy = "learned" if INTENTION.is_file() else "greedy"
+    if winner is None:
+        winner = _core.default_winner(policy)
+        if winner == "pnse" and not PNSE.is_file():
+            winner = "max-id"
+    return policy, winner
+
+
+class CorePolicy:
+    """A policy the core computes itself (`DPCNEnv.greedy_probs`, `expert_probs`)."""
+
+    net = None  # no hidden states: PNSE cannot read this policy
+
+    def __init__(self, probs: Callable[[], np.ndarray]):
+        self.probs = probs
+
+    def act(self, env: Any) -> tuple[np.ndarray, None]:
+        return self.probs(), None
+
+    def reset_done(self, dones: np.ndarray) -> None:
+        pass
+
+
+def _lacam(opt: RunOptions, env: Any) -> CorePolicy:
+    env.set_lacam(opt.spec())
+    return CorePolicy(env.lacam_probs)
+
+
+def _learned(opt: RunOptions, env: Any) -> Any:
+    from dpcn._core import VEC_LEN
+    from dpcn.nets.intention import IntentionPolicy, load_checkpoint
+
+    try:
+        net, _ = load_checkpoint(checkpoint_path(opt.policy), fov=opt.fov, vec_len=VEC_LEN)
+    except ValueError as e:
+        raise EvalError(str(e)) from e
+    return IntentionPolicy(net, env)
+
+
+#: Every --policy name the step loop runs: (help text, factory (options, env) -> policy).
+#: A policy has `act(env) -> (probs [A, 5], extra)` and `reset_done(dones)`, and a `net`
+#: with the LSTM hidden states when PNSE may read them. A new policy is one line here.
+POLICIES: dict[str, tuple[str, Callable[[RunOptions, Any], Any]]] = {
+    "greedy": (
+        "the built-in greedy policy on the heuristic channels",
+        lambda opt, env: CorePolicy(env.greedy_probs),
+    ),
+    "expert": (
+        "the PIBT expert the intention network imitates (one-hot of its joint move)",
+        lambda opt, env: CorePolicy(env.expert_probs),
+    ),
+    "lacam": (
+        "the core's complete LaCAM planner (its plans executed through the same negotiation)",
+        _lacam,
+    ),
+    "learned": ("the intention network shipped with the package", _learned),
+}
+
+
+def policies_help() -> str:
+    return " | ".join([*POLICIES, f"{CHECKPOINT_PREFIX}PATH"])
+
+
+def policy_kind(policy: str) -> str:
+    """The POLICIES key of a --policy value (checkpoint:PATH runs as `learned`)."""
+    return "learned" if policy.startswith(CHECKPOINT_PREFIX) else policy
+
+
+def check_options(opt: RunOptions) -> None:
+    """Fail before any work: the core's check of the planner, then the files."""
+    p = opt.policy
+    if policy_kind(p) not in POLICIES:
+        raise EvalError(f"unknown --policy {p!r}; expected {policies_help()}")
+    if opt.mode not in _core.MODES:
+        raise EvalError(f"unknown --mode {opt.mode!r}; expected {' | '.join(_core.MODES)}")
+    spec = opt.spec()
+    if policy_kind(p) == "learned":
+        checkpoint_path(p)  # fails early when the file is missing
+    if spec.needs_pnse:
+        pnse_path(opt)
+    if spec.needs_native:
+        native_weights(opt, required=True)
+    if opt.envs < 1:
+        raise EvalError(f"--envs must be at least 1, got {opt.envs}")
+    if opt.threads < 0:
+        raise EvalError(f"--threads must be >= 0, got {opt.threads}")
+
+
+def checkpoint_path(policy: str) -> str:
+    """The intention checkpoint a --policy names: the shipped one for `learned`."""
+    from dpcn.checkpoints import INTENTION
+
+    path = Path(INTENTION) if policy == "learned" else Path(policy.split(":", 1)[1])
+    if not path.is_file():
+        raise EvalError(f"--policy {policy}: no checkpoint at {path}")
+    return str(path)
+
+
+def pnse_path(opt: RunOptions) -> str:
+    from dpcn.checkpoints import PNSE
+
+    path = Path(opt.pnse) if opt.pnse else Path(PNSE)
+    if not path.is_file():
+        flag = "--shield-ties pnse" if opt.shield_ties == "pnse" else "--winner pnse"
+        raise EvalError(f"{flag}: no PNSE checkpoint at {path}")
+    return str(path)
+
+
+def native_weights(opt: RunOptions, required: bool = False) -> tuple[str, str | None] | None:
+    """The .safetensors files of the native planner for `opt`: beside each checkpoint,
+    same stem (`dpcn export-weights` writes them; the shipped ones ship both). None when
+    they are missing (then `auto` runs torch), an EvalError when `required`."""
+    if policy_kind(opt.policy) != "learned":
+        return None
+    files = [Path(checkpoint_path(opt.policy))]
+    if opt.winner == "pnse" or opt.shield_ties == "pnse":
+        files.append(Path(pnse_path(opt)))
+    found = [f if f.suffix == ".safetensors" else f.with_suffix(".safetensors") for f in files]
+    missing = [str(f) for f in found if not f.is_file()]
+    if missing:
+        if required:
+            raise EvalError(
+                f"--engine native: no weights at {', '.join(missing)}; write them with "
+                "`dpcn export-weights CHECKPOINT.pt CHECKPOINT.safetensors`"
+            )
+        return None
+    return str(found[0]), (str(found[1]) if len(found) > 1 else None)
+
+
+def make_native(opt: RunOptions) -> Any:
+    """A _core.NativePlanner for `opt`, or None where torch runs the policy."""
+    if opt.engine == "torch" or policy_kind(opt.policy) != "learned":
+        return None
+    spec = opt.spec()
+    weights = native_weights(opt, required=spec.needs_native)
+    if weights is None:
+        return None
+    try:
+        return _core.NativePlanner(spec, weights[0], weights[1])
+    except _core.DpcnError as e:
+        raise EvalError(str(e)) from e
+
+
+def make_winner(opt: RunOptions, env: Any, policy: Any) -> Any:
+    """The winner rule for negotiate(): a fixed rule's name, or PNSE (argmax)."""
+    if opt.winner != "pnse":
+        return opt.winner
+    from dpcn.nets.pnse import PNSEWinner, load_checkpoint
+
+    if getattr(policy, "net", None) is None:
+        raise EvalError(f"--winner pnse needs a policy with hidden states, not {opt.policy}")
+    try:
+        net, _ = load_checkpoint(pnse_path(opt), hidden_dim=policy.net.cfg.lstm)
+    except ValueError as e:
+        raise EvalError(str(e)) from e
+    return PNSEWinner(net, env, policy)
+
+
+class NativeRun:
+    """The whole timestep in Rust by a `_core.NativePlanner` (intention network and PNSE
+    included): `play` calls `env.step_native` in place of policy, intentions and
+    negotiation."""
+
+    net = None
+
+    def __init__(self, planner: Any):
+        self.planner = planner
+
+    def reset_done(self, dones: np.ndarray) -> None:
+        pass  # the planner zeroes the recurrent state of envs that start an episode
+
+
+class ShieldedPolicy:
+    """A torch policy behind a PIBT shield (``--engine torch``; the native planner runs
+    its shields itself): its p_i order each agent's PIBT candidates, and the shield's
+    collision-free joint move is what the env executes (as one-hot intentions, through
+    the same negotiation and metrics)."""
+
+    def __init__(self, inner: Any, shield: str):
+        self.inner, self.shield = inner, shield
+        self.net = getattr(inner, "net", None)
+
+    def act(self, env: Any) -> tuple[np.ndarray, Any]:
+        probs, extra = self.inner.act(env)
+        env.shield_probs(self.shield, probs)
+        return probs, extra
+
+    def reset_done(self, dones: np.ndarray) -> None:
+        self.inner.reset_done(dones)
+
+
+def make_policy(opt: RunOptions, env: Any) -> Any:
+    """The policy `opt.policy` names, over all agents of `env`."""
+    return POLICIES[policy_kind(opt.policy)][1](opt, env)
+
+
+def make_planner(opt: RunOptions, env: Any) -> tuple[Any, Any]:
+    """(policy, winner) for `play`: the native planner where `opt.engine` allows it,
+    else the policy `opt.policy` names and the winner rule."""
+    native = make_native(opt)
+    if native is not None:
+        return NativeRun(native), opt.winner
+    policy = make_policy(opt, env)
+    winner = make_winner(opt, env, policy)
+    if opt.shield != "none":
+        policy = ShieldedPolicy(policy, opt.shield)
+    return policy, winner
