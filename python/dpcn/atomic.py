@@ -62,3 +62,69 @@ def check_writable(path) -> None:
         raise OSError(e.errno, f"cannot write here ({e.strerror})", str(path)) from e
     os.close(fd)
     os.unlink(tmp)
+
+
+class FileLockedError(OSError):
+    """Another live process holds the lock of a result file."""
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    except (OverflowError, ValueError):
+        return False
+    return True
+
+
+@contextlib.contextmanager
+def file_lock(path) -> Iterator[Path]:
+    """Hold ``PATH.lock`` while a run writes ``path``, so that a second run aimed at the
+    same file is refused instead of silently overwriting the first one's results.
+
+    The lock file holds the owner's pid and host. It is stale, and taken over, when
+    that pid no longer runs on this host (a run killed with SIGKILL or a crash leaves
+    it behind); a lock of another host is never taken over, since its pid cannot be
+    checked from here. Raises FileLockedError naming the owner."""
+    import json
+    import socket
+    import time
+
+    path = Path(path)
+    lock = path.with_name(path.name + ".lock")
+    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                owner = json.loads(lock.read_text(encoding="utf-8"))
+                pid, host = int(owner["pid"]), str(owner["host"])
+            except (OSError, ValueError, KeyError, TypeError):
+                # Unreadable: a writer killed between create and write, or not ours.
+                pid, host = -1, me["host"]
+            if host != me["host"] or _pid_alive(pid):
+                where = f"pid {pid}" + ("" if host == me["host"] else f" on {host}")
+                raise FileLockedError(
+                    f"{path} is being written by another dpcn run ({where}); wait for it "
+                    f"to finish or use another file (if that run is gone, delete {lock})"
+                ) from None
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(lock)  # stale: its owner is gone
+            continue
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(me, fh)
+        break
+    else:
+        raise FileLockedError(f"{path}: could not take {lock} (another run took it first)")
+    try:
+        yield lock
+    finally:
+        # Only our own lock: never one a later run took over.
+        with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
+            if json.loads(lock.read_text(encoding="utf-8"))["pid"] == me["pid"]:
+                os.unlink(lock)

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import traceback
 
 COMMANDS = [
     "dpcn.commands.rollout",  # dpcn rollout: headless runs of the env from Python
@@ -38,11 +40,72 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Exceptions that mean bad input (a file, a flag's value, the disk) rather than a bug:
+#: each becomes `dpcn CMD: error: MESSAGE` and exit code 2. ValueError covers the
+#: checkpoint, trainer-argument and JSON decoding errors and UnicodeDecodeError;
+#: OverflowError an integer the core cannot hold; RecursionError a JSON file nested
+#: past what the parser can follow; MemoryError an input that asks for more memory
+#: than there is.
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    OSError,
+    ValueError,
+    OverflowError,
+    RecursionError,
+    MemoryError,
+)
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    from dpcn import DpcnError
+    from dpcn.eval import EvalError
+
+    return (DpcnError, EvalError, *USER_ERRORS)
+
+
+def error_message(e: BaseException) -> str:
+    """The one line a user sees for `e`: its message, with what kind of problem it is
+    where the message alone would not say (an OS error's strerror already does)."""
+    text = " ".join(str(e).split()) or type(e).__name__
+    if isinstance(e, UnicodeDecodeError):
+        return f"not UTF-8 text ({e.reason} at byte {e.start})"
+    if isinstance(e, OverflowError):
+        return f"a value out of range: {text}"
+    if isinstance(e, RecursionError):
+        return "input nested too deeply to read"
+    if isinstance(e, MemoryError):
+        return "not enough memory for this input" + (f" ({text})" if str(e) else "")
+    return text
+
+
+def run_command(command: str, func, *args) -> int:
+    """Run one command's function with the CLI's error mapping: bad input (see
+    `USER_ERRORS`) becomes `dpcn COMMAND: error: ...` on stderr and exit code 2; Ctrl-C
+    exit code 130; anything else is a bug, reported in one line as an internal error
+    (exit code 3) with its traceback when DPCN_TRACEBACK=1."""
+    try:
+        return int(func(*args) or 0)
+    except KeyboardInterrupt:
+        print(f"dpcn {command}: interrupted", file=sys.stderr)
+        return 130
+    except _user_errors() as e:
+        print(f"dpcn {command}: error: {error_message(e)}", file=sys.stderr)
+        return 2
+    except Exception as e:
+        if os.environ.get("DPCN_TRACEBACK") == "1":
+            traceback.print_exc()
+        print(
+            f"dpcn {command}: error: internal error ({type(e).__name__}: "
+            f"{error_message(e)}); this is a bug, please report it (DPCN_TRACEBACK=1 "
+            "prints the traceback)",
+            file=sys.stderr,
+        )
+        return 3
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run one command. The one error handler of the CLI: a user-facing error (bad input
-    reported by the core, an evaluation error, a file that cannot be read or written)
-    becomes one line on stderr and exit code 2; anything else is a bug and keeps its
-    traceback."""
+    """Run one command. The one error handler of the CLI (`run_command`): a user-facing
+    error (bad input reported by the core, an evaluation error, a file that cannot be
+    read or written, a value out of range) becomes one line on stderr and exit code 2."""
     parser = build_parser()
     # `dpcn train STAGE` takes its flags from a dataclass (tyro): argparse leaves them
     # unparsed for it; every other command refuses what it does not know, as parse_args.
@@ -50,16 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     if rest and not getattr(args, "takes_flags", False):
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
     args.flags = rest
-    from dpcn import DpcnError
-    from dpcn.eval import EvalError
-    from dpcn.nets import CheckpointError
-    from dpcn.train.config import ArgsError
-
-    try:
-        return int(args.func(args) or 0)
-    except (DpcnError, CheckpointError, EvalError, ArgsError, OSError) as e:
-        print(f"dpcn {args.command}: error: {e}", file=sys.stderr)
-        return 2
+    return run_command(args.command, args.func, args)
 
 
 if __name__ == "__main__":

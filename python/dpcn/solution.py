@@ -57,11 +57,28 @@ HEADER_KEYS = (
     "comp_time",
     "seed",
 )
-_PAIR = re.compile(r"\(\s*(-?\d+)\s*,\s*(-?\d+)\s*\)")
+# The grammar of one timestep's line, ASCII only (`re.ASCII`: `\d` would also take
+# digits such as "\u0663", which int() reads but no solver writes): `t:` then pairs
+# `(x,y)` separated by commas, with an optional trailing comma and spaces anywhere.
+_NUM = r"\s*(-?[0-9]+)\s*"
+_PAIR = re.compile(rf"\({_NUM},{_NUM}\)", re.ASCII)
+_PAIR_NC = r"\(\s*-?[0-9]+\s*,\s*-?[0-9]+\s*\)"
+_PAIRS = re.compile(rf"\s*(?:{_PAIR_NC}\s*,\s*)*(?:{_PAIR_NC}\s*,?\s*)?", re.ASCII)
+_PAIR_SPACED = re.compile(rf"\s*{_PAIR_NC}\s*", re.ASCII)
+_STEP = re.compile(r"([0-9]{1,12})\s*:(.*)", re.ASCII | re.DOTALL)
+_INT = re.compile(r"-?[0-9]{1,30}", re.ASCII)
+_FLOAT = re.compile(r"-?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]{1,4})?", re.ASCII)
+#: Coordinates must fit int32 (the plan's dtype) even when no map bounds them.
+COORD_LIMIT = 2**31 - 1
 
 
 class SolutionFormatError(DpcnError, ValueError):
     """A malformed solution file; the message names file:line."""
+
+
+class OffMapError(SolutionFormatError):
+    """A well-formed solution file with a position off the map: an invalid plan rather
+    than an unreadable file (the message names file:line, the agent and the timestep)."""
 
 
 @dataclass
@@ -120,10 +137,52 @@ def lower_bounds(instance: Any) -> tuple[int, int]:
     return int(d.max(initial=0)), int(d.sum())
 
 
-def _pairs(text: str) -> np.ndarray:
-    """`(x,y),(x,y),...` -> int32 [N, 2] of (row, col)."""
-    xy = np.array(_PAIR.findall(text), dtype=np.int64).reshape(-1, 2)
+def _pairs(text: str, where: str, t: int, bounds: tuple[int, int]) -> np.ndarray:
+    """`(x,y),(x,y),...` -> int32 [N, 2] of (row, col), each x < bounds[1] (the width)
+    and y < bounds[0] (the height), both >= 0; anything else raises naming `where`
+    (file:line), the agent and timestep `t`."""
+    if _PAIRS.fullmatch(text) is None:
+        raise SolutionFormatError(
+            f"{where}: timestep {t}: expected '(x,y),(x,y),...', got {_junk(text)!r}"
+        )
+    found = _PAIR.findall(text)
+    for i, (x, y) in enumerate(found):
+        # Longer than any int32 (and than int()'s digit limit): out of range, unparsed.
+        if len(x.lstrip("-")) > 10 or len(y.lstrip("-")) > 10:
+            _off_map(where, t, i, x, y, bounds)
+    xy = np.array(found, dtype=np.int64).reshape(-1, 2)
+    bad = (xy < 0).any(axis=1) | (xy[:, 0] >= bounds[1]) | (xy[:, 1] >= bounds[0])
+    if bad.any():
+        i = int(np.argmax(bad))
+        _off_map(where, t, i, found[i][0], found[i][1], bounds)
     return xy[:, ::-1].astype(np.int32)
+
+
+def _off_map(where: str, t: int, agent: int, x: str, y: str, bounds: tuple[int, int]) -> None:
+    shown = f"({x[:20]},{y[:20]})"
+    if bounds == (COORD_LIMIT, COORD_LIMIT):
+        raise SolutionFormatError(
+            f"{where}: agent {agent} at timestep {t}: {shown} is out of range (x and y "
+            f"must be in 0..{COORD_LIMIT - 1})"
+        )
+    raise OffMapError(
+        f"{where}: agent {agent} is off the map at timestep {t}: (x,y) = {shown}, the map "
+        f"is {bounds[1]} wide (x < {bounds[1]}) and {bounds[0]} high (y < {bounds[0]})"
+    )
+
+
+def _junk(text: str) -> str:
+    """The part of a timestep's line from where its grammar breaks, for the message."""
+    pos = 0
+    while True:
+        m = _PAIR_SPACED.match(text, pos)
+        if m is None:
+            return text[pos : pos + 40]
+        pos = m.end()
+        if pos < len(text) and text[pos] == ",":
+            pos += 1
+            continue
+        return text[pos : pos + 40]
 
 
 def _fmt_pairs(rc: np.ndarray) -> str:
@@ -178,38 +237,58 @@ def write_solution(
     Path(path).write_text("\n".join(lines) + "\n")
 
 
-def read_solution(path: str | Path) -> Solution:
+def read_solution(path: str | Path, map_shape: tuple[int, int] | None = None) -> Solution:
     """Read a LaCAM3-format result file (ours or LaCAM3's).
 
+    `map_shape` (height, width) bounds the coordinates: a position off the map raises
+    `OffMapError` naming the line, the agent and the timestep. Without it they must fit
+    int32.
+
     Raises:
-        SolutionFormatError: no `solution=` line, a timestep out of order, or timesteps
-            with different agent counts (the message names file:line).
+        SolutionFormatError: text that is not UTF-8, no `solution=` line, a timestep out
+            of order, a line that is not `t:(x,y),...` (junk between pairs included), a
+            coordinate out of range, or timesteps with different agent counts (the
+            message names file:line).
         FileNotFoundError, OSError: the file cannot be read.
     """
+    bounds = (COORD_LIMIT, COORD_LIMIT) if map_shape is None else tuple(map(int, map_shape))
     header: dict[str, Any] = {}
     configs: list[np.ndarray] = []
     in_solution = False
-    with open(path) as f:
-        for no, raw in enumerate(f, start=1):
+    with open(path, "rb") as f:
+        for no, raw_bytes in enumerate(f, start=1):
+            where = f"{path}:{no}"
+            try:
+                raw = raw_bytes.decode("utf-8")
+            except UnicodeDecodeError as e:
+                raise SolutionFormatError(
+                    f"{where}: not UTF-8 text (byte 0x{raw_bytes[e.start]:02x} at column "
+                    f"{e.start + 1}): not a LaCAM3 result file"
+                ) from None
+            if no == 1:
+                raw = raw.removeprefix("\ufeff")  # a byte-order mark from some editors
             line = raw.strip()
             if not line:
                 continue
-            where = f"{path}:{no}"
             if not in_solution:
                 if line.startswith("solution="):
+                    if line != "solution=":
+                        raise SolutionFormatError(
+                            f"{where}: expected 'solution=' alone, got {line[:60]!r}"
+                        )
                     in_solution = True
                     continue
                 key, eq, value = line.partition("=")
                 if eq:
                     header[key.strip()] = _value(value.strip())
                 continue  # free text lines (LaCAM3's planner message) are kept out
-            t_text, colon, rest = line.partition(":")
-            if not colon or not t_text.strip().isdigit():
+            step = _STEP.fullmatch(line)
+            if step is None:
                 raise SolutionFormatError(f"{where}: expected 't:(x,y),...', got {line[:60]!r}")
-            t = int(t_text)
+            t = int(step.group(1))
             if t != len(configs):
                 raise SolutionFormatError(f"{where}: timestep {t}, expected {len(configs)}")
-            config = _pairs(rest)
+            config = _pairs(step.group(2), where, t, bounds)
             if configs and len(config) != len(configs[0]):
                 raise SolutionFormatError(
                     f"{where}: timestep {t} has {len(config)} agents, timestep 0 has "
@@ -223,24 +302,27 @@ def read_solution(path: str | Path) -> Solution:
             f"{path}: header says agents={header['agents']} but timestep 0 has "
             f"{len(configs[0])} positions"
         )
-    n = len(configs[0]) if configs else int(header.get("agents", 0) or 0)
+    agents = header.get("agents", 0)
+    n = len(configs[0]) if configs else (agents if isinstance(agents, int) else 0)
+    if not configs and not 0 <= n <= COORD_LIMIT:
+        raise SolutionFormatError(f"{path}: agents={n} is out of range")
     paths = np.stack(configs) if configs else np.zeros((0, n, 2), np.int32)
     return Solution(paths=paths, header=header)
 
 
 def _value(text: str) -> Any:
-    try:
+    """A header value: an int or a float where it reads as one (ASCII digits only),
+    else the string."""
+    if _INT.fullmatch(text):
         return int(text)
-    except ValueError:
-        pass
-    try:
+    if _FLOAT.fullmatch(text):
         return float(text)
-    except ValueError:
-        return text
+    return text
 
 
 __all__ = [
     "HEADER_KEYS",
+    "OffMapError",
     "Solution",
     "SolutionFormatError",
     "costs",

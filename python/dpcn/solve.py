@@ -25,6 +25,7 @@ from dpcn.eval import EvalError
 from dpcn.eval.runner import (
     RunOptions,
     check_options,
+    engine_used,
     make_env,
     make_planner,
     play,
@@ -78,6 +79,10 @@ class SolveResult:
     winner: str
     record: dict[str, Any]
     """the core's episode record (collisions, conflict sets, rounds, fallbacks, ...)"""
+    engine_used: str | None = None
+    """native or torch (None: a built-in policy, no network)"""
+    weights: dict[str, Any] | None = None
+    """the SHA-256 of each network file behind the plan, by role (see `engine_used`)"""
 
     @property
     def el_over_lb(self) -> float | None:
@@ -135,6 +140,7 @@ def solve(
         lacam_refine=lacam_refine,
     )
     check_options(opt)
+    engine = engine_used(opt)
     t = max_steps if max_steps is not None else default_max_steps(instance.height, instance.width)
     if t < 1:
         raise EvalError(f"max_steps must be at least 1, got {t}")
@@ -161,6 +167,7 @@ def solve(
         policy=policy,
         winner=winner,
         record=dict(rec),
+        **engine,
     )
 
 

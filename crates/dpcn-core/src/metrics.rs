@@ -263,7 +263,13 @@ pub fn validate_solution(
             )));
         }
     }
-    let mut seen = vec![u32::MAX; grid.cells()];
+    // The last timestep at which each cell was taken, and by whom: the whole timestep,
+    // so plans of any length are checked exactly (a timestep kept modulo some period
+    // would see an agent that left a cell one period earlier as still there).
+    let mut seen: Vec<(usize, u32)> = vec![(usize::MAX, 0); grid.cells()];
+    // Who stood on each cell at t-1; reset cell by cell, so one timestep costs O(N),
+    // not O(cells).
+    let mut at_prev = vec![u32::MAX; grid.cells()];
     for (t, config) in paths.iter().enumerate() {
         if config.len() != n {
             return Err(Error::Infeasible(format!(
@@ -277,15 +283,13 @@ pub fn validate_solution(
                     "agent {i} is on an obstacle or off the map at timestep {t}"
                 )));
             }
-            let key = seen[c as usize];
-            if key != u32::MAX && (key >> 20) as usize == t % 4096 && (key & 0xFFFFF) as usize != i
-            {
+            let (when, who) = seen[c as usize];
+            if when == t && who as usize != i {
                 return Err(Error::Infeasible(format!(
-                    "vertex collision of agents {} and {i} at timestep {t}",
-                    key & 0xFFFFF
+                    "vertex collision of agents {who} and {i} at timestep {t}"
                 )));
             }
-            seen[c as usize] = (((t % 4096) as u32) << 20) | i as u32;
+            seen[c as usize] = (t, i as u32);
         }
         if t == 0 {
             continue;
@@ -302,7 +306,6 @@ pub fn validate_solution(
             }
         }
         // A swap is a pair (i, j) with prev[i] == config[j] and prev[j] == config[i].
-        let mut at_prev = vec![u32::MAX; grid.cells()];
         for (i, &c) in prev.iter().enumerate() {
             at_prev[c as usize] = i as u32;
         }
@@ -316,6 +319,9 @@ pub fn validate_solution(
                     "swap collision of agents {i} and {j} at timestep {t}"
                 )));
             }
+        }
+        for &c in prev {
+            at_prev[c as usize] = u32::MAX;
         }
     }
     if let Some(goals) = goals {
@@ -463,6 +469,59 @@ mod tests {
             msg.contains("agent 1") && msg.contains("timestep 0"),
             "{msg}"
         );
+    }
+
+    /// A 1x4 corridor: agent 0 leaves cell 1 for cell 0 at timestep 1 and stays; agent 1
+    /// waits on cell 3 and enters cell 1 at timestep `enter`, `enter` steps after agent 0
+    /// last stood there; with `collide`, one more timestep moves agent 1 onto agent 0.
+    fn late_entry(g: &Grid, enter: usize, collide: bool) -> Vec<Vec<Cell>> {
+        let mut plan = vec![vec![g.cell(0, 1), g.cell(0, 3)]];
+        for t in 1..=enter {
+            let b = if t == enter {
+                1
+            } else if t + 1 == enter {
+                2
+            } else {
+                3
+            };
+            plan.push(vec![g.cell(0, 0), g.cell(0, b)]);
+        }
+        if collide {
+            plan.push(vec![g.cell(0, 0), g.cell(0, 0)]);
+        }
+        plan
+    }
+
+    #[test]
+    fn checker_is_exact_for_any_plan_length() {
+        // A timestep kept modulo 4096 read agent 1 entering at 4096 as a vertex collision
+        // with agent 0, which left that cell at timestep 0.
+        let g = Grid::from_ascii("....\n").unwrap();
+        let starts = [g.cell(0, 1), g.cell(0, 3)];
+        let goals = [g.cell(0, 0), g.cell(0, 1)];
+        for enter in [4095, 4096, 4097, 8192, 100_000] {
+            let plan = late_entry(&g, enter, false);
+            assert_eq!(plan.len(), enter + 1);
+            validate_solution(&g, &starts, Some(&goals), &plan)
+                .unwrap_or_else(|e| panic!("plan of {enter} timesteps: {e}"));
+            // A real collision at the last timestep is still found, with its timestep.
+            let bad = late_entry(&g, enter, true);
+            let msg = validate_solution(&g, &starts, None, &bad)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                msg.contains("vertex collision of agents 0 and 1")
+                    && msg.contains(&format!("timestep {}", enter + 1)),
+                "{enter}: {msg}"
+            );
+        }
+        // A swap after 100,000 timesteps too.
+        let mut swap = late_entry(&g, 100_000, false);
+        swap.push(vec![g.cell(0, 1), g.cell(0, 0)]);
+        let msg = validate_solution(&g, &starts, None, &swap)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("swap collision") && msg.contains("timestep 100001"), "{msg}");
     }
 
     #[test]

@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from dpcn import argtypes
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser("bench", help="benchmarks (dpcn bench env)")
@@ -23,17 +25,20 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         ),
     )
     e.add_argument(
-        "--envs", type=int, default=16, help="envs of the batched dpcn world (default 16)"
+        "--envs",
+        type=argtypes.positive,
+        default=16,
+        help="envs of the batched dpcn world (default 16)",
     )
-    e.add_argument("--threads", type=int, default=0, help="core threads (default: all)")
-    e.add_argument("--seed", type=int, default=42)
+    e.add_argument("--threads", type=argtypes.count, default=0, help="core threads (default: all)")
+    e.add_argument("--seed", type=argtypes.seed, default=42)
     e.add_argument(
         "--agent-steps",
-        type=int,
+        type=argtypes.int_in(1, argtypes.SEED_MAX),
         default=2_000_000,
         help="dpcn agent-steps per repeat (default 2e6)",
     )
-    e.add_argument("--repeats", type=int, default=3, help="repeats per side (median)")
+    e.add_argument("--repeats", type=argtypes.positive, default=3, help="repeats per side (median)")
     e.add_argument("--no-pogema", action="store_true", help="skip POGEMA")
     e.add_argument(
         "--pogema-python",

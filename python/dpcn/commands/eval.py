@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import time
 from typing import Any
 
-from dpcn import _core
+from dpcn import _core, argtypes
 from dpcn.eval import EvalError
 from dpcn.eval.suites import SUITES
 
@@ -56,11 +57,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--instances",
-        type=int,
+        type=argtypes.positive,
         metavar="N",
         help="run the first N instances of each setting (benchmark: at most 25)",
     )
-    p.add_argument("--seed", type=int, default=0, help="suite seed (default: 0)")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="suite seed (default: 0)")
     p.add_argument(
         "--policy",
         default=None,
@@ -73,7 +74,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--lacam-seconds",
-        type=float,
+        type=argtypes.seconds,
         default=10.0,
         metavar="S",
         help="--policy lacam and --shield lacam: time budget of one LaCAM search in seconds "
@@ -105,13 +106,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--threads",
-        type=int,
+        type=argtypes.count,
         default=0,
         help="worker threads of the core (default 0: one per core)",
     )
     p.add_argument(
         "--envs",
-        type=int,
+        type=argtypes.positive,
         default=16,
         help="envs run in lockstep per setting (default 16, capped at the "
         "instance count); ET is amortized over them (see docs/eval.md)",
@@ -137,7 +138,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     g.add_argument("--agents", metavar="A,B,...", help="comma list of agent counts")
     g.add_argument(
         "--max-steps",
-        type=int,
+        type=argtypes.positive,
         metavar="T",
         help="step limit T. With --suite: every setting keeps its instances and takes this T "
         "instead of the paper's (256; 512 at 100x100; 1024 on ht_chantry and warehouse), to "
@@ -174,10 +175,10 @@ def run(args: argparse.Namespace) -> int:
         TimeElapsedColumn,
     )
 
-    from dpcn.atomic import check_writable
+    from dpcn.atomic import check_writable, file_lock
     from dpcn.eval.report import benchmark_table, results_table
     from dpcn.eval.results import make_result, run_command, versions, write_csv, write_json
-    from dpcn.eval.runner import RunOptions, check_options, run_setting
+    from dpcn.eval.runner import RunOptions, check_options, engine_used, run_setting
     from dpcn.eval.suites import (
         Suite,
         files_settings,
@@ -191,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
     if not console.is_terminal:
         console = Console(width=200)  # logs and pipes: keep the wide table on one line
     args.policy, args.winner = default_planner(args.policy, args.winner)
+    locks = contextlib.ExitStack()
     try:
         if args.map or args.scen or args.agents:
             if not (args.map and args.scen and args.agents):
@@ -215,6 +217,7 @@ def run(args: argparse.Namespace) -> int:
             lacam_refine=args.lacam_refine,
         )
         check_options(opt)
+        used = engine_used(opt)
         if args.suite == "files":
             suite = Suite("files", f"{args.map} with {args.scen}", tuple(custom))
         else:
@@ -232,6 +235,8 @@ def run(args: argparse.Namespace) -> int:
             "winner": args.winner,
             "pnse": args.pnse,
             "engine": args.engine,
+            "engine_used": used["engine_used"],
+            "weights": used["weights"],
             "shield": args.shield,
             "shield_ties": args.shield_ties,
             "lacam_seconds": args.lacam_seconds,
@@ -254,6 +259,8 @@ def run(args: argparse.Namespace) -> int:
         outputs = [p for p in (args.json, args.csv) if p]
         for path in outputs:
             check_writable(path)
+            # One run per result file: a second one would overwrite this one's settings.
+            locks.enter_context(file_lock(path))
         records, wall_before = [], 0.0
         if args.resume:
             records, wall_before = resume_records(args.json, config, settings)
@@ -304,6 +311,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             console.print("interrupted")
         return 130
+    finally:
+        locks.close()
     console.print(results_table(result))
     bt = benchmark_table(result)
     if bt is not None:
@@ -366,9 +375,27 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
                 f"--resume: {path} was made with {key}={was!r}, "
                 f"this run has {key}={config.get(key)!r}; use the same options"
             )
+    old_weights, weights = old["config"].get("weights"), config.get("weights")
+    if old_weights is not None and old_weights != weights:
+        raise EvalError(
+            f"--resume: {path} was made with other network weights ({_hashes(old_weights)}), "
+            f"this run has {_hashes(weights)}; use the same checkpoints"
+        )
     names = {s.name: (s.instances, s.max_steps) for s in settings}
-    kept = []
+    kept, seen = [], set()
     for rec in old["settings"]:
+        if rec["setting"] in seen:
+            raise EvalError(
+                f"--resume: {path} holds setting {rec['setting']!r} twice; a partial file "
+                "holds each finished setting once (was it edited?)"
+            )
+        seen.add(rec["setting"])
+        rows = len(rec.get("per_instance", []))
+        if rows != rec.get("instances"):
+            raise EvalError(
+                f"--resume: {path}: setting {rec['setting']!r} has {rows} per_instance "
+                f"records but says instances={rec.get('instances')}"
+            )
         n = names.get(rec["setting"])
         if n is None or (rec.get("instances"), rec.get("max_steps")) != n:
             raise EvalError(
@@ -378,6 +405,15 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
             )
         kept.append(rec)
     return kept, float(old["config"].get("total_wall_s") or 0.0)
+
+
+def _hashes(weights: Any) -> str:
+    if not isinstance(weights, dict):
+        return "no networks"
+    return ", ".join(
+        f"{role} sha256 {str(w.get('sha256'))[:12]}..." if isinstance(w, dict) else role
+        for role, w in weights.items()
+    )
 
 
 def progress_line(k: int, n: int, rec: dict[str, Any]) -> str:

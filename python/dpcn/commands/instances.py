@@ -13,6 +13,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+from dpcn import argtypes
 from dpcn._core import Source
 
 
@@ -37,9 +38,9 @@ def add_parser(subparsers: Any) -> None:
         help="random:HxW:DENSITY, random-independent:HxW:DENSITY, training, or FILE.map "
         "(random agents on that map)",
     )
-    e.add_argument("--agents", type=int, default=8, help="agents per instance")
-    e.add_argument("--count", type=int, default=10, help="number of instances K")
-    e.add_argument("--seed", type=int, default=0, help="seed")
+    e.add_argument("--agents", type=argtypes.positive, default=8, help="agents per instance")
+    e.add_argument("--count", type=argtypes.positive, default=10, help="number of instances K")
+    e.add_argument("--seed", type=argtypes.seed, default=0, help="seed")
     e.add_argument("--out", required=True, help="output directory (created if missing)")
     from dpcn.eval.export import add_suite_arguments
 

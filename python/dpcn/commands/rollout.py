@@ -25,6 +25,7 @@ import sys
 import time
 from typing import Any
 
+from dpcn import argtypes
 from dpcn._core import (
     FIXED_WINNER_RULES,
     MODE_HELP,
@@ -56,19 +57,24 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--scen", default=None, help="FILE.scen with starts and goals (needs --map FILE.map)"
     )
-    p.add_argument("--agents", type=int, default=8, help="agents per env")
-    p.add_argument("--envs", type=int, default=16, help="envs in the batch")
+    p.add_argument("--agents", type=argtypes.positive, default=8, help="agents per env")
+    p.add_argument("--envs", type=argtypes.positive, default=16, help="envs in the batch")
     p.add_argument(
-        "--episodes", type=int, default=None, help="episodes over all envs [default: 2 x envs]"
+        "--episodes",
+        type=argtypes.int_in(1, argtypes.SEED_MAX),
+        default=None,
+        help="episodes over all envs [default: 2 x envs]",
     )
     p.add_argument(
         "--max-steps",
-        type=int,
+        type=argtypes.positive,
         default=None,
         help="step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]",
     )
-    p.add_argument("--fov", type=int, default=3, help="field of view, odd")
-    p.add_argument("--threads", type=int, default=0, help="worker threads, 0 = one per core")
+    p.add_argument("--fov", type=argtypes.positive, default=3, help="field of view, odd")
+    p.add_argument(
+        "--threads", type=argtypes.count, default=0, help="worker threads, 0 = one per core"
+    )
     p.add_argument(
         "--policy",
         default="greedy",
@@ -85,7 +91,12 @@ def add_parser(subparsers: Any) -> None:
         "`dpcn eval`/`dpcn solve --shield lacam` or `dpcn-rollout --policy checkpoint:FILE "
         "--shield lacam`",
     )
-    p.add_argument("--eps", type=float, default=0.05, help="greedy's share of random actions")
+    p.add_argument(
+        "--eps",
+        type=argtypes.finite_float(0.0),
+        default=0.05,
+        help="greedy's share of random actions",
+    )
     p.add_argument(
         "--winner",
         default="max-id",
@@ -99,9 +110,12 @@ def add_parser(subparsers: Any) -> None:
         help="; ".join(f"{k}: {v}" for k, v in MODE_HELP.items()),
     )
     p.add_argument(
-        "--max-rounds", type=int, default=16, help="negotiation rounds per timestep before fallback"
+        "--max-rounds",
+        type=argtypes.positive,
+        default=16,
+        help="negotiation rounds per timestep before fallback",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="seed")
     p.add_argument("--no-observe", action="store_true", help="skip building observations")
     p.add_argument(
         "--argmax", action="store_true", help="take argmax intentions instead of sampling"
@@ -115,7 +129,7 @@ def add_parser(subparsers: Any) -> None:
     )
     p.add_argument(
         "--steps-per-call",
-        type=_positive,
+        type=argtypes.positive,
         default=1024,
         metavar="K",
         help="with --fused: timesteps per env per core call (each call ends when every env "
@@ -123,13 +137,6 @@ def add_parser(subparsers: Any) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one final line of JSON")
     p.set_defaults(func=run)
-
-
-def _positive(text: str) -> int:
-    k = int(text)
-    if k < 1:
-        raise argparse.ArgumentTypeError(f"{k}: must be at least 1")
-    return k
 
 
 def _num(x: float) -> float | None:

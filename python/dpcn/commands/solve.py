@@ -8,6 +8,7 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
+from dpcn import argtypes
 from dpcn.eval import EvalError
 
 EXAMPLE = """\
@@ -39,7 +40,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--map", required=True, metavar="FILE.map", help="MovingAI .map file")
     p.add_argument("--scen", required=True, metavar="FILE.scen", help="MovingAI .scen file")
     p.add_argument(
-        "--agents", required=True, type=int, metavar="N", help="use the first N scen rows"
+        "--agents",
+        required=True,
+        type=argtypes.positive,
+        metavar="N",
+        help="use the first N scen rows",
     )
     p.add_argument(
         "--planner",
@@ -63,7 +68,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_engine_arguments(p)
     p.add_argument(
         "--lacam-seconds",
-        type=float,
+        type=argtypes.seconds,
         default=10.0,
         metavar="S",
         help="--planner lacam and --shield lacam: time budget of one LaCAM search in seconds "
@@ -78,12 +83,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--max-steps",
-        type=int,
+        type=argtypes.positive,
         default=None,
         metavar="T",
         help="step limit (default: 256 below 100 a side, 512 from 100, 1024 above 150)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the sampling (default 0)")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the sampling (default 0)")
     p.add_argument(
         "--mode",
         default="test",
@@ -92,7 +97,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--argmax", action="store_true", help="argmax intentions instead of sampling")
     p.add_argument(
-        "--threads", type=int, default=1, help="core worker threads (default 1: one instance)"
+        "--threads",
+        type=argtypes.count,
+        default=1,
+        help="core worker threads (default 1: one instance)",
     )
     p.add_argument("--out", metavar="SOLUTION", help="write the plan (LaCAM3 result format)")
     p.add_argument("--json", metavar="FILE", help="write the metrics as one JSON object")
@@ -104,7 +112,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--trails", action="store_true", help="draw the agents' routes in the animation")
     p.add_argument(
-        "--step-s", type=float, default=0.25, help="animation seconds per timestep (default 0.25)"
+        "--step-s",
+        type=argtypes.finite_float(0.0, strict=True),
+        default=0.25,
+        help="animation seconds per timestep (default 0.25)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -129,6 +140,9 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "agents": args.agents,
         "policy": res.policy,
         "winner": res.winner,
+        "engine": args.engine,
+        "engine_used": res.engine_used,
+        "weights": res.weights,
         "seed": args.seed,
         "max_steps": args.max_steps,
         "mode": args.mode,

@@ -7,6 +7,8 @@ import argparse
 import os
 from typing import Any
 
+from dpcn import argtypes
+
 #: The stage commands' descriptions: their flags are their dataclass's fields (tyro).
 INTENTION = (
     "Stage 1: train the intention network with PPO, a share of the iterations imitating "
@@ -55,12 +57,14 @@ def add_parser(subparsers: Any) -> None:
         default="8a_40x40_d30,32a_40x40_d30",
         help="ablation settings to evaluate on (comma list)",
     )
-    pc.add_argument("--instances", type=int, default=40, help="instances per setting")
+    pc.add_argument("--instances", type=argtypes.positive, default=40, help="instances per setting")
     pc.add_argument("--json", default=None, help="also write the points as JSON")
-    pc.add_argument("--every", type=int, default=1, help="evaluate every K-th checkpoint")
+    pc.add_argument(
+        "--every", type=argtypes.positive, default=1, help="evaluate every K-th checkpoint"
+    )
     pc.add_argument(
         "--seed",
-        type=int,
+        type=argtypes.seed,
         default=1,
         help="suite seed of the instances (default 1: not the seed 0 of reports)",
     )

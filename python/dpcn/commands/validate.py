@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from dpcn import argtypes
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -24,7 +26,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--scen", required=True, metavar="FILE.scen", help="MovingAI .scen file")
     p.add_argument(
         "--agents",
-        type=int,
+        type=argtypes.positive,
         default=None,
         metavar="N",
         help="the first N scen rows (default: the file's agents= header)",
@@ -41,13 +43,19 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from dpcn import _core
-    from dpcn.solution import lower_bounds, read_solution, sum_of_costs
+    from dpcn.solution import OffMapError, lower_bounds, read_solution, sum_of_costs
 
     console = Console()
-    sol = read_solution(args.solution)
+    height, width, _ = _core.read_map(args.map)
+    try:
+        sol = read_solution(args.solution, map_shape=(height, width))
+    except OffMapError as e:
+        console.print(f"[red]invalid:[/red] {e}")
+        return 1
     n = args.agents if args.agents is not None else sol.header.get("agents")
     if not isinstance(n, int) or n < 1:
-        console.print("[red]error:[/red] give --agents N (the file has no agents= header)")
+        got = "no agents= header" if n is None else f"agents={n!r} in its header"
+        console.print(f"[red]error:[/red] give --agents N ({args.solution} has {got})")
         return 2
     inst = _core.Instance.from_files(args.map, args.scen, n)
     if inst.agents != n:

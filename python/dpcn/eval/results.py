@@ -6,11 +6,14 @@ from __future__ import annotations
 import csv
 import json
 import platform
+import re
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from dpcn.atomic import atomic_open, write_text
 
@@ -97,18 +100,60 @@ def write_json(path: str | Path, result: dict[str, Any]) -> None:
     write_text(path, json.dumps(result, indent=1, allow_nan=False) + "\n")
 
 
+#: Deepest nesting of arrays and objects a JSON input may have. Our files nest 5 deep;
+#: Python's parser recurses per level and fails with a RecursionError near 1000.
+MAX_JSON_DEPTH = 64
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
+
+
+def json_depth(text: str) -> int:
+    """The deepest nesting of `[`/`{` in JSON `text` (strings skipped), in one
+    vectorized pass: cheap enough to run before every parse."""
+    bare = _JSON_STRING.sub("", text).encode("utf-8", "surrogatepass")
+    b = np.frombuffer(bare, np.uint8)
+    step = np.isin(b, OPEN).astype(np.int64) - np.isin(b, CLOSE).astype(np.int64)
+    return int(np.cumsum(step).max(initial=0))
+
+
+OPEN = np.frombuffer(b"[{", np.uint8)
+CLOSE = np.frombuffer(b"]}", np.uint8)
+
+
+def parse_json_bounded(text: str, max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """`json.loads(text)` after checking its nesting depth (a ValueError past
+    `max_depth`, never a RecursionError); NaN and Infinity, which the files never hold,
+    are refused too."""
+    depth = json_depth(text)
+    if depth > max_depth:
+        raise ValueError(f"JSON nested {depth} deep, more than the {max_depth} allowed")
+
+    def constant(name: str) -> Any:
+        raise ValueError(f"JSON holds {name}, which result files never do")
+
+    return json.loads(text, parse_constant=constant)
+
+
 def load_json(path: str | Path) -> dict[str, Any]:
-    """Read and check an eval result; a file that is not one raises EvalError."""
+    """Read and check an eval result; a file that is not one (not UTF-8, not JSON,
+    nested too deeply, off the schema) raises EvalError naming it."""
     from dpcn.eval import EvalError
 
-    with open(path) as f:
-        try:
-            result = json.load(f)
-        except json.JSONDecodeError as e:
-            raise EvalError(f"{path}: not JSON: {e}") from e
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        result = parse_json_bounded(data.decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise EvalError(f"{path}: not UTF-8 text (byte {e.start}): not an eval result") from None
+    except ValueError as e:  # json.JSONDecodeError included
+        raise EvalError(f"{path}: not JSON: {e}") from None
     errors = validate(result)
     if errors:
         raise EvalError(f"{path}: not a dpcn eval result: " + "; ".join(errors[:5]))
+    if result["schema_version"] != SCHEMA_VERSION:
+        raise EvalError(
+            f"{path}: schema_version {result['schema_version']}, but this dpcn reads "
+            f"version {SCHEMA_VERSION} only"
+        )
     return result
 
 

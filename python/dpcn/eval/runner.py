@@ -264,8 +264,10 @@ def pnse_path(opt: RunOptions) -> str:
 
 def native_weights(opt: RunOptions, required: bool = False) -> tuple[str, str | None] | None:
     """The .safetensors files of the native planner for `opt`: beside each checkpoint,
-    same stem (`dpcn export-weights` writes them; the shipped ones ship both). None when
-    they are missing (then `auto` runs torch), an EvalError when `required`."""
+    same stem (`dpcn export-weights` writes them; the shipped ones ship both), each
+    recording the SHA-256 of the .pt it came from. None when one is missing or does not
+    match its .pt (then `auto` runs torch, with a warning for a mismatch), an EvalError
+    when `required`."""
     from pathlib import Path
 
     if policy_kind(opt.policy) != "learned":
@@ -282,7 +284,58 @@ def native_weights(opt: RunOptions, required: bool = False) -> tuple[str, str | 
                 "`dpcn export-weights CHECKPOINT.pt CHECKPOINT.safetensors`"
             )
         return None
+    from dpcn.nets.export import weights_mismatch
+
+    # A .safetensors named directly is run as given; one found beside a .pt must hold
+    # that .pt's network.
+    for pt, st in zip(files, found, strict=True):
+        why = None if pt == st else weights_mismatch(pt, st)
+        if why is None:
+            continue
+        fix = f"re-export with `dpcn export-weights {pt} {st}`"
+        if required:
+            raise EvalError(f"--engine native: {why}; {fix}, or use --engine torch")
+        _warn_once(f"--engine auto runs torch: {why}; {fix} to run the native planner")
+        return None
     return str(found[0]), (str(found[1]) if len(found) > 1 else None)
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_once(message: str) -> None:
+    import warnings
+
+    if message not in _WARNED:
+        _WARNED.add(message)
+        warnings.warn(message, WeightsWarning, stacklevel=3)
+
+
+class WeightsWarning(UserWarning):
+    """The .safetensors beside a checkpoint does not match it: torch runs instead."""
+
+
+def engine_used(opt: RunOptions) -> dict[str, Any]:
+    """What runs `opt`, for the result files: `engine_used` (native, torch, or None for
+    the built-in policies, which need no network) and `weights`, the SHA-256 of each
+    network file behind the run (the checkpoints'; the native planner runs only
+    .safetensors that record them), by role (intention, pnse)."""
+
+    from dpcn.nets.export import file_sha256
+
+    if policy_kind(opt.policy) != "learned":
+        return {"engine_used": None, "weights": None}
+    native = opt.engine != "torch" and native_weights(
+        opt,
+        required=opt.engine == "native"
+        or opt.shield not in TORCH_SHIELDS
+        or opt.shield_ties == "pnse",
+    )
+    files = {"intention": checkpoint_path(opt.policy)}
+    if opt.winner == "pnse" or opt.shield_ties == "pnse":
+        files["pnse"] = pnse_path(opt)
+    weights = {role: {"file": str(f), "sha256": file_sha256(f)} for role, f in files.items()}
+    return {"engine_used": "native" if native else "torch", "weights": weights}
 
 
 def make_native(opt: RunOptions) -> Any:

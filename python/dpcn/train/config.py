@@ -10,7 +10,6 @@ the field without a docstring and keeps the base's. docs/training.md says more.
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from typing import Literal, TypeVar
 
@@ -140,11 +139,14 @@ def from_cli(cls: type[A], argv: list[str], prog: str, description: str) -> A:
     known, rest = pre.parse_known_args(argv)
     default = cls()
     if known.config:
-        with open(known.config) as fh:
-            try:
-                from_file = json.load(fh)
-            except ValueError as e:
-                raise ArgsError(f"--config {known.config}: not JSON: {e}") from e
+        from dpcn.eval.results import parse_json_bounded
+
+        with open(known.config, "rb") as fh:
+            data = fh.read()
+        try:
+            from_file = parse_json_bounded(data.decode("utf-8"))
+        except ValueError as e:  # UnicodeDecodeError and JSONDecodeError included
+            raise ArgsError(f"--config {known.config}: not JSON: {e}") from None
         if not isinstance(from_file, dict):
             raise ArgsError(f"--config {known.config}: expected a JSON object of fields")
         names = {f.name for f in dataclasses.fields(cls)}

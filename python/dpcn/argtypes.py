@@ -1,0 +1,57 @@
+"""Argument types for the CLI's numeric flags: each refuses, at parse time and naming the
+flag, a value the core could not take (a negative count, an integer past 64 bits, a NaN
+or infinite duration), so that no bad number reaches the core or ends in a traceback.
+
+argparse prints `dpcn CMD: error: argument --FLAG: MESSAGE` for them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+#: Largest seed the core takes (a u64).
+SEED_MAX = 2**64 - 1
+#: Largest count the core takes for agents, envs, steps, threads (a u32).
+COUNT_MAX = 2**32 - 1
+
+
+def int_in(lo: int, hi: int = COUNT_MAX) -> Callable[[str], int]:
+    """An integer in lo..hi (inclusive)."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text[:40]!r}") from None
+        if not lo <= v <= hi:
+            shown = text if len(text) <= 40 else text[:37] + "..."
+            raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, got {shown}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def finite_float(lo: float = 0.0, strict: bool = False) -> Callable[[str], float]:
+    """A finite number >= lo (> lo with `strict`)."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text[:40]!r}") from None
+        if not math.isfinite(v) or v < lo or (strict and v == lo):
+            op = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"expected a finite number {op} {lo:g}, got {text}")
+        return v
+
+    parse.__name__ = "number"
+    return parse
+
+
+seed = int_in(0, SEED_MAX)
+count = int_in(0)
+positive = int_in(1)
+seconds = finite_float(0.0)
