@@ -214,7 +214,7 @@ def test_jump_obstacle_vertex_goal_start_rejected(tmp_path, capsys):
         m,
         s,
         off_map,
-        r"agent 0 is on an obstacle or off the map at timestep 1",
+        r"bad\.txt:17: agent 0 is off the map at timestep 1: \(x,y\) = \(0,-1\)",
     )
 
 

@@ -11,6 +11,8 @@ import importlib
 import os
 import sys
 import traceback
+import warnings
+from typing import Any
 
 COMMANDS = [
     "dpcn.commands.rollout",  # dpcn rollout: headless runs of the env from Python
@@ -81,9 +83,16 @@ def run_command(command: str, func, *args) -> int:
     """Run one command's function with the CLI's error mapping: bad input (see
     `USER_ERRORS`) becomes `dpcn COMMAND: error: ...` on stderr and exit code 2; Ctrl-C
     exit code 130; anything else is a bug, reported in one line as an internal error
-    (exit code 3) with its traceback when DPCN_TRACEBACK=1."""
+    (exit code 3) with its traceback when DPCN_TRACEBACK=1. Warnings print as
+    `dpcn COMMAND: warning: ...`."""
+
+    def show(message: Any, category: Any, filename: str, lineno: int, *_: Any) -> None:
+        print(f"dpcn {command}: warning: {message}", file=sys.stderr)
+
     try:
-        return int(func(*args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = show
+            return int(func(*args) or 0)
     except KeyboardInterrupt:
         print(f"dpcn {command}: interrupted", file=sys.stderr)
         return 130

@@ -80,13 +80,20 @@ pub fn parse_map(text: &str, file: &str) -> Result<Grid> {
             ),
         ));
     };
-    let rows_held = lines.len().saturating_sub(first_row);
+    // `split('\n')` yields an empty piece after a final newline: not a line of the file.
+    let lines_held = lines.len() - usize::from(text.ends_with('\n'));
+    let rows_held = lines_held.saturating_sub(first_row);
     if height > rows_held {
         return Err(Error::parse(
             file,
             2,
             format!(
-                "too few rows: height is {height} but only {rows_held} lines follow the header"
+                "too few rows: height is {height} but only {rows_held} {} the header",
+                if rows_held == 1 {
+                    "line follows"
+                } else {
+                    "lines follow"
+                }
             ),
         ));
     }
@@ -416,6 +423,13 @@ mod tests {
         let head = |h: &str, w: &str| format!("type octile\nheight {h}\nwidth {w}\nmap\n....\n");
         assert_err(parse_map(&head("4294967295", "4"), "m"), "m:3", "too large");
         assert_err(parse_map(&head("1000000", "4"), "m"), "m:2", "too few rows");
+        // The count is of the lines the file holds: the one row, with or without its
+        // final newline.
+        for text in [head("1000000", "4"), head("9", "4").trim_end().to_string()] {
+            assert_err(parse_map(&text, "m"), "m:2", "only 1 line follows the header");
+        }
+        let two = "type octile\nheight 5\nwidth 1\nmap\n.\n.\n";
+        assert_err(parse_map(two, "m"), "m:2", "only 2 lines follow the header");
         assert_err(
             parse_map(&head("1", "1000000"), "m"),
             "m:5",

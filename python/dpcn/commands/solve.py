@@ -163,6 +163,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from dpcn import _core
+    from dpcn.atomic import check_writable
     from dpcn.env import default_max_steps
     from dpcn.eval.runner import policy_kind
     from dpcn.solution import make_header, write_solution
@@ -175,6 +176,10 @@ def run(args: argparse.Namespace) -> int:
     if args.animate and Path(args.animate).suffix.lower() not in (".svg", ".gif"):
         console.print(f"[red]error:[/red] --animate {args.animate}: expected .svg or .gif")
         return 2
+    # Before the solve, which may take minutes: a directory or a read-only place fails now.
+    for path in (args.out, args.json, args.animate):
+        if path:
+            check_writable(path)
     inst = _core.Instance.from_files(args.map, args.scen, args.agents)
     if inst.agents < args.agents:
         console.print(

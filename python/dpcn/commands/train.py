@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from typing import Any
 
 from dpcn import argtypes
@@ -81,6 +82,7 @@ def run_intention(ns: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
+    from dpcn.train.common import stop_on_sigint
     from dpcn.train.config import PPOArgs, from_cli
 
     args = from_cli(PPOArgs, ns.flags, "dpcn train intention", INTENTION)
@@ -112,18 +114,20 @@ def run_intention(ns: argparse.Namespace) -> int:
                 ),
             )
 
-        result = train(args, progress=update)
+        with stop_on_sigint():
+            result = train(args, progress=update)
     console.print(
         f"done: {result['iterations']} iterations, {result['agent_steps']} "
         f"agent-steps; checkpoint {result['checkpoint']}"
     )
-    return 0
+    return resume_hint(console, result, "intention")
 
 
 def run_pnse(ns: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from dpcn.train.common import stop_on_sigint
     from dpcn.train.config import ReinforceArgs, from_cli
 
     args = from_cli(ReinforceArgs, ns.flags, "dpcn train pnse", PNSE)
@@ -149,9 +153,34 @@ def run_pnse(ns: argparse.Namespace) -> int:
                 ),
             )
 
-        result = train(args, progress=update)
+        with stop_on_sigint():
+            result = train(args, progress=update)
     console.print(f"done: {result['updates']} updates; checkpoint {result['checkpoint']}")
-    return 0
+    return resume_hint(console, result, "pnse")
+
+
+def resume_hint(console: Any, result: dict, stage: str) -> int:
+    """After a Ctrl-C that the trainer honoured: how to go on. Exit code 130 then, as
+    for any interrupted command; 0 for a finished run."""
+    if not result.get("interrupted") or result.get("checkpoint") is None:
+        return 0
+    flags = list(sys.argv[3:]) if sys.argv[1:3] == ["train", stage] else []
+    # Drop an earlier --resume (and its value) so the hint has exactly one.
+    kept, skip = [], False
+    for a in flags:
+        if skip:
+            skip = False
+        elif a == "--resume":
+            skip = True
+        elif not a.startswith("--resume="):
+            kept.append(a)
+    command = " ".join(["dpcn train", stage, *kept, "--resume", result["checkpoint"]])
+    console.print(
+        f"interrupted: saved {result['checkpoint']}; continue the run with\n  {command}",
+        highlight=False,
+        soft_wrap=True,
+    )
+    return 130
 
 
 def run_curve(ns: argparse.Namespace) -> int:

@@ -9,6 +9,8 @@ truncated, wrong kind, missing or mistyped key) is a ``CheckpointError`` naming 
 
 from __future__ import annotations
 
+import errno
+import io
 import platform
 
 import torch
@@ -32,8 +34,24 @@ def versions() -> dict[str, str]:
 
 def save(obj: dict, path) -> None:
     """torch.save ``obj`` atomically: a failed write never leaves a truncated file under
-    ``path`` for ``--resume`` to trip on."""
-    write_with(path, lambda fh: torch.save(obj, fh))
+    ``path`` for ``--resume`` to trip on.
+
+    The checkpoint is serialized in memory first (a few MB) and then written as bytes,
+    so a full disk or the file-size limit raises an OSError naming the path and the
+    cause (torch's own writer reports them as an opaque RuntimeError)."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    try:
+        write_with(path, lambda fh: fh.write(buf.getbuffer()))
+    except OSError as e:
+        why = {
+            errno.ENOSPC: "the disk is full",
+            errno.EFBIG: "the file would pass the file-size limit (ulimit -f)",
+            errno.EDQUOT: "the disk quota is used up",
+        }.get(e.errno or 0, e.strerror or type(e).__name__)
+        raise OSError(
+            e.errno, f"cannot write the checkpoint ({why}, {buf.tell()} bytes)", str(path)
+        ) from e
 
 
 def read(path, fmt: str, what: str, schema: dict[str, type | tuple[type, ...]]) -> dict:
@@ -66,6 +84,12 @@ def read(path, fmt: str, what: str, schema: dict[str, type | tuple[type, ...]]) 
         for name, t in state.items():
             if not isinstance(t, torch.Tensor):
                 raise CheckpointError(f"{path}: state_dict[{name!r}] is not a tensor")
+            # A NaN weight would surface as NaN probabilities far from its cause.
+            if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+                raise CheckpointError(
+                    f"{path}: state_dict[{name!r}] holds NaN or infinite values: weights "
+                    "must be finite"
+                )
     return ck
 
 

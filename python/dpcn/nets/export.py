@@ -7,9 +7,12 @@ directly rather than through another dependency; the Rust side reads it with the
 ``safetensors`` crate.
 
 Each exported file records ``source_sha256``, the SHA-256 of the bytes of the ``.pt`` it
-was written from. ``--engine auto`` runs a checkpoint's ``.safetensors`` only while that
-hash matches the ``.pt`` beside it (`weights_mismatch`), so a stale or foreign file
-never runs silently in the checkpoint's name.
+was written from, and ``data_sha256``, that of its own tensor data. ``--engine auto``
+runs a checkpoint's ``.safetensors`` only while the first matches the ``.pt`` beside it
+and the second the file's data (`weights_mismatch`), so a stale file (the checkpoint
+retrained since) or an edited one (tensors rewritten, the metadata kept) never runs
+silently in the checkpoint's name. The hashes guard against mistakes, not forgery: a
+file rewritten with both hashes updated passes.
 """
 
 from __future__ import annotations
@@ -26,8 +29,9 @@ from dpcn.atomic import atomic_open
 from dpcn.nets import CheckpointError
 
 KINDS = ("intention", "pnse")
-#: The metadata key of the source checkpoint's hash.
+#: The metadata keys of the source checkpoint's hash and of the file's tensor data hash.
 SOURCE_HASH = "source_sha256"
+DATA_HASH = "data_sha256"
 #: A safetensors header larger than this is refused unread (ours are a few kB).
 MAX_HEADER_BYTES = 100_000_000
 
@@ -44,6 +48,23 @@ def file_sha256(path) -> str:
 def safetensors_metadata(path) -> dict[str, str]:
     """The ``__metadata__`` of a ``.safetensors`` file (string keys and values), read
     from its header alone; a file that is not one raises CheckpointError naming it."""
+    return _header(path)[0]
+
+
+def safetensors_data_sha256(path) -> str:
+    """Hex SHA-256 of the tensor data of a ``.safetensors`` file (all bytes after its
+    header)."""
+    offset = _header(path)[1]
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        f.seek(offset)
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _header(path) -> tuple[dict[str, str], int]:
+    """(metadata, offset of the tensor data) of a ``.safetensors`` file."""
     from dpcn.eval.results import parse_json_bounded
 
     with open(path, "rb") as f:
@@ -65,7 +86,7 @@ def safetensors_metadata(path) -> dict[str, str]:
         isinstance(k, str) and isinstance(v, str) for k, v in meta.items()
     ):
         raise CheckpointError(f"{path}: not a safetensors file (bad __metadata__)")
-    return meta
+    return meta, 8 + n
 
 
 def weights_mismatch(checkpoint, weights) -> str | None:
@@ -80,11 +101,17 @@ def weights_mismatch(checkpoint, weights) -> str | None:
 def _mismatch(checkpoint: str, weights: str, _stamp: Any) -> str | None:
     # Cached by the files' sizes and times: a run checks each pair once, however many
     # settings ask.
-    recorded = safetensors_metadata(weights).get(SOURCE_HASH)
-    if recorded is None:
+    meta = safetensors_metadata(weights)
+    recorded, data = meta.get(SOURCE_HASH), meta.get(DATA_HASH)
+    if recorded is None or data is None:
         return (
-            f"{weights} records no {SOURCE_HASH} (written before `dpcn export-weights` "
-            f"recorded the hash of its source), so it cannot be matched to {checkpoint}"
+            f"{weights} records no {SOURCE_HASH}/{DATA_HASH} (written before `dpcn "
+            f"export-weights` recorded them), so it cannot be matched to {checkpoint}"
+        )
+    if safetensors_data_sha256(weights) != data:
+        return (
+            f"{weights}: its tensors are not the ones it was exported with ({DATA_HASH} "
+            "differs: the file was edited)"
         )
     actual = file_sha256(checkpoint)
     if recorded != actual:
@@ -97,7 +124,8 @@ def _mismatch(checkpoint: str, weights: str, _stamp: Any) -> str | None:
 
 def write_safetensors(path, tensors: dict[str, Any], metadata: dict[str, str]) -> None:
     """Write f32 tensors atomically (temp file + rename: a failed write never leaves a
-    truncated file under the final name)."""
+    truncated file under the final name). The metadata gets the SHA-256 of the tensor
+    data (``data_sha256``)."""
     import numpy as np
     import torch
 
@@ -113,6 +141,10 @@ def write_safetensors(path, tensors: dict[str, Any], metadata: dict[str, str]) -
         }
         blobs.append(data)
         offset += len(data)
+    digest = hashlib.sha256()
+    for b in blobs:
+        digest.update(b)
+    header["__metadata__"] = {**metadata, DATA_HASH: digest.hexdigest()}
     head = json.dumps(header, separators=(",", ":")).encode()
     head += b" " * (-len(head) % 8)  # the format recommends 8-byte alignment of the data
     with atomic_open(path, "wb") as f:

@@ -1,16 +1,22 @@
 """The plumbing both trainers share, so that ppo.py and reinforce.py show only their
 algorithm: seeding, the run directory, the wall-clock budget that goes on after
---resume, metrics.csv, and the checkpoint cadence.
+--resume, a Ctrl-C that stops at the next iteration with a final checkpoint,
+metrics.csv, and the checkpoint cadence.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
 import json
 import random
+import signal
+import sys
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +63,48 @@ class Clock:
 
     def out_of_time(self) -> bool:
         return bool(self.limit_s) and self.seconds() > self.limit_s
+
+
+class _Stop:
+    requested = False
+
+
+def stop_requested() -> bool:
+    """True once Ctrl-C was pressed under `stop_on_sigint`: the trainers then leave
+    their loop after the current iteration (or update) and save final.pt, as when the
+    time limit is reached, so the run can go on with --resume."""
+    return _Stop.requested
+
+
+@contextlib.contextmanager
+def stop_on_sigint() -> Iterator[None]:
+    """While active, the first SIGINT asks the trainer to stop at the end of its current
+    iteration (the weights are consistent only there) and save a final checkpoint; a
+    second one stops at once (KeyboardInterrupt), keeping the last periodic
+    checkpoint. Only the main thread can own the handler: elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handle(signum: int, frame: Any) -> None:
+        if _Stop.requested:
+            signal.signal(signal.SIGINT, previous)
+            raise KeyboardInterrupt
+        _Stop.requested = True
+        print(
+            "\ninterrupted: finishing this iteration, then saving a final checkpoint "
+            "(Ctrl-C again stops at once, without it)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    _Stop.requested = False
+    previous = signal.signal(signal.SIGINT, handle)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        _Stop.requested = False
 
 
 def checkpoint_due(count: int, every: int) -> bool:

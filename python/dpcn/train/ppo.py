@@ -58,6 +58,7 @@ from dpcn.train.common import (
     elapsed_of,
     run_dir,
     seed_everything,
+    stop_requested,
 )
 from dpcn.train.config import ArgsError, PPOArgs
 from dpcn.train.student import ENGINES, State, Student, make_student
@@ -246,7 +247,7 @@ def train(args: PPOArgs, progress=None) -> dict:
     history = []
 
     while agent_steps < args.total_agent_steps:
-        if distributed.agree(clock.out_of_time(), ranks):
+        if distributed.agree(clock.out_of_time() or stop_requested(), ranks):
             break
         t_iter = time.time()
         imitate = torch.rand(1, generator=decide).item() < args.imitation_share
@@ -415,6 +416,7 @@ def train(args: PPOArgs, progress=None) -> dict:
         "history": history,
         "parameters": count_parameters(net),
         "checkpoint": str(out / "final.pt"),
+        "interrupted": stop_requested(),
     }
 
 

@@ -38,6 +38,7 @@ from dpcn.train.common import (
     elapsed_of,
     run_dir,
     seed_everything,
+    stop_requested,
 )
 from dpcn.train.config import ReinforceArgs
 
@@ -135,7 +136,7 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
     clock, history = Clock(args.time_limit_min, elapsed_before), []
 
     while update < args.total_updates:
-        if distributed.agree(clock.out_of_time(), ranks):
+        if distributed.agree(clock.out_of_time() or stop_requested(), ranks):
             break
         # ---- ALGO LOGIC: one episode per env -------------------------------------------
         supervised = update < args.warm_start_updates
@@ -252,4 +253,9 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
         extra={"elapsed_s": clock.seconds()},
     )
     metrics.close()
-    return {"updates": update, "history": history, "checkpoint": str(out / "final.pt")}
+    return {
+        "updates": update,
+        "history": history,
+        "checkpoint": str(out / "final.pt"),
+        "interrupted": stop_requested(),
+    }

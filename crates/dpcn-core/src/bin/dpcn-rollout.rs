@@ -76,7 +76,8 @@ struct Args {
     #[arg(long, value_name = "N", default_value_t = Budget::default().max_nodes)]
     lacam_nodes: usize,
     /// LaCAM time budget per plan, 0 = none
-    #[arg(long, value_name = "S", default_value_t = Budget::default().max_seconds)]
+    #[arg(long, value_name = "S", default_value_t = Budget::default().max_seconds,
+          value_parser = non_negative)]
     lacam_seconds: f64,
     /// --policy lacam: LaCAM* refinement, keep searching after the first solution within
     /// the budget and follow the shortest plan found (use --lacam-seconds 0 and a node
@@ -126,6 +127,20 @@ fn core_list<T: Clone + Send + Sync + 'static>(
         .map(|v| PossibleValue::new(name(v)).help(help(v)))
         .collect();
     PossibleValuesParser::new(values).try_map(move |s| parse(&s))
+}
+
+/// A finite number >= 0: NaN would compare false against every elapsed time and so
+/// mean "no limit", and a negative budget means nothing.
+fn non_negative(text: &str) -> std::result::Result<f64, String> {
+    let v: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("expected a number, got '{text}'"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("expected a finite number >= 0, got {text}"))
+    }
 }
 
 fn winner_rules() -> impl TypedValueParser<Value = WinnerRule> {

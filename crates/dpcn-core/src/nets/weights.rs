@@ -61,6 +61,14 @@ impl Weights {
                 .chunks_exact(4)
                 .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
                 .collect();
+            // A NaN or infinite weight makes every forward NaN, which would surface as
+            // "probability NaN" far from its cause: name the file and the tensor here.
+            if let Some(k) = data.iter().position(|v| !v.is_finite()) {
+                return Err(bad(
+                    file,
+                    format!("tensor {name}: value {} at index {k}: weights must be finite", data[k]),
+                ));
+            }
             tensors.insert(name, (view.shape().to_vec(), data));
         }
         Ok(Weights {
