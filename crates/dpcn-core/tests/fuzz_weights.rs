@@ -2,7 +2,7 @@
 //! (bytes replaced, inserted, deleted, the header length rewritten, numbers in the JSON
 //! header swapped for huge or odd ones, the file cut short), must give `Ok` or an `Err`
 //! naming the file, never a panic. The case count is set by `DPCN_FUZZ_CASES` (default
-//! 5,000, a few seconds; `bench/fuzz_readers.py` runs 100,000).
+//! 20,000, under a second; `bench/fuzz_readers.py` runs 100,000).
 
 use dpcn_core::nets::{Pnse, Weights, MEMBER_FEATURES};
 use proptest::prelude::*;
@@ -139,7 +139,7 @@ fn mutated_weight_files_never_panic() {
     let cases: u32 = std::env::var("DPCN_FUZZ_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(5_000);
+        .unwrap_or(20_000);
     let config = Config {
         cases,
         failure_persistence: Some(Box::new(FileFailurePersistence::Off)),
