@@ -69,6 +69,8 @@ class FileLockedError(OSError):
 
 
 def _pid_alive(pid: int) -> bool:
+    if pid <= 0:  # 0 and -1 would address process groups, not one process
+        return False
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -105,8 +107,12 @@ def file_lock(path) -> Iterator[Path]:
                 owner = json.loads(lock.read_text(encoding="utf-8"))
                 pid, host = int(owner["pid"]), str(owner["host"])
             except (OSError, ValueError, KeyError, TypeError):
-                # Unreadable: a writer killed between create and write, or not ours.
+                # Unreadable: a writer between create and write (live for a moment),
+                # or one killed there (stale once it is a few seconds old).
                 pid, host = -1, me["host"]
+                with contextlib.suppress(OSError):
+                    if time.time() - lock.stat().st_mtime < 10:
+                        pid = os.getpid()  # treat as live: retry later
             if host != me["host"] or _pid_alive(pid):
                 where = f"pid {pid}" + ("" if host == me["host"] else f" on {host}")
                 raise FileLockedError(

@@ -365,8 +365,8 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
         raise EvalError(f"--resume: {path} does not exist (run once without --resume)")
     try:
         old = load_json(path)
-    except ValueError as e:  # also json.JSONDecodeError
-        raise EvalError(f"--resume: {path} is not a readable eval result: {e}") from e
+    except (ValueError, EvalError) as e:  # EvalError names the file and the problem
+        raise EvalError(f"--resume: {e}") from e
     uses_lacam = config.get("policy") == "lacam" or config.get("shield") == "lacam"
     for key in RESUME_KEYS + (LACAM_RESUME_KEYS if uses_lacam else ()):
         was = old["config"].get(key, RESUME_DEFAULTS.get(key))
