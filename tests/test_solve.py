@@ -297,7 +297,8 @@ def test_animate_rejects_other_suffixes(tmp_path, capsys):
     inst = _core.Instance.random(8, 8, 0.0, 2, seed=0, index=0)
     m, s = write_instance(tmp_path, inst)
     rc = main(["solve", "--map", str(m), "--scen", str(s), "--agents", "2", "--animate", "x.mp4"])
-    assert rc == 2 and "expected .svg or .gif" in capsys.readouterr().out
+    err = capsys.readouterr().err
+    assert rc == 2 and "dpcn solve: error: --animate x.mp4: expected .svg or .gif" in err
 
 
 # --- the end-to-end check on room-32-32-4 -------------------------------------------

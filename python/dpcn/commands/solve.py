@@ -170,22 +170,16 @@ def run(args: argparse.Namespace) -> int:
     from dpcn.solve import solve
 
     console = Console()
-    if args.agents < 1:
-        console.print("[red]error:[/red] --agents must be at least 1")
-        return 2
+    # Errors are raised: the CLI prints them as `dpcn solve: error: ...` (exit code 2).
     if args.animate and Path(args.animate).suffix.lower() not in (".svg", ".gif"):
-        console.print(f"[red]error:[/red] --animate {args.animate}: expected .svg or .gif")
-        return 2
+        raise EvalError(f"--animate {args.animate}: expected .svg or .gif")
     # Before the solve, which may take minutes: a directory or a read-only place fails now.
     for path in (args.out, args.json, args.animate):
         if path:
             check_writable(path)
     inst = _core.Instance.from_files(args.map, args.scen, args.agents)
     if inst.agents < args.agents:
-        console.print(
-            f"[red]error:[/red] {args.scen} has only {inst.agents} rows, --agents {args.agents}"
-        )
-        return 2
+        raise EvalError(f"{args.scen} has only {inst.agents} rows, --agents {args.agents}")
     limit = args.max_steps or default_max_steps(inst.height, inst.width)
     progress = Progress(
         TextColumn("timestep"),
@@ -197,28 +191,24 @@ def run(args: argparse.Namespace) -> int:
         disable=args.quiet,
     )
     task = progress.add_task("solve", total=limit)
-    try:
-        with progress:
-            res = solve(
-                inst,
-                args.planner,
-                args.winner,
-                max_steps=args.max_steps,
-                seed=args.seed,
-                mode=args.mode,
-                sample=not args.argmax,
-                threads=args.threads,
-                pnse=args.pnse,
-                on_step=lambda t: progress.update(task, completed=t),
-                engine=args.engine,
-                shield=args.shield,
-                shield_ties=args.shield_ties,
-                lacam_seconds=args.lacam_seconds,
-                lacam_refine=args.lacam_refine,
-            )
-    except EvalError as e:
-        console.print(f"[red]error:[/red] {e}")
-        return 2
+    with progress:
+        res = solve(
+            inst,
+            args.planner,
+            args.winner,
+            max_steps=args.max_steps,
+            seed=args.seed,
+            mode=args.mode,
+            sample=not args.argmax,
+            threads=args.threads,
+            pnse=args.pnse,
+            on_step=lambda t: progress.update(task, completed=t),
+            engine=args.engine,
+            shield=args.shield,
+            shield_ties=args.shield_ties,
+            lacam_seconds=args.lacam_seconds,
+            lacam_refine=args.lacam_refine,
+        )
     m = metrics(res, args)
     t = Table(
         title=f"dpcn solve: {Path(args.map).name}, {Path(args.scen).name}, {args.agents} agents"

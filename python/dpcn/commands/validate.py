@@ -43,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from dpcn import _core
+    from dpcn.eval import EvalError
     from dpcn.solution import OffMapError, lower_bounds, read_solution, sum_of_costs
 
     console = Console()
@@ -55,12 +56,10 @@ def run(args: argparse.Namespace) -> int:
     n = args.agents if args.agents is not None else sol.header.get("agents")
     if not isinstance(n, int) or n < 1:
         got = "no agents= header" if n is None else f"agents={n!r} in its header"
-        console.print(f"[red]error:[/red] give --agents N ({args.solution} has {got})")
-        return 2
+        raise EvalError(f"give --agents N ({args.solution} has {got})")
     inst = _core.Instance.from_files(args.map, args.scen, n)
     if inst.agents != n:
-        console.print(f"[red]error:[/red] {args.scen} has only {inst.agents} rows, need {n}")
-        return 2
+        raise EvalError(f"{args.scen} has only {inst.agents} rows, need {n}")
     if sol.paths.shape[0] == 0:
         console.print(f"[red]invalid:[/red] {args.solution} holds no plan (solved=0?)")
         return 1

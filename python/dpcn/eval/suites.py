@@ -316,8 +316,8 @@ def parse_agents(spec: str) -> list[int]:
         out = [int(p) for p in spec.split(",") if p.strip()]
     except ValueError:
         raise EvalError(f"--agents {spec!r}: expected a comma list of integers") from None
-    if not out or min(out) < 1:
-        raise EvalError(f"--agents {spec!r}: expected agent counts >= 1")
+    if not out or min(out) < 1 or max(out) > 2**32 - 1:
+        raise EvalError(f"--agents {spec[:60]!r}: expected agent counts in 1..4294967295")
     return out
 
 
