@@ -29,9 +29,12 @@ def atomic_open(path, mode: str = "w", **kwargs) -> Iterator[IO]:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(e, OSError) and e.filename is None:
+            # A failed write (full disk, file-size limit) names no file by itself.
+            raise OSError(e.errno, e.strerror or str(e), str(path)) from e
         raise
 
 
