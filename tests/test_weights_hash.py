@@ -11,12 +11,15 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from dpcn import _core
 from dpcn.checkpoints import INTENTION, PNSE
 from dpcn.cli import main
 from dpcn.eval import EvalError
 from dpcn.eval.runner import RunOptions, WeightsWarning, engine_used, native_weights
+from dpcn.nets import CheckpointError
 from dpcn.nets.export import (
     DATA_HASH,
     SOURCE_HASH,
@@ -129,7 +132,8 @@ def test_tampered_weights_give_the_torch_result_in_dpcn_solve(tmp_path, copied, 
         js = tmp_path / "out.json"
         rc = main(
             ["solve", "--map", str(m), "--scen", str(s), "--agents", "4", "--quiet"]
-            + ["--planner", f"checkpoint:{pt}", "--winner", "max-id", "--json", str(js), *extra]
+            + ["--planner", f"checkpoint:{pt}", "--winner", "max-id", "--max-steps", "64"]
+            + ["--json", str(js), *extra]
         )
         return rc, json.loads(js.read_text()), capsys.readouterr()
 
@@ -160,3 +164,46 @@ def test_eval_json_records_the_engine_and_hashes(tmp_path):
         "intention": {"file": str(INTENTION), "sha256": file_sha256(INTENTION)},
         "pnse": {"file": str(PNSE), "sha256": file_sha256(PNSE)},
     }
+
+
+# --- property test: mutated weight files ------------------------------------------------
+
+
+@st.composite
+def mutated_weights(draw):
+    """The shipped PNSE's weights with a few edits, most in the header (where the
+    reader's decisions are), some in the data."""
+    data = bytearray(PNSE.with_suffix(".safetensors").read_bytes())
+    head = 8 + int.from_bytes(data[:8], "little")
+    for _ in range(draw(st.integers(1, 4))):
+        op = draw(st.integers(0, 4))
+        i = draw(st.integers(0, head + 64))
+        if op == 0 and i < len(data):
+            data[i] = draw(st.integers(0, 255))
+        elif op == 1:
+            data[i:i] = draw(st.sampled_from([b"[", b"{", b'"', b"9" * 25, b"-1", b"\xff"]))
+        elif op == 2:
+            del data[i : i + draw(st.integers(1, 16))]
+        elif op == 3 and len(data) >= 8:
+            data[:8] = draw(st.integers(0, 2**64 - 1)).to_bytes(8, "little")
+        else:
+            del data[draw(st.integers(0, len(data))) :]
+    return bytes(data)
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=mutated_weights())
+def test_mutated_weight_files_read_or_raise_named_errors(tmp_path, data):
+    st_path = tmp_path / "pnse.safetensors"
+    st_path.write_bytes(data)
+    try:
+        _core.NativePnse(str(st_path))  # the Rust reader
+    except _core.DpcnError as e:
+        assert str(st_path) in str(e)
+    try:  # the Python header reader behind the hash check
+        safetensors_metadata(st_path)
+        safetensors_data_sha256(st_path)
+    except CheckpointError as e:
+        assert str(st_path) in str(e)

@@ -4,6 +4,7 @@ validator for the JSON Schema subset that file uses, and the CSV writer."""
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import platform
 import re
@@ -227,7 +228,9 @@ def derive_schema(schema: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+@functools.lru_cache(maxsize=1)
 def load_schema() -> dict[str, Any]:
+    """The result schema, read once per process (treat it as read-only)."""
     with open(SCHEMA_PATH) as f:
         return derive_schema(json.load(f))
 
