@@ -1,13 +1,13 @@
 """Fuzz the readers of files users hand dpcn: solution files (`dpcn.solution.read_solution`,
 what `dpcn validate` reads), eval result files (`dpcn.eval.results.load_json`, what
-`dpcn eval --resume` and `dpcn plot` read) and `.safetensors` weights (the Rust reader
-behind `--engine native`, `_core.NativePnse`, and the Python header reader behind the
-weights' hash check). Each reader gets `--cases` mutations of a valid file (bytes
-replaced, inserted, deleted, numbers swapped for huge or odd ones, brackets piled up,
-the file cut short), seeded, so a run repeats exactly.
+`dpcn eval --resume` and `dpcn plot` read) and `.safetensors` weights: `safetensors`, the
+Rust reader behind `--engine native` (`_core.NativePnse`), and `safetensors_header`, the
+Python header reader behind the weights' hash check. Each reader gets `--cases`
+mutations of a valid file (bytes replaced, inserted, deleted, numbers swapped for huge or
+odd ones, brackets piled up, the file cut short), seeded, so a run repeats exactly.
 
 Every outcome is counted: `ok` (read), `clear` (the reader's own error naming the file:
-SolutionFormatError, EvalError, DpcnError / CheckpointError) and `uncaught` (anything
+SolutionFormatError, EvalError, DpcnError, CheckpointError) and `uncaught` (anything
 else, which would be a traceback at the CLI: must be 0). Prints a table and, with
 --json, one JSON object.
 
@@ -119,21 +119,9 @@ def result_seed(tmp: Path) -> bytes:
     return p.read_bytes()
 
 
-def read_weights(path: Path) -> None:
-    """Both readers on every case; an error that is not the readers' own wins, so one
-    never hides behind the other's clear error."""
-    errors = []
-    for read in (
-        lambda: _core.NativePnse(str(path)),
-        lambda: (safetensors_metadata(path), safetensors_data_sha256(path)),
-    ):
-        try:
-            read()
-        except Exception as e:
-            errors.append(e)
-    errors.sort(key=lambda e: isinstance(e, (DpcnError, CheckpointError)))
-    if errors:
-        raise errors[0]
+def read_header(path: Path) -> None:
+    safetensors_metadata(path)
+    safetensors_data_sha256(path)
 
 
 READERS: dict[str, tuple[Callable[[Path], bytes], Callable[[Path], object], tuple, int]] = {
@@ -147,8 +135,14 @@ READERS: dict[str, tuple[Callable[[Path], bytes], Callable[[Path], object], tupl
     "result": (result_seed, load_json, (EvalError,), 2000),
     "safetensors": (
         lambda tmp: PNSE.with_suffix(".safetensors").read_bytes(),
-        read_weights,
-        (DpcnError, CheckpointError),
+        lambda p: _core.NativePnse(str(p)),
+        (DpcnError,),
+        1200,
+    ),
+    "safetensors_header": (
+        lambda tmp: PNSE.with_suffix(".safetensors").read_bytes(),
+        read_header,
+        (CheckpointError,),
         1200,
     ),
 }

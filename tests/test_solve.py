@@ -104,7 +104,7 @@ def test_unknown_planner_fails_clearly(tmp_path, capsys):
     inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
     m, s = write_instance(tmp_path, inst)
     rc = main(["solve", "--map", str(m), "--scen", str(s), "--agents", "4", "--planner", "x"])
-    assert rc == 2 and "unknown --policy 'x'" in capsys.readouterr().out
+    assert rc == 2 and "dpcn solve: error: unknown --policy 'x'" in capsys.readouterr().err
 
 
 def test_play_soc_matches_the_recorded_plan():

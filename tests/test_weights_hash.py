@@ -207,3 +207,24 @@ def test_mutated_weight_files_read_or_raise_named_errors(tmp_path, data):
         safetensors_data_sha256(st_path)
     except CheckpointError as e:
         assert str(st_path) in str(e)
+
+
+def test_nan_weights_are_refused_naming_the_file(tmp_path, copied):
+    """NaN weights once surfaced as 'probability NaN' of some agent, far from the file."""
+    import torch
+
+    from dpcn.nets.export import write_safetensors
+    from dpcn.nets.intention import load_checkpoint
+
+    pt, st_path = copied
+    ck = torch.load(pt, map_location="cpu", weights_only=True)
+    name = next(iter(ck["state_dict"]))
+    ck["state_dict"][name] = ck["state_dict"][name].clone()
+    ck["state_dict"][name].view(-1)[0] = float("nan")
+    torch.save(ck, pt)
+    with pytest.raises(CheckpointError, match=rf"{pt}: state_dict\['{name}'\] holds NaN"):
+        load_checkpoint(pt)
+    meta = safetensors_metadata(st_path)
+    write_safetensors(st_path, ck["state_dict"], meta)
+    with pytest.raises(_core.DpcnError, match=rf"{st_path}.*tensor {name}: value NaN"):
+        _core.NativeIntention(str(st_path))

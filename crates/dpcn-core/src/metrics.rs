@@ -521,7 +521,10 @@ mod tests {
         let msg = validate_solution(&g, &starts, None, &swap)
             .unwrap_err()
             .to_string();
-        assert!(msg.contains("swap collision") && msg.contains("timestep 100001"), "{msg}");
+        assert!(
+            msg.contains("swap collision") && msg.contains("timestep 100001"),
+            "{msg}"
+        );
     }
 
     #[test]

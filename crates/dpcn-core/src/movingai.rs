@@ -426,7 +426,11 @@ mod tests {
         // The count is of the lines the file holds: the one row, with or without its
         // final newline.
         for text in [head("1000000", "4"), head("9", "4").trim_end().to_string()] {
-            assert_err(parse_map(&text, "m"), "m:2", "only 1 line follows the header");
+            assert_err(
+                parse_map(&text, "m"),
+                "m:2",
+                "only 1 line follows the header",
+            );
         }
         let two = "type octile\nheight 5\nwidth 1\nmap\n.\n.\n";
         assert_err(parse_map(two, "m"), "m:2", "only 2 lines follow the header");

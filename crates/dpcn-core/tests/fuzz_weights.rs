@@ -129,7 +129,9 @@ fn the_seed_file_reads_as_a_pnse() {
         .unwrap_err()
         .to_string();
     assert!(
-        err.contains("nan.safetensors") && err.contains("w_member.weight") && err.contains("finite"),
+        err.contains("nan.safetensors")
+            && err.contains("w_member.weight")
+            && err.contains("finite"),
         "{err}"
     );
 }

@@ -71,7 +71,9 @@ def add_parser(subparsers: Any) -> None:
         default=None,
         help="step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]",
     )
-    p.add_argument("--fov", type=argtypes.positive, default=3, help="field of view, odd")
+    p.add_argument(
+        "--fov", type=argtypes.int_in(1, argtypes.SEED_MAX), default=3, help="field of view, odd"
+    )
     p.add_argument(
         "--threads", type=argtypes.count, default=0, help="worker threads, 0 = one per core"
     )

@@ -66,7 +66,10 @@ impl Weights {
             if let Some(k) = data.iter().position(|v| !v.is_finite()) {
                 return Err(bad(
                     file,
-                    format!("tensor {name}: value {} at index {k}: weights must be finite", data[k]),
+                    format!(
+                        "tensor {name}: value {} at index {k}: weights must be finite",
+                        data[k]
+                    ),
                 ));
             }
             tensors.insert(name, (view.shape().to_vec(), data));
