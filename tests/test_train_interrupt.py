@@ -118,3 +118,16 @@ def test_a_checkpoint_past_the_file_size_limit_is_a_clear_error(tmp_path):
     assert "file-size limit" in r.stderr and "final.pt" in r.stderr, r.stderr
     assert not (out / "final.pt").exists()
     assert not list(out.glob(".*.tmp"))
+
+
+def test_sigint_in_pnse_training_saves_its_final_checkpoint(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "pnse"
+    argv = ["train", "pnse", "--map", "random:10x10:0.1", "--agents", "4", "--envs", "2"]
+    argv += ["--total-updates", "20", "--checkpoint-every", "0", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", ["dpcn", *argv])
+    interrupt_on_row(monkeypatch, 2)
+    assert main(argv) == 130
+    ck = torch.load(out / "final.pt", weights_only=True)
+    assert ck["step"] == 2
+    hint = " ".join(capsys.readouterr().out.split())
+    assert f"--resume {out / 'final.pt'}" in hint and "dpcn train pnse" in hint, hint
