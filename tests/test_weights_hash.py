@@ -18,7 +18,13 @@ from dpcn import _core
 from dpcn.checkpoints import INTENTION, PNSE
 from dpcn.cli import main
 from dpcn.eval import EvalError
-from dpcn.eval.runner import RunOptions, WeightsWarning, engine_used, native_weights
+from dpcn.eval.runner import (
+    RunOptions,
+    WeightsWarning,
+    check_options,
+    engine_used,
+    native_weights,
+)
 from dpcn.nets import CheckpointError
 from dpcn.nets.export import (
     DATA_HASH,
@@ -94,8 +100,12 @@ def test_mismatched_weights_run_torch_with_a_warning_or_are_refused(copied, spoi
     used = engine_used(opts(pt))
     assert used["engine_used"] == "torch"
     assert used["weights"]["intention"]["sha256"] == file_sha256(pt)
-    with pytest.raises(EvalError, match="--engine native: .*re-export with `dpcn export-weights"):
+    with pytest.raises(EvalError, match="--engine native runs the native planner: .*re-export"):
         native_weights(opts(pt, "native"), required=True)
+    # The LaCAM shield needs the native planner: it cannot fall back either.
+    shielded = RunOptions(suite="quick", policy=f"checkpoint:{pt}", winner="max-id", shield="lacam")
+    with pytest.raises(EvalError, match="--shield lacam runs the native planner: .*" + why):
+        check_options(shielded)
     # Re-exporting makes them match again.
     assert main(["export-weights", str(pt), str(st)]) == 0
     assert weights_mismatch(pt, st) is None

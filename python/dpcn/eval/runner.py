@@ -294,7 +294,15 @@ def native_weights(opt: RunOptions, required: bool = False) -> tuple[str, str | 
             continue
         fix = f"re-export with `dpcn export-weights {pt} {st}`"
         if required:
-            raise EvalError(f"--engine native: {why}; {fix}, or use --engine torch")
+            # The option that needs the native planner, which cannot fall back to torch.
+            flag = (
+                "--engine native"
+                if opt.engine == "native"
+                else f"--shield {opt.shield}"
+                if opt.shield not in TORCH_SHIELDS
+                else "--shield-ties pnse"
+            )
+            raise EvalError(f"{flag} runs the native planner: {why}; {fix}")
         _warn_once(f"--engine auto runs torch: {why}; {fix} to run the native planner")
         return None
     return str(found[0]), (str(found[1]) if len(found) > 1 else None)
@@ -320,7 +328,6 @@ def engine_used(opt: RunOptions) -> dict[str, Any]:
     the built-in policies, which need no network) and `weights`, the SHA-256 of each
     network file behind the run (the checkpoints'; the native planner runs only
     .safetensors that record them), by role (intention, pnse)."""
-
     from dpcn.nets.export import file_sha256
 
     if policy_kind(opt.policy) != "learned":
