@@ -116,7 +116,21 @@ def result_seed(tmp: Path) -> bytes:
         + ["--json", str(p)]
     )
     assert rc == 0
-    return p.read_bytes()
+    # Wall times, the clock and the versions differ per run: fixed values, so the same
+    # seed mutates the same bytes.
+    result = json.loads(p.read_text())
+    result["config"].update(
+        started="2026-01-01T00:00:00+00:00", command="dpcn eval", total_wall_s=1.0
+    )
+    versions = result["config"]["versions"]
+    versions.update({k: "x" for k, v in versions.items() if isinstance(v, str)})
+    versions.update(git_commit=None, git_dirty=None)
+    for s in result["settings"]:
+        for rec in [s, *s["per_instance"]]:
+            for key in ("et", "wall_s", "agent_steps_per_s"):
+                if key in rec:
+                    rec[key] = 0.25
+    return (json.dumps(result, indent=1) + "\n").encode()
 
 
 def read_header(path: Path) -> None:
