@@ -155,7 +155,7 @@ def test_a_stale_lock_is_taken_over(tmp_path, capsys):
 
 
 def test_two_processes_on_one_file(tmp_path):
-    """The probe's case: two evals on one --json. The second is refused while the first
+    """Two evals on one --json: the second is refused while the first
     runs; the first's result is the file's."""
     p = tmp_path / "r.json"
     hold = subprocess.Popen(

@@ -130,7 +130,7 @@ def test_weights_without_hashes_are_not_trusted(copied):
 
 
 def test_tampered_weights_give_the_torch_result_in_dpcn_solve(tmp_path, copied, capsys):
-    """The probe's case: policy weights negated in the .safetensors. auto used them and
+    """Policy weights negated in the .safetensors: auto once used them and
     failed where torch solved; now it runs torch, says so, and records it."""
     pt, st = copied
     negate_tensors(st)
