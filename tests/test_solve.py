@@ -104,7 +104,7 @@ def test_unknown_planner_fails_clearly(tmp_path, capsys):
     inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
     m, s = write_instance(tmp_path, inst)
     rc = main(["solve", "--map", str(m), "--scen", str(s), "--agents", "4", "--planner", "x"])
-    assert rc == 2 and "unknown --policy 'x'" in capsys.readouterr().out
+    assert rc == 2 and "dpcn solve: error: unknown --policy 'x'" in capsys.readouterr().err
 
 
 def test_play_soc_matches_the_recorded_plan():
@@ -215,7 +215,7 @@ def test_jump_obstacle_vertex_goal_start_rejected(tmp_path, capsys):
         m,
         s,
         off_map,
-        r"agent 0 is on an obstacle or off the map at timestep 1",
+        r"bad\.txt:17: agent 0 is off the map at timestep 1: \(x,y\) = \(0,-1\)",
     )
 
 
@@ -298,7 +298,8 @@ def test_animate_rejects_other_suffixes(tmp_path, capsys):
     inst = _core.Instance.random(8, 8, 0.0, 2, seed=0, index=0)
     m, s = write_instance(tmp_path, inst)
     rc = main(["solve", "--map", str(m), "--scen", str(s), "--agents", "2", "--animate", "x.mp4"])
-    assert rc == 2 and "expected .svg or .gif" in capsys.readouterr().out
+    err = capsys.readouterr().err
+    assert rc == 2 and "dpcn solve: error: --animate x.mp4: expected .svg or .gif" in err
 
 
 # --- the end-to-end check on room-32-32-4 -------------------------------------------

@@ -27,6 +27,7 @@ from dpcn.eval.planner import (
     RunOptions,
     check_options,
     default_planner,
+    engine_used,
     make_planner,
     policies_help,
 )
@@ -81,6 +82,10 @@ class SolveResult:
     """the planner that made the plan: every field of the core's PlannerSpec, and `name`"""
     max_steps: int
     """the step limit used"""
+    engine_used: str | None = None
+    """native or torch (None: a built-in policy, no network)"""
+    weights: dict[str, Any] | None = None
+    """the SHA-256 of each network file behind the plan, by role (see `engine_used`)"""
 
     @property
     def el_over_lb(self) -> float | None:
@@ -134,6 +139,7 @@ def solve(
         **options,
     )
     check_options(opt)
+    engine = engine_used(opt)
     t = max_steps if max_steps is not None else default_max_steps(instance.height, instance.width)
     if t < 1:
         raise EvalError(f"max_steps must be at least 1, got {t}")
@@ -162,6 +168,7 @@ def solve(
         record=dict(rec),
         spec=opt.planner(),
         max_steps=t,
+        **engine,
     )
 
 

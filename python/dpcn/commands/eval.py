@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import time
 from typing import Any
 
-from dpcn import _core
+from dpcn import _core, argtypes
 from dpcn.eval import EvalError
 from dpcn.eval.planner import PLANNER_DEFAULTS, PLANNER_FIELDS
 from dpcn.eval.suites import SUITES
@@ -38,11 +39,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--instances",
-        type=int,
+        type=argtypes.positive,
         metavar="N",
         help="run the first N instances of each setting (benchmark: at most 25)",
     )
-    p.add_argument("--seed", type=int, default=0, help="suite seed (default: 0)")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="suite seed (default: 0)")
     add_planner_arguments(p)
     p.add_argument(
         "--mode",
@@ -52,13 +53,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--threads",
-        type=int,
+        type=argtypes.count,
         default=0,
         help="worker threads of the core (default 0: one per core)",
     )
     p.add_argument(
         "--envs",
-        type=int,
+        type=argtypes.positive,
         default=16,
         help="envs run in lockstep per setting (default 16, capped at the "
         "instance count); ET is amortized over them (see docs/eval.md)",
@@ -84,7 +85,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     g.add_argument("--agents", metavar="A,B,...", help="comma list of agent counts")
     g.add_argument(
         "--max-steps",
-        type=int,
+        type=argtypes.positive,
         metavar="T",
         help="step limit T. With --suite: every setting keeps its instances and takes this T "
         "instead of the paper's (256; 512 at 100x100; 1024 on ht_chantry and warehouse), to "
@@ -121,9 +122,9 @@ def run(args: argparse.Namespace) -> int:
         TimeElapsedColumn,
     )
 
-    from dpcn.atomic import check_writable
+    from dpcn.atomic import check_writable, file_lock
     from dpcn.commands.flags import planner_options
-    from dpcn.eval.planner import RunOptions, check_options, default_planner
+    from dpcn.eval.planner import RunOptions, check_options, default_planner, engine_used
     from dpcn.eval.report import benchmark_table, results_table
     from dpcn.eval.results import make_result, run_command, versions, write_csv, write_json
     from dpcn.eval.runner import run_setting
@@ -140,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
     if not console.is_terminal:
         console = Console(width=200)  # logs and pipes: keep the wide table on one line
     args.policy, args.winner = default_planner(args.policy, args.winner)
+    locks = contextlib.ExitStack()
     try:
         if args.map or args.scen or args.agents:
             if not (args.map and args.scen and args.agents):
@@ -156,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
             **planner_options(args),
         )
         check_options(opt)
+        used = engine_used(opt)
         if args.suite == "files":
             suite = Suite("files", f"{args.map} with {args.scen}", tuple(custom))
         else:
@@ -170,6 +173,8 @@ def run(args: argparse.Namespace) -> int:
             "suite": suite.name,
             **{k: v for k, v in opt.config().items() if k != "suite"},
             "planner": opt.planner(),
+            "engine_used": used["engine_used"],
+            "weights": used["weights"],
             "threads_used": None,
             "instances": args.instances,
             "settings": parse_settings(args.settings),
@@ -182,6 +187,8 @@ def run(args: argparse.Namespace) -> int:
         outputs = [p for p in (args.json, args.csv) if p]
         for path in outputs:
             check_writable(path)
+            # One run per result file: a second one would overwrite this one's settings.
+            locks.enter_context(file_lock(path))
         records, wall_before = [], 0.0
         if args.resume:
             records, wall_before = resume_records(args.json, config, settings)
@@ -232,6 +239,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             console.print("interrupted")
         return 130
+    finally:
+        locks.close()
     console.print(results_table(result))
     bt = benchmark_table(result)
     if bt is not None:
@@ -270,8 +279,8 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
         raise EvalError(f"--resume: {path} does not exist (run once without --resume)")
     try:
         old = load_json(path)
-    except ValueError as e:  # also json.JSONDecodeError
-        raise EvalError(f"--resume: {path} is not a readable eval result: {e}") from e
+    except (ValueError, EvalError) as e:  # EvalError names the file and the problem
+        raise EvalError(f"--resume: {e}") from e
     uses_lacam = config.get("policy") == "lacam" or config.get("shield") == "lacam"
     for key in RESUME_KEYS + (LACAM_RESUME_KEYS if uses_lacam else ()):
         was = old["config"].get(key, RESUME_DEFAULTS.get(key))
@@ -280,9 +289,27 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
                 f"--resume: {path} was made with {key}={was!r}, "
                 f"this run has {key}={config.get(key)!r}; use the same options"
             )
+    old_weights, weights = old["config"].get("weights"), config.get("weights")
+    if old_weights is not None and old_weights != weights:
+        raise EvalError(
+            f"--resume: {path} was made with other network weights ({_hashes(old_weights)}), "
+            f"this run has {_hashes(weights)}; use the same checkpoints"
+        )
     names = {s.name: (s.instances, s.max_steps) for s in settings}
-    kept = []
+    kept, seen = [], set()
     for rec in old["settings"]:
+        if rec["setting"] in seen:
+            raise EvalError(
+                f"--resume: {path} holds setting {rec['setting']!r} twice; a partial file "
+                "holds each finished setting once (was it edited?)"
+            )
+        seen.add(rec["setting"])
+        rows = len(rec.get("per_instance", []))
+        if rows != rec.get("instances"):
+            raise EvalError(
+                f"--resume: {path}: setting {rec['setting']!r} has {rows} per_instance "
+                f"records but says instances={rec.get('instances')}"
+            )
         n = names.get(rec["setting"])
         if n is None or (rec.get("instances"), rec.get("max_steps")) != n:
             raise EvalError(
@@ -292,6 +319,15 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
             )
         kept.append(rec)
     return kept, float(old["config"].get("total_wall_s") or 0.0)
+
+
+def _hashes(weights: Any) -> str:
+    if not isinstance(weights, dict):
+        return "no networks"
+    return ", ".join(
+        f"{role} sha256 {str(w.get('sha256'))[:12]}..." if isinstance(w, dict) else role
+        for role, w in weights.items()
+    )
 
 
 def progress_line(k: int, n: int, rec: dict[str, Any]) -> str:

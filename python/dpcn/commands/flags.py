@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from dpcn import _core
+from dpcn import _core, argtypes
 from dpcn.eval.planner import PLANNER_DEFAULTS, PLANNER_FIELDS, policies_help
 
 D = PLANNER_DEFAULTS
@@ -69,7 +69,7 @@ def add_planner_arguments(p: argparse.ArgumentParser, *, full_planner: str | Non
     )
     g.add_argument(
         "--lacam-seconds",
-        type=float,
+        type=argtypes.seconds,
         default=D["lacam_seconds"],
         metavar="S",
         help="--policy lacam and --shield lacam: LaCAM's time budget in seconds, 0 for none "
@@ -77,7 +77,7 @@ def add_planner_arguments(p: argparse.ArgumentParser, *, full_planner: str | Non
     )
     g.add_argument(
         "--lacam-nodes",
-        type=int,
+        type=argtypes.count,
         default=D["lacam_nodes"],
         metavar="N",
         help="--policy lacam and --shield lacam: LaCAM's node budget, 0 for none "

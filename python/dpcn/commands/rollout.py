@@ -25,6 +25,7 @@ import sys
 import time
 from typing import Any
 
+from dpcn import argtypes
 from dpcn._core import (
     FIXED_WINNER_RULES,
     MODE_HELP,
@@ -57,19 +58,26 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--scen", default=None, help="FILE.scen with starts and goals (needs --map FILE.map)"
     )
-    p.add_argument("--agents", type=int, default=8, help="agents per env")
-    p.add_argument("--envs", type=int, default=16, help="envs in the batch")
+    p.add_argument("--agents", type=argtypes.positive, default=8, help="agents per env")
+    p.add_argument("--envs", type=argtypes.positive, default=16, help="envs in the batch")
     p.add_argument(
-        "--episodes", type=int, default=None, help="episodes over all envs [default: 2 x envs]"
+        "--episodes",
+        type=argtypes.int_in(1, argtypes.SEED_MAX),
+        default=None,
+        help="episodes over all envs [default: 2 x envs]",
     )
     p.add_argument(
         "--max-steps",
-        type=int,
+        type=argtypes.positive,
         default=None,
         help="step limit [default: 256, 512 from 100x100, 1024 above 150 cells a side]",
     )
-    p.add_argument("--fov", type=int, default=3, help="field of view, odd")
-    p.add_argument("--threads", type=int, default=0, help="worker threads, 0 = one per core")
+    p.add_argument(
+        "--fov", type=argtypes.int_in(1, argtypes.SEED_MAX), default=3, help="field of view, odd"
+    )
+    p.add_argument(
+        "--threads", type=argtypes.count, default=0, help="worker threads, 0 = one per core"
+    )
     p.add_argument(
         "--policy",
         default="greedy",
@@ -86,17 +94,22 @@ def add_parser(subparsers: Any) -> None:
     )
     p.add_argument(
         "--lacam-seconds",
-        type=float,
+        type=argtypes.seconds,
         default=PLANNER_DEFAULTS["lacam_seconds"],
         help="--policy lacam: LaCAM's time budget in seconds, 0 for none",
     )
     p.add_argument(
         "--lacam-nodes",
-        type=int,
+        type=argtypes.count,
         default=PLANNER_DEFAULTS["lacam_nodes"],
         help="--policy lacam: LaCAM's node budget, 0 for none",
     )
-    p.add_argument("--eps", type=float, default=0.05, help="greedy's share of random actions")
+    p.add_argument(
+        "--eps",
+        type=argtypes.finite_float(0.0),
+        default=0.05,
+        help="greedy's share of random actions",
+    )
     p.add_argument(
         "--winner",
         default="max-id",
@@ -110,9 +123,12 @@ def add_parser(subparsers: Any) -> None:
         help="; ".join(f"{k}: {v}" for k, v in MODE_HELP.items()),
     )
     p.add_argument(
-        "--max-rounds", type=int, default=16, help="negotiation rounds per timestep before fallback"
+        "--max-rounds",
+        type=argtypes.positive,
+        default=16,
+        help="negotiation rounds per timestep before fallback",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="seed")
     p.add_argument("--no-observe", action="store_true", help="skip building observations")
     p.add_argument(
         "--argmax", action="store_true", help="take argmax intentions instead of sampling"
@@ -126,7 +142,7 @@ def add_parser(subparsers: Any) -> None:
     )
     p.add_argument(
         "--steps-per-call",
-        type=_positive,
+        type=argtypes.positive,
         default=1024,
         metavar="K",
         help="with --fused: timesteps per env per core call (each call ends when every env "
@@ -134,13 +150,6 @@ def add_parser(subparsers: Any) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one final line of JSON")
     p.set_defaults(func=run)
-
-
-def _positive(text: str) -> int:
-    k = int(text)
-    if k < 1:
-        raise argparse.ArgumentTypeError(f"{k}: must be at least 1")
-    return k
 
 
 def _num(x: float) -> float | None:

@@ -8,6 +8,7 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
+from dpcn import argtypes
 from dpcn.eval import EvalError
 
 EXAMPLE = """\
@@ -39,17 +40,21 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--map", required=True, metavar="FILE.map", help="MovingAI .map file")
     p.add_argument("--scen", required=True, metavar="FILE.scen", help="MovingAI .scen file")
     p.add_argument(
-        "--agents", required=True, type=int, metavar="N", help="use the first N scen rows"
+        "--agents",
+        required=True,
+        type=argtypes.positive,
+        metavar="N",
+        help="use the first N scen rows",
     )
     add_planner_arguments(p, full_planner=FULL_PLANNER)
     p.add_argument(
         "--max-steps",
-        type=int,
+        type=argtypes.positive,
         default=None,
         metavar="T",
         help="step limit (default: 256 below 100 a side, 512 from 100, 1024 above 150)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the sampling (default 0)")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the sampling (default 0)")
     p.add_argument(
         "--mode",
         default="test",
@@ -57,7 +62,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="test: losers re-sample (default); train: losers stay",
     )
     p.add_argument(
-        "--threads", type=int, default=1, help="core worker threads (default 1: one instance)"
+        "--threads",
+        type=argtypes.count,
+        default=1,
+        help="core worker threads (default 1: one instance)",
     )
     p.add_argument("--out", metavar="SOLUTION", help="write the plan (LaCAM3 result format)")
     p.add_argument("--json", metavar="FILE", help="write the metrics as one JSON object")
@@ -69,7 +77,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--trails", action="store_true", help="draw the agents' routes in the animation")
     p.add_argument(
-        "--step-s", type=float, default=0.25, help="animation seconds per timestep (default 0.25)"
+        "--step-s",
+        type=argtypes.finite_float(0.0, strict=True),
+        default=0.25,
+        help="animation seconds per timestep (default 0.25)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -94,6 +105,9 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "agents": args.agents,
         "policy": res.policy,
         "winner": res.winner,
+        "engine": args.engine,
+        "engine_used": res.engine_used,
+        "weights": res.weights,
         "seed": args.seed,
         "max_steps": res.max_steps,
         "mode": args.mode,
@@ -114,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from dpcn import _core
+    from dpcn.atomic import check_writable
     from dpcn.commands.flags import planner_options
     from dpcn.env import default_max_steps
     from dpcn.eval.planner import policy_kind
@@ -121,18 +136,16 @@ def run(args: argparse.Namespace) -> int:
     from dpcn.solve import solve
 
     console = Console()
-    if args.agents < 1:
-        console.print("[red]error:[/red] --agents must be at least 1")
-        return 2
+    # Errors are raised: the CLI prints them as `dpcn solve: error: ...` (exit code 2).
     if args.animate and Path(args.animate).suffix.lower() not in (".svg", ".gif"):
-        console.print(f"[red]error:[/red] --animate {args.animate}: expected .svg or .gif")
-        return 2
+        raise EvalError(f"--animate {args.animate}: expected .svg or .gif")
+    # Before the solve, which may take minutes: a directory or a read-only place fails now.
+    for path in (args.out, args.json, args.animate):
+        if path:
+            check_writable(path)
     inst = _core.Instance.from_files(args.map, args.scen, args.agents)
     if inst.agents < args.agents:
-        console.print(
-            f"[red]error:[/red] {args.scen} has only {inst.agents} rows, --agents {args.agents}"
-        )
-        return 2
+        raise EvalError(f"{args.scen} has only {inst.agents} rows, --agents {args.agents}")
     limit = args.max_steps or default_max_steps(inst.height, inst.width)
     progress = Progress(
         TextColumn("timestep"),
@@ -144,23 +157,19 @@ def run(args: argparse.Namespace) -> int:
         disable=args.quiet,
     )
     task = progress.add_task("solve", total=limit)
-    try:
-        with progress:
-            opts = planner_options(args)
-            res = solve(
-                inst,
-                opts.pop("policy"),
-                opts.pop("winner"),
-                max_steps=args.max_steps,
-                seed=args.seed,
-                mode=args.mode,
-                threads=args.threads,
-                on_step=lambda t: progress.update(task, completed=t),
-                **opts,
-            )
-    except EvalError as e:
-        console.print(f"[red]error:[/red] {e}")
-        return 2
+    opts = planner_options(args)
+    with progress:
+        res = solve(
+            inst,
+            opts.pop("policy"),
+            opts.pop("winner"),
+            max_steps=args.max_steps,
+            seed=args.seed,
+            mode=args.mode,
+            threads=args.threads,
+            on_step=lambda t: progress.update(task, completed=t),
+            **opts,
+        )
     m = metrics(res, args)
     t = Table(
         title=f"dpcn solve: {Path(args.map).name}, {Path(args.scen).name}, {args.agents} agents"
