@@ -1,5 +1,5 @@
-"""Stage-1 throughput with the student's forward in torch or in Rust (`--collect-engine`,
-issue 14): `dpcn train intention` (behaviour cloning of PIBT) runs for a fixed wall time
+"""Stage-1 throughput with the student's forward in torch or in Rust (`--collect-engine`):
+`dpcn train intention` (behaviour cloning of PIBT) runs for a fixed wall time
 per (configuration, engine, repeat), engines alternating, in one script; medians over
 the iterations after the first of every repeat (agent-steps/s, collect_s, update_s from
 metrics.csv).

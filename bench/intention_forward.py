@@ -1,4 +1,4 @@
-"""Forward-pass time of the intention network per timestep (issue 5's target).
+"""Forward-pass time of the intention network per timestep (the learned intentions' target).
 
 Times one batched forward (all agents of all envs) for each size and batch shape,
 median of several repeats, with torch's thread count given. Prints a table and, with

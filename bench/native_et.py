@@ -1,6 +1,6 @@
 """Per-instance ET of the full native planner on the paper-random settings, one instance
 at a time (`--envs 1`, one core thread), in CPU seconds of this process as well as wall
-seconds, beside LaCAM3's first-solution CPU times quoted in issue 11 (issue 14's target).
+seconds, beside LaCAM3's first-solution CPU times quoted in docs/results.md (the native engine's target).
 
 `dpcn eval` times each timestep with the wall clock; on a shared, oversubscribed machine
 that counts the time other jobs held the core. This script runs the same instances
@@ -40,7 +40,7 @@ from dpcn.eval.planner import RunOptions
 from dpcn.eval.runner import run_setting
 from dpcn.eval.suites import get_suite, select_settings
 
-#: Issue 11: LaCAM3's first-solution CPU time on this machine, by agent count (s).
+#: LaCAM3's first-solution CPU time on this machine, by agent count (s).
 LACAM3 = {32: "0.02-0.09", 64: "0.02-0.09", 128: "0.02-0.09", 256: "0.4"}
 
 
@@ -117,7 +117,7 @@ def main() -> None:
     cols = ["setting", "n", "SR", "CPU ET median (solved)", "CPU ET mean", "wall ET median"]
     cols += ["LaCAM first solution median"] if lacam else []
     cols += ["LaCAM3 measured median", "wall ET / LaCAM3"] if args.lacam3 else []
-    for c in cols + ["LaCAM3 (issue 11)"]:
+    for c in cols + ["LaCAM3"]:
         table.add_column(c)
     for r in rows:
         f = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731

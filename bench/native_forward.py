@@ -1,6 +1,6 @@
 """Stage-1 collection's forward pass: the student's torch forward (no grad, all agents of
 all envs in one batch) against `NativeIntention.forward_world` in Rust (envs in parallel
-on the world's threads), side by side in one process, alternating, medians (issue 14).
+on the world's threads), side by side in one process, alternating, medians.
 
 Both read the same observations and produce logits, value, c_i and the new (h, c, m);
 the native side writes them into NumPy buffers the trainer owns. Reports microseconds

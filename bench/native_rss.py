@@ -1,5 +1,5 @@
 """Peak resident memory of the full native planner (intention network + PNSE) on 850
-agents of warehouse-10-20-10-2-2 (issue 14's target: under 200 MB), headless
+agents of warehouse-10-20-10-2-2 (the native engine's target: under 200 MB), headless
 (`dpcn-rollout`) and through Python (`dpcn solve --engine native`), each in its own
 child process whose peak RSS (ru_maxrss) the kernel reports when it ends.
 

@@ -1,6 +1,6 @@
 """The full DPCN planner (shipped intention network + PNSE, test mode) driven from
 Python with torch against the same planner in Rust (``NativePlanner``), side by side in
-one process, alternating the two engines on each repeat (issue 14's targets).
+one process, alternating the two engines on each repeat (the native engine's targets).
 
 Counts agent-steps per second over step time: every agent of every active env at every
 timestep, per second of wall time and per second of this process's CPU time (all its

@@ -39,8 +39,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 ROLLOUT = REPO / "target" / "release" / "dpcn-rollout"
-# Issue 3: the Python path keeps at least this share of the Rust-only agent-steps/s.
-# Issue 13: `dpcn rollout --fused` (the CLI) keeps at least half of `dpcn-rollout`'s on the
+# Target: the Python path keeps at least this share of the Rust-only agent-steps/s.
+# Target: `dpcn rollout --fused` (the CLI) keeps at least half of `dpcn-rollout`'s on the
 # 16x8 flags.
 TARGETS = {"16x8": 0.5, "2x256": 0.8, "cli": 0.5}
 

@@ -1,5 +1,5 @@
 """The shield table of docs/results.md from `dpcn eval --json` results of several planners
-on the same instances (issue 15): SR, EL/LB, TM, ET per setting, and EL/LB and TM paired
+on the same instances: SR, EL/LB, TM, ET per setting, and EL/LB and TM paired
 over the instances that a planner and the reference (LaCAM alone) both solved.
 
     python bench/shield_table.py --ref lacam none=dpcn.json pibt=pibt.json lacam=lacam.json

@@ -51,6 +51,16 @@ setup() {
 run_tests() {
     say "cargo test (core)"
     cargo test --release -p dpcn-core
+    local maps=${DPCN_MAPS:-$ROOT/../shared/mapf-benchmark}
+    if [ -d "$maps" ]; then
+        say "cargo test: the MovingAI benchmark files ($maps)"
+        DPCN_MAPS="$maps" cargo test --release -p dpcn-core --test movingai_files -- --ignored
+    elif [ -n "${CI:-}" ]; then
+        echo "error: CI needs the MovingAI benchmark at $maps (or DPCN_MAPS)" >&2
+        return 1
+    else
+        say "SKIPPED: the MovingAI benchmark files are not at $maps (set DPCN_MAPS)"
+    fi
     say "lints: cargo fmt, cargo clippy, ruff"
     cargo fmt --all -- --check
     PYO3_PYTHON="$VENV/bin/python" cargo clippy --release --workspace --all-targets -- -D warnings

@@ -7,7 +7,7 @@
 #   4. run 8a: run 5 resumed with the same flags                          33 min
 #   5. run 8c: from 8a at lr 1e-4, the student driving half the iterations  70 min
 #   6. PNSE: 50 updates of supervised warm start from LaCAM's winners  ~8 min
-# About 4 h 25 min in all (over issue 12's 3 hours: docs/training.md). Usage:
+# About 4 h 25 min in all (over the 3-hour target: docs/training.md). Usage:
 #   bash scripts/train_from_scratch.sh [OUT_DIR]      (default runs/scratch)
 # SCALE=0.02 shrinks every time budget (a smoke test of the chain in a few minutes).
 # The result: OUT_DIR/intention.pt and OUT_DIR/pnse.pt, with their .safetensors; to use

@@ -1,4 +1,4 @@
-"""Stage-1 collection with the student's forward in Rust (issue 14): from the same seed,
+"""Stage-1 collection with the student's forward in Rust: from the same seed,
 native and torch collection store the same rollout (actions, rewards, teacher labels
 identical; the recurrent states the update replays, log-probabilities and values within
 1e-4), and training follows the weights after every update."""

@@ -14,6 +14,8 @@ import torch
 
 from dpcn.train.distributed import RANK_SEED_STRIDE, Ranks, setup
 
+pytestmark = pytest.mark.slow  # end-to-end: real processes, seconds each
+
 
 def torchrun(tmp_path, *flags: str) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2"]

@@ -10,6 +10,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # end-to-end: real processes, seconds each
+
 ROOT = Path(__file__).resolve().parents[1]
 # Three settings of 20x20 maps.
 ARGS = ["eval", "--suite", "quick", "--instances", "24", "--envs", "1"]

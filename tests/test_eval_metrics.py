@@ -1,4 +1,4 @@
-"""Metrics on hand-built per-instance records with known SR/EL/TM (DESIGN §6)."""
+"""Metrics on hand-built per-instance records with known SR/EL/TM (docs/design.md, metrics)."""
 
 import math
 

@@ -267,7 +267,7 @@ def test_resume_takes_the_learning_rate_from_the_command_line(tmp_path):
 
 
 def test_dagger_with_the_lacam_teacher_on_mixed_maps_and_team_sizes(tmp_path):
-    """Issue 12's stage-1 set-up: the student drives, LaCAM labels, envs hold different
+    """The training campaign's stage-1 set-up: the student drives, LaCAM labels, envs hold different
     team sizes on paper and structured training maps; the cross-entropy falls."""
     from dpcn.train.ppo import PPOArgs, make_env, train
 

@@ -1,4 +1,4 @@
-"""Native inference (issue 14): weights export, parity of the Rust intention network and
+"""Native inference: weights export, parity of the Rust intention network and
 PNSE with torch, and the whole planner in Rust giving the same episodes as the torch path."""
 
 from __future__ import annotations

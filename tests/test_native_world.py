@@ -1,4 +1,4 @@
-"""The student's forward in Rust for stage-1 collection (issue 14): one call runs every
+"""The student's forward in Rust for stage-1 collection: one call runs every
 env of a world on its threads, matching torch's batched forward (logits, value, c_i and
 the new state), independent of the thread count, and following weight updates."""
 

@@ -173,7 +173,7 @@ def test_teacher_targets_pick_the_one_member_that_agrees():
 
 
 def test_supervised_warm_start_follows_the_teacher(tmp_path):
-    """Issue 12's PNSE warm start: LaCAM labels each conflict set's winner; PNSE's agreement
+    """The PNSE warm start: LaCAM labels each conflict set's winner; PNSE's agreement
     with those labels rises and the loss falls, then REINFORCE takes over."""
     from dpcn.train.config import ReinforceArgs
     from dpcn.train.reinforce import train

@@ -1,4 +1,4 @@
-"""Shields of the native planner (issue 15): the intention network's p_i inside PIBT
+"""Shields of the native planner: the intention network's p_i inside PIBT
 (`pibt`, `pibt-sample`) and inside LaCAM (`lacam`, complete), run by
 `_core.NativePlanner` and through `dpcn eval` / `dpcn solve`."""
 

@@ -302,7 +302,7 @@ def test_animate_rejects_other_suffixes(tmp_path, capsys):
     assert rc == 2 and "dpcn solve: error: --animate x.mp4: expected .svg or .gif" in err
 
 
-# --- the issue's end-to-end check on room-32-32-4 -------------------------------------------
+# --- the end-to-end check on room-32-32-4 -------------------------------------------------
 
 
 @needs_room
@@ -378,7 +378,7 @@ def test_benchmark_loader_takes_even_scens_and_any_map(tmp_path):
 
 
 def test_native_solve_and_eval_do_not_import_torch(tmp_path):
-    """The native planner runs without torch (issue 14's memory target: torch's import
+    """The native planner runs without torch (the native engine's memory target: torch's import
     alone is about 0.5 GB resident), so `dpcn solve` and `dpcn eval --json` with
     `--engine native` must not load it; the results still record torch's version."""
     import subprocess

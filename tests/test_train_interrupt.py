@@ -17,6 +17,9 @@ import torch
 from dpcn.cli import main
 from dpcn.train import common
 
+pytestmark = pytest.mark.slow  # end-to-end: real processes, seconds each
+
+
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 3 * 2 * 16  # agent-steps of one iteration below
 

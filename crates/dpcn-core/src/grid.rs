@@ -1,5 +1,5 @@
 //! The static map: a 4-connected grid of free and blocked cells, and ASCII maps.
-//! Convention (DESIGN §2): cells are (row, col), row 0 at the top; a cell is also
+//! Convention (docs/design.md, conventions): cells are (row, col), row 0 at the top; a cell is also
 //! addressed by its flat index `row * width + col` (type `Cell`).
 //!
 //! Map characters (ASCII maps and MovingAI `.map` rows alike):
@@ -21,7 +21,7 @@ pub type Cell = u32;
 /// Sentinel for "no cell" / "no agent" in u32 arrays.
 pub const NONE: u32 = u32::MAX;
 
-/// The five primitive actions (DESIGN §2): 0 stay, 1 up (row-1), 2 down (row+1),
+/// The five primitive actions (docs/design.md, conventions): 0 stay, 1 up (row-1), 2 down (row+1),
 /// 3 left (col-1), 4 right (col+1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u8)]

@@ -1,5 +1,5 @@
 //! Instances (a map, starts and goals) and where they come from: random evaluation maps,
-//! the training sampler (maps from `mapgen`), and fixed lists (DESIGN §2, "Training instances", "Random
+//! the training sampler (maps from `mapgen`), and fixed lists (docs/design.md, conventions, "Training instances", "Random
 //! evaluation maps", "Evaluation instances"). Every generated instance is a pure
 //! function of (source, seed, index).
 
@@ -177,7 +177,7 @@ fn on_map_instance(grid: &Arc<Grid>, agents: usize, seed: u64, g: u64) -> Result
 /// Where the instances of a run come from.
 #[derive(Debug, Clone)]
 pub enum InstanceSource {
-    /// Random maps (DESIGN §2): `Exact` for evaluation; an `Independent` map too small
+    /// Random maps (docs/design.md, conventions): `Exact` for evaluation; an `Independent` map too small
     /// for the agents is drawn again.
     Random {
         height: usize,

@@ -1,6 +1,6 @@
 //! LaCAM, lazy constraints addition search for MAPF (Okumura, AAAI 2023): the complete
-//! planner of the core, the classical baseline and the imitation teacher (issue 11,
-//! DESIGN §8).
+//! planner of the core, the classical baseline and the imitation teacher
+//! (docs/design.md, teachers).
 //!
 //! A depth-first search over configurations (every agent's cell at one timestep). A
 //! high-level node holds a configuration; its successors are produced one at a time by
@@ -780,7 +780,7 @@ mod tests {
     #[test]
     fn lets_an_agent_parked_on_its_goal_in_a_dead_end_make_way() {
         // Agent 1 rests on its goal at the mouth of the dead end whose tip is agent 0's
-        // goal (PIBT alone livelocks; PIBT with swap solves it, see expert.rs).
+        // goal (PIBT alone livelocks; PIBT with swap solves it, see pibt.rs).
         let g = Grid::from_ascii("...\n@.@\n@.@\n").unwrap();
         let starts = [g.cell(0, 0), g.cell(1, 1)];
         let goals = [g.cell(2, 1), g.cell(1, 1)];

@@ -9,7 +9,7 @@
 
 pub mod dist; // BFS distance fields and heuristic bits
 pub mod error; // the one Error type, with file/line/field context
-pub mod grid; // Grid, Cell, Action (DESIGN §2 conventions)
+pub mod grid; // Grid, Cell, Action (docs/design.md, conventions)
 pub mod instance; // instances, random agents, instance sources
 pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator
 pub mod limits; // upper bounds on every buffer-sizing value (fov, envs, agents, cells)

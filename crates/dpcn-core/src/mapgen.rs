@@ -1,6 +1,6 @@
 //! Map generation: random maps with one connected free region (evaluation maps with an
 //! exact obstacle count, training maps with independent obstacles) and the component
-//! analysis behind them (DESIGN §2, "Training instances", "Random evaluation maps").
+//! analysis behind them (docs/design.md, conventions, "Training instances", "Random evaluation maps").
 //! Every map is a pure function of the rng it is given.
 
 use std::collections::VecDeque;
@@ -203,7 +203,7 @@ pub fn random_grid(
     Ok(grid)
 }
 
-/// Training world sizes and their probabilities (DESIGN §2, as SCRIMP).
+/// Training world sizes and their probabilities (docs/design.md, conventions, as SCRIMP).
 const TRAINING_SIZES: [(usize, f64); 3] = [(10, 0.5), (25, 0.25), (40, 0.25)];
 /// Triangular obstacle density: low, mode, high.
 const TRAINING_DENSITY: (f64, f64, f64) = (0.0, 0.33, 0.5);

@@ -1,4 +1,4 @@
-//! Metrics with one set of names everywhere (DESIGN §6, the eval names) and the feasibility checker
+//! Metrics with one set of names everywhere (docs/design.md, metrics, the eval names) and the feasibility checker
 //! that every executed plan must pass (as lacam3's `is_feasible_solution`).
 
 use crate::dist::bfs_into;
@@ -114,7 +114,7 @@ impl EpisodeRecord {
     }
 }
 
-/// Aggregates over many episodes, under the names of the eval results (DESIGN §6,
+/// Aggregates over many episodes, under the names of the eval results (docs/design.md, metrics,
 /// `dpcn eval`'s JSON): the binary's --json, `dpcn rollout --json` and `dpcn eval` all
 /// report these keys (`dpcn eval` adds `et`, the per-instance execution time).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -1,5 +1,5 @@
 //! MovingAI `.map` / `.scen` reading and writing: the only place where the files'
-//! (x = column, y = row) coordinates meet the core's (row, col) cells (DESIGN §2,
+//! (x = column, y = row) coordinates meet the core's (row, col) cells (docs/design.md, conventions,
 //! "Coordinates" and "Evaluation instances"). Map rows use the character table of
 //! `grid` (shared with ASCII maps). Errors carry the file name and the 1-based line;
 //! columns in messages are 1-based too, as editors show them.

@@ -1,4 +1,4 @@
-//! The negotiation phase (appendix B, DESIGN §3): intentions are simulated on the
+//! The negotiation phase (appendix B, docs/design.md, negotiation): intentions are simulated on the
 //! image map, clashing agents form conflict sets (eq. B1), each set is a super-agent
 //! that picks one winner, losers stay (training mode) or re-sample (test mode), and
 //! rounds repeat until no conflict is left or the round bound triggers the fallback.
@@ -142,7 +142,7 @@ impl ConflictSet {
     }
 }
 
-/// What negotiation did in one timestep (DESIGN §3 report).
+/// What negotiation did in one timestep (docs/design.md, negotiation report).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct StepReport {
     /// Conflict sets seen over all rounds.

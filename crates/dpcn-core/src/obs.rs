@@ -1,4 +1,4 @@
-//! Local observations (appendix A, DESIGN §2): 8 binary F x F channels centred on the
+//! Local observations (appendix A, docs/design.md, conventions): 8 binary F x F channels centred on the
 //! agent, and the vector v_i. Written straight into caller-owned slices.
 //!
 //! Channels: 0 agents in view (self included), 1 own goal, 2 goals of the other agents

@@ -1,4 +1,4 @@
-//! The expert planner behind imitation learning (issue 5, DESIGN §4): PIBT, priority
+//! The expert planner behind imitation learning (docs/design.md, networks): PIBT, priority
 //! inheritance with backtracking (Okumura et al., "Priority Inheritance with
 //! Backtracking for Iterative Multi-agent Path Finding", IJCAI 2019). One call plans one
 //! collision-free joint move for the current positions; run every timestep it moves all

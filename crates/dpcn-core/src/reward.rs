@@ -1,4 +1,4 @@
-//! Rewards of Table A1 (DESIGN §2): move -0.3, stay on goal 0, stay off goal -0.3,
+//! Rewards of Table A1 (docs/design.md, conventions): move -0.3, stay on goal 0, stay off goal -0.3,
 //! collision -2 (the intention was not executed: it hit an obstacle or the map edge,
 //! or lost a negotiation; replaces the move/stay cost), block -1 for each agent in
 //! view whose shortest path grows by more than 10 steps, or is cut, because this

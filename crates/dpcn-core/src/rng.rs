@@ -1,6 +1,6 @@
 //! Counter-free, platform-independent randomness. Every stream is keyed by
 //! (seed, episode index, purpose) so no result depends on threads or env order
-//! (DESIGN §3, last paragraph). Written here rather than taken from `rand` so the
+//! (docs/design.md, negotiation, last paragraph). Written here rather than taken from `rand` so the
 //! bit streams can never change under us with a dependency upgrade.
 
 /// What a stream is used for; each gets an independent generator.

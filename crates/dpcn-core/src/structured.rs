@@ -1,4 +1,4 @@
-//! Structured training maps (issue 12): rooms with doors, mazes, warehouse shelving and
+//! Structured training maps: rooms with doors, mazes, warehouse shelving and
 //! open maps cut by walls with chokepoints. The paper trains on random worlds only; the
 //! maps where dpcn lags (room-32-32-4, dense corridors) are structured, so the training
 //! distribution needs such maps too. These generators never reproduce the evaluation

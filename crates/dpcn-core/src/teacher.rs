@@ -1,5 +1,5 @@
-//! Teachers (DESIGN §8): "the next joint move from this configuration" for one env.
-//! `pibt` is the expert (one PIBT step, `expert.rs`); `lacam` follows a LaCAM plan from
+//! Teachers (docs/design.md, teachers): "the next joint move from this configuration" for one env.
+//! `pibt` is the expert (one PIBT step, `pibt.rs`); `lacam` follows a LaCAM plan from
 //! the current positions. The LaCAM teacher caches its plan: as long as the env stays on
 //! the plan (the teacher's own trajectory), each step reads the next configuration; any
 //! deviation (a student's move, a lost negotiation) triggers a re-plan from where the

@@ -3,7 +3,7 @@
 //! every fixed winner rule; the 3x3 and the general observation path; blocking rewards)
 //! are reduced to one digest each, and the digests must equal the ones in
 //! `assets/golden.txt`. Those were written by the code as it stood before the
-//! world/mapgen split (issue 13), with `DPCN_GOLDEN_WRITE=1 cargo test --test golden`;
+//! world/mapgen split, with `DPCN_GOLDEN_WRITE=1 cargo test --test golden`;
 //! rewrite them only for a change that is meant to change numbers, and say so.
 
 use std::collections::BTreeMap;

@@ -79,16 +79,21 @@ fn broken_assets_name_file_and_line() {
     assert!(missing.contains("no-such.map"), "{missing}");
 }
 
+/// Every map and scenario of the MovingAI MAPF benchmark. Ignored by default (a clone
+/// has no benchmark files): `scripts/dev.sh test` runs it with `--ignored` when they are
+/// there ($DPCN_MAPS or ../shared/mapf-benchmark), and fails in CI when they are not.
 #[test]
+#[ignore = "needs the MovingAI benchmark: $DPCN_MAPS or ../shared/mapf-benchmark"]
 fn benchmark_files_parse() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/mapf-benchmark");
-    if !dir.is_dir() {
-        println!(
-            "skipping: ../shared/mapf-benchmark not found (get the MovingAI MAPF benchmark \
-             files from movingai.com/benchmarks/mapf)"
-        );
-        return;
-    }
+    let dir = match std::env::var_os("DPCN_MAPS") {
+        Some(d) => PathBuf::from(d),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/mapf-benchmark"),
+    };
+    assert!(
+        dir.is_dir(),
+        "{} not found: get the MovingAI MAPF benchmark (movingai.com/benchmarks/mapf) and set DPCN_MAPS=DIR",
+        dir.display()
+    );
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())

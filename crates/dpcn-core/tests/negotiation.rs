@@ -1,4 +1,4 @@
-//! The negotiation state machine on hand-built scenes (appendix B, DESIGN §3), driven
+//! The negotiation state machine on hand-built scenes (appendix B, docs/design.md, negotiation), driven
 //! through `Negotiation` directly with tiny ASCII maps and hand-set probabilities.
 //!
 //! Actions: 0 stay, 1 up, 2 down, 3 left, 4 right.

@@ -111,7 +111,7 @@ impl PyWorld {
         run(py, || w.expert_probs(probs))
     }
 
-    // --- teachers (issue 11: LaCAM) ---
+    // --- teachers (PIBT, LaCAM) ---
     fn teacher_probs(
         &mut self,
         py: Python<'_>,

@@ -88,7 +88,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
-    """The --json object (the keys the issue lists first, then details)."""
+    """The --json object (the headline metrics first, then details)."""
     st = res.step_s
     return {
         "solved": res.solved,

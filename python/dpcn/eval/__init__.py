@@ -1,4 +1,4 @@
-"""Evaluation harness (issue 4): the paper's suites (appendix D), metrics (DESIGN §6),
+"""Evaluation harness: the paper's suites (appendix D), metrics (docs/design.md, metrics),
 runs through the batched env, JSON/CSV results, tables, plots, instance export and the
 env throughput benchmark against POGEMA.
 

@@ -1,5 +1,5 @@
 """Export a suite's instances as MovingAI `.map` + `.scen` files, so that other planners
-(LaCAM, EECBS, ...) solve the very same instances (DESIGN §2).
+(LaCAM, EECBS, ...) solve the very same instances (docs/design.md, conventions).
 
 Layout: `OUT/<suite>/<setting>/<setting>-<index>.map` and `.scen` (index from 0, as in
 the eval JSON's `per_instance[].index`), plus `OUT/<suite>/manifest.json` with the

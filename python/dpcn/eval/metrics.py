@@ -1,4 +1,4 @@
-"""Metrics of a setting from its per-instance records (DESIGN §6, appendix D.2): the one
+"""Metrics of a setting from its per-instance records (docs/design.md, metrics, appendix D.2): the one
 Python `summarize`. Its keys are the core's summary keys (`_core.SUMMARY_FIELDS`, which
 `dpcn-rollout --json` and `dpcn rollout --json` report too) plus `et`.
 

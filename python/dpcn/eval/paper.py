@@ -1,4 +1,4 @@
-"""The paper's DPCN figures (Tables D2/D3, Fig. D3; DESIGN §7), keyed by setting name."""
+"""The paper's DPCN figures (Tables D2/D3, Fig. D3), keyed by setting name."""
 
 from __future__ import annotations
 

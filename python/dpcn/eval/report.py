@@ -1,4 +1,4 @@
-"""Rich tables of a result, with the paper's DPCN EL/TM (DESIGN §7) beside ours."""
+"""Rich tables of a result, with the paper's DPCN EL/TM (the paper's Tables D2/D3) beside ours."""
 
 from __future__ import annotations
 

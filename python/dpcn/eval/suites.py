@@ -1,4 +1,4 @@
-"""Evaluation suites as data (appendix D, DESIGN §2 "Evaluation instances").
+"""Evaluation suites as data (appendix D, docs/design.md, conventions "Evaluation instances").
 
 Every instance is a pure function of (suite, setting, index, seed): the core seed of a
 setting is the first 8 bytes (little endian) of sha256(f"{suite}/{setting}/{seed}"),

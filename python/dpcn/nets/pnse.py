@@ -1,4 +1,4 @@
-"""PNSE, the special-edition pointer network (appendix B, DESIGN §3-4).
+"""PNSE, the special-edition pointer network (appendix B, docs/design.md, negotiation and networks).
 
 A conflict set is a super-agent whose "actions" are its own members, so the action set
 changes from set to set (Challenge 1). As in Pointer Networks (Vinyals et al. 2015), the
@@ -23,7 +23,7 @@ from torch import nn
 from dpcn._core import ACTION_DELTAS, MAX_SET, NUM_ACTIONS, VEC_FIELD_NAMES
 from dpcn.nets.checkpoint import CheckpointError, build_config, load_weights, read, save, versions
 
-# Row/col offset of each action (the core's, DESIGN §2): stay, up, down, left, right.
+# Row/col offset of each action (the core's, docs/design.md, conventions): stay, up, down, left, right.
 ACTION_DELTA = torch.tensor(ACTION_DELTAS, dtype=torch.float32)
 # v_i's shortest-path distance to the goal, one of the member features.
 GOAL_BFS = VEC_FIELD_NAMES.index("goal_bfs")

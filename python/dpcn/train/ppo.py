@@ -17,13 +17,13 @@ with blocking. Each iteration is either
 
 With ``il_coef`` > 0 a PPO iteration also asks the teacher for its move at every step
 and adds ``il_coef`` x that cross-entropy to the PPO loss: fine-tuning with imitation kept
-as an auxiliary loss (issue 12).
+as an auxiliary loss.
 
 The recurrent state (h, c and the previous messages) is replayed in order during
 updates, from the state stored at the start of the rollout (CleanRL's ppo_lstm).
 
 Collection runs the student's no-grad forward in Rust by default (``--collect-engine``,
-``train/student.py``; issue 14), its weights copied from torch after every update; torch
+``train/student.py``), its weights copied from torch after every update; torch
 does the updates.
 
 Under ``torchrun --nproc_per_node N`` each rank collects from its own envs (seeds apart,
@@ -368,7 +368,7 @@ def train(args: PPOArgs, progress=None) -> dict:
             il_loss=il_l,
             approx_kl=kl,
             agent_steps_per_s=sps,
-            # where an iteration's time goes (issue 12's profile): rollout vs update
+            # where an iteration's time goes (the training profile): rollout vs update
             collect_s=t_update - t_iter,
             update_s=time.time() - t_update,
             seconds=clock.seconds(),

@@ -9,7 +9,7 @@ number of super-agents K_t it had at t (eq. C6), and takes a gradient step on
 -sum(log pi(v_k | s_k) * weight). ``baseline="mean"`` subtracts the batch mean of the
 weights, an option to cut variance (measured against the plain form in docs/training.md).
 
-``warm_start_updates`` > 0 first trains PNSE by supervision (issue 12): the episode is
+``warm_start_updates`` > 0 first trains PNSE by supervision: the episode is
 played the same way (PNSE samples the winners), but at every decision the teacher's next
 move for each member is known, and the member whose proposal agrees with it is the
 target winner of its conflict set (sets where no member, or more than one, agrees carry

@@ -1,5 +1,5 @@
 """The student's forward pass in stage-1 collection: torch, or the same network in Rust
-(issue 14: "the student's forward in Rust, torch only for the update").
+(the student's forward in Rust, torch only for the update).
 
 Both engines take and return the recurrent state (h, c, m^{t-1}) as torch tensors, so the
 rollout stores exactly what the update replays whichever engine collected it. The native

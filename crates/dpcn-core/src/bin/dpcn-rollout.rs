@@ -69,7 +69,7 @@ struct Args {
     #[arg(long, value_name = "FILE")]
     pnse: Option<String>,
     /// Between the intention network's p_i and the intentions (needs --policy
-    /// checkpoint:FILE; issue 15). The LaCAM shield's budget is --lacam-nodes/--lacam-seconds
+    /// checkpoint:FILE). The LaCAM shield's budget is --lacam-nodes/--lacam-seconds
     #[arg(long, value_name = "SHIELD", default_value = "none", value_parser = shields())]
     shield: Shield,
     /// How --shield pibt / pibt-sample break ties of equal PIBT priority (pnse needs --pnse)

@@ -1,4 +1,4 @@
-//! Native inference of the two learned parts of DPCN (issue 14): the intention network
+//! Native inference of the two learned parts of DPCN: the intention network
 //! f^P (appendix A) and PNSE (appendix B), read from `.safetensors` files that
 //! `dpcn export-weights` writes from the PyTorch checkpoints.
 //!

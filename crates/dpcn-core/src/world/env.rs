@@ -39,7 +39,7 @@ pub struct Env {
     pub nego_rng: Rng,
     pub expert_rng: Rng,
     pub expert: Pibt,
-    /// The LaCAM teacher with its plan cache (issue 11, `teacher.rs`).
+    /// The LaCAM teacher with its plan cache (`teacher.rs`).
     pub teacher: LacamTeacher,
     /// Per-agent progress for the sorted PIBT shield's stall rule (`shield.rs`).
     pub progress: Progress,
@@ -176,7 +176,7 @@ impl Env {
         one_hot(&self.intentions, out);
     }
 
-    /// The PIBT shield (issue 15): `probs` holds the policy's p_i on entry and the
+    /// The PIBT shield: `probs` holds the policy's p_i on entry and the
     /// shield's collision-free joint move as one-hot p_i on return (`shield.rs`).
     /// `ties`: this timestep's tie-break fractions of the priorities (PNSE's,
     /// `shield::PnseTies`; None: the distance fractions).
