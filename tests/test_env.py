@@ -25,7 +25,7 @@ def run_all(env: DPCNEnv, fused: bool = False, rule="max-id", sample=True) -> li
     while env.active.any():
         env.greedy_probs()
         if fused:
-            *_, info = env.step_fused(rule=rule, sample=sample)
+            *_, info = env.step_fused(winner=rule, sample=sample)
         else:
             env.intend(sample=sample)
             env.negotiate(rule)
@@ -63,7 +63,7 @@ def test_zero_copy_pointers_never_change():
         assert info["active"] is env.active
     for _ in range(5):
         env.greedy_probs()
-        env.step_fused(rule="random")
+        env.step_fused(winner="random")
     assert {name: ptr(getattr(env, name)) for name in BUFFERS} == before
     assert {k: t.data_ptr() for k, t in tensors.items()} == tptr
     assert env.obs_t is tensors["obs"]  # made once

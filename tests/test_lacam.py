@@ -23,7 +23,7 @@ def run_lacam(cfg: EnvConfig, **options: bool) -> tuple[list[dict], dict]:
         p = env.teacher_probs("lacam")
         live = np.repeat(env.active, cfg.agents)
         assert np.all(p[live].sum(axis=1) == 1.0) and np.all(p[live].max(axis=1) == 1.0)
-        *_, info = env.step_fused(rule="max-id")
+        *_, info = env.step_fused(winner="max-id")
         episodes += info["episodes"]
     return episodes, env._world.take_teacher_log()
 
@@ -87,7 +87,7 @@ def test_pibt_shield_turns_any_policy_into_conflict_free_moves():
         env.shield_probs("pibt-sample", env.probs)
         live = np.repeat(env.active, cfg.agents)
         assert np.all(env.probs[live].sum(axis=1) == 1.0)
-        *_, info = env.step_fused(rule="max-id")
+        *_, info = env.step_fused(winner="max-id")
         episodes += info["episodes"]
     assert len(episodes) == cfg.episodes
     assert all(r["conflict_sets"] == 0 and r["collisions"] == 0 for r in episodes)

@@ -307,23 +307,23 @@ class DPCNEnv:
         """Apply winners: int32 [n] member indices, one per set of the last round."""
         self._world.resolve(winners)
 
-    def negotiate(self, rule: WinnerRule = "max-id") -> int:
-        """Negotiate to the end, round by round: conflict_sets -> rule -> resolve.
+    def negotiate(self, winner: WinnerRule = "max-id") -> int:
+        """Negotiate to the end: conflict_sets -> winners -> resolve, round by round.
 
-        ``rule`` is a fixed rule name (max-id, hr, random: the core's own winners, so
+        ``winner`` is a fixed rule name (max-id, hr, random: the core's own winners, so
         results equal the Rust-only path) or a callable mapping ``ConflictSets`` to n
         member indices (e.g. PNSE). Returns the number of decision rounds.
         """
-        if isinstance(rule, str):
+        if isinstance(winner, str):
             # One core call, same result as the rounds below with the core's winners.
-            return self._world.negotiate(rule)
+            return self._world.negotiate(winner)
         rounds = 0
         while True:
             sets = self.conflict_sets()
             if sets.n == 0:
                 return rounds
             w = self.winners[: sets.n]
-            w[...] = checked_winners(rule(sets), sets)
+            w[...] = checked_winners(winner(sets), sets)
             self._world.resolve(w)
             rounds += 1
 
@@ -348,7 +348,7 @@ class DPCNEnv:
     def step_fused(
         self,
         probs: np.ndarray | None = None,
-        rule: str = "max-id",
+        winner: str = "max-id",
         sample: bool = True,
         compute_rewards: bool = True,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
@@ -357,7 +357,7 @@ class DPCNEnv:
         self._world.step_fused(
             self.probs if probs is None else probs,
             sample,
-            rule,
+            winner,
             self.rewards if compute_rewards else None,
             self.dones,
             self.obs,
@@ -369,7 +369,7 @@ class DPCNEnv:
     def step_builtin(
         self,
         policy: str = "greedy",
-        rule: str = "max-id",
+        winner: str = "max-id",
         sample: bool = True,
         steps: int = 64,
         observe: bool = True,
@@ -382,7 +382,7 @@ class DPCNEnv:
         ``(obs, vec, dones, info)``: ``dones[e]`` counts env e's finished episodes;
         ``info["steps"]``: the timesteps executed over all envs."""
         o = (self.obs, self.vec) if observe else (None, None)
-        n = self._world.step_builtin(policy, rule, sample, steps, self.dones, *o)
+        n = self._world.step_builtin(policy, winner, sample, steps, self.dones, *o)
         obs, vec, _, dones, info = self._finish()
         info["steps"] = n
         return obs, vec, dones, info

@@ -17,7 +17,7 @@ pub struct RolloutOptions {
     /// Episodes over all envs together.
     pub episodes: u64,
     pub policy: BuiltinPolicy,
-    pub rule: WinnerRule,
+    pub winner: WinnerRule,
     /// Sample intentions from p_i (true) or take the argmax.
     pub sample: bool,
     /// Build observations every step (as a learned policy would need).
@@ -42,7 +42,7 @@ pub fn run(world: &mut World, opt: &RolloutOptions) -> Result<RolloutResult> {
     world.seed = opt.seed;
     world.total_episodes = Some(opt.episodes);
     let (seed, total) = (opt.seed, opt.episodes);
-    let (policy, rule, sample, observe) = (opt.policy, opt.rule, opt.sample, opt.observe);
+    let (policy, rule, sample, observe) = (opt.policy, opt.winner, opt.sample, opt.observe);
     let t0 = Instant::now();
     // Each env plays its episodes e, e+E, ... back to back in one task, so no thread
     // waits at a barrier for the longest episode of a wave.

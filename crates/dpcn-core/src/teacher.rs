@@ -256,7 +256,7 @@ mod tests {
                 seed: 3,
                 episodes: 6,
                 policy: BuiltinPolicy::Lacam,
-                rule: WinnerRule::MaxId,
+                winner: WinnerRule::MaxId,
                 sample: true,
                 observe: false,
             };

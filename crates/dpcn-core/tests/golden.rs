@@ -155,7 +155,7 @@ fn rollout(mut w: World, policy: BuiltinPolicy, rule: WinnerRule, observe: bool)
         seed: 3,
         episodes: 10,
         policy,
-        rule,
+        winner: rule,
         sample: true,
         observe,
     };

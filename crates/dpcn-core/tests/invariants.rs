@@ -58,7 +58,7 @@ fn same_seed_same_records_for_any_thread_count() {
                 seed: 7,
                 episodes: 12,
                 policy: BuiltinPolicy::Greedy,
-                rule,
+                winner: rule,
                 sample: true,
                 observe: true,
             };
@@ -298,7 +298,7 @@ fn round_by_round_equals_negotiate_equals_rollout() {
                 seed: 11,
                 episodes: 7,
                 policy: BuiltinPolicy::Greedy,
-                rule,
+                winner: rule,
                 sample: true,
                 observe: false,
             };
@@ -523,7 +523,7 @@ fn random_policy_rollouts_are_collision_free_and_deterministic() {
         seed: 1,
         episodes: 8,
         policy: BuiltinPolicy::Random,
-        rule: WinnerRule::MaxId,
+        winner: WinnerRule::MaxId,
         sample: true,
         observe: true,
     };

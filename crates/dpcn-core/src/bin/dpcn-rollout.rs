@@ -448,7 +448,7 @@ fn main_inner(a: &Args) -> Result<()> {
             seed: a.seed,
             episodes,
             policy: BuiltinPolicy::parse(&a.policy)?,
-            rule: winner,
+            winner,
             sample,
             observe,
         };

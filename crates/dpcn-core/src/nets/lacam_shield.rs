@@ -656,7 +656,7 @@ mod native_tests {
             seed: 5,
             episodes: insts.len() as u64,
             policy: crate::world::BuiltinPolicy::Lacam,
-            rule: WinnerRule::MaxId,
+            winner: WinnerRule::MaxId,
             sample: true,
             observe: false,
         };
