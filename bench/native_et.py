@@ -1,6 +1,7 @@
 """Per-instance ET of the full native planner on the paper-random settings, one instance
 at a time (`--envs 1`, one core thread), in CPU seconds of this process as well as wall
-seconds, beside LaCAM3's first-solution CPU times quoted in docs/results.md (the native engine's target).
+seconds, beside LaCAM3's first-solution CPU times quoted in docs/results.md (the native
+engine's target).
 
 `dpcn eval` times each timestep with the wall clock; on a shared, oversubscribed machine
 that counts the time other jobs held the core. This script runs the same instances

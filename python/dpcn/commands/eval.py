@@ -25,8 +25,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="run an evaluation suite (the paper's protocol) and report SR/ET/EL/TM",
         description=(
             "Run every instance of a suite's settings through the batched env and report "
-            "SR, ET, EL, TM (docs/design.md, metrics) beside the paper's DPCN figures. Instances are a "
-            "pure function of (suite, setting, index, seed). Suites: " + suites
+            "SR, ET, EL, TM (docs/design.md, metrics) beside the paper's DPCN figures. "
+            "Instances are a pure function of (suite, setting, index, seed). Suites: " + suites
         ),
     )
     p.add_argument(

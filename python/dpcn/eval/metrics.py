@@ -1,6 +1,7 @@
-"""Metrics of a setting from its per-instance records (docs/design.md, metrics, appendix D.2): the one
-Python `summarize`. Its keys are the core's summary keys (`_core.SUMMARY_FIELDS`, which
-`dpcn-rollout --json` and `dpcn rollout --json` report too) plus `et`.
+"""Metrics of a setting from its per-instance records (docs/design.md, metrics; appendix
+D.2): the one Python `summarize`. Its keys are the core's summary keys
+(`_core.SUMMARY_FIELDS`, which `dpcn-rollout --json` and `dpcn rollout --json` report too)
+plus `et`.
 
 A per-instance record is a dict with at least `solved` (bool), `steps` (EL when solved,
 T otherwise), `moves` (executed non-stay actions: TM), `collisions`, `conflict_sets`,

@@ -5,8 +5,8 @@ episode budget of len(list), so instance g is episode g (env e plays e, e+E, ...
 the world is reset with the setting's core seed: results depend on (suite, setting,
 index, seed) only, never on the number of envs or threads.
 
-ET (docs/design.md, metrics: planning + negotiation wall time per instance, no set-up). The core does
-not time single instances, and the envs run in lockstep, so each lockstep timestep's
+ET (docs/design.md, metrics: planning + negotiation wall time per instance, no set-up). The
+core does not time single instances, and the envs run in lockstep, so each lockstep timestep's
 wall time (policy + intentions + negotiation + execution + next observation, one
 `greedy_probs` and one `step_fused` call) is split equally among the envs that were
 playing an instance during it, and an instance's ET is the sum of its shares. The mean

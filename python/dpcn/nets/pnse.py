@@ -23,7 +23,8 @@ from torch import nn
 from dpcn._core import ACTION_DELTAS, MAX_SET, NUM_ACTIONS, VEC_FIELD_NAMES
 from dpcn.nets.checkpoint import CheckpointError, build_config, load_weights, read, save, versions
 
-# Row/col offset of each action (the core's, docs/design.md, conventions): stay, up, down, left, right.
+# Row/col offset of each action (the core's; docs/design.md, conventions): stay, up, down,
+# left, right.
 ACTION_DELTA = torch.tensor(ACTION_DELTAS, dtype=torch.float32)
 # v_i's shortest-path distance to the goal, one of the member features.
 GOAL_BFS = VEC_FIELD_NAMES.index("goal_bfs")
