@@ -11,14 +11,14 @@ from dpcn import argtypes
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("bench", help="benchmarks (dpcn bench env)")
+    p = subparsers.add_parser("bench", help="time the engine beside POGEMA (dpcn bench env)")
     sub = p.add_subparsers(dest="bench", required=True, metavar="WHAT")
     e = sub.add_parser(
         "env",
         help="env agent-steps/s beside POGEMA's (random actions, 3x3 view)",
         description=(
             "Env throughput with uniformly random actions and a 3x3 view on 8 agents 40x40 "
-            "30%% and 256 agents 100x100 15%%: dpcn (step_fused, max-id negotiation, one env "
+            "30% and 256 agents 100x100 15%: dpcn (step_fused, max-id negotiation, one env "
             "and --envs batched envs) beside POGEMA 1.4.0 run as a subprocess in its own "
             "virtualenv. Create that once with `bash bench/pogema/setup.sh` (.venv-pogema); "
             "without it dpcn is reported alone."

@@ -17,6 +17,19 @@ from dpcn.eval.planner import PLANNER_DEFAULTS, PLANNER_FIELDS, policies_help
 D = PLANNER_DEFAULTS
 
 
+class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Adds "(default: X)" where it says something: not for required flags, flags
+    without a default, or help that names its default already."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if action.required or action.default in (None, argparse.SUPPRESS, False):
+            return text
+        if "default" in text.lower():
+            return text
+        return super()._get_help_string(action)
+
+
 def _choices(help_of: dict[str, str]) -> str:
     return "; ".join(f"{k}: {v}" for k, v in help_of.items())
 

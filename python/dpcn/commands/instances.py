@@ -15,12 +15,13 @@ from typing import Any
 
 from dpcn import argtypes
 from dpcn._core import Source
+from dpcn.commands.flags import DefaultsFormatter
 
 
 def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "instances",
-        help="instance files (export)",
+        help="write instances as MovingAI .map + .scen files, for other planners",
         description="Work with instance files. See `dpcn instances export --help`.",
     )
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
@@ -30,7 +31,7 @@ def add_parser(subparsers: Any) -> None:
         description="Write K instances of a map spec as MovingAI .map + .scen pairs (and an "
         "index.json listing them). Example: dpcn instances export --map random:40x40:0.3 "
         "--agents 64 --count 10 --seed 0 --out runs/instances",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsFormatter,
     )
     e.add_argument(
         "--map",

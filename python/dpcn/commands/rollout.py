@@ -34,6 +34,7 @@ from dpcn._core import (
     SUMMARY_FIELDS,
     WINNER_HELP,
 )
+from dpcn.commands.flags import DefaultsFormatter
 from dpcn.env import DPCNEnv, EnvConfig
 from dpcn.eval.metrics import summarize
 from dpcn.eval.planner import PLANNER_DEFAULTS
@@ -47,7 +48,7 @@ def add_parser(subparsers: Any) -> None:
         "through the Python env API; print a table of metrics (and --json one JSON line "
         "with the keys of the Rust binary dpcn-rollout). Example: "
         "dpcn rollout --map random:40x40:0.3 --agents 32 --envs 16 --episodes 64",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsFormatter,
     )
     p.add_argument(
         "--map",

@@ -1,4 +1,4 @@
-"""``dpcn train intention`` (stage 1: PPO with imitation of the PIBT expert) and
+"""``dpcn train intention`` (stage 1: PPO with imitation of a teacher, PIBT or LaCAM) and
 ``dpcn train pnse`` (stage 2: PNSE by REINFORCE with eq. C6, the intention net frozen)."""
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from dpcn import argtypes
 #: The stage commands' descriptions: their flags are their dataclass's fields (tyro).
 INTENTION = (
     "Stage 1: train the intention network with PPO, a share of the iterations imitating "
-    "the PIBT expert. Writes metrics.csv, args.json and checkpoints to --out.\n\n"
+    "a teacher in the core (--teacher pibt or lacam). Writes metrics.csv, args.json and "
+    "checkpoints to --out.\n\n"
     "Example: dpcn train intention --time-limit-min 10 --out runs/small"
 )
 PNSE = (
@@ -29,9 +30,9 @@ def add_parser(subparsers: Any) -> None:
         "train",
         help="train the networks (stage 1: intention, stage 2: pnse)",
         description="Train DPCN's networks. Stage 1: `dpcn train intention` trains the "
-        "intention network by PPO with imitation of the PIBT expert; stage 2: `dpcn train "
-        "pnse` trains PNSE on top of it (docs/training.md). Run `dpcn train STAGE --help` "
-        "for a stage's flags.",
+        "intention network by PPO with imitation of a teacher (PIBT or LaCAM); stage 2: "
+        "`dpcn train pnse` trains PNSE on top of it (docs/training.md). Run "
+        "`dpcn train STAGE --help` for a stage's flags.",
     )
     sub = p.add_subparsers(dest="stage", metavar="STAGE", required=True)
     # The stages hand their flags (and --help) to tyro, which reads them off PPOArgs /
