@@ -299,13 +299,23 @@ class World:
         """Write a teacher's joint move as one-hot p_i into ``probs`` f32 [A, 5]: ``pibt``
         (as ``expert_probs``) or ``lacam`` (the next step of a cached LaCAM plan from the
         current positions; a deviation re-plans). Raises ConfigError for other names."""
-    def set_teacher_budget(self, max_nodes: int, max_seconds: float) -> None:
-        """LaCAM's budget per plan, every env (0 = no limit; default 1e6 nodes, 30 s)."""
-    def set_teacher_options(self, swap: bool = True, refine: bool = False) -> None:
+    def set_teacher_budget(
+        self, max_nodes: int, max_seconds: float, per_episode: bool = False
+    ) -> None:
+        """LaCAM's budget per plan, every env (0 = no limit; default 1e6 nodes, 30 s).
+        ``per_episode``: the budget of all the searches of an episode together (re-plans
+        included); once a search finds nothing the agents stay and the episode ends
+        unsolved (``--policy lacam``). Off: per search, PIBT steps after a failed one
+        (the training teacher)."""
+    def set_teacher_options(
+        self, swap: bool = True, refine: bool = False, scatter: bool = True, pibt_runs: int = 10
+    ) -> None:
         """How the LaCAM teacher searches, every env: ``swap``: PIBT with the swap
         operation as the generator (the default); ``refine``: LaCAM* refinement, keep
         searching after the first solution within the budget and follow the shortest
-        plan found (a function of the seed only under a node budget)."""
+        plan found (a function of the seed only under a node budget); ``scatter``: the
+        space-utilization paths PIBT prefers (the default); ``pibt_runs``: PIBT runs per
+        successor, the lowest-cost configuration kept."""
     def shield_probs(self, kind: str, probs: npt.NDArray[np.float32], sample: bool) -> None:
         """The PIBT shield (``kind="pibt"``): ``probs`` f32 [A, 5] holds the policy's p_i
         and is overwritten with the shield's collision-free joint move as one-hot p_i

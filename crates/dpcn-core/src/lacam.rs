@@ -30,6 +30,7 @@ use crate::expert::{
 };
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::rng::Rng;
+use crate::scatter::Scatter;
 
 /// What ranks the generator's candidates node by node: PIBT's distance order alone
 /// ([`DistRanker`]), or a shield's policy evaluated on each node's configuration.
@@ -77,14 +78,36 @@ pub struct Options {
     /// Under a time budget the refined plan depends on how far the search got, so it is
     /// a function of the seed only with a node budget (`max_seconds = 0`).
     pub refine: bool,
+    /// Space-utilization optimization before the search (`scatter.rs`; Okumura,
+    /// "Engineering LaCAM*", AAMAS 2024): PIBT tries the next cell of each agent's
+    /// collision-avoiding path first, which spreads the agents over the free space and
+    /// lowers the plan's sum of costs.
+    pub scatter: bool,
+    /// PIBT runs per successor (each with its own tie-breaks), keeping the configuration
+    /// with the lowest sum-of-costs estimate: agents not resting on their goals plus the
+    /// sum of their distances to the goals (lacam3 uses 10). 1: PIBT's one run.
+    pub pibt_runs: u32,
+}
+
+impl Options {
+    /// The planner of `--policy lacam`, the LaCAM teacher and the LaCAM shield.
+    pub const DEFAULT: Options = Options {
+        swap: true,
+        refine: false,
+        scatter: true,
+        pibt_runs: 10,
+    };
+    /// LaCAM as it was before the scatter and the best-of-k runs (swap on, one PIBT run).
+    pub const CLASSIC: Options = Options {
+        scatter: false,
+        pibt_runs: 1,
+        ..Options::DEFAULT
+    };
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Options {
-            swap: true,
-            refine: false,
-        }
+        Options::DEFAULT
     }
 }
 
@@ -204,6 +227,11 @@ pub struct Lacam {
     adj_head: Vec<u32>,
     edges: Vec<(u32, u32)>,
     rewire_queue: VecDeque<u32>,
+    /// The scatter's paths for this search, and whether PIBT follows them.
+    scatter: Scatter,
+    use_scatter: bool,
+    /// The generated configuration (the best of the PIBT runs).
+    cand: Vec<Cell>,
 }
 
 impl std::fmt::Debug for IdHasher {
@@ -228,6 +256,12 @@ impl Lacam {
 
     /// Search with a ranker that may re-order the generator's candidates at every node
     /// (a shield puts a policy's preferences here).
+    ///
+    /// The phases, as in LaCAM's loop: the scatter's paths (when on), then repeatedly
+    /// [`Lacam::next_constraint`] (the top node's next low-level constraint, pruning
+    /// nodes that cannot improve the plan), [`Lacam::generate`] (the best of the PIBT
+    /// runs under it), then [`Lacam::on_known`] (a configuration seen before: rewrite
+    /// parents, go back there) or [`Lacam::on_new`] (a new node, perhaps the goal).
     #[allow(clippy::too_many_arguments)]
     pub fn solve_with(
         &mut self,
@@ -240,138 +274,73 @@ impl Lacam {
         ranker: &mut dyn NodeRanker,
     ) -> Outcome {
         let t0 = Instant::now();
-        let n = starts.len();
-        self.clear(n);
-        self.plan.clear();
-        if self.occ.len() != grid.cells() {
-            self.occ.clear();
-            self.occ.resize(grid.cells(), NONE);
-        }
+        let over_time = |t0: Instant| budget.max_seconds > 0.0 && t0.elapsed().as_secs_f64() > budget.max_seconds;
         let mut outcome = Outcome {
             status: Status::Solved,
             nodes: 0,
             generated: 0,
             seconds: 0.0,
         };
-        initial_priorities(dist, starts, &mut self.prio_scratch);
-        let refine = self.options.refine;
-        let root = self.push_node(starts, NONE);
-        if refine {
-            self.push_refine_data(dist, root);
-        }
+        let root = self.start(grid, dist, starts);
         ranker.node_created(root, NONE, starts, starts);
-        self.open.push(root);
-        if starts == goals {
-            self.write_plan(root);
-            self.first_steps = 1;
-            outcome.nodes = 1;
-            outcome.seconds = t0.elapsed().as_secs_f64();
-            return outcome;
-        }
-        // The best goal node so far (refinement only; without it the first one ends
-        // the search).
+        // The best goal node so far (refinement only; without it the first one ends the
+        // search). Once a plan exists, running out of budget or of nodes to try ends
+        // refinement with it.
         let mut goal = NONE;
-        // Once a plan exists, running out of budget or of nodes to try ends refinement.
-        let ended = |goal: u32, otherwise: Status| {
-            if goal != NONE {
-                Status::Solved
-            } else {
-                otherwise
+        let status = 'search: {
+            if starts == goals {
+                self.write_plan(root);
+                self.first_steps = 1;
+                break 'search Status::Solved;
             }
-        };
-        let mut iter: u64 = 0;
-        let status = loop {
-            let Some(&node) = self.open.last() else {
-                break ended(goal, Status::Unsolvable);
+            self.use_scatter = self.options.scatter && {
+                let mut expired = || over_time(t0);
+                let built = self.scatter.build(grid, dist, starts, goals, rng, &mut expired);
+                if !built {
+                    break 'search Status::BudgetExceeded;
+                }
+                true
             };
-            iter += 1;
-            if budget.max_seconds > 0.0
-                && iter.is_multiple_of(64)
-                && t0.elapsed().as_secs_f64() > budget.max_seconds
-            {
-                break ended(goal, Status::BudgetExceeded);
-            }
-            if goal != NONE && !self.may_improve(node, goal) {
-                self.open.pop();
-                continue;
-            }
-            let Some(c) = self.pop_constraint(node) else {
-                self.open.pop();
-                continue;
-            };
-            self.expand_constraint(grid, node, c, rng);
-            outcome.generated += 1;
-            // The node budget bounds the constraint tree too: a search whose successors
-            // keep landing on explored configurations creates constraints without new
-            // nodes, and its memory would otherwise grow without bound.
-            if budget.max_nodes > 0
-                && outcome.generated >= budget.max_nodes.saturating_mul(CONSTRAINTS_PER_NODE)
-            {
-                break ended(goal, Status::BudgetExceeded);
-            }
-            let generated = {
-                let mut cand = RankedOrder {
-                    grid,
-                    dist,
-                    rng: &mut *rng,
-                    ranker: &mut *ranker,
-                    node,
+            let ended = |goal: u32, otherwise: Status| if goal != NONE { Status::Solved } else { otherwise };
+            let mut iter: u64 = 0;
+            loop {
+                iter += 1;
+                if iter.is_multiple_of(64) && over_time(t0) {
+                    break ended(goal, Status::BudgetExceeded);
+                }
+                let Some((node, c)) = self.next_constraint(goal) else {
+                    break ended(goal, Status::Unsolvable);
                 };
-                self.generate(grid, dist, node, c, &mut cand)
-            };
-            if !generated {
-                continue;
-            }
-            let (h, found) = self.lookup();
-            if let Some(old) = found {
-                if refine {
-                    self.add_edge(node, old);
-                    self.rewire(node, goal);
+                self.expand_constraint(grid, node, c, rng);
+                outcome.generated += 1;
+                // The node budget bounds the constraint tree too: a search whose
+                // successors keep landing on explored configurations creates constraints
+                // without new nodes, and its memory would otherwise grow without bound.
+                if budget.max_nodes > 0
+                    && outcome.generated >= budget.max_nodes.saturating_mul(CONSTRAINTS_PER_NODE)
+                {
+                    break ended(goal, Status::BudgetExceeded);
                 }
-                // Seen before: go back there (LaCAM*'s re-insertion keeps the DFS moving
-                // instead of retrying this node's constraints first).
-                if goal == NONE || self.may_improve(old, goal) {
-                    self.open.push(old);
+                if !self.generate(grid, dist, goals, node, c, rng, ranker) {
+                    continue;
                 }
-                continue;
-            }
-            if budget.max_nodes > 0 && self.parent.len() >= budget.max_nodes {
-                break ended(goal, Status::BudgetExceeded);
-            }
-            // Child priorities: the parent's, advanced by one step of PIBT's rule.
-            let base = node as usize * n;
-            self.prio_scratch.clear();
-            self.prio_scratch
-                .extend_from_slice(&self.priority[base..base + n]);
-            for i in 0..n {
-                let at_goal = self.pibt.next()[i] == goals[i];
-                update_priority(&mut self.prio_scratch[i], at_goal);
-            }
-            let child = self.push_node_from_pibt(node, h);
-            if refine {
-                self.push_refine_data(dist, child);
-                self.add_edge(node, child);
-            }
-            let (p, q) = self.configs.split_at(child as usize * n);
-            ranker.node_created(
-                child,
-                node,
-                &p[node as usize * n..(node as usize + 1) * n],
-                q,
-            );
-            if &self.configs[child as usize * n..(child as usize + 1) * n] == goals {
-                self.first_steps = self.depth[child as usize] as usize + 1;
-                if !refine {
-                    self.write_plan(child);
-                    break Status::Solved;
+                let (h, found) = self.lookup();
+                if let Some(old) = found {
+                    self.on_known(node, old, goal);
+                    continue;
                 }
-                // The goal configuration is created once; shorter ways to it come from
-                // rewriting parents.
-                goal = child;
-                continue;
-            }
-            if goal == NONE || self.may_improve(child, goal) {
-                self.open.push(child);
+                if budget.max_nodes > 0 && self.parent.len() >= budget.max_nodes {
+                    break ended(goal, Status::BudgetExceeded);
+                }
+                if self.on_new(dist, goals, node, h, goal, ranker) {
+                    if !self.options.refine {
+                        self.write_plan(self.parent.len() as u32 - 1);
+                        break Status::Solved;
+                    }
+                    // The goal configuration is created once; shorter ways to it come
+                    // from rewriting parents.
+                    goal = self.parent.len() as u32 - 1;
+                }
             }
         };
         if goal != NONE {
@@ -408,6 +377,95 @@ impl Lacam {
         (0..self.plan_steps())
             .map(|t| self.plan_config(t).to_vec())
             .collect()
+    }
+
+    /// Phase: reset the arenas for `starts` and create the root node.
+    fn start(&mut self, grid: &Grid, dist: &DistTable, starts: &[Cell]) -> u32 {
+        self.clear(starts.len());
+        self.plan.clear();
+        self.use_scatter = false;
+        if self.occ.len() != grid.cells() {
+            self.occ.clear();
+            self.occ.resize(grid.cells(), NONE);
+        }
+        initial_priorities(dist, starts, &mut self.prio_scratch);
+        let root = self.push_node(starts, NONE);
+        if self.options.refine {
+            self.push_refine_data(dist, root);
+        }
+        self.open.push(root);
+        root
+    }
+
+    /// Phase: the node on top of the stack and its next low-level constraint. Nodes
+    /// with no constraint left, or (refining) with no way to beat the plan to `goal`,
+    /// leave the stack. None when the stack is empty: every reachable configuration has
+    /// been explored.
+    fn next_constraint(&mut self, goal: u32) -> Option<(u32, u32)> {
+        loop {
+            let &node = self.open.last()?;
+            if goal != NONE && !self.may_improve(node, goal) {
+                self.open.pop();
+                continue;
+            }
+            match self.pop_constraint(node) {
+                Some(c) => return Some((node, c)),
+                None => {
+                    self.open.pop();
+                }
+            }
+        }
+    }
+
+    /// Phase: the successor of `node` is the known node `old`. Refining, record the
+    /// transition and rewrite parents; then go back to `old` (LaCAM*'s re-insertion
+    /// keeps the depth-first search moving instead of retrying `node`'s constraints
+    /// first).
+    fn on_known(&mut self, node: u32, old: u32, goal: u32) {
+        if self.options.refine {
+            self.add_edge(node, old);
+            self.rewire(node, goal);
+        }
+        if goal == NONE || self.may_improve(old, goal) {
+            self.open.push(old);
+        }
+    }
+
+    /// Phase: the successor of `node` (in `self.cand`, hash `h`) is new: create its
+    /// node with the parent's priorities advanced by one step of PIBT's rule and put it
+    /// on the stack. True when it is the goal configuration (not put on the stack).
+    fn on_new(
+        &mut self,
+        dist: &DistTable,
+        goals: &[Cell],
+        node: u32,
+        h: u64,
+        goal: u32,
+        ranker: &mut dyn NodeRanker,
+    ) -> bool {
+        let n = self.n;
+        let base = node as usize * n;
+        self.prio_scratch.clear();
+        self.prio_scratch
+            .extend_from_slice(&self.priority[base..base + n]);
+        for i in 0..n {
+            update_priority(&mut self.prio_scratch[i], self.cand[i] == goals[i]);
+        }
+        let child = self.push_node_from_cand(node, h);
+        if self.options.refine {
+            self.push_refine_data(dist, child);
+            self.add_edge(node, child);
+        }
+        let (p, q) = self.configs.split_at(child as usize * n);
+        ranker.node_created(child, node, &p[base..base + n], q);
+        if q == goals {
+            self.first_steps = self.depth[child as usize] as usize + 1;
+            return true;
+        }
+        if goal == NONE || self.may_improve(child, goal) {
+            self.open.push(child);
+        }
+        false
     }
 
     fn clear(&mut self, n: usize) {
@@ -482,8 +540,8 @@ impl Lacam {
         self.finish_node(parent, h)
     }
 
-    fn push_node_from_pibt(&mut self, parent: u32, h: u64) -> u32 {
-        self.configs.extend_from_slice(self.pibt.next());
+    fn push_node_from_cand(&mut self, parent: u32, h: u64) -> u32 {
+        self.configs.extend_from_slice(&self.cand);
         self.finish_node(parent, h)
     }
 
@@ -565,15 +623,19 @@ impl Lacam {
         }
     }
 
-    /// Run the generator from `node` under constraint chain `c`; on success the
-    /// configuration is in `self.pibt.next()`.
+    /// Phase: the configuration generator from `node` under constraint chain `c`, run
+    /// `pibt_runs` times; the best configuration (lowest [`successor_cost`]) goes to
+    /// `self.cand`. False when no run placed every agent.
+    #[allow(clippy::too_many_arguments)]
     fn generate(
         &mut self,
         grid: &Grid,
         dist: &DistTable,
+        goals: &[Cell],
         node: u32,
         c: u32,
-        cand: &mut impl CandidateOrder,
+        rng: &mut Rng,
+        ranker: &mut dyn NodeRanker,
     ) -> bool {
         let n = self.n;
         let base = node as usize * n;
@@ -581,38 +643,66 @@ impl Lacam {
         for (i, &p) in q.iter().enumerate() {
             self.occ[p as usize] = i as u32;
         }
-        self.pibt.begin(grid.cells(), n);
-        let mut ok = true;
-        let mut k = c;
-        while ok && self.constraints[k as usize].depth > 0 {
-            let con = self.constraints[k as usize];
-            ok = self.pibt.fix(con.who as usize, con.cell, q, &self.occ);
-            k = con.parent;
-        }
-        if ok {
-            let order = &self.order[base..base + n];
-            ok = if self.options.swap {
-                self.pibt
-                    .run_with_swap(grid, dist, q, &self.occ, order, cand)
-            } else {
-                self.pibt.run(grid, q, &self.occ, order, cand)
+        let runs = self.options.pibt_runs.max(1);
+        let mut best = u64::MAX;
+        for _ in 0..runs {
+            self.pibt.begin(grid.cells(), n);
+            let mut fixed = true;
+            let mut k = c;
+            while fixed && self.constraints[k as usize].depth > 0 {
+                let con = self.constraints[k as usize];
+                fixed = self.pibt.fix(con.who as usize, con.cell, q, &self.occ);
+                k = con.parent;
+            }
+            let ok = fixed && {
+                let order = &self.order[base..base + n];
+                let mut cand = RankedOrder {
+                    grid,
+                    dist,
+                    rng: &mut *rng,
+                    ranker: &mut *ranker,
+                    node,
+                    scatter: self.use_scatter.then_some(&self.scatter),
+                };
+                if self.options.swap {
+                    self.pibt
+                        .run_with_swap(grid, dist, q, &self.occ, order, &mut cand)
+                } else {
+                    self.pibt.run(grid, q, &self.occ, order, &mut cand)
+                }
             };
+            if ok {
+                let cost = if runs == 1 {
+                    0
+                } else {
+                    successor_cost(dist, goals, q, self.pibt.next())
+                };
+                if cost < best {
+                    best = cost;
+                    self.cand.clear();
+                    self.cand.extend_from_slice(self.pibt.next());
+                }
+            }
+            self.pibt.end();
+            // Constraints that conflict do so in every run.
+            if !fixed {
+                break;
+            }
         }
-        self.pibt.end();
         for &p in q {
             self.occ[p as usize] = NONE;
         }
-        ok
+        best != u64::MAX
     }
 
     /// The generated configuration's hash and the node that already holds it, if any.
     fn lookup(&self) -> (u64, Option<u32>) {
-        let q = self.pibt.next();
+        let q = &self.cand;
         let h = config_hash(q);
         let n = self.n;
         let mut k = self.explored.get(&h).copied().unwrap_or(NONE);
         while k != NONE {
-            if &self.configs[k as usize * n..(k as usize + 1) * n] == q {
+            if &self.configs[k as usize * n..(k as usize + 1) * n] == q.as_slice() {
                 return (h, Some(k));
             }
             k = self.same_hash[k as usize];
@@ -636,13 +726,27 @@ impl Lacam {
     }
 }
 
-/// The distance order with a ranker's re-ordering on top.
+/// The best-of-k runs' score of a successor `to` of `from` (lacam3's f of the new node):
+/// the sum-of-costs step (agents not resting on their goals) plus the sum of the
+/// distances left.
+fn successor_cost(dist: &DistTable, goals: &[Cell], from: &[Cell], to: &[Cell]) -> u64 {
+    let mut f = 0u64;
+    for i in 0..to.len() {
+        f += (from[i] != goals[i] || to[i] != goals[i]) as u64 + dist.dist(i, to[i]) as u64;
+    }
+    f
+}
+
+/// The distance order (the scatter's next cell first, when on) with a ranker's
+/// re-ordering on top.
 struct RankedOrder<'a> {
     grid: &'a Grid,
     dist: &'a DistTable,
     rng: &'a mut Rng,
     ranker: &'a mut dyn NodeRanker,
     node: u32,
+    /// The scatter's paths, when PIBT follows them.
+    scatter: Option<&'a Scatter>,
 }
 
 impl CandidateOrder for RankedOrder<'_> {
@@ -653,335 +757,19 @@ impl CandidateOrder for RankedOrder<'_> {
             rng: &mut *self.rng,
         };
         let len = inner.order(i, from, out);
+        // The scatter's next cell first, the rest in the distance order.
+        if let Some(v) = self.scatter.and_then(|s| s.next(i, from)) {
+            if let Some(k) = out[..len].iter().position(|&c| c == v) {
+                out[..=k].rotate_right(1);
+            }
+        }
         self.ranker
             .rank(self.node, i, from, &mut out[..len], &mut *self.rng);
         len
     }
 }
 
+
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::expert::Pibt;
-    use crate::instance::random_agents;
-    use crate::mapgen::{random_grid, Placement};
-    use crate::metrics::validate_solution;
-
-    fn lacam(g: &Grid, starts: &[Cell], goals: &[Cell], seed: u64) -> (Outcome, Vec<Vec<Cell>>) {
-        lacam_opt(g, starts, goals, seed, Options::default())
-    }
-
-    fn lacam_opt(
-        g: &Grid,
-        starts: &[Cell],
-        goals: &[Cell],
-        seed: u64,
-        options: Options,
-    ) -> (Outcome, Vec<Vec<Cell>>) {
-        let mut d = DistTable::default();
-        d.rebuild(g, goals);
-        let mut l = Lacam {
-            options,
-            ..Lacam::default()
-        };
-        let mut rng = Rng::from_keys(&[seed]);
-        let out = l.solve(g, &d, starts, goals, &mut rng, Budget::default());
-        (out, l.plan_paths())
-    }
-
-    const NO_SWAP: Options = Options {
-        swap: false,
-        refine: false,
-    };
-
-    /// Solved, and validly, with the swap operation and without; the plan with it.
-    fn solved(g: &Grid, starts: &[Cell], goals: &[Cell]) -> Vec<Vec<Cell>> {
-        solved_both(g, starts, goals).0
-    }
-
-    /// The plan with the swap operation, and the nodes created with and without it.
-    fn solved_both(g: &Grid, starts: &[Cell], goals: &[Cell]) -> (Vec<Vec<Cell>>, [usize; 2]) {
-        let mut plans = vec![];
-        let mut nodes = [0; 2];
-        for (k, options) in [Options::default(), NO_SWAP].into_iter().enumerate() {
-            let (out, plan) = lacam_opt(g, starts, goals, 1, options);
-            assert_eq!(out.status, Status::Solved, "{options:?}: {out:?}");
-            validate_solution(g, starts, Some(goals), &plan).unwrap();
-            nodes[k] = out.nodes;
-            plans.push(plan);
-        }
-        (plans.swap_remove(0), nodes)
-    }
-
-    /// Does PIBT alone reach the goals within `limit` steps?
-    fn pibt_solves(g: &Grid, starts: &[Cell], goals: &[Cell], limit: usize) -> bool {
-        let mut d = DistTable::default();
-        d.rebuild(g, goals);
-        let mut p = Pibt::default();
-        let mut rng = Rng::from_keys(&[1]);
-        let mut pos = starts.to_vec();
-        let mut act = vec![0u8; pos.len()];
-        for _ in 0..limit {
-            if pos == goals {
-                return true;
-            }
-            let mut occ = vec![NONE; g.cells()];
-            for (i, &c) in pos.iter().enumerate() {
-                occ[c as usize] = i as u32;
-            }
-            p.plan(g, &pos, goals, &occ, &d, &mut rng, &mut act);
-            for i in 0..pos.len() {
-                pos[i] = g.step(pos[i], act[i] as usize).unwrap();
-            }
-        }
-        pos == goals
-    }
-
-    #[test]
-    fn swaps_two_agents_in_a_corridor_with_one_side_pocket() {
-        // Agents stand on each other's goals; one must step into the pocket to let the
-        // other pass.
-        let g = Grid::from_ascii("@@.@@\n.....\n").unwrap();
-        let starts = [g.cell(1, 1), g.cell(1, 2)];
-        let goals = [g.cell(1, 2), g.cell(1, 1)];
-        let plan = solved(&g, &starts, &goals);
-        assert!(plan.len() > 3);
-        // Far apart, the same swap through the pocket.
-        let starts = [g.cell(1, 0), g.cell(1, 4)];
-        let goals = [g.cell(1, 4), g.cell(1, 0)];
-        // PIBT alone oscillates here: each agent in turn pushes the other back.
-        assert!(!pibt_solves(&g, &starts, &goals, 200));
-        solved(&g, &starts, &goals);
-    }
-
-    #[test]
-    fn rotates_four_agents_in_a_full_2x2_block() {
-        let g = Grid::from_ascii("..\n..\n").unwrap();
-        let ring = [g.cell(0, 0), g.cell(0, 1), g.cell(1, 1), g.cell(1, 0)];
-        let goals = [ring[1], ring[2], ring[3], ring[0]];
-        let plan = solved(&g, &ring, &goals);
-        assert_eq!(plan.len(), 2, "one simultaneous rotation");
-        // Half a turn: two rotations.
-        let goals = [ring[2], ring[3], ring[0], ring[1]];
-        assert_eq!(solved(&g, &ring, &goals).len(), 3);
-    }
-
-    #[test]
-    fn pushes_a_blocker_out_of_a_dead_end() {
-        let g = Grid::from_ascii("....\n@.@@\n@.@@\n").unwrap();
-        let starts = [g.cell(2, 1), g.cell(1, 1)];
-        let goals = [g.cell(0, 3), g.cell(2, 1)];
-        // Agent 1's goal is where agent 0 starts, deep in the dead end: both must leave
-        // and come back in the other order.
-        solved(&g, &starts, &goals);
-    }
-
-    #[test]
-    fn lets_an_agent_parked_on_its_goal_in_a_dead_end_make_way() {
-        // Agent 1 rests on its goal at the mouth of the dead end whose tip is agent 0's
-        // goal (PIBT alone livelocks; PIBT with swap solves it, see expert.rs).
-        let g = Grid::from_ascii("...\n@.@\n@.@\n").unwrap();
-        let starts = [g.cell(0, 0), g.cell(1, 1)];
-        let goals = [g.cell(2, 1), g.cell(1, 1)];
-        assert!(!pibt_solves(&g, &starts, &goals, 200));
-        let plan = solved(&g, &starts, &goals);
-        // Out of the way, agent 0 past it, back in: at least 4 steps.
-        assert!(plan.len() >= 5, "{plan:?}");
-        // Deeper: three agents parked on their goals along a dead end, a fourth must
-        // reach the tip.
-        let g = Grid::from_ascii(".....\n@@.@@\n@@.@@\n@@.@@\n@@.@@\n").unwrap();
-        let starts = [g.cell(0, 0), g.cell(1, 2), g.cell(2, 2), g.cell(3, 2)];
-        let goals = [g.cell(4, 2), g.cell(1, 2), g.cell(2, 2), g.cell(3, 2)];
-        let (_, nodes) = solved_both(&g, &starts, &goals);
-        // With the swap the generator walks the parked agents out and back; without it
-        // the search must find every such move by backtracking.
-        assert!(nodes[0] < nodes[1], "nodes with / without swap: {nodes:?}");
-    }
-
-    #[test]
-    fn reports_unsolvable_instances() {
-        // Two agents swapping in a corridor with no room to pass.
-        let g = Grid::from_ascii("...\n").unwrap();
-        let starts = [g.cell(0, 0), g.cell(0, 1)];
-        let goals = [g.cell(0, 1), g.cell(0, 0)];
-        let (out, plan) = lacam(&g, &starts, &goals, 3);
-        assert_eq!(out.status, Status::Unsolvable);
-        assert!(plan.is_empty());
-        // Three agents on a 2x2 ring can only rotate, so a swap of two is impossible.
-        let g = Grid::from_ascii("..\n..\n").unwrap();
-        let starts = [g.cell(0, 0), g.cell(0, 1), g.cell(1, 1)];
-        let goals = [g.cell(0, 1), g.cell(0, 0), g.cell(1, 1)];
-        for options in [Options::default(), NO_SWAP] {
-            let (out, plan) = lacam_opt(&g, &starts, &goals, 3, options);
-            assert_eq!(out.status, Status::Unsolvable, "{options:?}: {out:?}");
-            assert!(plan.is_empty());
-        }
-    }
-
-    #[test]
-    fn a_node_budget_ends_the_search() {
-        let g = Grid::from_ascii("...\n").unwrap();
-        let starts = [g.cell(0, 0), g.cell(0, 1)];
-        let goals = [g.cell(0, 1), g.cell(0, 0)];
-        let mut d = DistTable::default();
-        d.rebuild(&g, &goals);
-        let mut l = Lacam::default();
-        let budget = Budget {
-            max_nodes: 2,
-            max_seconds: 0.0,
-        };
-        let out = l.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[1]), budget);
-        assert_eq!(out.status, Status::BudgetExceeded);
-    }
-
-    #[test]
-    fn random_dense_instances_are_solved_validly_and_reproducibly() {
-        let mut rng = Rng::from_keys(&[42]);
-        let mut l = Lacam::default();
-        let mut d = DistTable::default();
-        let budget = Budget {
-            max_nodes: 20_000,
-            max_seconds: 0.0,
-        };
-        let mut stats = [0usize; 3];
-        for k in 0..40u64 {
-            let size = 6 + (k % 5) as usize;
-            let g = random_grid(size, size, 0.2, Placement::Exact, &mut rng).unwrap();
-            let agents = (g.free_cells() / 4).max(2);
-            let (starts, goals) = random_agents(&g, agents, &mut rng).unwrap();
-            d.rebuild(&g, &goals);
-            let out = l.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
-            stats[out.status as usize] += 1;
-            if out.status != Status::Solved {
-                continue;
-            }
-            let plan = l.plan_paths();
-            validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
-            // The same stream gives the same plan.
-            let again = l.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
-            assert_eq!(again.status, Status::Solved);
-            assert_eq!(l.plan_paths(), plan, "instance {k}");
-        }
-        eprintln!("solved, unsolvable, over budget: {stats:?}");
-        assert!(stats[0] >= 30, "{stats:?}");
-    }
-
-    #[test]
-    fn refinement_never_lengthens_the_first_solution_and_often_shortens_it() {
-        let mut rng = Rng::from_keys(&[43]);
-        let mut l = Lacam::default();
-        let mut r = Lacam {
-            options: Options {
-                refine: true,
-                ..Options::default()
-            },
-            ..Lacam::default()
-        };
-        let mut d = DistTable::default();
-        // A node budget only, so the refined plan is a function of the stream.
-        let budget = Budget {
-            max_nodes: 5_000,
-            max_seconds: 0.0,
-        };
-        let (mut shorter, mut solved) = (0, 0);
-        for k in 0..30u64 {
-            let size = 6 + (k % 4) as usize;
-            let g = random_grid(size, size, 0.2, Placement::Exact, &mut rng).unwrap();
-            let agents = (g.free_cells() / 4).max(2);
-            let (starts, goals) = random_agents(&g, agents, &mut rng).unwrap();
-            d.rebuild(&g, &goals);
-            let first = l.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
-            let out = r.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
-            if first.status == Status::Unsolvable {
-                assert_eq!(out.status, Status::Unsolvable, "instance {k}");
-                continue;
-            }
-            if first.status != Status::Solved {
-                continue;
-            }
-            assert_eq!(out.status, Status::Solved, "instance {k}: {out:?}");
-            solved += 1;
-            let plan = r.plan_paths();
-            validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
-            assert!(r.plan_steps() <= r.first_plan_steps(), "instance {k}");
-            // Rewriting parents before the first goal only shortens it too.
-            assert!(r.first_plan_steps() <= l.plan_steps(), "instance {k}");
-            assert_eq!(l.first_plan_steps(), l.plan_steps());
-            shorter += (r.plan_steps() < l.plan_steps()) as usize;
-            // Makespan lower bound: the farthest agent.
-            let lb = (0..starts.len())
-                .map(|i| d.dist(i, starts[i]))
-                .max()
-                .unwrap();
-            assert!(r.plan_steps() as u32 > lb);
-            let again = r.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
-            assert_eq!(
-                again,
-                Outcome {
-                    seconds: again.seconds,
-                    ..out
-                }
-            );
-            assert_eq!(r.plan_paths(), plan, "instance {k}");
-        }
-        eprintln!("refinement shortened {shorter} of {solved} plans");
-        assert!(solved >= 20 && shorter >= 1, "{shorter} of {solved}");
-    }
-
-    #[test]
-    fn refinement_reaches_the_optimum_on_a_small_instance() {
-        // Five agents on a 2x3 grid with one free cell, each going to the far side: the
-        // first solutions shuffle them around for 4-13 steps; the optimum is the lower
-        // bound, 3 steps, and exhausting the search finds it from every seed.
-        let g = Grid::from_ascii("...\n...\n").unwrap();
-        let starts = [
-            g.cell(0, 0),
-            g.cell(0, 1),
-            g.cell(0, 2),
-            g.cell(1, 2),
-            g.cell(1, 1),
-        ];
-        let goals = [
-            g.cell(1, 2),
-            g.cell(1, 1),
-            g.cell(1, 0),
-            g.cell(0, 0),
-            g.cell(0, 1),
-        ];
-        let mut d = DistTable::default();
-        d.rebuild(&g, &goals);
-        let mut steps = vec![];
-        for seed in 0..6 {
-            let mut r = Lacam {
-                options: Options {
-                    refine: true,
-                    ..Options::default()
-                },
-                ..Lacam::default()
-            };
-            let budget = Budget {
-                max_nodes: 0,
-                max_seconds: 0.0,
-            };
-            let out = r.solve(
-                &g,
-                &d,
-                &starts,
-                &goals,
-                &mut Rng::from_keys(&[seed]),
-                budget,
-            );
-            assert_eq!(out.status, Status::Solved);
-            validate_solution(&g, &starts, Some(&goals), &r.plan_paths()).unwrap();
-            steps.push((r.first_plan_steps(), r.plan_steps()));
-        }
-        eprintln!("first / refined configurations per seed: {steps:?}");
-        let lb = (0..starts.len())
-            .map(|i| d.dist(i, starts[i]))
-            .max()
-            .unwrap();
-        assert_eq!(lb, 3);
-        assert!(steps.iter().all(|s| s.1 == 4), "{steps:?}");
-        assert!(steps.iter().any(|s| s.0 > 4), "{steps:?}");
-    }
-}
+#[path = "lacam_tests.rs"]
+mod tests;

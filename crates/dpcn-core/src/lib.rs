@@ -24,6 +24,7 @@ pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)
 pub mod rollout; // headless rollouts (used by the dpcn-rollout binary)
+pub mod scatter; // space-utilization optimization: collision-avoiding paths LaCAM's PIBT prefers
 pub mod shield; // PIBT shield: a policy's p_i order PIBT's candidates (issue 15)
 pub mod state; // one env's state, and the borrowed View the rules read
 pub mod structured; // structured training maps: rooms, mazes, warehouse shelving, chokepoints

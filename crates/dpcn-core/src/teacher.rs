@@ -6,6 +6,12 @@
 //! agents are. A re-plan at timestep t uses the stream keyed by (seed, episode, t), so
 //! a plan is a function of (seed, episode, t, configuration) and a fresh teacher put in
 //! the same state gives the same actions.
+//!
+//! The budget applies to each search, or with `per_episode` (`--policy lacam`, `dpcn
+//! solve`, eval) to all the searches of an episode together: a planner that is complete
+//! either reaches the goals or says "no solution within the budget" after at most that
+//! budget, however many re-plans it made. Per search (the training teacher), a search
+//! that finds nothing is followed by PIBT steps and another try.
 
 use crate::dist::DistTable;
 use crate::error::{Error, Result};
@@ -56,7 +62,14 @@ pub struct PlanLog {
 /// Per-env LaCAM teacher state.
 #[derive(Debug, Clone, Default)]
 pub struct LacamTeacher {
+    /// The budget of each search, or of the episode's searches together (`per_episode`).
     pub budget: Budget,
+    pub per_episode: bool,
+    /// Nodes and seconds the episode's searches have used (`per_episode`).
+    spent: (usize, f64),
+    /// A search found no plan and the budget is per episode: no more searches, the
+    /// agents stay, and the env ends the episode unsolved.
+    gave_up: bool,
     lacam: Lacam,
     key: u64,
     /// Index in the plan of the configuration the env should be in now.
@@ -79,9 +92,49 @@ impl LacamTeacher {
         self.cursor = 0;
         self.retry_at = 0;
         self.fallback = Pibt::default();
+        self.spent = (0, 0.0);
+        self.gave_up = false;
     }
 
-    /// How LaCAM searches (swap operation, LaCAM* refinement); the next plan uses it.
+    /// The episode's budget is spent, or a search proved the instance unsolvable, with
+    /// the budget per episode: the episode ends unsolved.
+    pub fn gave_up(&self) -> bool {
+        self.gave_up
+    }
+
+    /// The budget of the next search: the whole `budget` per search; per episode, what
+    /// its searches left (None: nothing left). Zero in `Budget` means no limit, so a
+    /// spent limit must not become 0.
+    fn next_budget(&self) -> Option<Budget> {
+        if !self.per_episode {
+            return Some(self.budget);
+        }
+        let b = self.budget;
+        let nodes = if b.max_nodes > 0 {
+            match b.max_nodes.checked_sub(self.spent.0) {
+                Some(left) if left > 0 => left,
+                _ => return None,
+            }
+        } else {
+            0
+        };
+        let seconds = if b.max_seconds > 0.0 {
+            let left = b.max_seconds - self.spent.1;
+            if left <= 0.0 {
+                return None;
+            }
+            left
+        } else {
+            0.0
+        };
+        Some(Budget {
+            max_nodes: nodes,
+            max_seconds: seconds,
+        })
+    }
+
+    /// How LaCAM searches (swap, scatter, PIBT runs, LaCAM* refinement); the next plan
+    /// uses it.
     pub fn set_options(&mut self, options: Options) {
         self.lacam.options = options;
         self.has_plan = false;
@@ -112,6 +165,10 @@ impl LacamTeacher {
             actions.fill(0);
             return Status::Solved;
         }
+        if self.gave_up {
+            actions.fill(0);
+            return Status::BudgetExceeded;
+        }
         if !self.on_plan(pos) && t < self.retry_at {
             let mut rng = Rng::from_keys(&[self.key, t as u64, 1]);
             self.fallback
@@ -119,10 +176,15 @@ impl LacamTeacher {
             return Status::BudgetExceeded;
         }
         if !self.on_plan(pos) {
+            let Some(budget) = self.next_budget() else {
+                self.gave_up = true;
+                actions.fill(0);
+                return Status::BudgetExceeded;
+            };
             let mut rng = Rng::from_keys(&[self.key, t as u64]);
-            let outcome = self
-                .lacam
-                .solve(grid, dist, pos, goals, &mut rng, self.budget);
+            let outcome = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
+            self.spent.0 += outcome.nodes;
+            self.spent.1 += outcome.seconds;
             let lb = (0..pos.len())
                 .map(|i| dist.dist(i, pos[i]))
                 .filter(|&d| d != NONE)
@@ -138,6 +200,13 @@ impl LacamTeacher {
                 makespan: self.lacam.plan_steps().saturating_sub(1) as u32,
                 lb,
             });
+            if !self.has_plan && self.per_episode {
+                // Unsolvable from here is unsolvable (moves are reversible), and a
+                // search over budget spent what was left.
+                self.gave_up = true;
+                actions.fill(0);
+                return outcome.status;
+            }
             if !self.has_plan {
                 self.retry_at = t + RETRY_AFTER;
                 let mut rng = Rng::from_keys(&[self.key, t as u64, 1]);

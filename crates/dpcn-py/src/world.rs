@@ -124,12 +124,13 @@ impl PyWorld {
         run(py, || w.teacher_probs(kind, probs))
     }
 
-    #[pyo3(signature = (max_nodes, max_seconds))]
+    #[pyo3(signature = (max_nodes, max_seconds, per_episode=false))]
     fn set_teacher_budget(
         &mut self,
         py: Python<'_>,
         max_nodes: usize,
         max_seconds: f64,
+        per_episode: bool,
     ) -> PyResult<()> {
         if !(max_seconds.is_finite() && max_seconds >= 0.0) {
             return Err(to_py(
@@ -141,17 +142,22 @@ impl PyWorld {
                 ),
             ));
         }
-        self.inner.set_teacher_budget(dpcn_core::lacam::Budget {
+        let budget = dpcn_core::lacam::Budget {
             max_nodes,
             max_seconds,
-        });
+        };
+        self.inner.set_teacher_budget_scope(budget, per_episode);
         Ok(())
     }
 
-    #[pyo3(signature = (swap=true, refine=false))]
-    fn set_teacher_options(&mut self, swap: bool, refine: bool) {
-        self.inner
-            .set_teacher_options(dpcn_core::lacam::Options { swap, refine });
+    #[pyo3(signature = (swap=true, refine=false, scatter=true, pibt_runs=dpcn_core::lacam::Options::DEFAULT.pibt_runs))]
+    fn set_teacher_options(&mut self, swap: bool, refine: bool, scatter: bool, pibt_runs: u32) {
+        self.inner.set_teacher_options(dpcn_core::lacam::Options {
+            swap,
+            refine,
+            scatter,
+            pibt_runs,
+        });
     }
 
     fn take_teacher_log<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {

@@ -102,7 +102,9 @@ class CorePolicy:
 
 
 def _lacam(opt: RunOptions, env: Any) -> CorePolicy:
-    env._world.set_teacher_budget(0, opt.lacam_seconds)
+    # One budget for the instance, re-plans included; the node limit bounds the memory
+    # (the core's default, 1e6 nodes) when --lacam-seconds 0 lifts the time limit.
+    env._world.set_teacher_budget(1_000_000, opt.lacam_seconds, per_episode=True)
     env._world.set_teacher_options(swap=True, refine=opt.lacam_refine)
     return CorePolicy(lambda: env.teacher_probs("lacam"))
 

@@ -72,10 +72,10 @@ struct Args {
     /// How --shield pibt / pibt-sample break ties of equal PIBT priority (pnse needs --pnse)
     #[arg(long, value_name = "TIES", default_value = "distance", value_parser = shield_ties())]
     shield_ties: ShieldTies,
-    /// LaCAM node budget per plan, 0 = none
+    /// LaCAM node budget, 0 = none (--policy lacam: of the whole episode, re-plans included)
     #[arg(long, value_name = "N", default_value_t = Budget::default().max_nodes)]
     lacam_nodes: usize,
-    /// LaCAM time budget per plan, 0 = none
+    /// LaCAM time budget, 0 = none (--policy lacam: of the whole episode, re-plans included)
     #[arg(long, value_name = "S", default_value_t = Budget::default().max_seconds)]
     lacam_seconds: f64,
     /// --policy lacam: LaCAM* refinement, keep searching after the first solution within
@@ -87,6 +87,13 @@ struct Args {
     /// classic LaCAM, for comparisons)
     #[arg(long)]
     lacam_no_swap: bool,
+    /// --policy lacam: no space-utilization scatter before the search (PIBT's distance
+    /// order alone, for comparisons)
+    #[arg(long)]
+    lacam_no_scatter: bool,
+    /// --policy lacam: PIBT runs per successor, keeping the lowest-cost configuration
+    #[arg(long, value_name = "K", default_value_t = Options::DEFAULT.pibt_runs)]
+    lacam_pibt_runs: u32,
     /// Greedy's share of random actions
     #[arg(long, value_name = "X", default_value_t = DEFAULT_GREEDY_EPS)]
     eps: f32,
@@ -421,13 +428,17 @@ fn main_inner(a: &Args) -> Result<()> {
             sample,
             observe,
         };
-        world.set_teacher_budget(Budget {
+        // --policy lacam: one budget for the episode, re-plans included.
+        let budget = Budget {
             max_nodes: a.lacam_nodes,
             max_seconds: a.lacam_seconds,
-        });
+        };
+        world.set_teacher_budget_scope(budget, opt.policy == BuiltinPolicy::Lacam);
         world.set_teacher_options(Options {
             swap: !a.lacam_no_swap,
             refine: a.lacam_refine,
+            scatter: !a.lacam_no_scatter,
+            pibt_runs: a.lacam_pibt_runs,
         });
         let res = run(&mut world, &opt)?;
         let lacam = (opt.policy == BuiltinPolicy::Lacam).then(|| lacam_report(&mut world));

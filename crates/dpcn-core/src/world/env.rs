@@ -331,7 +331,9 @@ impl Env {
         self.record.add_report(&self.neg.report);
         self.neg.phase = Phase::NoIntentions;
         let solved = st.pos == st.goals;
-        let done = solved || self.t >= cfg.max_steps;
+        // A LaCAM run whose budget per episode is spent (or that proved the instance
+        // unsolvable) ends here: "no solution within the budget".
+        let done = solved || self.t >= cfg.max_steps || self.teacher.gave_up();
         if done {
             self.record.solved = solved;
             self.record.on_goal =

@@ -328,10 +328,18 @@ impl World {
         })
     }
 
-    /// The LaCAM teacher's per-call budget, for every env.
+    /// The LaCAM teacher's budget of each search (the training teacher), for every env.
     pub fn set_teacher_budget(&mut self, budget: Budget) {
+        self.set_teacher_budget_scope(budget, false);
+    }
+
+    /// The LaCAM teacher's budget of each search, or with `per_episode` of each
+    /// episode's searches together (`--policy lacam`: the episode ends unsolved once it
+    /// is spent or a search proved the instance unsolvable), for every env.
+    pub fn set_teacher_budget_scope(&mut self, budget: Budget, per_episode: bool) {
         for env in &mut self.envs {
             env.teacher.budget = budget;
+            env.teacher.per_episode = per_episode;
         }
     }
 

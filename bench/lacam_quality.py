@@ -1,0 +1,168 @@
+"""The core's LaCAM, old against new, on the same instances in one run: solution quality
+(SOC / SOC lower bound, makespan / makespan lower bound), SR and CPU time.
+
+    nice python bench/lacam_quality.py --instances 10 --json results/lacam_quality.json
+
+Configurations (`lacam::Options`; swap on everywhere, first solution, no refinement):
+`classic` is LaCAM before the space-utilization scatter and the best-of-k PIBT runs
+(scatter off, one PIBT run per successor), `default` the defaults of `--policy lacam`;
+`--configs` adds others as NAME:SCATTER:K (e.g. `k1:1:1,k3:1:3`). Instance sets: the
+paper-random settings at 30% obstacles and 128 agents at 15% (the eval suite's
+instances, seed 0), and MovingAI room-32-32-4 at 100/130 agents, ht_chantry at 400/460
+and warehouse-10-20-10-2-2 at 500/510 (the first `--instances` random scenarios of
+`--maps`). Each instance is one `--policy lacam` episode in the core (one budget for the
+episode, `--seconds` and 1e6 nodes; no step limit unless `--max-steps`): SR is the share
+that reached the goals, the ratios are means over the solved ones, SOC is LaCAM3's (each
+agent's first timestep from which it stays on its goal), CPU is the process time of the
+episode (its LaCAM searches, the env's steps and this loop's reads), one thread. The
+configurations alternate instance by instance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dpcn._core import Source, World
+from dpcn.eval.suites import BENCHMARK_SCENS, benchmark_setting, build_instances, get_suite
+
+PAPER = ("32a_30x30_d30", "64a_40x40_d30", "128a_40x40_d30", "256a_100x100_d30", "128a_40x40_d15")
+MOVINGAI = (
+    ("room-32-32-4", 32, 32, (100, 130)),
+    ("ht_chantry", 141, 162, (400, 460)),
+    ("warehouse-10-20-10-2-2", 84, 170, (500, 510)),
+)
+NO_STEP_LIMIT = 2**32 - 1
+
+
+def episode(inst: Any, options: dict[str, Any], seconds: float, max_steps: int) -> dict:
+    """One `--policy lacam` episode on `inst`; SOC from the positions after every step."""
+    world = World([Source.instances([inst])], max_steps=max_steps, threads=1)
+    world.set_teacher_budget(1_000_000, seconds, per_episode=True)
+    world.set_teacher_options(swap=True, refine=False, **options)
+    world.reset(0, episodes=1)
+    n = world.num_agents
+    pos = np.zeros((n, 2), np.int32)
+    goals = np.zeros((n, 2), np.int32)
+    world.goals(goals)
+    world.positions(pos)
+    last_off = np.where(np.any(pos != goals, axis=1), 0, -1)
+    dones = np.zeros(1, np.uint8)
+    c0 = time.process_time()
+    t = 0
+    while not dones[0]:
+        world.step_builtin("lacam", "max-id", False, 1, dones)
+        t += 1
+        world.positions(pos)
+        last_off[np.any(pos != goals, axis=1)] = t
+    cpu = time.process_time() - c0
+    ep = world.take_episodes()
+    log = world.take_teacher_log()
+    d = np.asarray(inst.distances())
+    solved = bool(ep["solved"][0])
+    return {
+        "solved": solved,
+        "soc": int((last_off + 1).sum()) if solved else None,
+        "makespan": int(ep["steps"][0]) if solved else None,
+        "soc_lb": int(d.sum()),
+        "el_lb": int(d.max(initial=0)),
+        "cpu_s": cpu,
+        "search_s": float(np.sum(log["seconds"])),
+        "plans": len(log["t"]),
+        "end": str(log["status"][-1]) if len(log["t"]) else "solved",
+    }
+
+
+def summary(runs: list[dict]) -> dict[str, Any]:
+    ok = [r for r in runs if r["solved"]]
+    mean = lambda xs: statistics.mean(xs) if xs else None  # noqa: E731
+    cpu = [r["cpu_s"] for r in runs]
+    return {
+        "n": len(runs),
+        "sr": len(ok) / max(len(runs), 1),
+        "soc_over_lb": mean([r["soc"] / r["soc_lb"] for r in ok if r["soc_lb"]]),
+        "el_over_lb": mean([r["makespan"] / r["el_lb"] for r in ok if r["el_lb"]]),
+        "cpu_s_median": statistics.median(cpu) if cpu else None,
+        "cpu_s_max": max(cpu) if cpu else None,
+    }
+
+
+def fmt(x: float | None, f: str) -> str:
+    return "-" if x is None else format(x, f)
+
+
+def row(name: str, config: str, s: dict[str, Any]) -> str:
+    return (
+        f"| {name} | {config} | {s['n']} | {s['sr']:.2f} | {fmt(s['soc_over_lb'], '.3f')} | "
+        f"{fmt(s['el_over_lb'], '.3f')} | {fmt(s['cpu_s_median'], '.3f')} / "
+        f"{fmt(s['cpu_s_max'], '.3f')} |"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--instances", type=int, default=10, help="per setting (default 10)")
+    ap.add_argument("--seconds", type=float, default=10.0, help="LaCAM budget per episode")
+    ap.add_argument("--max-steps", type=int, default=None, help="step limit (default: none)")
+    ap.add_argument("--maps", default="../shared/mapf-benchmark", help="MovingAI benchmark dir")
+    ap.add_argument("--configs", default="", help="more NAME:SCATTER:K configurations")
+    ap.add_argument("--sets", default="paper,movingai", help="paper, movingai or both")
+    ap.add_argument("--json", default=None, help="write every run here")
+    args = ap.parse_args()
+    configs = {"classic": {"scatter": False, "pibt_runs": 1}, "default": {}}
+    for spec in filter(None, args.configs.split(",")):
+        name, scatter, k = spec.split(":")
+        configs[name] = {"scatter": scatter == "1", "pibt_runs": int(k)}
+    limit = args.max_steps or NO_STEP_LIMIT
+    suite = get_suite("paper-random")
+    sets: list[tuple[str, list[tuple[str, list[Any]]]]] = []
+    if "paper" in args.sets:
+        settings = [suite.setting(s) for s in PAPER]
+        sets.append(
+            (
+                "paper-random",
+                [
+                    (s.name, build_instances("paper-random", s, 0)[: args.instances])
+                    for s in settings
+                ],
+            )
+        )
+    if "movingai" in args.sets:
+        group = []
+        for m, h, w, ladder in MOVINGAI:
+            for a in ladder:
+                s = benchmark_setting(m, h, w, 1024, a)
+                s = replace(s, instances=min(args.instances, BENCHMARK_SCENS))
+                group.append((s.name, build_instances("benchmark", s, 0, args.maps)))
+        sets.append(("MovingAI maps", group))
+    print("| setting | LaCAM | n | SR | SOC/LB | makespan/LB | CPU s (median / max) |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    out: dict[str, Any] = {"configs": configs, "seconds": args.seconds, "rows": []}
+    for set_name, group in sets:
+        pooled: dict[str, list[dict]] = {c: [] for c in configs}
+        for name, insts in group:
+            runs: dict[str, list[dict]] = {c: [] for c in configs}
+            for k, inst in enumerate(insts):
+                for c, opts in configs.items():
+                    r = episode(inst, opts, args.seconds, limit)
+                    runs[c].append(r)
+                    out["rows"].append({"set": set_name, "setting": name, "index": k, "config": c} | r)
+            for c in configs:
+                pooled[c] += runs[c]
+                print(row(name, c, summary(runs[c])), flush=True)
+        for c in configs:
+            print(row(f"**{set_name}**", c, summary(pooled[c])), flush=True)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
