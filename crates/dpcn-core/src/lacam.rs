@@ -1,6 +1,5 @@
 //! LaCAM, lazy constraints addition search for MAPF (Okumura, AAAI 2023): the complete
-//! planner of the core, the classical baseline and the imitation teacher (issue 11,
-//! DESIGN §8).
+//! planner of the core, the classical baseline and the imitation teacher.
 //!
 //! A depth-first search over configurations (every agent's cell at one timestep). A
 //! high-level node holds a configuration; its successors are produced one at a time by
@@ -12,6 +11,12 @@
 //! explored are never re-created, the search ends: with a solution whenever one exists,
 //! or having exhausted the reachable configurations (unsolvable). A node and a time
 //! budget bound it in practice.
+//!
+//! Solution quality, as in lacam3 (Okumura, "Engineering LaCAM*", AAMAS 2024): before
+//! the search, the space-utilization scatter (`scatter.rs`) gives every agent a path
+//! that avoids the others', and PIBT tries that path's next cell first; each successor
+//! is the best of several PIBT runs (lowest sum-of-costs estimate). Both lower the
+//! plan's sum of costs ([`Options`]).
 //!
 //! Allocation: nodes live in flat arenas (configuration, priorities and order: n entries
 //! each per node), constraints in one arena with per-node queues as linked lists, and the
@@ -25,10 +30,10 @@ use std::hash::{BuildHasherDefault, Hasher};
 use std::time::Instant;
 
 use crate::dist::DistTable;
-use crate::expert::{
+use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::pibt::{
     initial_priorities, priority_order, update_priority, CandidateOrder, DistOrder, PibtCore,
 };
-use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::rng::Rng;
 use crate::scatter::Scatter;
 

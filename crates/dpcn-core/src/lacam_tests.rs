@@ -1,8 +1,8 @@
 use super::*;
-use crate::expert::Pibt;
 use crate::instance::random_agents;
 use crate::mapgen::{random_grid, Placement};
 use crate::metrics::validate_solution;
+use crate::pibt::Pibt;
 
 fn lacam(g: &Grid, starts: &[Cell], goals: &[Cell], seed: u64) -> (Outcome, Vec<Vec<Cell>>) {
     lacam_opt(g, starts, goals, seed, Options::default())
