@@ -119,6 +119,27 @@ impl Default for Options {
 /// Low-level constraints a search may create per high-level node of its budget.
 pub const CONSTRAINTS_PER_NODE: usize = 16;
 
+impl Budget {
+    /// What is left of this budget after searches that used `nodes` and `seconds`
+    /// (one budget shared by several searches: a solve's re-plans); None when a limit
+    /// is spent. Zero means no limit, so a spent limit never becomes 0.
+    pub fn left(&self, nodes: usize, seconds: f64) -> Option<Budget> {
+        let max_nodes = match self.max_nodes {
+            0 => 0,
+            m => m.checked_sub(nodes).filter(|&l| l > 0)?,
+        };
+        let max_seconds = if self.max_seconds > 0.0 {
+            Some(self.max_seconds - seconds).filter(|&l| l > 0.0)?
+        } else {
+            0.0
+        };
+        Some(Budget {
+            max_nodes,
+            max_seconds,
+        })
+    }
+}
+
 impl Default for Budget {
     fn default() -> Self {
         Budget {

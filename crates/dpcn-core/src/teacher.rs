@@ -103,34 +103,13 @@ impl LacamTeacher {
     }
 
     /// The budget of the next search: the whole `budget` per search; per episode, what
-    /// its searches left (None: nothing left). Zero in `Budget` means no limit, so a
-    /// spent limit must not become 0.
+    /// its searches left (None: nothing left).
     fn next_budget(&self) -> Option<Budget> {
-        if !self.per_episode {
-            return Some(self.budget);
+        if self.per_episode {
+            self.budget.left(self.spent.0, self.spent.1)
+        } else {
+            Some(self.budget)
         }
-        let b = self.budget;
-        let nodes = if b.max_nodes > 0 {
-            match b.max_nodes.checked_sub(self.spent.0) {
-                Some(left) if left > 0 => left,
-                _ => return None,
-            }
-        } else {
-            0
-        };
-        let seconds = if b.max_seconds > 0.0 {
-            let left = b.max_seconds - self.spent.1;
-            if left <= 0.0 {
-                return None;
-            }
-            left
-        } else {
-            0.0
-        };
-        Some(Budget {
-            max_nodes: nodes,
-            max_seconds: seconds,
-        })
     }
 
     /// How LaCAM searches (swap, scatter, PIBT runs, LaCAM* refinement); the next plan
@@ -346,6 +325,84 @@ mod tests {
             results.push(res.records);
         }
         assert_eq!(results[0], results[1]);
+    }
+
+    #[test]
+    fn a_budget_per_episode_ends_an_unsolvable_instance_after_one_search() {
+        use crate::instance::{Instance, InstanceSource};
+        use crate::rollout::{run, RolloutOptions};
+        use crate::world::{BuiltinPolicy, World, WorldConfig};
+        use std::sync::Arc;
+        // Two agents swapping the ends of a corridor (the search would explore ~90,000
+        // configurations) and three on a 2x2 block where two must trade places
+        // (exhausted at once: unsolvable).
+        let g = Arc::new(Grid::from_ascii(&".".repeat(300)).unwrap());
+        let corridor = Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(0, 0), g.cell(0, 299)],
+            goals: vec![g.cell(0, 299), g.cell(0, 0)],
+        };
+        let g = Arc::new(Grid::from_ascii("..\n..\n").unwrap());
+        let block = Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(0, 0), g.cell(0, 1), g.cell(1, 1)],
+            goals: vec![g.cell(0, 1), g.cell(0, 0), g.cell(1, 1)],
+        };
+        let budget = Budget {
+            max_nodes: 20_000,
+            max_seconds: 0.0,
+        };
+        for per_episode in [true, false] {
+            for (k, inst) in [corridor.clone(), block.clone()].into_iter().enumerate() {
+                let cfg = WorldConfig {
+                    max_steps: if per_episode { u32::MAX } else { 40 },
+                    ..Default::default()
+                };
+                let src = InstanceSource::List(Arc::new(vec![inst]));
+                let mut w = World::new(cfg, vec![src], 1).unwrap();
+                w.set_teacher_budget_scope(budget, per_episode);
+                let opt = RolloutOptions {
+                    seed: 1,
+                    episodes: 1,
+                    policy: BuiltinPolicy::Lacam,
+                    rule: crate::negotiate::WinnerRule::MaxId,
+                    sample: false,
+                    observe: false,
+                };
+                let r = run(&mut w, &opt).unwrap().records[0];
+                let log = w.take_teacher_log();
+                let status: Vec<Status> = log.iter().map(|p| p.outcome.status).collect();
+                if per_episode {
+                    // One search, then "no solution within the budget" at timestep 1.
+                    let want = [Status::BudgetExceeded, Status::Unsolvable][k];
+                    assert_eq!(status, [want], "case {k}");
+                    assert!(log[0].outcome.nodes <= budget.max_nodes);
+                    assert_eq!((r.solved, r.steps), (false, 1), "case {k}: {r:?}");
+                } else {
+                    // The training teacher: PIBT steps and a new search every
+                    // RETRY_AFTER steps, to the step limit.
+                    assert_eq!(status.len(), 40 / RETRY_AFTER as usize, "case {k}");
+                    assert_eq!(r.steps, 40, "case {k}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_budget_shared_by_searches_is_what_they_left() {
+        let b = Budget {
+            max_nodes: 100,
+            max_seconds: 2.0,
+        };
+        let left = b.left(30, 0.5).unwrap();
+        assert_eq!((left.max_nodes, left.max_seconds), (70, 1.5));
+        assert_eq!(b.left(100, 0.5), None, "spent nodes are not 'no limit'");
+        assert_eq!(b.left(10, 2.0), None);
+        let unlimited = Budget {
+            max_nodes: 0,
+            max_seconds: 0.0,
+        };
+        assert_eq!(unlimited.left(1 << 40, 1e9), Some(unlimited));
     }
 
     #[test]

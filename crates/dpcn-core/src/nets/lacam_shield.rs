@@ -246,18 +246,25 @@ impl NodeRanker for NetRanker<'_> {
 ///
 /// At the start of an episode (and on any deviation from its trajectory, which a shield
 /// never causes) the shield first plays the core's LaCAM policy (`--policy lacam`: the
-/// LaCAM teacher of `teacher.rs`, same per-episode key, same budget, its PIBT steps
-/// after a search that found nothing) to the step limit, offline: that is the reference
+/// LaCAM teacher of `teacher.rs`, same per-episode key, its budget per episode) to the
+/// goals, the step limit or the end of its budget, offline: that is the reference
 /// trajectory, exactly what LaCAM alone executes on the instance (with a node budget;
-/// a time budget may end a search at another point). Then the network-ranked search
-/// runs from the same configuration with its own budget, and the env follows its plan
+/// a time budget may end a search at another point). Then the network-ranked searches
+/// run from the same configuration with what is left of the budget (`budget` bounds all
+/// the searches of an episode together, re-plans included), and the env follows a plan
 /// only where it reaches the goals within the step limit and is no worse than the
 /// reference in both EL (timesteps) and TM (moves) and better in one, or where the
 /// reference does not reach the goals. So SR, EL and TM are never worse than LaCAM's on
 /// the same instance, by construction.
 #[derive(Debug, Clone, Default)]
 pub struct LacamShield {
+    /// The budget of all the searches of an episode together.
     pub budget: Budget,
+    /// Nodes and seconds this episode's searches used.
+    spent: (usize, f64),
+    /// No trajectory to follow and the budget is spent (or the instance unsolvable):
+    /// the episode ends unsolved.
+    gave_up: bool,
     /// The network-ranked search.
     lacam: Lacam,
     /// LaCAM alone, played offline for the reference trajectory.
@@ -322,6 +329,14 @@ impl LacamShield {
         self.has_plan = false;
         self.traj.clear();
         self.start = 0;
+        self.spent = (0, 0.0);
+        self.gave_up = false;
+    }
+
+    /// No trajectory to follow and no budget left, or the instance proved unsolvable:
+    /// "no solution within the budget", the episode ends unsolved.
+    pub fn gave_up(&self) -> bool {
+        self.gave_up
     }
 
     fn on_plan(&self, pos: &[Cell], t: u32) -> bool {
@@ -342,10 +357,12 @@ impl LacamShield {
         key: u64,
         max_steps: u32,
         ids: (u32, u64),
+        budget: Budget,
     ) -> (bool, u32, Outcome) {
         let (grid, dist, goals) = (&state.grid, &state.dist, &state.goals);
         let n = state.pos.len();
-        self.teacher.budget = self.budget;
+        self.teacher.budget = budget;
+        self.teacher.per_episode = true;
         self.teacher.reset(key);
         self.teacher.log.clear();
         self.pos.clear();
@@ -359,7 +376,7 @@ impl LacamShield {
         self.traj.clear();
         self.traj.extend_from_slice(&self.pos);
         let mut t = t0;
-        while t < max_steps && self.pos != *goals {
+        while t < max_steps && self.pos != *goals && !self.teacher.gave_up() {
             self.teacher.actions(
                 grid,
                 dist,
@@ -377,6 +394,9 @@ impl LacamShield {
             for (i, (p, &a)) in self.pos.iter_mut().zip(&self.act).enumerate() {
                 *p = grid.step(*p, a as usize).unwrap_or(*p);
                 self.occ[*p as usize] = i as u32;
+            }
+            if self.teacher.gave_up() {
+                break;
             }
             self.traj.extend_from_slice(&self.pos);
             t += 1;
@@ -424,11 +444,17 @@ impl LacamShield {
         }
         if !self.on_plan(pos, t) {
             let n = pos.len();
+            let Some(budget) = self.budget.left(self.spent.0, self.spent.1) else {
+                self.gave_up = true;
+                return false;
+            };
             let (ref_solved, searches, ref_out) =
-                self.play_reference(state, t, key, max_steps, (env, episode));
+                self.play_reference(state, t, key, max_steps, (env, episode), budget);
+            self.spent.0 += ref_out.nodes;
+            self.spent.1 += ref_out.seconds;
             let ref_cost = traj_cost(&self.traj, n);
-            // The network-ranked searches (RANKINGS): each with its own budget of the
-            // reference's size; the network is evaluated on the first nodes only
+            // The network-ranked searches (RANKINGS): each with what the reference and
+            // the searches before it left of the budget; the network is evaluated on the first nodes only
             // (memory: NET_NODE_FLOATS), the nodes past them keep PIBT's distance order.
             // The best plan (EL, then TM) that reaches the goals within the step limit
             // and is no worse than the reference in both, and better in one, is kept;
@@ -445,6 +471,9 @@ impl LacamShield {
             };
             let (mut net_ok, mut net_nodes) = (false, 0);
             for (j, &ranking) in RANKINGS.iter().enumerate() {
+                let Some(budget) = self.budget.left(self.spent.0, self.spent.1) else {
+                    break;
+                };
                 self.nets.max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
                 self.nets.slots = 0;
                 self.nets.slot_of.clear();
@@ -463,9 +492,11 @@ impl LacamShield {
                     pos,
                     goals,
                     &mut rng,
-                    self.budget,
+                    budget,
                     &mut ranker,
                 );
+                self.spent.0 += out.nodes;
+                self.spent.1 += out.seconds;
                 net_nodes += self.nets.slots;
                 net_out.nodes += out.nodes;
                 net_out.generated += out.generated;
@@ -525,6 +556,9 @@ impl LacamShield {
             self.start = t;
             self.has_plan = self.traj.len() >= 2 * n;
             if !self.on_plan(pos, t) {
+                // Without a plan the reference either reached the step limit (the
+                // caller's PIBT steps fill it) or found nothing within the budget.
+                self.gave_up = self.teacher.gave_up();
                 return false;
             }
         }
@@ -635,6 +669,55 @@ mod native_tests {
         }
     }
 
+    /// Two agents swapping the ends of a corridor, and three on a 2x2 block where two
+    /// must trade places: no solution exists.
+    fn unsolvable_cases() -> Vec<Instance> {
+        let g = Arc::new(Grid::from_ascii(&".".repeat(300)).unwrap());
+        let corridor = Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(0, 0), g.cell(0, 299)],
+            goals: vec![g.cell(0, 299), g.cell(0, 0)],
+        };
+        let g = Arc::new(Grid::from_ascii("..\n..\n").unwrap());
+        let block = Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(0, 0), g.cell(0, 1), g.cell(1, 1)],
+            goals: vec![g.cell(0, 1), g.cell(0, 0), g.cell(1, 1)],
+        };
+        vec![corridor, block]
+    }
+
+    #[test]
+    fn the_lacam_shield_ends_an_unsolvable_instance_within_its_budget() {
+        // No step limit of its own: the budget (one for the episode, the reference's
+        // and the network-ranked searches together) ends the episode, at once.
+        for (k, inst) in unsolvable_cases().into_iter().enumerate() {
+            let cfg = WorldConfig {
+                max_steps: u32::MAX,
+                ..Default::default()
+            };
+            let src = InstanceSource::List(Arc::new(vec![inst]));
+            let mut w = World::new(cfg, vec![src], 1).unwrap();
+            let mut p =
+                NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
+            p.shield = Shield::Lacam;
+            p.lacam_budget = crate::lacam::Budget {
+                max_nodes: 20_000,
+                max_seconds: 0.0,
+            };
+            let res = run_native(&mut w, &mut p, 5, 1).unwrap();
+            let r = res.records[0];
+            assert!(!r.solved, "case {k}: {r:?}");
+            assert_eq!(r.steps, 1, "case {k}: ended after its first timestep: {r:?}");
+            let log = p.take_shield_log();
+            assert_eq!(log.len(), 1, "case {k}: one solve: {log:?}");
+            // The reference's and the network-ranked searches stopped at the node
+            // budget, all of them together.
+            assert!(log[0].outcome.nodes <= 20_000, "case {k}: {:?}", log[0]);
+            assert!(!log[0].reference_solved && !log[0].net_solved);
+        }
+    }
+
     /// LaCAM alone (`--policy lacam`) on `insts` with the node budget of `play`.
     fn lacam_alone(insts: &[Instance], envs: usize) -> Vec<EpisodeRecord> {
         let cfg = WorldConfig {
@@ -643,10 +726,11 @@ mod native_tests {
         };
         let src = InstanceSource::List(Arc::new(insts.to_vec()));
         let mut w = World::new(cfg, vec![src; envs], 1).unwrap();
-        w.set_teacher_budget(crate::lacam::Budget {
+        let budget = crate::lacam::Budget {
             max_nodes: 50_000,
             max_seconds: 0.0,
-        });
+        };
+        w.set_teacher_budget_scope(budget, true);
         let opt = crate::rollout::RolloutOptions {
             seed: 5,
             episodes: insts.len() as u64,

@@ -227,6 +227,11 @@ impl NativePlanner {
             };
             if planned {
                 one_hot(&s.actions, &mut s.probs);
+            } else if shield == Shield::Lacam && s.lacam.gave_up() {
+                // No solution within the budget: everybody stays, the episode ends.
+                s.actions.fill(0);
+                one_hot(&s.actions, &mut s.probs);
+                env.gave_up = true;
             } else if shield != Shield::None {
                 // pibt, pibt-sample, and the LaCAM shield's steps without a trajectory
                 // (none before the step limit; sampled, the better PIBT shield). PNSE ties

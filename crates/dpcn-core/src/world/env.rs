@@ -41,6 +41,9 @@ pub struct Env {
     pub expert: Pibt,
     /// The LaCAM teacher with its plan cache (issue 11, `teacher.rs`).
     pub teacher: LacamTeacher,
+    /// The planner found no solution within its budget per episode (the LaCAM policy
+    /// or the LaCAM shield): the episode ends unsolved after this timestep.
+    pub gave_up: bool,
     /// Per-agent progress for the sorted PIBT shield's stall rule (`shield.rs`).
     pub progress: Progress,
     pub neg: Negotiation,
@@ -78,6 +81,7 @@ impl Env {
             expert_rng: Rng::from_keys(&[0]),
             expert: Pibt::default(),
             teacher: LacamTeacher::default(),
+            gave_up: false,
             progress: Progress::default(),
             neg: Negotiation::default(),
             record: EpisodeRecord::default(),
@@ -124,6 +128,7 @@ impl Env {
         self.expert.reset(&self.state.dist, &self.state.pos);
         self.teacher
             .reset(Rng::stream(seed, episode, Stream::Teacher).next_u64());
+        self.gave_up = false;
         self.neg.mode = cfg.mode;
         self.neg.max_rounds = cfg.max_rounds;
         self.neg.phase = Phase::NoIntentions;
@@ -173,6 +178,7 @@ impl Env {
             ids,
             &mut self.intentions,
         );
+        self.gave_up |= self.teacher.gave_up();
         one_hot(&self.intentions, out);
     }
 
@@ -333,7 +339,7 @@ impl Env {
         let solved = st.pos == st.goals;
         // A LaCAM run whose budget per episode is spent (or that proved the instance
         // unsolvable) ends here: "no solution within the budget".
-        let done = solved || self.t >= cfg.max_steps || self.teacher.gave_up();
+        let done = solved || self.t >= cfg.max_steps || self.gave_up;
         if done {
             self.record.solved = solved;
             self.record.on_goal =
