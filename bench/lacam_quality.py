@@ -6,7 +6,8 @@
 Configurations (`lacam::Options`; swap on everywhere, first solution, no refinement):
 `classic` is LaCAM before the space-utilization scatter and the best-of-k PIBT runs
 (scatter off, one PIBT run per successor), `default` the defaults of `--policy lacam`;
-`--configs` adds others as NAME:SCATTER:K (e.g. `k1:1:1,k3:1:3`). Instance sets: the
+`--configs` adds others as NAME:SCATTER:K (e.g. `k1:1:1,k3:1:3`), `--lacam3 BIN` lacam3's
+first solution at one thread (see `lacam3` below). Instance sets: the
 paper-random settings at 30% obstacles and 128 agents at 15% (the eval suite's
 instances, seed 0), and MovingAI room-32-32-4 at 100/130 agents, ht_chantry at 400/460
 and warehouse-10-20-10-2-2 at 500/510 (the first `--instances` random scenarios of
@@ -14,15 +15,18 @@ and warehouse-10-20-10-2-2 at 500/510 (the first `--instances` random scenarios 
 episode, `--seconds` and 1e6 nodes; no step limit unless `--max-steps`): SR is the share
 that reached the goals, the ratios are means over the solved ones, SOC is LaCAM3's (each
 agent's first timestep from which it stays on its goal), CPU is the process time of the
-episode (its LaCAM searches, the env's steps and this loop's reads), one thread. The
-configurations alternate instance by instance.
+episode (the reset that builds the distance fields, its LaCAM searches, the env's steps
+and this loop's reads), one thread. The configurations alternate instance by instance.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import subprocess
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -31,7 +35,13 @@ from typing import Any
 import numpy as np
 
 from dpcn._core import Source, World
-from dpcn.eval.suites import BENCHMARK_SCENS, benchmark_setting, build_instances, get_suite
+from dpcn.eval.suites import (
+    BENCHMARK_SCENS,
+    benchmark_setting,
+    build_instances,
+    get_suite,
+    instance_files,
+)
 
 PAPER = ("32a_30x30_d30", "64a_40x40_d30", "128a_40x40_d30", "256a_100x100_d30", "128a_40x40_d15")
 MOVINGAI = (
@@ -47,6 +57,7 @@ def episode(inst: Any, options: dict[str, Any], seconds: float, max_steps: int) 
     world = World([Source.instances([inst])], max_steps=max_steps, threads=1)
     world.set_teacher_budget(1_000_000, seconds, per_episode=True)
     world.set_teacher_options(swap=True, refine=False, **options)
+    c0 = time.process_time()  # the distance fields (the reset) count, as in lacam3's time
     world.reset(0, episodes=1)
     n = world.num_agents
     pos = np.zeros((n, 2), np.int32)
@@ -55,7 +66,6 @@ def episode(inst: Any, options: dict[str, Any], seconds: float, max_steps: int) 
     world.positions(pos)
     last_off = np.where(np.any(pos != goals, axis=1), 0, -1)
     dones = np.zeros(1, np.uint8)
-    c0 = time.process_time()
     t = 0
     while not dones[0]:
         world.step_builtin("lacam", "max-id", False, 1, dones)
@@ -77,6 +87,37 @@ def episode(inst: Any, options: dict[str, Any], seconds: float, max_steps: int) 
         "search_s": float(np.sum(log["seconds"])),
         "plans": len(log["t"]),
         "end": str(log["status"][-1]) if len(log["t"]) else "solved",
+    }
+
+
+def lacam3(binary: str, inst: Any, files: tuple[Path, Path] | None, seconds: float) -> dict:
+    """lacam3's first solution (`--no-star`, one thread: `--no-multi-thread`, its other
+    defaults: swap, scatter, 10 PIBT runs) on the same instance; CPU is the child's user
+    + system time (its file parsing, distance tables and output included)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        if files is None:
+            files = (Path(tmp) / "i.map", Path(tmp) / "i.scen")
+            inst.write(str(files[0]), str(files[1]))
+        out = Path(tmp) / "result.txt"
+        cmd = [binary, "-m", str(files[0]), "-i", str(files[1]), "-N", str(inst.agents)]
+        cmd += ["-t", str(max(1, round(seconds))), "--no-star", "--no-multi-thread"]
+        cmd += ["-v", "0", "-o", str(out)]
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _, _, usage = os.wait4(p.pid, 0)
+        fields = {}
+        if out.exists():
+            for line in out.read_text().splitlines():
+                key, sep, value = line.partition("=")
+                if sep and key != "solution":
+                    fields[key] = value
+    solved = fields.get("solved") == "1"
+    return {
+        "solved": solved,
+        "soc": int(fields["soc"]) if solved else None,
+        "makespan": int(fields["makespan"]) if solved else None,
+        "soc_lb": int(fields.get("soc_lb", 0) or 0),
+        "el_lb": int(fields.get("makespan_lb", 0) or 0),
+        "cpu_s": usage.ru_utime + usage.ru_stime,
     }
 
 
@@ -115,6 +156,7 @@ def main() -> None:
     ap.add_argument("--configs", default="", help="more NAME:SCATTER:K configurations")
     ap.add_argument("--sets", default="paper,movingai", help="paper, movingai or both")
     ap.add_argument("--json", default=None, help="write every run here")
+    ap.add_argument("--lacam3", default=None, help="a lacam3 binary: its first solution too")
     args = ap.parse_args()
     configs = {"classic": {"scatter": False, "pibt_runs": 1}, "default": {}}
     for spec in filter(None, args.configs.split(",")):
@@ -122,14 +164,14 @@ def main() -> None:
         configs[name] = {"scatter": scatter == "1", "pibt_runs": int(k)}
     limit = args.max_steps or NO_STEP_LIMIT
     suite = get_suite("paper-random")
-    sets: list[tuple[str, list[tuple[str, list[Any]]]]] = []
+    sets: list[tuple[str, list[tuple[str, list[Any], Any]]]] = []
     if "paper" in args.sets:
         settings = [suite.setting(s) for s in PAPER]
         sets.append(
             (
                 "paper-random",
                 [
-                    (s.name, build_instances("paper-random", s, 0)[: args.instances])
+                    (s.name, build_instances("paper-random", s, 0)[: args.instances], None)
                     for s in settings
                 ],
             )
@@ -140,24 +182,30 @@ def main() -> None:
             for a in ladder:
                 s = benchmark_setting(m, h, w, 1024, a)
                 s = replace(s, instances=min(args.instances, BENCHMARK_SCENS))
-                group.append((s.name, build_instances("benchmark", s, 0, args.maps)))
+                files = instance_files(s, args.maps)
+                group.append((s.name, build_instances("benchmark", s, 0, args.maps), files))
         sets.append(("MovingAI maps", group))
     print("| setting | LaCAM | n | SR | SOC/LB | makespan/LB | CPU s (median / max) |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     out: dict[str, Any] = {"configs": configs, "seconds": args.seconds, "rows": []}
+    names = list(configs) + (["lacam3"] if args.lacam3 else [])
     for set_name, group in sets:
-        pooled: dict[str, list[dict]] = {c: [] for c in configs}
-        for name, insts in group:
-            runs: dict[str, list[dict]] = {c: [] for c in configs}
+        pooled: dict[str, list[dict]] = {c: [] for c in names}
+        for name, insts, files in group:
+            runs: dict[str, list[dict]] = {c: [] for c in names}
             for k, inst in enumerate(insts):
-                for c, opts in configs.items():
-                    r = episode(inst, opts, args.seconds, limit)
+                for c in names:
+                    if c == "lacam3":
+                        f = files[k] if files else None
+                        r = lacam3(args.lacam3, inst, f, args.seconds)
+                    else:
+                        r = episode(inst, configs[c], args.seconds, limit)
                     runs[c].append(r)
                     out["rows"].append({"set": set_name, "setting": name, "index": k, "config": c} | r)
-            for c in configs:
+            for c in names:
                 pooled[c] += runs[c]
                 print(row(name, c, summary(runs[c])), flush=True)
-        for c in configs:
+        for c in names:
             print(row(f"**{set_name}**", c, summary(pooled[c])), flush=True)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -100,6 +100,46 @@ def test_unsolved_run_says_how_many_agents_are_off_and_points_at_the_shields(tmp
     assert "off their goals" not in capsys.readouterr().out
 
 
+def unsolvable(case: str) -> tuple[_core.Instance, int]:
+    """Two agents swapping the ends of a corridor, or three on a 2x2 block where two must
+    trade places: no plan exists."""
+    if case == "corridor":
+        blocked, starts, goals = np.zeros((1, 300), bool), [[0, 0], [0, 299]], [[0, 299], [0, 0]]
+    else:
+        blocked = np.zeros((2, 2), bool)
+        starts, goals = [[0, 0], [0, 1], [1, 1]], [[0, 1], [0, 0], [1, 1]]
+    return _core.Instance.from_arrays(blocked, starts, goals), len(starts)
+
+
+@pytest.mark.parametrize("case", ["corridor", "block"])
+@pytest.mark.parametrize("shield", [None, "lacam"])
+def test_lacam_without_a_plan_ends_on_its_budget_not_at_a_step_limit(
+    tmp_path, capsys, case, shield
+):
+    if shield and not (Path(__file__).parents[1] / "python/dpcn/checkpoints").is_dir():
+        pytest.skip("the LaCAM shield needs the shipped intention network")
+    inst, n = unsolvable(case)
+    m, s = write_instance(tmp_path, inst)
+    planner = ["--planner", "lacam"] if shield is None else ["--shield", "lacam"]
+    rc, _, js = solve_cli(tmp_path, m, s, n, *planner, "--lacam-seconds", "0.3")
+    assert rc == 1 and not js["solved"]
+    # One budget for the whole solve: it ends after the first timestep (everybody
+    # stayed), where a step limit of its own would have let it run on.
+    assert js["el"] == 1 and js["tm"] == 0
+    assert "no solution within the budget" in capsys.readouterr().out
+
+
+def test_lacam_has_no_step_limit_of_its_own_and_says_when_one_cut_it():
+    from dpcn.solve import NO_STEP_LIMIT, solve
+
+    inst = _core.Instance.random(12, 12, 0.2, 10, seed=2, index=0)
+    res = solve(inst, "lacam")
+    assert res.solved and res.max_steps == NO_STEP_LIMIT and res.lacam_end == "solved"
+    assert solve(inst, "expert").max_steps == 256 and solve(inst, "expert").lacam_end is None
+    cut = solve(inst, "lacam", max_steps=2)
+    assert not cut.solved and cut.el == 2 and cut.lacam_end == "step-limit"
+
+
 def test_unknown_planner_fails_clearly(tmp_path, capsys):
     inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
     m, s = write_instance(tmp_path, inst)

@@ -308,7 +308,7 @@ class World:
         unsolved (``--policy lacam``). Off: per search, PIBT steps after a failed one
         (the training teacher)."""
     def set_teacher_options(
-        self, swap: bool = True, refine: bool = False, scatter: bool = True, pibt_runs: int = 10
+        self, swap: bool = True, refine: bool = False, scatter: bool = True, pibt_runs: int = 3
     ) -> None:
         """How the LaCAM teacher searches, every env: ``swap``: PIBT with the swap
         operation as the generator (the default); ``refine``: LaCAM* refinement, keep
@@ -524,7 +524,7 @@ class NativePlanner:
         ``shield``: one of ``SHIELDS`` (``none``: the paper's DPCN); ``shield_ties``: one
         of ``SHIELD_TIES`` (``pnse`` needs ``pnse`` and ``shield`` ``pibt`` or
         ``pibt-sample``); ``lacam_seconds``, ``lacam_nodes``: the LaCAM shield's budget
-        per search, 0 for no limit.
+        per episode (all its searches together, re-plans included), 0 for no limit.
 
         Raises:
             ConfigError: an unknown winner, shield or tie-break, PNSE ties without PNSE

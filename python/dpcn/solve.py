@@ -25,6 +25,7 @@ from dpcn.eval import EvalError
 from dpcn.eval.runner import (
     RunOptions,
     check_options,
+    lacam_end,
     make_env,
     make_planner,
     play,
@@ -34,6 +35,16 @@ from dpcn.solution import costs, lower_bounds
 
 #: `--planner dpcn`: the paper's full planner (shipped intention network + PNSE).
 FULL_PLANNER = "dpcn"
+
+#: The step limit of a complete planner (`--planner lacam`, `--shield lacam`) run without
+#: `max_steps`: none of its own (the env's counter's largest value); its budget ends it.
+NO_STEP_LIMIT = 2**32 - 1
+
+
+def is_complete(policy: str, shield: str) -> bool:
+    """LaCAM alone or the LaCAM shield: a planner that reaches the goals or says "no
+    solution within the budget", so it needs no step limit."""
+    return policy == "lacam" or shield == "lacam"
 
 
 def planner_choice(planner: str | None, winner: str | None) -> tuple[str, str]:
@@ -78,6 +89,11 @@ class SolveResult:
     winner: str
     record: dict[str, Any]
     """the core's episode record (collisions, conflict sets, rounds, fallbacks, ...)"""
+    max_steps: int = NO_STEP_LIMIT
+    """the step limit the run had (`NO_STEP_LIMIT`: none)"""
+    lacam_end: str | None = None
+    """LaCAM runs only (`--planner lacam`, `--shield lacam`): solved, step-limit or
+    no-solution (nothing within the budget, or unsolvable)"""
 
     @property
     def el_over_lb(self) -> float | None:
@@ -108,7 +124,9 @@ def solve(
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
 
-    `max_steps` None: the paper's rule for the map size. `seed` fixes the intention
+    `max_steps` None: no limit for a complete planner (`--planner lacam`, `--shield
+    lacam`: its LaCAM budget, one for the whole run, ends it), else the paper's rule for
+    the map size. `seed` fixes the intention
     sampling, re-sampling and random winners. `on_step(t)` runs after each timestep
     (progress display). `shield`, `shield_ties`, `lacam_seconds`, `lacam_refine`: as `dpcn eval`.
 
@@ -135,7 +153,12 @@ def solve(
         lacam_refine=lacam_refine,
     )
     check_options(opt)
-    t = max_steps if max_steps is not None else default_max_steps(instance.height, instance.width)
+    if max_steps is not None:
+        t = max_steps
+    elif is_complete(policy, shield):
+        t = NO_STEP_LIMIT
+    else:
+        t = default_max_steps(instance.height, instance.width)
     if t < 1:
         raise EvalError(f"max_steps must be at least 1, got {t}")
     t0 = time.perf_counter()
@@ -146,6 +169,9 @@ def solve(
     assert played.paths is not None
     rec = played.rows[0]
     paths = played.paths
+    end = None
+    if is_complete(policy, shield):
+        end = lacam_end(bool(rec["solved"]), int(rec["steps"]), t)
     el_lb, soc_lb = lower_bounds(instance)
     return SolveResult(
         paths=paths,
@@ -161,7 +187,17 @@ def solve(
         policy=policy,
         winner=winner,
         record=dict(rec),
+        max_steps=t,
+        lacam_end=end,
     )
 
 
-__all__ = ["FULL_PLANNER", "SolveResult", "planner_choice", "planners_help", "solve"]
+__all__ = [
+    "FULL_PLANNER",
+    "NO_STEP_LIMIT",
+    "SolveResult",
+    "is_complete",
+    "planner_choice",
+    "planners_help",
+    "solve",
+]

@@ -90,7 +90,8 @@ pub struct Options {
     pub scatter: bool,
     /// PIBT runs per successor (each with its own tie-breaks), keeping the configuration
     /// with the lowest sum-of-costs estimate: agents not resting on their goals plus the
-    /// sum of their distances to the goals (lacam3 uses 10). 1: PIBT's one run.
+    /// sum of their distances to the goals. 1: PIBT's one run. lacam3 uses 10; with the
+    /// scatter, 3 gave the same sum of costs at less time (docs/results.md).
     pub pibt_runs: u32,
 }
 
@@ -100,7 +101,7 @@ impl Options {
         swap: true,
         refine: false,
         scatter: true,
-        pibt_runs: 10,
+        pibt_runs: 3,
     };
     /// LaCAM as it was before the scatter and the best-of-k runs (swap on, one PIBT run).
     pub const CLASSIC: Options = Options {
@@ -300,7 +301,9 @@ impl Lacam {
         ranker: &mut dyn NodeRanker,
     ) -> Outcome {
         let t0 = Instant::now();
-        let over_time = |t0: Instant| budget.max_seconds > 0.0 && t0.elapsed().as_secs_f64() > budget.max_seconds;
+        let over_time = |t0: Instant| {
+            budget.max_seconds > 0.0 && t0.elapsed().as_secs_f64() > budget.max_seconds
+        };
         let mut outcome = Outcome {
             status: Status::Solved,
             nodes: 0,
@@ -321,13 +324,21 @@ impl Lacam {
             }
             self.use_scatter = self.options.scatter && {
                 let mut expired = || over_time(t0);
-                let built = self.scatter.build(grid, dist, starts, goals, rng, &mut expired);
+                let built = self
+                    .scatter
+                    .build(grid, dist, starts, goals, rng, &mut expired);
                 if !built {
                     break 'search Status::BudgetExceeded;
                 }
                 true
             };
-            let ended = |goal: u32, otherwise: Status| if goal != NONE { Status::Solved } else { otherwise };
+            let ended = |goal: u32, otherwise: Status| {
+                if goal != NONE {
+                    Status::Solved
+                } else {
+                    otherwise
+                }
+            };
             let mut iter: u64 = 0;
             loop {
                 iter += 1;
@@ -513,51 +524,6 @@ impl Lacam {
         self.edges.clear();
     }
 
-    /// Node `node`'s makespan lower bound and an empty transition list (refinement).
-    fn push_refine_data(&mut self, dist: &DistTable, node: u32) {
-        let n = self.n;
-        let q = &self.configs[node as usize * n..(node as usize + 1) * n];
-        let h = (0..n).map(|i| dist.dist(i, q[i])).max().unwrap_or(0);
-        self.h.push(h);
-        self.adj_head.push(NONE);
-    }
-
-    /// Whether a plan through `node` could be shorter than the one to `goal`.
-    fn may_improve(&self, node: u32, goal: u32) -> bool {
-        (self.depth[node as usize] as u64 + self.h[node as usize] as u64)
-            < self.depth[goal as usize] as u64
-    }
-
-    fn add_edge(&mut self, from: u32, to: u32) {
-        let e = self.edges.len() as u32;
-        self.edges.push((to, self.adj_head[from as usize]));
-        self.adj_head[from as usize] = e;
-    }
-
-    /// LaCAM*'s parent rewriting after a transition out of `from` was added: shortest
-    /// timesteps from the start over the explored transitions (unit costs, so a FIFO
-    /// queue is Dijkstra). Nodes that became promising again go back on the stack.
-    fn rewire(&mut self, from: u32, goal: u32) {
-        self.rewire_queue.clear();
-        self.rewire_queue.push_back(from);
-        while let Some(u) = self.rewire_queue.pop_front() {
-            let g = self.depth[u as usize] + 1;
-            let mut e = self.adj_head[u as usize];
-            while e != NONE {
-                let (v, next) = self.edges[e as usize];
-                if g < self.depth[v as usize] {
-                    self.depth[v as usize] = g;
-                    self.parent[v as usize] = u;
-                    self.rewire_queue.push_back(v);
-                    if goal != NONE && v != goal && self.may_improve(v, goal) {
-                        self.open.push(v);
-                    }
-                }
-                e = next;
-            }
-        }
-    }
-
     /// A new node for configuration `q` with priorities in `prio_scratch`, registered in
     /// the explored set, with the root constraint queued.
     fn push_node(&mut self, q: &[Cell], parent: u32) -> u32 {
@@ -670,6 +636,13 @@ impl Lacam {
             self.occ[p as usize] = i as u32;
         }
         let runs = self.options.pibt_runs.max(1);
+        // No successor scores below the parent's sum of distances (each agent one step
+        // closer, or resting on its goal): a run that reaches it ends the runs.
+        let floor: u64 = if runs > 1 {
+            (0..n).map(|i| dist.dist(i, q[i]) as u64).sum()
+        } else {
+            0
+        };
         let mut best = u64::MAX;
         for _ in 0..runs {
             self.pibt.begin(grid.cells(), n);
@@ -711,7 +684,7 @@ impl Lacam {
             }
             self.pibt.end();
             // Constraints that conflict do so in every run.
-            if !fixed {
+            if !fixed || best <= floor {
                 break;
             }
         }
@@ -795,6 +768,9 @@ impl CandidateOrder for RankedOrder<'_> {
     }
 }
 
+// LaCAM*'s refinement: lower bounds, the transition graph, parent rewriting.
+#[path = "lacam_refine.rs"]
+mod refine;
 
 #[cfg(test)]
 #[path = "lacam_tests.rs"]

@@ -136,9 +136,10 @@ impl CollisionTable {
         self.ends[goal as usize].push(path.len() as u32 - 1);
     }
 
-    fn remove(&mut self, i: u32, path: &[Cell]) {
+    /// Unregister `path`; returns its collisions with the others.
+    fn remove(&mut self, i: u32, path: &[Cell]) -> u64 {
         let Some(&goal) = path.last() else {
-            return;
+            return 0;
         };
         for (t, &v) in path.iter().enumerate() {
             let a = &mut self.body[v as usize][t];
@@ -150,7 +151,9 @@ impl CollisionTable {
         if let Some(k) = e.iter().position(|&x| x == path.len() as u32 - 1) {
             e.swap_remove(k);
         }
-        self.collisions -= self.path_cost(path);
+        let c = self.path_cost(path);
+        self.collisions -= c;
+        c
     }
 }
 
@@ -279,7 +282,9 @@ impl Scatter {
                 let c = coll + self.table.cost(v, u, g as usize);
                 // Keys compare as the heap orders them (g + 1 < 2^16 under any bound
                 // a grid allows: distances are below the cell count).
-                let key = ((c as u64) << 40) | (((g + 1 + du) as u64) << 16) | (0xFFFF - (g as u64 + 1).min(0xFFFF));
+                let key = ((c as u64) << 40)
+                    | (((g + 1 + du) as u64) << 16)
+                    | (0xFFFF - (g as u64 + 1).min(0xFFFF));
                 if key >= self.pushed[u as usize] {
                     continue;
                 }
@@ -287,7 +292,8 @@ impl Scatter {
                     self.seen.push(u);
                 }
                 self.pushed[u as usize] = key;
-                self.heap.push(Reverse((c, g + 1 + du, Reverse(g + 1), u, v)));
+                self.heap
+                    .push(Reverse((c, g + 1 + du, Reverse(g + 1), u, v)));
             }
         }
         if found {
@@ -336,7 +342,14 @@ mod tests {
         let mut d = DistTable::default();
         d.rebuild(g, goals);
         let mut s = Scatter::default();
-        assert!(s.build(g, &d, starts, goals, &mut Rng::from_keys(&[seed]), &mut || false));
+        assert!(s.build(
+            g,
+            &d,
+            starts,
+            goals,
+            &mut Rng::from_keys(&[seed]),
+            &mut || false
+        ));
         (s, d)
     }
 
@@ -357,6 +370,14 @@ mod tests {
                 }
                 assert_eq!(s.next(i, goals[i]), None);
             }
+            // The count kept through the rounds' removals and additions is the count
+            // of the final paths registered from scratch, in any order.
+            let mut t = CollisionTable::default();
+            t.reset(g.cells());
+            for i in (0..starts.len()).rev() {
+                t.add(i as u32, s.path(i));
+            }
+            assert_eq!(t.collisions, s.collisions(), "instance {k}");
         }
     }
 
@@ -402,6 +423,13 @@ mod tests {
             calls += 1;
             calls > 5
         };
-        assert!(!s.build(&g, &d, &starts, &goals, &mut Rng::from_keys(&[3]), &mut expired));
+        assert!(!s.build(
+            &g,
+            &d,
+            &starts,
+            &goals,
+            &mut Rng::from_keys(&[3]),
+            &mut expired
+        ));
     }
 }

@@ -271,7 +271,7 @@ impl PyNativePlanner {
     /// other winners are the fixed rules. `sample`: sample intentions from p_i (False:
     /// argmax). `shield`: one of `SHIELDS`; `shield_ties`: one of `SHIELD_TIES`, how the
     /// PIBT shields break ties of equal priority; `lacam_seconds`, `lacam_nodes`: the
-    /// LaCAM shield's budget per search (0: no limit).
+    /// LaCAM shield's budget per episode, all its searches together (0: no limit).
     #[new]
     #[pyo3(signature = (intention, pnse=None, winner="pnse", sample=true, shield="none", lacam_seconds=30.0, lacam_nodes=1_000_000, shield_ties="distance"))]
     #[allow(clippy::too_many_arguments)]

@@ -76,8 +76,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         type=float,
         default=10.0,
         metavar="S",
-        help="--policy lacam and --shield lacam: time budget of one LaCAM search in seconds "
-        "(default: 10)",
+        help="--policy lacam and --shield lacam: time budget of an instance's LaCAM searches "
+        "in seconds, re-plans included (default: 10; 0: none, the node limit of 1e6 "
+        "remains); an instance past it ends unsolved, its record's lacam_end 'no-solution'",
     )
     p.add_argument(
         "--lacam-refine",

@@ -66,8 +66,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         type=float,
         default=10.0,
         metavar="S",
-        help="--planner lacam and --shield lacam: time budget of one LaCAM search in seconds "
-        "(default: 10)",
+        help="--planner lacam and --shield lacam: time budget of the LaCAM searches of the "
+        "whole solve in seconds, re-plans included (default: 10; 0: none, the node limit "
+        "of 1e6 remains); past it the run ends with 'no solution within the budget'",
     )
     p.add_argument(
         "--lacam-refine",
@@ -81,7 +82,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="T",
-        help="step limit (default: 256 below 100 a side, 512 from 100, 1024 above 150)",
+        help="step limit (default: none for --planner lacam and --shield lacam, which end on "
+        "their budget; else 256 below 100 a side, 512 from 100, 1024 above 150)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the sampling (default 0)")
     p.add_argument(
@@ -152,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
     from dpcn.env import default_max_steps
     from dpcn.eval.runner import policy_kind
     from dpcn.solution import make_header, write_solution
-    from dpcn.solve import solve
+    from dpcn.solve import NO_STEP_LIMIT, is_complete, planner_choice, solve
 
     console = Console()
     if args.agents < 1:
@@ -167,17 +169,27 @@ def run(args: argparse.Namespace) -> int:
             f"[red]error:[/red] {args.scen} has only {inst.agents} rows, --agents {args.agents}"
         )
         return 2
-    limit = args.max_steps or default_max_steps(inst.height, inst.width)
+    try:
+        policy = planner_choice(args.planner, args.winner)[0]
+    except EvalError as e:
+        console.print(f"[red]error:[/red] {e}")
+        return 2
+    if args.max_steps:
+        limit = args.max_steps
+    elif is_complete(policy, args.shield):
+        limit = NO_STEP_LIMIT
+    else:
+        limit = default_max_steps(inst.height, inst.width)
     progress = Progress(
         TextColumn("timestep"),
         BarColumn(),
         MofNCompleteColumn(),
-        TextColumn("(step limit)"),
+        TextColumn("(step limit)" if limit < NO_STEP_LIMIT else "(no step limit)"),
         console=console,
         transient=True,
         disable=args.quiet,
     )
-    task = progress.add_task("solve", total=limit)
+    task = progress.add_task("solve", total=limit if limit < NO_STEP_LIMIT else None)
     try:
         with progress:
             res = solve(
@@ -230,7 +242,14 @@ def run(args: argparse.Namespace) -> int:
     for k, v in rows:
         t.add_row(k, v)
     console.print(t)
-    if not res.solved and args.shield == "none" and policy_kind(res.policy) == "learned":
+    if res.lacam_end == "no-solution":
+        console.print(
+            f"no solution within the budget (--lacam-seconds {args.lacam_seconds:g}, "
+            "1e6 nodes; or the instance is unsolvable)"
+        )
+    elif res.lacam_end == "step-limit":
+        console.print(f"not solved within the step limit (--max-steps {limit})")
+    elif not res.solved and args.shield == "none" and policy_kind(res.policy) == "learned":
         # The usual way pure DPCN fails is a few agents trading places near their goals
         # or a jam in a corridor; the shields keep the network and fix exactly that.
         console.print(

@@ -164,9 +164,9 @@ class RunOptions:
     maps: str | None = None
     pnse: str | None = None  # PNSE checkpoint for --winner pnse (None: the shipped one)
     engine: str = "auto"  # torch | native | auto (native where .safetensors weights exist)
-    lacam_seconds: float = 10.0  # LaCAM's time budget per plan (--policy lacam)
+    lacam_seconds: float = 10.0  # LaCAM's time budget per instance, re-plans included
     lacam_refine: bool = False  # --policy lacam: LaCAM* refinement within lacam_seconds
-    shield: str = "none"  # SHIELDS; lacam uses lacam_seconds as its budget per search
+    shield: str = "none"  # SHIELDS; lacam uses lacam_seconds as its budget per instance
     shield_ties: str = "distance"  # SHIELD_TIES; pnse reads the PNSE of `pnse`
 
 
@@ -310,7 +310,7 @@ def make_native(opt: RunOptions) -> Any:
             # The budget of --policy lacam (_lacam above): the LaCAM shield's reference
             # is that policy's trajectory.
             lacam_seconds=opt.lacam_seconds,
-            lacam_nodes=0,
+            lacam_nodes=1_000_000,
         )
     except _core.DpcnError as e:
         raise EvalError(str(e)) from e
@@ -566,10 +566,10 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
         per_instance.append(rec)
     rec = setting_record(setting, per_instance, played.total_wall, envs, seed)
     if opt.policy == "lacam":
-        add_lacam_fields(env._world.take_teacher_log(), per_instance)
+        add_lacam_fields(env._world.take_teacher_log(), per_instance, setting.max_steps)
         rec.update(lacam_summary(per_instance))
     elif opt.shield == "lacam" and isinstance(policy, NativeRun):
-        add_lacam_fields(policy.planner.take_shield_log(), per_instance)
+        add_lacam_fields(policy.planner.take_shield_log(), per_instance, setting.max_steps)
         rec.update(lacam_summary(per_instance))
         plans = sum(r["plans"] for r in per_instance)
         rec["net_plan_share"] = sum(r["net_plans"] for r in per_instance) / max(plans, 1)
@@ -595,15 +595,28 @@ def instance_record(played: Played, g: int, instance: Any) -> dict[str, Any]:
     return rec
 
 
-def add_lacam_fields(log: dict[str, Any], per_instance: list[dict[str, Any]]) -> None:
-    """Per instance, from a LaCAM log (the teacher's or the LaCAM shield's): the time of
-    LaCAM's first plan (from the starts) `first_solution_s`, whether it solved the
+def lacam_end(solved: bool, steps: int, max_steps: int) -> str:
+    """How a LaCAM run (`--policy lacam`, `--shield lacam`) ended: `solved`,
+    `step-limit` (cut by the protocol's step limit, its plan unfinished) or
+    `no-solution` (nothing found within its budget, or the instance is unsolvable)."""
+    if solved:
+        return "solved"
+    return "step-limit" if steps >= max_steps else "no-solution"
+
+
+def add_lacam_fields(
+    log: dict[str, Any], per_instance: list[dict[str, Any]], max_steps: int
+) -> None:
+    """Per instance, from a LaCAM log (the teacher's or the LaCAM shield's): how the run
+    ended (`lacam_end`, see `lacam_end`), the time of LaCAM's first plan (from the
+    starts) `first_solution_s`, whether it solved the
     instance, `plans` (LaCAM calls) and, for the shield, `net_plans` (plans followed
     that came from the network-ranked search rather than the reference) and the
     reference's outcome from the starts (`reference_solved`, `_steps`, `_moves`: LaCAM
     alone's episode)."""
     shield = "net_chosen" in log
     for r in per_instance:
+        r["lacam_end"] = lacam_end(bool(r["solved"]), int(r["steps"]), max_steps)
         r["plans"] = 0
         if shield:
             r["net_plans"] = 0
@@ -634,6 +647,7 @@ def lacam_summary(per_instance: list[dict[str, Any]]) -> dict[str, Any]:
         "first_solution_s_median": float(np.median(times)) if times else None,
         "first_solution_s_max": float(np.max(times)) if times else None,
         "replans_mean": float(np.mean([r["plans"] for r in per_instance])) - 1.0,
+        "lacam_step_limit_cuts": sum(r.get("lacam_end") == "step-limit" for r in per_instance),
     }
 
 

@@ -486,15 +486,9 @@ impl LacamShield {
                     ranking,
                 };
                 let mut rng = Rng::from_keys(&[key, t as u64, 2 + j as u64]);
-                let out = self.lacam.solve_with(
-                    grid,
-                    dist,
-                    pos,
-                    goals,
-                    &mut rng,
-                    budget,
-                    &mut ranker,
-                );
+                let out =
+                    self.lacam
+                        .solve_with(grid, dist, pos, goals, &mut rng, budget, &mut ranker);
                 self.spent.0 += out.nodes;
                 self.spent.1 += out.seconds;
                 net_nodes += self.nets.slots;
@@ -698,8 +692,7 @@ mod native_tests {
             };
             let src = InstanceSource::List(Arc::new(vec![inst]));
             let mut w = World::new(cfg, vec![src], 1).unwrap();
-            let mut p =
-                NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
+            let mut p = NativePlanner::new(shipped_net(), None, WinnerRule::MaxId, true).unwrap();
             p.shield = Shield::Lacam;
             p.lacam_budget = crate::lacam::Budget {
                 max_nodes: 20_000,
@@ -708,7 +701,10 @@ mod native_tests {
             let res = run_native(&mut w, &mut p, 5, 1).unwrap();
             let r = res.records[0];
             assert!(!r.solved, "case {k}: {r:?}");
-            assert_eq!(r.steps, 1, "case {k}: ended after its first timestep: {r:?}");
+            assert_eq!(
+                r.steps, 1,
+                "case {k}: ended after its first timestep: {r:?}"
+            );
             let log = p.take_shield_log();
             assert_eq!(log.len(), 1, "case {k}: one solve: {log:?}");
             // The reference's and the network-ranked searches stopped at the node
