@@ -56,7 +56,7 @@ def main() -> None:
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     rows = []
-    print("| case | planner | --lacam-seconds | exit | wall s | peak MB | no solution within the budget |")
+    print("| case | planner | --lacam-seconds | exit | wall s | peak MB | says no solution |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     with tempfile.TemporaryDirectory() as tmp:
         for name, (blocked, starts, goals) in CASES.items():
@@ -74,7 +74,8 @@ def main() -> None:
                         {"case": name, "planner": label, "seconds": float(sec), "exit": rc}
                         | {"wall_s": wall, "peak_mb": mb, "no_solution": said}
                     )
-                    print(f"| {name} | {label} | {sec} | {rc} | {wall:.2f} | {mb:.0f} | {'yes' if said else 'NO'} |")
+                    says = "yes" if said else "NO"
+                    print(f"| {name} | {label} | {sec} | {rc} | {wall:.2f} | {mb:.0f} | {says} |")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
 

@@ -201,7 +201,8 @@ def main() -> None:
                     else:
                         r = episode(inst, configs[c], args.seconds, limit)
                     runs[c].append(r)
-                    out["rows"].append({"set": set_name, "setting": name, "index": k, "config": c} | r)
+                    key = {"set": set_name, "setting": name, "index": k, "config": c}
+                    out["rows"].append(key | r)
             for c in names:
                 pooled[c] += runs[c]
                 print(row(name, c, summary(runs[c])), flush=True)

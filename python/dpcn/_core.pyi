@@ -308,14 +308,18 @@ class World:
         unsolved (``--policy lacam``). Off: per search, PIBT steps after a failed one
         (the training teacher)."""
     def set_teacher_options(
-        self, swap: bool = True, refine: bool = False, scatter: bool = True, pibt_runs: int = 3
+        self,
+        swap: bool = True,
+        refine: bool = False,
+        scatter: bool = True,
+        pibt_runs: int | None = None,
     ) -> None:
         """How the LaCAM teacher searches, every env: ``swap``: PIBT with the swap
         operation as the generator (the default); ``refine``: LaCAM* refinement, keep
         searching after the first solution within the budget and follow the shortest
         plan found (a function of the seed only under a node budget); ``scatter``: the
         space-utilization paths PIBT prefers (the default); ``pibt_runs``: PIBT runs per
-        successor, the lowest-cost configuration kept."""
+        successor, the lowest-cost configuration kept (None: the default, 3)."""
     def shield_probs(self, kind: str, probs: npt.NDArray[np.float32], sample: bool) -> None:
         """The PIBT shield (``kind="pibt"``): ``probs`` f32 [A, 5] holds the policy's p_i
         and is overwritten with the shield's collision-free joint move as one-hot p_i

@@ -31,6 +31,10 @@ pub const MARGIN: u32 = 10;
 /// dropping after a few).
 pub const MAX_ROUNDS: usize = 8;
 
+/// An open node of the best-first search: (collisions, f = g + distance left, deeper
+/// first, cell, parent cell), in the order the search pops them.
+type OpenNode = (u32, u32, Reverse<u32>, Cell, Cell);
+
 /// Each agent's preferred next cell, from the collision-avoiding paths.
 #[derive(Debug, Clone, Default)]
 pub struct Scatter {
@@ -48,7 +52,7 @@ pub struct Scatter {
     /// none), so worse duplicates stay off the open list; `seen` lists the cells set.
     pushed: Vec<u64>,
     seen: Vec<Cell>,
-    heap: BinaryHeap<Reverse<(u32, u32, Reverse<u32>, Cell, Cell)>>,
+    heap: BinaryHeap<Reverse<OpenNode>>,
     order: Vec<u32>,
     rounds: usize,
 }

@@ -150,13 +150,20 @@ impl PyWorld {
         Ok(())
     }
 
-    #[pyo3(signature = (swap=true, refine=false, scatter=true, pibt_runs=dpcn_core::lacam::Options::DEFAULT.pibt_runs))]
-    fn set_teacher_options(&mut self, swap: bool, refine: bool, scatter: bool, pibt_runs: u32) {
+    /// `pibt_runs` None: the core's default (`lacam::Options::DEFAULT`).
+    #[pyo3(signature = (swap=true, refine=false, scatter=true, pibt_runs=None))]
+    fn set_teacher_options(
+        &mut self,
+        swap: bool,
+        refine: bool,
+        scatter: bool,
+        pibt_runs: Option<u32>,
+    ) {
         self.inner.set_teacher_options(dpcn_core::lacam::Options {
             swap,
             refine,
             scatter,
-            pibt_runs,
+            pibt_runs: pibt_runs.unwrap_or(dpcn_core::lacam::Options::DEFAULT.pibt_runs),
         });
     }
 
