@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 # Three settings of 20x20 maps.
 ARGS = ["eval", "--suite", "quick", "--instances", "24", "--envs", "1"]
@@ -159,6 +161,21 @@ def test_resume_checks_the_lacam_budget_only_where_lacam_runs(tmp_path):
                 assert f"{key}={value!r}" in str(e)
             else:
                 raise AssertionError(f"--resume accepted another {key} with {lacam}")
+
+
+def test_resume_refuses_a_lacam_result_made_by_the_lacam_before_the_scatter(tmp_path):
+    from dpcn.commands.eval import LACAM, EvalError, resume_records
+
+    path, result, config = one_setting_result(tmp_path)
+    assert config["lacam"] == LACAM
+    del result["config"]["lacam"]  # written before the key: the LaCAM of then
+    result["settings"] = []
+    path.write_text(json.dumps(result))
+    assert resume_records(str(path), config, [])[0] == []  # no LaCAM: the same result
+    lacam = {"policy": "lacam"}
+    path.write_text(json.dumps({**result, "config": {**result["config"], **lacam}}))
+    with pytest.raises(EvalError, match="one PIBT run, a budget per search"):
+        resume_records(str(path), {**config, **lacam}, [])
 
 
 def test_resume_refuses_settings_run_under_another_step_limit(tmp_path):

@@ -237,6 +237,7 @@ def run(args: argparse.Namespace) -> int:
             "shield_ties": args.shield_ties,
             "lacam_seconds": args.lacam_seconds,
             "lacam_refine": args.lacam_refine,
+            "lacam": LACAM,
             "mode": args.mode,
             "threads": args.threads,
             "threads_used": None,
@@ -340,10 +341,14 @@ RESUME_DEFAULTS = {
     "shield_ties": "distance",
     "lacam_seconds": 10.0,
     "lacam_refine": False,
+    "lacam": "swap, one PIBT run, a budget per search",
 }
+#: The core's LaCAM as `--policy lacam` and `--shield lacam` run it (`lacam::Options`
+#: and the budget's scope): a result made with another LaCAM is another result.
+LACAM = "swap, scatter, 3 PIBT runs, one budget per instance"
 #: Keys that change the numbers only where LaCAM runs (--policy lacam, --shield lacam):
 #: elsewhere a partial result made with another value is the same result.
-LACAM_RESUME_KEYS = ("lacam_seconds", "lacam_refine")
+LACAM_RESUME_KEYS = ("lacam_seconds", "lacam_refine", "lacam")
 
 
 def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[str, Any]], float]:
