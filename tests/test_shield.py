@@ -88,7 +88,8 @@ def test_shields_never_collide_and_do_not_depend_on_threads(shield):
 
 def test_lacam_shield_is_never_worse_than_lacam_alone():
     """Per instance, the LaCAM shield solves what `--policy lacam` solves, in no more
-    timesteps (EL) and moves (TM): its reference is that policy's episode."""
+    timesteps (EL), moves (TM) and sum of costs (SOC): its reference is that policy's
+    episode."""
     setting = select_settings(get_suite("ablation"), ["64a_40x40_d30"], 4)[0]
     out = {}
     for name, policy, shield in (("lacam", "lacam", "none"), ("shield", "learned", "lacam")):
@@ -100,6 +101,7 @@ def test_lacam_shield_is_never_worse_than_lacam_alone():
         assert sh["solved"] or not lac["solved"], (sh, lac)
         if lac["solved"]:
             assert sh["steps"] <= lac["steps"] and sh["moves"] <= lac["moves"], (sh, lac)
+            assert sh["soc"] <= lac["soc"], (sh, lac)
         assert sh["reference_solved"] == lac["solved"]
         assert (sh["reference_steps"], sh["reference_moves"]) == (lac["steps"], lac["moves"])
 

@@ -2,7 +2,7 @@
 //! Multi-Agent Pathfinding", AAAI 2023) whose configuration generator is PIBT with each
 //! node's candidates ranked by the intention network evaluated on that node's own
 //! configuration. Its plan is followed only where it beats LaCAM alone's (complete,
-//! never worse than LaCAM in SR, EL and TM on the same instance).
+//! never worse than LaCAM in SR, EL, TM and SOC on the same instance).
 
 use crate::grid::{Cell, NONE, NUM_ACTIONS};
 use crate::lacam::{Budget, Lacam, NodeRanker, Outcome, Status};
@@ -253,9 +253,9 @@ impl NodeRanker for NetRanker<'_> {
 /// run from the same configuration with what is left of the budget (`budget` bounds all
 /// the searches of an episode together, re-plans included), and the env follows a plan
 /// only where it reaches the goals within the step limit and is no worse than the
-/// reference in both EL (timesteps) and TM (moves) and better in one, or where the
-/// reference does not reach the goals. So SR, EL and TM are never worse than LaCAM's on
-/// the same instance, by construction.
+/// reference in EL (timesteps), TM (moves) and SOC (sum of costs) and better in one, or
+/// where the reference does not reach the goals. So SR, EL, TM and SOC are never worse
+/// than LaCAM's on the same instance, by construction.
 #[derive(Debug, Clone, Default)]
 pub struct LacamShield {
     /// The budget of all the searches of an episode together.
@@ -284,16 +284,23 @@ pub struct LacamShield {
     pub log: Vec<ShieldSearch>,
 }
 
-/// A trajectory's EL and TM: (timesteps, moves) of `traj` (configurations of n cells).
-fn traj_cost(traj: &[Cell], n: usize) -> (usize, usize) {
+/// A trajectory's EL, TM and SOC: (timesteps, moves, sum over agents of the first
+/// timestep from which the agent stays on its goal) of `traj` (configurations of n
+/// cells, `goals` the n goals).
+fn traj_cost(traj: &[Cell], goals: &[Cell]) -> (usize, usize, usize) {
+    let n = goals.len();
     let steps = traj.len() / n.max(1);
-    let moves = (1..steps)
-        .map(|t| {
-            let (a, b) = (&traj[(t - 1) * n..t * n], &traj[t * n..(t + 1) * n]);
-            a.iter().zip(b).filter(|(x, y)| x != y).count()
-        })
-        .sum();
-    (steps.saturating_sub(1), moves)
+    let mut moves = 0;
+    let mut soc = 0;
+    for i in 0..n {
+        let at = |t: usize| traj[t * n + i];
+        moves += (1..steps).filter(|&t| at(t) != at(t - 1)).count();
+        soc += (0..steps)
+            .rev()
+            .find(|&t| at(t) != goals[i])
+            .map_or(0, |t| t + 1);
+    }
+    (steps.saturating_sub(1), moves, soc)
 }
 
 /// One plan of the LaCAM shield: the reference (LaCAM alone) and the network-ranked
@@ -452,17 +459,17 @@ impl LacamShield {
                 self.play_reference(state, t, key, max_steps, (env, episode), budget);
             self.spent.0 += ref_out.nodes;
             self.spent.1 += ref_out.seconds;
-            let ref_cost = traj_cost(&self.traj, n);
+            let ref_cost = traj_cost(&self.traj, goals);
             // The network-ranked searches (RANKINGS): each with what the reference and
             // the searches before it left of the budget; the network is evaluated on the first nodes only
             // (memory: NET_NODE_FLOATS), the nodes past them keep PIBT's distance order.
-            // The best plan (EL, then TM) that reaches the goals within the step limit
-            // and is no worse than the reference in both, and better in one, is kept;
-            // any solved plan where the reference does not reach the goals.
+            // The best plan (EL, then TM, then SOC) that reaches the goals within the
+            // step limit and is no worse than the reference in all three, and better in
+            // one, is kept; any solved plan where the reference does not reach the goals.
             let per_node = n * (2 * net.cfg.lstm + net.cfg.msg_dim + NUM_ACTIONS);
             let limit = (max_steps - t) as usize;
             let (grid, dist) = (&state.grid, &state.dist);
-            let mut best: Option<(usize, usize)> = None;
+            let mut best: Option<(usize, usize, usize)> = None;
             let mut net_out = Outcome {
                 status: Status::BudgetExceeded,
                 nodes: 0,
@@ -507,9 +514,12 @@ impl LacamShield {
                 for k in 0..steps {
                     self.cand.extend_from_slice(self.lacam.plan_config(k));
                 }
-                let cost = traj_cost(&self.cand, n);
+                let cost = traj_cost(&self.cand, goals);
                 let fits = !ref_solved
-                    || (cost.0 <= ref_cost.0 && cost.1 <= ref_cost.1 && cost != ref_cost);
+                    || (cost.0 <= ref_cost.0
+                        && cost.1 <= ref_cost.1
+                        && cost.2 <= ref_cost.2
+                        && cost != ref_cost);
                 if fits && best.is_none_or(|b| cost < b) {
                     best = Some(cost);
                     std::mem::swap(&mut self.best, &mut self.cand);
@@ -542,7 +552,7 @@ impl LacamShield {
                 net_solved: net_ok,
                 net_chosen,
                 makespan: if solved {
-                    traj_cost(&self.traj, n).0 as u32
+                    traj_cost(&self.traj, goals).0 as u32
                 } else {
                     0
                 },
