@@ -315,16 +315,30 @@ class World:
         """Write a teacher's joint move as one-hot p_i into ``probs`` f32 [A, 5]: ``pibt``
         (as ``expert_probs``) or ``lacam`` (the next step of a cached LaCAM plan from the
         current positions; a deviation re-plans). Raises ConfigError for other names."""
-    def set_teacher_budget(self, max_nodes: int, max_seconds: float) -> None:
+    def set_teacher_budget(
+        self, max_nodes: int, max_seconds: float, per_episode: bool = False
+    ) -> None:
         """The LaCAM teacher's budget, every env (0 = no limit; the default is
-        ``PLANNER_DEFAULTS``' ``lacam_nodes`` and ``lacam_seconds``)."""
+        ``PLANNER_DEFAULTS``' ``lacam_nodes`` and ``lacam_seconds``). ``per_episode``:
+        the budget of all the searches of an episode together (re-plans included); once a
+        search finds nothing the agents stay and the episode ends unsolved. Off: per
+        search, PIBT steps after a failed one (the training teacher)."""
     def set_lacam(self, spec: PlannerSpec) -> None:
-        """LaCAM's budget and options from ``spec`` (``--policy lacam``), every env."""
-    def set_teacher_options(self, swap: bool = True, refine: bool = False) -> None:
+        """LaCAM's budget (per episode) and options from ``spec`` (``--policy lacam``),
+        every env."""
+    def set_teacher_options(
+        self,
+        swap: bool = True,
+        refine: bool = False,
+        scatter: bool = True,
+        pibt_runs: int | None = None,
+    ) -> None:
         """How the LaCAM teacher searches, every env: ``swap``: PIBT with the swap
         operation as the generator (the default); ``refine``: LaCAM* refinement, keep
         searching after the first solution within the budget and follow the shortest
-        plan found (a function of the seed only under a node budget)."""
+        plan found (a function of the seed only under a node budget); ``scatter``: the
+        space-utilization paths PIBT prefers (the default); ``pibt_runs``: PIBT runs per
+        successor, the lowest-cost configuration kept (None: the default, 3)."""
     def shield_probs(self, shield: str, probs: npt.NDArray[np.float32]) -> None:
         """A PIBT shield (``pibt`` or ``pibt-sample``): ``probs`` f32 [A, 5] holds the
         policy's p_i and is overwritten with the shield's collision-free joint move as
@@ -555,6 +569,8 @@ class PlannerSpec:
         lacam_nodes: int | None = None,
         lacam_refine: bool | None = None,
         lacam_swap: bool | None = None,
+        lacam_scatter: bool | None = None,
+        lacam_pibt_runs: int | None = None,
         sample: bool | None = None,
         engine: str | None = None,
     ) -> PlannerSpec:

@@ -31,11 +31,21 @@ from dpcn.eval.planner import (
     make_planner,
     policies_help,
 )
-from dpcn.eval.runner import make_env, play
+from dpcn.eval.runner import lacam_end, make_env, play
 from dpcn.solution import costs, lower_bounds
 
 #: `--planner dpcn`: the paper's full planner (shipped intention network + PNSE).
 FULL_PLANNER = "dpcn"
+
+#: The step limit of a complete planner (`--planner lacam`, `--shield lacam`) run without
+#: `max_steps`: none of its own (the env's counter's largest value); its budget ends it.
+NO_STEP_LIMIT = 2**32 - 1
+
+
+def is_complete(policy: str, shield: str) -> bool:
+    """LaCAM alone or the LaCAM shield: a planner that reaches the goals or says "no
+    solution within the budget", so it needs no step limit."""
+    return policy == "lacam" or shield == "lacam"
 
 
 def planner_choice(planner: str | None, winner: str | None) -> tuple[str, str]:
@@ -80,12 +90,15 @@ class SolveResult:
     """the core's episode record (collisions, conflict sets, rounds, fallbacks, ...)"""
     spec: dict[str, Any]
     """the planner that made the plan: every field of the core's PlannerSpec, and `name`"""
-    max_steps: int
-    """the step limit used"""
+    max_steps: int = NO_STEP_LIMIT
+    """the step limit the run had (`NO_STEP_LIMIT`: none)"""
     engine_used: str | None = None
     """native or torch (None: a built-in policy, no network)"""
     weights: dict[str, Any] | None = None
     """the SHA-256 of each network file behind the plan, by role (see `engine_used`)"""
+    lacam_end: str | None = None
+    """LaCAM runs only (`--planner lacam`, `--shield lacam`): solved, step-limit or
+    no-solution (nothing within the budget, or unsolvable)"""
 
     @property
     def el_over_lb(self) -> float | None:
@@ -111,7 +124,9 @@ def solve(
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
 
-    `max_steps` None: the paper's rule for the map size. `seed` fixes the intention
+    `max_steps` None: no limit for a complete planner (`--planner lacam`, `--shield
+    lacam`: its LaCAM budget, one for the whole run, ends it), else the paper's rule for
+    the map size. `seed` fixes the intention
     sampling, re-sampling and random winners. `on_step(t)` runs after each timestep
     (progress display). `options`: the planner's other fields, as `dpcn eval` takes
     them (`shield`, `shield_ties`, `engine`, `pnse`, `lacam_seconds`, `lacam_nodes`,
@@ -140,7 +155,12 @@ def solve(
     )
     check_options(opt)
     engine = engine_used(opt)
-    t = max_steps if max_steps is not None else default_max_steps(instance.height, instance.width)
+    if max_steps is not None:
+        t = max_steps
+    elif is_complete(policy, opt.shield):
+        t = NO_STEP_LIMIT
+    else:
+        t = default_max_steps(instance.height, instance.width)
     if t < 1:
         raise EvalError(f"max_steps must be at least 1, got {t}")
     t0 = time.perf_counter()
@@ -151,6 +171,9 @@ def solve(
     assert played.paths is not None
     rec = played.rows[0]
     paths = played.paths
+    end = None
+    if is_complete(policy, opt.shield):
+        end = lacam_end(bool(rec["solved"]), int(rec["steps"]), t)
     el_lb, soc_lb = lower_bounds(instance)
     return SolveResult(
         paths=paths,
@@ -168,8 +191,17 @@ def solve(
         record=dict(rec),
         spec=opt.planner(),
         max_steps=t,
+        lacam_end=end,
         **engine,
     )
 
 
-__all__ = ["FULL_PLANNER", "SolveResult", "planner_choice", "planners_help", "solve"]
+__all__ = [
+    "FULL_PLANNER",
+    "NO_STEP_LIMIT",
+    "SolveResult",
+    "is_complete",
+    "planner_choice",
+    "planners_help",
+    "solve",
+]

@@ -185,6 +185,11 @@ impl PlannerSpec {
             ("lacam_nodes", Int(self.lacam.max_nodes)),
             ("lacam_refine", Bool(self.lacam_options.refine)),
             ("lacam_swap", Bool(self.lacam_options.swap)),
+            ("lacam_scatter", Bool(self.lacam_options.scatter)),
+            (
+                "lacam_pibt_runs",
+                Int(self.lacam_options.pibt_runs as usize),
+            ),
             ("sample", Bool(self.sample)),
             ("engine", Text(self.engine.name().into())),
         ]
@@ -218,6 +223,13 @@ impl PlannerSpec {
             }
             "lacam_refine" => self.lacam_options.refine = boolean(value)?,
             "lacam_swap" => self.lacam_options.swap = boolean(value)?,
+            "lacam_scatter" => self.lacam_options.scatter = boolean(value)?,
+            "lacam_pibt_runs" => {
+                self.lacam_options.pibt_runs =
+                    value.parse().ok().filter(|&k| k >= 1).ok_or_else(|| {
+                        Error::config(&flag, value, "expected a whole number >= 1")
+                    })?
+            }
             "sample" => self.sample = boolean(value)?,
             "engine" => self.engine = Engine::parse(value)?,
             _ => {

@@ -6,6 +6,12 @@
 //! agents are. A re-plan at timestep t uses the stream keyed by (seed, episode, t), so
 //! a plan is a function of (seed, episode, t, configuration) and a fresh teacher put in
 //! the same state gives the same actions.
+//!
+//! The budget applies to each search, or with `per_episode` (`--policy lacam`, `dpcn
+//! solve`, eval) to all the searches of an episode together: a planner that is complete
+//! either reaches the goals or says "no solution within the budget" after at most that
+//! budget, however many re-plans it made. Per search (the training teacher), a search
+//! that finds nothing is followed by PIBT steps and another try.
 
 use crate::dist::DistTable;
 use crate::error::{Error, Result};
@@ -56,7 +62,14 @@ pub struct PlanLog {
 /// Per-env LaCAM teacher state.
 #[derive(Debug, Clone, Default)]
 pub struct LacamTeacher {
+    /// The budget of each search, or of the episode's searches together (`per_episode`).
     pub budget: Budget,
+    pub per_episode: bool,
+    /// Nodes and seconds the episode's searches have used (`per_episode`).
+    spent: (usize, f64),
+    /// A search found no plan and the budget is per episode: no more searches, the
+    /// agents stay, and the env ends the episode unsolved.
+    gave_up: bool,
     lacam: Lacam,
     key: u64,
     /// Index in the plan of the configuration the env should be in now.
@@ -79,9 +92,28 @@ impl LacamTeacher {
         self.cursor = 0;
         self.retry_at = 0;
         self.fallback = Pibt::default();
+        self.spent = (0, 0.0);
+        self.gave_up = false;
     }
 
-    /// How LaCAM searches (swap operation, LaCAM* refinement); the next plan uses it.
+    /// The episode's budget is spent, or a search proved the instance unsolvable, with
+    /// the budget per episode: the episode ends unsolved.
+    pub fn gave_up(&self) -> bool {
+        self.gave_up
+    }
+
+    /// The budget of the next search: the whole `budget` per search; per episode, what
+    /// its searches left (None: nothing left).
+    fn next_budget(&self) -> Option<Budget> {
+        if self.per_episode {
+            self.budget.left(self.spent.0, self.spent.1)
+        } else {
+            Some(self.budget)
+        }
+    }
+
+    /// How LaCAM searches (swap, scatter, PIBT runs, LaCAM* refinement); the next plan
+    /// uses it.
     pub fn set_options(&mut self, options: Options) {
         self.lacam.options = options;
         self.has_plan = false;
@@ -112,6 +144,10 @@ impl LacamTeacher {
             actions.fill(0);
             return Status::Solved;
         }
+        if self.gave_up {
+            actions.fill(0);
+            return Status::BudgetExceeded;
+        }
         if !self.on_plan(pos) && t < self.retry_at {
             let mut rng = Rng::from_keys(&[self.key, t as u64, 1]);
             self.fallback
@@ -119,10 +155,15 @@ impl LacamTeacher {
             return Status::BudgetExceeded;
         }
         if !self.on_plan(pos) {
+            let Some(budget) = self.next_budget() else {
+                self.gave_up = true;
+                actions.fill(0);
+                return Status::BudgetExceeded;
+            };
             let mut rng = Rng::from_keys(&[self.key, t as u64]);
-            let outcome = self
-                .lacam
-                .solve(grid, dist, pos, goals, &mut rng, self.budget);
+            let outcome = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
+            self.spent.0 += outcome.nodes;
+            self.spent.1 += outcome.seconds;
             let lb = (0..pos.len())
                 .map(|i| dist.dist(i, pos[i]))
                 .filter(|&d| d != NONE)
@@ -138,6 +179,13 @@ impl LacamTeacher {
                 makespan: self.lacam.plan_steps().saturating_sub(1) as u32,
                 lb,
             });
+            if !self.has_plan && self.per_episode {
+                // Unsolvable from here is unsolvable (moves are reversible), and a
+                // search over budget spent what was left.
+                self.gave_up = true;
+                actions.fill(0);
+                return outcome.status;
+            }
             if !self.has_plan {
                 self.retry_at = t + RETRY_AFTER;
                 let mut rng = Rng::from_keys(&[self.key, t as u64, 1]);
@@ -277,6 +325,84 @@ mod tests {
             results.push(res.records);
         }
         assert_eq!(results[0], results[1]);
+    }
+
+    #[test]
+    fn a_budget_per_episode_ends_an_unsolvable_instance_after_one_search() {
+        use crate::instance::{Instance, InstanceSource};
+        use crate::rollout::{run, RolloutOptions};
+        use crate::world::{BuiltinPolicy, World, WorldConfig};
+        use std::sync::Arc;
+        // Two agents swapping the ends of a corridor (the search would explore ~90,000
+        // configurations) and three on a 2x2 block where two must trade places
+        // (exhausted at once: unsolvable).
+        let g = Arc::new(Grid::from_ascii(&".".repeat(300)).unwrap());
+        let corridor = Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(0, 0), g.cell(0, 299)],
+            goals: vec![g.cell(0, 299), g.cell(0, 0)],
+        };
+        let g = Arc::new(Grid::from_ascii("..\n..\n").unwrap());
+        let block = Instance {
+            grid: g.clone(),
+            starts: vec![g.cell(0, 0), g.cell(0, 1), g.cell(1, 1)],
+            goals: vec![g.cell(0, 1), g.cell(0, 0), g.cell(1, 1)],
+        };
+        let budget = Budget {
+            max_nodes: 20_000,
+            max_seconds: 0.0,
+        };
+        for per_episode in [true, false] {
+            for (k, inst) in [corridor.clone(), block.clone()].into_iter().enumerate() {
+                let cfg = WorldConfig {
+                    max_steps: if per_episode { u32::MAX } else { 40 },
+                    ..Default::default()
+                };
+                let src = InstanceSource::List(Arc::new(vec![inst]));
+                let mut w = World::new(cfg, vec![src], 1).unwrap();
+                w.set_teacher_budget_scope(budget, per_episode);
+                let opt = RolloutOptions {
+                    seed: 1,
+                    episodes: 1,
+                    policy: BuiltinPolicy::Lacam,
+                    winner: crate::negotiate::WinnerRule::MaxId,
+                    sample: false,
+                    observe: false,
+                };
+                let r = run(&mut w, &opt).unwrap().records[0];
+                let log = w.take_teacher_log();
+                let status: Vec<Status> = log.iter().map(|p| p.outcome.status).collect();
+                if per_episode {
+                    // One search, then "no solution within the budget" at timestep 1.
+                    let want = [Status::BudgetExceeded, Status::Unsolvable][k];
+                    assert_eq!(status, [want], "case {k}");
+                    assert!(log[0].outcome.nodes <= budget.max_nodes);
+                    assert_eq!((r.solved, r.steps), (false, 1), "case {k}: {r:?}");
+                } else {
+                    // The training teacher: PIBT steps and a new search every
+                    // RETRY_AFTER steps, to the step limit.
+                    assert_eq!(status.len(), 40 / RETRY_AFTER as usize, "case {k}");
+                    assert_eq!(r.steps, 40, "case {k}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_budget_shared_by_searches_is_what_they_left() {
+        let b = Budget {
+            max_nodes: 100,
+            max_seconds: 2.0,
+        };
+        let left = b.left(30, 0.5).unwrap();
+        assert_eq!((left.max_nodes, left.max_seconds), (70, 1.5));
+        assert_eq!(b.left(100, 0.5), None, "spent nodes are not 'no limit'");
+        assert_eq!(b.left(10, 2.0), None);
+        let unlimited = Budget {
+            max_nodes: 0,
+            max_seconds: 0.0,
+        };
+        assert_eq!(unlimited.left(1 << 40, 1e9), Some(unlimited));
     }
 
     #[test]

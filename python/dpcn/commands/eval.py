@@ -175,6 +175,7 @@ def run(args: argparse.Namespace) -> int:
             "planner": opt.planner(),
             "engine_used": used["engine_used"],
             "weights": used["weights"],
+            "lacam": LACAM,
             "threads_used": None,
             "instances": args.instances,
             "settings": parse_settings(args.settings),
@@ -261,11 +262,15 @@ def run(args: argparse.Namespace) -> int:
 RESUME_KEYS = ("suite", "seed", "mode", "envs", "fov") + tuple(
     k for k in PLANNER_FIELDS if k != "engine" and not k.startswith("lacam_")
 )
-#: What a result written before a key existed was made with: the core's defaults.
-RESUME_DEFAULTS = dict(PLANNER_DEFAULTS)
+#: What a result written before a key existed was made with: the core's defaults, and
+#: for `lacam` the LaCAM before the scatter.
+RESUME_DEFAULTS = {**PLANNER_DEFAULTS, "lacam": "swap, one PIBT run, a budget per search"}
+#: The core's LaCAM as `--policy lacam` and `--shield lacam` run it (`lacam::Options`
+#: and the budget's scope): a result made with another LaCAM is another result.
+LACAM = "swap, scatter, 3 PIBT runs, one budget per instance"
 #: Keys that change the numbers only where LaCAM runs (--policy lacam, --shield lacam):
 #: elsewhere a partial result made with another value is the same result.
-LACAM_RESUME_KEYS = tuple(k for k in PLANNER_FIELDS if k.startswith("lacam_"))
+LACAM_RESUME_KEYS = tuple(k for k in PLANNER_FIELDS if k.startswith("lacam_")) + ("lacam",)
 
 
 def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[str, Any]], float]:

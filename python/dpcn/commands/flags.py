@@ -103,6 +103,21 @@ def add_planner_arguments(p: argparse.ArgumentParser, *, full_planner: str | Non
         "within the budget and follow the shortest plan found",
     )
     g.add_argument(
+        "--lacam-no-scatter",
+        dest="lacam_scatter",
+        action="store_false",
+        help="--policy lacam and --shield lacam: PIBT without the space-utilization paths "
+        "(scatter) that spread the agents (the classic LaCAM, for comparisons)",
+    )
+    g.add_argument(
+        "--lacam-pibt-runs",
+        type=argtypes.positive,
+        default=D["lacam_pibt_runs"],
+        metavar="K",
+        help="--policy lacam and --shield lacam: PIBT runs per search node, the cheapest "
+        f"configuration kept (default: {D['lacam_pibt_runs']})",
+    )
+    g.add_argument(
         "--argmax", action="store_true", help="take argmax intentions instead of sampling p_i"
     )
 

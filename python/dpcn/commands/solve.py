@@ -52,7 +52,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         type=argtypes.positive,
         default=None,
         metavar="T",
-        help="step limit (default: 256 below 100 a side, 512 from 100, 1024 above 150)",
+        help="step limit (default: none for --planner lacam and --shield lacam, which end on "
+        "their budget; else 256 below 100 a side, 512 from 100, 1024 above 150)",
     )
     p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the sampling (default 0)")
     p.add_argument(
@@ -133,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     from dpcn.env import default_max_steps
     from dpcn.eval.planner import policy_kind
     from dpcn.solution import make_header, write_solution
-    from dpcn.solve import solve
+    from dpcn.solve import NO_STEP_LIMIT, is_complete, planner_choice, solve
 
     console = Console()
     # Errors are raised: the CLI prints them as `dpcn solve: error: ...` (exit code 2).
@@ -146,17 +147,23 @@ def run(args: argparse.Namespace) -> int:
     inst = _core.Instance.from_files(args.map, args.scen, args.agents)
     if inst.agents < args.agents:
         raise EvalError(f"{args.scen} has only {inst.agents} rows, --agents {args.agents}")
-    limit = args.max_steps or default_max_steps(inst.height, inst.width)
+    policy = planner_choice(args.policy, args.winner)[0]
+    if args.max_steps:
+        limit = args.max_steps
+    elif is_complete(policy, args.shield):
+        limit = NO_STEP_LIMIT
+    else:
+        limit = default_max_steps(inst.height, inst.width)
     progress = Progress(
         TextColumn("timestep"),
         BarColumn(),
         MofNCompleteColumn(),
-        TextColumn("(step limit)"),
+        TextColumn("(step limit)" if limit < NO_STEP_LIMIT else "(no step limit)"),
         console=console,
         transient=True,
         disable=args.quiet,
     )
-    task = progress.add_task("solve", total=limit)
+    task = progress.add_task("solve", total=limit if limit < NO_STEP_LIMIT else None)
     opts = planner_options(args)
     with progress:
         res = solve(
@@ -200,7 +207,14 @@ def run(args: argparse.Namespace) -> int:
     for k, v in rows:
         t.add_row(k, v)
     console.print(t)
-    if not res.solved and args.shield == "none" and policy_kind(res.policy) == "learned":
+    if res.lacam_end == "no-solution":
+        console.print(
+            f"no solution within the budget (--lacam-seconds {args.lacam_seconds:g}, "
+            "1e6 nodes; or the instance is unsolvable)"
+        )
+    elif res.lacam_end == "step-limit":
+        console.print(f"not solved within the step limit (--max-steps {limit})")
+    elif not res.solved and args.shield == "none" and policy_kind(res.policy) == "learned":
         # The usual way pure DPCN fails is a few agents trading places near their goals
         # or a jam in a corridor; the shields keep the network and fix exactly that.
         console.print(

@@ -48,6 +48,8 @@ class RunOptions:
     lacam_nodes: int = PLANNER_DEFAULTS["lacam_nodes"]
     lacam_refine: bool = PLANNER_DEFAULTS["lacam_refine"]
     lacam_swap: bool = PLANNER_DEFAULTS["lacam_swap"]
+    lacam_scatter: bool = PLANNER_DEFAULTS["lacam_scatter"]
+    lacam_pibt_runs: int = PLANNER_DEFAULTS["lacam_pibt_runs"]
     shield: str = PLANNER_DEFAULTS["shield"]
     shield_ties: str = PLANNER_DEFAULTS["shield_ties"]
 

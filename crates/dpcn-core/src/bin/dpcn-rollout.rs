@@ -75,10 +75,10 @@ struct Args {
     /// How --shield pibt / pibt-sample break ties of equal PIBT priority (pnse needs --pnse)
     #[arg(long, value_name = "TIES", default_value = "distance", value_parser = shield_ties())]
     shield_ties: ShieldTies,
-    /// LaCAM node budget per solve, 0 = none
+    /// LaCAM node budget, 0 = none (--policy lacam: of the whole episode, re-plans included)
     #[arg(long, value_name = "N", default_value_t = Budget::default().max_nodes)]
     lacam_nodes: usize,
-    /// LaCAM time budget (seconds) per solve, 0 = none
+    /// LaCAM time budget, 0 = none (--policy lacam: of the whole episode, re-plans included)
     #[arg(long, value_name = "S", default_value_t = Budget::default().max_seconds,
           value_parser = non_negative)]
     lacam_seconds: f64,
@@ -91,6 +91,13 @@ struct Args {
     /// classic LaCAM, for comparisons)
     #[arg(long)]
     lacam_no_swap: bool,
+    /// --policy lacam: no space-utilization scatter before the search (PIBT's distance
+    /// order alone, for comparisons)
+    #[arg(long)]
+    lacam_no_scatter: bool,
+    /// --policy lacam: PIBT runs per successor, keeping the lowest-cost configuration
+    #[arg(long, value_name = "K", default_value_t = Options::DEFAULT.pibt_runs)]
+    lacam_pibt_runs: u32,
     /// Greedy's share of random actions
     #[arg(long, value_name = "X", default_value_t = DEFAULT_GREEDY_EPS)]
     eps: f32,
@@ -188,6 +195,8 @@ impl Args {
             lacam_options: Options {
                 swap: !self.lacam_no_swap,
                 refine: self.lacam_refine,
+                scatter: !self.lacam_no_scatter,
+                pibt_runs: self.lacam_pibt_runs,
             },
             sample: !self.argmax,
             engine: if self.policy.starts_with(CHECKPOINT_PREFIX) {
@@ -452,7 +461,8 @@ fn main_inner(a: &Args) -> Result<()> {
             sample,
             observe,
         };
-        world.set_teacher_budget(spec.lacam);
+        // --policy lacam: one budget for the episode, re-plans included.
+        world.set_teacher_budget_scope(spec.lacam, opt.policy == BuiltinPolicy::Lacam);
         world.set_teacher_options(spec.lacam_options);
         let res = run(&mut world, &opt)?;
         let lacam = (opt.policy == BuiltinPolicy::Lacam).then(|| lacam_report(&mut world));

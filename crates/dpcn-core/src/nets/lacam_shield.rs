@@ -2,7 +2,7 @@
 //! Multi-Agent Pathfinding", AAAI 2023) whose configuration generator is PIBT with each
 //! node's candidates ranked by the intention network evaluated on that node's own
 //! configuration. Its plan is followed only where it beats LaCAM alone's (complete,
-//! never worse than LaCAM in SR, EL and TM on the same instance).
+//! never worse than LaCAM in SR, EL, TM and SOC on the same instance).
 
 use crate::grid::{Cell, NONE, NUM_ACTIONS};
 use crate::lacam::{Budget, Lacam, NodeRanker, Outcome, Status};
@@ -246,18 +246,25 @@ impl NodeRanker for NetRanker<'_> {
 ///
 /// At the start of an episode (and on any deviation from its trajectory, which a shield
 /// never causes) the shield first plays the core's LaCAM policy (`--policy lacam`: the
-/// LaCAM teacher of `teacher.rs`, same per-episode key, same budget, its PIBT steps
-/// after a search that found nothing) to the step limit, offline: that is the reference
+/// LaCAM teacher of `teacher.rs`, same per-episode key, its budget per episode) to the
+/// goals, the step limit or the end of its budget, offline: that is the reference
 /// trajectory, exactly what LaCAM alone executes on the instance (with a node budget;
-/// a time budget may end a search at another point). Then the network-ranked search
-/// runs from the same configuration with its own budget, and the env follows its plan
+/// a time budget may end a search at another point). Then the network-ranked searches
+/// run from the same configuration with what is left of the budget (`budget` bounds all
+/// the searches of an episode together, re-plans included), and the env follows a plan
 /// only where it reaches the goals within the step limit and is no worse than the
-/// reference in both EL (timesteps) and TM (moves) and better in one, or where the
-/// reference does not reach the goals. So SR, EL and TM are never worse than LaCAM's on
-/// the same instance, by construction.
+/// reference in EL (timesteps), TM (moves) and SOC (sum of costs) and better in one, or
+/// where the reference does not reach the goals. So SR, EL, TM and SOC are never worse
+/// than LaCAM's on the same instance, by construction.
 #[derive(Debug, Clone, Default)]
 pub struct LacamShield {
+    /// The budget of all the searches of an episode together.
     pub budget: Budget,
+    /// Nodes and seconds this episode's searches used.
+    spent: (usize, f64),
+    /// No trajectory to follow and the budget is spent (or the instance unsolvable):
+    /// the episode ends unsolved.
+    gave_up: bool,
     /// The network-ranked search.
     lacam: Lacam,
     /// LaCAM alone, played offline for the reference trajectory.
@@ -277,16 +284,23 @@ pub struct LacamShield {
     pub log: Vec<ShieldSearch>,
 }
 
-/// A trajectory's EL and TM: (timesteps, moves) of `traj` (configurations of n cells).
-fn traj_cost(traj: &[Cell], n: usize) -> (usize, usize) {
+/// A trajectory's EL, TM and SOC: (timesteps, moves, sum over agents of the first
+/// timestep from which the agent stays on its goal) of `traj` (configurations of n
+/// cells, `goals` the n goals).
+fn traj_cost(traj: &[Cell], goals: &[Cell]) -> (usize, usize, usize) {
+    let n = goals.len();
     let steps = traj.len() / n.max(1);
-    let moves = (1..steps)
-        .map(|t| {
-            let (a, b) = (&traj[(t - 1) * n..t * n], &traj[t * n..(t + 1) * n]);
-            a.iter().zip(b).filter(|(x, y)| x != y).count()
-        })
-        .sum();
-    (steps.saturating_sub(1), moves)
+    let mut moves = 0;
+    let mut soc = 0;
+    for i in 0..n {
+        let at = |t: usize| traj[t * n + i];
+        moves += (1..steps).filter(|&t| at(t) != at(t - 1)).count();
+        soc += (0..steps)
+            .rev()
+            .find(|&t| at(t) != goals[i])
+            .map_or(0, |t| t + 1);
+    }
+    (steps.saturating_sub(1), moves, soc)
 }
 
 /// One plan of the LaCAM shield: the reference (LaCAM alone) and the network-ranked
@@ -322,6 +336,14 @@ impl LacamShield {
         self.has_plan = false;
         self.traj.clear();
         self.start = 0;
+        self.spent = (0, 0.0);
+        self.gave_up = false;
+    }
+
+    /// No trajectory to follow and no budget left, or the instance proved unsolvable:
+    /// "no solution within the budget", the episode ends unsolved.
+    pub fn gave_up(&self) -> bool {
+        self.gave_up
     }
 
     fn on_plan(&self, pos: &[Cell], t: u32) -> bool {
@@ -342,10 +364,12 @@ impl LacamShield {
         key: u64,
         max_steps: u32,
         ids: (u32, u64),
+        budget: Budget,
     ) -> (bool, u32, Outcome) {
         let (grid, dist, goals) = (&state.grid, &state.dist, &state.goals);
         let n = state.pos.len();
-        self.teacher.budget = self.budget;
+        self.teacher.budget = budget;
+        self.teacher.per_episode = true;
         self.teacher.reset(key);
         self.teacher.log.clear();
         self.pos.clear();
@@ -359,7 +383,7 @@ impl LacamShield {
         self.traj.clear();
         self.traj.extend_from_slice(&self.pos);
         let mut t = t0;
-        while t < max_steps && self.pos != *goals {
+        while t < max_steps && self.pos != *goals && !self.teacher.gave_up() {
             self.teacher.actions(
                 grid,
                 dist,
@@ -377,6 +401,9 @@ impl LacamShield {
             for (i, (p, &a)) in self.pos.iter_mut().zip(&self.act).enumerate() {
                 *p = grid.step(*p, a as usize).unwrap_or(*p);
                 self.occ[*p as usize] = i as u32;
+            }
+            if self.teacher.gave_up() {
+                break;
             }
             self.traj.extend_from_slice(&self.pos);
             t += 1;
@@ -424,19 +451,25 @@ impl LacamShield {
         }
         if !self.on_plan(pos, t) {
             let n = pos.len();
+            let Some(budget) = self.budget.left(self.spent.0, self.spent.1) else {
+                self.gave_up = true;
+                return false;
+            };
             let (ref_solved, searches, ref_out) =
-                self.play_reference(state, t, key, max_steps, (env, episode));
-            let ref_cost = traj_cost(&self.traj, n);
-            // The network-ranked searches (RANKINGS): each with its own budget of the
-            // reference's size; the network is evaluated on the first nodes only
+                self.play_reference(state, t, key, max_steps, (env, episode), budget);
+            self.spent.0 += ref_out.nodes;
+            self.spent.1 += ref_out.seconds;
+            let ref_cost = traj_cost(&self.traj, goals);
+            // The network-ranked searches (RANKINGS): each with what the reference and
+            // the searches before it left of the budget; the network is evaluated on the first nodes only
             // (memory: NET_NODE_FLOATS), the nodes past them keep PIBT's distance order.
-            // The best plan (EL, then TM) that reaches the goals within the step limit
-            // and is no worse than the reference in both, and better in one, is kept;
-            // any solved plan where the reference does not reach the goals.
+            // The best plan (EL, then TM, then SOC) that reaches the goals within the
+            // step limit and is no worse than the reference in all three, and better in
+            // one, is kept; any solved plan where the reference does not reach the goals.
             let per_node = n * (2 * net.cfg.lstm + net.cfg.msg_dim + NUM_ACTIONS);
             let limit = (max_steps - t) as usize;
             let (grid, dist) = (&state.grid, &state.dist);
-            let mut best: Option<(usize, usize)> = None;
+            let mut best: Option<(usize, usize, usize)> = None;
             let mut net_out = Outcome {
                 status: Status::BudgetExceeded,
                 nodes: 0,
@@ -445,6 +478,9 @@ impl LacamShield {
             };
             let (mut net_ok, mut net_nodes) = (false, 0);
             for (j, &ranking) in RANKINGS.iter().enumerate() {
+                let Some(budget) = self.budget.left(self.spent.0, self.spent.1) else {
+                    break;
+                };
                 self.nets.max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
                 self.nets.slots = 0;
                 self.nets.slot_of.clear();
@@ -457,15 +493,11 @@ impl LacamShield {
                     ranking,
                 };
                 let mut rng = Rng::from_keys(&[key, t as u64, 2 + j as u64]);
-                let out = self.lacam.solve_with(
-                    grid,
-                    dist,
-                    pos,
-                    goals,
-                    &mut rng,
-                    self.budget,
-                    &mut ranker,
-                );
+                let out =
+                    self.lacam
+                        .solve_with(grid, dist, pos, goals, &mut rng, budget, &mut ranker);
+                self.spent.0 += out.nodes;
+                self.spent.1 += out.seconds;
                 net_nodes += self.nets.slots;
                 net_out.nodes += out.nodes;
                 net_out.generated += out.generated;
@@ -482,9 +514,12 @@ impl LacamShield {
                 for k in 0..steps {
                     self.cand.extend_from_slice(self.lacam.plan_config(k));
                 }
-                let cost = traj_cost(&self.cand, n);
+                let cost = traj_cost(&self.cand, goals);
                 let fits = !ref_solved
-                    || (cost.0 <= ref_cost.0 && cost.1 <= ref_cost.1 && cost != ref_cost);
+                    || (cost.0 <= ref_cost.0
+                        && cost.1 <= ref_cost.1
+                        && cost.2 <= ref_cost.2
+                        && cost != ref_cost);
                 if fits && best.is_none_or(|b| cost < b) {
                     best = Some(cost);
                     std::mem::swap(&mut self.best, &mut self.cand);
@@ -517,7 +552,7 @@ impl LacamShield {
                 net_solved: net_ok,
                 net_chosen,
                 makespan: if solved {
-                    traj_cost(&self.traj, n).0 as u32
+                    traj_cost(&self.traj, goals).0 as u32
                 } else {
                     0
                 },
@@ -525,6 +560,9 @@ impl LacamShield {
             self.start = t;
             self.has_plan = self.traj.len() >= 2 * n;
             if !self.on_plan(pos, t) {
+                // Without a plan the reference either reached the step limit (the
+                // caller's PIBT steps fill it) or found nothing within the budget.
+                self.gave_up = self.teacher.gave_up();
                 return false;
             }
         }
@@ -535,252 +573,5 @@ impl LacamShield {
             actions[i] = action_between(&state.grid, pos[i], next[i]);
         }
         true
-    }
-}
-
-/// The shields inside the native planner, with the shipped intention network.
-#[cfg(test)]
-mod native_tests {
-    use std::sync::Arc;
-
-    use crate::grid::Grid;
-    use crate::instance::{random_agents, Instance, InstanceSource};
-    use crate::mapgen::{random_grid, Placement};
-    use crate::metrics::EpisodeRecord;
-    use crate::negotiate::WinnerRule;
-    use crate::nets::{IntentionNet, NativePlanner, Pnse};
-    use crate::planner::PlannerSpec;
-    use crate::rng::Rng;
-    use crate::rollout::run_native;
-    use crate::shield::{Shield, ShieldTies};
-    use crate::world::{World, WorldConfig};
-
-    fn shipped_net() -> IntentionNet {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../python/dpcn/checkpoints/intention_small.safetensors"
-        );
-        IntentionNet::read(path).unwrap()
-    }
-
-    fn shipped_pnse() -> Pnse {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../python/dpcn/checkpoints/pnse.safetensors"
-        );
-        Pnse::read(path).unwrap()
-    }
-
-    fn play(insts: &[Instance], shield: Shield, threads: usize, envs: usize) -> Vec<EpisodeRecord> {
-        play_with(insts, shield, None, threads, envs)
-    }
-
-    /// `play` with PNSE loaded and these tie-breaks (winners stay max-id's).
-    fn play_with(
-        insts: &[Instance],
-        shield: Shield,
-        ties: Option<ShieldTies>,
-        threads: usize,
-        envs: usize,
-    ) -> Vec<EpisodeRecord> {
-        let cfg = WorldConfig {
-            max_steps: 128,
-            ..Default::default()
-        };
-        let src = InstanceSource::List(Arc::new(insts.to_vec()));
-        let mut w = World::new(cfg, vec![src; envs], threads).unwrap();
-        let pnse = ties.map(|_| shipped_pnse());
-        let spec = PlannerSpec {
-            winner: WinnerRule::MaxId,
-            shield,
-            shield_ties: ties.unwrap_or_default(),
-            // A node budget only: a time budget could end a search at one thread count
-            // and not at the other.
-            lacam: crate::lacam::Budget {
-                max_nodes: 50_000,
-                max_seconds: 0.0,
-            },
-            ..PlannerSpec::default()
-        };
-        let mut p = NativePlanner::new(shipped_net(), pnse, spec).unwrap();
-        let mut records = run_native(&mut w, &mut p, 5, insts.len() as u64)
-            .unwrap()
-            .records;
-        records.sort_by_key(|r| r.episode);
-        records
-    }
-
-    fn corridor_cases() -> Vec<Instance> {
-        // A corridor with one side pocket: the agents stand on each other's goals (next
-        // to each other, then at both ends), so one must wait in the pocket.
-        let g = Arc::new(Grid::from_ascii("@@.@@\n.....\n").unwrap());
-        let case = |a: (usize, usize), b: (usize, usize)| Instance {
-            grid: g.clone(),
-            starts: vec![g.cell(a.0, a.1), g.cell(b.0, b.1)],
-            goals: vec![g.cell(b.0, b.1), g.cell(a.0, a.1)],
-        };
-        vec![case((1, 1), (1, 2)), case((1, 0), (1, 4))]
-    }
-
-    #[test]
-    fn native_shields_solve_the_corridor_swaps() {
-        let cases = corridor_cases();
-        let dpcn = play(&cases, Shield::None, 1, 1);
-        // Reported, not asserted: what the paper's planner does here.
-        eprintln!(
-            "pure DPCN: solved {:?}, steps {:?}",
-            dpcn.iter().map(|r| r.solved).collect::<Vec<_>>(),
-            dpcn.iter().map(|r| r.steps).collect::<Vec<_>>()
-        );
-        for shield in [Shield::Pibt, Shield::PibtSample, Shield::Lacam] {
-            for r in play(&cases, shield, 1, 1) {
-                assert_eq!((r.collisions, r.conflict_sets), (0, 0));
-                assert!(r.solved, "{} on case {}: {r:?}", shield.name(), r.episode);
-            }
-        }
-    }
-
-    /// LaCAM alone (`--policy lacam`) on `insts` with the node budget of `play`.
-    fn lacam_alone(insts: &[Instance], envs: usize) -> Vec<EpisodeRecord> {
-        let cfg = WorldConfig {
-            max_steps: 128,
-            ..Default::default()
-        };
-        let src = InstanceSource::List(Arc::new(insts.to_vec()));
-        let mut w = World::new(cfg, vec![src; envs], 1).unwrap();
-        w.set_teacher_budget(crate::lacam::Budget {
-            max_nodes: 50_000,
-            max_seconds: 0.0,
-        });
-        let opt = crate::rollout::RolloutOptions {
-            seed: 5,
-            episodes: insts.len() as u64,
-            policy: crate::world::BuiltinPolicy::Lacam,
-            winner: WinnerRule::MaxId,
-            sample: true,
-            observe: false,
-        };
-        let mut records = crate::rollout::run(&mut w, &opt).unwrap().records;
-        records.sort_by_key(|r| r.episode);
-        records
-    }
-
-    #[test]
-    fn the_lacam_shield_is_never_worse_than_lacam_alone() {
-        // The same instances, seed and node budget for LaCAM alone and the shield, per
-        // episode: the shield solves what LaCAM solves, in no more timesteps (EL) and no
-        // more moves (TM).
-        for insts in [fuzzed(12), corridor_cases()] {
-            let lacam = lacam_alone(&insts, 3);
-            let shield = play(&insts, Shield::Lacam, 1, 3);
-            assert_eq!(lacam.len(), shield.len());
-            for (l, s) in lacam.iter().zip(&shield) {
-                assert_eq!(l.episode, s.episode);
-                assert!(s.solved || !l.solved, "{s:?} vs LaCAM {l:?}");
-                if l.solved {
-                    let better = s.steps <= l.steps && s.moves <= l.moves;
-                    assert!(better, "{s:?} vs LaCAM {l:?}");
-                }
-            }
-        }
-    }
-
-    fn fuzzed(count: u64) -> Vec<Instance> {
-        let mut rng = Rng::from_keys(&[77]);
-        (0..count)
-            .map(|k| {
-                // One agent count per world: 24 agents on 10x10 to 16x16 maps at 10-30%
-                // obstacles (dense on the small ones).
-                let side = 10 + (k % 4) as usize * 2;
-                let density = [0.1, 0.2, 0.3][k as usize % 3];
-                let g = random_grid(side, side, density, Placement::Exact, &mut rng).unwrap();
-                let (starts, goals) = random_agents(&g, 24, &mut rng).unwrap();
-                Instance {
-                    grid: Arc::new(g),
-                    starts,
-                    goals,
-                }
-            })
-            .collect()
-    }
-
-    #[test]
-    fn shields_never_collide_and_do_not_depend_on_threads() {
-        let insts = fuzzed(12);
-        for shield in [Shield::Pibt, Shield::PibtSample, Shield::Lacam] {
-            let one = collision_free_at_1_and_2_threads(&insts, shield, None);
-            if shield == Shield::Lacam {
-                let solved = one.iter().filter(|r| r.solved).count();
-                assert_eq!(solved, insts.len(), "{one:?}");
-            }
-        }
-    }
-
-    /// One thread's records, after checking that they have no collision and equal two
-    /// threads'.
-    fn collision_free_at_1_and_2_threads(
-        insts: &[Instance],
-        shield: Shield,
-        ties: Option<ShieldTies>,
-    ) -> Vec<EpisodeRecord> {
-        let one = play_with(insts, shield, ties, 1, 3);
-        for r in &one {
-            // Collisions are counted by the env's execution, not assumed; a shield's
-            // joint move is collision-free, so no conflict set ever forms either.
-            assert_eq!(
-                (r.collisions, r.conflict_sets),
-                (0, 0),
-                "{}: {r:?}",
-                shield.name()
-            );
-        }
-        let two = play_with(insts, shield, ties, 2, 3);
-        assert_eq!(key(&one), key(&two), "{}", shield.name());
-        one
-    }
-
-    fn key(rs: &[EpisodeRecord]) -> Vec<(u64, bool, u32, u64)> {
-        rs.iter()
-            .map(|r| (r.episode, r.solved, r.steps, r.moves))
-            .collect()
-    }
-
-    #[test]
-    fn pnse_ties_never_collide_and_do_not_depend_on_threads() {
-        let insts = fuzzed(12);
-        for shield in [Shield::Pibt, Shield::PibtSample] {
-            let one = collision_free_at_1_and_2_threads(&insts, shield, Some(ShieldTies::Pnse));
-            // PNSE loaded but the distance ties: the run without PNSE, exactly (PNSE
-            // picks no winners under max-id and breaks no ties).
-            let kept = play_with(&insts, shield, Some(ShieldTies::Distance), 1, 3);
-            let plain = play(&insts, shield, 1, 3);
-            assert_eq!(key(&kept), key(&plain), "{}", shield.name());
-            // And the PNSE ties do change the runs somewhere (they are not a no-op).
-            assert_ne!(key(&one), key(&plain), "{}", shield.name());
-        }
-    }
-
-    #[test]
-    fn pnse_ties_without_pnse_or_with_another_shield_are_refused() {
-        let insts = corridor_cases();
-        let src = InstanceSource::List(Arc::new(insts.clone()));
-        let mut w = World::new(WorldConfig::default(), vec![src; 1], 1).unwrap();
-        w.reset(5, Some(insts.len() as u64)).unwrap();
-        let mut dones = vec![0u8; 1];
-        let spec = PlannerSpec {
-            winner: WinnerRule::MaxId,
-            shield: Shield::Pibt,
-            shield_ties: ShieldTies::Pnse,
-            ..PlannerSpec::default()
-        };
-        let err = NativePlanner::new(shipped_net(), None, spec.clone())
-            .err()
-            .unwrap();
-        assert!(err.to_string().contains("needs PNSE weights"), "{err}");
-        // A field changed after `new` is caught by `step`.
-        let mut p = NativePlanner::new(shipped_net(), Some(shipped_pnse()), spec).unwrap();
-        p.spec.shield = Shield::Lacam;
-        let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
-        assert!(err.contains("--shield pibt or pibt-sample"), "{err}");
     }
 }

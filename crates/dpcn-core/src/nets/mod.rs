@@ -18,6 +18,8 @@ pub mod intention;
 pub mod lacam_shield;
 pub mod planner;
 pub mod pnse;
+#[cfg(test)]
+mod shield_tests;
 pub mod shield_ties;
 pub mod weights;
 
