@@ -543,12 +543,13 @@ class NativePlanner:
     def spec(self) -> PlannerSpec:
         """The planner this engine runs."""
     def take_shield_log(self) -> dict[str, Any]:
-        """Every plan of the LaCAM shield since the last call, as columns: env, episode,
-        t, solved (the trajectory followed reaches the goals), net_solved (the
-        network-ranked search found a plan within the step limit), net_chosen (the env
-        follows it, not the reference: LaCAM alone played to the step limit), seconds and
-        nodes (every search), net_nodes, makespan, reference_searches, reference_solved,
-        reference_steps, reference_moves (the reference's EL and TM)."""
+        """Every plan of the LaCAM shield since the last call, as columns: the columns
+        of ``World.take_teacher_log`` for the plan followed (env, episode, t, solved: it
+        reaches the goals, status, seconds and nodes of every search, makespan, lb), then
+        net_solved (the network-ranked search found a plan within the step limit),
+        net_chosen (the env follows it, not the reference: LaCAM alone played to the step
+        limit), net_nodes, reference_searches, reference_solved, reference_steps,
+        reference_moves (the reference's EL and TM)."""
     def step(self, world: World, dones: npt.NDArray[np.uint8]) -> None:
         """One timestep of every env of ``world``; ``dones`` u8 [E] written."""
 

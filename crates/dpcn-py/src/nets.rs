@@ -5,7 +5,6 @@
 //! S = conflict sets, E = envs of the world.
 
 use dpcn_core::grid::NUM_ACTIONS;
-use dpcn_core::lacam::Status;
 use dpcn_core::negotiate::{SetKind, MAX_SET};
 use dpcn_core::nets::intention::WorldIo;
 use dpcn_core::nets::pnse::{Member, PnseScratch};
@@ -311,16 +310,10 @@ impl PyNativePlanner {
                 d.set_item($name, v.into_pyarray(py))?;
             };
         }
-        col!("env", i32, |p| p.env as i32);
-        col!("episode", i64, |p| p.episode as i64);
-        col!("t", i32, |p| p.t as i32);
-        col!("solved", bool, |p| p.outcome.status == Status::Solved);
+        crate::world::plan_columns(py, &d, &log.iter().map(|s| &s.plan).collect::<Vec<_>>())?;
         col!("net_solved", bool, |p| p.net_solved);
         col!("net_chosen", bool, |p| p.net_chosen);
-        col!("seconds", f64, |p| p.outcome.seconds);
-        col!("nodes", i64, |p| p.outcome.nodes as i64);
         col!("net_nodes", i64, |p| p.net_nodes as i64);
-        col!("makespan", i32, |p| p.makespan as i32);
         col!("reference_searches", i32, |p| p.reference_searches as i32);
         col!("reference_solved", bool, |p| p.reference_solved);
         col!("reference_steps", i32, |p| p.reference_cost.0 as i32);

@@ -177,23 +177,7 @@ impl PyWorld {
     fn take_teacher_log<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let log = self.inner.take_teacher_log();
         let d = PyDict::new(py);
-        macro_rules! col {
-            ($name:literal, $t:ty, $f:expr) => {
-                let v: Vec<$t> = log.iter().map($f).collect();
-                d.set_item($name, v.into_pyarray(py))?;
-            };
-        }
-        col!("env", i32, |p| p.env as i32);
-        col!("episode", i64, |p| p.episode as i64);
-        col!("t", i32, |p| p.t as i32);
-        col!("solved", bool, |p| p.outcome.status
-            == dpcn_core::lacam::Status::Solved);
-        col!("seconds", f64, |p| p.outcome.seconds);
-        col!("nodes", i64, |p| p.outcome.nodes as i64);
-        col!("makespan", i32, |p| p.makespan as i32);
-        col!("lb", i32, |p| p.lb as i32);
-        let status: Vec<&str> = log.iter().map(|p| p.outcome.status.name()).collect();
-        d.set_item("status", status)?;
+        plan_columns(py, &d, &log.iter().collect::<Vec<_>>())?;
         Ok(d)
     }
     /// A PIBT shield's collision-free joint move from `probs` (the policy's p_i), as
@@ -478,4 +462,31 @@ impl PyWorld {
             self.inner.threads()
         )
     }
+}
+
+/// The columns of LaCAM plan logs (the teacher's, the LaCAM shield's `plan`): env,
+/// episode, t, solved, status, seconds, nodes, makespan, lb. Spelled once here.
+pub(crate) fn plan_columns(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    log: &[&dpcn_core::teacher::PlanLog],
+) -> PyResult<()> {
+    macro_rules! col {
+        ($name:literal, $t:ty, $f:expr) => {
+            let v: Vec<$t> = log.iter().map($f).collect();
+            d.set_item($name, v.into_pyarray(py))?;
+        };
+    }
+    col!("env", i32, |p| p.env as i32);
+    col!("episode", i64, |p| p.episode as i64);
+    col!("t", i32, |p| p.t as i32);
+    col!("solved", bool, |p| p.outcome.status
+        == dpcn_core::lacam::Status::Solved);
+    col!("seconds", f64, |p| p.outcome.seconds);
+    col!("nodes", i64, |p| p.outcome.nodes as i64);
+    col!("makespan", i32, |p| p.makespan as i32);
+    col!("lb", i32, |p| p.lb as i32);
+    let status: Vec<&str> = log.iter().map(|p| p.outcome.status.name()).collect();
+    d.set_item("status", status)?;
+    Ok(())
 }

@@ -221,10 +221,12 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
         per_instance.append(rec)
     rec = setting_record(setting, per_instance, played.total_wall, envs, seed)
     if opt.policy == "lacam":
-        add_lacam_fields(env.lacam_log(), per_instance, setting.max_steps)
+        add_lacam_fields(env.lacam_log(), per_instance, setting.max_steps, shield=False)
         rec.update(lacam_summary(per_instance))
     elif opt.shield == "lacam" and isinstance(policy, NativeRun):
-        add_lacam_fields(policy.planner.take_shield_log(), per_instance, setting.max_steps)
+        add_lacam_fields(
+            policy.planner.take_shield_log(), per_instance, setting.max_steps, shield=True
+        )
         rec.update(lacam_summary(per_instance))
         plans = sum(r["plans"] for r in per_instance)
         rec["net_plan_share"] = sum(r["net_plans"] for r in per_instance) / max(plans, 1)
@@ -260,7 +262,7 @@ def lacam_end(solved: bool, steps: int, max_steps: int) -> str:
 
 
 def add_lacam_fields(
-    log: dict[str, Any], per_instance: list[dict[str, Any]], max_steps: int
+    log: dict[str, Any], per_instance: list[dict[str, Any]], max_steps: int, shield: bool
 ) -> None:
     """Per instance, from a LaCAM log (the teacher's or the LaCAM shield's): how the run
     ended (`lacam_end`, see `lacam_end`), the time of LaCAM's first plan (from the
@@ -269,7 +271,6 @@ def add_lacam_fields(
     that came from the network-ranked search rather than the reference) and the
     reference's outcome from the starts (`reference_solved`, `_steps`, `_moves`: LaCAM
     alone's episode)."""
-    shield = "net_chosen" in log
     for r in per_instance:
         r["lacam_end"] = lacam_end(bool(r["solved"]), int(r["steps"]), max_steps)
         r["plans"] = 0

@@ -12,7 +12,7 @@ use crate::pibt::{action_between, sort_by_key};
 use crate::reward::{compute_rewards, BlockScratch};
 use crate::rng::Rng;
 use crate::state::{State, View};
-use crate::teacher::LacamTeacher;
+use crate::teacher::{LacamTeacher, PlanLog};
 
 /// Floats of network state (h, c, messages, p_i) one LaCAM shield search may hold for its
 /// nodes: 32 MB, e.g. 390 nodes at 128 agents with the shipped network.
@@ -307,14 +307,10 @@ fn traj_cost(traj: &[Cell], goals: &[Cell]) -> (usize, usize, usize) {
 /// search from the same configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShieldSearch {
-    pub env: u32,
-    pub episode: u64,
-    /// Timestep the plan starts from (0: from the starts).
-    pub t: u32,
-    /// Both searches together: solved when the trajectory followed reaches the goals
-    /// within the step limit; nodes and seconds of every search (the reference's
-    /// re-plans included).
-    pub outcome: Outcome,
+    /// The plan followed, logged as the LaCAM teacher logs its plans: solved when the
+    /// trajectory followed reaches the goals within the step limit; nodes and seconds of
+    /// every search (the reference's re-plans included); its makespan from `t`.
+    pub plan: PlanLog,
     /// LaCAM searches of the reference (1 unless its first search found nothing).
     pub reference_searches: u32,
     /// The reference reaches the goals within the step limit, and its (EL, TM).
@@ -326,8 +322,6 @@ pub struct ShieldSearch {
     pub net_solved: bool,
     /// The env follows the network-ranked plan (false: the reference).
     pub net_chosen: bool,
-    /// Timesteps of the trajectory followed from `t` (0 unless solved).
-    pub makespan: u32,
 }
 
 impl LacamShield {
@@ -540,22 +534,30 @@ impl LacamShield {
                 generated: ref_out.generated + net_out.generated,
                 seconds: ref_out.seconds + net_out.seconds,
             };
+            let makespan = if solved {
+                traj_cost(&self.traj, goals).0 as u32
+            } else {
+                0
+            };
+            let lb = (0..n)
+                .map(|i| state.dist.dist(i, pos[i]))
+                .max()
+                .unwrap_or(0);
             self.log.push(ShieldSearch {
-                env,
-                episode,
-                t,
-                outcome,
+                plan: PlanLog {
+                    env,
+                    episode,
+                    t,
+                    outcome,
+                    makespan,
+                    lb,
+                },
                 reference_searches: searches,
                 reference_solved: ref_solved,
                 reference_cost: (ref_cost.0 as u32, ref_cost.1 as u64),
                 net_nodes,
                 net_solved: net_ok,
                 net_chosen,
-                makespan: if solved {
-                    traj_cost(&self.traj, goals).0 as u32
-                } else {
-                    0
-                },
             });
             self.start = t;
             self.has_plan = self.traj.len() >= 2 * n;

@@ -150,7 +150,11 @@ fn the_lacam_shield_ends_an_unsolvable_instance_within_its_budget() {
         assert_eq!(log.len(), 1, "case {k}: one solve: {log:?}");
         // The reference's and the network-ranked searches stopped at the node
         // budget, all of them together.
-        assert!(log[0].outcome.nodes <= 20_000, "case {k}: {:?}", log[0]);
+        assert!(
+            log[0].plan.outcome.nodes <= 20_000,
+            "case {k}: {:?}",
+            log[0]
+        );
         assert!(!log[0].reference_solved && !log[0].net_solved);
     }
 }
