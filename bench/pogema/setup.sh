@@ -21,4 +21,8 @@ else
     echo "[setup] installing pogema==$POGEMA_VERSION (found: '${have:-none}')"
     "$VENV/bin/python" -m pip install --disable-pip-version-check "pogema==$POGEMA_VERSION"
 fi
+# instances.py reads the benchmark's YAML files with PyYAML, as pogema-toolbox does.
+if ! "$VENV/bin/python" -c 'import yaml' 2>/dev/null; then
+    "$VENV/bin/python" -m pip install --disable-pip-version-check pyyaml
+fi
 "$VENV/bin/python" -c 'import pogema, numpy; print("[setup] ok: pogema", pogema.__version__, "numpy", numpy.__version__)'

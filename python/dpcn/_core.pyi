@@ -26,6 +26,8 @@ __all__ = [
     "Instance",
     "Source",
     "read_map",
+    "read_pogema_maps",
+    "read_pogema_spec",
     "NativeIntention",
     "NativePnse",
     "NativePlanner",
@@ -536,6 +538,29 @@ class NativePlanner:
 
 def read_map(path: _Path) -> tuple[int, int, npt.NDArray[np.bool_]]:
     """Read a ``.map`` file: (height, width, blocked bool [H, W]).
+
+    Raises:
+        MapFormatError, FileNotFoundError, OSError.
+    """
+
+def read_pogema_maps(
+    path: _Path,
+) -> list[
+    tuple[str, npt.NDArray[np.bool_], npt.NDArray[np.int32], npt.NDArray[np.int32], bool]
+]:
+    """Read a POGEMA ``maps.yaml``: per map, in file order, (name, blocked bool [H, W],
+    start cells int32 [K, 2], goal cells int32 [L, 2], has_markers). Cells are (row, col),
+    row-major: the ``.``/``@`` cells (starts) and ``.``/``$`` cells (goals); has_markers
+    is True when the map has ``@``, ``$`` or ``!``.
+
+    Raises:
+        MapFormatError, FileNotFoundError, OSError.
+    """
+
+def read_pogema_spec(path: _Path) -> dict[str, Any]:
+    """Read a POGEMA ``NN-*-mapf.yaml``: ``map_names``, ``agents``, ``horizon``,
+    ``seeds``, ``on_target``, ``collision_system`` and ``scenarios`` (dicts ``name``,
+    ``map_name``, ``seed``, ``line``, ``starts``/``goals`` int64 [K, 2] (row, col)).
 
     Raises:
         MapFormatError, FileNotFoundError, OSError.

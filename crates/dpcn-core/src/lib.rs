@@ -20,6 +20,7 @@ pub mod movingai; // .map/.scen parsing and writing: the only coordinate convers
 pub mod negotiate; // conflict sets, winner rules, the round state machine (appendix B)
 pub mod nets; // native inference of the intention network and PNSE (safetensors weights)
 pub mod obs; // 8 x F x F observations and the vector v_i (appendix A)
+pub mod pogema; // POGEMA benchmark files: maps.yaml, -mapf.yaml (restricted YAML)
 pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)

@@ -463,3 +463,73 @@ pub fn check_sizes(py: Python<'_>, envs: usize, agents: usize, fov: usize) -> Py
         dpcn_core::limits::check_agents(agents, envs, fov)
     })
 }
+
+/// Read a POGEMA `maps.yaml`: one `(name, blocked bool [H, W], start_cells int32 [K, 2],
+/// goal_cells int32 [L, 2], has_markers)` per map, in file order. The cells are (row,
+/// col), row-major: where the map's `.`/`@` (starts) and `.`/`$` (goals) allow them.
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+pub fn read_pogema_maps<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+) -> PyResult<
+    Vec<(
+        String,
+        Bound<'py, PyArray2<bool>>,
+        Bound<'py, PyArray2<i32>>,
+        Bound<'py, PyArray2<i32>>,
+        bool,
+    )>,
+> {
+    let maps = run(py, || dpcn_core::pogema::read_maps(&path))?;
+    Ok(maps
+        .into_iter()
+        .map(|m| {
+            let starts = cells_array(py, &m.grid, &m.start_cells);
+            let goals = cells_array(py, &m.grid, &m.goal_cells);
+            (m.name, blocked_array(py, &m.grid), starts, goals, m.has_markers)
+        })
+        .collect())
+}
+
+fn pairs_array<'py>(py: Python<'py>, pairs: &[(usize, usize)]) -> Bound<'py, PyArray2<i64>> {
+    let mut out = Array2::<i64>::zeros((pairs.len(), 2));
+    for (i, &(r, c)) in pairs.iter().enumerate() {
+        out[[i, 0]] = r as i64;
+        out[[i, 1]] = c as i64;
+    }
+    out.into_pyarray(py)
+}
+
+/// Read a POGEMA `NN-*-mapf.yaml`: a dict with `map_names`, `agents`, `horizon`,
+/// `seeds`, `on_target`, `collision_system` and `scenarios` (a list of dicts `name`,
+/// `map_name`, `seed`, `line`, `starts` and `goals`: int64 [K, 2] (row, col) at the
+/// largest agent count).
+#[pyfunction]
+pub fn read_pogema_spec<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    use pyo3::types::{PyDict, PyDictMethods};
+    let spec = run(py, || dpcn_core::pogema::read_spec(&path))?;
+    let d = PyDict::new(py);
+    d.set_item("map_names", spec.map_names)?;
+    d.set_item("agents", spec.agents)?;
+    d.set_item("horizon", spec.horizon)?;
+    d.set_item("seeds", spec.seeds)?;
+    d.set_item("on_target", spec.on_target)?;
+    d.set_item("collision_system", spec.collision_system)?;
+    let mut scenarios = Vec::with_capacity(spec.scenarios.len());
+    for s in &spec.scenarios {
+        let e = PyDict::new(py);
+        e.set_item("name", &s.name)?;
+        e.set_item("map_name", &s.map_name)?;
+        e.set_item("seed", s.seed)?;
+        e.set_item("line", s.line)?;
+        e.set_item("starts", pairs_array(py, &s.starts))?;
+        e.set_item("goals", pairs_array(py, &s.goals))?;
+        scenarios.push(e);
+    }
+    d.set_item("scenarios", scenarios)?;
+    Ok(d)
+}

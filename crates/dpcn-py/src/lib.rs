@@ -37,6 +37,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<nets::PyNativePnse>()?;
     m.add_class::<nets::PyNativePlanner>()?;
     m.add_function(wrap_pyfunction!(instance::read_map, m)?)?;
+    m.add_function(wrap_pyfunction!(instance::read_pogema_maps, m)?)?;
+    m.add_function(wrap_pyfunction!(instance::read_pogema_spec, m)?)?;
     m.add_function(wrap_pyfunction!(instance::check_sizes, m)?)?;
     m.add_function(wrap_pyfunction!(_debug_panic, m)?)?;
     m.add("OBS_CHANNELS", dpcn_core::obs::OBS_CHANNELS)?;

@@ -120,7 +120,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--maps",
         metavar="DIR",
         help="MovingAI MAPF benchmark directory (default: $DPCN_MAPS, else "
-        "../shared/mapf-benchmark)",
+        "../shared/mapf-benchmark); for the pogema-* suites the POGEMA benchmark directory "
+        "(default: $DPCN_POGEMA, else ../shared/pogema-benchmark)",
     )
     g = p.add_argument_group(
         "your own map (instead of --suite)",
@@ -305,6 +306,11 @@ def run(args: argparse.Namespace) -> int:
             console.print("interrupted")
         return 130
     console.print(results_table(result))
+    from dpcn.eval.published import pogema_table
+
+    pt = pogema_table(result)
+    if pt is not None:
+        console.print(pt)
     bt = benchmark_table(result)
     if bt is not None:
         console.print(bt)

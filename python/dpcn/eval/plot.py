@@ -4,6 +4,8 @@
   map size, SR (ET) bars per obstacle density, one bar per result file.
 - Fig. D3 style (`benchmark_sr.png`): SR against the agent count, one panel per benchmark
   map, one line per result file.
+- POGEMA (`pogema_sr.png`): SR (CSR) against the agent count, one panel per POGEMA
+  family, one line per result file and a dashed one per published method.
 - Fig. D4 style (`ablation.png`): SR and EL against the agent count for the ablation
   suite, one line per result file (e.g. max-id, hr, random, later pnse).
 
@@ -114,6 +116,48 @@ def _lines(
     plt.close(fig)
 
 
+def _pogema(
+    plt: Any, results: list[dict[str, Any]], labels: list[str], fams: list[str], path: Path
+) -> None:
+    """SR against agents per POGEMA family: one solid line per result file, and dashed
+    the published methods' CSR on the same instances (from the first result that holds
+    each cell)."""
+    from dpcn.eval.published import LABELS, METHODS
+
+    fig, axes = plt.subplots(1, len(fams), figsize=(4.2 * len(fams) + 0.6, 3.6), squeeze=False)
+    for ax, fam in zip(axes[0], fams, strict=True):
+        cells: dict[int, dict[str, Any]] = {}
+        for k, (lab, res) in enumerate(zip(labels, results, strict=True)):
+            recs = [s for s in res["settings"] if s["kind"] == "pogema" and s["map"] == fam]
+            for s in recs:
+                cells.setdefault(s["agents"], s.get("published") or {})
+            pts = sorted((s["agents"], s["sr"]) for s in recs)
+            if pts:
+                xs, ys = zip(*pts, strict=True)
+                ax.plot(xs, ys, marker="o", label=lab, color=f"C{k}")
+        for j, method in enumerate(METHODS):
+            pts = sorted(
+                (a, pub[method]["sr"]) for a, pub in cells.items() if method in pub
+            )
+            if pts:
+                xs, ys = zip(*pts, strict=True)
+                ax.plot(
+                    xs,
+                    ys,
+                    linestyle="--",
+                    marker=".",
+                    label=LABELS[method],
+                    color=f"C{len(labels) + j}",
+                    alpha=0.8,
+                )
+        ax.set_title(f"POGEMA {fam}")
+        ax.set_xlabel("agents")
+        ax.set_ylabel("success rate (CSR)")
+        ax.set_ylim(-0.02, 1.05)
+    _save(fig, axes, path)
+    plt.close(fig)
+
+
 def _save(fig: Any, axes: Any, path: Path) -> None:
     """One legend under the panels (none cover the data), then write the PNG."""
     handles, labels = [], []
@@ -188,6 +232,15 @@ def plot_results(paths: list[str | Path], out: str | Path) -> list[Path]:
         ]
         _lines(plt, panels, labels, out / "ablation.png")
         written.append(out / "ablation.png")
+
+    fams: list[str] = []
+    for r in results:
+        for s in r["settings"]:
+            if s["kind"] == "pogema" and s["map"] not in fams:
+                fams.append(s["map"])
+    if fams:
+        _pogema(plt, results, labels, fams, out / "pogema_sr.png")
+        written.append(out / "pogema_sr.png")
 
     if not written:
         raise EvalError(

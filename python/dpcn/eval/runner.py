@@ -425,6 +425,10 @@ class Played:
     paths: np.ndarray | None = None
     """int32 [T+1, N, 2] (row, col) per timestep (record=True, one instance only)"""
     total_wall: float = 0.0
+    costs: np.ndarray | None = None
+    """int [n, 2]: POGEMA's sum of costs and makespan of every instance, solved or not
+    (an agent's cost: its last arrival on its goal, at least 1, or T when off it at the
+    end; see `dpcn.eval.pogema`)"""
 
 
 def play(
@@ -454,6 +458,7 @@ def play(
     et = np.zeros(n)
     wall_inst = np.zeros(n)
     soc = np.full(n, -1, np.int64)
+    costs = np.zeros((n, 2), np.int64)
     acc = np.zeros(envs)
     acc_wall = np.zeros(envs)
     current = np.arange(envs)  # episode each env plays (>= n: idle)
@@ -497,6 +502,12 @@ def play(
         last_off[off] = t_env[of_agent[off]]
         if done.any():
             ends = np.bincount(of_agent, weights=last_off + 1, minlength=envs)
+            # POGEMA's counts: a cost of at least 1 (its metric starts after the first
+            # move), the makespan their maximum.
+            cost = np.maximum(last_off + 1, 1)
+            ends_all = np.bincount(of_agent, weights=cost, minlength=envs)
+            spans = np.zeros(envs, np.int64)
+            np.maximum.at(spans, of_agent, cost)
             finished = done[of_agent]
             last_off[finished] = -1
             t_env[done] = 0
@@ -515,6 +526,8 @@ def play(
             acc[e] = acc_wall[e] = 0.0
             if r.get("solved") and ends is not None:
                 soc[g] = int(ends[e])
+            if ends is not None:
+                costs[g] = int(ends_all[e]), int(spans[e])
             current[e] = g + envs
             if on_finished is not None:
                 on_finished(len(rows))
@@ -530,6 +543,7 @@ def play(
         step_s=step_s,
         paths=np.stack(frames).astype(np.int32) if record else None,
         total_wall=float(sum(step_s)),
+        costs=costs,
     )
 
 
@@ -562,7 +576,13 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
             rec["map"], rec["scen"] = files[g][0].name, files[g][1].name
             rec["scen_rows"] = setting.agents
         per_instance.append(rec)
+    if setting.kind == "pogema":
+        from dpcn.eval import pogema
+
+        pogema.add_instance_fields(setting, per_instance, played.costs, opt.maps)
     rec = setting_record(setting, per_instance, played.total_wall, envs, seed)
+    if setting.kind == "pogema":
+        rec.update(pogema.setting_fields(setting, per_instance, opt.maps))
     if opt.policy == "lacam":
         add_lacam_fields(env._world.take_teacher_log(), per_instance)
         rec.update(lacam_summary(per_instance))

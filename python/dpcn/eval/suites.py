@@ -11,6 +11,10 @@ Benchmark settings read `<map>.map` and `<map>-random-<i+1>.scen` (first k rows;
 benchmark directory (`--maps DIR`, else `$DPCN_MAPS`, else `../shared/mapf-benchmark`
 next to the repository or the working directory); any map of that directory works.
 
+POGEMA settings (`pogema-random`, `-mazes`, `-warehouse`, `-movingai`; `mazes_64a`) read
+the POGEMA benchmark's files (`--maps DIR`, else `$DPCN_POGEMA`, else
+`../shared/pogema-benchmark`) as `dpcn.eval.pogema` describes.
+
 Settings of kind `files` (`dpcn eval --map FILE.map --scen GLOB --agents A,B`) name their
 files directly: one instance per scen file, in natural order.
 """
@@ -41,7 +45,8 @@ class Setting:
     """One row of a suite: a map, an agent count, a step limit, a number of instances."""
 
     name: str
-    kind: str  # "random" (generated maps), "benchmark" or "files" (MovingAI .map + .scen)
+    kind: str  # "random" (generated maps), "benchmark" or "files" (MovingAI .map + .scen),
+    # "pogema" (the POGEMA benchmark; map = the family)
     map: str  # "random-30x30" or the benchmark map name
     agents: int
     height: int
@@ -106,6 +111,7 @@ BENCHMARK_MAPS: tuple[tuple[str, int, int, int, tuple[int, ...]], ...] = (
     ("warehouse-10-20-10-2-2", 84, 170, 1024, (150, 250, 350, 450, 550, 650, 750, 850, 950)),
 )
 BENCHMARK_SCENS = 25
+POGEMA_INSTANCES = 128  # dpcn.eval.pogema.INSTANCES
 
 
 def benchmark_setting(map_name: str, h: int, w: int, t: int, agents: int) -> Setting:
@@ -123,6 +129,40 @@ def benchmark_setting(map_name: str, h: int, w: int, t: int, agents: int) -> Set
 
 
 DENSITIES = (0.0, 0.15, 0.30)
+
+
+def pogema_setting(family: str, agents: int) -> Setting:
+    """`mazes_64a`: the 128 instances of a POGEMA family at one agent count, with the
+    published horizon as T (`dpcn.eval.pogema` builds them as POGEMA does)."""
+    from dpcn.eval.pogema import FAMILIES, INSTANCES
+
+    f = FAMILIES[family]
+    return Setting(
+        name=f"{family}_{agents}a",
+        kind="pogema",
+        map=family,
+        agents=agents,
+        height=f.height,
+        width=f.width,
+        density=None,
+        max_steps=f.horizon,
+        instances=INSTANCES,
+    )
+
+
+def pogema_suites() -> tuple[Suite, ...]:
+    from dpcn.eval.pogema import FAMILIES, INSTANCES
+
+    return tuple(
+        Suite(
+            f"pogema-{f.name}",
+            f"POGEMA benchmark (ICLR 2025), MAPF mode, {f.name} maps: {INSTANCES} instances "
+            f"per agent count {'/'.join(map(str, f.agents))}, T={f.horizon}, with the "
+            "published results (LaCAM, MAPF-GPT, SCRIMP, DCC, EPH) side by side",
+            tuple(pogema_setting(f.name, a) for a in f.agents),
+        )
+        for f in FAMILIES.values()
+    )
 
 SUITES: dict[str, Suite] = {
     s.name: s
@@ -158,6 +198,7 @@ SUITES: dict[str, Suite] = {
             "0/15/30% obstacles, 20 instances each, T=256",
             tuple(random_setting(16, 20, d, 20) for d in DENSITIES),
         ),
+        *pogema_suites(),
     )
 }
 
@@ -179,7 +220,7 @@ def select_settings(
     `--max-steps` filters.
 
     `instances` replaces each setting's count (benchmark settings are capped at their 25
-    scenario files); `max_steps` each setting's T (the instances stay the same: they are a
+    scenario files, POGEMA settings at their 128 instances); `max_steps` each setting's T (the instances stay the same: they are a
     function of the setting's name, index and seed)."""
     if settings:
         wanted = [suite.setting(n).name for n in settings]  # raises on unknown names
@@ -189,12 +230,8 @@ def select_settings(
     if instances is not None:
         if instances < 1:
             raise EvalError(f"--instances must be at least 1, got {instances}")
-        chosen = [
-            replace(
-                s, instances=min(instances, BENCHMARK_SCENS) if s.kind == "benchmark" else instances
-            )
-            for s in chosen
-        ]
+        cap = {"benchmark": BENCHMARK_SCENS, "pogema": POGEMA_INSTANCES}
+        chosen = [replace(s, instances=min(instances, cap.get(s.kind, instances))) for s in chosen]
     if max_steps is not None:
         if max_steps < 1:
             raise EvalError(f"--max-steps must be at least 1, got {max_steps}")
@@ -274,6 +311,10 @@ def build_instances(
             )
             for i in range(setting.instances)
         ]
+    if setting.kind == "pogema":
+        from dpcn.eval.pogema import build_instances as pogema_instances
+
+        return pogema_instances(setting, maps)
     files = instance_files(setting, maps)
     if files is not None:
         return [_core.Instance.from_files(str(m), str(s), setting.agents) for m, s in files]

@@ -1,0 +1,284 @@
+"""The POGEMA benchmark's MAPF instances (Skrynnik et al., "POGEMA: A Benchmark Platform
+for Cooperative Multi-Agent Pathfinding", ICLR 2025) as `dpcn eval` suites.
+
+Four families, each a folder of the benchmark directory (`--maps DIR`, else
+`$DPCN_POGEMA`, else `../shared/pogema-benchmark` beside the repository or the working
+directory): `01-random`, `02-mazes`, `03-warehouse`, `04-movingai`, with `maps.yaml`
+(named ASCII maps) and `NN-*-mapf.yaml` (maps x agent counts, horizon, seeds, and a
+`scenarios:` block). The core reads both files (`_core.read_pogema_maps`,
+`read_pogema_spec`); this module builds the instances as POGEMA 1.4.0 does:
+
+- Coordinates: POGEMA's `x, y` are (row, column) of the map as written; its padding by
+  the observation radius is added after placement and removed here, so cells are the
+  core's (row, col) of the unpadded map.
+- Maps without `@`/`$`/`!` markers (random, mazes, movingai): POGEMA's generator places
+  N agents from the map's seed (0); its first N agents do not depend on N (each connected
+  component has at most one start waiting for its goal), so the scenario at the largest
+  count, written in `scenarios:`, holds every cell: N agents are its first N.
+- Maps with markers (the warehouse): starts are drawn from the `.`/`@` cells and goals
+  from the `.`/`$` cells, both in row-major order, by one NumPy `default_rng(seed)`
+  shuffle of the starts and then of the goals; N agents are the first N. The
+  `scenarios:` block of the warehouse is not what the published results were run on, so
+  it is not read.
+- Success (`on_target: nothing`): all agents on their goals at the same timestep within
+  the horizon (`max_episode_steps`); agents stay where they are on arrival and may move
+  on. The horizon is the step limit T.
+
+POGEMA's counts, for per-instance records (`pogema_counts`): CSR = solved; ISR = agents on
+their goals at the end / N; an agent's cost is the timestep of its last arrival on its
+goal (at least 1), or the horizon when it is off its goal at the end; an agent that
+leaves its goal at the very last timestep keeps its last arrival, as POGEMA's metric
+does. SoC is the sum and makespan the maximum of the costs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dpcn.eval import EvalError
+
+POGEMA_ENV = "DPCN_POGEMA"
+DOWNLOAD_HINT = (
+    "get the POGEMA benchmark's instances (github.com/Cognitive-AI-Systems/pogema-benchmark, "
+    "algorithms/experiments/: 01-random, 02-mazes, 03-warehouse, 04-movingai with maps.yaml "
+    "and NN-*-mapf.yaml; published/ for the published results) and pass --maps DIR or set "
+    "DPCN_POGEMA"
+)
+
+
+@dataclass(frozen=True)
+class Family:
+    """One POGEMA map family: its folder, agent ladder, horizon, and largest map."""
+
+    name: str
+    folder: str
+    agents: tuple[int, ...]
+    horizon: int
+    height: int  # the largest map of the family (random and mazes vary, 17-21 a side)
+    width: int
+
+    @property
+    def spec_file(self) -> str:
+        return f"{self.folder}-mapf.yaml"
+
+
+#: The four families and their published evaluation grids (checked against the
+#: `-mapf.yaml` when the instances are built).
+FAMILIES: dict[str, Family] = {
+    f.name: f
+    for f in (
+        Family("random", "01-random", (8, 16, 24, 32, 48, 64), 128, 21, 21),
+        Family("mazes", "02-mazes", (8, 16, 24, 32, 48, 64), 128, 21, 21),
+        Family("warehouse", "03-warehouse", (32, 64, 96, 128, 160, 192), 128, 33, 46),
+        Family("movingai", "04-movingai", (64, 128, 192, 256), 256, 64, 64),
+    )
+}
+INSTANCES = 128  # maps (or seeds) per family and agent count
+
+
+def default_dir() -> Path | None:
+    """`$DPCN_POGEMA`, else `../shared/pogema-benchmark` beside the repository or cwd."""
+    env = os.environ.get(POGEMA_ENV)
+    if env:
+        return Path(env)
+    repo = Path(__file__).resolve().parents[3]
+    for base in (repo, Path.cwd()):
+        cand = base.parent / "shared" / "pogema-benchmark"
+        if cand.is_dir():
+            return cand
+    return None
+
+
+def resolve_dir(maps: str | os.PathLike[str] | None) -> Path:
+    path = Path(maps) if maps is not None else default_dir()
+    if path is None:
+        raise EvalError(
+            "no POGEMA benchmark directory: none given with --maps, $DPCN_POGEMA is unset "
+            f"and ../shared/pogema-benchmark does not exist; {DOWNLOAD_HINT}"
+        )
+    if not path.is_dir():
+        raise EvalError(f"POGEMA benchmark directory {str(path)!r} does not exist; {DOWNLOAD_HINT}")
+    return path
+
+
+@dataclass(frozen=True)
+class PogemaCase:
+    """One instance: the POGEMA map name and seed, the map, and its starts and goals."""
+
+    map_name: str
+    seed: int
+    blocked: np.ndarray  # bool [H, W]
+    starts: np.ndarray  # int64 [N, 2] (row, col)
+    goals: np.ndarray
+
+
+@dataclass(frozen=True)
+class LoadedFamily:
+    family: Family
+    maps: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, bool]]
+    spec: dict[str, Any]
+    spec_path: Path
+
+    def keys(self) -> list[tuple[str, int]]:
+        """(map_name, seed) of every instance, in the grid's order (maps, then seeds)."""
+        return [(m, int(s)) for m in self.spec["map_names"] for s in self.spec["seeds"]]
+
+
+@lru_cache(maxsize=8)
+def _load(root: str, family: str) -> LoadedFamily:
+    from dpcn import _core
+
+    fam = FAMILIES[family]
+    folder = Path(root) / fam.folder
+    maps_path, spec_path = folder / "maps.yaml", folder / fam.spec_file
+    for p in (maps_path, spec_path):
+        if not p.is_file():
+            raise EvalError(f"missing POGEMA file {str(p)!r}; {DOWNLOAD_HINT}")
+    try:
+        maps = {m[0]: m[1:] for m in _core.read_pogema_maps(maps_path)}
+        spec = _core.read_pogema_spec(spec_path)
+    except (_core.DpcnError, OSError) as e:
+        raise EvalError(str(e)) from e
+    where = str(spec_path)
+    if tuple(spec["agents"]) != fam.agents or spec["horizon"] != fam.horizon:
+        raise EvalError(
+            f"{where}: environment.num_agents {spec['agents']} / max_episode_steps "
+            f"{spec['horizon']}: the {family} suite expects {list(fam.agents)} / {fam.horizon}"
+        )
+    missing = [m for m in spec["map_names"] if m not in maps]
+    if missing:
+        raise EvalError(f"{where}: environment.map_name {missing[0]!r} is not in {maps_path}")
+    n = len(spec["map_names"]) * len(spec["seeds"])
+    if n != INSTANCES:
+        raise EvalError(f"{where}: {n} maps x seeds, the {family} suite expects {INSTANCES}")
+    return LoadedFamily(fam, maps, spec, spec_path)
+
+
+def load_family(family: str, maps: str | os.PathLike[str] | None = None) -> LoadedFamily:
+    if family not in FAMILIES:
+        raise EvalError(f"unknown POGEMA family {family!r}; families: {', '.join(FAMILIES)}")
+    return _load(str(resolve_dir(maps).resolve()), family)
+
+
+def case(loaded: LoadedFamily, map_name: str, seed: int, agents: int) -> PogemaCase:
+    """The instance (map_name, seed) at `agents` agents, as POGEMA builds it."""
+    blocked, start_cells, goal_cells, marked = loaded.maps[map_name]
+    where = str(loaded.spec_path)
+    if marked:
+        if len(start_cells) < agents or len(goal_cells) < agents:
+            raise EvalError(
+                f"map {map_name!r}: {len(start_cells)} start and {len(goal_cells)} goal cells "
+                f"for {agents} agents"
+            )
+        # POGEMA shuffles lists of (row, col) tuples with one generator: starts, then goals.
+        rng = np.random.default_rng(seed)
+        starts = [tuple(c) for c in start_cells.tolist()]
+        goals = [tuple(c) for c in goal_cells.tolist()]
+        rng.shuffle(starts)
+        rng.shuffle(goals)
+        s = np.asarray(starts[:agents], np.int64)
+        g = np.asarray(goals[:agents], np.int64)
+    else:
+        found = [
+            sc
+            for sc in loaded.spec["scenarios"]
+            if sc["map_name"] == map_name and int(sc["seed"]) == seed
+        ]
+        if len(found) != 1:
+            raise EvalError(
+                f"{where}: scenarios: {len(found)} scenarios for map {map_name!r} seed {seed} "
+                "(expected exactly one)"
+            )
+        sc = found[0]
+        if len(sc["starts"]) < agents:
+            raise EvalError(
+                f"{where}:{sc['line']}: scenarios.{sc['name']}: {len(sc['starts'])} agents, "
+                f"fewer than {agents}"
+            )
+        s, g = sc["starts"][:agents], sc["goals"][:agents]
+    return PogemaCase(map_name, seed, blocked, np.asarray(s), np.asarray(g))
+
+
+def cases(setting: Any, maps: str | os.PathLike[str] | None = None) -> list[PogemaCase]:
+    """The first `setting.instances` instances of a POGEMA setting."""
+    loaded = load_family(setting.map, maps)
+    return [case(loaded, m, s, setting.agents) for m, s in loaded.keys()[: setting.instances]]
+
+
+def build_instances(setting: Any, maps: str | os.PathLike[str] | None = None) -> list[Any]:
+    from dpcn import _core
+
+    out = []
+    for c in cases(setting, maps):
+        try:
+            out.append(_core.Instance.from_arrays(c.blocked, c.starts, c.goals))
+        except _core.DpcnError as e:
+            raise EvalError(f"POGEMA map {c.map_name!r} seed {c.seed}: {e}") from e
+    return out
+
+
+def digest(c: PogemaCase) -> str:
+    """sha256 of an instance's map, starts and goals (the committed digest's entries)."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(c.blocked, np.uint8).tobytes())
+    h.update(np.asarray(c.blocked.shape, np.int64).tobytes())
+    h.update(np.ascontiguousarray(c.starts, np.int64).tobytes())
+    h.update(np.ascontiguousarray(c.goals, np.int64).tobytes())
+    return h.hexdigest()
+
+
+def family_digests(family: str, maps: str | os.PathLike[str] | None = None) -> dict[str, str]:
+    """`{"<family>_<N>a": sha256 over its instances' digests in order}` for a family."""
+    loaded = load_family(family, maps)
+    out = {}
+    for a in loaded.family.agents:
+        h = hashlib.sha256()
+        for m, s in loaded.keys():
+            h.update(digest(case(loaded, m, s, a)).encode())
+        out[f"{family}_{a}a"] = h.hexdigest()
+    return out
+
+
+def add_instance_fields(
+    setting: Any,
+    per_instance: list[dict[str, Any]],
+    costs: np.ndarray | None,
+    maps: str | os.PathLike[str] | None = None,
+) -> None:
+    """Per instance: the POGEMA `map_name` and `seed`, `isr`, and `soc` and `makespan`
+    as POGEMA counts them (every instance, solved or not; `costs` from the runner)."""
+    loaded = load_family(setting.map, maps)
+    keys = loaded.keys()
+    for r in per_instance:
+        g = r["index"]
+        r["map_name"], r["seed"] = keys[g]
+        r["isr"] = r["on_goal"] / r["agents"]
+        if costs is not None:
+            r["soc"], r["makespan"] = int(costs[g][0]), int(costs[g][1])
+
+
+def setting_fields(
+    setting: Any, per_instance: list[dict[str, Any]], maps: str | os.PathLike[str] | None = None
+) -> dict[str, Any]:
+    """A POGEMA setting's means over all its instances, as POGEMA's tables average them
+    (`isr`, `pogema_soc`, `pogema_makespan`), and the `published` block."""
+    from dpcn.eval.published import published_block
+
+    def mean(key: str) -> float | None:
+        vals = [float(r[key]) for r in per_instance if r.get(key) is not None]
+        return float(np.mean(vals)) if vals else None
+
+    return {
+        "family": setting.map,
+        "isr": mean("isr"),
+        "pogema_soc": mean("soc"),
+        "pogema_makespan": mean("makespan"),
+        "published": published_block(setting, per_instance, resolve_dir(maps)),
+    }

@@ -1,0 +1,169 @@
+"""Published per-instance results on the POGEMA benchmark, side by side with dpcn's.
+
+`DIR/published/NN-family/METHOD.json` (the POGEMA benchmark's `raw_data_MAPF/` and the
+MAPF-GPT-DDG authors' metrics): a list of records `{"metrics": {"CSR", "ISR", "SoC",
+"makespan", "ep_length", "runtime", ...}, "env_grid_search": {"num_agents", "map_name"
+and/or "seed"}, "algorithm"}`, one per instance. A record is matched to a dpcn instance
+by (map_name, seed, agents), the keys it lacks taking the family's single value; a file
+whose records do not tell the instances of a cell apart (EPH on the warehouse names no
+seed) is summarized over the whole cell and not compared per instance.
+
+`LaCAM` is lacam3 run inside POGEMA; its records count `makespan` one above their
+`ep_length` (the timestep count of the episode), so the makespan compared with dpcn's is
+its `ep_length`.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dpcn.eval import EvalError
+
+#: File stems under published/<family>/, in the order tables show them; labels for them.
+METHODS = ("LaCAM", "MAPF-GPT-DDG-2M", "MAPF-GPT-85M", "MAPF-GPT-2M", "SCRIMP", "DCC", "EPH")
+LABELS = {
+    "LaCAM": "lacam3",
+    "MAPF-GPT-DDG-2M": "DDG-2M",
+    "MAPF-GPT-85M": "GPT-85M",
+    "MAPF-GPT-2M": "GPT-2M",
+    "SCRIMP": "SCRIMP",
+    "DCC": "DCC",
+    "EPH": "EPH",
+}
+#: Methods whose `makespan` field is one above the episode's timestep count.
+MAKESPAN_FROM_EP_LENGTH = ("LaCAM",)
+
+Key = tuple[str, int, int]  # (map_name, seed, agents)
+
+
+def makespan_of(method: str, m: dict[str, Any]) -> float:
+    return float(m["ep_length"] if method in MAKESPAN_FROM_EP_LENGTH else m["makespan"])
+
+
+@lru_cache(maxsize=16)
+def load_method(
+    root: str, folder: str, method: str, map_name: str, seed: int
+) -> tuple[dict[Key, dict[str, Any]], dict[int, list[dict[str, Any]]]] | None:
+    """(records by instance key, records by agent count) of one published file; None
+    when the file is absent. `map_name`/`seed`: the family's value for a missing key."""
+    path = Path(root) / "published" / folder / f"{method}.json"
+    if not path.is_file():
+        return None
+    try:
+        records = json.loads(path.read_text())
+        by_key: dict[Key, dict[str, Any]] = {}
+        by_agents: dict[int, list[dict[str, Any]]] = {}
+        ambiguous = False
+        for r in records:
+            g, m = r["env_grid_search"], r["metrics"]
+            key = (str(g.get("map_name", map_name)), int(g.get("seed", seed)), int(g["num_agents"]))
+            by_agents.setdefault(key[2], []).append(m)
+            ambiguous |= key in by_key
+            by_key[key] = m
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise EvalError(f"{path}: not a published POGEMA result file: {e}") from e
+    return ({} if ambiguous else by_key), by_agents
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def published_block(
+    setting: Any, per_instance: list[dict[str, Any]], root: Path
+) -> dict[str, dict[str, Any]]:
+    """Per published method: `sr` (CSR), `isr`, `soc`, `makespan` and `runtime_s` (means
+    over the same instances), `instances` (how many matched), `per_instance_match`, and
+    on the instances both solve: `both_solved`, `soc_ratio` (mean of dpcn SoC / theirs)
+    and `makespan_equal` (share with the same makespan)."""
+    from dpcn.eval.pogema import load_family
+
+    loaded = load_family(setting.map, root)
+    fam = loaded.family
+    default_map = loaded.spec["map_names"][0]
+    default_seed = int(loaded.spec["seeds"][0])
+    out: dict[str, dict[str, Any]] = {}
+    for method in METHODS:
+        got = load_method(str(root), fam.folder, method, default_map, default_seed)
+        if got is None:
+            continue
+        by_key, by_agents = got
+        pairs = []
+        if by_key:
+            for r in per_instance:
+                m = by_key.get((r["map_name"], int(r["seed"]), setting.agents))
+                if m is not None:
+                    pairs.append((r, m))
+        matched = bool(pairs)
+        theirs = [m for _, m in pairs] if matched else by_agents.get(setting.agents, [])
+        if not theirs:
+            continue
+        both = [(r, m) for r, m in pairs if r["solved"] and m["CSR"] >= 1.0]
+        ratios = [r["soc"] / m["SoC"] for r, m in both if r.get("soc") and m["SoC"]]
+        out[method] = {
+            "label": LABELS[method],
+            "instances": len(theirs),
+            "per_instance_match": matched,
+            "sr": _mean([float(m["CSR"]) for m in theirs]),
+            "isr": _mean([float(m["ISR"]) for m in theirs]),
+            "soc": _mean([float(m["SoC"]) for m in theirs]),
+            "makespan": _mean([makespan_of(method, m) for m in theirs]),
+            "runtime_s": _mean([float(m["runtime"]) for m in theirs if "runtime" in m]),
+            "both_solved": len(both) if matched else None,
+            "soc_ratio": _mean(ratios) if matched else None,
+            "makespan_equal": (
+                _mean([float(r["makespan"] == makespan_of(method, m)) for r, m in both])
+                if matched
+                else None
+            ),
+        }
+    return out
+
+
+#: The published columns of the compact table (80 columns): CSR of each.
+TABLE_METHODS = ("LaCAM", "MAPF-GPT-DDG-2M", "MAPF-GPT-85M", "SCRIMP")
+
+
+def pogema_table(result: dict[str, Any]) -> Any:
+    """The POGEMA settings of a result beside the published methods: SR (CSR), ISR, mean
+    SoC over all instances, ET, SoC against lacam3's on the instances both solve, and
+    the CSR of lacam3, MAPF-GPT-DDG-2M, MAPF-GPT-85M and SCRIMP on the same instances.
+    None when the result holds no POGEMA setting."""
+    from rich import box
+    from rich.table import Table
+
+    rows = [s for s in result["settings"] if s.get("kind") == "pogema"]
+    if not rows:
+        return None
+    t = Table(
+        title="POGEMA: dpcn beside the published results (CSR)",
+        caption="SoC: mean over all instances (POGEMA's count); SoC/l3: mean dpcn/lacam3 "
+        "on the instances both solve",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+    )
+    cols = ["setting", "SR", "ISR", "SoC", "ET s", "SoC/l3", *(LABELS[m] for m in TABLE_METHODS)]
+    for c in cols:
+        t.add_column(c, justify="left" if c == "setting" else "right", no_wrap=True)
+
+    def f(v: float | None, fmt: str) -> str:
+        return "-" if v is None else format(v, fmt)
+
+    for s in rows:
+        pub = s.get("published") or {}
+        lacam = pub.get("LaCAM", {})
+        t.add_row(
+            s["setting"],
+            f(s["sr"], ".3f"),
+            f(s.get("isr"), ".3f"),
+            f(s.get("pogema_soc"), ".0f"),
+            f(s.get("et"), ".2f"),
+            f(lacam.get("soc_ratio"), ".2f"),
+            *(f(pub.get(m, {}).get("sr"), ".3f") for m in TABLE_METHODS),
+        )
+    return t
