@@ -92,9 +92,7 @@ def main():
         cells = {}
         for agents, name, seed, (blocked, starts, goals) in family_instances(args.root, family):
             key = f"{family}_{agents}a"
-            cells.setdefault(key, hashlib.sha256()).update(
-                digest(blocked, starts, goals).encode()
-            )
+            cells.setdefault(key, hashlib.sha256()).update(digest(blocked, starts, goals).encode())
             if args.dump:
                 dump.setdefault(key, []).append(
                     {

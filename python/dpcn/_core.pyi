@@ -545,9 +545,7 @@ def read_map(path: _Path) -> tuple[int, int, npt.NDArray[np.bool_]]:
 
 def read_pogema_maps(
     path: _Path,
-) -> list[
-    tuple[str, npt.NDArray[np.bool_], npt.NDArray[np.int32], npt.NDArray[np.int32], bool]
-]:
+) -> list[tuple[str, npt.NDArray[np.bool_], npt.NDArray[np.int32], npt.NDArray[np.int32], bool]]:
     """Read a POGEMA ``maps.yaml``: per map, in file order, (name, blocked bool [H, W],
     start cells int32 [K, 2], goal cells int32 [L, 2], has_markers). Cells are (row, col),
     row-major: the ``.``/``@`` cells (starts) and ``.``/``$`` cells (goals); has_markers

@@ -136,9 +136,7 @@ def _pogema(
                 xs, ys = zip(*pts, strict=True)
                 ax.plot(xs, ys, marker="o", label=lab, color=f"C{k}")
         for j, method in enumerate(METHODS):
-            pts = sorted(
-                (a, pub[method]["sr"]) for a, pub in cells.items() if method in pub
-            )
+            pts = sorted((a, pub[method]["sr"]) for a, pub in cells.items() if method in pub)
             if pts:
                 xs, ys = zip(*pts, strict=True)
                 ax.plot(

@@ -8,9 +8,11 @@ by (map_name, seed, agents), the keys it lacks taking the family's single value;
 whose records do not tell the instances of a cell apart (EPH on the warehouse names no
 seed) is summarized over the whole cell and not compared per instance.
 
-`LaCAM` is lacam3 run inside POGEMA; its records count `makespan` one above their
-`ep_length` (the timestep count of the episode), so the makespan compared with dpcn's is
-its `ep_length`.
+`LaCAM` is lacam3 run inside POGEMA. The `makespan` field is what dpcn's makespan is
+compared with: on every solved published instance of every method it is at least the
+largest start-goal distance of the instance as dpcn reads it (and equal to it on many),
+while LaCAM's `ep_length` is one below its `makespan`, below that bound on hundreds of
+instances.
 """
 
 from __future__ import annotations
@@ -35,14 +37,7 @@ LABELS = {
     "DCC": "DCC",
     "EPH": "EPH",
 }
-#: Methods whose `makespan` field is one above the episode's timestep count.
-MAKESPAN_FROM_EP_LENGTH = ("LaCAM",)
-
 Key = tuple[str, int, int]  # (map_name, seed, agents)
-
-
-def makespan_of(method: str, m: dict[str, Any]) -> float:
-    return float(m["ep_length"] if method in MAKESPAN_FROM_EP_LENGTH else m["makespan"])
 
 
 @lru_cache(maxsize=16)
@@ -112,14 +107,12 @@ def published_block(
             "sr": _mean([float(m["CSR"]) for m in theirs]),
             "isr": _mean([float(m["ISR"]) for m in theirs]),
             "soc": _mean([float(m["SoC"]) for m in theirs]),
-            "makespan": _mean([makespan_of(method, m) for m in theirs]),
+            "makespan": _mean([float(m["makespan"]) for m in theirs]),
             "runtime_s": _mean([float(m["runtime"]) for m in theirs if "runtime" in m]),
             "both_solved": len(both) if matched else None,
             "soc_ratio": _mean(ratios) if matched else None,
             "makespan_equal": (
-                _mean([float(r["makespan"] == makespan_of(method, m)) for r, m in both])
-                if matched
-                else None
+                _mean([float(r["makespan"] == m["makespan"]) for r, m in both]) if matched else None
             ),
         }
     return out
@@ -143,11 +136,14 @@ def pogema_table(result: dict[str, Any]) -> Any:
     t = Table(
         title="POGEMA: dpcn beside the published results (CSR)",
         caption="SoC: mean over all instances (POGEMA's count); SoC/l3: mean dpcn/lacam3 "
-        "on the instances both solve",
+        "on the instances both solve; CSR of lacam3, MAPF-GPT-DDG-2M, MAPF-GPT-85M and "
+        "SCRIMP on the same instances",
         box=box.SIMPLE_HEAD,
         pad_edge=False,
+        collapse_padding=True,
+        show_edge=False,
     )
-    cols = ["setting", "SR", "ISR", "SoC", "ET s", "SoC/l3", *(LABELS[m] for m in TABLE_METHODS)]
+    cols = ["setting", "SR", "ISR", "SoC", "ET s", "SoC/l3", "lacam3", "DDG-2M", "85M", "SCRIMP"]
     for c in cols:
         t.add_column(c, justify="left" if c == "setting" else "right", no_wrap=True)
 
@@ -167,3 +163,88 @@ def pogema_table(result: dict[str, Any]) -> Any:
             *(f(pub.get(m, {}).get("sr"), ".3f") for m in TABLE_METHODS),
         )
     return t
+
+
+def planner_name(config: dict[str, Any]) -> str:
+    """`pure DPCN`, `--shield pibt`, `--shield lacam`, `--policy lacam`, ... of a result."""
+    policy, shield = config.get("policy", "?"), config.get("shield", "none")
+    if shield and shield != "none":
+        return f"--shield {shield}"
+    if policy in ("learned",) or policy.startswith("checkpoint:"):
+        return "pure DPCN"
+    return f"--policy {policy}"
+
+
+def markdown_tables(results: list[dict[str, Any]]) -> str:
+    """One Markdown table per POGEMA family: the CSR of each result file (one planner
+    each) and of each published method per agent count, then the mean seconds per
+    instance (dpcn's ET, the published runtime), then SoC and makespan against lacam3's
+    on the instances both solve (docs/pogema.md)."""
+    cells: dict[str, dict[int, dict[str, Any]]] = {}
+    planners: list[str] = []
+    for res in results:
+        name = planner_name(res["config"])
+        if name not in planners:
+            planners.append(name)
+        for s in res["settings"]:
+            if s.get("kind") != "pogema":
+                continue
+            cell = cells.setdefault(s["map"], {}).setdefault(s["agents"], {})
+            cell[name] = s
+    out = []
+    for fam, by_agents in cells.items():
+        pubs = [
+            m
+            for m in METHODS
+            if any(m in (next(iter(c.values())).get("published") or {}) for c in by_agents.values())
+        ]
+        head = ["agents", *planners, *(LABELS[m] for m in pubs)]
+        out += [f"**{fam}** (CSR; 128 instances per cell)", ""]
+        out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        rt = [
+            "| " + " | ".join(["s per instance", *planners, *(LABELS[m] for m in pubs)]) + " |",
+            "|" + "---|" * len(head),
+        ]
+        for a in sorted(by_agents):
+            c = by_agents[a]
+            pub = next(iter(c.values())).get("published") or {}
+            row, trow = [str(a)], [str(a)]
+            for p in planners:
+                s = c.get(p)
+                row.append("-" if s is None else f"{s['sr']:.3f}")
+                trow.append("-" if s is None or s.get("et") is None else f"{s['et']:.3f}")
+            for m in pubs:
+                pm = pub.get(m)
+                row.append("-" if pm is None or pm["sr"] is None else f"{pm['sr']:.3f}")
+                trow.append(
+                    "-" if pm is None or pm["runtime_s"] is None else f"{pm['runtime_s']:.2f}"
+                )
+            out.append("| " + " | ".join(row) + " |")
+            rt.append("| " + " | ".join(trow) + " |")
+        out += ["", *rt, ""]
+        ratio_rows = []
+        for a in sorted(by_agents):
+            for p in planners:
+                s = by_agents[a].get(p)
+                lac = (s or {}).get("published", {}).get("LaCAM") if s else None
+                if lac and lac.get("soc_ratio") is not None:
+                    ratio_rows.append(
+                        f"| {a} | {p} | {lac['soc_ratio']:.2f} | {lac['both_solved']} | "
+                        f"{lac['makespan_equal']:.2f} |"
+                    )
+        if ratio_rows:
+            out += [
+                "| agents | planner | SoC / lacam3's | both solved | same makespan |",
+                "|---|---|---|---|---|",
+                *ratio_rows,
+                "",
+            ]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":  # python -m dpcn.eval.published results/pogema/*.json
+    import sys
+
+    from dpcn.eval.results import load_json
+
+    print(markdown_tables([load_json(p) for p in sys.argv[1:]]))

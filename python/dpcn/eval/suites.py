@@ -164,6 +164,7 @@ def pogema_suites() -> tuple[Suite, ...]:
         for f in FAMILIES.values()
     )
 
+
 SUITES: dict[str, Suite] = {
     s.name: s
     for s in (
@@ -220,8 +221,9 @@ def select_settings(
     `--max-steps` filters.
 
     `instances` replaces each setting's count (benchmark settings are capped at their 25
-    scenario files, POGEMA settings at their 128 instances); `max_steps` each setting's T (the instances stay the same: they are a
-    function of the setting's name, index and seed)."""
+    scenario files, POGEMA settings at their 128 instances); `max_steps` each setting's T
+    (the instances stay the same: they are a function of the setting's name, index and
+    seed)."""
     if settings:
         wanted = [suite.setting(n).name for n in settings]  # raises on unknown names
         chosen = [s for s in suite.settings if s.name in wanted]
