@@ -136,6 +136,47 @@ def test_costs_are_counted_as_pogema_counts_them(policy, t):
         assert makespan == t  # unsolved: agents off their goals cost the horizon
 
 
+@needs_files
+@pytest.mark.skipif(
+    not POGEMA_PY.is_file(),
+    reason="no .venv-pogema (bash bench/pogema/setup.sh): plans are not replayed in pogema",
+)
+def test_pogema_replays_dpcn_plans_with_the_same_metrics(tmp_path):
+    """dpcn's plans executed inside POGEMA itself: its CSR, ISR, SoC and makespan are the
+    ones dpcn records (a solved LaCAM plan, an unsolved greedy one at the horizon)."""
+    loaded = pogema.load_family("mazes", ROOT)
+    plans, ours = [], []
+    for policy, k in (("lacam", 5), ("greedy", 6), ("lacam", 7)):
+        c = pogema.case(loaded, *loaded.keys()[k], 32)
+        inst = _core.Instance.from_arrays(c.blocked, c.starts, c.goals)
+        opt = RunOptions(suite="pogema-mazes", policy=policy, threads=1, envs=1)
+        env = make_env([inst], inst.agents, 128, opt, 1)
+        pol, win = make_planner(opt, env)
+        played = play(env, 1, pol, win, opt, 0, 128, record=True)
+        rows = ["".join("#" if b else "." for b in row) for row in c.blocked]
+        plans.append(
+            {
+                "map": rows,
+                "starts": c.starts.tolist(),
+                "goals": c.goals.tolist(),
+                "horizon": 128,
+                "paths": played.paths.tolist(),
+            }
+        )
+        r = played.rows[0]
+        ours.append((float(r["solved"]), r["on_goal"] / 32, *map(int, played.costs[0])))
+    (tmp_path / "plans.json").write_text(json.dumps(plans))
+    out = subprocess.run(
+        [str(POGEMA_PY), str(REPO / "bench/pogema/replay.py"), str(tmp_path / "plans.json")],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    theirs = [(m["CSR"], m["ISR"], m["SoC"], m["makespan"]) for m in json.loads(out.stdout)]
+    assert {o[0] for o in ours} == {0.0, 1.0}  # both kinds of episode
+    assert theirs == ours
+
+
 def test_suites_and_settings():
     for family, f in pogema.FAMILIES.items():
         s = get_suite(f"pogema-{family}")
@@ -265,3 +306,8 @@ def test_eval_run_records_pogema_fields_and_published(tmp_path):
     }
     assert validate(result) == []
     assert pogema_table(result) is not None
+    from dpcn.eval.plot import plot_results
+
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps(result))
+    assert plot_results([path], tmp_path / "plots") == [tmp_path / "plots" / "pogema_sr.png"]
