@@ -72,7 +72,11 @@ fn unquote(text: &str, file: &str, line: usize, path: &str) -> Result<String> {
     let t = text.trim();
     if let Some(rest) = t.strip_prefix('"') {
         let Some(inner) = rest.strip_suffix('"') else {
-            return Err(Error::parse(file, line, format!("{path}: unterminated quoted string {t}")));
+            return Err(Error::parse(
+                file,
+                line,
+                format!("{path}: unterminated quoted string {t}"),
+            ));
         };
         if inner.contains('\\') || inner.contains('"') {
             return Err(Error::parse(
@@ -113,7 +117,11 @@ impl<'a> Reader<'a> {
         let mut lines = Vec::new();
         for (no, raw) in numbered_lines(text) {
             if raw.contains('\t') {
-                return Err(Error::parse(file, no, "tab character: YAML indents with spaces"));
+                return Err(Error::parse(
+                    file,
+                    no,
+                    "tab character: YAML indents with spaces",
+                ));
             }
             let text = raw.trim_start_matches(' ');
             lines.push(Line {
@@ -123,7 +131,11 @@ impl<'a> Reader<'a> {
                 raw,
             });
         }
-        Ok(Reader { lines, pos: 0, file })
+        Ok(Reader {
+            lines,
+            pos: 0,
+            file,
+        })
     }
 
     /// Skip blank and comment-only lines.
@@ -140,7 +152,11 @@ impl<'a> Reader<'a> {
     fn document(&mut self) -> Result<Yaml> {
         self.skip();
         match self.lines.get(self.pos) {
-            None => Err(Error::parse(self.file, 1, "empty file: expected a YAML mapping")),
+            None => Err(Error::parse(
+                self.file,
+                1,
+                "empty file: expected a YAML mapping",
+            )),
             Some(l) if l.indent != 0 => Err(Error::parse(
                 self.file,
                 l.no,
@@ -163,13 +179,19 @@ impl<'a> Reader<'a> {
         let mut seen = HashSet::new();
         loop {
             self.skip();
-            let Some(l) = self.lines.get(self.pos) else { break };
+            let Some(l) = self.lines.get(self.pos) else {
+                break;
+            };
             if l.indent < indent {
                 break;
             }
             let (no, line_indent) = (l.no, l.indent);
             if line_indent > indent {
-                return Err(Error::parse(self.file, no, format!("{path}: unexpected indentation")));
+                return Err(Error::parse(
+                    self.file,
+                    no,
+                    format!("{path}: unexpected indentation"),
+                ));
             }
             let text = strip_comment(l.text);
             if text.starts_with("- ") || text == "-" {
@@ -180,12 +202,20 @@ impl<'a> Reader<'a> {
                 ));
             }
             let (key, rest) = split_key(text).ok_or_else(|| {
-                Error::parse(self.file, no, format!("{path}: expected 'key: value', got '{text}'"))
+                Error::parse(
+                    self.file,
+                    no,
+                    format!("{path}: expected 'key: value', got '{text}'"),
+                )
             })?;
             let key = unquote(key, self.file, no, path)?;
             let here = join(path, &key);
             if !seen.insert(key.clone()) {
-                return Err(Error::parse(self.file, no, format!("{here}: duplicate key")));
+                return Err(Error::parse(
+                    self.file,
+                    no,
+                    format!("{here}: duplicate key"),
+                ));
             }
             self.pos += 1;
             let rest = rest.trim();
@@ -216,7 +246,13 @@ impl<'a> Reader<'a> {
 
     /// A `|-` (or `|`) literal block: the following lines indented deeper than the key,
     /// de-indented by the first one's indentation; `#` is content here.
-    fn literal(&mut self, indent: usize, no: usize, path: &str, keep_newline: bool) -> Result<Yaml> {
+    fn literal(
+        &mut self,
+        indent: usize,
+        no: usize,
+        path: &str,
+        keep_newline: bool,
+    ) -> Result<Yaml> {
         let mut rows: Vec<&str> = Vec::new();
         let mut block_indent = None;
         while let Some(l) = self.lines.get(self.pos) {
@@ -243,7 +279,11 @@ impl<'a> Reader<'a> {
             rows.pop();
         }
         if rows.is_empty() {
-            return Err(Error::parse(self.file, no, format!("{path}: empty literal block")));
+            return Err(Error::parse(
+                self.file,
+                no,
+                format!("{path}: empty literal block"),
+            ));
         }
         let mut text = rows.join("\n");
         if keep_newline {
@@ -266,7 +306,11 @@ impl<'a> Reader<'a> {
             self.pos += 1;
         }
         if depth < 0 {
-            return Err(Error::parse(self.file, no, format!("{path}: unbalanced ']'")));
+            return Err(Error::parse(
+                self.file,
+                no,
+                format!("{path}: unbalanced ']'"),
+            ));
         }
         let chars: Vec<char> = text.chars().collect();
         let mut i = 0;
@@ -288,7 +332,9 @@ fn split_key(text: &str) -> Option<(&str, &str)> {
         let after = text[end + 1..].strip_prefix(':')?;
         return (after.is_empty() || after.starts_with(' ')).then_some((&text[..end + 1], after));
     }
-    let i = text.find(": ").or_else(|| text.strip_suffix(':').map(|t| t.len()))?;
+    let i = text
+        .find(": ")
+        .or_else(|| text.strip_suffix(':').map(|t| t.len()))?;
     Some((&text[..i], &text[i + 1..]))
 }
 
@@ -489,25 +535,43 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     fn field<'y>(&self, v: &'y Yaml, key: &str, path: &str) -> Result<&'y Yaml> {
         v.get(key).ok_or_else(|| {
-            Error::parse(self.file, v.line(), format!("{}: missing field", join(path, key)))
+            Error::parse(
+                self.file,
+                v.line(),
+                format!("{}: missing field", join(path, key)),
+            )
         })
     }
 
     fn scalar<'y>(&self, v: &'y Yaml, path: &str) -> Result<(&'y str, usize)> {
         match v {
             Yaml::Scalar(s, l) => Ok((s, *l)),
-            other => Err(Error::parse(self.file, other.line(), format!("{path}: expected a value"))),
+            other => Err(Error::parse(
+                self.file,
+                other.line(),
+                format!("{path}: expected a value"),
+            )),
         }
     }
 
     fn int<T: std::str::FromStr>(&self, v: &Yaml, path: &str) -> Result<T> {
         let (s, l) = self.scalar(v, path)?;
-        s.parse::<T>()
-            .map_err(|_| Error::parse(self.file, l, format!("{path}: expected a non-negative integer, got {s:?}")))
+        s.parse::<T>().map_err(|_| {
+            Error::parse(
+                self.file,
+                l,
+                format!("{path}: expected a non-negative integer, got {s:?}"),
+            )
+        })
     }
 
     /// A value or `{grid_search: [..]}` of values.
-    fn one_or_grid<T>(&self, v: &Yaml, path: &str, each: impl Fn(&Yaml, &str) -> Result<T>) -> Result<Vec<T>> {
+    fn one_or_grid<T>(
+        &self,
+        v: &Yaml,
+        path: &str,
+        each: impl Fn(&Yaml, &str) -> Result<T>,
+    ) -> Result<Vec<T>> {
         if let Yaml::Map(..) = v {
             let g = self.field(v, "grid_search", path)?;
             let p = join(path, "grid_search");
@@ -515,7 +579,11 @@ impl Ctx<'_> {
                 Yaml::List(items, _) if !items.is_empty() => {
                     items.iter().map(|x| each(x, &p)).collect()
                 }
-                other => Err(Error::parse(self.file, other.line(), format!("{p}: expected a non-empty [list]"))),
+                other => Err(Error::parse(
+                    self.file,
+                    other.line(),
+                    format!("{p}: expected a non-empty [list]"),
+                )),
             }
         } else {
             Ok(vec![each(v, path)?])
@@ -524,7 +592,11 @@ impl Ctx<'_> {
 
     fn pairs(&self, v: &Yaml, path: &str) -> Result<Vec<(usize, usize)>> {
         let Yaml::List(items, _) = v else {
-            return Err(Error::parse(self.file, v.line(), format!("{path}: expected a [[x, y], ...] list")));
+            return Err(Error::parse(
+                self.file,
+                v.line(),
+                format!("{path}: expected a [[x, y], ...] list"),
+            ));
         };
         items
             .iter()
@@ -551,17 +623,37 @@ pub fn parse_spec(text: &str, file: &str) -> Result<PogemaSpec> {
     let env = cx.field(&doc, "environment", "")?;
     let p = "environment";
     let string = |v: &Yaml, path: &str| cx.scalar(v, path).map(|(s, _)| s.to_string());
-    let map_names = cx.one_or_grid(cx.field(env, "map_name", p)?, "environment.map_name", string)?;
-    let agents: Vec<usize> =
-        cx.one_or_grid(cx.field(env, "num_agents", p)?, "environment.num_agents", |v, path| cx.int(v, path))?;
+    let map_names = cx.one_or_grid(
+        cx.field(env, "map_name", p)?,
+        "environment.map_name",
+        string,
+    )?;
+    let agents: Vec<usize> = cx.one_or_grid(
+        cx.field(env, "num_agents", p)?,
+        "environment.num_agents",
+        |v, path| cx.int(v, path),
+    )?;
     if let Some(bad) = agents.iter().find(|&&a| a == 0) {
-        return Err(Error::parse(file, env.line(), format!("environment.num_agents: {bad} agents")));
+        return Err(Error::parse(
+            file,
+            env.line(),
+            format!("environment.num_agents: {bad} agents"),
+        ));
     }
-    let horizon: usize = cx.int(cx.field(env, "max_episode_steps", p)?, "environment.max_episode_steps")?;
+    let horizon: usize = cx.int(
+        cx.field(env, "max_episode_steps", p)?,
+        "environment.max_episode_steps",
+    )?;
     if horizon == 0 {
-        return Err(Error::parse(file, env.line(), "environment.max_episode_steps: must be at least 1"));
+        return Err(Error::parse(
+            file,
+            env.line(),
+            "environment.max_episode_steps: must be at least 1",
+        ));
     }
-    let seeds = cx.one_or_grid(cx.field(env, "seed", p)?, "environment.seed", |v, path| cx.int(v, path))?;
+    let seeds = cx.one_or_grid(cx.field(env, "seed", p)?, "environment.seed", |v, path| {
+        cx.int(v, path)
+    })?;
     let on_target = string(cx.field(env, "on_target", p)?, "environment.on_target")?;
     if on_target != "nothing" {
         let (_, l) = cx.scalar(cx.field(env, "on_target", p)?, "environment.on_target")?;
@@ -571,21 +663,38 @@ pub fn parse_spec(text: &str, file: &str) -> Result<PogemaSpec> {
             format!("environment.on_target: {on_target:?}: only 'nothing' (MAPF: agents stay on their goals) is supported"),
         ));
     }
-    let collision_system = string(cx.field(env, "collision_system", p)?, "environment.collision_system")?;
+    let collision_system = string(
+        cx.field(env, "collision_system", p)?,
+        "environment.collision_system",
+    )?;
     let mut scenarios = Vec::new();
     if let Some(block) = doc.get("scenarios") {
         let Yaml::Map(entries, _) = block else {
-            return Err(Error::parse(file, block.line(), "scenarios: expected a mapping"));
+            return Err(Error::parse(
+                file,
+                block.line(),
+                "scenarios: expected a mapping",
+            ));
         };
         for (name, s) in entries {
             let path = format!("scenarios.{name}");
-            let starts = cx.pairs(cx.field(s, "agents_xy", &path)?, &format!("{path}.agents_xy"))?;
-            let goals = cx.pairs(cx.field(s, "targets_xy", &path)?, &format!("{path}.targets_xy"))?;
+            let starts = cx.pairs(
+                cx.field(s, "agents_xy", &path)?,
+                &format!("{path}.agents_xy"),
+            )?;
+            let goals = cx.pairs(
+                cx.field(s, "targets_xy", &path)?,
+                &format!("{path}.targets_xy"),
+            )?;
             if starts.len() != goals.len() {
                 return Err(Error::parse(
                     file,
                     s.line(),
-                    format!("{path}: {} agents_xy but {} targets_xy", starts.len(), goals.len()),
+                    format!(
+                        "{path}: {} agents_xy but {} targets_xy",
+                        starts.len(),
+                        goals.len()
+                    ),
                 ));
             }
             scenarios.push(PogemaScenario {
@@ -640,7 +749,10 @@ mod tests {
         assert_eq!(s.collision_system, "soft");
         assert_eq!(s.scenarios.len(), 1);
         let sc = &s.scenarios[0];
-        assert_eq!((sc.name.as_str(), sc.map_name.as_str(), sc.line), ("Scenario-1", "m-001", 21));
+        assert_eq!(
+            (sc.name.as_str(), sc.map_name.as_str(), sc.line),
+            ("Scenario-1", "m-001", 21)
+        );
         assert_eq!(sc.starts, [(0, 1), (2, 0), (1, 1)]);
         assert_eq!(sc.goals, [(2, 2), (0, 0), (1, 2)]);
     }
@@ -648,23 +760,50 @@ mod tests {
     #[test]
     fn spec_errors_name_line_and_field() {
         let bad = SPEC.replace("max_episode_steps: 128", "max_episode_steps: many");
-        assert_err(parse_spec(&bad, "f.yaml"), &["f.yaml:10", "environment.max_episode_steps", "\"many\""]);
+        assert_err(
+            parse_spec(&bad, "f.yaml"),
+            &["f.yaml:10", "environment.max_episode_steps", "\"many\""],
+        );
         let bad = SPEC.replace("on_target: nothing", "on_target: restart");
-        assert_err(parse_spec(&bad, "f.yaml"), &["f.yaml:13", "on_target", "restart"]);
+        assert_err(
+            parse_spec(&bad, "f.yaml"),
+            &["f.yaml:13", "on_target", "restart"],
+        );
         let bad = SPEC.replace("[1, 1]]", "[1, 1, 3]]");
-        assert_err(parse_spec(&bad, "f.yaml"), &["f.yaml:22", "scenarios.Scenario-1.agents_xy[2]", "pair"]);
-        let bad = SPEC.replace("    targets_xy: [[2, 2], [0, 0], [1, 2]]\n", "    targets_xy: [[2, 2]]\n");
-        assert_err(parse_spec(&bad, "f.yaml"), &["scenarios.Scenario-1", "3 agents_xy but 1 targets_xy"]);
+        assert_err(
+            parse_spec(&bad, "f.yaml"),
+            &["f.yaml:22", "scenarios.Scenario-1.agents_xy[2]", "pair"],
+        );
+        let bad = SPEC.replace(
+            "    targets_xy: [[2, 2], [0, 0], [1, 2]]\n",
+            "    targets_xy: [[2, 2]]\n",
+        );
+        assert_err(
+            parse_spec(&bad, "f.yaml"),
+            &["scenarios.Scenario-1", "3 agents_xy but 1 targets_xy"],
+        );
         let bad = SPEC.replace("  seed: 0\n  #obs", "  #obs");
-        assert_err(parse_spec(&bad, "f.yaml"), &["f.yaml:5", "environment.seed: missing field"]);
+        assert_err(
+            parse_spec(&bad, "f.yaml"),
+            &["f.yaml:5", "environment.seed: missing field"],
+        );
         let bad = SPEC.replace("      m-002]", "      m-002");
-        assert_err(parse_spec(&bad, "f.yaml"), &["f.yaml:8", "environment.map_name.grid_search", "unclosed"]);
+        assert_err(
+            parse_spec(&bad, "f.yaml"),
+            &["f.yaml:8", "environment.map_name.grid_search", "unclosed"],
+        );
         let bad = SPEC.replace("  num_agents:", "   num_agents:");
-        assert_err(parse_spec(&bad, "f.yaml"), &["f.yaml:11", "unexpected indentation"]);
+        assert_err(
+            parse_spec(&bad, "f.yaml"),
+            &["f.yaml:11", "unexpected indentation"],
+        );
         let bad = SPEC.replace("    name: LaCAM", "    - LaCAM");
         assert_err(parse_spec(&bad, "f.yaml"), &["f.yaml:3", "block sequences"]);
         let bad = SPEC.replace("  collision_system: soft", "  seed: 1");
-        assert_err(parse_spec(&bad, "f.yaml"), &["environment.seed: duplicate key"]);
+        assert_err(
+            parse_spec(&bad, "f.yaml"),
+            &["environment.seed: duplicate key"],
+        );
         assert_err(parse_spec("", "e.yaml"), &["e.yaml:1", "empty file"]);
     }
 
@@ -680,11 +819,29 @@ mod tests {
         assert_eq!(a.start_cells, [0, 2, 3, 4, 5]);
         assert!(w.has_markers);
         assert_eq!(w.grid.blocked, [false, false, false, true, false, false]);
-        assert_eq!((w.start_cells.as_slice(), w.goal_cells.as_slice()), (&[1, 4][..], &[2, 4][..]));
-        assert_err(parse_maps("\"a\": |-\n  ..\n  ...\n", "m.yaml"), &["m.yaml:3", "row 2 has 3"]);
-        assert_err(parse_maps("\"a\": |-\n  ..\n  .x\n", "m.yaml"), &["m.yaml:3", "'x' at column 2"]);
-        assert_err(parse_maps("\"a\": 5\n", "m.yaml"), &["m.yaml:1", "unsupported map character '5'"]);
-        assert_err(parse_maps("\"a\":\n  b: 1\n", "m.yaml"), &["m.yaml:1", "a: expected a map"]);
-        assert_err(parse_maps("\"a\": |-\n\"b\": |-\n  .\n", "m.yaml"), &["m.yaml:1", "empty literal"]);
+        assert_eq!(
+            (w.start_cells.as_slice(), w.goal_cells.as_slice()),
+            (&[1, 4][..], &[2, 4][..])
+        );
+        assert_err(
+            parse_maps("\"a\": |-\n  ..\n  ...\n", "m.yaml"),
+            &["m.yaml:3", "row 2 has 3"],
+        );
+        assert_err(
+            parse_maps("\"a\": |-\n  ..\n  .x\n", "m.yaml"),
+            &["m.yaml:3", "'x' at column 2"],
+        );
+        assert_err(
+            parse_maps("\"a\": 5\n", "m.yaml"),
+            &["m.yaml:1", "unsupported map character '5'"],
+        );
+        assert_err(
+            parse_maps("\"a\":\n  b: 1\n", "m.yaml"),
+            &["m.yaml:1", "a: expected a map"],
+        );
+        assert_err(
+            parse_maps("\"a\": |-\n\"b\": |-\n  .\n", "m.yaml"),
+            &["m.yaml:1", "empty literal"],
+        );
     }
 }

@@ -487,7 +487,13 @@ pub fn read_pogema_maps<'py>(
         .map(|m| {
             let starts = cells_array(py, &m.grid, &m.start_cells);
             let goals = cells_array(py, &m.grid, &m.goal_cells);
-            (m.name, blocked_array(py, &m.grid), starts, goals, m.has_markers)
+            (
+                m.name,
+                blocked_array(py, &m.grid),
+                starts,
+                goals,
+                m.has_markers,
+            )
         })
         .collect())
 }
