@@ -59,7 +59,16 @@ def test_filters():
         select_settings(q, None, None, max_steps=0)
     with pytest.raises(EvalError, match="unknown suite"):
         get_suite("paper")
-    assert set(SUITES) == {"paper-random", "benchmark", "ablation", "quick"}
+    assert set(SUITES) == {
+        "paper-random",
+        "benchmark",
+        "ablation",
+        "quick",
+        "pogema-random",
+        "pogema-mazes",
+        "pogema-warehouse",
+        "pogema-movingai",
+    }
 
 
 def test_core_seed_is_stable():

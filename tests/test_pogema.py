@@ -11,7 +11,7 @@ import pytest
 
 from dpcn import _core
 from dpcn.eval import EvalError, pogema
-from dpcn.eval.published import METHODS, load_method, pogema_table
+from dpcn.eval.published import METHODS, load_method, markdown_tables, pogema_table
 from dpcn.eval.results import validate
 from dpcn.eval.runner import RunOptions, make_env, make_planner, play, run_setting
 from dpcn.eval.suites import get_suite, select_settings
@@ -306,6 +306,9 @@ def test_eval_run_records_pogema_fields_and_published(tmp_path):
     }
     assert validate(result) == []
     assert pogema_table(result) is not None
+    md = markdown_tables([result])
+    assert "**mazes**" in md and "| agents | --policy lacam | lacam3 | DDG-2M |" in md
+    assert f"| 16 | {rec['sr']:.3f} | {lacam['sr']:.3f} |" in md
     from dpcn.eval.plot import plot_results
 
     path = tmp_path / "r.json"
