@@ -222,23 +222,24 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
             out.append("| " + " | ".join(row) + " |")
             rt.append("| " + " | ".join(trow) + " |")
         out += ["", *rt, ""]
-        ratio_rows = []
+        ratio = [
+            "| SoC / lacam3's (both solved) | "
+            + " | ".join(planners)
+            + " | --policy lacam: same makespan as lacam3 |"
+        ]
+        ratio.append("|" + "---|" * (len(planners) + 2))
         for a in sorted(by_agents):
+            cells_r, same = [], []
             for p in planners:
-                s = by_agents[a].get(p)
-                lac = (s or {}).get("published", {}).get("LaCAM") if s else None
-                if lac and lac.get("soc_ratio") is not None:
-                    ratio_rows.append(
-                        f"| {a} | {p} | {lac['soc_ratio']:.2f} | {lac['both_solved']} | "
-                        f"{lac['makespan_equal']:.2f} |"
-                    )
-        if ratio_rows:
-            out += [
-                "| agents | planner | SoC / lacam3's | both solved | same makespan |",
-                "|---|---|---|---|---|",
-                *ratio_rows,
-                "",
-            ]
+                lac = ((by_agents[a].get(p) or {}).get("published") or {}).get("LaCAM")
+                if not lac or lac.get("soc_ratio") is None:
+                    cells_r.append("-")
+                    continue
+                cells_r.append(f"{lac['soc_ratio']:.2f} ({lac['both_solved']})")
+                if p == "--policy lacam":
+                    same.append(f"{lac['makespan_equal']:.2f}")
+            ratio.append(f"| {a} | " + " | ".join(cells_r) + f" | {''.join(same) or '-'} |")
+        out += [*ratio, ""]
     return "\n".join(out)
 
 
