@@ -21,6 +21,7 @@ pub mod nets; // native inference of the intention network and PNSE (safetensors
 pub mod obs; // 8 x F x F observations and the vector v_i (appendix A)
 pub mod pibt; // PIBT (priority inheritance with backtracking): the generator, the expert
 pub mod planner; // the planner's specification, parsed and checked once
+pub mod pogema; // POGEMA benchmark files: maps.yaml, -mapf.yaml (restricted YAML)
 pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)
