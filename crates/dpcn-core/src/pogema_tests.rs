@@ -1,0 +1,122 @@
+//! Tests of the POGEMA benchmark reader (`pogema.rs`).
+
+use super::*;
+
+fn assert_err<T: std::fmt::Debug>(r: Result<T>, needles: &[&str]) {
+    let e = r.expect_err("expected an error").to_string();
+    for n in needles {
+        assert!(e.contains(n), "{e:?} should contain {n:?}");
+    }
+}
+
+const SPEC: &str = "algorithms:\n  LaCAM:\n    name: LaCAM\n  #DCC: # off\nenvironment:\n  \
+    collision_system: soft\n  map_name:\n    grid_search: [m-000, m-001,\n      m-002]\n  \
+    max_episode_steps: 128\n  num_agents:\n    grid_search: [2, 3]\n  on_target: nothing\n  \
+    seed: 0\n  #obs_radius: 4 # for DCC\nresults_views:\n  v:\n    name: Mazes $20\\times20$\n    \
+    ticks: [8, 16]\nscenarios:\n  Scenario-1:\n    agents_xy: [[0, 1], [\n        2, 0], [1, 1]]\n    \
+    map_name: m-001\n    seed: 0\n    targets_xy: [[2, 2], [0, 0], [1, 2]]\n";
+
+#[test]
+fn spec_fields_and_scenarios() {
+    let s = parse_spec(SPEC, "x-mapf.yaml").unwrap();
+    assert_eq!(s.map_names, ["m-000", "m-001", "m-002"]);
+    assert_eq!(s.agents, [2, 3]);
+    assert_eq!((s.horizon, s.seeds.as_slice()), (128, &[0u64][..]));
+    assert_eq!(s.collision_system, "soft");
+    assert_eq!(s.scenarios.len(), 1);
+    let sc = &s.scenarios[0];
+    assert_eq!(
+        (sc.name.as_str(), sc.map_name.as_str(), sc.line),
+        ("Scenario-1", "m-001", 21)
+    );
+    assert_eq!(sc.starts, [(0, 1), (2, 0), (1, 1)]);
+    assert_eq!(sc.goals, [(2, 2), (0, 0), (1, 2)]);
+}
+
+#[test]
+fn spec_errors_name_line_and_field() {
+    let bad = SPEC.replace("max_episode_steps: 128", "max_episode_steps: many");
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["f.yaml:10", "environment.max_episode_steps", "\"many\""],
+    );
+    let bad = SPEC.replace("on_target: nothing", "on_target: restart");
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["f.yaml:13", "on_target", "restart"],
+    );
+    let bad = SPEC.replace("[1, 1]]", "[1, 1, 3]]");
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["f.yaml:22", "scenarios.Scenario-1.agents_xy[2]", "pair"],
+    );
+    let bad = SPEC.replace(
+        "    targets_xy: [[2, 2], [0, 0], [1, 2]]\n",
+        "    targets_xy: [[2, 2]]\n",
+    );
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["scenarios.Scenario-1", "3 agents_xy but 1 targets_xy"],
+    );
+    let bad = SPEC.replace("  seed: 0\n  #obs", "  #obs");
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["f.yaml:5", "environment.seed: missing field"],
+    );
+    let bad = SPEC.replace("      m-002]", "      m-002");
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["f.yaml:8", "environment.map_name.grid_search", "unclosed"],
+    );
+    let bad = SPEC.replace("  num_agents:", "   num_agents:");
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["f.yaml:11", "unexpected indentation"],
+    );
+    let bad = SPEC.replace("    name: LaCAM", "    - LaCAM");
+    assert_err(parse_spec(&bad, "f.yaml"), &["f.yaml:3", "block sequences"]);
+    let bad = SPEC.replace("  collision_system: soft", "  seed: 1");
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["environment.seed: duplicate key"],
+    );
+    assert_err(parse_spec("", "e.yaml"), &["e.yaml:1", "empty file"]);
+}
+
+#[test]
+fn maps_markers_and_errors() {
+    let text = "\"a\": |-\n  .#.\n  ...\n\"w\": |-\n  !@$\n  #.!\n";
+    let maps = parse_maps(text, "maps.yaml").unwrap();
+    assert_eq!(maps.len(), 2);
+    let (a, w) = (&maps[0], &maps[1]);
+    assert_eq!((a.name.as_str(), a.grid.height, a.grid.width), ("a", 2, 3));
+    assert_eq!(a.grid.blocked, [false, true, false, false, false, false]);
+    assert!(!a.has_markers);
+    assert_eq!(a.start_cells, [0, 2, 3, 4, 5]);
+    assert!(w.has_markers);
+    assert_eq!(w.grid.blocked, [false, false, false, true, false, false]);
+    assert_eq!(
+        (w.start_cells.as_slice(), w.goal_cells.as_slice()),
+        (&[1, 4][..], &[2, 4][..])
+    );
+    assert_err(
+        parse_maps("\"a\": |-\n  ..\n  ...\n", "m.yaml"),
+        &["m.yaml:3", "row 2 has 3"],
+    );
+    assert_err(
+        parse_maps("\"a\": |-\n  ..\n  .x\n", "m.yaml"),
+        &["m.yaml:3", "'x' at column 2"],
+    );
+    assert_err(
+        parse_maps("\"a\": 5\n", "m.yaml"),
+        &["m.yaml:1", "unsupported map character '5'"],
+    );
+    assert_err(
+        parse_maps("\"a\":\n  b: 1\n", "m.yaml"),
+        &["m.yaml:1", "a: expected a map"],
+    );
+    assert_err(
+        parse_maps("\"a\": |-\n\"b\": |-\n  .\n", "m.yaml"),
+        &["m.yaml:1", "empty literal"],
+    );
+}
