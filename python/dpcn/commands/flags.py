@@ -80,6 +80,15 @@ def add_planner_arguments(p: argparse.ArgumentParser, *, full_planner: str | Non
         choices=_core.ENGINES,
         help=f"who runs a learned policy: {_choices(_core.ENGINE_HELP)} (default: {D['engine']})",
     )
+    add_lacam_arguments(g)
+    g.add_argument(
+        "--argmax", action="store_true", help="take argmax intentions instead of sampling p_i"
+    )
+
+
+def add_lacam_arguments(g: Any) -> None:
+    """LaCAM's budget and options (--lacam-seconds, --lacam-nodes, --lacam-refine,
+    --lacam-no-scatter, --lacam-pibt-runs), for every command that runs LaCAM."""
     g.add_argument(
         "--lacam-seconds",
         type=argtypes.seconds,
@@ -116,9 +125,6 @@ def add_planner_arguments(p: argparse.ArgumentParser, *, full_planner: str | Non
         metavar="K",
         help="--policy lacam and --shield lacam: PIBT runs per search node, the cheapest "
         f"configuration kept (default: {D['lacam_pibt_runs']})",
-    )
-    g.add_argument(
-        "--argmax", action="store_true", help="take argmax intentions instead of sampling p_i"
     )
 
 

@@ -34,10 +34,9 @@ from dpcn._core import (
     SUMMARY_FIELDS,
     WINNER_HELP,
 )
-from dpcn.commands.flags import DefaultsFormatter
+from dpcn.commands.flags import DefaultsFormatter, add_lacam_arguments
 from dpcn.env import DPCNEnv, EnvConfig
 from dpcn.eval.metrics import summarize
-from dpcn.eval.planner import PLANNER_DEFAULTS
 
 
 def add_parser(subparsers: Any) -> None:
@@ -93,18 +92,7 @@ def add_parser(subparsers: Any) -> None:
         "candidate moves are ordered by those p_i, sorted or sampled (collision-free); lacam "
         "needs the intention network: `dpcn eval`/`dpcn solve --shield lacam`",
     )
-    p.add_argument(
-        "--lacam-seconds",
-        type=argtypes.seconds,
-        default=PLANNER_DEFAULTS["lacam_seconds"],
-        help="--policy lacam: LaCAM's time budget in seconds, 0 for none",
-    )
-    p.add_argument(
-        "--lacam-nodes",
-        type=argtypes.count,
-        default=PLANNER_DEFAULTS["lacam_nodes"],
-        help="--policy lacam: LaCAM's node budget, 0 for none",
-    )
+    add_lacam_arguments(p)
     p.add_argument(
         "--eps",
         type=argtypes.finite_float(0.0),
@@ -171,6 +159,9 @@ def run(args: argparse.Namespace) -> int:
             shield=args.shield,
             lacam_seconds=args.lacam_seconds,
             lacam_nodes=args.lacam_nodes,
+            lacam_refine=args.lacam_refine,
+            lacam_scatter=args.lacam_scatter,
+            lacam_pibt_runs=args.lacam_pibt_runs,
             sample=not args.argmax,
         )
     except _core.DpcnError as e:
