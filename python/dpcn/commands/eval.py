@@ -109,6 +109,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "finished settings are kept, the others run",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--wide",
+        action="store_true",
+        help="print every column of the table (conflict sets, rounds, fallbacks, lower "
+        "bounds, SOC, std); the default fits 80 columns",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -138,9 +144,8 @@ def run(args: argparse.Namespace) -> int:
         select_settings,
     )
 
+    # Logs and pipes get the terminal's layout too (80 columns unless $COLUMNS says).
     console = Console()
-    if not console.is_terminal:
-        console = Console(width=200)  # logs and pipes: keep the wide table on one line
     args.policy, args.winner = default_planner(args.policy, args.winner)
     locks = contextlib.ExitStack()
     try:
@@ -243,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
         return 130
     finally:
         locks.close()
-    console.print(results_table(result))
+    console.print(results_table(result, wide=args.wide))
     from dpcn.eval.published import pogema_table
 
     pt = pogema_table(result)

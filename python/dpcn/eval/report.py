@@ -25,13 +25,29 @@ def _diff(ours: float | None, paper: float | None) -> str:
     return f"[{color}]{d:+.2f} ({d / paper:+.0%})[/{color}]"
 
 
-def results_table(result: dict[str, Any]) -> Table:
+def planner_title(cfg: dict[str, Any]) -> str:
+    """The planner a result was made with, for titles: the spec's name where the file
+    has it (shield and ties included), then the engine used and the step limit."""
+    name = (cfg.get("planner") or {}).get("name") or f"{cfg['policy']}+{cfg['winner']}"
+    engine = cfg.get("engine_used") or cfg.get("engine")
+    return f"{name}, engine {engine}" if engine else name
+
+
+#: The compact table's columns: they fit an 80-column terminal (`--wide`: every column).
+COMPACT = ("setting", "SR", "EL", "EL/LB", "TM", "ET s")
+
+
+def results_table(result: dict[str, Any], wide: bool = False) -> Table:
+    """The result's table: compact by default (SR, EL, EL/LB, TM, ET and the paper's EL
+    and TM beside them, 80 columns), every column with `wide`."""
     cfg = result["config"]
     title = (
-        f"dpcn eval {cfg['suite']}: policy {cfg['policy']}, winner {cfg['winner']}, "
-        f"mode {cfg['mode']}, seed {cfg['seed']}"
+        f"dpcn eval {cfg['suite']}: {planner_title(cfg)}, mode {cfg['mode']}, "
+        f"seed {cfg['seed']}"
     )
     has_paper = any(s.get("paper_el") is not None for s in result["settings"])
+    if not wide:
+        return _compact(result, title, has_paper)
     t = Table(
         title=title,
         caption="EL/TM over solved instances (mean ±std); "
@@ -67,7 +83,7 @@ def results_table(result: dict[str, Any]) -> Table:
             s["setting"],
             _f(s.get("density")),
             str(s["instances"]),
-            f"{s['sr']:.0%}" if s["sr"] in (0, 1) else f"{s['sr']:.1%}",
+            _sr(s["sr"]),
             _f(s.get("off_goal_unsolved"), ".1f"),
             _f(s.get("et"), ".4f"),
             _pm(s.get("el"), s.get("el_std")),
@@ -88,6 +104,40 @@ def results_table(result: dict[str, Any]) -> Table:
                 _f(s.get("paper_tm")),
                 _diff(s.get("tm"), s.get("paper_tm")),
             ]
+        t.add_row(*row)
+    return t
+
+
+def _sr(sr: float) -> str:
+    return f"{sr:.0%}" if sr in (0, 1) else f"{sr:.1%}"
+
+
+def _compact(result: dict[str, Any], title: str, has_paper: bool) -> Table:
+    from rich import box
+
+    t = Table(
+        title=title,
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+        caption="EL, TM: means over solved instances; paper: DPCN, Tables D2/D3 "
+        "(--wide: every column)"
+        if has_paper
+        else "EL, TM: means over solved instances (--wide: every column)",
+    )
+    cols = COMPACT + (("paper\nEL", "paper\nTM") if has_paper else ())
+    for col in cols:
+        t.add_column(col, justify="left" if col == "setting" else "right", no_wrap=True)
+    for s in result["settings"]:
+        row = [
+            s["setting"],
+            _sr(s["sr"]),
+            _f(s.get("el"), ".1f"),
+            _f(s.get("el_over_lb"), ".3f"),
+            _f(s.get("tm"), ".0f"),
+            _f(s.get("et"), ".3f"),
+        ]
+        if has_paper:
+            row += [_f(s.get("paper_el"), ".1f"), _f(s.get("paper_tm"), ".0f")]
         t.add_row(*row)
     return t
 
