@@ -42,8 +42,7 @@ def results_table(result: dict[str, Any], wide: bool = False) -> Table:
     and TM beside them, 80 columns), every column with `wide`."""
     cfg = result["config"]
     title = (
-        f"dpcn eval {cfg['suite']}: {planner_title(cfg)}, mode {cfg['mode']}, "
-        f"seed {cfg['seed']}"
+        f"dpcn eval {cfg['suite']}: {planner_title(cfg)}, mode {cfg['mode']}, seed {cfg['seed']}"
     )
     has_paper = any(s.get("paper_el") is not None for s in result["settings"])
     if not wide:
