@@ -7,8 +7,8 @@ Python path (what a trainer or `dpcn eval` does each timestep, no Python loop ov
   random  a fixed uniform probability array handed to `env.step_fused` the same way;
   rounds  (information) `greedy_probs`, `intend`, `negotiate("max-id")` round by round from
           Python (conflict_sets / builtin_winners / resolve), `step`, `observe`;
-  cli     `dpcn rollout --fused` as a subprocess on the greedy run's `dpcn-rollout` flags (1024
-          timesteps per core call through `DPCNEnv.step_builtin`), against that run.
+  cli     `dpcn rollout` (its default, fused path) as a subprocess on the greedy run's
+          `dpcn-rollout` flags (1024 timesteps per core call through `DPCNEnv.step_builtin`), against that run.
 Rust path: `dpcn-rollout --json` as a subprocess, greedy policy (`--eps 1` for random:
 uniform p_i), test mode, max-id, observations built, same map, agents, envs, threads.
 
@@ -40,7 +40,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 ROLLOUT = REPO / "target" / "release" / "dpcn-rollout"
 # Target: the Python path keeps at least this share of the Rust-only agent-steps/s.
-# Target: `dpcn rollout --fused` (the CLI) keeps at least half of `dpcn-rollout`'s on the
+# Target: `dpcn rollout` with default flags (the CLI) keeps at least half of `dpcn-rollout`'s on the
 # 16x8 flags.
 TARGETS = {"16x8": 0.5, "2x256": 0.8, "cli": 0.5}
 
@@ -93,9 +93,9 @@ def run_json(cmd: list[str]) -> dict[str, Any]:
 
 
 def cli_run(rust_cmd: str) -> dict[str, Any]:
-    """`dpcn rollout --fused` (the CLI, `DPCNEnv.step_builtin` underneath) on the flags
+    """`dpcn rollout` with default flags (the CLI, `DPCNEnv.step_builtin` underneath) on the flags
     of a `dpcn-rollout` run."""
-    return run_json([sys.executable, "-m", "dpcn.cli", "rollout", *rust_cmd.split(), "--fused"])
+    return run_json([sys.executable, "-m", "dpcn.cli", "rollout", *rust_cmd.split()])
 
 
 def make_env(cfg: Config, threads: int, seed: int) -> Any:

@@ -54,7 +54,8 @@ def rust(bin_: Path, *args: str) -> dict:
 @pytest.mark.parametrize("fused", [False, True], ids=["rounds", "fused"])
 def test_rollout_equals_rust_binary(rollout_bin, flags, fused):
     want = rust(rollout_bin, *flags)
-    r = dpcn("rollout", *flags, "--json", *(["--fused"] if fused else []))
+    # The core's own loop is the default; --rounds goes through Python every timestep.
+    r = dpcn("rollout", *flags, "--json", *([] if fused else ["--rounds"]))
     assert r.returncode == 0, r.stderr
     got = last_json(r.stdout)
     assert list(got) == list(want)  # the same keys, in the same order
@@ -91,7 +92,7 @@ def test_help_texts():
     r = subprocess.run([*cmd, "rollout", "--help"], capture_output=True, text=True)
     assert r.returncode == 0
     flags = "--map --scen --agents --envs --episodes --winner --mode --max-rounds --argmax"
-    for flag in [*flags.split(), "--no-observe", "--fused", "--json"]:
+    for flag in [*flags.split(), "--no-observe", "--rounds", "--json"]:
         assert flag in r.stdout
     r = dpcn("instances", "export", "--help")
     assert r.returncode == 0 and "--count" in r.stdout

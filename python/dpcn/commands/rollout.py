@@ -1,11 +1,12 @@
 """``dpcn rollout``: the headless benchmark of ``dpcn-rollout``, driven from Python.
 
-Same flags and, for the same flags, the same metrics as the Rust binary, but every
-timestep goes through :class:`dpcn.DPCNEnv`: observations into the NumPy buffers, greedy
-probabilities from the core, the negotiation in one core call
-(``DPCNEnv.negotiate``), step with autoreset. ``--fused`` hands the core
-``--steps-per-call`` whole timesteps per call instead (``DPCNEnv.step_builtin``: each env
-plays them on by itself, so neither the pool dispatch nor Python is paid per timestep).
+Same flags and, for the same flags, the same metrics as the Rust binary, through
+:class:`dpcn.DPCNEnv`. By default the core plays ``--steps-per-call`` whole timesteps per
+call (``DPCNEnv.step_builtin``: each env goes on by itself, so neither the pool dispatch
+nor Python is paid per timestep). ``--rounds`` (and any ``--shield``, which orders the
+policy's p_i from Python) goes through Python every timestep instead: greedy
+probabilities from the core, the negotiation in one core call (``DPCNEnv.negotiate``),
+step with autoreset.
 
 Timing: ``reset()`` is timed apart; ``step_seconds`` is the step loop's wall time less
 the time the core spent in the autoresets inside ``step`` (as the Rust binary times its
@@ -123,18 +124,20 @@ def add_parser(subparsers: Any) -> None:
         "--argmax", action="store_true", help="take argmax intentions instead of sampling"
     )
     p.add_argument(
-        "--fused",
+        "--rounds",
         action="store_true",
-        help="the core runs the policy, negotiation, execution, auto-reset and observations "
-        "of --steps-per-call timesteps in one call (DPCNEnv.step_builtin), each env going on "
-        "by itself, instead of one Python call per stage and timestep",
+        help="one Python call per stage and timestep (policy, negotiation, step) instead of "
+        "the core playing --steps-per-call timesteps per call (DPCNEnv.step_builtin, the "
+        "default and the engine's speed); a --shield always runs this way",
     )
+    # The fast path used to be opt-in; the flag stays accepted.
+    p.add_argument("--fused", action="store_true", help=argparse.SUPPRESS)
     p.add_argument(
         "--steps-per-call",
         type=argtypes.positive,
         default=1024,
         metavar="K",
-        help="with --fused: timesteps per env per core call (each call ends when every env "
+        help="timesteps per env per core call (not with --rounds) (each call ends when every env "
         "has played them, so fewer calls leave the threads fewer waits) [default: 1024]",
     )
     p.add_argument("--json", action="store_true", help="print one final line of JSON")
@@ -175,6 +178,8 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    # The core's own loop has no shield: a shield orders p_i from Python every timestep.
+    args.fused = not args.rounds and args.shield == "none"
     episodes = args.episodes if args.episodes is not None else 2 * args.envs
     cfg = EnvConfig(
         map=args.map,
