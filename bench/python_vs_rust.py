@@ -8,7 +8,8 @@ Python path (what a trainer or `dpcn eval` does each timestep, no Python loop ov
   rounds  (information) `greedy_probs`, `intend`, `negotiate("max-id")` round by round from
           Python (conflict_sets / builtin_winners / resolve), `step`, `observe`;
   cli     `dpcn rollout` (its default, fused path) as a subprocess on the greedy run's
-          `dpcn-rollout` flags (1024 timesteps per core call through `DPCNEnv.step_builtin`), against that run.
+          `dpcn-rollout` flags (1024 timesteps per core call through
+          `DPCNEnv.step_builtin`), against that run.
 Rust path: `dpcn-rollout --json` as a subprocess, greedy policy (`--eps 1` for random:
 uniform p_i), test mode, max-id, observations built, same map, agents, envs, threads.
 
