@@ -438,3 +438,24 @@ def test_native_solve_and_eval_do_not_import_torch(tmp_path):
     torch_loaded, rc, rc2 = out.stdout.split()[-3:]
     assert rc in ("0", "1") and rc2 == "0" and torch_loaded == "False", out.stdout
     assert json.loads(js.read_text())["config"]["versions"]["torch"]
+
+
+def test_a_gif_without_matplotlib_is_refused_before_the_solve(tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "matplotlib" else real(name, *a),
+    )
+    inst = _core.Instance.random(8, 8, 0.0, 3, seed=1, index=0)
+    m, s = write_instance(tmp_path, inst)
+    js = tmp_path / "out.json"
+    rc = main(
+        ["solve", "--map", str(m), "--scen", str(s), "--agents", "3", "--planner", "greedy"]
+        + ["--json", str(js), "--animate", str(tmp_path / "a.gif"), "--quiet"]
+    )
+    err = capsys.readouterr().err
+    assert rc == 2 and "pip install 'dpcn[plot]'" in err, err
+    assert not js.exists()  # refused before the solve, not after it

@@ -140,10 +140,19 @@ def run(args: argparse.Namespace) -> int:
     # Errors are raised: the CLI prints them as `dpcn solve: error: ...` (exit code 2).
     if args.animate and Path(args.animate).suffix.lower() not in (".svg", ".gif"):
         raise EvalError(f"--animate {args.animate}: expected .svg or .gif")
-    # Before the solve, which may take minutes: a directory or a read-only place fails now.
+    # Before the solve, which may take minutes: a directory or a read-only place fails now,
+    # and so does a GIF without matplotlib (its frames are drawn with it; SVG needs nothing).
     for path in (args.out, args.json, args.animate):
         if path:
             check_writable(path)
+    if args.animate and Path(args.animate).suffix.lower() == ".gif":
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:
+            raise EvalError(
+                "--animate FILE.gif needs matplotlib: pip install 'dpcn[plot]' "
+                "(or write FILE.svg, which needs nothing)"
+            )
     inst = _core.Instance.from_files(args.map, args.scen, args.agents)
     if inst.agents < args.agents:
         raise EvalError(f"{args.scen} has only {inst.agents} rows, --agents {args.agents}")
@@ -242,15 +251,6 @@ def run(args: argparse.Namespace) -> int:
     if args.animate:
         from dpcn.viz import animate
 
-        try:
-            import matplotlib  # noqa: F401  (GIF frames only; SVG needs nothing)
-        except ImportError:
-            if Path(args.animate).suffix.lower() == ".gif":
-                console.print(
-                    "[red]error:[/red] GIF animation needs matplotlib: pip install "
-                    "'dpcn[plot]', or write .svg instead"
-                )
-                return 2
         animate(
             args.animate,
             inst.blocked,
