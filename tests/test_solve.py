@@ -459,3 +459,18 @@ def test_a_gif_without_matplotlib_is_refused_before_the_solve(tmp_path, monkeypa
     err = capsys.readouterr().err
     assert rc == 2 and "pip install 'dpcn[plot]'" in err, err
     assert not js.exists()  # refused before the solve, not after it
+
+
+def test_validate_warns_when_the_plan_was_made_on_another_map(tmp_path, capsys):
+    inst = _core.Instance.random(8, 8, 0.0, 3, seed=2, index=0)
+    m, s = write_instance(tmp_path, inst)
+    rc, out, _ = solve_cli(tmp_path, m, s, 3, "--planner", "lacam")
+    assert rc == 0
+    capsys.readouterr()
+    assert validate_cli(m, s, 3, out) == 0
+    assert "warning" not in capsys.readouterr().err
+    other = tmp_path / "renamed.map"
+    other.write_text(m.read_text())
+    assert validate_cli(other, s, 3, out) == 0  # still valid: the map is the same
+    err = capsys.readouterr().err
+    assert "map_file=inst.map" in err and "--map is renamed.map" in err, err

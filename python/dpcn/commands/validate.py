@@ -40,7 +40,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
     from rich.console import Console
+    from rich.markup import escape
 
     from dpcn import _core
     from dpcn.eval import EvalError
@@ -51,8 +55,17 @@ def run(args: argparse.Namespace) -> int:
     try:
         sol = read_solution(args.solution, map_shape=(height, width))
     except OffMapError as e:
-        console.print(f"[red]invalid:[/red] {e}")
+        console.print(f"[red]invalid:[/red] {escape(str(e))}")
         return 1
+    named = sol.header.get("map_file")
+    if named and str(named) != Path(args.map).name:
+        # A plan is often checked against another copy of its map; a different name is
+        # worth a word, not a refusal (the checker decides validity on the map given).
+        print(
+            f"dpcn validate: warning: {args.solution} was made on map_file={named}, "
+            f"--map is {Path(args.map).name}",
+            file=sys.stderr,
+        )
     n = args.agents if args.agents is not None else sol.header.get("agents")
     if not isinstance(n, int) or n < 1:
         got = "no agents= header" if n is None else f"agents={n!r} in its header"
@@ -73,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         inst.validate_solution(sol.paths, check_goals=not args.no_goals)
     except _core.InfeasibleError as e:
         # Timestep t of the plan is line `t:` of the file.
-        console.print(f"[red]invalid:[/red] {args.solution}: {e}")
+        console.print(f"[red]invalid:[/red] {escape(str(args.solution))}: {escape(str(e))}")
         return 1
     makespan = sol.makespan
     soc = sum_of_costs(sol.paths, inst.goals)
@@ -82,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
         if key in sol.header and sol.header[key] != value:
             problems.append(f"header {key}={sol.header[key]} but the plan has {value}")
     if problems:
-        console.print(f"[red]invalid:[/red] {args.solution}: " + "; ".join(problems))
+        console.print(
+            f"[red]invalid:[/red] {escape(str(args.solution))}: " + escape("; ".join(problems))
+        )
         return 1
     el_lb, soc_lb = lower_bounds(inst)
     console.print(
