@@ -13,6 +13,8 @@ VENV=${DPCN_VENV:-$ROOT/.venv}
 PY=${PYTHON:-python3}
 
 say() { printf '\033[1m[dev]\033[0m %s\n' "$*"; }
+# "done in N s" after a long step, so a first run says where its minutes went.
+took() { say "  done in $(( $(date +%s) - $1 )) s"; }
 
 need() {
     command -v "$1" >/dev/null 2>&1 || { echo "error: '$1' not found. $2" >&2; exit 1; }
@@ -32,19 +34,30 @@ setup() {
     local deps
     deps=$(hash_of scripts/requirements.txt)
     if [ ! -f "$VENV/.dpcn-deps-$deps" ]; then
-        say "installing Python packages (torch is large: the first time takes a few minutes)"
+        say "installing Python packages from scripts/requirements.txt (torch is large: 3-5 minutes"
+        say "  the first time, seconds from pip's cache; quiet while it works)"
+        local t0; t0=$(date +%s)
         "$VENV/bin/python" -m pip install -q --upgrade pip
         "$VENV/bin/python" -m pip install -q -r scripts/requirements.txt
         rm -f "$VENV"/.dpcn-deps-*
         touch "$VENV/.dpcn-deps-$deps"
+        took "$t0"
     fi
     local src
     src=$(find crates -name '*.rs' -o -name Cargo.toml | sort | xargs cat Cargo.toml Cargo.lock pyproject.toml 2>/dev/null | sha256sum | cut -c1-16)
     if [ ! -f "$VENV/.dpcn-build-$src" ] || ! "$VENV/bin/python" -c 'import dpcn._core' 2>/dev/null; then
-        say "building the Rust extension (release)"
-        VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" develop --release -q
+        say "building the Rust extension (release; about 5 minutes the first time on 2 cores,"
+        say "  cargo prints each crate it compiles)"
+        local t0; t0=$(date +%s)
+        # pip, run by maturin for the package's dependencies, lists every one it already
+        # has: set-up installed them above, so those lines say nothing.
+        VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" develop --release -q 2>&1 \
+            | grep -v "Requirement already satisfied" || true
+        "$VENV/bin/python" -c 'import dpcn._core' \
+            || { echo "error: the extension did not build (see above)" >&2; exit 1; }
         rm -f "$VENV"/.dpcn-build-*
         touch "$VENV/.dpcn-build-$src"
+        took "$t0"
     fi
 }
 
