@@ -158,3 +158,51 @@ def test_cli_max_steps_on_a_suite_keeps_the_instances(tmp_path):
         else:
             assert b["steps"] > 8
     assert long["sr"] > short["sr"]
+
+
+def test_plot_draws_an_own_map_eval_and_leaves_no_empty_folder(tmp_path):
+    pytest.importorskip("matplotlib")
+    from dpcn import _core
+    from dpcn.cli import main
+    from dpcn.eval.plot import plot_results
+
+    inst = _core.Instance.random(12, 12, 0.1, 6, seed=1, index=0)
+    m, s = tmp_path / "mine.map", tmp_path / "mine-random-1.scen"
+    inst.write(str(m), str(s))
+    js = tmp_path / "mine.json"
+    rc = main(
+        ["eval", "--map", str(m), "--scen", str(s), "--agents", "2,4,6"]
+        + ["--policy", "greedy", "--json", str(js), "--quiet"]
+    )
+    assert rc == 0
+    files = plot_results([js], tmp_path / "plots")
+    assert [f.name for f in files] == ["mine_by_agents.png"]
+    assert files[0].stat().st_size > 1000
+    # A result with nothing to draw: a clear error, and no folder left behind.
+    with pytest.raises(EvalError, match="nothing to plot"):
+        plot_results([_one_setting(tmp_path)], tmp_path / "empty")
+    assert not (tmp_path / "empty").exists()
+
+
+def _one_setting(tmp_path):
+    from dpcn.eval.results import make_result, write_json
+
+    cfg = {
+        "suite": "quick",
+        "seed": 0,
+        "policy": "greedy",
+        "winner": "max-id",
+        "mode": "test",
+        "threads": 0,
+        "envs": 16,
+        "sample": True,
+        "fov": 3,
+        "instances": 2,
+        "settings": None,
+        "command": "dpcn eval",
+        "versions": {"dpcn": None, "python": "3", "numpy": "2", "platform": "x"},
+    }
+    recs = run_quick(0, instances=2)[:1]
+    p = tmp_path / "one.json"
+    write_json(p, make_result(cfg, recs))
+    return p

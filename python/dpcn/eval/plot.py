@@ -174,6 +174,7 @@ def _save(fig: Any, axes: Any, path: Path) -> None:
         frameon=False,
     )
     fig.tight_layout(rect=(0, 0.05 + 0.06 * rows, 1, 1))
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
 
 
@@ -186,8 +187,8 @@ def plot_results(paths: list[str | Path], out: str | Path) -> list[Path]:
     results = [load_json(p) for p in paths]
     labels = _labels(results, paths)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
+    # The folder is made only once there is something to draw into it (_save).
 
     groups = _density_groups([r for r in results])
     if any(len(by_d) > 1 for by_d in groups.values()):
@@ -220,6 +221,24 @@ def plot_results(paths: list[str | Path], out: str | Path) -> list[Path]:
         _lines(plt, panels, labels, out / "benchmark_sr.png")
         written.append(out / "benchmark_sr.png")
 
+    # Your own map (`dpcn eval --map --scen --agents`): SR and EL/LB against agents.
+    own: list[str] = []
+    for r in results:
+        for s in r["settings"]:
+            if s["kind"] == "files" and s["map"] not in own:
+                own.append(s["map"])
+    for m in own:
+        per_result = [
+            [s for s in r["settings"] if s["kind"] == "files" and s["map"] == m] for r in results
+        ]
+        panels = [
+            (m, "sr", "success rate", per_result),
+            (m, "el_over_lb", "EL / lower bound", per_result),
+        ]
+        name = f"{Path(m).stem}_by_agents.png"
+        _lines(plt, panels, labels, out / name)
+        written.append(out / name)
+
     abl = [
         [s for s in r["settings"]] if r["config"]["suite"] == "ablation" else [] for r in results
     ]
@@ -243,6 +262,7 @@ def plot_results(paths: list[str | Path], out: str | Path) -> list[Path]:
     if not written:
         raise EvalError(
             "nothing to plot: the results hold no setting with several densities, no "
-            "benchmark map and no ablation suite"
+            "benchmark map, no ablation suite, no POGEMA family and no own-map eval "
+            "(dpcn eval --map --scen --agents)"
         )
     return written
