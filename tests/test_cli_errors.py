@@ -182,3 +182,15 @@ def test_seconds_parser_values():
             argtypes.seconds(bad)
     assert math.isfinite(argtypes.finite_float(0.0, strict=True)("1e-9"))
     json.dumps(argtypes.seed("18446744073709551615"))
+
+
+def test_a_missing_file_is_named_without_python_s_errno(capsys):
+    from dpcn.cli import main
+
+    for cmd in (
+        ["solve", "--map", "no-such.map", "--scen", "no-such.scen", "--agents", "2"],
+        ["validate", "--map", "no-such.map", "--scen", "no-such.scen", "plan.txt"],
+    ):
+        assert main(cmd) == 2
+        err = capsys.readouterr().err
+        assert "no-such.map: no such file or directory" in err and "Errno" not in err, err

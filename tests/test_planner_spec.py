@@ -92,11 +92,12 @@ def test_eval_and_solve_take_the_same_planner_flags():
         return {
             a.dest: (a.default, tuple(a.choices or ()))
             for a in sub[cmd]._actions
-            if a.dest in PLANNER_FIELDS or a.dest == "argmax"
+            if a.dest in PLANNER_FIELDS or a.dest in ("argmax", "mode")
         }
 
     ev, so = flags("eval"), flags("solve")
     assert ev == so
+    assert ev["mode"] == flags("rollout")["mode"] == ("test", tuple(_core.MODES))
     assert set(ev) >= set(PLANNER_FIELDS) - {"sample", "lacam_swap"}
     assert ev["shield"][1] == tuple(_core.SHIELDS)
     assert ev["engine"][1] == tuple(_core.ENGINES)

@@ -76,6 +76,9 @@ def error_message(e: BaseException) -> str:
         return "input nested too deeply to read"
     if isinstance(e, MemoryError):
         return "not enough memory for this input" + (f" ({text})" if str(e) else "")
+    if isinstance(e, OSError) and e.filename is not None and e.strerror:
+        # "FILE: No such file or directory", not Python's "[Errno 2] ...: 'FILE'".
+        return f"{e.filename}: {e.strerror.lower()}"
     return text
 
 

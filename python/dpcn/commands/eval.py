@@ -8,16 +8,14 @@ import datetime
 import time
 from typing import Any
 
-from dpcn import _core, argtypes
+from dpcn import argtypes
 from dpcn.eval import EvalError
 from dpcn.eval.planner import PLANNER_DEFAULTS, PLANNER_FIELDS
 from dpcn.eval.suites import SUITES
 
-MODE_HELP = "; ".join(f"{k}: {v}" for k, v in _core.MODE_HELP.items())
-
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.commands.flags import add_planner_arguments
+    from dpcn.commands.flags import add_mode_argument, add_planner_arguments
 
     suites = "; ".join(f"{s.name}: {s.description}" for s in SUITES.values())
     p = subparsers.add_parser(
@@ -45,12 +43,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=argtypes.seed, default=0, help="suite seed (default: 0)")
     add_planner_arguments(p)
-    p.add_argument(
-        "--mode",
-        default="test",
-        choices=_core.MODES,
-        help="test: losers re-sample (the paper's evaluation); train: losers stay",
-    )
+    add_mode_argument(p)
     p.add_argument(
         "--threads",
         type=argtypes.count,

@@ -128,6 +128,16 @@ def add_lacam_arguments(g: Any) -> None:
     )
 
 
+def add_mode_argument(p: Any) -> None:
+    """--mode, the core's list in the core's order, one line per choice."""
+    p.add_argument(
+        "--mode",
+        default="test",
+        choices=_core.MODES,
+        help=_choices(_core.MODE_HELP) + " (default: test, the paper's evaluation)",
+    )
+
+
 def planner_options(args: argparse.Namespace) -> dict[str, Any]:
     """The `RunOptions` keywords of the planner flags (policy and winner as given:
     `default_planner` fills what is None)."""

@@ -29,13 +29,11 @@ from typing import Any
 from dpcn import argtypes
 from dpcn._core import (
     FIXED_WINNER_RULES,
-    MODE_HELP,
-    MODES,
     SHIELDS,
     SUMMARY_FIELDS,
     WINNER_HELP,
 )
-from dpcn.commands.flags import DefaultsFormatter, add_lacam_arguments
+from dpcn.commands.flags import DefaultsFormatter, add_lacam_arguments, add_mode_argument
 from dpcn.env import DPCNEnv, EnvConfig
 from dpcn.eval.metrics import summarize
 
@@ -106,12 +104,7 @@ def add_parser(subparsers: Any) -> None:
         choices=FIXED_WINNER_RULES,
         help="winner rule: " + "; ".join(f"{k}: {WINNER_HELP[k]}" for k in FIXED_WINNER_RULES),
     )
-    p.add_argument(
-        "--mode",
-        default="test",
-        choices=MODES,
-        help="; ".join(f"{k}: {v}" for k, v in MODE_HELP.items()),
-    )
+    add_mode_argument(p)
     p.add_argument(
         "--max-rounds",
         type=argtypes.positive,

@@ -20,7 +20,7 @@ example:
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.commands.flags import add_planner_arguments
+    from dpcn.commands.flags import add_mode_argument, add_planner_arguments
     from dpcn.solve import FULL_PLANNER
 
     p = subparsers.add_parser(
@@ -56,12 +56,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "their budget; else 256 below 100 a side, 512 from 100, 1024 above 150)",
     )
     p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the sampling (default 0)")
-    p.add_argument(
-        "--mode",
-        default="test",
-        choices=["test", "train"],
-        help="test: losers re-sample (default); train: losers stay",
-    )
+    add_mode_argument(p)
     p.add_argument(
         "--threads",
         type=argtypes.count,
