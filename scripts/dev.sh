@@ -79,6 +79,13 @@ run_tests() {
     PYO3_PYTHON="$VENV/bin/python" cargo clippy --release --workspace --all-targets -- -D warnings
     "$VENV/bin/ruff" check python tests bench
     "$VENV/bin/ruff" format --check python tests bench
+    if [ -d "$ROOT/../shared/pogema-benchmark" ] || [ -n "${DPCN_POGEMA:-}" ]; then
+        # The POGEMA loader is checked against pogema itself (its own virtualenv: it pins
+        # an old numpy); without it those tests skip and say so.
+        say "pogema 1.4.0 in .venv-pogema (bench/pogema/setup.sh; seconds when present)"
+        bash bench/pogema/setup.sh > /dev/null \
+            || say "SKIPPED: pogema could not be installed; its comparison tests will skip"
+    fi
     say "pytest"
     local rc=0
     "$VENV/bin/python" -m pytest -q "$@" || rc=$?
