@@ -198,6 +198,8 @@ def run(args: argparse.Namespace) -> int:
             console.print(
                 f"resuming {args.json}: {len(done)} settings done, {len(todo)} to run",
                 highlight=False,
+                markup=False,
+                soft_wrap=True,
             )
 
         def save(complete: bool) -> dict[str, Any]:
@@ -234,7 +236,9 @@ def run(args: argparse.Namespace) -> int:
         if args.json and records:
             console.print(
                 f"interrupted: {len(records)} finished settings are in {args.json} "
-                '("complete": false); rerun with --resume to finish'
+                '("complete": false); rerun with --resume to finish',
+                markup=False,
+                soft_wrap=True,
             )
         else:
             console.print("interrupted")
@@ -253,10 +257,12 @@ def run(args: argparse.Namespace) -> int:
     collisions = sum(r["collisions"] for r in records)
     if collisions:
         console.print(f"[red]executed collisions: {collisions} (must be 0)[/red]")
-    console.print(f"total {config['total_wall_s']:.1f} s for {len(records)} settings")
+    console.print(
+        f"total {config['total_wall_s']:.1f} s for {len(records)} settings", soft_wrap=True
+    )
     for path in (args.json, args.csv):
         if path:
-            console.print(f"wrote {path}")
+            console.print(f"wrote {path}", markup=False, soft_wrap=True)
     return 1 if collisions else 0
 
 

@@ -238,11 +238,13 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
         )
         write_solution(args.out, res.paths, header, inst)
-        console.print(f"wrote {args.out} ({res.paths.shape[0]} timesteps)")
+        console.print(
+            f"wrote {args.out} ({res.paths.shape[0]} timesteps)", markup=False, soft_wrap=True
+        )
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(m, indent=1) + "\n")
-        console.print(f"wrote {args.json}")
+        console.print(f"wrote {args.json}", markup=False, soft_wrap=True)
     if args.animate:
         from dpcn.viz import animate
 
@@ -255,5 +257,7 @@ def run(args: argparse.Namespace) -> int:
             trails=args.trails,
             title=f"{Path(args.map).name} {args.agents} agents {res.planner}",
         )
-        console.print(f"wrote {args.animate} ({res.paths.shape[0]} frames)")
+        console.print(
+            f"wrote {args.animate} ({res.paths.shape[0]} frames)", markup=False, soft_wrap=True
+        )
     return 0 if res.solved and m["collisions"] == 0 else 1
