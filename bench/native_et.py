@@ -18,9 +18,9 @@ also runs on each setting's instances right after ours, in the same run, and its
 first-solution time (its own wall clock, distance tables included) stands beside our
 wall ET; see bench/lacam3_side_by_side.py for how it is called.
 
-    dpcn instances export --suite paper-random --instances 10 --out /tmp/inst
-    python bench/native_et.py --instances 10 --lacam3 /tmp/lacam3/lacam3_bin \
-        --manifest /tmp/inst/paper-random/manifest.json --json et.json
+    dpcn instances export --suite paper-random --instances 10 --out inst
+    python bench/native_et.py --instances 10 --lacam3 LACAM3_BIN \
+        --manifest inst/paper-random/manifest.json --json et.json
 """
 
 from __future__ import annotations
