@@ -101,12 +101,9 @@ def test_cli_refuses_pnse_without_a_network(capsys):
     assert "hidden states" in capsys.readouterr().err  # the one handler: stderr
 
 
-def test_plot(tmp_path):
-    pytest.importorskip("matplotlib")
-    from dpcn.eval.plot import plot_results
-    from dpcn.eval.results import make_result, write_json
-
-    cfg = {
+def plot_config():
+    """The config of a hand-made quick-suite result for the plot tests."""
+    return {
         "suite": "quick",
         "seed": 0,
         "policy": "greedy",
@@ -121,6 +118,14 @@ def test_plot(tmp_path):
         "command": "dpcn eval",
         "versions": {"dpcn": None, "python": "3", "numpy": "2", "platform": "x"},
     }
+
+
+def test_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    from dpcn.eval.plot import plot_results
+    from dpcn.eval.results import make_result, write_json
+
+    cfg = plot_config()
     recs = run_quick(0, instances=2)
     paths = []
     for w in ("max-id", "hr"):
@@ -187,21 +192,7 @@ def test_plot_draws_an_own_map_eval_and_leaves_no_empty_folder(tmp_path):
 def _one_setting(tmp_path):
     from dpcn.eval.results import make_result, write_json
 
-    cfg = {
-        "suite": "quick",
-        "seed": 0,
-        "policy": "greedy",
-        "winner": "max-id",
-        "mode": "test",
-        "threads": 0,
-        "envs": 16,
-        "sample": True,
-        "fov": 3,
-        "instances": 2,
-        "settings": None,
-        "command": "dpcn eval",
-        "versions": {"dpcn": None, "python": "3", "numpy": "2", "platform": "x"},
-    }
+    cfg = plot_config()
     recs = run_quick(0, instances=2)[:1]
     p = tmp_path / "one.json"
     write_json(p, make_result(cfg, recs))

@@ -147,30 +147,6 @@ impl Default for PlannerSpec {
 }
 
 impl PlannerSpec {
-    /// A checked spec from the names of its main fields (`winner: None`: the policy's
-    /// default); the rest keep their defaults.
-    #[allow(clippy::too_many_arguments)]
-    pub fn parse(
-        policy: &str,
-        winner: Option<&str>,
-        shield: &str,
-        shield_ties: &str,
-        lacam_seconds: f64,
-        lacam_nodes: usize,
-        engine: &str,
-    ) -> Result<PlannerSpec> {
-        let (secs, nodes) = (lacam_seconds.to_string(), lacam_nodes.to_string());
-        PlannerSpec::from_fields([
-            ("policy", policy),
-            ("winner", winner.unwrap_or("")),
-            ("shield", shield),
-            ("shield_ties", shield_ties),
-            ("lacam_seconds", secs.as_str()),
-            ("lacam_nodes", nodes.as_str()),
-            ("engine", engine),
-        ])
-    }
-
     /// Every field by name with its value, in the order of [`PlannerSpec::set`]: what
     /// result files record (`planner`) and what the binding's keywords are.
     pub fn fields(&self) -> Vec<(&'static str, Value)> {
@@ -388,7 +364,13 @@ mod tests {
         ties: &str,
         engine: &str,
     ) -> Result<PlannerSpec> {
-        PlannerSpec::parse(policy, winner, shield, ties, 10.0, 0, engine)
+        PlannerSpec::from_fields([
+            ("policy", policy),
+            ("winner", winner.unwrap_or("")),
+            ("shield", shield),
+            ("shield_ties", ties),
+            ("engine", engine),
+        ])
     }
 
     #[test]
@@ -396,17 +378,14 @@ mod tests {
         let d = PlannerSpec::default();
         assert_eq!(d.winner, WinnerRule::Pnse);
         assert_eq!(d.lacam, Budget::default());
-        let p = PlannerSpec::parse(
-            "learned",
-            None,
-            "none",
-            "distance",
-            Budget::default().max_seconds,
-            Budget::default().max_nodes,
-            "auto",
-        )
-        .unwrap();
+        let text: Vec<(&str, String)> =
+            d.fields().into_iter().map(|(k, v)| (k, v.text())).collect();
+        let p = PlannerSpec::from_fields(text.iter().map(|(k, v)| (*k, v.as_str()))).unwrap();
         assert_eq!(p, d);
+        assert_eq!(
+            spec("learned", None, "none", "distance", "auto").unwrap(),
+            d
+        );
         assert_eq!(default_winner("greedy"), WinnerRule::MaxId);
         assert_eq!(default_winner("checkpoint:x.pt"), WinnerRule::Pnse);
     }
@@ -425,9 +404,11 @@ mod tests {
         assert!(e.contains("--engine native or auto"), "{e}");
         assert!(msg(spec("learned", None, "hard", "distance", "auto")).contains("shield"));
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
-            let e = msg(PlannerSpec::parse(
-                "lacam", None, "none", "distance", bad, 0, "auto",
-            ));
+            let secs = bad.to_string();
+            let e = msg(PlannerSpec::from_fields([
+                ("policy", "lacam"),
+                ("lacam_seconds", &secs),
+            ]));
             assert!(e.contains("lacam-seconds"), "{e}");
         }
         // What works: a PIBT shield around any policy, PNSE ties on the network.

@@ -256,9 +256,10 @@ def engine_used(opt: RunOptions) -> dict[str, Any]:
 
     if policy_kind(opt.policy) != "learned":
         return {"engine_used": None, "weights": None}
-    native = opt.engine != "torch" and native_weights(opt, required=opt.spec().needs_native)
+    spec = opt.spec()
+    native = opt.engine != "torch" and native_weights(opt, required=spec.needs_native)
     files = {"intention": checkpoint_path(opt.policy)}
-    if opt.spec().needs_pnse:
+    if spec.needs_pnse:
         files["pnse"] = pnse_path(opt)
     weights = {role: {"file": str(f), "sha256": file_sha256(f)} for role, f in files.items()}
     return {"engine_used": "native" if native else "torch", "weights": weights}
