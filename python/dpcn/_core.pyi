@@ -255,7 +255,8 @@ class Source:
         MapFormatError, OSError."""
     @staticmethod
     def parse(spec: str, agents: int) -> Source:
-        """``random:HxW:DENSITY``, ``random-independent:HxW:DENSITY`` or ``training``.
+        """``random:HxW:DENSITY``, ``random-independent:HxW:DENSITY``, ``training``,
+        ``training-mixed``, ``training-structured`` or ``training-small``.
 
         Raises:
             ConfigError: an unknown or malformed spec, impossible settings.

@@ -195,6 +195,9 @@ pub enum InstanceSource {
     /// 0 for the paper's distribution (`training`), 0.5 for `training-mixed`, 1 for
     /// `training-structured`.
     Training { agents: usize, structured: f64 },
+    /// Small maps of POGEMA's scale (`training_small_grid`: 17-21 a side, half wall mazes,
+    /// half random obstacles), `training-small`.
+    TrainingSmall { agents: usize },
     /// A fixed list, cycled (benchmark scenarios, exported suites).
     List(Arc<Vec<Instance>>),
     /// Random agents on one map, drawn lazily (`random_agents_list`): instance g of
@@ -222,7 +225,7 @@ impl InstanceSource {
     pub fn map_shape(&self) -> Option<(usize, usize)> {
         match self {
             InstanceSource::Random { height, width, .. } => Some((*height, *width)),
-            InstanceSource::Training { .. } => None,
+            InstanceSource::Training { .. } | InstanceSource::TrainingSmall { .. } => None,
             InstanceSource::List(list) => list.first().map(|i| (i.grid.height, i.grid.width)),
             InstanceSource::OnMap { grid, .. } => Some((grid.height, grid.width)),
         }
@@ -232,6 +235,7 @@ impl InstanceSource {
         match self {
             InstanceSource::Random { agents, .. }
             | InstanceSource::Training { agents, .. }
+            | InstanceSource::TrainingSmall { agents }
             | InstanceSource::OnMap { agents, .. } => *agents,
             InstanceSource::List(list) => list.first().map_or(0, Instance::agents),
         }
@@ -271,6 +275,17 @@ impl InstanceSource {
                         format!(
                             "need between 1 and {free} agents: a {height}x{width} map at density {density} has {free} free cells"
                         ),
+                    ));
+                }
+                Ok(())
+            }
+            InstanceSource::TrainingSmall { agents } => {
+                let bound = crate::structured::SMALL_MIN_SIDE.pow(2) / 4;
+                if *agents == 0 || *agents > bound {
+                    return Err(Error::config(
+                        "agents",
+                        agents,
+                        format!("small training maps hold between 1 and {bound} agents"),
                     ));
                 }
                 Ok(())
@@ -342,6 +357,9 @@ impl InstanceSource {
                     })
                 })?
             }
+            InstanceSource::TrainingSmall { agents } => draw(&mut rng, *agents, true, |rng| {
+                Ok(crate::structured::training_small_grid(rng))
+            })?,
             InstanceSource::OnMap {
                 grid,
                 agents,
@@ -387,7 +405,7 @@ fn draw(
 }
 
 const SOURCE_HELP: &str =
-    "expected random:HxW:DENSITY, random-independent:HxW:DENSITY, training, training-mixed, training-structured or a .map file";
+    "expected random:HxW:DENSITY, random-independent:HxW:DENSITY, training, training-mixed, training-structured, training-small or a .map file";
 
 /// A source from a CLI string: `random:40x40:0.3` (exact placement),
 /// `random-independent:40x40:0.3`, or `training`; validated before it is returned.
@@ -407,6 +425,8 @@ pub fn parse_source(spec: &str, agents: usize) -> Result<InstanceSource> {
         training(0.5)
     } else if spec == "training-structured" {
         training(1.0)
+    } else if spec == "training-small" {
+        InstanceSource::TrainingSmall { agents }
     } else {
         let parts: Vec<&str> = spec.split(':').collect();
         let placement = match parts[0] {

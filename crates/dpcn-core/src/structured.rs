@@ -106,6 +106,100 @@ pub fn training_structured_grid(rng: &mut Rng) -> Grid {
     structured_grid(family, h, w, rng).expect("training sizes are valid")
 }
 
+/// Sides of the small training maps: POGEMA's random and maze maps are 17-21 a side.
+pub const SMALL_MIN_SIDE: usize = 17;
+pub const SMALL_MAX_SIDE: usize = 21;
+
+/// A small training map (`training-small`): half wall mazes (`wall_maze`), half random
+/// obstacles at 10-30% on independent cells, each side uniform on [17, 21]. This is the
+/// scale and kind of POGEMA's random and maze families, drawn from dpcn's own streams:
+/// never one of its evaluation maps.
+pub fn training_small_grid(rng: &mut Rng) -> Grid {
+    let h = uniform(rng, SMALL_MIN_SIDE, SMALL_MAX_SIDE);
+    let w = uniform(rng, SMALL_MIN_SIDE, SMALL_MAX_SIDE);
+    if rng.below(2) == 0 {
+        wall_maze(h, w, rng)
+    } else {
+        let mut g = Grid::new(h, w).expect("small sizes are valid");
+        let density = 0.1 + 0.2 * rng.next_f64();
+        for b in g.blocked.iter_mut() {
+            *b = rng.next_f64() < density;
+        }
+        g
+    }
+}
+
+/// A maze of wall segments grown on the even lattice, the generator of PRIMAL2
+/// (Damani et al., RA-L 2021) that POGEMA's maze family uses: `seeds` walls start at
+/// random lattice points and each grows up to `steps` segments of two cells, going
+/// straight with probability `straight`, and a segment stops at a wall already there.
+/// The parameters are drawn per map (wall share 0-1 of the lattice budget, 1-8 steps,
+/// straight 0.75-0.85). An odd side keeps its last row or column of the lattice; the
+/// free space may be split: agents go on its largest region.
+pub fn wall_maze(height: usize, width: usize, rng: &mut Rng) -> Grid {
+    // a working grid with a wall ring, cropped at the end; odd sides so lattice points
+    // (even coordinates) sit on the ring and every second row and column
+    let (hh, ww) = ((height / 2) * 2 + 3, (width / 2) * 2 + 3);
+    let mut m = vec![false; hh * ww];
+    for r in 0..hh {
+        for c in 0..ww {
+            m[r * ww + c] = r == 0 || c == 0 || r + 1 == hh || c + 1 == ww;
+        }
+    }
+    let share = rng.next_f64();
+    let steps = uniform(rng, 1, 8);
+    let straight = 0.75 + 0.1 * rng.next_f64();
+    let seeds = (hh as f64 * ww as f64 * share / steps as f64) as usize;
+    for _ in 0..seeds {
+        let mut r = 2 * rng.below((hh / 2) as u64) as usize;
+        let mut c = 2 * rng.below((ww / 2) as u64) as usize;
+        m[r * ww + c] = true;
+        let mut dir: Option<(isize, isize)> = None;
+        for _ in 0..steps {
+            let mut next: [(usize, usize, f64); 4] = [(0, 0, 0.0); 4];
+            let mut n = 0;
+            for (dr, dc) in [(0isize, -2isize), (0, 2), (-2, 0), (2, 0)] {
+                let (nr, nc) = (r as isize + dr, c as isize + dc);
+                if nr < 0 || nc < 0 || nr as usize >= hh || nc as usize >= ww {
+                    continue;
+                }
+                let weight = match dir {
+                    Some(d) if d == (dr, dc) => straight,
+                    Some(_) => 1.0 - straight,
+                    None => 1.0,
+                };
+                next[n] = (nr as usize, nc as usize, weight);
+                n += 1;
+            }
+            let total: f64 = next[..n].iter().map(|x| x.2).sum();
+            let mut u = rng.next_f64() * total;
+            let mut k = n - 1;
+            for (i, x) in next[..n].iter().enumerate() {
+                if u < x.2 {
+                    k = i;
+                    break;
+                }
+                u -= x.2;
+            }
+            let (nr, nc, _) = next[k];
+            dir = Some((nr as isize - r as isize, nc as isize - c as isize));
+            if !m[nr * ww + nc] {
+                m[nr * ww + nc] = true;
+                m[(nr + r) / 2 * ww + (nc + c) / 2] = true;
+                r = nr;
+                c = nc;
+            }
+        }
+    }
+    let mut g = Grid::new(hh - 2, ww - 2).expect("maze sizes are valid");
+    for r in 0..g.height {
+        for c in 0..g.width {
+            g.blocked[r * g.width + c] = m[(r + 1) * ww + c + 1];
+        }
+    }
+    g
+}
+
 fn rooms(g: &mut Grid, rng: &mut Rng) {
     let (h, w) = (g.height, g.width);
     // room interior side; walls are one cell thick on the lattice lines
@@ -366,6 +460,47 @@ mod tests {
             sides.push(g.height);
         }
         assert!(sides.iter().any(|&s| s < 20) && sides.iter().any(|&s| s > 54));
+    }
+
+    #[test]
+    fn small_maps_have_pogemas_sizes_and_wall_shares() {
+        let mut random_shares = Vec::new();
+        for seed in 0..200u64 {
+            let g = training_small_grid(&mut Rng::from_keys(&[seed, 9]));
+            assert!((SMALL_MIN_SIDE..=SMALL_MAX_SIDE).contains(&g.height));
+            assert!((SMALL_MIN_SIDE..=SMALL_MAX_SIDE).contains(&g.width));
+            random_shares.push(g.density());
+        }
+        assert!(random_shares.iter().all(|&d| d < 0.7));
+        let mut shares = Vec::new();
+        for seed in 0..200u64 {
+            let side = SMALL_MIN_SIDE + 2 * (seed as usize % 3);
+            let g = wall_maze(side, side, &mut Rng::from_keys(&[seed, 10]));
+            assert_eq!((g.height, g.width), (side, side));
+            shares.push(g.density());
+        }
+        let mean = shares.iter().sum::<f64>() / shares.len() as f64;
+        let max = shares.iter().cloned().fold(0.0, f64::max);
+        // POGEMA's 128 maze maps: mean wall share 0.30, at most 0.41
+        assert!((0.22..0.38).contains(&mean), "mean wall share {mean}");
+        assert!(max < 0.5, "max wall share {max}");
+    }
+
+    #[test]
+    fn wall_mazes_block_whole_segments_on_the_lattice() {
+        let g = wall_maze(19, 19, &mut Rng::from_keys(&[4]));
+        assert_eq!((g.height, g.width), (19, 19));
+        // cropped lattice points sit at odd (row, column): every wall cell lies on an
+        // odd row or an odd column, as segments join lattice points
+        for r in 0..g.height {
+            for c in 0..g.width {
+                if g.blocked[r * g.width + c] {
+                    assert!(r % 2 == 1 || c % 2 == 1, "wall at ({r}, {c})");
+                }
+            }
+        }
+        assert!(g.density() > 0.0 || wall_maze(19, 19, &mut Rng::from_keys(&[5])).density() > 0.0);
+        assert_eq!(g, wall_maze(19, 19, &mut Rng::from_keys(&[4])));
     }
 
     #[test]

@@ -429,6 +429,9 @@ impl PySource {
             InstanceSource::Training { agents, structured } => {
                 format!("Source.training({agents}, structured={structured})")
             }
+            InstanceSource::TrainingSmall { agents } => {
+                format!("Source.parse('training-small', {agents})")
+            }
             InstanceSource::List(list) => format!("Source.instances(<{} instances>)", list.len()),
             InstanceSource::OnMap {
                 grid,

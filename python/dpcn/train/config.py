@@ -26,7 +26,8 @@ class TrainArgs:
     agents: int = 8
     """agents per env (Table D1)"""
     map: str = "training"
-    """instance source: the training sampler, or random:HxW:DENSITY"""
+    """instance source: training (the paper's sampler), training-mixed, training-structured,
+    training-small (POGEMA-scale mazes and random maps), or random:HxW:DENSITY"""
     episode_steps: int = 256
     """step limit of a training episode (Table D1)"""
     time_limit_min: float = 0.0
