@@ -330,3 +330,17 @@ def test_training_sources_with_structured_maps():
     heights = [mixed.instance(1, g).height for g in range(60)]
     assert any(h in sides for h in heights) and any(h not in sides for h in heights)
     assert sum(structured.instance(1, g).height not in sides for g in range(30)) > 20
+
+
+def test_training_small_maps_are_pogema_sized_and_bounded():
+    from dpcn._core import ConfigError, Source
+
+    small = Source.parse("training-small", 48)
+    shapes = {(small.instance(2, g).height, small.instance(2, g).width) for g in range(40)}
+    assert all(17 <= h <= 21 and 17 <= w <= 21 for h, w in shapes)
+    assert len(shapes) > 5
+    assert (
+        small.instance(2, 7).to_map() == Source.parse("training-small", 48).instance(2, 7).to_map()
+    )
+    with pytest.raises(ConfigError, match="small training maps"):
+        Source.parse("training-small", 500)
