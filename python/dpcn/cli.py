@@ -24,6 +24,7 @@ COMMANDS = [
     "dpcn.commands.bench",  # dpcn bench env: throughput beside POGEMA
     "dpcn.commands.train",  # dpcn train intention: stage 1 (PPO + imitation)
     "dpcn.commands.export",  # dpcn export-weights: .safetensors for the native planner
+    "dpcn.commands.maps",  # dpcn maps get: the benchmark files, pinned by SHA-256
 ]
 
 
@@ -60,8 +61,9 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
 def _user_errors() -> tuple[type[BaseException], ...]:
     from dpcn import DpcnError
     from dpcn.eval import EvalError
+    from dpcn.maps import DownloadError
 
-    return (DpcnError, EvalError, *USER_ERRORS)
+    return (DpcnError, EvalError, DownloadError, *USER_ERRORS)
 
 
 def error_message(e: BaseException) -> str:
@@ -82,9 +84,34 @@ def error_message(e: BaseException) -> str:
     return text
 
 
+#: The optional dependencies and the extra that installs each: a plain `pip install dpcn`
+#: runs the native planner (eval, solve, validate, rollout) without them.
+EXTRAS = {
+    "torch": (
+        "train",
+        "PyTorch (training, --engine torch, .pt checkpoints, export-weights, train curve)",
+    ),
+    "matplotlib": ("plot", "matplotlib (dpcn plot, GIF animations)"),
+}
+
+
+def missing_extra(e: ModuleNotFoundError) -> str | None:
+    """The advice for an optional dependency that is not installed; None for any other
+    missing module (a bug)."""
+    top = (e.name or "").split(".")[0]
+    if top not in EXTRAS:
+        return None
+    extra, what = EXTRAS[top]
+    return (
+        f"this needs {what}, which is not installed: pip install 'dpcn[{extra}]' "
+        f"(or pip install {top})"
+    )
+
+
 def run_command(command: str, func, *args) -> int:
     """Run one command's function with the CLI's error mapping: bad input (see
-    `USER_ERRORS`) becomes `dpcn COMMAND: error: ...` on stderr and exit code 2; Ctrl-C
+    `USER_ERRORS`) becomes `dpcn COMMAND: error: ...` on stderr and exit code 2, and so
+    does an optional dependency that is not installed (naming its extra, `EXTRAS`); Ctrl-C
     exit code 130; anything else is a bug, reported in one line as an internal error
     (exit code 3) with its traceback when DPCN_TRACEBACK=1. Warnings print as
     `dpcn COMMAND: warning: ...`."""
@@ -103,6 +130,10 @@ def run_command(command: str, func, *args) -> int:
         print(f"dpcn {command}: error: {error_message(e)}", file=sys.stderr)
         return 2
     except Exception as e:
+        advice = missing_extra(e) if isinstance(e, ModuleNotFoundError) else None
+        if advice is not None:
+            print(f"dpcn {command}: error: {advice}", file=sys.stderr)
+            return 2
         if os.environ.get("DPCN_TRACEBACK") == "1":
             traceback.print_exc()
         print(

@@ -15,7 +15,7 @@ from dpcn.eval.suites import SUITES
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.commands.flags import add_mode_argument, add_planner_arguments
+    from dpcn.commands.flags import add_mode_argument, add_planner_arguments, add_threads_argument
 
     suites = "; ".join(f"{s.name}: {s.description}" for s in SUITES.values())
     p = subparsers.add_parser(
@@ -44,12 +44,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=argtypes.seed, default=0, help="suite seed (default: 0)")
     add_planner_arguments(p)
     add_mode_argument(p)
-    p.add_argument(
-        "--threads",
-        type=argtypes.count,
-        default=0,
-        help="worker threads of the core (default 0: one per core)",
-    )
+    add_threads_argument(p)
     p.add_argument(
         "--envs",
         type=argtypes.positive,
@@ -61,8 +56,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--maps",
         metavar="DIR",
         help="MovingAI MAPF benchmark directory (default: $DPCN_MAPS, else "
-        "../shared/mapf-benchmark); for the pogema-* suites the POGEMA benchmark directory "
-        "(default: $DPCN_POGEMA, else ../shared/pogema-benchmark)",
+        "../shared/mapf-benchmark, else where `dpcn maps get movingai` writes); for the "
+        "pogema-* suites the POGEMA benchmark directory (default: $DPCN_POGEMA, else "
+        "../shared/pogema-benchmark, else where `dpcn maps get pogema` writes)",
     )
     g = p.add_argument_group(
         "your own map (instead of --suite)",

@@ -46,10 +46,9 @@ from dpcn.eval import EvalError
 
 POGEMA_ENV = "DPCN_POGEMA"
 DOWNLOAD_HINT = (
-    "get the POGEMA benchmark's instances (github.com/Cognitive-AI-Systems/pogema-benchmark, "
-    "algorithms/experiments/: 01-random, 02-mazes, 03-warehouse, 04-movingai with maps.yaml "
-    "and NN-*-mapf.yaml; published/ for the published results) and pass --maps DIR or set "
-    "DPCN_POGEMA"
+    "run `dpcn maps get pogema` (it writes where the suites look), or get the POGEMA "
+    "benchmark's files yourself (github.com/Cognitive-AI-Systems/pogema-benchmark, "
+    "algorithms/experiments/) and pass --maps DIR or set DPCN_POGEMA"
 )
 
 
@@ -84,24 +83,22 @@ INSTANCES = 128  # maps (or seeds) per family and agent count
 
 
 def default_dir() -> Path | None:
-    """`$DPCN_POGEMA`, else `../shared/pogema-benchmark` beside the repository or cwd."""
-    env = os.environ.get(POGEMA_ENV)
-    if env:
-        return Path(env)
-    repo = Path(__file__).resolve().parents[3]
-    for base in (repo, Path.cwd()):
-        cand = base.parent / "shared" / "pogema-benchmark"
-        if cand.is_dir():
-            return cand
-    return None
+    """`$DPCN_POGEMA`, else `../shared/pogema-benchmark` beside the repository or cwd,
+    else where `dpcn maps get pogema` writes by default."""
+    from dpcn.maps import find_dir
+
+    return find_dir("pogema", POGEMA_ENV)
 
 
 def resolve_dir(maps: str | os.PathLike[str] | None) -> Path:
+    from dpcn.maps import default_dir as download_dir
+
     path = Path(maps) if maps is not None else default_dir()
     if path is None:
         raise EvalError(
             "no POGEMA benchmark directory: none given with --maps, $DPCN_POGEMA is unset "
-            f"and ../shared/pogema-benchmark does not exist; {DOWNLOAD_HINT}"
+            "and neither ../shared/pogema-benchmark nor the download folder "
+            f"{download_dir('pogema')} exists; {DOWNLOAD_HINT}"
         )
     if not path.is_dir():
         raise EvalError(f"POGEMA benchmark directory {str(path)!r} does not exist; {DOWNLOAD_HINT}")

@@ -33,10 +33,11 @@ from dpcn.eval import EvalError
 
 MAPS_ENV = "DPCN_MAPS"
 DOWNLOAD_HINT = (
-    "download the MovingAI MAPF benchmark (https://movingai.com/benchmarks/mapf/index.html): "
-    "the map files (mapf-map.zip) and the random scenarios (mapf-scen-random.zip) of "
-    "room-32-32-4, ht_chantry and warehouse-10-20-10-2-2, unpacked flat into one directory "
-    "(<map>.map and <map>-random-1..25.scen), then pass --maps DIR or set DPCN_MAPS"
+    "run `dpcn maps get movingai` (it writes where the suites look), or download the MovingAI "
+    "MAPF benchmark (https://movingai.com/benchmarks/mapf/index.html): the map files "
+    "(mapf-map.zip) and the random scenarios (mapf-scen-random.zip) of room-32-32-4, "
+    "ht_chantry and warehouse-10-20-10-2-2, unpacked flat into one directory (<map>.map and "
+    "<map>-random-1..25.scen), then pass --maps DIR or set DPCN_MAPS"
 )
 
 
@@ -254,24 +255,22 @@ def core_seed(suite: str, setting: str, seed: int) -> int:
 
 
 def default_maps_dir() -> Path | None:
-    """`$DPCN_MAPS`, else `../shared/mapf-benchmark` beside the repository or the cwd."""
-    env = os.environ.get(MAPS_ENV)
-    if env:
-        return Path(env)
-    repo = Path(__file__).resolve().parents[3]
-    for base in (repo, Path.cwd()):
-        cand = base.parent / "shared" / "mapf-benchmark"
-        if cand.is_dir():
-            return cand
-    return None
+    """`$DPCN_MAPS`, else `../shared/mapf-benchmark` beside the repository or the cwd,
+    else where `dpcn maps get movingai` writes by default."""
+    from dpcn.maps import find_dir
+
+    return find_dir("movingai", MAPS_ENV)
 
 
 def resolve_maps_dir(maps: str | os.PathLike[str] | None) -> Path:
+    from dpcn.maps import default_dir as download_dir
+
     path = Path(maps) if maps is not None else default_maps_dir()
     if path is None:
         raise EvalError(
             "no benchmark map directory: none given with --maps, $DPCN_MAPS is unset and "
-            f"../shared/mapf-benchmark does not exist; {DOWNLOAD_HINT}"
+            "neither ../shared/mapf-benchmark nor the download folder "
+            f"{download_dir('movingai')} exists; {DOWNLOAD_HINT}"
         )
     if not path.is_dir():
         raise EvalError(f"benchmark map directory {str(path)!r} does not exist; {DOWNLOAD_HINT}")
