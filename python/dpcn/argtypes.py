@@ -16,6 +16,14 @@ SEED_MAX = 2**64 - 1
 #: Largest count the core takes for agents, envs, steps, threads (a u32).
 COUNT_MAX = 2**32 - 1
 
+#: The one default of every command's --threads (eval, solve, rollout, train, bench env)
+#: and of the Python API's `threads`: 0, one worker thread of the core per CPU core.
+#: Results never depend on it (every draw of episode g is a function of (seed, g)).
+THREADS_DEFAULT = 0
+THREADS_HELP = (
+    "worker threads of the Rust core (default 0: one per CPU core; results do not depend on it)"
+)
+
 
 def int_in(lo: int, hi: int = COUNT_MAX) -> Callable[[str], int]:
     """An integer in lo..hi (inclusive)."""

@@ -38,6 +38,7 @@ from dpcn._core import (
     check_sizes,
     default_max_steps,
 )
+from dpcn.argtypes import THREADS_DEFAULT
 
 if TYPE_CHECKING:
     import torch
@@ -71,8 +72,8 @@ class EnvConfig:
     """share of random actions in the built-in greedy policy"""
     blocking: bool = False
     """compute the block term of the reward (training only; costly)"""
-    threads: int = 0
-    """worker threads, 0 = one per core"""
+    threads: int = THREADS_DEFAULT
+    """worker threads of the core, 0 = one per CPU core (results do not depend on it)"""
     seed: int = 0
     """seed of instances and all randomness"""
     episodes: int | None = None

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from dpcn.argtypes import THREADS_DEFAULT
 from dpcn.eval import EvalError
 from dpcn.eval.planner import (
     PLANNER_FIELDS,
@@ -118,7 +119,7 @@ def solve(
     max_steps: int | None = None,
     seed: int = 0,
     mode: str = "test",
-    threads: int = 1,
+    threads: int = THREADS_DEFAULT,
     on_step: Callable[[int], None] | None = None,
     **options: Any,
 ) -> SolveResult:

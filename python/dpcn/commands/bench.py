@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from dpcn import argtypes
+from dpcn.commands.flags import add_threads_argument
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -30,7 +31,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=16,
         help="envs of the batched dpcn world (default 16)",
     )
-    e.add_argument("--threads", type=argtypes.count, default=0, help="core threads (default: all)")
+    add_threads_argument(e)
     e.add_argument("--seed", type=argtypes.seed, default=42)
     e.add_argument(
         "--agent-steps",

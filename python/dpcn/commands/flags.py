@@ -17,6 +17,17 @@ from dpcn.eval.planner import PLANNER_DEFAULTS, PLANNER_FIELDS, policies_help
 D = PLANNER_DEFAULTS
 
 
+def add_threads_argument(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """--threads, with the one default and help of every command."""
+    p.add_argument(
+        "--threads",
+        type=argtypes.count,
+        default=argtypes.THREADS_DEFAULT,
+        metavar="N",
+        help=argtypes.THREADS_HELP,
+    )
+
+
 class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Adds "(default: X)" where it says something: not for required flags, flags
     without a default, or help that names its default already."""

@@ -33,7 +33,12 @@ from dpcn._core import (
     SUMMARY_FIELDS,
     WINNER_HELP,
 )
-from dpcn.commands.flags import DefaultsFormatter, add_lacam_arguments, add_mode_argument
+from dpcn.commands.flags import (
+    DefaultsFormatter,
+    add_lacam_arguments,
+    add_mode_argument,
+    add_threads_argument,
+)
 from dpcn.env import DPCNEnv, EnvConfig
 from dpcn.eval.metrics import summarize
 
@@ -74,9 +79,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--fov", type=argtypes.int_in(1, argtypes.SEED_MAX), default=3, help="field of view, odd"
     )
-    p.add_argument(
-        "--threads", type=argtypes.count, default=0, help="worker threads, 0 = one per core"
-    )
+    add_threads_argument(p)
     p.add_argument(
         "--policy",
         default="greedy",

@@ -20,7 +20,7 @@ example:
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    from dpcn.commands.flags import add_mode_argument, add_planner_arguments
+    from dpcn.commands.flags import add_mode_argument, add_planner_arguments, add_threads_argument
     from dpcn.solve import FULL_PLANNER
 
     p = subparsers.add_parser(
@@ -57,12 +57,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the sampling (default 0)")
     add_mode_argument(p)
-    p.add_argument(
-        "--threads",
-        type=argtypes.count,
-        default=1,
-        help="core worker threads (default 1: one instance)",
-    )
+    add_threads_argument(p)
     p.add_argument("--out", metavar="SOLUTION", help="write the plan (LaCAM3 result format)")
     p.add_argument("--json", metavar="FILE", help="write the metrics as one JSON object")
     p.add_argument(

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from dpcn import _core
+from dpcn.argtypes import THREADS_DEFAULT
 from dpcn.eval import EvalError
 
 #: The core's defaults of the planner's fields (one default per option, everywhere).
@@ -37,7 +38,7 @@ class RunOptions:
     policy: str = "greedy"
     winner: str | None = None
     mode: str = "test"
-    threads: int = 0  # 0: one per core
+    threads: int = THREADS_DEFAULT  # 0: one per core
     envs: int = 16  # lockstep envs per setting (capped at the instance count)
     sample: bool = PLANNER_DEFAULTS["sample"]
     fov: int = 3

@@ -13,6 +13,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal, TypeVar
 
+from dpcn.argtypes import THREADS_DEFAULT
+
 
 @dataclass
 class TrainArgs:
@@ -37,8 +39,8 @@ class TrainArgs:
     """discount (stage 2: of the team return, eq. C3)"""
     blocking: bool = True
     """include the block term of the reward"""
-    threads: int = 1
-    """threads for the Rust engine"""
+    threads: int = THREADS_DEFAULT
+    """worker threads of the Rust core (0: one per CPU core; results do not depend on it)"""
     torch_threads: int = 1
     """threads for torch (on 2 cores, one each for engine and torch is fastest)"""
     checkpoint_every: int = 50
