@@ -3,6 +3,8 @@
 # every test.
 #   bash scripts/dev.sh run    set up, then `dpcn eval --suite quick` (the full planner)
 #   bash scripts/dev.sh test   set up, then cargo test, lints, and pytest
+#   bash scripts/dev.sh bare   set up, then check a bare `pip install` (no torch) runs the
+#                              planner's commands, and the plot extra its pictures
 # Set-up is idempotent and fast when nothing changed: the virtualenv is reused, pip
 # runs only when scripts/requirements.txt changes, and the extension is rebuilt only
 # when a Rust or build file changes.
@@ -93,6 +95,51 @@ run_tests() {
     return $rc
 }
 
+# A plain `pip install` as a user gets it: the built wheel in a fresh virtualenv, no
+# extras. It must hold no torch and run the planner's commands; then the plot extra
+# draws a GIF and a plot. About 2 minutes (two pip installs, the wheel from the build).
+bare() {
+    local dir; dir=$(mktemp -d)
+    # shellcheck disable=SC2064  # expand now: $dir is local
+    trap "rm -rf '$dir'" RETURN
+    say "bare install (no extras): building the wheel"
+    VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" build --release -q \
+        -o "$dir/wheels" 2>&1 | grep -v "Requirement already satisfied" || true
+    local wheel; wheel=$(ls "$dir"/wheels/dpcn-*.whl)
+    "$PY" -m venv "$dir/venv"
+    "$dir/venv/bin/python" -m pip install -q "$wheel"
+    if "$dir/venv/bin/python" -c 'import torch' 2>/dev/null; then
+        echo "error: a bare install of dpcn pulled in torch" >&2
+        return 1
+    fi
+    (
+        set -e
+        cd "$dir"
+        export PATH="$dir/venv/bin:$PATH"
+        say "bare install: dpcn eval --suite quick, solve with each shield, validate, rollout"
+        dpcn eval --suite quick --quiet --json quick.json > /dev/null
+        dpcn instances export --map random:20x20:0.2 --agents 16 --count 1 --out inst > /dev/null
+        local m=inst/random-20x20-0.2-a16-s0-0000
+        for shield in $(python -c 'from dpcn import _core; print(*_core.SHIELDS)'); do
+            dpcn solve --map $m.map --scen $m.scen --agents 16 --shield "$shield" \
+                --out "plan-$shield.txt" > /dev/null
+            dpcn validate --map $m.map --scen $m.scen "plan-$shield.txt" > /dev/null
+        done
+        dpcn rollout --map random:20x20:0.2 --agents 8 --envs 2 --episodes 4 > /dev/null
+        dpcn eval --map $m.map --scen $m.scen --agents 8,16 --quiet --json own.json > /dev/null
+        # what needs an extra says which, with exit code 2 (not a traceback)
+        local rc=0
+        dpcn train intention --out runs 2> err.txt || rc=$?
+        [ "$rc" = 2 ] && grep -q "pip install 'dpcn\[train\]'" err.txt \
+            || { cat err.txt >&2; echo "error: dpcn train without torch: exit $rc" >&2; exit 1; }
+        say "bare install + [plot]: dpcn solve --animate x.gif, dpcn plot"
+        python -m pip install -q "$wheel[plot]"
+        dpcn solve --map $m.map --scen $m.scen --agents 16 --animate x.gif > /dev/null
+        dpcn plot quick.json own.json --out plots > /dev/null
+        [ -s x.gif ] && ls plots/*.png > /dev/null
+    )
+}
+
 case "${1:-}" in
     run)
         shift
@@ -108,8 +155,12 @@ case "${1:-}" in
     setup)
         setup
         ;;
+    bare)
+        setup
+        bare
+        ;;
     *)
-        echo "usage: bash scripts/dev.sh run|test|setup" >&2
+        echo "usage: bash scripts/dev.sh run|test|setup|bare" >&2
         exit 2
         ;;
 esac
