@@ -273,6 +273,7 @@ def _get_zip(
                         with archive.open(members[Path(f.path).name]) as src:
                             shutil.copyfileobj(src, out, CHUNK)
                         out.flush()
+                        os.fsync(out.fileno())
                     except OSError as e:
                         raise _named(e, target) from None
                     except (zipfile.BadZipFile, EOFError) as e:
