@@ -106,7 +106,8 @@ def dead_url() -> str:
 
 
 def leftovers(folder: Path) -> list[str]:
-    return sorted(str(p) for p in folder.rglob(".*.part"))
+    """Temporary files: the downloads' (`.part`) and the atomic writes' (`.tmp`)."""
+    return sorted(str(p) for p in folder.rglob(".*") if p.suffix in (".part", ".tmp"))
 
 
 def run(capsys, *argv: str) -> tuple[int, str, str]:
@@ -183,6 +184,9 @@ def test_get_movingai_unpacks_the_pinned_files_from_the_zips(tmp_path, serve, ca
     assert maps.check("movingai", out_dir) == []
     names = sorted(p.name for p in out_dir.iterdir())
     assert names == sorted(f.path for f in maps.benchmarks()["movingai"].files)  # no zip, no extra
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (out_dir / "room-32-32-4.map").stat().st_mode & 0o777 == 0o666 & ~umask  # not 0600
 
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "nothing"))
     monkeypatch.delenv("DPCN_MAPS", raising=False)

@@ -13,10 +13,10 @@ What is fetched, from where, and the SHA-256 of every file is pinned in
   hold every map of the benchmark); the files taken from them are, checked after
   unpacking.
 
-Every file is written under a temporary name in DIR and renamed only once its hash
-matches, so an interrupted or failed run leaves no half-written file; files already
-present with the pinned hash are kept and not fetched again. The default DIR is the one
-the evaluation suites look in last (`data_dir`).
+Every file is written under a temporary name beside its final one (`dpcn.atomic`) and
+renamed only once its hash matches, so an interrupted or failed run leaves no
+half-written file; files already present with the pinned hash are kept and not fetched
+again. The default DIR is the one the evaluation suites look in last (`data_dir`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ import contextlib
 import hashlib
 import json
 import os
-import shutil
 import tempfile
 import urllib.error
 import urllib.parse
@@ -36,6 +35,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import IO, Any
+
+from dpcn.atomic import atomic_open
 
 #: Seconds a connection may stay silent before the download is given up.
 TIMEOUT_S = 60
@@ -230,15 +231,27 @@ def _get_file(f: PinnedFile, root: Path, mirror: str | None, progress: Progress)
     url = mirrored(f.url, mirror)
     target = root / f.path
     target.parent.mkdir(parents=True, exist_ok=True)
-    with _temporary(target.parent, target.name) as (fh, tmp):
+    # atomic_open renames the temporary file over `target` only when the block ends
+    # cleanly: a bad hash raises inside it and nothing is kept.
+    with atomic_open(target, "wb") as fh:
+        _check(_download(url, fh, f.path, progress), f, url)
+
+
+def _unpack(
+    archive: zipfile.ZipFile, member: zipfile.ZipInfo, f: PinnedFile, root: Path, url: str
+) -> None:
+    target = root / f.path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    digest = hashlib.sha256()
+    with atomic_open(target, "wb") as out:
         try:
-            got = _download(url, fh, f.path, progress)
-            fh.flush()
-            os.fsync(fh.fileno())
-        except OSError as e:
-            raise _named(e, target) from None
-        _check(got, f, url)
-        os.replace(tmp, target)
+            with archive.open(member) as src:
+                for block in iter(lambda: src.read(CHUNK), b""):
+                    out.write(block)
+                    digest.update(block)
+        except (zipfile.BadZipFile, EOFError) as e:
+            raise DownloadError(f"{url}: {f.path} cannot be unpacked ({e})") from None
+        _check(digest.hexdigest(), f, url)
 
 
 def _get_zip(
@@ -246,6 +259,7 @@ def _get_zip(
 ) -> None:
     url = mirrored(url, mirror)
     name = Path(urllib.parse.urlsplit(url).path).name or "download.zip"
+    # The zip itself is only a means: a temporary file in DIR, removed on every exit.
     with _temporary(root, name) as (fh, zpath):
         try:
             _download(url, fh, name, progress)
@@ -266,20 +280,7 @@ def _get_zip(
                     f"{url} lacks {len(missing)} of the pinned files: {', '.join(missing[:5])}"
                 )
             for f in wanted:
-                target = root / f.path
-                target.parent.mkdir(parents=True, exist_ok=True)
-                with _temporary(target.parent, target.name) as (out, tmp):
-                    try:
-                        with archive.open(members[Path(f.path).name]) as src:
-                            shutil.copyfileobj(src, out, CHUNK)
-                        out.flush()
-                        os.fsync(out.fileno())
-                    except OSError as e:
-                        raise _named(e, target) from None
-                    except (zipfile.BadZipFile, EOFError) as e:
-                        raise DownloadError(f"{url}: {f.path} cannot be unpacked ({e})") from None
-                    _check(sha256_of(tmp), f, url)
-                    os.replace(tmp, target)
+                _unpack(archive, members[Path(f.path).name], f, root, url)
 
 
 def get(name: str, root: Path, mirror: str | None = None, quiet: bool = False) -> tuple[int, int]:
