@@ -178,7 +178,7 @@ def test_get_pogema_writes_every_pinned_file_and_the_suite_reads_it(
 def test_get_movingai_unpacks_the_pinned_files_from_the_zips(tmp_path, serve, capsys, monkeypatch):
     movingai_tree(tmp_path / "srv")
     mirror = serve(tmp_path / "srv")
-    out_dir = tmp_path / "movingai"
+    out_dir = tmp_path / "data" / "dpcn" / "mapf-benchmark"  # named, though the default's
     code, _, err = run(capsys, "maps", "get", "movingai", str(out_dir), "--mirror", mirror)
     assert code == 0, err
     assert maps.check("movingai", out_dir) == []
@@ -197,6 +197,10 @@ def test_get_movingai_unpacks_the_pinned_files_from_the_zips(tmp_path, serve, ca
     assert code == 2 and "dpcn maps get movingai" in err  # nothing found: says what to run
     code, _, err = run(capsys, *argv, "--maps", str(out_dir), "--policy", "lacam", "--quiet")
     assert code == 0, err
+    from dpcn.eval.suites import resolve_maps_dir
+
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    assert resolve_maps_dir(None) == out_dir  # the default folder is found without --maps
 
 
 @needs_movingai
