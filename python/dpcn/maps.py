@@ -182,9 +182,6 @@ class Progress:
     def __exit__(self, *exc: Any) -> None:
         self.bar.__exit__(*exc)
 
-    def say(self, text: str) -> None:
-        self.console.print(text, markup=False, highlight=False)
-
 
 def _download(url: str, out: IO[bytes], label: str, progress: Progress) -> str:
     """Stream `url` into `out`; return the SHA-256 of what was written."""
