@@ -63,8 +63,9 @@ impl NodeRanker for DistRanker {
 pub struct Budget {
     /// High-level nodes (distinct configurations) the search may create.
     pub max_nodes: usize,
-    /// Wall-clock seconds. A time limit only decides whether a search finishes, never
-    /// which plan it returns, so solved results stay a function of the seed.
+    /// Wall-clock seconds. Without refinement a time limit only decides whether a
+    /// search finishes, never which plan it returns, so solved results stay a function
+    /// of the seed; a refining search returns the best plan found in the time.
     pub max_seconds: f64,
 }
 
@@ -75,14 +76,17 @@ pub struct Options {
     /// pairs that must pass each other in a corridor exchange by pulling, instead of the
     /// search backtracking through their push-backs.
     pub swap: bool,
-    /// LaCAM* (Okumura, IJCAI 2023): after the first solution keep searching while the
-    /// budget lasts, keep the graph of transitions between explored configurations,
-    /// rewrite parents whenever a shorter way to a configuration appears, prune nodes
-    /// that cannot beat the best plan, and return the shortest plan found (makespan:
-    /// one per timestep). Ends early, with a plan optimal over the explored graph, when
-    /// nothing is left to prune. Off by default: the search stops at the first solution.
-    /// Under a time budget the refined plan depends on how far the search got, so it is
-    /// a function of the seed only with a node budget (`max_seconds = 0`).
+    /// LaCAM*'s refinement of the sum of costs (Okumura, IJCAI 2023; lacam3's anytime
+    /// search, "Engineering LaCAM*", AAMAS 2024): after the first solution keep
+    /// searching while the budget lasts, keep the graph of transitions between explored
+    /// configurations with their costs (the agents that pay at that step), rewrite
+    /// parents whenever a cheaper way to a configuration appears, prune nodes whose cost
+    /// plus sum-of-costs lower bound cannot beat the goal's, and return the plan of
+    /// lowest sum of costs found (`lacam_refine.rs`). Ends early, with a plan optimal
+    /// over the explored graph, when nothing is left to prune. Off by default: the
+    /// search stops at the first solution. Under a time budget the refined plan depends
+    /// on how far the search got, so it is a function of the seed only with a node
+    /// budget (`max_seconds = 0`).
     pub refine: bool,
     /// Space-utilization optimization before the search (`scatter.rs`; Okumura,
     /// "Engineering LaCAM*", AAMAS 2024): PIBT tries the next cell of each agent's
@@ -181,6 +185,31 @@ pub struct Outcome {
     /// Configuration-generator calls (low-level nodes tried).
     pub generated: usize,
     pub seconds: f64,
+    /// Seconds from the search's start to its first solution, and that plan's sum of
+    /// costs (each agent's first timestep from which it stays on its goal); 0 without
+    /// a plan.
+    pub first_solution_s: f64,
+    pub first_solution_soc: u32,
+    /// The same for the plan returned: the first one, or the best that refinement
+    /// found (never costlier than the first).
+    pub final_solution_s: f64,
+    pub final_solution_soc: u32,
+}
+
+impl Outcome {
+    /// No search yet: nothing created, no plan.
+    pub fn empty(status: Status) -> Outcome {
+        Outcome {
+            status,
+            nodes: 0,
+            generated: 0,
+            seconds: 0.0,
+            first_solution_s: 0.0,
+            first_solution_soc: 0,
+            final_solution_s: 0.0,
+            final_solution_soc: 0,
+        }
+    }
 }
 
 /// A low-level node: "agent `who` goes to `cell`" on top of the constraints of `parent`.
@@ -232,8 +261,6 @@ pub struct Lacam {
     priority: Vec<f32>,
     order: Vec<u32>,
     parent: Vec<u32>,
-    /// Timestep of each node (its distance from the start in the search tree).
-    depth: Vec<u32>,
     /// Head and tail of each node's constraint queue (NONE when empty).
     head: Vec<u32>,
     tail: Vec<u32>,
@@ -250,13 +277,18 @@ pub struct Lacam {
     plan: Vec<Cell>,
     /// Configurations in the first solution of the last search (before refinement).
     first_steps: usize,
-    /// Refinement only: each node's makespan lower bound (max distance to the goals),
-    /// its outgoing transitions (head of a list in `edges`: (to, next)), and the queue
-    /// of the parent rewriting.
+    /// Refinement only: each node's cost from the start and sum-of-costs lower bound,
+    /// its transitions (head of a list in `edges`), and the queue of the parent
+    /// rewriting.
+    g: Vec<u32>,
     h: Vec<u32>,
     adj_head: Vec<u32>,
-    edges: Vec<(u32, u32)>,
+    edges: Vec<refine::Edge>,
     rewire_queue: VecDeque<u32>,
+    /// The first and the best plan's sums of costs and times; scratch of their count.
+    found: refine::Found,
+    chain: Vec<u32>,
+    agent_done: Vec<bool>,
     /// The scatter's paths for this search, and whether PIBT follows them.
     scatter: Scatter,
     use_scatter: bool,
@@ -307,13 +339,8 @@ impl Lacam {
         let over_time = |t0: Instant| {
             budget.max_seconds > 0.0 && t0.elapsed().as_secs_f64() > budget.max_seconds
         };
-        let mut outcome = Outcome {
-            status: Status::Solved,
-            nodes: 0,
-            generated: 0,
-            seconds: 0.0,
-        };
-        let root = self.start(grid, dist, starts);
+        let mut outcome = Outcome::empty(Status::Solved);
+        let root = self.start(grid, dist, goals, starts);
         ranker.node_created(root, NONE, starts, starts);
         // The best goal node so far (refinement only; without it the first one ends the
         // search). Once a plan exists, running out of budget or of nodes to try ends
@@ -321,8 +348,7 @@ impl Lacam {
         let mut goal = NONE;
         let status = 'search: {
             if starts == goals {
-                self.write_plan(root);
-                self.first_steps = 1;
+                self.offer_plan(root, goals, t0);
                 break 'search Status::Solved;
             }
             self.use_scatter = self.options.scatter && {
@@ -348,7 +374,7 @@ impl Lacam {
                 if iter.is_multiple_of(64) && over_time(t0) {
                     break ended(goal, Status::BudgetExceeded);
                 }
-                let Some((node, c)) = self.next_constraint(goal) else {
+                let Some((node, c)) = self.next_constraint(goal, rng) else {
                     break ended(goal, Status::Unsolvable);
                 };
                 self.expand_constraint(grid, node, c, rng);
@@ -366,25 +392,29 @@ impl Lacam {
                 }
                 let (h, found) = self.lookup();
                 if let Some(old) = found {
-                    self.on_known(node, old, goal);
+                    self.on_known(goals, node, old, goal, rng, t0);
                     continue;
                 }
                 if budget.max_nodes > 0 && self.parent.len() >= budget.max_nodes {
                     break ended(goal, Status::BudgetExceeded);
                 }
                 if self.on_new(dist, goals, node, h, goal, ranker) {
+                    let found = self.parent.len() as u32 - 1;
+                    self.offer_plan(found, goals, t0);
                     if !self.options.refine {
-                        self.write_plan(self.parent.len() as u32 - 1);
                         break Status::Solved;
                     }
-                    // The goal configuration is created once; shorter ways to it come
+                    // The goal configuration is created once; cheaper ways to it come
                     // from rewriting parents.
-                    goal = self.parent.len() as u32 - 1;
+                    goal = found;
                 }
             }
         };
-        if goal != NONE {
-            self.write_plan(goal);
+        if !self.plan.is_empty() {
+            outcome.first_solution_s = self.found.first_s;
+            outcome.first_solution_soc = self.found.first_soc;
+            outcome.final_solution_s = self.found.best_s;
+            outcome.final_solution_soc = self.found.best_soc;
         }
         outcome.status = status;
         outcome.nodes = self.parent.len();
@@ -398,7 +428,7 @@ impl Lacam {
     }
 
     /// Configurations in the first solution of the last search (`plan_steps` unless
-    /// refinement shortened the plan); 0 without a plan.
+    /// refinement replaced the plan); 0 without a plan.
     pub fn first_plan_steps(&self) -> usize {
         if self.plan.is_empty() {
             0
@@ -420,7 +450,7 @@ impl Lacam {
     }
 
     /// Phase: reset the arenas for `starts` and create the root node.
-    fn start(&mut self, grid: &Grid, dist: &DistTable, starts: &[Cell]) -> u32 {
+    fn start(&mut self, grid: &Grid, dist: &DistTable, goals: &[Cell], starts: &[Cell]) -> u32 {
         self.clear(starts.len());
         self.plan.clear();
         self.use_scatter = false;
@@ -431,43 +461,48 @@ impl Lacam {
         initial_priorities(dist, starts, &mut self.prio_scratch);
         let root = self.push_node(starts, NONE);
         if self.options.refine {
-            self.push_refine_data(dist, root);
+            self.push_refine_data(dist, goals, root, NONE);
         }
         self.open.push(root);
         root
     }
 
-    /// Phase: the node on top of the stack and its next low-level constraint. Nodes
-    /// with no constraint left, or (refining) with no way to beat the plan to `goal`,
-    /// leave the stack. None when the stack is empty: every reachable configuration has
-    /// been explored.
-    fn next_constraint(&mut self, goal: u32) -> Option<(u32, u32)> {
+    /// Phase: the node on top of the stack (refining, now and then another one on it)
+    /// and its next low-level constraint. Nodes with no constraint left, or (refining)
+    /// with no way to beat the plan to `goal`, leave the stack. None when the stack is
+    /// empty: every reachable configuration has been explored.
+    fn next_constraint(&mut self, goal: u32, rng: &mut Rng) -> Option<(u32, u32)> {
         loop {
-            let &node = self.open.last()?;
-            if goal != NONE && !self.may_improve(node, goal) {
-                self.open.pop();
-                continue;
-            }
-            match self.pop_constraint(node) {
-                Some(c) => return Some((node, c)),
-                None => {
-                    self.open.pop();
+            let k = self.pick_open(goal, rng)?;
+            let node = self.open[k];
+            if goal == NONE || self.may_improve(node, goal) {
+                if let Some(c) = self.pop_constraint(node) {
+                    return Some((node, c));
                 }
             }
+            self.open.remove(k);
         }
     }
 
     /// Phase: the successor of `node` is the known node `old`. Refining, record the
-    /// transition and rewrite parents; then go back to `old` (LaCAM*'s re-insertion
-    /// keeps the depth-first search moving instead of retrying `node`'s constraints
-    /// first).
-    fn on_known(&mut self, node: u32, old: u32, goal: u32) {
-        if self.options.refine {
-            self.add_edge(node, old);
-            self.rewire(node, goal);
+    /// transition and rewrite parents (keeping the goal's plan when it got cheaper);
+    /// then go back to `old` (LaCAM*'s re-insertion keeps the depth-first search moving
+    /// instead of retrying `node`'s constraints first), or now and then to the start.
+    fn on_known(
+        &mut self,
+        goals: &[Cell],
+        node: u32,
+        old: u32,
+        goal: u32,
+        rng: &mut Rng,
+        t0: Instant,
+    ) {
+        if self.options.refine && self.rewire(goals, node, old, goal) {
+            self.offer_plan(goal, goals, t0);
         }
-        if goal == NONE || self.may_improve(old, goal) {
-            self.open.push(old);
+        let back = self.back_to(old, goal, rng);
+        if goal == NONE || self.may_improve(back, goal) {
+            self.open.push(back);
         }
     }
 
@@ -493,13 +528,11 @@ impl Lacam {
         }
         let child = self.push_node_from_cand(node, h);
         if self.options.refine {
-            self.push_refine_data(dist, child);
-            self.add_edge(node, child);
+            self.push_refine_data(dist, goals, child, node);
         }
         let (p, q) = self.configs.split_at(child as usize * n);
         ranker.node_created(child, node, &p[base..base + n], q);
         if q == goals {
-            self.first_steps = self.depth[child as usize] as usize + 1;
             return true;
         }
         if goal == NONE || self.may_improve(child, goal) {
@@ -514,7 +547,6 @@ impl Lacam {
         self.priority.clear();
         self.order.clear();
         self.parent.clear();
-        self.depth.clear();
         self.head.clear();
         self.tail.clear();
         self.same_hash.clear();
@@ -522,6 +554,8 @@ impl Lacam {
         self.explored.clear();
         self.open.clear();
         self.first_steps = 0;
+        self.found = refine::Found::default();
+        self.g.clear();
         self.h.clear();
         self.adj_head.clear();
         self.edges.clear();
@@ -546,11 +580,6 @@ impl Lacam {
         priority_order(&self.prio_scratch, &mut self.order_scratch);
         self.order.extend_from_slice(&self.order_scratch);
         self.parent.push(parent);
-        self.depth.push(if parent == NONE {
-            0
-        } else {
-            self.depth[parent as usize] + 1
-        });
         let root = self.constraints.len() as u32;
         self.constraints.push(Constraint {
             parent: NONE,

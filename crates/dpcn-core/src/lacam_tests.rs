@@ -203,8 +203,100 @@ fn random_dense_instances_are_solved_validly_and_reproducibly() {
     assert!(stats[0] >= 30, "{stats:?}");
 }
 
+/// Sum of costs of a plan (one configuration per timestep), as lacam3 counts it: each
+/// agent's first timestep from which it stays on its goal.
+fn plan_soc(plan: &[Vec<Cell>], goals: &[Cell]) -> u32 {
+    (0..goals.len())
+        .map(|i| {
+            (0..plan.len())
+                .rev()
+                .find(|&t| plan[t][i] != goals[i])
+                .map_or(0, |t| t as u32 + 1)
+        })
+        .sum()
+}
+
+/// Every joint move from `q` (staying included) with no vertex or swap collision,
+/// agents in `fixed` staying where they are.
+fn joint_moves(g: &Grid, q: &[Cell], fixed: u32) -> Vec<Vec<Cell>> {
+    fn go(g: &Grid, q: &[Cell], fixed: u32, next: &mut Vec<Cell>, out: &mut Vec<Vec<Cell>>) {
+        let i = next.len();
+        if i == q.len() {
+            out.push(next.clone());
+            return;
+        }
+        let mut cells = vec![q[i]];
+        if fixed & (1 << i) == 0 {
+            cells.extend((0..NUM_ACTIONS).filter_map(|a| g.step(q[i], a)));
+        }
+        cells.dedup();
+        for v in cells {
+            let clash = (0..i).any(|j| next[j] == v || (next[j] == q[i] && q[j] == v));
+            if !clash {
+                next.push(v);
+                go(g, q, fixed, next, out);
+                next.pop();
+            }
+        }
+    }
+    let mut out = vec![];
+    go(g, q, fixed, &mut Vec::new(), &mut out);
+    out
+}
+
+/// The optimal sum of costs by Dijkstra over (configuration, agents that have stopped
+/// on their goals for good): a step costs one per agent not yet stopped, and an agent
+/// on its goal may stop at no cost. For a handful of agents on a few cells.
+fn brute_force_soc(g: &Grid, starts: &[Cell], goals: &[Cell]) -> u32 {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let n = starts.len();
+    let all = (1u32 << n) - 1;
+    let mut best: HashMap<(Vec<Cell>, u32), u32> = HashMap::new();
+    let mut heap = BinaryHeap::new();
+    heap.push(Reverse((0u32, starts.to_vec(), 0u32)));
+    while let Some(Reverse((c, q, done))) = heap.pop() {
+        if done == all {
+            return c;
+        }
+        if best.get(&(q.clone(), done)).is_some_and(|&b| b < c) {
+            continue;
+        }
+        let mut next: Vec<(u32, Vec<Cell>, u32)> = vec![];
+        for i in 0..n {
+            if done & (1 << i) == 0 && q[i] == goals[i] {
+                next.push((c, q.clone(), done | (1 << i)));
+            }
+        }
+        let pay = n as u32 - done.count_ones();
+        for m in joint_moves(g, &q, done) {
+            next.push((c + pay, m, done));
+        }
+        for (c2, q2, d2) in next {
+            let key = (q2.clone(), d2);
+            if best.get(&key).is_none_or(|&b| c2 < b) {
+                best.insert(key, c2);
+                heap.push(Reverse((c2, q2, d2)));
+            }
+        }
+    }
+    panic!("unsolvable")
+}
+
 #[test]
-fn refinement_never_lengthens_the_first_solution_and_often_shortens_it() {
+fn brute_force_soc_knows_a_swap_in_a_corridor_with_a_pocket() {
+    // Two agents exchange the ends of a 3-cell corridor with a pocket above its middle:
+    // one walks into the pocket (2 steps) and out to its goal (2 more) while the other
+    // follows it in and passes below (3 steps): 4 + 3 = 7; the lower bound 4 is not
+    // reachable.
+    let g = Grid::from_ascii("@.@\n...\n").unwrap();
+    let starts = [g.cell(1, 0), g.cell(1, 2)];
+    let goals = [g.cell(1, 2), g.cell(1, 0)];
+    assert_eq!(brute_force_soc(&g, &starts, &goals), 7);
+}
+
+#[test]
+fn refinement_never_worsens_the_sum_of_costs_and_records_both_plans() {
     let mut rng = Rng::from_keys(&[43]);
     let mut l = Lacam::default();
     let mut r = Lacam {
@@ -220,7 +312,8 @@ fn refinement_never_lengthens_the_first_solution_and_often_shortens_it() {
         max_nodes: 5_000,
         max_seconds: 0.0,
     };
-    let (mut shorter, mut solved) = (0, 0);
+    let (mut cheaper, mut solved) = (0, 0);
+    let (mut first_total, mut final_total) = (0u64, 0u64);
     for k in 0..30u64 {
         let size = 6 + (k % 4) as usize;
         let g = random_grid(size, size, 0.2, Placement::Exact, &mut rng).unwrap();
@@ -231,6 +324,7 @@ fn refinement_never_lengthens_the_first_solution_and_often_shortens_it() {
         let out = r.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
         if first.status == Status::Unsolvable {
             assert_eq!(out.status, Status::Unsolvable, "instance {k}");
+            assert_eq!(out.final_solution_soc, 0);
             continue;
         }
         if first.status != Status::Solved {
@@ -238,38 +332,56 @@ fn refinement_never_lengthens_the_first_solution_and_often_shortens_it() {
         }
         assert_eq!(out.status, Status::Solved, "instance {k}: {out:?}");
         solved += 1;
+        // Without refinement the first plan is the plan.
+        let plain = l.plan_paths();
+        assert_eq!(first.first_solution_soc, plan_soc(&plain, &goals));
+        assert_eq!(first.final_solution_soc, first.first_solution_soc);
+        assert_eq!(first.final_solution_s, first.first_solution_s);
+        assert_eq!(l.first_plan_steps(), l.plan_steps());
         let plan = r.plan_paths();
         validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
-        assert!(r.plan_steps() <= r.first_plan_steps(), "instance {k}");
-        // Rewriting parents before the first goal only shortens it too.
-        assert!(r.first_plan_steps() <= l.plan_steps(), "instance {k}");
-        assert_eq!(l.first_plan_steps(), l.plan_steps());
-        shorter += (r.plan_steps() < l.plan_steps()) as usize;
-        // Makespan lower bound: the farthest agent.
-        let lb = (0..starts.len())
-            .map(|i| d.dist(i, starts[i]))
-            .max()
-            .unwrap();
-        assert!(r.plan_steps() as u32 > lb);
-        let again = r.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
         assert_eq!(
-            again,
-            Outcome {
-                seconds: again.seconds,
-                ..out
-            }
+            out.final_solution_soc,
+            plan_soc(&plan, &goals),
+            "instance {k}"
         );
+        assert!(
+            out.final_solution_soc <= out.first_solution_soc,
+            "instance {k}: {out:?}"
+        );
+        assert!(out.first_solution_s <= out.final_solution_s);
+        assert!(out.final_solution_s <= out.seconds);
+        let lb: u32 = (0..starts.len()).map(|i| d.dist(i, starts[i])).sum();
+        assert!(out.final_solution_soc >= lb);
+        cheaper += (out.final_solution_soc < out.first_solution_soc) as usize;
+        first_total += first.final_solution_soc as u64;
+        final_total += out.final_solution_soc as u64;
+        // The same stream and node budget give the same plan.
+        let again = r.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
+        let untimed = |o: Outcome| Outcome {
+            seconds: 0.0,
+            first_solution_s: 0.0,
+            final_solution_s: 0.0,
+            ..o
+        };
+        assert_eq!(untimed(again), untimed(out), "instance {k}");
         assert_eq!(r.plan_paths(), plan, "instance {k}");
     }
-    eprintln!("refinement shortened {shorter} of {solved} plans");
-    assert!(solved >= 20 && shorter >= 1, "{shorter} of {solved}");
+    eprintln!(
+        "refinement lowered {cheaper} of {solved} plans' sum of costs, {first_total} -> {final_total} in all"
+    );
+    assert!(
+        solved >= 20 && cheaper >= solved / 2,
+        "{cheaper} of {solved}"
+    );
+    assert!(final_total < first_total);
 }
 
 #[test]
-fn refinement_reaches_the_optimum_on_a_small_instance() {
+fn refinement_reaches_the_optimal_sum_of_costs_on_a_small_instance() {
     // Five agents on a 2x3 grid with one free cell, each going to the far side: the
-    // first solutions shuffle them around for 4-13 steps; the optimum is the lower
-    // bound, 3 steps, and exhausting the search finds it from every seed.
+    // first solutions shuffle them around; exhausting the search (no budget) finds a
+    // plan of the optimal sum of costs (brute force) from every seed.
     let g = Grid::from_ascii("...\n...\n").unwrap();
     let starts = [
         g.cell(0, 0),
@@ -285,9 +397,11 @@ fn refinement_reaches_the_optimum_on_a_small_instance() {
         g.cell(0, 0),
         g.cell(0, 1),
     ];
+    let optimum = brute_force_soc(&g, &starts, &goals);
     let mut d = DistTable::default();
     d.rebuild(&g, &goals);
-    let mut steps = vec![];
+    let lb: u32 = (0..starts.len()).map(|i| d.dist(i, starts[i])).sum();
+    let mut socs = vec![];
     for seed in 0..6 {
         let mut r = Lacam {
             options: Options {
@@ -309,15 +423,13 @@ fn refinement_reaches_the_optimum_on_a_small_instance() {
             budget,
         );
         assert_eq!(out.status, Status::Solved);
-        validate_solution(&g, &starts, Some(&goals), &r.plan_paths()).unwrap();
-        steps.push((r.first_plan_steps(), r.plan_steps()));
+        let plan = r.plan_paths();
+        validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
+        assert_eq!(out.final_solution_soc, plan_soc(&plan, &goals));
+        socs.push((out.first_solution_soc, out.final_solution_soc));
     }
-    eprintln!("first / refined configurations per seed: {steps:?}");
-    let lb = (0..starts.len())
-        .map(|i| d.dist(i, starts[i]))
-        .max()
-        .unwrap();
-    assert_eq!(lb, 3);
-    assert!(steps.iter().all(|s| s.1 == 4), "{steps:?}");
-    assert!(steps.iter().any(|s| s.0 > 4), "{steps:?}");
+    eprintln!("optimum {optimum}, lower bound {lb}; first / refined per seed: {socs:?}");
+    assert!(optimum > lb);
+    assert!(socs.iter().all(|s| s.1 == optimum), "{socs:?}");
+    assert!(socs.iter().any(|s| s.0 > optimum), "{socs:?}");
 }

@@ -405,12 +405,7 @@ impl LacamShield {
         for &c in &self.pos {
             self.occ[c as usize] = NONE;
         }
-        let mut sum = Outcome {
-            status: Status::Solved,
-            nodes: 0,
-            generated: 0,
-            seconds: 0.0,
-        };
+        let mut sum = Outcome::empty(Status::Solved);
         for p in &self.teacher.log {
             sum.nodes += p.outcome.nodes;
             sum.generated += p.outcome.generated;
@@ -464,12 +459,7 @@ impl LacamShield {
             let limit = (max_steps - t) as usize;
             let (grid, dist) = (&state.grid, &state.dist);
             let mut best: Option<(usize, usize, usize)> = None;
-            let mut net_out = Outcome {
-                status: Status::BudgetExceeded,
-                nodes: 0,
-                generated: 0,
-                seconds: 0.0,
-            };
+            let mut net_out = Outcome::empty(Status::BudgetExceeded);
             let (mut net_ok, mut net_nodes) = (false, 0);
             for (j, &ranking) in RANKINGS.iter().enumerate() {
                 let Some(budget) = self.budget.left(self.spent.0, self.spent.1) else {
@@ -524,6 +514,14 @@ impl LacamShield {
                 std::mem::swap(&mut self.traj, &mut self.best);
             }
             let solved = ref_solved || net_ok;
+            let seconds = ref_out.seconds + net_out.seconds;
+            // The shield's plan exists once all its searches ran: its first and final
+            // solution are the trajectory it follows.
+            let (plan_s, plan_soc) = if solved {
+                (seconds, traj_cost(&self.traj, goals).2 as u32)
+            } else {
+                (0.0, 0)
+            };
             let outcome = Outcome {
                 status: if solved {
                     Status::Solved
@@ -532,7 +530,11 @@ impl LacamShield {
                 },
                 nodes: ref_out.nodes + net_out.nodes,
                 generated: ref_out.generated + net_out.generated,
-                seconds: ref_out.seconds + net_out.seconds,
+                seconds,
+                first_solution_s: plan_s,
+                first_solution_soc: plan_soc,
+                final_solution_s: plan_s,
+                final_solution_soc: plan_soc,
             };
             let makespan = if solved {
                 traj_cost(&self.traj, goals).0 as u32
