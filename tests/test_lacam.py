@@ -49,21 +49,37 @@ def test_lacam_results_do_not_depend_on_threads():
     assert sorted(one, key=key) == sorted(two, key=key)
 
 
-def test_refinement_never_lengthens_a_plan_and_the_classic_generator_still_solves():
+def test_refinement_never_worsens_the_sum_of_costs_and_the_classic_generator_still_solves():
     cfg = EnvConfig(map="random:10x10:0.2", agents=22, envs=2, episodes=6, seed=5)
     first, log_first = run_lacam(cfg, swap=True, refine=False)
     refined, log_refined = run_lacam(cfg, swap=True, refine=True)
     classic, _ = run_lacam(cfg, swap=False, refine=False)
     for runs in (first, refined, classic):
         assert len(runs) == cfg.episodes and all(r["solved"] for r in runs)
-    steps = lambda runs: {r["episode"]: r["steps"] for r in runs}  # noqa: E731
-    a, b = steps(first), steps(refined)
-    assert all(b[e] <= a[e] for e in a), (a, b)
-    # Refinement ran (its whole node budget) and shortened at least one plan.
-    assert sum(b.values()) < sum(a.values()), (a, b)
-    assert np.all(log_refined["nodes"] > log_first["nodes"])
-    assert np.all(log_refined["lb"] <= log_refined["makespan"])
     assert len(log_first["episode"]) == len(log_refined["episode"]) == cfg.episodes
+    # Without refinement the first solution is the plan; with it the plan kept is
+    # never costlier than its first solution, found no earlier, within the search.
+    assert np.array_equal(log_first["first_solution_soc"], log_first["final_solution_soc"])
+    a, b = log_refined["first_solution_soc"], log_refined["final_solution_soc"]
+    assert np.all(b <= a) and b.sum() < a.sum(), (a, b)
+    assert np.all(log_refined["first_solution_s"] <= log_refined["final_solution_s"])
+    assert np.all(log_refined["final_solution_s"] <= log_refined["seconds"])
+    # Refinement ran (its whole node budget) and lowered the sum of costs overall.
+    assert np.all(log_refined["nodes"] > log_first["nodes"])
+    assert b.sum() < log_first["final_solution_soc"].sum()
+    assert np.all(log_refined["lb"] <= log_refined["makespan"])
+
+
+def test_refined_plans_under_a_node_budget_depend_on_the_seed_only():
+    cfg = EnvConfig(map="random:10x10:0.2", agents=22, envs=2, episodes=4, seed=7)
+    untimed = ("episode", "t", "nodes", "makespan", "first_solution_soc", "final_solution_soc")
+    one = run_lacam(EnvConfig(**{**cfg.__dict__, "threads": 1}), refine=True)
+    two = run_lacam(EnvConfig(**{**cfg.__dict__, "threads": 2}), refine=True)
+    key = lambda r: r["episode"]  # noqa: E731
+    assert sorted(one[0], key=key) == sorted(two[0], key=key)
+    order = [np.argsort(run[1]["episode"], kind="stable") for run in (one, two)]
+    for k in untimed:
+        assert np.array_equal(one[1][k][order[0]], two[1][k][order[1]]), k
 
 
 def test_unknown_teacher_and_bad_budget_are_config_errors():

@@ -140,6 +140,32 @@ def test_lacam_has_no_step_limit_of_its_own_and_says_when_one_cut_it():
     assert not cut.solved and cut.el == 2 and cut.lacam_end == "step-limit"
 
 
+def test_refined_solve_records_its_first_and_final_solution(tmp_path):
+    from dpcn.solve import solve
+
+    inst = _core.Instance.random(10, 10, 0.2, 24, seed=3, index=0)
+    budget = {"lacam_seconds": 0.0, "lacam_nodes": 4000}
+    plain = solve(inst, "lacam", **budget)
+    res = solve(inst, "lacam", lacam_refine=True, **budget)
+    for r in (plain, res):
+        assert r.solved
+        inst.validate_solution(r.paths)
+        # The plan followed is the plan returned: its sum of costs is the episode's.
+        assert r.lacam_solution["final_solution_soc"] == r.soc
+    first = plain.lacam_solution
+    assert first["first_solution_soc"] == first["final_solution_soc"]
+    sol = res.lacam_solution
+    assert sol["final_solution_soc"] < sol["first_solution_soc"], sol
+    assert 0 <= sol["first_solution_s"] <= sol["final_solution_s"]
+    assert solve(inst, "expert").lacam_solution is None
+    # The JSON carries them; a node budget makes the refined plan a function of the seed.
+    m, s = write_instance(tmp_path, inst)
+    flags = ("--planner", "lacam", "--lacam-refine", "--lacam-seconds", "0", "--lacam-nodes")
+    rc, _, js = solve_cli(tmp_path, m, s, 24, *flags, "4000")
+    assert rc == 0 and js["soc"] == res.soc == js["final_solution_soc"]
+    assert js["first_solution_soc"] == sol["first_solution_soc"]
+
+
 def test_unknown_planner_fails_clearly(tmp_path, capsys):
     inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
     m, s = write_instance(tmp_path, inst)

@@ -347,7 +347,10 @@ class World:
         one-hot p_i (candidates sorted by p_i, or sampled without replacement)."""
     def take_teacher_log(self) -> dict[str, Any]:
         """Every LaCAM plan made since the last call, as columns: env, episode, t,
-        solved, status, seconds, nodes, makespan, lb (max BFS distance to the goals)."""
+        solved, status, seconds, nodes, makespan, lb (max BFS distance to the goals),
+        first_solution_s and first_solution_soc (the search's first plan: seconds from
+        its start, sum of costs), final_solution_s and final_solution_soc (the plan
+        returned: the first, or the best that LaCAM* refinement found)."""
     def intend(self, probs: npt.NDArray[np.float32], sample: bool) -> None:
         """Choose intentions from ``probs`` f32 [A, 5] (sampled, or argmax) and begin
         negotiation in every active env.
@@ -547,7 +550,9 @@ class NativePlanner:
     def take_shield_log(self) -> dict[str, Any]:
         """Every plan of the LaCAM shield since the last call, as columns: the columns
         of ``World.take_teacher_log`` for the plan followed (env, episode, t, solved: it
-        reaches the goals, status, seconds and nodes of every search, makespan, lb), then
+        reaches the goals, status, seconds and nodes of every search, makespan, lb, and
+        the first and final solution's seconds and sum of costs: the trajectory followed,
+        once every search ran), then
         net_solved (the network-ranked search found a plan within the step limit),
         net_chosen (the env follows it, not the reference: LaCAM alone played to the step
         limit), net_nodes, reference_searches, reference_solved, reference_steps,

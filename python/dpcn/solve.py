@@ -31,7 +31,7 @@ from dpcn.eval.planner import (
     make_planner,
     policies_help,
 )
-from dpcn.eval.runner import lacam_end, make_env, play
+from dpcn.eval.runner import lacam_end, lacam_log, make_env, play, solution_fields
 from dpcn.solution import costs, lower_bounds
 
 #: `--planner dpcn`: the paper's full planner (shipped intention network + PNSE).
@@ -99,6 +99,10 @@ class SolveResult:
     lacam_end: str | None = None
     """LaCAM runs only (`--planner lacam`, `--shield lacam`): solved, step-limit or
     no-solution (nothing within the budget, or unsolvable)"""
+    lacam_solution: dict[str, Any] | None = None
+    """LaCAM runs only: its plan from the starts, first and final solution (seconds from
+    the search's start and sum of costs: `SOLUTION_FIELDS`; with `lacam_refine` the
+    final is the best LaCAM* refinement found; values None when it found no plan)"""
 
     @property
     def el_over_lb(self) -> float | None:
@@ -174,6 +178,9 @@ def solve(
     end = None
     if is_complete(policy, opt.shield):
         end = lacam_end(bool(rec["solved"]), int(rec["steps"]), t)
+    log = lacam_log(env, pol, opt)
+    first = [k for k in range(len(log["t"])) if int(log["t"][k]) == 0] if log else []
+    solution = solution_fields(log, first[0]) if log and first else None
     el_lb, soc_lb = lower_bounds(instance)
     return SolveResult(
         paths=paths,
@@ -192,6 +199,7 @@ def solve(
         spec=opt.planner(),
         max_steps=t,
         lacam_end=end,
+        lacam_solution=solution,
         **engine,
     )
 

@@ -465,7 +465,8 @@ impl PyWorld {
 }
 
 /// The columns of LaCAM plan logs (the teacher's, the LaCAM shield's `plan`): env,
-/// episode, t, solved, status, seconds, nodes, makespan, lb. Spelled once here.
+/// episode, t, solved, status, seconds, nodes, makespan, lb, first_solution_s,
+/// first_solution_soc, final_solution_s, final_solution_soc. Spelled once here.
 pub(crate) fn plan_columns(
     py: Python<'_>,
     d: &Bound<'_, PyDict>,
@@ -486,6 +487,12 @@ pub(crate) fn plan_columns(
     col!("nodes", i64, |p| p.outcome.nodes as i64);
     col!("makespan", i32, |p| p.makespan as i32);
     col!("lb", i32, |p| p.lb as i32);
+    col!("first_solution_s", f64, |p| p.outcome.first_solution_s);
+    col!("first_solution_soc", i64, |p| p.outcome.first_solution_soc
+        as i64);
+    col!("final_solution_s", f64, |p| p.outcome.final_solution_s);
+    col!("final_solution_soc", i64, |p| p.outcome.final_solution_soc
+        as i64);
     let status: Vec<&str> = log.iter().map(|p| p.outcome.status.name()).collect();
     d.set_item("status", status)?;
     Ok(())

@@ -108,8 +108,9 @@ def add_lacam_arguments(g: Any) -> None:
     g.add_argument(
         "--lacam-refine",
         action="store_true",
-        help="--policy lacam: LaCAM* refinement, keep searching after the first solution "
-        "within the budget and follow the shortest plan found",
+        help="--policy lacam: LaCAM* refinement of the sum of costs (anytime, as lacam3): "
+        "keep searching after the first solution for the whole budget and follow the plan "
+        "of lowest sum of costs found",
     )
     g.add_argument(
         "--lacam-no-scatter",

@@ -85,6 +85,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
     """The --json object (the headline metrics first, then details)."""
+    from dpcn.eval.runner import SOLUTION_FIELDS
+
     st = res.step_s
     return {
         "solved": res.solved,
@@ -115,6 +117,8 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "rounds": int(res.record.get("rounds", 0)),
         "fallbacks": int(res.record.get("fallbacks", 0)),
         "on_goal": int(res.record.get("on_goal", 0)),
+        "lacam_end": res.lacam_end,
+        **(res.lacam_solution or dict.fromkeys(SOLUTION_FIELDS)),
     }
 
 
@@ -208,6 +212,17 @@ def run(args: argparse.Namespace) -> int:
         ("set-up (env, networks; not in wall time)", f"{res.setup_s:.3f} s"),
         ("collisions (must be 0)", str(m["collisions"])),
     ]
+    if m["first_solution_soc"] is not None:
+        rows[10:10] = [
+            (
+                "LaCAM's first solution (SOC, at)",
+                f"{m['first_solution_soc']}, {m['first_solution_s']:.3f} s",
+            ),
+            (
+                "LaCAM's final solution (SOC, at)",
+                f"{m['final_solution_soc']}, {m['final_solution_s']:.3f} s",
+            ),
+        ]
     for k, v in rows:
         t.add_row(k, v)
     console.print(t)

@@ -240,16 +240,14 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     rec = setting_record(setting, per_instance, played.total_wall, envs, seed)
     if setting.kind == "pogema":
         rec.update(pogema.setting_fields(setting, per_instance, opt.maps))
-    if opt.policy == "lacam":
-        add_lacam_fields(env.lacam_log(), per_instance, setting.max_steps, shield=False)
+    log = lacam_log(env, policy, opt)
+    if log is not None:
+        shield = opt.policy != "lacam"
+        add_lacam_fields(log, per_instance, setting.max_steps, shield=shield)
         rec.update(lacam_summary(per_instance))
-    elif opt.shield == "lacam" and isinstance(policy, NativeRun):
-        add_lacam_fields(
-            policy.planner.take_shield_log(), per_instance, setting.max_steps, shield=True
-        )
-        rec.update(lacam_summary(per_instance))
-        plans = sum(r["plans"] for r in per_instance)
-        rec["net_plan_share"] = sum(r["net_plans"] for r in per_instance) / max(plans, 1)
+        if shield:
+            plans = sum(r["plans"] for r in per_instance)
+            rec["net_plan_share"] = sum(r["net_plans"] for r in per_instance) / max(plans, 1)
     rec["threads_used"] = int(env.threads)
     return rec
 
@@ -281,12 +279,40 @@ def lacam_end(solved: bool, steps: int, max_steps: int) -> str:
     return "step-limit" if steps >= max_steps else "no-solution"
 
 
+#: The columns of a LaCAM log entry that describe its plan's first and final solution
+#: (seconds from the search's start, sum of costs; the final one is the first unless
+#: LaCAM* refinement improved it).
+SOLUTION_FIELDS = (
+    "first_solution_s",
+    "first_solution_soc",
+    "final_solution_s",
+    "final_solution_soc",
+)
+
+
+def solution_fields(log: dict[str, Any], k: int) -> dict[str, Any]:
+    """Entry `k` of a LaCAM log's `SOLUTION_FIELDS` (None where it found no plan)."""
+    if not bool(log["solved"][k]):
+        return dict.fromkeys(SOLUTION_FIELDS)
+    return {f: float(log[f][k]) if f.endswith("_s") else int(log[f][k]) for f in SOLUTION_FIELDS}
+
+
+def lacam_log(env: Any, policy: Any, opt: RunOptions) -> dict[str, Any] | None:
+    """The LaCAM log of a run since the last call: the teacher's (`--policy lacam`), the
+    LaCAM shield's (`--shield lacam`, native), None where LaCAM did not plan."""
+    if opt.policy == "lacam":
+        return env.lacam_log()
+    if opt.shield == "lacam" and isinstance(policy, NativeRun):
+        return policy.planner.take_shield_log()
+    return None
+
+
 def add_lacam_fields(
     log: dict[str, Any], per_instance: list[dict[str, Any]], max_steps: int, shield: bool
 ) -> None:
     """Per instance, from a LaCAM log (the teacher's or the LaCAM shield's): how the run
-    ended (`lacam_end`, see `lacam_end`), the time of LaCAM's first plan (from the
-    starts) `first_solution_s`, whether it solved the
+    ended (`lacam_end`, see `lacam_end`), LaCAM's plan from the starts (its first and
+    final solution's time and sum of costs, `SOLUTION_FIELDS`), whether it solved the
     instance, `plans` (LaCAM calls) and, for the shield, `net_plans` (plans followed
     that came from the network-ranked search rather than the reference) and the
     reference's outcome from the starts (`reference_solved`, `_steps`, `_moves`: LaCAM
@@ -305,7 +331,7 @@ def add_lacam_fields(
         if shield:
             r["net_plans"] += int(log["net_chosen"][k])
         if int(log["t"][k]) == 0:
-            r["first_solution_s"] = float(log["seconds"][k])
+            r.update(solution_fields(log, k))
             r["first_solved"] = bool(log["solved"][k])
             if shield:
                 # The shield's reference from the starts: LaCAM alone's episode.
@@ -317,7 +343,7 @@ def add_lacam_fields(
 def lacam_summary(per_instance: list[dict[str, Any]]) -> dict[str, Any]:
     """First-solution times and re-plans of a setting (EL/LB is every setting's
     `el_over_lb`)."""
-    times = [r["first_solution_s"] for r in per_instance if "first_solution_s" in r]
+    times = [r["first_solution_s"] for r in per_instance if r.get("first_solution_s") is not None]
     return {
         "first_solution_s_mean": float(np.mean(times)) if times else None,
         "first_solution_s_median": float(np.median(times)) if times else None,
