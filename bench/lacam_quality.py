@@ -7,7 +7,11 @@ Configurations (`lacam::Options`; swap on everywhere, first solution, no refinem
 `classic` is LaCAM before the space-utilization scatter and the best-of-k PIBT runs
 (scatter off, one PIBT run per successor), `default` the defaults of `--policy lacam`;
 `--configs` adds others as NAME:SCATTER:K (e.g. `k1:1:1,k3:1:3`), `--lacam3 BIN` lacam3's
-first solution at one thread (see `lacam3` below). Instance sets: the
+first solution at one thread (see `lacam3` below). With `--refine` both sides are
+anytime: the core's `default` (and `--configs`) with LaCAM* refinement of the sum of
+costs (`--lacam-refine`) for the whole `--seconds`, lacam3 without `--no-star` for its
+time limit `--seconds`; the rows then also give the first solution's SOC/LB and time.
+Instance sets: the
 paper-random settings at 30% obstacles and 128 agents at 15% (the eval suite's
 instances, seed 0), and MovingAI room-32-32-4 at 100/130 agents, ht_chantry at 400/460
 and warehouse-10-20-10-2-2 at 500/510 (the first `--instances` random scenarios of
@@ -52,11 +56,13 @@ MOVINGAI = (
 NO_STEP_LIMIT = 2**32 - 1
 
 
-def episode(inst: Any, options: dict[str, Any], seconds: float, max_steps: int) -> dict:
+def episode(
+    inst: Any, options: dict[str, Any], seconds: float, max_steps: int, refine: bool
+) -> dict:
     """One `--policy lacam` episode on `inst`; SOC from the positions after every step."""
     world = World([Source.instances([inst])], max_steps=max_steps, threads=1)
     world.set_teacher_budget(1_000_000, seconds, per_episode=True)
-    world.set_teacher_options(swap=True, refine=False, **options)
+    world.set_teacher_options(swap=True, refine=refine, **options)
     c0 = time.process_time()  # the distance fields (the reset) count, as in lacam3's time
     world.reset(0, episodes=1)
     n = world.num_agents
@@ -87,20 +93,29 @@ def episode(inst: Any, options: dict[str, Any], seconds: float, max_steps: int) 
         "search_s": float(np.sum(log["seconds"])),
         "plans": len(log["t"]),
         "end": str(log["status"][-1]) if len(log["t"]) else "solved",
+        # The search from the starts: its first plan's SOC and time, the returned plan's.
+        "first_soc": int(log["first_solution_soc"][0]) if solved else None,
+        "first_s": float(log["first_solution_s"][0]) if solved else None,
+        "final_s": float(log["final_solution_s"][0]) if solved else None,
     }
 
 
-def lacam3(binary: str, inst: Any, files: tuple[Path, Path] | None, seconds: float) -> dict:
-    """lacam3's first solution (`--no-star`, one thread: `--no-multi-thread`, its other
-    defaults: swap, scatter, 10 PIBT runs) on the same instance; CPU is the child's user
-    + system time (its file parsing, distance tables and output included)."""
+def lacam3(
+    binary: str, inst: Any, files: tuple[Path, Path] | None, seconds: float, anytime: bool
+) -> dict:
+    """lacam3's first solution (`--no-star`; `anytime`: its LaCAM* search for the whole
+    time limit instead), one thread (`--no-multi-thread`, which also leaves out its
+    refiner threads), its other defaults: swap, scatter, 10 PIBT runs) on the same
+    instance; CPU is the child's user + system time (its file parsing, distance tables
+    and output included)."""
     with tempfile.TemporaryDirectory() as tmp:
         if files is None:
             files = (Path(tmp) / "i.map", Path(tmp) / "i.scen")
             inst.write(str(files[0]), str(files[1]))
         out = Path(tmp) / "result.txt"
         cmd = [binary, "-m", str(files[0]), "-i", str(files[1]), "-N", str(inst.agents)]
-        cmd += ["-t", str(max(1, round(seconds))), "--no-star", "--no-multi-thread"]
+        cmd += ["-t", str(max(1, round(seconds))), "--no-multi-thread"]
+        cmd += [] if anytime else ["--no-star"]
         cmd += ["-v", "0", "-o", str(out)]
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         _, _, usage = os.wait4(p.pid, 0)
@@ -118,6 +133,8 @@ def lacam3(binary: str, inst: Any, files: tuple[Path, Path] | None, seconds: flo
         "soc_lb": int(fields.get("soc_lb", 0) or 0),
         "el_lb": int(fields.get("makespan_lb", 0) or 0),
         "cpu_s": usage.ru_utime + usage.ru_stime,
+        # Its log gives the first solution's time (ms) but its cost as the sum of loss.
+        "first_s": float(fields["comp_time_initial_solution"]) / 1e3 if solved else None,
     }
 
 
@@ -125,11 +142,16 @@ def summary(runs: list[dict]) -> dict[str, Any]:
     ok = [r for r in runs if r["solved"]]
     mean = lambda xs: statistics.mean(xs) if xs else None  # noqa: E731
     cpu = [r["cpu_s"] for r in runs]
+    firsts = [r["first_s"] for r in ok if r.get("first_s") is not None]
     return {
         "n": len(runs),
         "sr": len(ok) / max(len(runs), 1),
         "soc_over_lb": mean([r["soc"] / r["soc_lb"] for r in ok if r["soc_lb"]]),
         "el_over_lb": mean([r["makespan"] / r["el_lb"] for r in ok if r["el_lb"]]),
+        "first_soc_over_lb": mean(
+            [r["first_soc"] / r["soc_lb"] for r in ok if r["soc_lb"] and r.get("first_soc")]
+        ),
+        "first_s_median": statistics.median(firsts) if firsts else None,
         "cpu_s_median": statistics.median(cpu) if cpu else None,
         "cpu_s_max": max(cpu) if cpu else None,
     }
@@ -139,11 +161,16 @@ def fmt(x: float | None, f: str) -> str:
     return "-" if x is None else format(x, f)
 
 
-def row(name: str, config: str, s: dict[str, Any]) -> str:
+def row(name: str, config: str, s: dict[str, Any], refine: bool) -> str:
+    first = (
+        f" {fmt(s['first_soc_over_lb'], '.3f')} | {fmt(s['first_s_median'], '.3f')} |"
+        if refine
+        else ""
+    )
     return (
         f"| {name} | {config} | {s['n']} | {s['sr']:.2f} | {fmt(s['soc_over_lb'], '.3f')} | "
         f"{fmt(s['el_over_lb'], '.3f')} | {fmt(s['cpu_s_median'], '.3f')} / "
-        f"{fmt(s['cpu_s_max'], '.3f')} |"
+        f"{fmt(s['cpu_s_max'], '.3f')} |{first}"
     )
 
 
@@ -157,8 +184,13 @@ def main() -> None:
     ap.add_argument("--sets", default="paper,movingai", help="paper, movingai or both")
     ap.add_argument("--json", default=None, help="write every run here")
     ap.add_argument("--lacam3", default=None, help="a lacam3 binary: its first solution too")
+    ap.add_argument(
+        "--refine", action="store_true", help="anytime: LaCAM* refinement on both sides"
+    )
     args = ap.parse_args()
-    configs = {"classic": {"scatter": False, "pibt_runs": 1}, "default": {}}
+    configs: dict[str, dict[str, Any]] = {"default": {}}
+    if not args.refine:
+        configs = {"classic": {"scatter": False, "pibt_runs": 1}, **configs}
     for spec in filter(None, args.configs.split(",")):
         name, scatter, k = spec.split(":")
         configs[name] = {"scatter": scatter == "1", "pibt_runs": int(k)}
@@ -185,9 +217,19 @@ def main() -> None:
                 files = instance_files(s, args.maps)
                 group.append((s.name, build_instances("benchmark", s, 0, args.maps), files))
         sets.append(("MovingAI maps", group))
-    print("| setting | LaCAM | n | SR | SOC/LB | makespan/LB | CPU s (median / max) |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
-    out: dict[str, Any] = {"configs": configs, "seconds": args.seconds, "rows": []}
+    head = "| setting | LaCAM | n | SR | SOC/LB | makespan/LB | CPU s (median / max) |"
+    rule = "| --- | --- | --- | --- | --- | --- | --- |"
+    if args.refine:
+        head += " first SOC/LB | first solution s (median) |"
+        rule += " --- | --- |"
+    print(head)
+    print(rule)
+    out: dict[str, Any] = {
+        "configs": configs,
+        "seconds": args.seconds,
+        "refine": args.refine,
+        "rows": [],
+    }
     names = list(configs) + (["lacam3"] if args.lacam3 else [])
     for set_name, group in sets:
         pooled: dict[str, list[dict]] = {c: [] for c in names}
@@ -197,17 +239,17 @@ def main() -> None:
                 for c in names:
                     if c == "lacam3":
                         f = files[k] if files else None
-                        r = lacam3(args.lacam3, inst, f, args.seconds)
+                        r = lacam3(args.lacam3, inst, f, args.seconds, args.refine)
                     else:
-                        r = episode(inst, configs[c], args.seconds, limit)
+                        r = episode(inst, configs[c], args.seconds, limit, args.refine)
                     runs[c].append(r)
                     key = {"set": set_name, "setting": name, "index": k, "config": c}
                     out["rows"].append(key | r)
             for c in names:
                 pooled[c] += runs[c]
-                print(row(name, c, summary(runs[c])), flush=True)
+                print(row(name, c, summary(runs[c]), args.refine), flush=True)
         for c in names:
-            print(row(f"**{set_name}**", c, summary(pooled[c])), flush=True)
+            print(row(f"**{set_name}**", c, summary(pooled[c]), args.refine), flush=True)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
