@@ -212,13 +212,14 @@ impl Outcome {
     }
 }
 
-/// A low-level node: "agent `who` goes to `cell`" on top of the constraints of `parent`.
+/// A low-level node: "the next agent goes to `cell`" on top of the constraints of
+/// `parent` (NONE: the root, no constraint). A constraint at depth d, counted along its
+/// parents, constrains agent `order[d - 1]` of its high-level node; neither the agent
+/// nor the depth is stored, since the constraint tree is most of a search's memory.
 #[derive(Debug, Clone, Copy)]
 struct Constraint {
     parent: u32,
-    who: u32,
     cell: Cell,
-    depth: u32,
     /// Next constraint in the owning high-level node's queue.
     next: u32,
 }
@@ -377,7 +378,8 @@ impl Lacam {
                 let Some((node, c)) = self.next_constraint(goal, rng) else {
                     break ended(goal, Status::Unsolvable);
                 };
-                self.expand_constraint(grid, node, c, rng);
+                let depth = self.constraint_depth(c);
+                self.expand_constraint(grid, node, c, depth, rng);
                 outcome.generated += 1;
                 // The node budget bounds the constraint tree too: a search whose
                 // successors keep landing on explored configurations creates constraints
@@ -387,7 +389,7 @@ impl Lacam {
                 {
                     break ended(goal, Status::BudgetExceeded);
                 }
-                if !self.generate(grid, dist, goals, node, c, rng, ranker) {
+                if !self.generate(grid, dist, goals, node, (c, depth), rng, ranker) {
                     continue;
                 }
                 let (h, found) = self.lookup();
@@ -583,9 +585,7 @@ impl Lacam {
         let root = self.constraints.len() as u32;
         self.constraints.push(Constraint {
             parent: NONE,
-            who: NONE,
             cell: NONE,
-            depth: 0,
             next: NONE,
         });
         self.head.push(root);
@@ -608,11 +608,21 @@ impl Lacam {
         Some(c)
     }
 
-    /// Queue the children of constraint `c`: the next agent in the node's order, in each
-    /// of its cells, tried in random order.
-    fn expand_constraint(&mut self, grid: &Grid, node: u32, c: u32, rng: &mut Rng) {
+    /// Constraints on the way from `c` to its root (0: the root).
+    fn constraint_depth(&self, c: u32) -> usize {
+        let mut depth = 0;
+        let mut k = self.constraints[c as usize].parent;
+        while k != NONE {
+            depth += 1;
+            k = self.constraints[k as usize].parent;
+        }
+        depth
+    }
+
+    /// Queue the children of constraint `c` (at `depth`): the next agent in the node's
+    /// order, in each of its cells, tried in random order.
+    fn expand_constraint(&mut self, grid: &Grid, node: u32, c: u32, depth: usize, rng: &mut Rng) {
         let n = self.n;
-        let depth = self.constraints[c as usize].depth as usize;
         if depth >= n {
             return;
         }
@@ -632,9 +642,7 @@ impl Lacam {
             let id = self.constraints.len() as u32;
             self.constraints.push(Constraint {
                 parent: c,
-                who: i,
                 cell: v,
-                depth: depth as u32 + 1,
                 next: NONE,
             });
             let t = self.tail[node as usize];
@@ -647,9 +655,9 @@ impl Lacam {
         }
     }
 
-    /// Phase: the configuration generator from `node` under constraint chain `c`, run
-    /// `pibt_runs` times; the best configuration (lowest [`successor_cost`]) goes to
-    /// `self.cand`. False when no run placed every agent.
+    /// Phase: the configuration generator from `node` under constraint chain `c` (at
+    /// `depth`), run `pibt_runs` times; the best configuration (lowest
+    /// [`successor_cost`]) goes to `self.cand`. False when no run placed every agent.
     #[allow(clippy::too_many_arguments)]
     fn generate(
         &mut self,
@@ -657,7 +665,7 @@ impl Lacam {
         dist: &DistTable,
         goals: &[Cell],
         node: u32,
-        c: u32,
+        (c, depth): (u32, usize),
         rng: &mut Rng,
         ranker: &mut dyn NodeRanker,
     ) -> bool {
@@ -679,11 +687,12 @@ impl Lacam {
         for _ in 0..runs {
             self.pibt.begin(grid.cells(), n);
             let mut fixed = true;
-            let mut k = c;
-            while fixed && self.constraints[k as usize].depth > 0 {
+            let (mut k, mut d) = (c, depth);
+            while fixed && d > 0 {
                 let con = self.constraints[k as usize];
-                fixed = self.pibt.fix(con.who as usize, con.cell, q, &self.occ);
-                k = con.parent;
+                let who = self.order[base + d - 1] as usize;
+                fixed = self.pibt.fix(who, con.cell, q, &self.occ);
+                (k, d) = (con.parent, d - 1);
             }
             let ok = fixed && {
                 let order = &self.order[base..base + n];

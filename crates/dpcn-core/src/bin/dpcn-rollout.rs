@@ -22,6 +22,7 @@ use dpcn_core::planner::{
 use dpcn_core::policy::DEFAULT_GREEDY_EPS;
 use dpcn_core::rollout::{peak_rss_mb, run, run_native, RolloutOptions};
 use dpcn_core::shield::{Shield, ShieldTies};
+use dpcn_core::teacher::PlanLog;
 use dpcn_core::world::{default_max_steps, BuiltinPolicy, World, WorldConfig};
 use dpcn_core::{Error, Result};
 
@@ -320,8 +321,9 @@ fn planner_json(spec: &PlannerSpec) -> serde_json::Value {
     J::Object(m)
 }
 
-/// Time to a first solution per episode (the plan from the starts) and the plan
-/// quality against the makespan lower bound (`--policy lacam`).
+/// Time to a first solution per episode (the plan from the starts; where the search
+/// found none, the time it searched; with --lacam-refine the refinement after it does
+/// not count) and the plan quality against the makespan lower bound (`--policy lacam`).
 #[derive(Serialize)]
 struct LacamReport {
     plans: usize,
@@ -387,7 +389,11 @@ impl serde_json::ser::Formatter for SpacedJson {
 fn lacam_report(world: &mut World) -> LacamReport {
     let log = world.take_teacher_log();
     let first: Vec<_> = log.iter().filter(|p| p.t == 0).collect();
-    let mut secs: Vec<f64> = first.iter().map(|p| p.outcome.seconds).collect();
+    let to_first = |p: &&PlanLog| match p.outcome.status {
+        Status::Solved => p.outcome.first_solution_s,
+        _ => p.outcome.seconds,
+    };
+    let mut secs: Vec<f64> = first.iter().map(to_first).collect();
     secs.sort_by(f64::total_cmp);
     let pick = |q: f64| {
         secs.get(((secs.len() as f64 - 1.0) * q).round() as usize)
@@ -409,7 +415,7 @@ fn lacam_report(world: &mut World) -> LacamReport {
         first_plans: first.len(),
         first_solution_s_median: pick(0.5),
         first_solution_s_max: pick(1.0),
-        first_solution_s: first.iter().map(|p| p.outcome.seconds).collect(),
+        first_solution_s: first.iter().map(to_first).collect(),
         first_makespan_over_lb: ratio,
     }
 }
