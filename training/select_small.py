@@ -14,12 +14,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from dpcn import _core
 from dpcn.eval.planner import RunOptions, make_planner
 from dpcn.eval.runner import make_env, play
+from dpcn.nets.export import export_weights
 
 #: Held-out stream: far from every training run's seed.
 HELD_OUT_SEED = 1_000_000
@@ -56,7 +58,12 @@ def main() -> int:
     out = []
     for ck in a.checkpoints:
         policy = "learned" if ck == "shipped" else f"checkpoint:{ck}"
-        opt = RunOptions(suite="held-out", policy=policy, winner=a.winner, shield=a.shield)
+        if ck != "shipped" and not Path(ck).with_suffix(".safetensors").exists():
+            # the native engine reads the weights beside the checkpoint
+            export_weights(ck, Path(ck).with_suffix(".safetensors"))
+        opt = RunOptions(
+            suite="held-out", policy=policy, winner=a.winner, shield=a.shield, engine="native"
+        )
         rows = [
             evaluate(opt, int(k), a.instances, a.seed, a.max_steps) for k in a.agents.split(",")
         ]

@@ -242,8 +242,25 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
 
 
 if __name__ == "__main__":  # python -m dpcn.eval.published results/pogema/*.json
+    import argparse
     import sys
 
+    from dpcn.eval import EvalError
     from dpcn.eval.results import load_json
 
-    print(markdown_tables([load_json(p) for p in sys.argv[1:]]))
+    ap = argparse.ArgumentParser(
+        prog="python -m dpcn.eval.published",
+        description="Markdown tables of POGEMA eval results beside the published ones "
+        "(CSR, seconds per instance, SoC against lacam3's), one family per block.",
+    )
+    ap.add_argument("results", nargs="+", help="result JSON files of `dpcn eval --suite pogema-*`")
+    args = ap.parse_args()
+    results = []
+    for path in args.results:
+        try:
+            results.append(load_json(path))
+        except OSError as e:
+            sys.exit(f"python -m dpcn.eval.published: error: {path}: {e.strerror}")
+        except EvalError as e:
+            sys.exit(f"python -m dpcn.eval.published: error: {e}")
+    print(markdown_tables(results))
