@@ -125,6 +125,10 @@ pub fn heuristic_bits_into(grid: &Grid, dist: &[u32], bits: &mut [u8]) {
 
 /// Distance fields for the distinct goals of one instance: agents with the same goal
 /// share one field (benchmark scenarios never repeat goals, training might).
+///
+/// In lifelong MAPF the goals change on every arrival: `set_goal` points an agent at the
+/// field of its new goal cell, computing that field only the first time the cell is a
+/// goal on this map (`field_at`), so a goal seen before costs an index update.
 #[derive(Debug, Clone, Default)]
 pub struct DistTable {
     pub cells: usize,
@@ -137,7 +141,14 @@ pub struct DistTable {
     goals: Vec<Cell>,
     queue: Vec<Cell>,
     nb: Vec<[Cell; 4]>,
+    /// Goal cell -> its field (NONE: not computed); kept by `set_goal` and `rebuild`.
+    field_at: Vec<u32>,
 }
+
+/// Most cells over all fields one lifelong table keeps (about 5 bytes each); past it
+/// the fields no agent points at are dropped (`compact`). 2^25 cells is 160 MiB:
+/// every goal of a 64x64 map, or 512 goals of a 256x256 one.
+pub const MAX_CACHED_CELLS: usize = 1 << 25;
 
 impl DistTable {
     /// Rebuild for `goals`, reusing the allocations of the previous instance.
@@ -145,6 +156,8 @@ impl DistTable {
         self.cells = grid.cells();
         self.field_of.clear();
         self.goals.clear();
+        self.field_at.clear();
+        self.field_at.resize(self.cells, NONE);
         // Goals are distinct in almost every instance; a linear scan over the few
         // repeats is cheaper than a map and keeps field order deterministic.
         let mut order: Vec<(Cell, u32)> = goals
@@ -168,7 +181,90 @@ impl DistTable {
             let range = f * self.cells..(f + 1) * self.cells;
             let (dist, bits) = (&mut self.dist[range.clone()], &mut self.bits[range]);
             bfs_bits_into(grid, &self.nb, g, dist, bits, &mut self.queue);
+            self.field_at[g as usize] = f as u32;
         }
+    }
+
+    /// The lifelong start of an episode on `grid`: like `rebuild`, but with `keep` (the
+    /// previous episode ran on this same map) the fields computed then stay, so a map's
+    /// goals are searched once for all of its episodes. The buffers are reserved for
+    /// every free cell up to `MAX_CACHED_CELLS`, so `set_goal` allocates nothing.
+    pub fn rebuild_lifelong(&mut self, grid: &Grid, goals: &[Cell], keep: bool) {
+        if !keep || self.cells != grid.cells() || self.field_at.len() != grid.cells() {
+            self.rebuild(grid, goals);
+            let fields = grid.free_cells().min(MAX_CACHED_CELLS / self.cells.max(1));
+            let want = fields * self.cells;
+            self.dist.reserve(want.saturating_sub(self.dist.len()));
+            self.bits.reserve(want.saturating_sub(self.bits.len()));
+            self.goals.reserve(fields.saturating_sub(self.goals.len()));
+            return;
+        }
+        self.field_of.clear();
+        self.field_of.resize(goals.len(), 0);
+        for (i, &g) in goals.iter().enumerate() {
+            self.set_goal(grid, i, g);
+        }
+    }
+
+    /// Point `agent` at the distance field of `goal`, computing it the first time that
+    /// cell is a goal on this map (the table was built by `rebuild` or
+    /// `rebuild_lifelong` for `grid`).
+    pub fn set_goal(&mut self, grid: &Grid, agent: usize, goal: Cell) {
+        let mut f = self.field_at[goal as usize];
+        if f == NONE {
+            if (self.goals.len() + 1) * self.cells > MAX_CACHED_CELLS.max(self.cells) {
+                self.compact(agent);
+            }
+            f = self.goals.len() as u32;
+            self.goals.push(goal);
+            let n = self.goals.len() * self.cells;
+            self.dist.resize(n, NONE);
+            self.bits.resize(n, 0);
+            let range = f as usize * self.cells..n;
+            let (dist, bits) = (&mut self.dist[range.clone()], &mut self.bits[range]);
+            bfs_bits_into(grid, &self.nb, goal, dist, bits, &mut self.queue);
+            self.field_at[goal as usize] = f;
+        }
+        self.field_of[agent] = f;
+    }
+
+    /// Drop the fields no agent but `except` points at, moving the others to the front
+    /// in their order (the cache past `MAX_CACHED_CELLS`; rare, and allocation-free).
+    fn compact(&mut self, except: usize) {
+        let mut used = std::mem::take(&mut self.queue);
+        used.clear();
+        used.resize(self.goals.len(), NONE);
+        for (i, &f) in self.field_of.iter().enumerate() {
+            if i != except {
+                used[f as usize] = 0;
+            }
+        }
+        let mut next = 0usize;
+        for f in 0..self.goals.len() {
+            let g = self.goals[f];
+            if used[f] == NONE {
+                self.field_at[g as usize] = NONE;
+                continue;
+            }
+            used[f] = next as u32;
+            if next != f {
+                let c = self.cells;
+                self.dist.copy_within(f * c..(f + 1) * c, next * c);
+                self.bits.copy_within(f * c..(f + 1) * c, next * c);
+                self.goals[next] = g;
+            }
+            self.field_at[g as usize] = next as u32;
+            next += 1;
+        }
+        for (i, f) in self.field_of.iter_mut().enumerate() {
+            if i != except {
+                *f = used[*f as usize];
+            }
+        }
+        self.goals.truncate(next);
+        self.dist.truncate(next * self.cells);
+        self.bits.truncate(next * self.cells);
+        self.queue = used;
     }
 
     /// Shortest-path distance from `cell` to the goal of `agent`.
@@ -239,6 +335,36 @@ mod tests {
         // from (2,2): Up helps only
         assert_eq!(bits[g.cell(2, 2) as usize], 1 << 0);
         assert_eq!(bits[goal as usize], 0);
+    }
+
+    #[test]
+    fn lifelong_goals_are_searched_once_per_map_and_compaction_keeps_the_fields_in_use() {
+        let g = Grid::from_ascii("....\n.@..\n....\n").unwrap();
+        let mut t = DistTable::default();
+        t.rebuild_lifelong(&g, &[g.cell(0, 0), g.cell(2, 3)], false);
+        assert_eq!(t.num_fields(), 2);
+        t.set_goal(&g, 0, g.cell(2, 3));
+        assert_eq!((t.num_fields(), t.field_of[0], t.field_of[1]), (2, 1, 1));
+        t.set_goal(&g, 1, g.cell(0, 2));
+        assert_eq!(t.num_fields(), 3);
+        assert_eq!(t.field(1), &bfs(&g, g.cell(0, 2))[..]);
+        // a new episode on the same map keeps all three
+        t.rebuild_lifelong(&g, &[g.cell(0, 0), g.cell(0, 2)], true);
+        assert_eq!((t.num_fields(), t.field_of.clone()), (3, vec![0, 2]));
+        // agent 0 leaves cell (0,0): compaction drops that field and the unused (2,3)
+        t.compact(0);
+        assert_eq!(t.num_fields(), 1);
+        t.set_goal(&g, 0, g.cell(1, 3));
+        assert_eq!(t.num_fields(), 2);
+        for (i, c) in [(0, g.cell(1, 3)), (1, g.cell(0, 2))] {
+            let mut bits = vec![0; g.cells()];
+            let d = bfs(&g, c);
+            heuristic_bits_into(&g, &d, &mut bits);
+            assert_eq!(t.field(i), &d[..]);
+            let f = t.field_of[i] as usize * t.cells;
+            assert_eq!(&t.bits[f..f + t.cells], &bits[..]);
+        }
+        assert_eq!(t.field_at[g.cell(0, 0) as usize], NONE);
     }
 
     #[test]

@@ -7,6 +7,7 @@ use std::sync::Arc;
 
 use crate::error::{Error, Result};
 use crate::grid::{Cell, Grid, NONE};
+use crate::lifelong::GoalSequences;
 use crate::mapgen::{check_density, largest_component, random_grid, training_grid, Placement};
 use crate::movingai::ScenEntry;
 use crate::rng::{Rng, Stream};
@@ -197,6 +198,13 @@ pub enum InstanceSource {
     Training { agents: usize, structured: f64 },
     /// A fixed list, cycled (benchmark scenarios, exported suites).
     List(Arc<Vec<Instance>>),
+    /// A fixed list, cycled, with every agent's goal sequence for lifelong MAPF
+    /// (POGEMA's lifelong scenarios): `sequences[k]` belongs to `list[k]`, and each
+    /// sequence starts with the instance's goal.
+    Sequenced {
+        list: Arc<Vec<Instance>>,
+        sequences: Arc<Vec<Arc<GoalSequences>>>,
+    },
     /// Random agents on one map, drawn lazily (`random_agents_list`): instance g of
     /// `count` (cycled) from the (seed, g) stream, independent of the reset seed.
     OnMap {
@@ -223,7 +231,9 @@ impl InstanceSource {
         match self {
             InstanceSource::Random { height, width, .. } => Some((*height, *width)),
             InstanceSource::Training { .. } => None,
-            InstanceSource::List(list) => list.first().map(|i| (i.grid.height, i.grid.width)),
+            InstanceSource::List(list) | InstanceSource::Sequenced { list, .. } => {
+                list.first().map(|i| (i.grid.height, i.grid.width))
+            }
             InstanceSource::OnMap { grid, .. } => Some((grid.height, grid.width)),
         }
     }
@@ -233,7 +243,20 @@ impl InstanceSource {
             InstanceSource::Random { agents, .. }
             | InstanceSource::Training { agents, .. }
             | InstanceSource::OnMap { agents, .. } => *agents,
-            InstanceSource::List(list) => list.first().map_or(0, Instance::agents),
+            InstanceSource::List(list) | InstanceSource::Sequenced { list, .. } => {
+                list.first().map_or(0, Instance::agents)
+            }
+        }
+    }
+
+    /// The explicit goal sequences of instance `index` (None: the goals after the
+    /// first are drawn, `lifelong.rs`).
+    pub fn sequences(&self, index: u64) -> Option<Arc<GoalSequences>> {
+        match self {
+            InstanceSource::Sequenced { sequences, .. } if !sequences.is_empty() => {
+                Some(sequences[(index % sequences.len() as u64) as usize].clone())
+            }
+            _ => None,
         }
     }
 
@@ -291,6 +314,26 @@ impl InstanceSource {
             InstanceSource::OnMap {
                 grid, agents, seed, ..
             } => on_map_instance(grid, *agents, *seed, 0).map(|_| ()),
+            InstanceSource::Sequenced { list, sequences } => {
+                if sequences.len() != list.len() {
+                    return Err(Error::config(
+                        "goal sequences",
+                        sequences.len(),
+                        format!(
+                            "{} sequence sets for {} instances",
+                            sequences.len(),
+                            list.len()
+                        ),
+                    ));
+                }
+                InstanceSource::List(list.clone()).validate()?;
+                for (k, (inst, seq)) in list.iter().zip(sequences.iter()).enumerate() {
+                    seq.validate(&inst.grid, &inst.goals).map_err(|e| {
+                        Error::config("instances", format!("[{k}]"), format!("instance {k}: {e}"))
+                    })?;
+                }
+                Ok(())
+            }
             InstanceSource::List(list) => {
                 let Some(first) = list.first() else {
                     return Err(Error::config("instances", 0, "the instance list is empty"));
@@ -348,7 +391,7 @@ impl InstanceSource {
                 count,
                 seed,
             } => return on_map_instance(grid, *agents, *seed, index % count),
-            InstanceSource::List(list) => {
+            InstanceSource::List(list) | InstanceSource::Sequenced { list, .. } => {
                 if list.is_empty() {
                     return Err(Error::config("instances", 0, "the instance list is empty"));
                 }

@@ -12,6 +12,7 @@ pub mod error; // the one Error type, with file/line/field context
 pub mod grid; // Grid, Cell, Action (docs/design.md, conventions)
 pub mod instance; // instances, random agents, instance sources
 pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator
+pub mod lifelong; // lifelong MAPF: goal sequences, the next goal on every arrival
 pub mod limits; // upper bounds on every buffer-sizing value (fov, envs, agents, cells)
 pub mod mapgen; // random and training maps, connected free space
 pub mod metrics; // per-episode records and the feasibility checker

@@ -21,7 +21,7 @@ pub enum Placement {
 /// Component label of every free cell (`NONE` for obstacles) and the size of each
 /// component. Labels follow the smallest cell of each component, so label order is
 /// cell order.
-fn components(grid: &Grid) -> (Vec<u32>, Vec<usize>) {
+pub(crate) fn components(grid: &Grid) -> (Vec<u32>, Vec<usize>) {
     let mut label = vec![NONE; grid.cells()];
     let mut sizes = Vec::new();
     let mut stack = Vec::new();

@@ -33,6 +33,11 @@ pub struct EpisodeRecord {
     pub fallbacks: u64,
     /// Sum of all agents' rewards (0 unless rewards were computed).
     pub reward: f64,
+    /// A lifelong MAPF episode (`lifelong.rs`): never solved; measured by its goals.
+    pub lifelong: bool,
+    /// Lifelong: goals reached over all agents (each arrival hands out the next goal).
+    /// 0 in one-shot episodes.
+    pub goals_reached: u64,
 }
 
 /// One column of episode records, typed as the binding hands it to NumPy.
@@ -46,7 +51,7 @@ pub enum Column {
 impl EpisodeRecord {
     /// The field names, in column order: the one definition that the binding's
     /// `take_episodes`, the Python per-instance records and the result schema follow.
-    pub const FIELDS: [&'static str; 14] = [
+    pub const FIELDS: [&'static str; 16] = [
         "env",
         "episode",
         "agents",
@@ -61,6 +66,8 @@ impl EpisodeRecord {
         "resamples",
         "fallbacks",
         "reward",
+        "lifelong",
+        "goals_reached",
     ];
 
     /// Negotiation counters summed per episode and reported per timestep
@@ -99,6 +106,8 @@ impl EpisodeRecord {
             "resamples" => int(|r| r.resamples as i64),
             "fallbacks" => int(|r| r.fallbacks as i64),
             "reward" => Column::Float(records.iter().map(|r| r.reward).collect()),
+            "lifelong" => Column::Bool(records.iter().map(|r| r.lifelong).collect()),
+            "goals_reached" => int(|r| r.goals_reached as i64),
             _ => return None,
         })
     }
@@ -138,6 +147,10 @@ pub struct Summary {
     /// Mean number of agents off their goals at the end of the unsolved episodes (None
     /// when every episode was solved).
     pub off_goal_unsolved: Option<f64>,
+    /// Lifelong MAPF: mean over the lifelong episodes of goals reached per timestep
+    /// (POGEMA's `avg_throughput`), and of goals reached per agent (None when none ran).
+    pub throughput: Option<f64>,
+    pub goals_per_agent: Option<f64>,
 }
 
 impl Summary {
@@ -155,6 +168,8 @@ impl Summary {
             "steps",
             "agent_steps",
             "off_goal_unsolved",
+            "throughput",
+            "goals_per_agent",
         ]
         .iter()
         .map(|s| s.to_string())
@@ -181,6 +196,8 @@ impl Summary {
             Some(self.steps as f64),
             Some(self.agent_steps as f64),
             self.off_goal_unsolved,
+            self.throughput,
+            self.goals_per_agent,
         ];
         v.extend(self.per_step.iter().map(|&x| Some(x)));
         Summary::keys().into_iter().zip(v).collect()
@@ -214,9 +231,13 @@ pub fn summarize(records: &[EpisodeRecord]) -> Summary {
         ..Default::default()
     };
     let (mut el, mut tm, mut off) = (vec![], vec![], vec![]);
+    let (mut throughput, mut per_agent) = (vec![], vec![]);
     let mut counts = [0u64; 5];
     for r in records {
-        if r.solved {
+        if r.lifelong {
+            throughput.push(r.goals_reached as f64 / r.steps.max(1) as f64);
+            per_agent.push(r.goals_reached as f64 / r.agents.max(1) as f64);
+        } else if r.solved {
             s.solved += 1;
             el.push(r.steps as f64);
             tm.push(r.moves as f64);
@@ -234,6 +255,8 @@ pub fn summarize(records: &[EpisodeRecord]) -> Summary {
     (s.el, s.el_std) = mean_std(&el);
     (s.tm, s.tm_std) = mean_std(&tm);
     s.off_goal_unsolved = mean_std(&off).0;
+    s.throughput = mean_std(&throughput).0;
+    s.goals_per_agent = mean_std(&per_agent).0;
     let steps = s.steps.max(1) as f64;
     for (p, &c) in s.per_step.iter_mut().zip(&counts) {
         *p = c as f64 / steps;

@@ -335,6 +335,18 @@ impl PlannerSpec {
         Ok(())
     }
 
+    /// Whether the planner runs in the episode mode (`lifelong`: lifelong MAPF): LaCAM,
+    /// as the policy or the shield, plans one-shot only (`lifelong::check_lacam`).
+    pub fn check_episode(&self, lifelong: bool) -> Result<()> {
+        if self.policy == "lacam" {
+            crate::lifelong::check_lacam(lifelong, "policy")?;
+        }
+        if self.shield == Shield::Lacam {
+            crate::lifelong::check_lacam(lifelong, "shield")?;
+        }
+        Ok(())
+    }
+
     /// A short name of the planner for tables and plan headers, e.g.
     /// `learned+pnse+shield-lacam`.
     pub fn name(&self) -> String {

@@ -12,6 +12,8 @@ pub enum Stream {
     Negotiation = 3,
     Expert = 4,
     Teacher = 5,
+    /// Lifelong MAPF: the goals handed out on arrival (`lifelong.rs`).
+    Goals = 6,
 }
 
 fn splitmix64(state: &mut u64) -> u64 {

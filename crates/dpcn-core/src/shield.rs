@@ -155,6 +155,9 @@ pub struct Progress {
     pub stall: Vec<u32>,
     /// On the goal at the previous update.
     pub on_goal: Vec<bool>,
+    /// The goal at the previous update: a new one (lifelong MAPF) starts its progress
+    /// afresh rather than reading as a stall.
+    pub goal: Vec<Cell>,
 }
 
 impl Progress {
@@ -168,12 +171,18 @@ impl Progress {
             self.on_goal.clear();
             self.on_goal
                 .extend(pos.iter().zip(goals).map(|(p, g)| p == g));
+            self.goal.clear();
+            self.goal.extend_from_slice(goals);
             return;
         }
         for i in 0..pos.len() {
             let d = dist.dist(i, pos[i]);
             let on_goal = pos[i] == goals[i];
-            if on_goal && self.on_goal[i] {
+            if goals[i] != self.goal[i] {
+                self.goal[i] = goals[i];
+                self.best[i] = d;
+                self.stall[i] = 0;
+            } else if on_goal && self.on_goal[i] {
                 // Settled on the goal: once pushed off, any step back counts.
                 self.best[i] = u32::MAX;
                 self.stall[i] = 0;

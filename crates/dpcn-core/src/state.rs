@@ -56,6 +56,28 @@ impl State {
 
     /// Start `inst` at timestep 0, reusing this state's buffers.
     pub fn load(&mut self, inst: Instance) {
+        self.load_arrays(inst);
+        self.dist.rebuild(&self.grid, &self.goals);
+    }
+
+    /// `load` for lifelong MAPF: with `keep_fields` (same map as the last episode) the
+    /// distance fields of the goals seen before stay (`DistTable::rebuild_lifelong`).
+    pub fn load_lifelong(&mut self, inst: Instance, keep_fields: bool) {
+        self.load_arrays(inst);
+        self.dist
+            .rebuild_lifelong(&self.grid, &self.goals, keep_fields);
+    }
+
+    /// Hand agent `agent` a new goal (lifelong MAPF): the goal, its (row, col) and its
+    /// distance field change together, so every rule sees the new goal at once.
+    pub fn set_goal(&mut self, agent: usize, goal: Cell) {
+        self.goals[agent] = goal;
+        let (r, c) = self.grid.row_col(goal);
+        self.goal_rc[agent] = (r as i32, c as i32);
+        self.dist.set_goal(&self.grid, agent, goal);
+    }
+
+    fn load_arrays(&mut self, inst: Instance) {
         self.grid = inst.grid;
         self.starts = inst.starts;
         self.goals = inst.goals;
@@ -72,7 +94,6 @@ impl State {
         for (i, &p) in self.pos.iter().enumerate() {
             self.occ[p as usize] = i as u32;
         }
-        self.dist.rebuild(&self.grid, &self.goals);
         let n = self.pos.len();
         self.last_reward.clear();
         self.last_reward.resize(n, 0.0);

@@ -10,6 +10,7 @@ use dpcn_core::grid::{Cell, Grid};
 use dpcn_core::instance::{
     build_source, parse_source, random_agents_list, Instance, InstanceSource,
 };
+use dpcn_core::lifelong::GoalSequences;
 use dpcn_core::mapgen::Placement;
 use dpcn_core::metrics::{start_goal_distances, validate_solution};
 use dpcn_core::movingai::{
@@ -23,7 +24,7 @@ use pyo3::exceptions::PyUserWarning;
 use pyo3::prelude::*;
 
 use crate::buffers::shape_str;
-use crate::error::{config_error, run, shape_error};
+use crate::error::{config_error, run, shape_error, to_py};
 
 fn placement(py: Python<'_>, name: &str) -> PyResult<Placement> {
     match name {
@@ -348,6 +349,49 @@ impl PySource {
         checked(py, InstanceSource::List(Arc::new(list)))
     }
 
+    /// A fixed list with every agent's goal sequence for lifelong MAPF:
+    /// `sequences[k][i]` is agent i's goals of instance k, (row, col) each, starting
+    /// with its goal.
+    #[staticmethod]
+    fn sequenced(
+        py: Python<'_>,
+        instances: Vec<PyInstance>,
+        sequences: Vec<Vec<Vec<(usize, usize)>>>,
+    ) -> PyResult<Self> {
+        let list: Vec<_> = instances.into_iter().map(|i| i.inner).collect();
+        let mut sets = Vec::with_capacity(sequences.len());
+        for (k, per_agent) in sequences.iter().enumerate() {
+            let Some(inst) = list.get(k) else { break };
+            let g = &inst.grid;
+            let mut lists = Vec::with_capacity(per_agent.len());
+            for (i, seq) in per_agent.iter().enumerate() {
+                let mut cells = Vec::with_capacity(seq.len());
+                for (j, &(r, c)) in seq.iter().enumerate() {
+                    if r >= g.height || c >= g.width {
+                        return Err(to_py(
+                            py,
+                            dpcn_core::Error::config(
+                                "sequences",
+                                format!("[{k}][{i}][{j}]"),
+                                format!("({r}, {c}) is outside the {}x{} map", g.height, g.width),
+                            ),
+                        ));
+                    }
+                    cells.push(g.cell(r, c));
+                }
+                lists.push(cells);
+            }
+            sets.push(Arc::new(GoalSequences::from_lists(&lists)));
+        }
+        checked(
+            py,
+            InstanceSource::Sequenced {
+                list: Arc::new(list),
+                sequences: Arc::new(sets),
+            },
+        )
+    }
+
     /// The source of a run as the CLIs name it (`dpcn_core::instance::build_source`):
     /// a spec or a `.map` file, with an optional `.scen`; a `.map` without `.scen` gets
     /// `count` instances with random agents from `seed`.
@@ -430,6 +474,9 @@ impl PySource {
                 format!("Source.training({agents}, structured={structured})")
             }
             InstanceSource::List(list) => format!("Source.instances(<{} instances>)", list.len()),
+            InstanceSource::Sequenced { list, .. } => {
+                format!("Source.sequenced(<{} instances>, ...)", list.len())
+            }
             InstanceSource::OnMap {
                 grid,
                 agents,

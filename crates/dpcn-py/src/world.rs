@@ -53,7 +53,7 @@ impl PyWorld {
 impl PyWorld {
     #[new]
     #[pyo3(signature = (sources, fov=3, max_steps=256, mode="test", max_rounds=16,
-                        greedy_eps=0.05, blocking=false, threads=0))]
+                        greedy_eps=0.05, blocking=false, threads=0, lifelong=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -65,6 +65,7 @@ impl PyWorld {
         greedy_eps: f32,
         blocking: bool,
         threads: usize,
+        lifelong: bool,
     ) -> PyResult<Self> {
         let mode = Mode::parse(mode).map_err(|e| to_py(py, e))?;
         let cfg = WorldConfig {
@@ -74,6 +75,7 @@ impl PyWorld {
             max_rounds,
             greedy_eps,
             blocking,
+            lifelong,
         };
         let sources = sources.into_iter().map(|s| s.inner).collect();
         let inner = run(py, || World::new(cfg, sources, threads))?;

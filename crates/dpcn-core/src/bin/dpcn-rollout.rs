@@ -122,6 +122,11 @@ struct Args {
     /// Print one final line of JSON
     #[arg(long)]
     json: bool,
+    /// Lifelong MAPF: an agent on its goal takes a new one (drawn from the seed), every
+    /// episode runs --max-steps timesteps, and the throughput (goals per timestep) is
+    /// reported. Not with --policy lacam or --shield lacam (LaCAM plans one-shot).
+    #[arg(long)]
+    lifelong: bool,
 }
 
 /// A flag whose values are one of the core's lists (`WinnerRule::ALL`, `Mode::ALL`): the
@@ -295,6 +300,7 @@ struct Report<'a> {
     fov: usize,
     seed: u64,
     observe: bool,
+    lifelong: bool,
     /// Every field of the planner's spec, and its name.
     planner: serde_json::Value,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -438,7 +444,9 @@ fn main_inner(a: &Args) -> Result<()> {
         max_rounds: a.max_rounds,
         greedy_eps: a.eps,
         blocking: false,
+        lifelong: a.lifelong,
     };
+    spec.check_episode(cfg.lifelong)?;
     let mut world = World::new(cfg.clone(), vec![source; a.envs], a.threads)?;
     let (res, lacam) = if let Some(file) = a.policy.strip_prefix("checkpoint:") {
         // the whole DPCN in Rust from exported weights (docs/native.md)
@@ -479,7 +487,7 @@ fn main_inner(a: &Args) -> Result<()> {
         world.threads()
     );
     println!(
-        "  mode {}  winner {}  policy {}  shield {}  shield_ties {}  max_steps {}  fov {}  observe {}",
+        "  mode {}  winner {}  policy {}  shield {}  shield_ties {}  max_steps {}  fov {}  observe {}  lifelong {}",
         mode.name(),
         winner.name(),
         a.policy,
@@ -487,7 +495,8 @@ fn main_inner(a: &Args) -> Result<()> {
         a.shield_ties.name(),
         cfg.max_steps,
         cfg.fov,
-        observe
+        observe,
+        cfg.lifelong
     );
     println!(
         "  agent_steps_per_s {:>14.0}   env_steps_per_s {:>12.0}",
@@ -501,6 +510,13 @@ fn main_inner(a: &Args) -> Result<()> {
         f(s.tm, 1),
         s.collisions
     );
+    if cfg.lifelong {
+        println!(
+            "  throughput {}   goals_per_agent {}",
+            f(s.throughput, 4),
+            f(s.goals_per_agent, 2)
+        );
+    }
     println!(
         "  rounds_per_step {:.4}   conflict_sets_per_step {:.4}   fallbacks_per_step {:.5}",
         s.rounds_per_step(),
@@ -543,6 +559,7 @@ fn main_inner(a: &Args) -> Result<()> {
             fov: cfg.fov,
             seed: a.seed,
             observe,
+            lifelong: cfg.lifelong,
             planner: planner_json(&spec),
             lacam,
         };

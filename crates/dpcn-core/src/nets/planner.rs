@@ -131,6 +131,7 @@ impl NativePlanner {
             ));
         }
         self.check()?;
+        self.spec.check_episode(world.cfg.lifelong)?;
         if self.envs.len() != world.num_envs() {
             self.envs = (0..world.num_envs())
                 .map(|_| Mutex::new(EnvNet::default()))

@@ -8,6 +8,7 @@ use std::time::Instant;
 use crate::error::{Error, Result};
 use crate::grid::{NONE, NUM_ACTIONS};
 use crate::instance::{Instance, InstanceSource};
+use crate::lifelong::Tasks;
 use crate::metrics::EpisodeRecord;
 use crate::negotiate::{Negotiation, Phase, WinnerRule};
 use crate::obs::{obs_len, write_observations, VEC_LEN};
@@ -46,6 +47,8 @@ pub struct Env {
     pub gave_up: bool,
     /// Per-agent progress for the sorted PIBT shield's stall rule (`shield.rs`).
     pub progress: Progress,
+    /// Lifelong MAPF: where the next goals come from, and the goals reached.
+    pub tasks: Tasks,
     pub neg: Negotiation,
     /// Running record of the current episode.
     pub record: EpisodeRecord,
@@ -83,6 +86,7 @@ impl Env {
             teacher: LacamTeacher::default(),
             gave_up: false,
             progress: Progress::default(),
+            tasks: Tasks::default(),
             neg: Negotiation::default(),
             record: EpisodeRecord::default(),
             finished: vec![],
@@ -111,14 +115,23 @@ impl Env {
                 ),
             ));
         }
-        self.load_instance(cfg, inst, seed, episode);
+        if cfg.lifelong {
+            let sequences = self.source.sequences(episode);
+            let same_map = self
+                .tasks
+                .reset(&inst.grid, inst.agents(), sequences, seed, episode);
+            self.state.load_lifelong(inst, same_map);
+        } else {
+            self.state.load(inst);
+        }
+        self.start_episode(cfg, seed, episode);
         self.reset_seconds = t0.elapsed().as_secs_f64();
         self.reset_seconds_total += self.reset_seconds;
         Ok(())
     }
 
-    fn load_instance(&mut self, cfg: &WorldConfig, inst: Instance, seed: u64, episode: u64) {
-        self.state.load(inst);
+    /// The streams, the expert and the record of an episode whose state is loaded.
+    fn start_episode(&mut self, cfg: &WorldConfig, seed: u64, episode: u64) {
         self.episode = episode;
         self.t = 0;
         self.active = true;
@@ -136,6 +149,7 @@ impl Env {
             env: self.index as u32,
             episode,
             agents: self.agents as u32,
+            lifelong: cfg.lifelong,
             ..Default::default()
         };
     }
@@ -165,7 +179,8 @@ impl Env {
         one_hot(&self.intentions, out);
     }
 
-    /// The LaCAM teacher's next joint move as one-hot p_i (`teacher.rs`).
+    /// The LaCAM teacher's next joint move as one-hot p_i (`teacher.rs`). One-shot
+    /// only: the world's batch calls refuse it in lifelong mode.
     pub fn lacam_probs(&mut self, out: &mut [f32]) {
         let s = &self.state;
         let ids = (self.index as u32, self.episode, self.t);
@@ -336,7 +351,18 @@ impl Env {
         self.record.collisions += collisions;
         self.record.add_report(&self.neg.report);
         self.neg.phase = Phase::NoIntentions;
-        let solved = st.pos == st.goals;
+        if cfg.lifelong {
+            // Rewards above saw the goals just reached; the next observation, the
+            // policies and the shields see the goals handed out here.
+            for i in 0..self.agents {
+                if st.pos[i] == st.goals[i] {
+                    let next = self.tasks.next_goal(i, st.goals[i]);
+                    st.set_goal(i, next);
+                }
+            }
+            self.record.goals_reached = self.tasks.total();
+        }
+        let solved = !cfg.lifelong && st.pos == st.goals;
         // A LaCAM run whose budget per episode is spent (or that proved the instance
         // unsolvable) ends here: "no solution within the budget".
         let done = solved || self.t >= cfg.max_steps || self.gave_up;

@@ -45,6 +45,10 @@ pub struct WorldConfig {
     pub greedy_eps: f32,
     /// Compute the block term of the reward (costly; training only).
     pub blocking: bool,
+    /// Lifelong MAPF (`lifelong.rs`): an agent on its goal at the end of a timestep
+    /// takes the next goal of its sequence, and episodes run to `max_steps`, never
+    /// solved. False: one-shot MAPF, the paper's setting.
+    pub lifelong: bool,
 }
 
 impl Default for WorldConfig {
@@ -56,6 +60,7 @@ impl Default for WorldConfig {
             max_rounds: DEFAULT_MAX_ROUNDS,
             greedy_eps: DEFAULT_GREEDY_EPS,
             blocking: false,
+            lifelong: false,
         }
     }
 }
@@ -300,6 +305,9 @@ impl World {
     /// `expert_probs`) or `lacam` (a cached LaCAM plan, `teacher.rs`; also the
     /// evaluation planner `--policy lacam`).
     pub fn teacher_probs(&mut self, kind: TeacherKind, probs: &mut [f32]) -> Result<()> {
+        if kind == TeacherKind::Lacam {
+            crate::lifelong::check_lacam(self.cfg.lifelong, "policy")?;
+        }
         match kind {
             TeacherKind::Pibt => self.expert_probs(probs),
             TeacherKind::Lacam => self.per_env_probs(probs, WORK_EXPERT_NS, false, |env, _, ps| {
@@ -488,6 +496,9 @@ impl World {
             rule,
             "PNSE winners come from the network; drive negotiation round by round",
         )?;
+        if policy == BuiltinPolicy::Lacam {
+            crate::lifelong::check_lacam(self.cfg.lifelong, "policy")?;
+        }
         let per = self.obs_len();
         if let Some((o, v)) = obs.as_ref() {
             self.check_agent_buf("obs", o.len(), per)?;
