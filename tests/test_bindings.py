@@ -296,7 +296,7 @@ def test_world_properties():
         list(cols)
         == (
             "env episode agents solved on_goal steps moves collisions conflict_sets decisions "
-            "rounds resamples fallbacks reward"
+            "rounds resamples fallbacks reward lifelong goals_reached"
         ).split()
     )
 

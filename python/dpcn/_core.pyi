@@ -248,6 +248,14 @@ class Source:
     def instances(instances: list[Instance]) -> Source:
         """A fixed list, cycled. Raises ConfigError (empty list, differing agent counts)."""
     @staticmethod
+    def sequenced(
+        instances: list[Instance], sequences: list[list[list[tuple[int, int]]]]
+    ) -> Source:
+        """A fixed list, cycled, with every agent's goal sequence for lifelong MAPF:
+        ``sequences[k][i]`` is agent i's goals (row, col) in instance k, starting with its
+        goal and cycled past the end. Raises ConfigError naming the instance, agent and
+        goal of a bad cell."""
+    @staticmethod
     def build(map: str, scen: str | None, agents: int, count: int, seed: int) -> Source:
         """The source of a run as the CLIs name it: a spec or a ``.map`` file, with an
         optional ``.scen``; a ``.map`` without ``.scen`` gets ``count`` instances with
@@ -301,6 +309,7 @@ class World:
         greedy_eps: float = 0.05,
         blocking: bool = False,
         threads: int = 0,
+        lifelong: bool = False,
     ) -> World: ...
     def reset(self, seed: int, episodes: int | None = None) -> None:
         """Start global episode e in env e; ``episodes`` is the budget over all envs
@@ -440,6 +449,12 @@ class World:
     def reset_seconds(self) -> float:
         """Seconds all envs spent loading episodes since ``reset`` (auto-resets included;
         summed over envs, so with several threads it exceeds the wall time they took)."""
+    def goals_reached(self, out: npt.NDArray[np.uint32]) -> None:
+        """Lifelong MAPF: the goals each env's agents reached at its last executed
+        timestep, into ``out`` u32 [E] (0 in one-shot episodes)."""
+    @property
+    def lifelong(self) -> bool:
+        """Lifelong MAPF: a new goal on every arrival, episodes run to ``max_steps``."""
     def active(self, out: npt.NDArray[np.uint8]) -> None:
         """1 for each env still running episodes, into ``out`` u8 [E]."""
     def instance(self, env: int) -> Instance:
@@ -615,9 +630,11 @@ def read_pogema_maps(
     """
 
 def read_pogema_spec(path: _Path) -> dict[str, Any]:
-    """Read a POGEMA ``NN-*-mapf.yaml``: ``map_names``, ``agents``, ``horizon``,
-    ``seeds``, ``on_target``, ``collision_system`` and ``scenarios`` (dicts ``name``,
-    ``map_name``, ``seed``, ``line``, ``starts``/``goals`` int64 [K, 2] (row, col)).
+    """Read a POGEMA ``NN-*-mapf.yaml`` or ``NN-*-lmapf.yaml``: ``map_names``,
+    ``agents``, ``horizon``, ``seeds``, ``on_target``, ``collision_system`` and
+    ``scenarios`` (dicts ``name``, ``map_name``, ``seed``, ``line``, ``starts``/``goals``
+    int64 [K, 2] (row, col), and ``sequences``: in a lifelong file every agent's goal
+    sequence, int64 [L, 2] each, else empty).
 
     Raises:
         MapFormatError, FileNotFoundError, OSError.

@@ -77,6 +77,8 @@ class EnvConfig:
     """seed of instances and all randomness"""
     episodes: int | None = None
     """episode budget over all envs; None = endless (as in training)"""
+    lifelong: bool = False
+    """lifelong MAPF: an agent on its goal takes the next one; episodes run to max_steps"""
 
 
 def build_sources(cfg: EnvConfig) -> list[Source]:
@@ -145,7 +147,9 @@ class DPCNEnv:
 
     Buffers (allocated once, written in place; ``step`` returns these same arrays):
     ``obs`` f32 [A, 8, F, F], ``vec`` f32 [A, V], ``probs`` f32 [A, 5], ``rewards``
-    f32 [A], ``dones`` u8 [E], ``active`` u8 [E], ``env_of_agent`` i32 [A], the set
+    f32 [A], ``dones`` u8 [E], ``active`` u8 [E], ``goals_reached`` u32 [E] (lifelong
+    MAPF: goals reached at each env's last timestep, also ``info["goals_reached"]``),
+    ``env_of_agent`` i32 [A], the set
     buffers ``set_env``, ``set_members`` [A, 5], ``set_kind``, ``set_cell`` and
     ``winners``, i32 [A].
     """
@@ -168,6 +172,7 @@ class DPCNEnv:
             greedy_eps=cfg.greedy_eps,
             blocking=cfg.blocking,
             threads=cfg.threads,
+            lifelong=cfg.lifelong,
         )
         w = self._world
         a, e = w.num_agents, w.num_envs
@@ -190,6 +195,7 @@ class DPCNEnv:
         self._positions = np.zeros((a, 2), np.int32)
         self._intentions = np.zeros(a, np.int32)
         self._goals = np.zeros((a, 2), np.int32)
+        self.goals_reached = np.zeros(e, np.uint32)
 
     # -- torch views: made once, on first use (the env itself needs no torch) --------
 
@@ -236,6 +242,10 @@ class DPCNEnv:
     @property
     def threads(self) -> int:
         return self._world.threads
+
+    @property
+    def lifelong(self) -> bool:
+        return self._world.lifelong
 
     # -- the timestep ----------------------------------------------------------------
 
@@ -400,7 +410,12 @@ class DPCNEnv:
 
     def _finish(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         self._world.active(self.active)
-        info = {"episodes": self.take_episodes(), "active": self.active}
+        self._world.goals_reached(self.goals_reached)
+        info = {
+            "episodes": self.take_episodes(),
+            "active": self.active,
+            "goals_reached": self.goals_reached,
+        }
         return self.obs, self.vec, self.rewards, self.dones, info
 
     def reset_seconds(self) -> float:

@@ -508,11 +508,16 @@ pub struct PogemaScenario {
     pub map_name: String,
     pub seed: u64,
     pub starts: Vec<(usize, usize)>,
+    /// Every agent's goal; in a lifelong file (`on_target: restart`) the first of its
+    /// sequence.
     pub goals: Vec<(usize, usize)>,
+    /// Lifelong (`on_target: restart`): every agent's whole goal sequence, its goal
+    /// first (POGEMA cycles it past the end). Empty in a MAPF file.
+    pub sequences: Vec<Vec<(usize, usize)>>,
     pub line: usize,
 }
 
-/// The evaluation grid of a `NN-*-mapf.yaml`.
+/// The evaluation grid of a `NN-*-mapf.yaml` or, for lifelong MAPF, `NN-*-lmapf.yaml`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PogemaSpec {
     /// `environment.map_name`: a list (`grid_search`) or one name.
@@ -655,14 +660,15 @@ pub fn parse_spec(text: &str, file: &str) -> Result<PogemaSpec> {
         cx.int(v, path)
     })?;
     let on_target = string(cx.field(env, "on_target", p)?, "environment.on_target")?;
-    if on_target != "nothing" {
+    if on_target != "nothing" && on_target != "restart" {
         let (_, l) = cx.scalar(cx.field(env, "on_target", p)?, "environment.on_target")?;
         return Err(Error::parse(
             file,
             l,
-            format!("environment.on_target: {on_target:?}: only 'nothing' (MAPF: agents stay on their goals) is supported"),
+            format!("environment.on_target: {on_target:?}: only 'nothing' (MAPF: agents stay on their goals) and 'restart' (lifelong MAPF: the next goal on arrival) are supported"),
         ));
     }
+    let lifelong = on_target == "restart";
     let collision_system = string(
         cx.field(env, "collision_system", p)?,
         "environment.collision_system",
@@ -682,10 +688,32 @@ pub fn parse_spec(text: &str, file: &str) -> Result<PogemaSpec> {
                 cx.field(s, "agents_xy", &path)?,
                 &format!("{path}.agents_xy"),
             )?;
-            let goals = cx.pairs(
-                cx.field(s, "targets_xy", &path)?,
-                &format!("{path}.targets_xy"),
-            )?;
+            let targets = cx.field(s, "targets_xy", &path)?;
+            let tpath = format!("{path}.targets_xy");
+            let (goals, sequences) = if lifelong {
+                let Yaml::List(items, _) = targets else {
+                    return Err(Error::parse(
+                        file,
+                        targets.line(),
+                        format!("{tpath}: expected one [[x, y], ...] goal sequence per agent"),
+                    ));
+                };
+                let mut seqs = Vec::with_capacity(items.len());
+                for (k, it) in items.iter().enumerate() {
+                    let seq = cx.pairs(it, &format!("{tpath}[{k}]"))?;
+                    if seq.is_empty() {
+                        return Err(Error::parse(
+                            file,
+                            it.line(),
+                            format!("{tpath}[{k}]: an empty goal sequence"),
+                        ));
+                    }
+                    seqs.push(seq);
+                }
+                (seqs.iter().map(|q| q[0]).collect(), seqs)
+            } else {
+                (cx.pairs(targets, &tpath)?, vec![])
+            };
             if starts.len() != goals.len() {
                 return Err(Error::parse(
                     file,
@@ -703,6 +731,7 @@ pub fn parse_spec(text: &str, file: &str) -> Result<PogemaSpec> {
                 seed: cx.int(cx.field(s, "seed", &path)?, &format!("{path}.seed"))?,
                 starts,
                 goals,
+                sequences,
                 line: s.line(),
             });
         }

@@ -34,16 +34,53 @@ fn spec_fields_and_scenarios() {
 }
 
 #[test]
+fn lifelong_spec_reads_every_agents_goal_sequence() {
+    let text = SPEC
+        .replace("on_target: nothing", "on_target: restart")
+        .replace(
+            "    targets_xy: [[2, 2], [0, 0], [1, 2]]\n",
+            "    targets_xy: [[[2, 2], [0, 1]], [[0, 0]], [[1, 2], [2,\n      2], [1, 2]]]\n",
+        );
+    let s = parse_spec(&text, "x-lmapf.yaml").unwrap();
+    assert_eq!(s.on_target, "restart");
+    let sc = &s.scenarios[0];
+    assert_eq!(sc.goals, [(2, 2), (0, 0), (1, 2)]);
+    assert_eq!(
+        sc.sequences,
+        vec![
+            vec![(2, 2), (0, 1)],
+            vec![(0, 0)],
+            vec![(1, 2), (2, 2), (1, 2)]
+        ]
+    );
+    let bad = text.replace("[[0, 0]]", "[]");
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["scenarios.Scenario-1.targets_xy[1]", "empty goal sequence"],
+    );
+    // MAPF files keep no sequences
+    assert!(parse_spec(SPEC, "x").unwrap().scenarios[0]
+        .sequences
+        .is_empty());
+}
+
+#[test]
 fn spec_errors_name_line_and_field() {
     let bad = SPEC.replace("max_episode_steps: 128", "max_episode_steps: many");
     assert_err(
         parse_spec(&bad, "f.yaml"),
         &["f.yaml:10", "environment.max_episode_steps", "\"many\""],
     );
+    let bad = SPEC.replace("on_target: nothing", "on_target: finish");
+    assert_err(
+        parse_spec(&bad, "f.yaml"),
+        &["f.yaml:13", "on_target", "finish"],
+    );
+    // a lifelong file needs a goal sequence per agent, not single goals
     let bad = SPEC.replace("on_target: nothing", "on_target: restart");
     assert_err(
         parse_spec(&bad, "f.yaml"),
-        &["f.yaml:13", "on_target", "restart"],
+        &["scenarios.Scenario-1.targets_xy[0][0]", "pair"],
     );
     let bad = SPEC.replace("[1, 1]]", "[1, 1, 3]]");
     assert_err(

@@ -59,8 +59,13 @@ fn a_goal_is_handed_out_on_arrival_and_throughput_is_goals_per_timestep() {
     const R: usize = 4;
     const L: usize = 3;
     // 0 -> 1 -> 2 (goal 0 reached: next goal cell 0), observation and distances follow
+    let mut per_step = [9u32];
     assert_eq!(step(&mut w, R), 0);
+    w.goals_reached(&mut per_step).unwrap();
+    assert_eq!(per_step, [0]);
     assert_eq!(step(&mut w, R), 0);
+    w.goals_reached(&mut per_step).unwrap();
+    assert_eq!(per_step, [1]);
     let st = &w.envs[0].state;
     assert_eq!((st.pos[0], st.goals[0]), (2, 0));
     assert_eq!(st.goal_rc[0], (0, 0));

@@ -557,7 +557,8 @@ fn pairs_array<'py>(py: Python<'py>, pairs: &[(usize, usize)]) -> Bound<'py, PyA
 /// Read a POGEMA `NN-*-mapf.yaml`: a dict with `map_names`, `agents`, `horizon`,
 /// `seeds`, `on_target`, `collision_system` and `scenarios` (a list of dicts `name`,
 /// `map_name`, `seed`, `line`, `starts` and `goals`: int64 [K, 2] (row, col) at the
-/// largest agent count).
+/// largest agent count, and `sequences`: in a lifelong file (`on_target: restart`,
+/// `NN-*-lmapf.yaml`) every agent's goal sequence as int64 [L, 2], else empty).
 #[pyfunction]
 pub fn read_pogema_spec<'py>(
     py: Python<'py>,
@@ -581,6 +582,8 @@ pub fn read_pogema_spec<'py>(
         e.set_item("line", s.line)?;
         e.set_item("starts", pairs_array(py, &s.starts))?;
         e.set_item("goals", pairs_array(py, &s.goals))?;
+        let seqs: Vec<_> = s.sequences.iter().map(|q| pairs_array(py, q)).collect();
+        e.set_item("sequences", seqs)?;
         scenarios.push(e);
     }
     d.set_item("scenarios", scenarios)?;

@@ -390,6 +390,18 @@ impl PyWorld {
         self.inner.reset_seconds()
     }
 
+    /// Lifelong MAPF: goals each env reached at its last executed timestep.
+    fn goals_reached(&self, py: Python<'_>, out: &Bound<'_, PyAny>) -> PyResult<()> {
+        let out = Buffers::new().output::<u32>(out, "out", &[self.e()])?;
+        let w = &self.inner;
+        run(py, || w.goals_reached(out))
+    }
+
+    #[getter]
+    fn lifelong(&self) -> bool {
+        self.inner.cfg.lifelong
+    }
+
     fn active(&self, out: &Bound<'_, PyAny>) -> PyResult<()> {
         let out = Buffers::new().output::<u8>(out, "out", &[self.e()])?;
         for (o, env) in out.iter_mut().zip(&self.inner.envs) {

@@ -22,6 +22,9 @@ T otherwise), `moves` (executed non-stay actions: TM), `collisions`, `conflict_s
   instances (`agents - on_goal`; records without `on_goal`, written before it existed,
   are left out); None when every instance was solved. A few agents short is a livelock
   around the goals, many short a jam.
+- throughput, goals_per_agent (lifelong MAPF, records with `lifelong` true): means over
+  those instances of `goals_reached / steps` (POGEMA's `avg_throughput`: goals reached per
+  timestep) and of `goals_reached / agents`; None when no instance ran lifelong.
 """
 
 from __future__ import annotations
@@ -45,7 +48,14 @@ EVAL_ONLY_KEYS = ("et", "el_lb", "soc_lb", "soc", "el_over_lb")
 SUMMARY_KEYS = (*SUMMARY_FIELDS, *EVAL_ONLY_KEYS)
 # Keys added after results were first written: a result file may lack them (the schema
 # does not require them), so reports and --resume read older files as they are.
-LATER_KEYS = ("on_goal", "off_goal_unsolved")
+LATER_KEYS = (
+    "on_goal",
+    "off_goal_unsolved",
+    "lifelong",
+    "goals_reached",
+    "throughput",
+    "goals_per_agent",
+)
 
 
 def mean_std(values: Sequence[float]) -> tuple[float | None, float | None]:
@@ -95,6 +105,14 @@ def off_goal_unsolved(records: Sequence[Record]) -> float | None:
     return mean_std(off)[0]
 
 
+def lifelong_means(records: Sequence[Record]) -> tuple[float | None, float | None]:
+    """Throughput and goals per agent of the lifelong instances (None, None: none)."""
+    life = [r for r in records if r.get("lifelong")]
+    tp = mean_std([int(r["goals_reached"]) / max(int(r["steps"]), 1) for r in life])[0]
+    ga = mean_std([int(r["goals_reached"]) / max(int(r["agents"]), 1) for r in life])[0]
+    return tp, ga
+
+
 def summarize(records: Sequence[Record]) -> dict[str, Any]:
     """All metrics of one setting, under the names the JSON result uses."""
     el, el_std = episode_length(records)
@@ -113,6 +131,7 @@ def summarize(records: Sequence[Record]) -> dict[str, Any]:
         "agent_steps": sum(int(r["steps"]) * int(r["agents"]) for r in records),
         "off_goal_unsolved": off_goal_unsolved(records),
     }
+    out["throughput"], out["goals_per_agent"] = lifelong_means(records)
     for f in PER_STEP:
         out[f"{f}_per_step"] = per_step(records, f)
     out.update(bounds(records))

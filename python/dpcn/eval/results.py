@@ -185,6 +185,8 @@ def _summary_property(key: str) -> dict[str, Any]:
         "soc",
         "el_over_lb",
         "off_goal_unsolved",
+        "throughput",
+        "goals_per_agent",
     ):
         return {"type": ["number", "null"], "minimum": 0}
     if key.endswith("_per_step"):
@@ -193,7 +195,7 @@ def _summary_property(key: str) -> dict[str, Any]:
 
 
 def _record_property(field: str) -> dict[str, Any]:
-    if field == "solved":
+    if field in ("solved", "lifelong"):
         return {"type": "boolean"}
     if field == "agents":
         return {"type": "integer", "minimum": 1}

@@ -261,7 +261,7 @@ def instance_record(played: Played, g: int, instance: Any) -> dict[str, Any]:
     rec: dict[str, Any] = {"index": g}
     for f in RECORD_FIELDS:
         v = r.get(f, 0)
-        rec[f] = bool(v) if f == "solved" else int(v)
+        rec[f] = bool(v) if f in ("solved", "lifelong") else int(v)
     rec["et"] = float(played.et[g])
     rec["wall_s"] = float(played.wall[g])
     d = np.asarray(instance.distances())

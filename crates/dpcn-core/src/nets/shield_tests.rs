@@ -303,3 +303,55 @@ fn pnse_ties_without_pnse_or_with_another_shield_are_refused() {
     let err = p.step(&mut w, &mut dones).unwrap_err().to_string();
     assert!(err.contains("--shield pibt or pibt-sample"), "{err}");
 }
+
+/// Lifelong MAPF with the native planner: pure DPCN (PNSE winners), the PIBT shields
+/// and the LaCAM shield's refusal. Every run reaches goals, executes no collision and
+/// gives the same records at 1 and 2 threads.
+#[test]
+fn the_native_planner_runs_lifelong_and_refuses_the_lacam_shield() {
+    let cfg = WorldConfig {
+        max_steps: 48,
+        lifelong: true,
+        ..Default::default()
+    };
+    let src = crate::instance::parse_source("random:16x16:0.2", 24).unwrap();
+    let run = |spec: &PlannerSpec, threads: usize| {
+        let mut w = World::new(cfg.clone(), vec![src.clone(); 2], threads).unwrap();
+        let mut p = NativePlanner::new(shipped_net(), Some(shipped_pnse()), spec.clone()).unwrap();
+        run_native(&mut w, &mut p, 3, 4).unwrap().records
+    };
+    let specs = [
+        PlannerSpec::default(),
+        PlannerSpec {
+            winner: WinnerRule::MaxId,
+            shield: Shield::Pibt,
+            ..PlannerSpec::default()
+        },
+        PlannerSpec {
+            winner: WinnerRule::MaxId,
+            shield: Shield::PibtSample,
+            ..PlannerSpec::default()
+        },
+    ];
+    for spec in &specs {
+        let one = run(spec, 1);
+        assert_eq!(one.len(), 4);
+        for r in &one {
+            assert!(r.lifelong && !r.solved && r.steps == 48, "{r:?}");
+            assert!(r.goals_reached > 0 && r.collisions == 0, "{r:?}");
+        }
+        assert_eq!(one, run(spec, 2), "{}", spec.name());
+    }
+    let spec = PlannerSpec {
+        shield: Shield::Lacam,
+        ..PlannerSpec::default()
+    };
+    let mut w = World::new(cfg.clone(), vec![src.clone()], 1).unwrap();
+    w.reset(0, Some(1)).unwrap();
+    let mut p = NativePlanner::new(shipped_net(), Some(shipped_pnse()), spec).unwrap();
+    let err = p.step(&mut w, &mut [0]).unwrap_err().to_string();
+    assert!(
+        err.contains("--shield lacam") && err.contains("--lifelong"),
+        "{err}"
+    );
+}

@@ -49,6 +49,8 @@ pub struct Env {
     pub progress: Progress,
     /// Lifelong MAPF: where the next goals come from, and the goals reached.
     pub tasks: Tasks,
+    /// Lifelong MAPF: goals reached at the last executed timestep (0 in one-shot).
+    pub goals_last_step: u32,
     pub neg: Negotiation,
     /// Running record of the current episode.
     pub record: EpisodeRecord,
@@ -87,6 +89,7 @@ impl Env {
             gave_up: false,
             progress: Progress::default(),
             tasks: Tasks::default(),
+            goals_last_step: 0,
             neg: Negotiation::default(),
             record: EpisodeRecord::default(),
             finished: vec![],
@@ -354,10 +357,12 @@ impl Env {
         if cfg.lifelong {
             // Rewards above saw the goals just reached; the next observation, the
             // policies and the shields see the goals handed out here.
+            self.goals_last_step = 0;
             for i in 0..self.agents {
                 if st.pos[i] == st.goals[i] {
                     let next = self.tasks.next_goal(i, st.goals[i]);
                     st.set_goal(i, next);
+                    self.goals_last_step += 1;
                 }
             }
             self.record.goals_reached = self.tasks.total();

@@ -575,6 +575,16 @@ impl World {
         Ok(())
     }
 
+    /// Lifelong MAPF: the goals each env's agents reached at its last executed
+    /// timestep (`out[e]`; 0 for one-shot episodes and envs that did not step).
+    pub fn goals_reached(&self, out: &mut [u32]) -> Result<()> {
+        ensure_len("goals_reached", out.len(), self.num_envs())?;
+        for (o, env) in out.iter_mut().zip(&self.envs) {
+            *o = env.goals_last_step;
+        }
+        Ok(())
+    }
+
     /// Positions (row, col) of every agent, flattened.
     pub fn positions(&self, out: &mut [i32]) -> Result<()> {
         self.write_row_cols("positions", out, |st| &st.pos)

@@ -1,0 +1,87 @@
+"""Lifelong MAPF from Python: `EnvConfig(lifelong=True)`, the goals reached per step,
+the episode records and their throughput, explicit goal sequences, and the errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dpcn import _core
+from dpcn.env import DPCNEnv, EnvConfig
+from dpcn.eval.metrics import summarize
+
+
+def _run(cfg: EnvConfig, policy: str = "expert") -> tuple[list[dict], np.ndarray]:
+    env = DPCNEnv(cfg)
+    env.reset()
+    assert env.lifelong == cfg.lifelong
+    episodes, per_step = [], []
+    while env.active.any():
+        if policy == "expert":
+            probs = env.expert_probs()
+        else:
+            probs = env.greedy_probs()
+        _, _, _, _, info = env.step_fused(probs, "max-id", True, False)
+        per_step.append(info["goals_reached"].copy())
+        episodes += info["episodes"]
+    return episodes, np.asarray(per_step)
+
+
+def test_lifelong_episodes_report_goals_per_step_and_throughput():
+    cfg = EnvConfig(map="random:16x16:0.2", agents=12, envs=2, episodes=2, max_steps=40)
+    one_shot, _ = _run(cfg)
+    life, per_step = _run(EnvConfig(**{**cfg.__dict__, "lifelong": True}))
+    assert all(not r["lifelong"] and r["goals_reached"] == 0 for r in one_shot)
+    assert len(life) == 2
+    for r in life:
+        assert r["lifelong"] and not r["solved"] and r["steps"] == 40
+        assert r["collisions"] == 0
+    # the per-step counts add up to each episode's total (env e ran episode e)
+    assert per_step.shape == (40, 2)
+    for r in life:
+        assert per_step[:, r["env"]].sum() == r["goals_reached"] > 12
+    s = summarize(life)
+    assert s["sr"] == 0.0 and s["el"] is None
+    want = np.mean([r["goals_reached"] / 40 for r in life])
+    assert s["throughput"] == pytest.approx(want)
+    assert s["goals_per_agent"] == pytest.approx(np.mean([r["goals_reached"] / 12 for r in life]))
+    assert summarize(one_shot)["throughput"] is None
+
+
+def test_lifelong_results_are_the_same_at_one_and_two_threads():
+    base = dict(map="random:16x16:0.2", agents=24, envs=3, episodes=3, max_steps=30)
+    runs = [_run(EnvConfig(**base, lifelong=True, threads=t), "greedy") for t in (1, 2)]
+    assert runs[0][0] == runs[1][0]
+    assert np.array_equal(runs[0][1], runs[1][1])
+
+
+def _corridor() -> _core.Instance:
+    blocked = np.zeros((1, 4), bool)
+    return _core.Instance.from_arrays(blocked, [[0, 0]], [[0, 2]])
+
+
+def test_explicit_sequences_are_followed_in_order():
+    src = _core.Source.sequenced([_corridor()], [[[(0, 2), (0, 0), (0, 3)]]])
+    env = DPCNEnv(EnvConfig(envs=1, agents=1, max_steps=12, lifelong=True), sources=[src])
+    env.reset()
+    seen = [tuple(env.goals()[0])]
+    for _ in range(11):
+        env.step_fused(env.expert_probs(), "max-id", True, False)
+        g = tuple(env.goals()[0])
+        if g != seen[-1]:
+            seen.append(g)
+    # 2 steps to (0,2), 2 back to (0,0), 3 to (0,3), 1 to (0,2) again: cycled
+    assert seen[:5] == [(0, 2), (0, 0), (0, 3), (0, 2), (0, 0)]
+
+
+def test_bad_sequences_and_lacam_with_lifelong_give_clear_errors():
+    with pytest.raises(_core.ConfigError, match=r"\[0\]\[0\]\[1\].*outside the 1x4 map"):
+        _core.Source.sequenced([_corridor()], [[[(0, 2), (3, 3)]]])
+    with pytest.raises(_core.ConfigError, match="start with its goal"):
+        _core.Source.sequenced([_corridor()], [[[(0, 1)]]])
+    with pytest.raises(_core.ConfigError, match="1 sequence sets for 2 instances|sequence"):
+        _core.Source.sequenced([_corridor(), _corridor()], [[[(0, 2)]]])
+    env = DPCNEnv(EnvConfig(map="random:12x12:0.1", agents=4, envs=1, lifelong=True))
+    env.reset()
+    with pytest.raises(_core.ConfigError, match="--policy lacam.*--lifelong"):
+        env.step_builtin("lacam", steps=1)
