@@ -17,6 +17,17 @@ from dpcn.eval.planner import PLANNER_DEFAULTS, PLANNER_FIELDS, policies_help
 D = PLANNER_DEFAULTS
 
 
+def add_threads_argument(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """--threads, with the one default and help of every command."""
+    p.add_argument(
+        "--threads",
+        type=argtypes.count,
+        default=argtypes.THREADS_DEFAULT,
+        metavar="N",
+        help=argtypes.THREADS_HELP,
+    )
+
+
 class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Adds "(default: X)" where it says something: not for required flags, flags
     without a default, or help that names its default already."""
@@ -108,8 +119,9 @@ def add_lacam_arguments(g: Any) -> None:
     g.add_argument(
         "--lacam-refine",
         action="store_true",
-        help="--policy lacam: LaCAM* refinement, keep searching after the first solution "
-        "within the budget and follow the shortest plan found",
+        help="--policy lacam: LaCAM* refinement of the sum of costs (anytime, as lacam3): "
+        "keep searching after the first solution for the whole budget and follow the plan "
+        "of lowest sum of costs found",
     )
     g.add_argument(
         "--lacam-no-scatter",
