@@ -68,6 +68,10 @@ def test_filters():
         "pogema-mazes",
         "pogema-warehouse",
         "pogema-movingai",
+        "pogema-lifelong-random",
+        "pogema-lifelong-mazes",
+        "pogema-lifelong-warehouse",
+        "pogema-lifelong-movingai",
     }
 
 

@@ -242,11 +242,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         locks.close()
     console.print(results_table(result, wide=args.wide))
-    from dpcn.eval.published import pogema_table
+    from dpcn.eval.published import lifelong_table, pogema_table
 
-    pt = pogema_table(result)
-    if pt is not None:
-        console.print(pt)
+    for pt in (pogema_table(result), lifelong_table(result)):
+        if pt is not None:
+            console.print(pt)
     bt = benchmark_table(result)
     if bt is not None:
         console.print(bt)

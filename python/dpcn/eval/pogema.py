@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -62,10 +62,19 @@ class Family:
     horizon: int
     height: int  # the largest map of the family (random and mazes vary, 17-21 a side)
     width: int
+    lifelong: bool = False  # `-lmapf.yaml` (on_target: restart), else `-mapf.yaml`
 
     @property
     def spec_file(self) -> str:
-        return f"{self.folder}-mapf.yaml"
+        return f"{self.folder}-{'lmapf' if self.lifelong else 'mapf'}.yaml"
+
+    @property
+    def published_dir(self) -> str:
+        return "published-lifelong" if self.lifelong else "published"
+
+    @property
+    def on_target(self) -> str:
+        return "restart" if self.lifelong else "nothing"
 
 
 #: The four families and their published evaluation grids (checked against the
@@ -79,7 +88,21 @@ FAMILIES: dict[str, Family] = {
         Family("movingai", "04-movingai", (64, 128, 192, 256), 256, 64, 64),
     )
 }
+#: Lifelong MAPF (`-lmapf.yaml`): the same maps and agent ladders, their own horizons.
+LIFELONG_FAMILIES: dict[str, Family] = {
+    f.name: replace(f, horizon=h, lifelong=True)
+    for f, h in zip(
+        FAMILIES.values(),
+        (256, 128, 256, 256),
+        strict=True,
+    )
+}
 INSTANCES = 128  # maps (or seeds) per family and agent count
+LIFELONG_KIND = "pogema-lifelong"  # the kind of a lifelong setting (`pogema` for MAPF)
+
+
+def families(lifelong: bool) -> dict[str, Family]:
+    return LIFELONG_FAMILIES if lifelong else FAMILIES
 
 
 def default_dir() -> Path | None:
@@ -114,6 +137,7 @@ class PogemaCase:
     blocked: np.ndarray  # bool [H, W]
     starts: np.ndarray  # int64 [N, 2] (row, col)
     goals: np.ndarray
+    sequences: list[np.ndarray] | None = None  # lifelong: int64 [L, 2] per agent, goal first
 
 
 @dataclass(frozen=True)
@@ -129,10 +153,10 @@ class LoadedFamily:
 
 
 @lru_cache(maxsize=8)
-def _load(root: str, family: str) -> LoadedFamily:
+def _load(root: str, family: str, lifelong: bool) -> LoadedFamily:
     from dpcn import _core
 
-    fam = FAMILIES[family]
+    fam = families(lifelong)[family]
     folder = Path(root) / fam.folder
     maps_path, spec_path = folder / "maps.yaml", folder / fam.spec_file
     for p in (maps_path, spec_path):
@@ -149,6 +173,11 @@ def _load(root: str, family: str) -> LoadedFamily:
             f"{where}: environment.num_agents {spec['agents']} / max_episode_steps "
             f"{spec['horizon']}: the {family} suite expects {list(fam.agents)} / {fam.horizon}"
         )
+    if spec["on_target"] != fam.on_target:
+        raise EvalError(
+            f"{where}: environment.on_target {spec['on_target']!r}: the "
+            f"{'lifelong ' if lifelong else ''}{family} suite expects {fam.on_target!r}"
+        )
     missing = [m for m in spec["map_names"] if m not in maps]
     if missing:
         raise EvalError(f"{where}: environment.map_name {missing[0]!r} is not in {maps_path}")
@@ -158,17 +187,26 @@ def _load(root: str, family: str) -> LoadedFamily:
     return LoadedFamily(fam, maps, spec, spec_path)
 
 
-def load_family(family: str, maps: str | os.PathLike[str] | None = None) -> LoadedFamily:
+def load_family(
+    family: str, maps: str | os.PathLike[str] | None = None, lifelong: bool = False
+) -> LoadedFamily:
     if family not in FAMILIES:
         raise EvalError(f"unknown POGEMA family {family!r}; families: {', '.join(FAMILIES)}")
-    return _load(str(resolve_dir(maps).resolve()), family)
+    return _load(str(resolve_dir(maps).resolve()), family, lifelong)
+
+
+def setting_family(setting: Any, maps: str | os.PathLike[str] | None = None) -> LoadedFamily:
+    """The family a POGEMA setting (kind `pogema` or `pogema-lifelong`) reads."""
+    return load_family(setting.map, maps, lifelong=setting.kind == LIFELONG_KIND)
 
 
 def case(loaded: LoadedFamily, map_name: str, seed: int, agents: int) -> PogemaCase:
     """The instance (map_name, seed) at `agents` agents, as POGEMA builds it."""
     blocked, start_cells, goal_cells, marked = loaded.maps[map_name]
     where = str(loaded.spec_path)
-    if marked:
+    # Lifelong files run their `scenarios:` block on every map, the warehouse's too:
+    # each agent's whole goal sequence is written there, and nowhere else.
+    if marked and not loaded.family.lifelong:
         if len(start_cells) < agents or len(goal_cells) < agents:
             raise EvalError(
                 f"map {map_name!r}: {len(start_cells)} start and {len(goal_cells)} goal cells "
@@ -200,25 +238,42 @@ def case(loaded: LoadedFamily, map_name: str, seed: int, agents: int) -> PogemaC
                 f"fewer than {agents}"
             )
         s, g = sc["starts"][:agents], sc["goals"][:agents]
+        if loaded.family.lifelong:
+            seqs = [np.asarray(q) for q in sc["sequences"][:agents]]
+            return PogemaCase(map_name, seed, blocked, np.asarray(s), np.asarray(g), seqs)
     return PogemaCase(map_name, seed, blocked, np.asarray(s), np.asarray(g))
 
 
 def cases(setting: Any, maps: str | os.PathLike[str] | None = None) -> list[PogemaCase]:
     """The first `setting.instances` instances of a POGEMA setting."""
-    loaded = load_family(setting.map, maps)
+    loaded = setting_family(setting, maps)
     return [case(loaded, m, s, setting.agents) for m, s in loaded.keys()[: setting.instances]]
 
 
 def build_instances(setting: Any, maps: str | os.PathLike[str] | None = None) -> list[Any]:
+    return build_source(setting, maps)[0]
+
+
+def build_source(setting: Any, maps: str | os.PathLike[str] | None = None) -> tuple[list[Any], Any]:
+    """The instances of a POGEMA setting and the core source that plays them: for
+    lifelong MAPF `Source.sequenced` with every agent's goal sequence from the file."""
     from dpcn import _core
 
-    out = []
+    out, seqs = [], []
     for c in cases(setting, maps):
         try:
             out.append(_core.Instance.from_arrays(c.blocked, c.starts, c.goals))
         except _core.DpcnError as e:
             raise EvalError(f"POGEMA map {c.map_name!r} seed {c.seed}: {e}") from e
-    return out
+        if c.sequences is not None:
+            # the binding takes (row, col) tuples; this runs once per setting
+            seqs.append([list(map(tuple, q.tolist())) for q in c.sequences])
+    try:
+        if setting.kind == LIFELONG_KIND:
+            return out, _core.Source.sequenced(out, seqs)
+        return out, _core.Source.instances(out)
+    except _core.DpcnError as e:
+        raise EvalError(f"{setting_family(setting, maps).spec_path}: {e}") from e
 
 
 def digest(c: PogemaCase) -> str:
@@ -249,13 +304,18 @@ def add_instance_fields(
     costs: np.ndarray | None,
     maps: str | os.PathLike[str] | None = None,
 ) -> None:
-    """Per instance: the POGEMA `map_name` and `seed`, `isr`, and `soc` and `makespan`
-    as POGEMA counts them (every instance, solved or not; `costs` from the runner)."""
-    loaded = load_family(setting.map, maps)
+    """Per instance: the POGEMA `map_name` and `seed`; for MAPF `isr`, and `soc` and
+    `makespan` as POGEMA counts them (every instance, solved or not; `costs` from the
+    runner); for lifelong MAPF `throughput`, goals reached per timestep (POGEMA's
+    `avg_throughput`: goals over `max_episode_steps`, which every episode runs)."""
+    loaded = setting_family(setting, maps)
     keys = loaded.keys()
     for r in per_instance:
         g = r["index"]
         r["map_name"], r["seed"] = keys[g]
+        if loaded.family.lifelong:
+            r["throughput"] = r["goals_reached"] / max(r["steps"], 1)
+            continue
         r["isr"] = r["on_goal"] / r["agents"]
         if costs is not None:
             r["soc"], r["makespan"] = int(costs[g][0]), int(costs[g][1])
@@ -265,8 +325,15 @@ def setting_fields(
     setting: Any, per_instance: list[dict[str, Any]], maps: str | os.PathLike[str] | None = None
 ) -> dict[str, Any]:
     """A POGEMA setting's means over all its instances, as POGEMA's tables average them
-    (`isr`, `pogema_soc`, `pogema_makespan`), and the `published` block."""
-    from dpcn.eval.published import published_block
+    (MAPF: `isr`, `pogema_soc`, `pogema_makespan`), and the `published` block."""
+    from dpcn.eval.published import lifelong_block, published_block
+
+    loaded = setting_family(setting, maps)
+    if loaded.family.lifelong:
+        return {
+            "family": setting.map,
+            "published": lifelong_block(setting, per_instance, resolve_dir(maps), loaded),
+        }
 
     def mean(key: str) -> float | None:
         vals = [float(r[key]) for r in per_instance if r.get(key) is not None]
@@ -277,7 +344,5 @@ def setting_fields(
         "isr": mean("isr"),
         "pogema_soc": mean("soc"),
         "pogema_makespan": mean("makespan"),
-        "published": published_block(
-            setting, per_instance, resolve_dir(maps), load_family(setting.map, maps)
-        ),
+        "published": published_block(setting, per_instance, resolve_dir(maps), loaded),
     }

@@ -42,11 +42,12 @@ Key = tuple[str, int, int]  # (map_name, seed, agents)
 
 @lru_cache(maxsize=16)
 def load_method(
-    root: str, folder: str, method: str, map_name: str, seed: int
+    root: str, folder: str, method: str, map_name: str, seed: int, results: str = "published"
 ) -> tuple[dict[Key, dict[str, Any]], dict[int, list[dict[str, Any]]]] | None:
     """(records by instance key, records by agent count) of one published file; None
-    when the file is absent. `map_name`/`seed`: the family's value for a missing key."""
-    path = Path(root) / "published" / folder / f"{method}.json"
+    when the file is absent. `map_name`/`seed`: the family's value for a missing key;
+    `results`: `published` (MAPF) or `published-lifelong`."""
+    path = Path(root) / results / folder / f"{method}.json"
     if not path.is_file():
         return None
     try:
@@ -114,6 +115,97 @@ def published_block(
             ),
         }
     return out
+
+
+#: Lifelong MAPF: the files under published-lifelong/<family>/ (metric `avg_throughput`).
+LIFELONG_METHODS = ("Follower", "RHCR", "MATS-LP", "ASwitcher", "LSwitcher")
+
+
+def lifelong_block(
+    setting: Any, per_instance: list[dict[str, Any]], root: Path, loaded: Any
+) -> dict[str, dict[str, Any]]:
+    """Per published lifelong method: `throughput` (mean `avg_throughput`) and
+    `runtime_s` over the instances it shares with dpcn's run, `instances` (how many),
+    `per_instance_match`, and `dpcn_throughput`: dpcn's mean over those same instances
+    (MATS-LP was published on 50 of the warehouse's 128 seeds). `loaded`: the setting's
+    family as `pogema.setting_family` read it."""
+    fam = loaded.family
+    default_map = loaded.spec["map_names"][0]
+    default_seed = int(loaded.spec["seeds"][0])
+    out: dict[str, dict[str, Any]] = {}
+    for method in LIFELONG_METHODS:
+        got = load_method(
+            str(root), fam.folder, method, default_map, default_seed, fam.published_dir
+        )
+        if got is None:
+            continue
+        by_key, by_agents = got
+        pairs = []
+        for r in per_instance:
+            m = by_key.get((r["map_name"], int(r["seed"]), setting.agents))
+            if m is not None:
+                pairs.append((r, m))
+        matched = bool(pairs)
+        theirs = [m for _, m in pairs] if matched else by_agents.get(setting.agents, [])
+        if not theirs:
+            continue
+        try:
+            tp = [float(m["avg_throughput"]) for m in theirs]
+        except KeyError:
+            raise EvalError(
+                f"{root / fam.published_dir / fam.folder / method}.json: a record without "
+                "metrics.avg_throughput"
+            ) from None
+        out[method] = {
+            "label": method,
+            "instances": len(theirs),
+            "per_instance_match": matched,
+            "throughput": _mean(tp),
+            "dpcn_throughput": (
+                _mean([r["goals_reached"] / max(r["steps"], 1) for r, _ in pairs])
+                if matched
+                else None
+            ),
+            "runtime_s": _mean([float(m["runtime"]) for m in theirs if "runtime" in m]),
+        }
+    return out
+
+
+def lifelong_table(result: dict[str, Any]) -> Any:
+    """The lifelong POGEMA settings of a result beside the published methods'
+    throughput (goals per timestep) on the same instances; None when it holds none."""
+    from rich import box
+    from rich.table import Table
+
+    rows = [s for s in result["settings"] if s.get("kind") == "pogema-lifelong"]
+    if not rows:
+        return None
+    t = Table(
+        title="POGEMA lifelong: dpcn beside the published results (throughput)",
+        caption="TP: goals reached per timestep (POGEMA's avg_throughput), mean over the "
+        "instances; the published TP on the same instances (MATS-LP: the 50 warehouse "
+        "seeds it was run on); ASw, LSw: ASwitcher, LSwitcher",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+        collapse_padding=True,
+        show_edge=False,
+    )
+    cols = ["setting", "TP", "ET s", "Follower", "RHCR", "MATS-LP", "ASw", "LSw"]
+    for c in cols:
+        t.add_column(c, justify="left" if c == "setting" else "right", no_wrap=True)
+
+    def f(v: float | None, fmt: str) -> str:
+        return "-" if v is None else format(v, fmt)
+
+    for s in rows:
+        pub = s.get("published") or {}
+        t.add_row(
+            s["setting"],
+            f(s.get("throughput"), ".3f"),
+            f(s.get("et"), ".2f"),
+            *(f(pub.get(m, {}).get("throughput"), ".3f") for m in LIFELONG_METHODS),
+        )
+    return t
 
 
 #: The published columns of the compact table (80 columns): CSR of each.

@@ -48,7 +48,17 @@ def episode_rows(episodes: Any) -> list[dict[str, Any]]:
     return [dict(r) for r in episodes]
 
 
-def make_env(instances: list[Any], agents: int, max_steps: int, opt: RunOptions, envs: int) -> Any:
+def make_env(
+    instances: list[Any],
+    agents: int,
+    max_steps: int,
+    opt: RunOptions,
+    envs: int,
+    source: Any = None,
+    lifelong: bool = False,
+) -> Any:
+    """The env batch of a run: `source` plays `instances` (default `Source.instances`;
+    lifelong MAPF passes `Source.sequenced`), one episode each."""
     from dpcn import _core
     from dpcn.env import DPCNEnv, EnvConfig
 
@@ -60,8 +70,10 @@ def make_env(instances: list[Any], agents: int, max_steps: int, opt: RunOptions,
         mode=opt.mode,
         threads=opt.threads,
         episodes=len(instances),
+        lifelong=lifelong,
     )
-    source = _core.Source.instances(instances)
+    if source is None:
+        source = _core.Source.instances(instances)
     return DPCNEnv(cfg, sources=[source] * envs)
 
 
@@ -208,10 +220,17 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     """Run every instance of `setting`; returns the setting's record with `per_instance`."""
     check_options(opt)
     seed = core_seed(opt.suite, setting.name, opt.seed)
-    instances = build_instances(opt.suite, setting, opt.seed, opt.maps)
+    lifelong = setting.kind == "pogema-lifelong"
+    source = None
+    if lifelong:
+        from dpcn.eval import pogema
+
+        instances, source = pogema.build_source(setting, opt.maps)
+    else:
+        instances = build_instances(opt.suite, setting, opt.seed, opt.maps)
     n = len(instances)
     envs = min(n, opt.envs)
-    env = make_env(instances, setting.agents, setting.max_steps, opt, envs)
+    env = make_env(instances, setting.agents, setting.max_steps, opt, envs, source, lifelong)
     policy, winner = make_planner(opt, env)
     on_finished = None
     if progress is not None:
@@ -233,12 +252,13 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
             rec["map"], rec["scen"] = files[g][0].name, files[g][1].name
             rec["scen_rows"] = setting.agents
         per_instance.append(rec)
-    if setting.kind == "pogema":
+    pogema_kind = setting.kind in ("pogema", "pogema-lifelong")
+    if pogema_kind:
         from dpcn.eval import pogema
 
         pogema.add_instance_fields(setting, per_instance, played.costs, opt.maps)
     rec = setting_record(setting, per_instance, played.total_wall, envs, seed)
-    if setting.kind == "pogema":
+    if pogema_kind:
         rec.update(pogema.setting_fields(setting, per_instance, opt.maps))
     log = lacam_log(env, policy, opt)
     if log is not None:

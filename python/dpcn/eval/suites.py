@@ -11,7 +11,8 @@ Benchmark settings read `<map>.map` and `<map>-random-<i+1>.scen` (first k rows;
 benchmark directory (`--maps DIR`, else `$DPCN_MAPS`, else `../shared/mapf-benchmark`
 next to the repository or the working directory); any map of that directory works.
 
-POGEMA settings (`pogema-random`, `-mazes`, `-warehouse`, `-movingai`; `mazes_64a`) read
+POGEMA settings (`pogema-random`, `-mazes`, `-warehouse`, `-movingai`; `mazes_64a`; and
+lifelong MAPF `pogema-lifelong-random`, ... with the same setting names) read
 the POGEMA benchmark's files (`--maps DIR`, else `$DPCN_POGEMA`, else
 `../shared/pogema-benchmark`) as `dpcn.eval.pogema` describes.
 
@@ -47,7 +48,8 @@ class Setting:
 
     name: str
     kind: str  # "random" (generated maps), "benchmark" or "files" (MovingAI .map + .scen),
-    # "pogema" (the POGEMA benchmark; map = the family)
+    # "pogema" (the POGEMA benchmark; map = the family), "pogema-lifelong" (its
+    # lifelong MAPF instances: a new goal on every arrival, episodes run to T)
     map: str  # "random-30x30" or the benchmark map name
     agents: int
     height: int
@@ -132,15 +134,16 @@ def benchmark_setting(map_name: str, h: int, w: int, t: int, agents: int) -> Set
 DENSITIES = (0.0, 0.15, 0.30)
 
 
-def pogema_setting(family: str, agents: int) -> Setting:
+def pogema_setting(family: str, agents: int, lifelong: bool = False) -> Setting:
     """`mazes_64a`: the 128 instances of a POGEMA family at one agent count, with the
-    published horizon as T (`dpcn.eval.pogema` builds them as POGEMA does)."""
-    from dpcn.eval.pogema import FAMILIES, INSTANCES
+    published horizon as T (`dpcn.eval.pogema` builds them as POGEMA does); `lifelong`:
+    those of its `-lmapf.yaml`, kind `pogema-lifelong`."""
+    from dpcn.eval.pogema import INSTANCES, LIFELONG_KIND, families
 
-    f = FAMILIES[family]
+    f = families(lifelong)[family]
     return Setting(
         name=f"{family}_{agents}a",
-        kind="pogema",
+        kind=LIFELONG_KIND if lifelong else "pogema",
         map=family,
         agents=agents,
         height=f.height,
@@ -152,9 +155,9 @@ def pogema_setting(family: str, agents: int) -> Setting:
 
 
 def pogema_suites() -> tuple[Suite, ...]:
-    from dpcn.eval.pogema import FAMILIES, INSTANCES
+    from dpcn.eval.pogema import FAMILIES, INSTANCES, LIFELONG_FAMILIES
 
-    return tuple(
+    mapf = tuple(
         Suite(
             f"pogema-{f.name}",
             f"POGEMA benchmark (ICLR 2025), MAPF mode, {f.name} maps: {INSTANCES} instances "
@@ -164,6 +167,17 @@ def pogema_suites() -> tuple[Suite, ...]:
         )
         for f in FAMILIES.values()
     )
+    lifelong = tuple(
+        Suite(
+            f"pogema-lifelong-{f.name}",
+            f"POGEMA benchmark, lifelong MAPF, {f.name} maps: {INSTANCES} instances per "
+            f"agent count {'/'.join(map(str, f.agents))}, T={f.horizon}, throughput beside "
+            "the published results (Follower, RHCR, MATS-LP, ASwitcher, LSwitcher)",
+            tuple(pogema_setting(f.name, a, lifelong=True) for a in f.agents),
+        )
+        for f in LIFELONG_FAMILIES.values()
+    )
+    return mapf + lifelong
 
 
 SUITES: dict[str, Suite] = {
@@ -233,7 +247,11 @@ def select_settings(
     if instances is not None:
         if instances < 1:
             raise EvalError(f"--instances must be at least 1, got {instances}")
-        cap = {"benchmark": BENCHMARK_SCENS, "pogema": POGEMA_INSTANCES}
+        cap = {
+            "benchmark": BENCHMARK_SCENS,
+            "pogema": POGEMA_INSTANCES,
+            "pogema-lifelong": POGEMA_INSTANCES,
+        }
         chosen = [replace(s, instances=min(instances, cap.get(s.kind, instances))) for s in chosen]
     if max_steps is not None:
         if max_steps < 1:
@@ -312,7 +330,7 @@ def build_instances(
             )
             for i in range(setting.instances)
         ]
-    if setting.kind == "pogema":
+    if setting.kind in ("pogema", "pogema-lifelong"):
         from dpcn.eval.pogema import build_instances as pogema_instances
 
         return pogema_instances(setting, maps)
