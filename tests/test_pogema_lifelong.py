@@ -1,0 +1,161 @@
+"""The POGEMA benchmark's lifelong MAPF instances (`-lmapf.yaml`): the loader against the
+raw files, the goal sequences against the horizon, the suites, a run's records and the
+published throughput beside them, thread independence, and clear errors."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+from rich.console import Console
+
+from dpcn.eval import EvalError, pogema
+from dpcn.eval.published import LIFELONG_METHODS, lifelong_table
+from dpcn.eval.results import load_schema, validate
+from dpcn.eval.runner import RunOptions, run_setting
+from dpcn.eval.suites import get_suite, select_settings
+
+ROOT = pogema.default_dir()
+HAVE_FILES = ROOT is not None and (ROOT / "03-warehouse" / "03-warehouse-lmapf.yaml").is_file()
+needs_files = pytest.mark.skipif(
+    not HAVE_FILES,
+    reason="POGEMA benchmark files absent (../shared/pogema-benchmark, NN-*-lmapf.yaml)",
+)
+
+
+def test_lifelong_suites_and_settings():
+    horizons = {"random": 256, "mazes": 128, "warehouse": 256, "movingai": 256}
+    for family, f in pogema.LIFELONG_FAMILIES.items():
+        s = get_suite(f"pogema-lifelong-{family}")
+        assert [x.name for x in s.settings] == [f"{family}_{a}a" for a in f.agents]
+        assert f.agents == pogema.FAMILIES[family].agents
+        assert all(x.kind == "pogema-lifelong" and x.instances == 128 for x in s.settings)
+        assert all(x.max_steps == horizons[family] for x in s.settings)
+        assert f.spec_file == f"{f.folder}-lmapf.yaml"
+    chosen = select_settings(get_suite("pogema-lifelong-mazes"), ["mazes_64a"], 1000)
+    assert [(x.name, x.instances) for x in chosen] == [("mazes_64a", 128)]
+
+
+def _raw_first_scenario(text: str) -> tuple[list[int], list[list[int]]]:
+    """The first scenario's first start and first agent's goal sequence, read from the
+    raw text with a regex (independent of the core's YAML reader; flow lists wrap
+    anywhere, inside a pair too)."""
+    flat = " ".join(text[text.index("\nscenarios:") :].split())
+    pair = r"\[ ?(\d+), ?(\d+) ?\]"
+    start = re.search(r"agents_xy: \[ ?" + pair, flat)
+    seq = flat[flat.index("targets_xy: [") + len("targets_xy: [") :]
+    seq = seq[: seq.index("]]") + 2]
+    assert start
+    return [int(start[1]), int(start[2])], [[int(a), int(b)] for a, b in re.findall(pair, seq)]
+
+
+@needs_files
+@pytest.mark.parametrize("family", list(pogema.LIFELONG_FAMILIES))
+def test_loader_reads_each_agents_start_and_whole_goal_sequence(family):
+    loaded = pogema.load_family(family, ROOT, lifelong=True)
+    f = loaded.family
+    text = loaded.spec_path.read_text()
+    start, seq = _raw_first_scenario(text)
+    sc = loaded.spec["scenarios"][0]
+    first = pogema.case(loaded, sc["map_name"], int(sc["seed"]), f.agents[0])
+    assert first.starts[0].tolist() == start
+    assert first.sequences[0].tolist() == seq
+    assert len(loaded.keys()) == 128
+    for m, s in loaded.keys()[:4]:
+        big = pogema.case(loaded, m, s, f.agents[-1])
+        small = pogema.case(loaded, m, s, f.agents[0])
+        # N agents are the first N of the scenario (POGEMA slices agents_xy/targets_xy)
+        assert small.starts.tolist() == big.starts.tolist()[: f.agents[0]]
+        assert [q.tolist() for q in small.sequences] == [
+            q.tolist() for q in big.sequences[: f.agents[0]]
+        ]
+        assert [q[0].tolist() for q in big.sequences] == big.goals.tolist()
+
+
+@needs_files
+@pytest.mark.parametrize("family", list(pogema.LIFELONG_FAMILIES))
+def test_no_agent_can_exhaust_its_sequence_within_the_horizon(family):
+    """POGEMA cycles a sequence past its end (with a warning), as dpcn does; its
+    generator writes goals until their Manhattan distances from the start sum to at least
+    the horizon, so an agent reaches its last goal at timestep T at the earliest and the
+    cycling never counts. Every goal is a free cell of its map."""
+    loaded = pogema.load_family(family, ROOT, lifelong=True)
+    t = loaded.family.horizon
+    for sc in loaded.spec["scenarios"]:
+        blocked = loaded.maps[sc["map_name"]][0]
+        for start, q in zip(sc["starts"], sc["sequences"], strict=True):
+            legs = np.abs(np.diff(np.vstack([start, q]), axis=0)).sum()
+            assert legs >= t, (sc["name"], start.tolist())
+            assert not blocked[q[:, 0], q[:, 1]].any(), sc["name"]
+
+
+@needs_files
+def test_eval_run_records_throughput_and_published_on_the_same_instances():
+    setting = select_settings(get_suite("pogema-lifelong-warehouse"), ["warehouse_32a"], 3)[0]
+    rec = run_setting(setting, RunOptions(suite="pogema-lifelong-warehouse", policy="expert"))
+    per = rec["per_instance"]
+    assert [(r["map_name"], r["seed"]) for r in per] == [("wfi_warehouse", s) for s in range(3)]
+    for r in per:
+        assert r["lifelong"] and r["steps"] == 256 and r["collisions"] == 0
+        assert r["throughput"] == r["goals_reached"] / 256 > 0.5
+    assert rec["throughput"] == pytest.approx(np.mean([r["throughput"] for r in per]))
+    pub = rec["published"]
+    assert set(pub) == set(LIFELONG_METHODS)
+    path = ROOT / "published-lifelong" / "03-warehouse" / "Follower.json"
+    theirs = {
+        r["env_grid_search"]["seed"]: r["metrics"]["avg_throughput"]
+        for r in json.loads(path.read_text())
+        if r["env_grid_search"]["num_agents"] == 32
+    }
+    fol = pub["Follower"]
+    assert fol["instances"] == 3 and fol["per_instance_match"]
+    assert fol["throughput"] == pytest.approx(np.mean([theirs[s] for s in range(3)]))
+    assert fol["dpcn_throughput"] == pytest.approx(rec["throughput"])
+    assert validate(rec, load_schema()["properties"]["settings"]["items"]) == []
+    result = {"settings": [rec]}
+    console = Console(width=80, record=True)
+    console.print(lifelong_table(result))
+    lines = console.export_text().splitlines()
+    assert max(len(x) for x in lines) <= 80
+    assert any(x.startswith("warehouse_32a") and f"{fol['throughput']:.3f}" in x for x in lines)
+
+
+@needs_files
+@pytest.mark.parametrize("shield", ["none", "pibt"])
+def test_lifelong_results_do_not_depend_on_threads(shield):
+    """Pure DPCN and the PIBT shield on two warehouse instances: the same records at one
+    and two threads (timings aside)."""
+    setting = select_settings(get_suite("pogema-lifelong-warehouse"), ["warehouse_64a"], 2)[0]
+    setting = type(setting)(**{**setting.__dict__, "max_steps": 48})
+
+    def run(threads: int) -> list[dict]:
+        opt = RunOptions(suite="pogema-lifelong-warehouse", shield=shield, threads=threads)
+        rec = run_setting(setting, opt)
+        return [
+            {k: v for k, v in r.items() if k not in ("et", "wall_s")} for r in rec["per_instance"]
+        ]
+
+    one = run(1)
+    assert all(r["goals_reached"] > 0 and r["collisions"] == 0 for r in one)
+    assert one == run(2)
+
+
+def test_a_mapf_file_under_a_lifelong_suite_is_a_clear_error(tmp_path):
+    folder = tmp_path / "02-mazes"
+    folder.mkdir()
+    (folder / "maps.yaml").write_text('"m-0": |-\n  ..#\n  ...\n')
+    spec = (
+        "environment:\n  collision_system: soft\n  map_name:\n    grid_search: [m-0]\n"
+        "  max_episode_steps: 128\n  num_agents:\n    grid_search: [8, 16, 24, 32, 48, 64]\n"
+        "  on_target: nothing\n  seed: 0\n"
+    )
+    (folder / "02-mazes-lmapf.yaml").write_text(spec)
+    with pytest.raises(
+        EvalError, match=r"lmapf\.yaml: environment\.on_target 'nothing'.*'restart'"
+    ):
+        pogema.load_family("mazes", tmp_path, lifelong=True)
+    (folder / "02-mazes-lmapf.yaml").write_text(
+        spec.replace("nothing", "restart").replace("128", "256")
+    )
+    with pytest.raises(EvalError, match=r"max_episode_steps 256: the mazes suite expects .* / 128"):
+        pogema.load_family("mazes", tmp_path, lifelong=True)
