@@ -13,9 +13,9 @@ import pytest
 from dpcn._core import SUMMARY_FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]
-# The summary keys (the eval names); the standard deviations are summed in a different
-# order (Python's fsum), so they agree to rounding only.
-CLOSE = ("el_std", "tm_std")
+# The summary keys (the eval names); the standard deviations and the lifelong means are
+# summed in a different order (Python's fsum), so they agree to rounding only.
+CLOSE = ("el_std", "tm_std", "throughput", "goals_per_agent")
 SAME = [k for k in SUMMARY_FIELDS if k not in CLOSE]
 CONFIGS = [
     "--map random:20x20:0.2 --agents 16 --envs 6 --episodes 14 --seed 3".split(),
@@ -23,6 +23,7 @@ CONFIGS = [
         "--map random-independent:25x25:0.3 --agents 24 --envs 4 --episodes 9 "
         "--winner random --mode train --seed 11 --max-steps 64"
     ).split(),
+    "--map random:16x16:0.2 --agents 12 --envs 3 --episodes 5 --seed 5 --lifelong".split(),
 ]
 
 
@@ -50,7 +51,7 @@ def rust(bin_: Path, *args: str) -> dict:
     return last_json(r.stdout)
 
 
-@pytest.mark.parametrize("flags", CONFIGS, ids=["max-id-test", "random-train"])
+@pytest.mark.parametrize("flags", CONFIGS, ids=["max-id-test", "random-train", "lifelong"])
 @pytest.mark.parametrize("fused", [False, True], ids=["rounds", "fused"])
 def test_rollout_equals_rust_binary(rollout_bin, flags, fused):
     want = rust(rollout_bin, *flags)

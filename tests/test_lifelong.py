@@ -85,3 +85,60 @@ def test_bad_sequences_and_lacam_with_lifelong_give_clear_errors():
     env.reset()
     with pytest.raises(_core.ConfigError, match="--policy lacam.*--lifelong"):
         env.step_builtin("lacam", steps=1)
+
+
+def test_solve_lifelong_writes_paths_and_every_reached_goal(tmp_path):
+    import json
+
+    from dpcn.cli import main
+    from dpcn.solution import read_solution
+
+    inst = _core.Instance.random(20, 20, 0.15, 16, seed=3, index=0, placement="exact")
+    m, s = tmp_path / "i.map", tmp_path / "i-random-1.scen"
+    inst.write(str(m), str(s))
+    out, js = tmp_path / "plan.txt", tmp_path / "plan.json"
+    args = ["solve", "--map", str(m), "--scen", str(s), "--agents", "16", "--quiet"]
+    rc = main(
+        [*args, "--lifelong", "--horizon", "60", "--shield", "pibt", "--threads", "1"]
+        + ["--out", str(out), "--json", str(js)]
+    )
+    assert rc == 0
+    res = json.loads(js.read_text())
+    paths = read_solution(out).paths
+    assert paths.shape == (61, 16, 2)
+    seqs = res["goal_sequences"]
+    assert res["lifelong"] and res["horizon"] == 60 and res["collisions"] == 0
+    assert sum(len(q) for q in seqs) == res["goals_reached"] > 16
+    assert res["throughput"] == pytest.approx(res["goals_reached"] / 60)
+    goals = np.asarray(inst.goals)
+    for i, q in enumerate(seqs):
+        assert q, f"agent {i} reached no goal"
+        assert q[0][1:] == goals[i].tolist()  # the scen goal comes first
+        ts = [t for t, _, _ in q]
+        assert ts == sorted(set(ts))
+        for t, r, c in q:
+            assert paths[t, i].tolist() == [r, c]
+    # the same run from the API gives the same goals
+    from dpcn.solve import solve
+
+    api = solve(inst, shield="pibt", max_steps=60, threads=2, lifelong=True)
+    assert [q.tolist() for q in api.goal_sequences] == seqs
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--lifelong"], "--lifelong needs --horizon T"),
+        (["--horizon", "9"], "--horizon is the length of a --lifelong run"),
+        (["--lifelong", "--horizon", "9", "--max-steps", "9"], "drop --max-steps"),
+        (["--lifelong", "--horizon", "9", "--planner", "lacam"], "--lifelong"),
+    ],
+)
+def test_solve_lifelong_flags_give_clear_errors(tmp_path, capsys, extra, message):
+    from dpcn.cli import main
+
+    m, s = tmp_path / "c.map", tmp_path / "c-random-1.scen"
+    _corridor().write(str(m), str(s))
+    rc = main(["solve", "--map", str(m), "--scen", str(s), "--agents", "1", "--quiet", *extra])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and "Traceback" not in err, err

@@ -100,10 +100,24 @@ class SolveResult:
     lacam_end: str | None = None
     """LaCAM runs only (`--planner lacam`, `--shield lacam`): solved, step-limit or
     no-solution (nothing within the budget, or unsolvable)"""
+    lifelong: bool = False
+    """lifelong MAPF: a new goal on every arrival, the run lasts `max_steps` (the horizon)"""
+    goal_sequences: list[np.ndarray] | None = None
+    """lifelong MAPF: per agent int64 [K, 3], (timestep, row, col) of each goal it
+    reached, in order (its first goal is the instance's)"""
     lacam_solution: dict[str, Any] | None = None
     """LaCAM runs only: its plan from the starts, first and final solution (seconds from
     the search's start and sum of costs: `SOLUTION_FIELDS`; with `lacam_refine` the
     final is the best LaCAM* refinement found; values None when it found no plan)"""
+
+    @property
+    def goals_reached(self) -> int:
+        return int(self.record.get("goals_reached", 0))
+
+    @property
+    def throughput(self) -> float | None:
+        """Lifelong MAPF: goals reached per timestep (POGEMA's avg_throughput)."""
+        return self.goals_reached / max(self.el, 1) if self.lifelong else None
 
     @property
     def el_over_lb(self) -> float | None:
@@ -125,6 +139,7 @@ def solve(
     mode: str = "test",
     threads: int = THREADS_DEFAULT,
     on_step: Callable[[int], None] | None = None,
+    lifelong: bool = False,
     **options: Any,
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
@@ -133,7 +148,9 @@ def solve(
     lacam`: its LaCAM budget, one for the whole run, ends it), else the paper's rule for
     the map size. `seed` fixes the intention
     sampling, re-sampling and random winners. `on_step(t)` runs after each timestep
-    (progress display). `options`: the planner's other fields, as `dpcn eval` takes
+    (progress display). `lifelong`: lifelong MAPF, the instance's goals first and then
+    goals drawn from (seed, agent, k) on every arrival, for exactly `max_steps` timesteps
+    (required). `options`: the planner's other fields, as `dpcn eval` takes
     them (`shield`, `shield_ties`, `engine`, `pnse`, `lacam_seconds`, `lacam_nodes`,
     `lacam_refine`, `sample`, ...; `PLANNER_FIELDS`), with the core's defaults.
 
@@ -160,6 +177,8 @@ def solve(
     )
     check_options(opt)
     engine = engine_used(opt)
+    if lifelong and max_steps is None:
+        raise EvalError("lifelong MAPF needs a horizon (--horizon T, max_steps)")
     if max_steps is not None:
         t = max_steps
     elif is_complete(policy, opt.shield):
@@ -169,7 +188,7 @@ def solve(
     if t < 1:
         raise EvalError(f"max_steps must be at least 1, got {t}")
     t0 = time.perf_counter()
-    env = make_env([instance], instance.agents, t, opt, 1)
+    env = make_env([instance], instance.agents, t, opt, 1, lifelong=lifelong)
     pol, win = make_planner(opt, env)
     setup = time.perf_counter() - t0
     played = play(env, 1, pol, win, opt, seed, t, record=True, on_step=on_step)
@@ -183,6 +202,10 @@ def solve(
     first = [k for k in range(len(log["t"])) if int(log["t"][k]) == 0] if log else []
     solution = solution_fields(log, first[0]) if log and first else None
     el_lb, soc_lb = lower_bounds(instance)
+    seqs = None
+    if lifelong:
+        assert played.goal_paths is not None
+        seqs = reached_goals(paths, played.goal_paths)
     return SolveResult(
         paths=paths,
         solved=bool(rec["solved"]),
@@ -200,9 +223,23 @@ def solve(
         spec=opt.planner(),
         max_steps=t,
         lacam_end=end,
+        lifelong=lifelong,
+        goal_sequences=seqs,
         lacam_solution=solution,
         **engine,
     )
+
+
+def reached_goals(paths: np.ndarray, goal_paths: np.ndarray) -> list[np.ndarray]:
+    """Per agent int64 [K, 3]: (timestep, row, col) of each goal it reached. An agent
+    reaches its goal at t when it stands on the goal it had at t - 1 (the core hands out
+    the next one right then)."""
+    hit = np.all(paths[1:] == goal_paths[:-1], axis=-1)  # [T, N]
+    t, agent = np.nonzero(hit)
+    order = np.lexsort((t, agent))
+    t, agent = t[order], agent[order]
+    rows = np.column_stack([t + 1, goal_paths[t, agent]]).astype(np.int64)
+    return np.split(rows, np.searchsorted(agent, np.arange(1, paths.shape[1])))
 
 
 __all__ = [
@@ -212,5 +249,6 @@ __all__ = [
     "is_complete",
     "planner_choice",
     "planners_help",
+    "reached_goals",
     "solve",
 ]

@@ -117,6 +117,13 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--seed", type=argtypes.seed, default=0, help="seed")
     p.add_argument("--no-observe", action="store_true", help="skip building observations")
     p.add_argument(
+        "--lifelong",
+        action="store_true",
+        help="lifelong MAPF: an agent on its goal takes a new one (drawn from the seed), every "
+        "episode runs --max-steps timesteps, and the throughput (goals per timestep) is "
+        "reported; not with LaCAM (it plans one-shot)",
+    )
+    p.add_argument(
         "--argmax", action="store_true", help="take argmax intentions instead of sampling"
     )
     p.add_argument(
@@ -190,6 +197,7 @@ def run(args: argparse.Namespace) -> int:
         threads=args.threads,
         seed=args.seed,
         episodes=episodes,
+        lifelong=args.lifelong,
     )
     env = DPCNEnv(cfg)
     env.set_lacam(spec)
@@ -260,6 +268,7 @@ def run(args: argparse.Namespace) -> int:
         "fov": args.fov,
         "seed": args.seed,
         "observe": observe,
+        "lifelong": args.lifelong,
         "planner": {**spec.to_dict(), "name": spec.name},
     }
 

@@ -55,6 +55,20 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="step limit (default: none for --planner lacam and --shield lacam, which end on "
         "their budget; else 256 below 100 a side, 512 from 100, 1024 above 150)",
     )
+    p.add_argument(
+        "--lifelong",
+        action="store_true",
+        help="lifelong MAPF: each agent starts with its scen goal and gets a new goal on every "
+        "arrival (drawn from --seed); the run lasts --horizon timesteps and reports "
+        "throughput, goals reached per timestep",
+    )
+    p.add_argument(
+        "--horizon",
+        type=argtypes.positive,
+        default=None,
+        metavar="T",
+        help="with --lifelong (required there): the timesteps to run",
+    )
     p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the sampling (default 0)")
     add_mode_argument(p)
     add_threads_argument(p)
@@ -117,6 +131,78 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def lifelong_fields(res: Any) -> dict[str, Any]:
+    """The --json fields of a lifelong run: throughput and each agent's reached goals."""
+    assert res.goal_sequences is not None
+    return {
+        "lifelong": True,
+        "horizon": res.max_steps,
+        "goals_reached": res.goals_reached,
+        "throughput": res.throughput,
+        "goals_per_agent": res.goals_reached / max(len(res.goal_sequences), 1),
+        "goal_sequences": [q.tolist() for q in res.goal_sequences],
+    }
+
+
+def report_lifelong(console: Any, res: Any, m: dict[str, Any], args: argparse.Namespace) -> int:
+    """Print, write and check a lifelong run: the executed paths (--out, LaCAM3's format,
+    not solved) and every agent's reached goals, (timestep, row, col) each (--json
+    `goal_sequences`)."""
+    import numpy as np
+    from rich.table import Table
+
+    from dpcn.solution import make_header, write_solution
+
+    m = {k: v for k, v in m.items() if k not in ("solved", "el", "soc", "el_over_lb")}
+    m.update(lifelong_fields(res))
+    counts = np.array([len(q) for q in res.goal_sequences])
+    t = Table(title=f"dpcn solve --lifelong: {Path(args.map).name}, {args.agents} agents")
+    t.add_column("metric")
+    t.add_column("value", justify="right")
+    for k, v in (
+        ("planner", res.planner),
+        ("horizon (timesteps)", str(res.max_steps)),
+        ("goals reached", str(res.goals_reached)),
+        ("throughput (goals per timestep)", f"{res.throughput:.3f}"),
+        (
+            "goals per agent (min / mean / max)",
+            f"{counts.min()} / {counts.mean():.2f} / {counts.max()}",
+        ),
+        ("TM (moves)", str(res.tm)),
+        ("wall time of this instance", f"{res.wall_s:.3f} s"),
+        (
+            "planning time per step (mean / max)",
+            f"{m['step_s_mean'] * 1e3:.2f} / {m['step_s_max'] * 1e3:.2f} ms",
+        ),
+        ("collisions (must be 0)", str(m["collisions"])),
+    ):
+        t.add_row(k, v)
+    console.print(t)
+    inst = None
+    if args.out:
+        from dpcn import _core
+
+        inst = _core.Instance.from_files(args.map, args.scen, args.agents)
+        header = make_header(
+            inst,
+            res.paths,
+            map_file=args.map,
+            solver=f"dpcn-{res.planner}-lifelong",
+            solved=False,
+            comp_time_ms=res.wall_s * 1e3,
+            seed=args.seed,
+        )
+        write_solution(args.out, res.paths, header, inst)
+        console.print(
+            f"wrote {args.out} ({res.paths.shape[0]} timesteps)", markup=False, soft_wrap=True
+        )
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(m, indent=1) + "\n")
+        console.print(f"wrote {args.json}", markup=False, soft_wrap=True)
+    return 0 if m["collisions"] == 0 else 1
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
@@ -132,6 +218,16 @@ def run(args: argparse.Namespace) -> int:
 
     console = Console()
     # Errors are raised: the CLI prints them as `dpcn solve: error: ...` (exit code 2).
+    if args.lifelong:
+        if args.horizon is None:
+            raise EvalError("--lifelong needs --horizon T (lifelong runs have no end of their own)")
+        if args.max_steps is not None:
+            raise EvalError("--lifelong runs --horizon timesteps; drop --max-steps")
+        if args.animate:
+            raise EvalError("--animate draws fixed goals; it does not take --lifelong")
+        args.max_steps = args.horizon
+    elif args.horizon is not None:
+        raise EvalError("--horizon is the length of a --lifelong run; for MAPF use --max-steps")
     if args.animate and Path(args.animate).suffix.lower() not in (".svg", ".gif"):
         raise EvalError(f"--animate {args.animate}: expected .svg or .gif")
     # Before the solve, which may take minutes: a directory or a read-only place fails now,
@@ -178,9 +274,12 @@ def run(args: argparse.Namespace) -> int:
             mode=args.mode,
             threads=args.threads,
             on_step=lambda t: progress.update(task, completed=t),
+            lifelong=args.lifelong,
             **opts,
         )
     m = metrics(res, args)
+    if args.lifelong:
+        return report_lifelong(console, res, m, args)
     t = Table(
         title=f"dpcn solve: {Path(args.map).name}, {Path(args.scen).name}, {args.agents} agents"
     )

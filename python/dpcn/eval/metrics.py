@@ -96,11 +96,13 @@ def per_step(records: Sequence[Record], field: str) -> float:
 
 
 def off_goal_unsolved(records: Sequence[Record]) -> float | None:
-    """Mean agents off their goals at the end of the unsolved instances (None: none)."""
+    """Mean agents off their goals at the end of the unsolved one-shot instances (None:
+    none)."""
     off = [
         float(int(r["agents"]) - int(r["on_goal"]))
         for r in records
-        if not r["solved"] and r.get("on_goal") is not None
+        # a lifelong episode has no end state to be short of (the core's rule too)
+        if not r["solved"] and not r.get("lifelong") and r.get("on_goal") is not None
     ]
     return mean_std(off)[0]
 

@@ -93,6 +93,9 @@ class Played:
     """wall time of every lockstep timestep"""
     paths: np.ndarray | None = None
     """int32 [T+1, N, 2] (row, col) per timestep (record=True, one instance only)"""
+    goal_paths: np.ndarray | None = None
+    """int32 [T+1, N, 2]: every agent's goal at every timestep, as `paths` (lifelong MAPF
+    hands out a new one on each arrival)"""
     total_wall: float = 0.0
     costs: np.ndarray | None = None
     """int [n, 2]: POGEMA's sum of costs and makespan of every instance, solved or not
@@ -139,6 +142,7 @@ def play(
     off = np.any(env.positions() != env.goals(), axis=1)
     last_off[off] = 0
     frames = [env.positions().copy()] if record else []
+    goal_frames = [env.goals().copy()] if record else []
     step_s: list[float] = []
     max_calls = (max_steps + 1) * (-(-n // envs)) + 8  # guard against a stuck loop
     while len(rows) < n:
@@ -165,6 +169,7 @@ def play(
         pos, goals = env.positions(), env.goals()
         if record:
             frames.append(pos.copy())  # a finished env keeps its last positions
+            goal_frames.append(goals.copy())
         # Agents whose episode goes on: off their goal now -> cost at least t + 1.
         going = (was_active & ~done)[of_agent]
         off = going & np.any(pos != goals, axis=1)
@@ -211,6 +216,7 @@ def play(
         soc=soc,
         step_s=step_s,
         paths=np.stack(frames).astype(np.int32) if record else None,
+        goal_paths=np.stack(goal_frames).astype(np.int32) if record else None,
         total_wall=float(sum(step_s)),
         costs=costs,
     )
