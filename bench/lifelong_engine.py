@@ -1,8 +1,11 @@
-"""Engine throughput of lifelong MAPF against one-shot MAPF: ``dpcn-rollout`` with the
-greedy policy on the same map and team, once with ``--lifelong`` (a new goal on every
-arrival, its distance field searched the first time that cell is a goal) and once
-without, the two alternating in every repeat; medians of agent-steps/s (step time only,
-resets timed apart), their ratio (the target is >= 0.8), and the lifelong throughput.
+"""Engine throughput of lifelong MAPF against one-shot MAPF: ``dpcn-rollout`` with a
+built-in policy (greedy by default) on the same map and team, once with ``--lifelong`` (a
+new goal on every arrival, its distance field searched the first time that cell is a
+goal) and once without, the two alternating in every repeat; medians of agent-steps/s
+(step time only, resets timed apart), their ratio (the target is >= 0.8), the lifelong
+throughput, and the conflict sets per timestep of each side: greedy agents never settle
+in lifelong MAPF, so its negotiation does several times the one-shot work, while
+``--policy expert`` (PIBT, collision-free, no negotiation) leaves the engine's own cost.
 
     python bench/lifelong_engine.py --map random:32x32:0.2 --agents 128 --repeats 5
     python bench/lifelong_engine.py --map ../shared/mapf-benchmark/warehouse-10-20-10-2-2.map \
@@ -34,7 +37,7 @@ def rollout(args: argparse.Namespace, lifelong: bool, seed: int) -> dict:
         "--max-steps",
         str(args.max_steps),
         "--policy",
-        "greedy",
+        args.policy,
         "--threads",
         str(args.threads),
         "--seed",
@@ -55,24 +58,34 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=8)
     p.add_argument("--max-steps", type=int, default=256)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--policy", default="greedy", choices=("greedy", "expert"))
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--json", action="store_true", help="print one final JSON line")
     args = p.parse_args()
     rates: dict[str, list[float]] = {"one-shot": [], "lifelong": []}
     throughput: list[float] = []
+    sets: dict[str, list[float]] = {"one-shot": [], "lifelong": []}
     for r in range(args.repeats):
         # alternate which side runs first, so a load change hits both alike
         for lifelong in (r % 2 == 0, r % 2 == 1):
             rep = rollout(args, lifelong, seed=r)
-            rates["lifelong" if lifelong else "one-shot"].append(rep["agent_steps_per_s"])
+            side = "lifelong" if lifelong else "one-shot"
+            rates[side].append(rep["agent_steps_per_s"])
+            sets[side].append(rep["conflict_sets_per_step"])
             if lifelong:
                 throughput.append(rep["throughput"])
                 assert rep["collisions"] == 0, rep
     med = {k: statistics.median(v) for k, v in rates.items()}
     ratio = med["lifelong"] / med["one-shot"]
-    print(f"map {args.map}  agents {args.agents}  envs {args.envs}  threads {args.threads}")
+    print(
+        f"map {args.map}  agents {args.agents}  envs {args.envs}  threads {args.threads}  "
+        f"policy {args.policy}"
+    )
     for k, v in med.items():
-        print(f"  {k:<9} agent_steps_per_s {v:>12.0f}  (median of {len(rates[k])})")
+        print(
+            f"  {k:<9} agent_steps_per_s {v:>12.0f}  (median of {len(rates[k])})  "
+            f"conflict sets/step {statistics.median(sets[k]):.1f}"
+        )
     print(f"  lifelong / one-shot {ratio:.3f}   throughput {statistics.median(throughput):.3f}")
     if args.json:
         out = {

@@ -10,7 +10,7 @@ import pytest
 from rich.console import Console
 
 from dpcn.eval import EvalError, pogema
-from dpcn.eval.published import LIFELONG_METHODS, lifelong_table
+from dpcn.eval.published import LIFELONG_METHODS, lifelong_markdown, lifelong_table
 from dpcn.eval.results import load_schema, validate
 from dpcn.eval.runner import RunOptions, run_setting
 from dpcn.eval.suites import get_suite, select_settings
@@ -118,6 +118,9 @@ def test_eval_run_records_throughput_and_published_on_the_same_instances():
     lines = console.export_text().splitlines()
     assert max(len(x) for x in lines) <= 80
     assert any(x.startswith("warehouse_32a") and f"{fol['throughput']:.3f}" in x for x in lines)
+    md = lifelong_markdown([{"config": {"policy": "expert", "shield": "none"}, **result}])
+    row = f"| 32 | {rec['throughput']:.2f} | {fol['throughput']:.2f} |"
+    assert "| agents | --policy expert | Follower |" in md and row in md, md
 
 
 @needs_files

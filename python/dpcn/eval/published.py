@@ -333,6 +333,47 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def lifelong_markdown(results: list[dict[str, Any]]) -> str:
+    """One Markdown table per lifelong POGEMA family: the throughput of each result file
+    (one planner each) and of each published method per agent count, on the same
+    instances (docs/results.md)."""
+    cells: dict[str, dict[int, dict[str, Any]]] = {}
+    planners: list[str] = []
+    for res in results:
+        name = planner_name(res["config"])
+        for s in res["settings"]:
+            if s.get("kind") != "pogema-lifelong":
+                continue
+            if name not in planners:
+                planners.append(name)
+            cells.setdefault(s["map"], {}).setdefault(s["agents"], {})[name] = s
+    out = []
+    for fam, by_agents in cells.items():
+        head = ["agents", *planners, *LIFELONG_METHODS]
+        out += [f"**{fam}** (throughput, goals per timestep; 128 instances per cell)", ""]
+        out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for a in sorted(by_agents):
+            c = by_agents[a]
+            pub = next(iter(c.values())).get("published") or {}
+            row = [str(a)]
+            for p in planners:
+                s = c.get(p)
+                row.append(
+                    "-" if s is None or s.get("throughput") is None else f"{s['throughput']:.2f}"
+                )
+            for m in LIFELONG_METHODS:
+                pm = pub.get(m)
+                if pm is None or pm.get("throughput") is None:
+                    row.append("-")
+                elif pm["instances"] < len(next(iter(c.values()))["per_instance"]):
+                    row.append(f"{pm['throughput']:.2f} ({pm['instances']})")
+                else:
+                    row.append(f"{pm['throughput']:.2f}")
+            out.append("| " + " | ".join(row) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
 if __name__ == "__main__":  # python -m dpcn.eval.published results/pogema/*.json
     import argparse
     import sys
@@ -343,7 +384,8 @@ if __name__ == "__main__":  # python -m dpcn.eval.published results/pogema/*.jso
     ap = argparse.ArgumentParser(
         prog="python -m dpcn.eval.published",
         description="Markdown tables of POGEMA eval results beside the published ones "
-        "(CSR, seconds per instance, SoC against lacam3's), one family per block.",
+        "(CSR, seconds per instance, SoC against lacam3's; lifelong: throughput), one "
+        "family per block.",
     )
     ap.add_argument("results", nargs="+", help="result JSON files of `dpcn eval --suite pogema-*`")
     args = ap.parse_args()
@@ -356,3 +398,4 @@ if __name__ == "__main__":  # python -m dpcn.eval.published results/pogema/*.jso
         except EvalError as e:
             sys.exit(f"python -m dpcn.eval.published: error: {e}")
     print(markdown_tables(results))
+    print(lifelong_markdown(results))
