@@ -127,8 +127,8 @@ def lifelong_block(
     """Per published lifelong method: `throughput` (mean `avg_throughput`) and
     `runtime_s` over the instances it shares with dpcn's run, `instances` (how many),
     `per_instance_match`, and `dpcn_throughput`: dpcn's mean over those same instances
-    (MATS-LP was published on 50 of the warehouse's 128 seeds). `loaded`: the setting's
-    family as `pogema.setting_family` read it."""
+    (MATS-LP was published on 50 of the warehouse's 128 seeds, 64 of movingai's maps).
+    `loaded`: the setting's family as `pogema.setting_family` read it."""
     fam = loaded.family
     default_map = loaded.spec["map_names"][0]
     default_seed = int(loaded.spec["seeds"][0])
@@ -183,8 +183,8 @@ def lifelong_table(result: dict[str, Any]) -> Any:
     t = Table(
         title="POGEMA lifelong: dpcn beside the published results (throughput)",
         caption="TP: goals reached per timestep (POGEMA's avg_throughput), mean over the "
-        "instances; the published TP on the same instances (MATS-LP: the 50 warehouse "
-        "seeds it was run on); ASw, LSw: ASwitcher, LSwitcher",
+        "instances; the published TP on the same instances (MATS-LP: those it was run "
+        "on, 50 warehouse seeds, 64 movingai maps); ASw, LSw: ASwitcher, LSwitcher",
         box=box.SIMPLE_HEAD,
         pad_edge=False,
         collapse_padding=True,

@@ -82,7 +82,8 @@ def results_table(result: dict[str, Any], wide: bool = False) -> Table:
             s["setting"],
             _f(s.get("density")),
             str(s["instances"]),
-            _sr(s["sr"]),
+            # lifelong episodes have no end state: their throughput table follows
+            "-" if s.get("kind") == "pogema-lifelong" else _sr(s["sr"]),
             _f(s.get("off_goal_unsolved"), ".1f"),
             _f(s.get("et"), ".4f"),
             _pm(s.get("el"), s.get("el_std")),
@@ -129,7 +130,7 @@ def _compact(result: dict[str, Any], title: str, has_paper: bool) -> Table:
     for s in result["settings"]:
         row = [
             s["setting"],
-            _sr(s["sr"]),
+            "-" if s.get("kind") == "pogema-lifelong" else _sr(s["sr"]),
             _f(s.get("el"), ".1f"),
             _f(s.get("el_over_lb"), ".3f"),
             _f(s.get("tm"), ".0f"),
