@@ -48,7 +48,17 @@ def episode_rows(episodes: Any) -> list[dict[str, Any]]:
     return [dict(r) for r in episodes]
 
 
-def make_env(instances: list[Any], agents: int, max_steps: int, opt: RunOptions, envs: int) -> Any:
+def make_env(
+    instances: list[Any],
+    agents: int,
+    max_steps: int,
+    opt: RunOptions,
+    envs: int,
+    source: Any = None,
+    lifelong: bool = False,
+) -> Any:
+    """The env batch of a run: `source` plays `instances` (default `Source.instances`;
+    lifelong MAPF passes `Source.sequenced`), one episode each."""
     from dpcn import _core
     from dpcn.env import DPCNEnv, EnvConfig
 
@@ -60,8 +70,10 @@ def make_env(instances: list[Any], agents: int, max_steps: int, opt: RunOptions,
         mode=opt.mode,
         threads=opt.threads,
         episodes=len(instances),
+        lifelong=lifelong,
     )
-    source = _core.Source.instances(instances)
+    if source is None:
+        source = _core.Source.instances(instances)
     return DPCNEnv(cfg, sources=[source] * envs)
 
 
@@ -81,6 +93,9 @@ class Played:
     """wall time of every lockstep timestep"""
     paths: np.ndarray | None = None
     """int32 [T+1, N, 2] (row, col) per timestep (record=True, one instance only)"""
+    goal_paths: np.ndarray | None = None
+    """int32 [T+1, N, 2]: every agent's goal at every timestep, as `paths` (lifelong MAPF
+    hands out a new one on each arrival)"""
     total_wall: float = 0.0
     costs: np.ndarray | None = None
     """int [n, 2]: POGEMA's sum of costs and makespan of every instance, solved or not
@@ -127,6 +142,7 @@ def play(
     off = np.any(env.positions() != env.goals(), axis=1)
     last_off[off] = 0
     frames = [env.positions().copy()] if record else []
+    goal_frames = [env.goals().copy()] if record else []
     step_s: list[float] = []
     max_calls = (max_steps + 1) * (-(-n // envs)) + 8  # guard against a stuck loop
     while len(rows) < n:
@@ -153,6 +169,7 @@ def play(
         pos, goals = env.positions(), env.goals()
         if record:
             frames.append(pos.copy())  # a finished env keeps its last positions
+            goal_frames.append(goals.copy())
         # Agents whose episode goes on: off their goal now -> cost at least t + 1.
         going = (was_active & ~done)[of_agent]
         off = going & np.any(pos != goals, axis=1)
@@ -199,6 +216,7 @@ def play(
         soc=soc,
         step_s=step_s,
         paths=np.stack(frames).astype(np.int32) if record else None,
+        goal_paths=np.stack(goal_frames).astype(np.int32) if record else None,
         total_wall=float(sum(step_s)),
         costs=costs,
     )
@@ -208,10 +226,17 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
     """Run every instance of `setting`; returns the setting's record with `per_instance`."""
     check_options(opt)
     seed = core_seed(opt.suite, setting.name, opt.seed)
-    instances = build_instances(opt.suite, setting, opt.seed, opt.maps)
+    lifelong = setting.kind == "pogema-lifelong"
+    source = None
+    if lifelong:
+        from dpcn.eval import pogema
+
+        instances, source = pogema.build_source(setting, opt.maps)
+    else:
+        instances = build_instances(opt.suite, setting, opt.seed, opt.maps)
     n = len(instances)
     envs = min(n, opt.envs)
-    env = make_env(instances, setting.agents, setting.max_steps, opt, envs)
+    env = make_env(instances, setting.agents, setting.max_steps, opt, envs, source, lifelong)
     policy, winner = make_planner(opt, env)
     on_finished = None
     if progress is not None:
@@ -233,12 +258,13 @@ def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict
             rec["map"], rec["scen"] = files[g][0].name, files[g][1].name
             rec["scen_rows"] = setting.agents
         per_instance.append(rec)
-    if setting.kind == "pogema":
+    pogema_kind = setting.kind in ("pogema", "pogema-lifelong")
+    if pogema_kind:
         from dpcn.eval import pogema
 
         pogema.add_instance_fields(setting, per_instance, played.costs, opt.maps)
     rec = setting_record(setting, per_instance, played.total_wall, envs, seed)
-    if setting.kind == "pogema":
+    if pogema_kind:
         rec.update(pogema.setting_fields(setting, per_instance, opt.maps))
     log = lacam_log(env, policy, opt)
     if log is not None:
@@ -259,7 +285,7 @@ def instance_record(played: Played, g: int, instance: Any) -> dict[str, Any]:
     rec: dict[str, Any] = {"index": g}
     for f in RECORD_FIELDS:
         v = r.get(f, 0)
-        rec[f] = bool(v) if f == "solved" else int(v)
+        rec[f] = bool(v) if f in ("solved", "lifelong") else int(v)
     rec["et"] = float(played.et[g])
     rec["wall_s"] = float(played.wall[g])
     d = np.asarray(instance.distances())
