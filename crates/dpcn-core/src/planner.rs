@@ -351,6 +351,10 @@ impl PlannerSpec {
     /// `learned+pnse+shield-lacam`.
     pub fn name(&self) -> String {
         let mut s = format!("{}+{}", self.policy, self.winner.name());
+        // the refined plan is another plan: tables and headers must tell them apart
+        if self.policy == "lacam" && self.lacam_options.refine {
+            s += "+refine";
+        }
         if self.shield != Shield::None {
             s += &format!("+shield-{}", self.shield.name());
             if self.shield_ties != ShieldTies::Distance {
@@ -459,5 +463,14 @@ mod tests {
         assert_eq!(a.name(), "learned+pnse");
         assert_eq!(b.name(), "learned+pnse+shield-lacam");
         assert_eq!(c.name(), "learned+pnse+shield-pibt+ties-pnse");
+    }
+
+    #[test]
+    fn names_say_the_refinement() {
+        let plain = PlannerSpec::from_fields([("policy", "lacam")]).unwrap();
+        let refined =
+            PlannerSpec::from_fields([("policy", "lacam"), ("lacam_refine", "true")]).unwrap();
+        assert_eq!(plain.name(), "lacam+max-id");
+        assert_eq!(refined.name(), "lacam+max-id+refine");
     }
 }

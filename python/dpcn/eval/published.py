@@ -262,7 +262,7 @@ def planner_name(config: dict[str, Any]) -> str:
         return f"--shield {shield}"
     if policy in ("learned",) or policy.startswith("checkpoint:"):
         return "pure DPCN"
-    return f"--policy {policy}"
+    return f"--policy {policy}" + (" --lacam-refine" if config.get("lacam_refine") else "")
 
 
 def markdown_tables(results: list[dict[str, Any]]) -> str:
