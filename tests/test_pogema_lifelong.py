@@ -4,6 +4,8 @@ published throughput beside them, thread independence, and clear errors."""
 
 import json
 import re
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +17,9 @@ from dpcn.eval.results import load_schema, validate
 from dpcn.eval.runner import RunOptions, run_setting
 from dpcn.eval.suites import get_suite, select_settings
 
+REPO = Path(__file__).resolve().parents[1]
+POGEMA_PY = REPO / ".venv-pogema" / "bin" / "python"
+DIGEST = REPO / "tests" / "data" / "pogema_lifelong_digest.json"
 ROOT = pogema.default_dir()
 HAVE_FILES = ROOT is not None and (ROOT / "03-warehouse" / "03-warehouse-lmapf.yaml").is_file()
 needs_files = pytest.mark.skipif(
@@ -49,8 +54,11 @@ def _raw_first_scenario(text: str) -> tuple[list[int], list[list[int]]]:
     return [int(start[1]), int(start[2])], [[int(a), int(b)] for a, b in re.findall(pair, seq)]
 
 
+SCENARIO_FAMILIES = [f for f in pogema.LIFELONG_FAMILIES if f != "warehouse"]
+
+
 @needs_files
-@pytest.mark.parametrize("family", list(pogema.LIFELONG_FAMILIES))
+@pytest.mark.parametrize("family", SCENARIO_FAMILIES)
 def test_loader_reads_each_agents_start_and_whole_goal_sequence(family):
     loaded = pogema.load_family(family, ROOT, lifelong=True)
     f = loaded.family
@@ -60,16 +68,50 @@ def test_loader_reads_each_agents_start_and_whole_goal_sequence(family):
     first = pogema.case(loaded, sc["map_name"], int(sc["seed"]), f.agents[0])
     assert first.starts[0].tolist() == start
     assert first.sequences[0].tolist() == seq
+    _first_n_agents_are_a_prefix(loaded)
+
+
+def _first_n_agents_are_a_prefix(loaded):
+    f = loaded.family
     assert len(loaded.keys()) == 128
     for m, s in loaded.keys()[:4]:
         big = pogema.case(loaded, m, s, f.agents[-1])
         small = pogema.case(loaded, m, s, f.agents[0])
-        # N agents are the first N of the scenario (POGEMA slices agents_xy/targets_xy)
+        # N agents are the first N (POGEMA slices agents_xy/targets_xy; on the warehouse
+        # agent i's generator is the i-th of one seeded draw, whatever N)
         assert small.starts.tolist() == big.starts.tolist()[: f.agents[0]]
         assert [q.tolist() for q in small.sequences] == [
             q.tolist() for q in big.sequences[: f.agents[0]]
         ]
         assert [q[0].tolist() for q in big.sequences] == big.goals.tolist()
+
+
+@needs_files
+def test_warehouse_goals_are_drawn_as_pogema_draws_them_not_read_from_the_block():
+    """The warehouse starts and first goals are the MAPF warehouse's (one seeded shuffle
+    of the `@` and `$` cells); later goals are `$` cells drawn per agent, never the
+    `scenarios:` block's, which disagrees with the published runs."""
+    loaded = pogema.load_family("warehouse", ROOT, lifelong=True)
+    mapf = pogema.load_family("warehouse", ROOT)
+    goal_cells = {tuple(c) for c in loaded.maps["wfi_warehouse"][2].tolist()}
+    block = {int(sc["seed"]): sc for sc in loaded.spec["scenarios"]}
+    differ = 0
+    for m, s in loaded.keys()[:8]:
+        c = pogema.case(loaded, m, s, 64)
+        one_shot = pogema.case(mapf, m, s, 64)
+        assert c.starts.tolist() == one_shot.starts.tolist()
+        assert c.goals.tolist() == one_shot.goals.tolist()
+        for q in c.sequences:
+            assert {tuple(x) for x in q.tolist()} <= goal_cells
+            # a redraw rejects only the cell OBS_RADIUS down-right of the goal reached
+            for a, b in zip(q[:-1].tolist(), q[1:].tolist(), strict=True):
+                assert b != [a[0] + pogema.OBS_RADIUS, a[1] + pogema.OBS_RADIUS]
+        if s in block:
+            differ += [q.tolist() for q in c.sequences] != [
+                q.tolist() for q in block[s]["sequences"][:64]
+            ]
+    assert differ > 0
+    _first_n_agents_are_a_prefix(loaded)
 
 
 @needs_files
@@ -81,12 +123,109 @@ def test_no_agent_can_exhaust_its_sequence_within_the_horizon(family):
     cycling never counts. Every goal is a free cell of its map."""
     loaded = pogema.load_family(family, ROOT, lifelong=True)
     t = loaded.family.horizon
-    for sc in loaded.spec["scenarios"]:
-        blocked = loaded.maps[sc["map_name"]][0]
-        for start, q in zip(sc["starts"], sc["sequences"], strict=True):
+    for m, s in loaded.keys()[::8]:
+        c = pogema.case(loaded, m, s, loaded.family.agents[-1])
+        for start, q in zip(c.starts, c.sequences, strict=True):
             legs = np.abs(np.diff(np.vstack([start, q]), axis=0)).sum()
-            assert legs >= t, (sc["name"], start.tolist())
-            assert not blocked[q[:, 0], q[:, 1]].any(), sc["name"]
+            assert legs >= t, (m, s, start.tolist())
+            assert not c.blocked[q[:, 0], q[:, 1]].any(), (m, s)
+
+
+@needs_files
+@pytest.mark.parametrize("family", list(pogema.LIFELONG_FAMILIES))
+def test_loader_matches_the_committed_digest_of_pogemas_lifelong_instances(family):
+    """Starts, goals and every agent's goal sequence (to POGEMA's own cut), hashed as
+    bench/pogema/instances.py --lifelong hashes what POGEMA 1.4.0 builds."""
+    cells = json.loads(DIGEST.read_text())["cells"]
+    got = pogema.family_digests(family, ROOT, lifelong=True)
+    assert set(got) == {k for k in cells if k.startswith(family + "_")}
+    for k, v in got.items():
+        assert v == cells[k], f"lifelong {k}: the loader's instances differ from pogema's"
+
+
+@needs_files
+@pytest.mark.skipif(
+    not POGEMA_PY.is_file(),
+    reason="no .venv-pogema (bash bench/pogema/setup.sh installs pogema 1.4.0): the "
+    "per-instance comparison with pogema itself is skipped; the digest test still runs",
+)
+def test_loader_matches_pogema_itself_on_every_lifelong_warehouse_instance(tmp_path):
+    dump = tmp_path / "pogema.json"
+    subprocess.run(
+        [str(POGEMA_PY), str(REPO / "bench/pogema/instances.py"), str(ROOT), "--lifelong"]
+        + ["--families", "warehouse", "--dump", str(dump)],
+        check=True,
+        capture_output=True,
+    )
+    ref = json.loads(dump.read_text())
+    loaded = pogema.load_family("warehouse", ROOT, lifelong=True)
+    t = loaded.family.horizon
+    for a in loaded.family.agents:
+        for (m, s), r in zip(loaded.keys(), ref[f"warehouse_{a}a"], strict=True):
+            c = pogema.case(loaded, m, s, a)
+            where = f"warehouse {a} agents, seed {s}"
+            assert (c.starts.tolist(), c.goals.tolist()) == (r["starts"], r["goals"]), where
+            for i, (st, q) in enumerate(zip(c.starts, c.sequences, strict=True)):
+                assert pogema.pogema_cut(st, q, t).tolist() == r["sequences"][i], (where, i)
+
+
+def _distance_fields(blocked: np.ndarray, cells) -> dict:
+    """BFS distance from each of `cells` over the free cells (4-connected)."""
+    h, w = blocked.shape
+    out = {}
+    for c in cells:
+        d = np.full((h, w), -1, np.int64)
+        d[c] = 0
+        frontier = [c]
+        while frontier:
+            nxt = []
+            for r, k in frontier:
+                for rr, kk in ((r + 1, k), (r - 1, k), (r, k + 1), (r, k - 1)):
+                    if 0 <= rr < h and 0 <= kk < w and not blocked[rr, kk] and d[rr, kk] < 0:
+                        d[rr, kk] = d[r, k] + 1
+                        nxt.append((rr, kk))
+            frontier = nxt
+        out[c] = d
+    return out
+
+
+@needs_files
+@pytest.mark.parametrize("family", list(pogema.LIFELONG_FAMILIES))
+def test_published_throughput_never_beats_shortest_paths_on_the_loaders_sequences(family):
+    """An agent reaches goal k no earlier than the sum of shortest-path distances along
+    its sequence (at least one timestep per goal), so goals reached within T / T bounds
+    any planner's throughput. RHCR's published records (all methods' on the warehouse)
+    at the smallest team respect the bound on the loader's instances; the warehouse's
+    `scenarios:` block breaks it. (On the mazes, Follower and MATS-LP beat it by a goal or
+    two on some instances: they were not run on exactly these files.)"""
+    loaded = pogema.load_family(family, ROOT, lifelong=True)
+    f = loaded.family
+    n, t = f.agents[0], f.horizon
+    keys = loaded.keys()[:: 4 if family == "warehouse" else 16]
+    cases = [pogema.case(loaded, m, s, n) for m, s in keys]
+    bound = {}
+    for c in cases:
+        cells = {tuple(x) for q in c.sequences for x in q.tolist()}
+        dist = _distance_fields(c.blocked, cells)
+        reached = 0
+        for start, q in zip(c.starts.tolist(), c.sequences, strict=True):
+            pos, clock = tuple(start), 0
+            for g in map(tuple, q.tolist()):
+                clock += max(1, int(dist[g][pos]))
+                if clock > t:
+                    break
+                reached, pos = reached + 1, g
+        bound[(c.map_name, c.seed)] = reached / t
+    checked = 0
+    paths = sorted((ROOT / "published-lifelong" / f.folder).glob("*.json"))
+    for path in paths if family == "warehouse" else [p for p in paths if p.stem == "RHCR"]:
+        for r in json.loads(path.read_text()):
+            g = r["env_grid_search"]
+            key = (g.get("map_name", "wfi_warehouse"), g.get("seed", 0))
+            if g["num_agents"] == n and key in bound:
+                assert r["metrics"]["avg_throughput"] <= bound[key] + 1e-9, (path.name, key)
+                checked += 1
+    assert checked >= len(bound)
 
 
 @needs_files

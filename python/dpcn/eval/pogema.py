@@ -17,9 +17,14 @@ directory): `01-random`, `02-mazes`, `03-warehouse`, `04-movingai`, with `maps.y
   count, written in `scenarios:`, holds every cell: N agents are its first N.
 - Maps with markers (the warehouse): starts are drawn from the `.`/`@` cells and goals
   from the `.`/`$` cells, both in row-major order, by one NumPy `default_rng(seed)`
-  shuffle of the starts and then of the goals; N agents are the first N. The
-  `scenarios:` block of the warehouse is not what the published results were run on, so
-  it is not read.
+  shuffle of the starts and then of the goals; N agents are the first N. In lifelong
+  MAPF each next goal is drawn on arrival from the agent's own generator over the
+  shuffled goal cells (`drawn_sequences`). The warehouse's `scenarios:` blocks are not
+  what the published results were run on (under them, published throughputs exceed
+  what shortest paths allow), so they are not read.
+- Lifelong files on the other maps: each agent's start and whole goal sequence are read
+  from the `scenarios:` block (POGEMA draws them from the map's connected regions, and
+  the block holds those draws).
 - Success (`on_target: nothing`): all agents on their goals at the same timestep within
   the horizon (`max_episode_steps`); agents stay where they are on arrival and may move
   on. The horizon is the step limit T.
@@ -204,9 +209,7 @@ def case(loaded: LoadedFamily, map_name: str, seed: int, agents: int) -> PogemaC
     """The instance (map_name, seed) at `agents` agents, as POGEMA builds it."""
     blocked, start_cells, goal_cells, marked = loaded.maps[map_name]
     where = str(loaded.spec_path)
-    # Lifelong files run their `scenarios:` block on every map, the warehouse's too:
-    # each agent's whole goal sequence is written there, and nowhere else.
-    if marked and not loaded.family.lifelong:
+    if marked:
         if len(start_cells) < agents or len(goal_cells) < agents:
             raise EvalError(
                 f"map {map_name!r}: {len(start_cells)} start and {len(goal_cells)} goal cells "
@@ -220,28 +223,70 @@ def case(loaded: LoadedFamily, map_name: str, seed: int, agents: int) -> PogemaC
         rng.shuffle(goals)
         s = np.asarray(starts[:agents], np.int64)
         g = np.asarray(goals[:agents], np.int64)
-    else:
-        found = [
-            sc
-            for sc in loaded.spec["scenarios"]
-            if sc["map_name"] == map_name and int(sc["seed"]) == seed
-        ]
-        if len(found) != 1:
-            raise EvalError(
-                f"{where}: scenarios: {len(found)} scenarios for map {map_name!r} seed {seed} "
-                "(expected exactly one)"
-            )
-        sc = found[0]
-        if len(sc["starts"]) < agents:
-            raise EvalError(
-                f"{where}:{sc['line']}: scenarios.{sc['name']}: {len(sc['starts'])} agents, "
-                f"fewer than {agents}"
-            )
-        s, g = sc["starts"][:agents], sc["goals"][:agents]
         if loaded.family.lifelong:
-            seqs = [np.asarray(q) for q in sc["sequences"][:agents]]
-            return PogemaCase(map_name, seed, blocked, np.asarray(s), np.asarray(g), seqs)
-    return PogemaCase(map_name, seed, blocked, np.asarray(s), np.asarray(g))
+            seqs = drawn_sequences(np.asarray(goals, np.int64), s, g, seed, loaded.family.horizon)
+            return PogemaCase(map_name, seed, blocked, s, g, seqs)
+        return PogemaCase(map_name, seed, blocked, s, g)
+    found = [
+        sc
+        for sc in loaded.spec["scenarios"]
+        if sc["map_name"] == map_name and int(sc["seed"]) == seed
+    ]
+    if len(found) != 1:
+        raise EvalError(
+            f"{where}: scenarios: {len(found)} scenarios for map {map_name!r} seed {seed} "
+            "(expected exactly one)"
+        )
+    sc = found[0]
+    if len(sc["starts"]) < agents:
+        raise EvalError(
+            f"{where}:{sc['line']}: scenarios.{sc['name']}: {len(sc['starts'])} agents, "
+            f"fewer than {agents}"
+        )
+    s, g = np.asarray(sc["starts"][:agents]), np.asarray(sc["goals"][:agents])
+    if loaded.family.lifelong:
+        seqs = [np.asarray(q) for q in sc["sequences"][:agents]]
+        return PogemaCase(map_name, seed, blocked, s, g, seqs)
+    return PogemaCase(map_name, seed, blocked, s, g)
+
+
+OBS_RADIUS = 5  # POGEMA's default `obs_radius`; the benchmark's files do not set it
+
+
+def drawn_sequences(
+    targets: np.ndarray, starts: np.ndarray, goals: np.ndarray, seed: int, horizon: int
+) -> list[np.ndarray]:
+    """Each agent's goal sequence on a map with `$` goal cells, as POGEMA's lifelong env
+    hands them out when no sequences are given: agent i draws from its own generator
+    (seeded from `default_rng(seed)`, one seed per agent) uniformly over the shuffled
+    goal cells `targets`, redrawing a cell equal to its padded position, which POGEMA
+    compares with unpadded cells (so it is a cell `OBS_RADIUS` down and right of the
+    goal just reached). The sequence goes on until no agent could exhaust it within the
+    horizon (each goal costs at least one timestep and its Manhattan distance) and
+    past POGEMA's own cut (Manhattan sum at the horizon), so it holds POGEMA's sequence
+    as a prefix."""
+    n = len(starts)
+    seeds = np.random.default_rng(seed).integers(np.iinfo(np.int32).max, size=n)
+    out = []
+    for i in range(n):
+        rng = np.random.default_rng(seeds[i])
+        cur = (int(goals[i][0]), int(goals[i][1]))
+        seq = [cur]
+        manhattan = abs(int(starts[i][0]) - cur[0]) + abs(int(starts[i][1]) - cur[1])
+        steps = max(1, manhattan)
+        while manhattan < horizon or steps <= horizon:
+            padded = (cur[0] + OBS_RADIUS, cur[1] + OBS_RADIUS)
+            new = tuple(rng.choice(targets, 1)[0])
+            while new == padded:
+                new = tuple(rng.choice(targets, 1)[0])
+            nxt = (int(new[0]), int(new[1]))
+            d = abs(nxt[0] - cur[0]) + abs(nxt[1] - cur[1])
+            manhattan += d
+            steps += max(1, d)
+            seq.append(nxt)
+            cur = nxt
+        out.append(np.asarray(seq, np.int64))
+    return out
 
 
 def cases(setting: Any, maps: str | os.PathLike[str] | None = None) -> list[PogemaCase]:
@@ -276,24 +321,41 @@ def build_source(setting: Any, maps: str | os.PathLike[str] | None = None) -> tu
         raise EvalError(f"{setting_family(setting, maps).spec_path}: {e}") from e
 
 
-def digest(c: PogemaCase) -> str:
-    """sha256 of an instance's map, starts and goals (the committed digest's entries)."""
+def pogema_cut(start: np.ndarray, seq: np.ndarray, horizon: int) -> np.ndarray:
+    """The prefix of a goal sequence that POGEMA's own sequence writer
+    (`get_lifelong_targets_xy`) stops at: the first goals whose Manhattan legs from the
+    start sum to at least the horizon."""
+    legs = np.abs(np.diff(np.vstack([start, seq]), axis=0)).sum(axis=1).cumsum()
+    return seq[: int(np.searchsorted(legs, horizon, side="left")) + 1]
+
+
+def digest(c: PogemaCase, horizon: int | None = None) -> str:
+    """sha256 of an instance's map, starts and goals (the committed digest's entries);
+    for lifelong MAPF (`horizon` given) each agent's goal sequence to POGEMA's cut too."""
     h = hashlib.sha256()
     h.update(np.ascontiguousarray(c.blocked, np.uint8).tobytes())
     h.update(np.asarray(c.blocked.shape, np.int64).tobytes())
     h.update(np.ascontiguousarray(c.starts, np.int64).tobytes())
     h.update(np.ascontiguousarray(c.goals, np.int64).tobytes())
+    if horizon is not None and c.sequences is not None:
+        for start, q in zip(c.starts, c.sequences, strict=True):
+            cut = np.ascontiguousarray(pogema_cut(start, q, horizon), np.int64)
+            h.update(np.asarray([len(cut)], np.int64).tobytes())
+            h.update(cut.tobytes())
     return h.hexdigest()
 
 
-def family_digests(family: str, maps: str | os.PathLike[str] | None = None) -> dict[str, str]:
+def family_digests(
+    family: str, maps: str | os.PathLike[str] | None = None, lifelong: bool = False
+) -> dict[str, str]:
     """`{"<family>_<N>a": sha256 over its instances' digests in order}` for a family."""
-    loaded = load_family(family, maps)
+    loaded = load_family(family, maps, lifelong)
+    horizon = loaded.family.horizon if lifelong else None
     out = {}
     for a in loaded.family.agents:
         h = hashlib.sha256()
         for m, s in loaded.keys():
-            h.update(digest(case(loaded, m, s, a)).encode())
+            h.update(digest(case(loaded, m, s, a), horizon).encode())
         out[f"{family}_{a}a"] = h.hexdigest()
     return out
 
