@@ -125,6 +125,39 @@ def test_solve_lifelong_writes_paths_and_every_reached_goal(tmp_path):
     assert [q.tolist() for q in api.goal_sequences] == seqs
 
 
+def test_solve_lifelong_animation_moves_each_goal_ring_when_its_goal_is_reached(tmp_path):
+    """The SVG of a lifelong run: each agent's ring jumps at the timesteps its goal is
+    handed out (the reached goals of --json), and the counter totals the goals reached."""
+    import json
+    import re
+
+    from dpcn.cli import main
+
+    inst = _core.Instance.random(12, 12, 0.1, 6, seed=5, index=0, placement="exact")
+    m, s = tmp_path / "i.map", tmp_path / "i-random-1.scen"
+    inst.write(str(m), str(s))
+    svg, js = tmp_path / "run.svg", tmp_path / "run.json"
+    rc = main(
+        ["solve", "--map", str(m), "--scen", str(s), "--agents", "6", "--quiet", "--lifelong"]
+        + ["--horizon", "40", "--shield", "pibt", "--animate", str(svg), "--json", str(js)]
+    )
+    assert rc == 0
+    res = json.loads(js.read_text())
+    text = svg.read_text()
+    rings = re.findall(r"<rect x=[^>]*fill=\"none\"[^>]*?(/>|>(.*?)</rect>)", text)
+    assert len(rings) == 6
+    for (_, inner), q in zip(rings, res["goal_sequences"], strict=True):
+        # a ring moves at each reached goal whose next goal is another cell (keyTimes are
+        # t / 41 over the 41 timesteps shown)
+        times = re.search(r'keyTimes="([^"]*)"', inner) if inner else None
+        jumps = [] if times is None else [float(x) for x in times[1].split(";")[1:]]
+        reached = [t for t, _, _ in q]
+        assert len(reached) - 1 <= len(jumps) <= len(reached)
+        assert all(min(abs(j - t / 41) for t in reached) < 1e-5 for j in jumps)
+    assert f"goals {res['goals_reached']}<" in text
+    assert "goals 0<" in text and "lifelong T=40" in text
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [

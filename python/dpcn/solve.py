@@ -105,6 +105,8 @@ class SolveResult:
     goal_sequences: list[np.ndarray] | None = None
     """lifelong MAPF: per agent int64 [K, 3], (timestep, row, col) of each goal it
     reached, in order (its first goal is the instance's)"""
+    goal_paths: np.ndarray | None = None
+    """lifelong MAPF: every agent's goal at each timestep, int64 [T+1, N, 2]"""
     lacam_solution: dict[str, Any] | None = None
     """LaCAM runs only: its plan from the starts, first and final solution (seconds from
     the search's start and sum of costs: `SOLUTION_FIELDS`; with `lacam_refine` the
@@ -225,6 +227,7 @@ def solve(
         lacam_end=end,
         lifelong=lifelong,
         goal_sequences=seqs,
+        goal_paths=played.goal_paths if lifelong else None,
         lacam_solution=solution,
         **engine,
     )

@@ -2,7 +2,9 @@
 pillow, for small maps and slides).
 
 Agents are coloured discs, each goal a square ring in its agent's colour, obstacles dark
-cells, and a timestep counter sits above the map. The SVG keeps one animation per agent
+cells, and a timestep counter sits above the map. In lifelong MAPF the goals are given
+per timestep: a ring jumps to the agent's next goal at the timestep it reaches one, and
+the counter adds the goals reached so far (`goals k`). The SVG keeps one animation per agent
 with keyframes only where its motion changes (starts, stops, turns), so a 600-agent
 den520d episode stays a few MB and plays in any browser; the GIF draws every timestep
 as a frame (T+1 frames) and suits maps up to about 100 x 100.
@@ -41,6 +43,19 @@ def _keyframes(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], np.nonzero(bend)[0] + 1, [n - 1]])
 
 
+def _goal_track(paths: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Goals as int [T+1, N, 2] (fixed goals repeated) and, for per-timestep goals,
+    the goals reached up to each timestep, int [T+1] (an agent reaches one at t when it
+    stands on the goal it held at t - 1); None for fixed goals."""
+    goals = np.asarray(goals)
+    if goals.ndim == 2:
+        return np.broadcast_to(goals, paths.shape), None
+    if goals.shape != paths.shape:
+        raise ValueError(f"goals per timestep {goals.shape} do not match paths {paths.shape}")
+    hit = np.all(paths[1:] == goals[:-1], axis=-1).sum(axis=1)
+    return goals, np.concatenate([[0], np.cumsum(hit)])
+
+
 def _obstacle_path(blocked: np.ndarray) -> str:
     """The obstacles as one SVG path of horizontal runs (one subpath per run)."""
     parts = []
@@ -64,11 +79,13 @@ def write_svg(
 ) -> None:
     """An SVG that plays the episode with SMIL (loops; 1 user unit = 1 cell).
 
-    `blocked` bool [H, W]; `paths` int [T+1, N, 2] of (row, col); `goals` int [N, 2].
+    `blocked` bool [H, W]; `paths` int [T+1, N, 2] of (row, col); `goals` int [N, 2], or
+    [T+1, N, 2] for goals that change (lifelong MAPF).
     `trails` draws each agent's whole route as a faint line under the discs.
     """
     blocked = np.asarray(blocked, bool)
     paths = np.asarray(paths)
+    track, reached = _goal_track(paths, goals)
     h, w = blocked.shape
     steps, n = paths.shape[0], paths.shape[1]
     dur = max(steps, 1) * step_s
@@ -85,11 +102,25 @@ def write_svg(
         f'<path d="{_obstacle_path(blocked)}" fill="{OBSTACLE}"/>',
     ]
     side = rad / 0.42 * 0.7
-    for i, (r, c) in enumerate(np.asarray(goals).tolist()):
-        out.append(
+    for i in range(n):
+        r, c = track[0, i].tolist()
+        ring = (
             f'<rect x="{c + 0.5 - side / 2:.4g}" y="{r + 0.5 - side / 2:.4g}" '
             f'width="{side:.3g}" height="{side:.3g}" fill="none" stroke="{col[i]}" '
-            f'stroke-width="{side / 5:.3g}"/>'
+            f'stroke-width="{side / 5:.3g}"'
+        )
+        change = np.nonzero(np.any(track[1:, i] != track[:-1, i], axis=1))[0] + 1
+        if len(change) == 0:
+            out.append(ring + "/>")
+            continue
+        # The ring jumps (discrete) at each timestep the agent's goal changes.
+        keys = np.concatenate([[0], change])
+        times = ";".join(f"{k / steps:.6g}" for k in keys)
+        values = ";".join(f"{cc - c:g} {rr - r:g}" for rr, cc in track[keys, i].tolist())
+        out.append(
+            ring + f'><animateTransform attributeName="transform" type="translate" '
+            f'dur="{dur}s" repeatCount="indefinite" keyTimes="{times}" values="{values}" '
+            'calcMode="discrete"/></rect>'
         )
     if trails:
         for i in range(n):
@@ -131,7 +162,8 @@ def write_svg(
             f'<text x="0.2" y="{-head * 0.25:.3g}" font-size="{size:.3g}" '
             f'font-family="monospace" fill="{TEXT}" opacity="{int(t == 0)}">'
             f"t = {t}/{steps - 1}   agents {n}"
-            f'<animate attributeName="opacity" dur="{dur}s" repeatCount="indefinite" '
+            + ("" if reached is None else f"   goals {reached[t]}")
+            + f'<animate attributeName="opacity" dur="{dur}s" repeatCount="indefinite" '
             f'calcMode="discrete" keyTimes="{keys_t}" values="{vals}"/></text>'
         )
     out.append("</svg>")
@@ -165,7 +197,7 @@ def _figure(blocked: np.ndarray, goals: np.ndarray, n: int, max_px: int = 640) -
     col = colours(n)
     pt = cell_px * 72 / dpi  # one cell in points
     goals = np.asarray(goals)
-    ax.scatter(
+    rings = ax.scatter(
         goals[:, 1] + 0.5,
         goals[:, 0] + 0.5,
         s=(0.75 * pt) ** 2,
@@ -174,7 +206,7 @@ def _figure(blocked: np.ndarray, goals: np.ndarray, n: int, max_px: int = 640) -
         edgecolors=col,
         linewidths=max(0.5, 0.12 * pt),
     )
-    return fig, ax, col, pt
+    return fig, ax, col, pt, rings
 
 
 def write_gif(
@@ -196,8 +228,9 @@ def write_gif(
 
     blocked = np.asarray(blocked, bool)
     paths = np.asarray(paths)
+    track, reached = _goal_track(paths, goals)
     steps, n = paths.shape[0], paths.shape[1]
-    fig, ax, col, pt = _figure(blocked, goals, n, max_px)
+    fig, ax, col, pt, rings = _figure(blocked, track[0], n, max_px)
     xy = paths[:, :, ::-1] + 0.5
     discs = ax.scatter(xy[0, :, 0], xy[0, :, 1], s=(0.85 * pt) ** 2, c=col, zorder=3)
     counter = fig.text(0.01, 0.99, "", va="top", ha="left", family="monospace", fontsize=11)
@@ -208,7 +241,11 @@ def write_gif(
     frames = []
     for t in range(steps):
         discs.set_offsets(xy[t])
-        counter.set_text(f"t = {t}/{steps - 1}   agents {n}")
+        text = f"t = {t}/{steps - 1}   agents {n}"
+        if reached is not None:
+            rings.set_offsets(track[t, :, ::-1] + 0.5)
+            text += f"   goals {reached[t]}"
+        counter.set_text(text)
         if lines is not None:
             seg = xy[max(0, t - trail_len) : t + 1].transpose(1, 0, 2)
             lines.set_segments(list(seg))

@@ -200,7 +200,30 @@ def report_lifelong(console: Any, res: Any, m: dict[str, Any], args: argparse.Na
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(m, indent=1) + "\n")
         console.print(f"wrote {args.json}", markup=False, soft_wrap=True)
+    if args.animate:
+        write_animation(console, args, res, res.goal_paths)
     return 0 if m["collisions"] == 0 else 1
+
+
+def write_animation(console: Any, args: argparse.Namespace, res: Any, goals: Any) -> None:
+    """--animate: the run as SVG or GIF (`goals` [N, 2], or [T+1, N, 2] in lifelong MAPF)."""
+    from dpcn import _core
+    from dpcn.viz import animate
+
+    blocked = _core.Instance.from_files(args.map, args.scen, args.agents).blocked
+    animate(
+        args.animate,
+        blocked,
+        res.paths,
+        goals,
+        step_s=args.step_s,
+        trails=args.trails,
+        title=f"{Path(args.map).name} {args.agents} agents {res.planner}"
+        + (f" lifelong T={res.max_steps}" if res.lifelong else ""),
+    )
+    console.print(
+        f"wrote {args.animate} ({res.paths.shape[0]} frames)", markup=False, soft_wrap=True
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -223,8 +246,6 @@ def run(args: argparse.Namespace) -> int:
             raise EvalError("--lifelong needs --horizon T (lifelong runs have no end of their own)")
         if args.max_steps is not None:
             raise EvalError("--lifelong runs --horizon timesteps; drop --max-steps")
-        if args.animate:
-            raise EvalError("--animate draws fixed goals; it does not take --lifelong")
         args.max_steps = args.horizon
     elif args.horizon is not None:
         raise EvalError("--horizon is the length of a --lifelong run; for MAPF use --max-steps")
@@ -355,18 +376,5 @@ def run(args: argparse.Namespace) -> int:
         Path(args.json).write_text(json.dumps(m, indent=1) + "\n")
         console.print(f"wrote {args.json}", markup=False, soft_wrap=True)
     if args.animate:
-        from dpcn.viz import animate
-
-        animate(
-            args.animate,
-            inst.blocked,
-            res.paths,
-            inst.goals,
-            step_s=args.step_s,
-            trails=args.trails,
-            title=f"{Path(args.map).name} {args.agents} agents {res.planner}",
-        )
-        console.print(
-            f"wrote {args.animate} ({res.paths.shape[0]} frames)", markup=False, soft_wrap=True
-        )
+        write_animation(console, args, res, inst.goals)
     return 0 if res.solved and m["collisions"] == 0 else 1
