@@ -344,3 +344,35 @@ def test_training_small_maps_are_pogema_sized_and_bounded():
     )
     with pytest.raises(ConfigError, match="small training maps"):
         Source.parse("training-small", 500)
+
+
+def test_lifelong_training_imitates_pibt_and_logs_throughput(tmp_path):
+    """`--lifelong`: episodes run the whole --episode-steps (never solved), the metrics
+    log goals reached per timestep, imitation of PIBT lowers the cross-entropy; the
+    one-shot LaCAM teacher is refused with a clear error."""
+    from dpcn.train.config import ArgsError
+    from dpcn.train.ppo import PPOArgs, train
+
+    args = PPOArgs(
+        map="random:10x10:0.1",
+        agents=4,
+        envs=4,
+        rollout_steps=32,
+        episode_steps=32,
+        total_agent_steps=4 * 4 * 32 * 10,
+        imitation_share=1.0,
+        learning_rate=3e-3,
+        out=str(tmp_path / "ll"),
+        seed=0,
+        checkpoint_every=1000,
+        lifelong=True,
+    )
+    hist = train(args)["history"]
+    # every env ends one episode per 32-step iteration, at the step limit
+    assert [h["episodes"] for h in hist] == [4 * (i + 1) for i in range(len(hist))]
+    assert all(h["sr"] == 0 for h in hist)
+    # PIBT on a 10x10 map with 4 agents reaches a goal every few timesteps per agent
+    assert all(0.2 < h["throughput"] < 4 for h in hist)
+    assert np.mean([h["il_loss"] for h in hist[-3:]]) < hist[0]["il_loss"] - 0.2
+    with pytest.raises(ArgsError, match="--lifelong with --teacher lacam"):
+        train(dataclasses.replace(args, teacher="lacam"))

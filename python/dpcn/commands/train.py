@@ -109,7 +109,12 @@ def run_intention(ns: argparse.Namespace) -> int:
                 completed=row["agent_steps"],
                 description=(
                     f"it {row['iteration']} {row['kind'][:3]} eps {row['episodes']} "
-                    f"SR {row['sr']:.2f} r {row['reward']:.3f} il {row['il_loss']:.3f} "
+                    + (
+                        f"thr {row['throughput']:.2f} "
+                        if "throughput" in row
+                        else f"SR {row['sr']:.2f} "
+                    )
+                    + f"r {row['reward']:.3f} il {row['il_loss']:.3f} "
                     f"pg {row['pg_loss']:.3f} v {row['v_loss']:.2f} "
                     f"{row['agent_steps_per_s']:.0f} a-s/s"
                 ),

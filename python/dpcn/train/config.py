@@ -99,6 +99,8 @@ class PPOArgs(TrainArgs):
     """checkpoint to start from (weights only), e.g. to fine-tune with PPO"""
     collect_engine: Literal["auto", "native", "torch"] = "auto"
     """the forward when collecting: native (Rust, small size), torch; auto: native if it can"""
+    lifelong: bool = False
+    """lifelong MAPF: a new goal on each arrival, episodes last --episode-steps (teacher pibt)"""
 
 
 @dataclass

@@ -81,6 +81,7 @@ def make_env(args: PPOArgs) -> DPCNEnv:
         blocking=args.blocking,
         threads=args.threads,
         seed=args.seed,
+        lifelong=args.lifelong,
     )
     if not args.agent_ladder and not args.map_mix:
         return DPCNEnv(cfg)
@@ -106,6 +107,11 @@ def check_args(args: PPOArgs) -> None:
         )
     if not 0.0 <= args.dagger_share <= 1.0:
         raise ArgsError(f"--dagger-share {args.dagger_share}: expected a share in [0, 1]")
+    if args.lifelong and args.teacher == "lacam":
+        raise ArgsError(
+            "--lifelong with --teacher lacam: LaCAM plans one-shot, to goals fixed for the "
+            "episode; use --teacher pibt (PIBT is lifelong)"
+        )
 
 
 @dataclass
@@ -373,6 +379,13 @@ def train(args: PPOArgs, progress=None) -> dict:
             update_s=time.time() - t_update,
             seconds=clock.seconds(),
         )
+        if args.lifelong:
+            # lifelong episodes are never solved: their measure is goals per timestep
+            row["throughput"] = (
+                float(np.mean([e["goals_reached"] / max(e["steps"], 1) for e in recent]))
+                if recent
+                else float("nan")
+            )
         if not ranks.main:
             continue
         metrics.write(row)
