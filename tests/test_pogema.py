@@ -260,6 +260,20 @@ def test_warehouse_draws_from_its_marked_cells(tmp_path):
 
 
 @needs_files
+@pytest.mark.parametrize("shield", ["none", "lacam"])
+def test_a_lacam_plan_past_the_horizon_is_refined_until_it_fits(shield):
+    """validation-mazes-seed-041 at 48 agents: LaCAM's first plan takes 149 timesteps,
+    past the horizon of 128 (lacam3 published 83); refined with what is left of the
+    budget, the plan fits and the instance is solved."""
+    setting = select_settings(get_suite("pogema-mazes"), ["mazes_48a"], 42)[0]
+    policy = "lacam" if shield == "none" else "learned"
+    opt = RunOptions(suite="pogema-mazes", policy=policy, shield=shield, threads=1)
+    r = run_setting(setting, opt)["per_instance"][41]
+    assert r["map_name"] == "validation-mazes-seed-041"
+    assert r["solved"] and r["lacam_end"] == "solved" and r["makespan"] <= 128, r
+
+
+@needs_files
 def test_eval_run_records_pogema_fields_and_published(tmp_path):
     setting = select_settings(get_suite("pogema-mazes"), ["mazes_16a"], 3)[0]
     opt = RunOptions(suite="pogema-mazes", policy="lacam", threads=1)

@@ -257,6 +257,10 @@ fn config_hash(q: &[Cell]) -> u64 {
 #[derive(Debug, Clone, Default)]
 pub struct Lacam {
     pub options: Options,
+    /// With refinement: end the search as soon as the plan takes at most `fit`
+    /// timesteps (0: refine while the budget lasts). Set by a caller whose first plan
+    /// ran past its step limit.
+    pub fit: usize,
     n: usize,
     configs: Vec<Cell>,
     priority: Vec<f32>,
@@ -395,6 +399,9 @@ impl Lacam {
                 let (h, found) = self.lookup();
                 if let Some(old) = found {
                     self.on_known(goals, node, old, goal, rng, t0);
+                    if self.fits(goal) {
+                        break Status::Solved;
+                    }
                     continue;
                 }
                 if budget.max_nodes > 0 && self.parent.len() >= budget.max_nodes {
@@ -409,6 +416,9 @@ impl Lacam {
                     // The goal configuration is created once; cheaper ways to it come
                     // from rewriting parents.
                     goal = found;
+                    if self.fits(goal) {
+                        break Status::Solved;
+                    }
                 }
             }
         };
@@ -422,6 +432,18 @@ impl Lacam {
         outcome.nodes = self.parent.len();
         outcome.seconds = t0.elapsed().as_secs_f64();
         outcome
+    }
+
+    /// Exchange the last plan with `other` (configurations of this search's agents, start
+    /// first): a caller keeps a plan aside while it searches again.
+    pub fn swap_plan(&mut self, other: &mut Vec<Cell>) {
+        std::mem::swap(&mut self.plan, other);
+        self.first_steps = self.plan_steps();
+    }
+
+    /// A plan exists and `fit` asks no more of it.
+    fn fits(&self, goal: u32) -> bool {
+        self.fit > 0 && goal != NONE && self.plan_steps().saturating_sub(1) <= self.fit
     }
 
     /// Number of configurations in the last plan (timesteps + 1); 0 without a plan.

@@ -82,6 +82,10 @@ pub struct LacamTeacher {
     fallback: Pibt,
     /// Every plan made since the last `take_log`.
     pub log: Vec<PlanLog>,
+    /// The episode's step limit (0: none). With a budget per episode, a first plan that
+    /// would run past it is refined (LaCAM*) with what is left of the budget until a
+    /// plan fits, as lacam3's anytime search would shorten it.
+    pub step_limit: u32,
 }
 
 impl LacamTeacher {
@@ -161,9 +165,12 @@ impl LacamTeacher {
                 return Status::BudgetExceeded;
             };
             let mut rng = Rng::from_keys(&[self.key, t as u64]);
-            let outcome = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
+            let mut outcome = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
             self.spent.0 += outcome.nodes;
             self.spent.1 += outcome.seconds;
+            if let Some(fit) = self.past_the_limit(&outcome, t) {
+                outcome = self.refit(grid, dist, pos, goals, t, fit, outcome);
+            }
             let lb = (0..pos.len())
                 .map(|i| dist.dist(i, pos[i]))
                 .filter(|&d| d != NONE)
@@ -200,6 +207,64 @@ impl LacamTeacher {
         }
         self.cursor += 1;
         Status::Solved
+    }
+
+    /// The timesteps left before the step limit when the plan just found would run past
+    /// them (budget per episode, no refinement asked for); None otherwise.
+    fn past_the_limit(&self, outcome: &Outcome, t: u32) -> Option<usize> {
+        let left = self.step_limit.checked_sub(t)? as usize;
+        let over = self.lacam.plan_steps().saturating_sub(1) > left;
+        (self.per_episode
+            && self.step_limit > 0
+            && outcome.status == Status::Solved
+            && !self.lacam.options.refine
+            && over
+            && left > 0)
+            .then_some(left)
+    }
+
+    /// Search again from `pos` with LaCAM*'s refinement until a plan takes at most `fit`
+    /// timesteps or the episode's budget is spent, and follow its best plan (the first
+    /// one again when the second search found none). The outcome adds both searches'
+    /// nodes and seconds and keeps the first solution's record.
+    #[allow(clippy::too_many_arguments)]
+    fn refit(
+        &mut self,
+        grid: &Grid,
+        dist: &DistTable,
+        pos: &[Cell],
+        goals: &[Cell],
+        t: u32,
+        fit: usize,
+        first: Outcome,
+    ) -> Outcome {
+        let Some(budget) = self.next_budget() else {
+            return first;
+        };
+        let mut kept = Vec::new();
+        self.lacam.swap_plan(&mut kept);
+        let options = self.lacam.options;
+        self.lacam.options.refine = true;
+        self.lacam.fit = fit;
+        let mut rng = Rng::from_keys(&[self.key, t as u64, 2]);
+        let second = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
+        self.lacam.options = options;
+        self.lacam.fit = 0;
+        self.spent.0 += second.nodes;
+        self.spent.1 += second.seconds;
+        let mut out = Outcome {
+            nodes: first.nodes + second.nodes,
+            generated: first.generated + second.generated,
+            seconds: first.seconds + second.seconds,
+            ..first
+        };
+        if second.status == Status::Solved {
+            out.final_solution_s = first.seconds + second.final_solution_s;
+            out.final_solution_soc = second.final_solution_soc;
+        } else {
+            self.lacam.swap_plan(&mut kept);
+        }
+        out
     }
 
     /// The cached plan (for tests and solution files): configurations from the last
@@ -265,6 +330,69 @@ mod tests {
             assert_eq!(Some(trajectory.clone()), fresh, "instance {k}");
             validate_solution(&g, &starts, Some(&goals), &trajectory).unwrap();
         }
+    }
+
+    /// With a budget per episode, a first plan past the step limit is refined until one
+    /// fits: the plan followed then ends within the limit, is valid, and the log keeps
+    /// the first solution's record; without a limit the first plan stays.
+    #[test]
+    fn a_plan_past_the_step_limit_is_refined_until_it_fits() {
+        let budget = Budget {
+            max_nodes: 200_000,
+            max_seconds: 0.0,
+        };
+        let mut rng = Rng::from_keys(&[11]);
+        let (mut fitted, mut tried) = (0, 0);
+        for k in 0..12u64 {
+            let g = random_grid(14, 14, 0.25, Placement::Exact, &mut rng).unwrap();
+            let (starts, goals) = random_agents(&g, 40, &mut rng).unwrap();
+            let mut d = DistTable::default();
+            d.rebuild(&g, &goals);
+            let occ = occ_of(&g, &starts);
+            let act = vec![0u8; starts.len()];
+            let plan_of = |limit: u32| {
+                let mut teacher = LacamTeacher {
+                    budget,
+                    per_episode: true,
+                    step_limit: limit,
+                    ..LacamTeacher::default()
+                };
+                teacher.reset(k);
+                let mut act = act.clone();
+                let s = teacher.actions(&g, &d, &starts, &goals, &occ, (0, k, 0), &mut act);
+                (s, teacher.plan(), teacher.log[0].clone())
+            };
+            let (s, free, log) = plan_of(0);
+            assert_eq!(s, Status::Solved);
+            let free = free.unwrap();
+            let makespan = free.len() as u32 - 1;
+            let lb = log.lb;
+            if makespan <= lb + 1 {
+                continue; // nothing to shorten
+            }
+            tried += 1;
+            let limit = makespan - 1;
+            let (s, plan, fit_log) = plan_of(limit);
+            assert_eq!(s, Status::Solved, "instance {k}");
+            let plan = plan.unwrap();
+            validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
+            assert_eq!(
+                fit_log.outcome.first_solution_soc,
+                log.outcome.first_solution_soc
+            );
+            assert!(fit_log.outcome.nodes > log.outcome.nodes);
+            assert_eq!(fit_log.makespan, plan.len() as u32 - 1);
+            if plan.len() as u32 - 1 <= limit {
+                fitted += 1;
+            }
+            // a limit the first plan meets changes nothing
+            let (_, same, _) = plan_of(makespan);
+            assert_eq!(same.unwrap(), free);
+        }
+        assert!(
+            tried >= 4 && fitted * 2 >= tried,
+            "fitted {fitted} of {tried}"
+        );
     }
 
     #[test]

@@ -273,7 +273,7 @@ RESUME_KEYS = ("suite", "seed", "mode", "envs", "fov") + tuple(
 RESUME_DEFAULTS = {**PLANNER_DEFAULTS, "lacam": "swap, one PIBT run, a budget per search"}
 #: The core's LaCAM as `--policy lacam` and `--shield lacam` run it (`lacam::Options`
 #: and the budget's scope): a result made with another LaCAM is another result.
-LACAM = "swap, scatter, 3 PIBT runs, one budget per instance"
+LACAM = "swap, scatter, 3 PIBT runs, one budget per instance, refined to fit the step limit"
 #: Keys that change the numbers only where LaCAM runs (--policy lacam, --shield lacam):
 #: elsewhere a partial result made with another value is the same result.
 LACAM_RESUME_KEYS = tuple(k for k in PLANNER_FIELDS if k.startswith("lacam_")) + ("lacam",)

@@ -364,6 +364,7 @@ impl LacamShield {
         let n = state.pos.len();
         self.teacher.budget = budget;
         self.teacher.per_episode = true;
+        self.teacher.step_limit = max_steps;
         self.teacher.reset(key);
         self.teacher.log.clear();
         self.pos.clear();

@@ -182,9 +182,11 @@ impl Env {
         one_hot(&self.intentions, out);
     }
 
-    /// The LaCAM teacher's next joint move as one-hot p_i (`teacher.rs`). One-shot
-    /// only: the world's batch calls refuse it in lifelong mode.
-    pub fn lacam_probs(&mut self, out: &mut [f32]) {
+    /// The LaCAM teacher's next joint move as one-hot p_i (`teacher.rs`); `max_steps`
+    /// is the episode's step limit. One-shot only: the world's batch calls refuse it in
+    /// lifelong mode.
+    pub fn lacam_probs(&mut self, max_steps: u32, out: &mut [f32]) {
+        self.teacher.step_limit = max_steps;
         let s = &self.state;
         let ids = (self.index as u32, self.episode, self.t);
         self.teacher.actions(
@@ -406,7 +408,7 @@ impl Env {
             BuiltinPolicy::Greedy => self.greedy_probs(cfg.greedy_eps, &mut p),
             BuiltinPolicy::Expert => self.expert_probs(cfg, &mut p),
             BuiltinPolicy::Random => p.fill(1.0 / NUM_ACTIONS as f32),
-            BuiltinPolicy::Lacam => self.lacam_probs(&mut p),
+            BuiltinPolicy::Lacam => self.lacam_probs(cfg.max_steps, &mut p),
         }
         let r = self.intend(cfg, &p, sample, 0);
         self.own_probs = p;

@@ -310,9 +310,11 @@ impl World {
         }
         match kind {
             TeacherKind::Pibt => self.expert_probs(probs),
-            TeacherKind::Lacam => self.per_env_probs(probs, WORK_EXPERT_NS, false, |env, _, ps| {
-                env.lacam_probs(ps)
-            }),
+            TeacherKind::Lacam => {
+                self.per_env_probs(probs, WORK_EXPERT_NS, false, |env, cfg, ps| {
+                    env.lacam_probs(cfg.max_steps, ps)
+                })
+            }
         }
     }
 
