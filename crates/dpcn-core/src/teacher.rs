@@ -360,7 +360,7 @@ mod tests {
                 teacher.reset(k);
                 let mut act = act.clone();
                 let s = teacher.actions(&g, &d, &starts, &goals, &occ, (0, k, 0), &mut act);
-                (s, teacher.plan(), teacher.log[0].clone())
+                (s, teacher.plan(), teacher.log[0])
             };
             let (s, free, log) = plan_of(0);
             assert_eq!(s, Status::Solved);
