@@ -56,9 +56,7 @@ def main() -> int:
             # the native engine reads the weights beside the checkpoint
             export_weights(ck, Path(ck).with_suffix(".safetensors"))
         opt = RunOptions(suite="held-out", policy=policy, shield=a.shield, engine="native")
-        rows = [
-            evaluate(opt, int(k), a.instances, a.seed, a.horizon) for k in a.agents.split(",")
-        ]
+        rows = [evaluate(opt, int(k), a.instances, a.seed, a.horizon) for k in a.agents.split(",")]
         out.append({"checkpoint": ck, "shield": a.shield, "settings": rows})
         cells = "  ".join(f"{r['agents']}a TP {r['throughput']:.3f}" for r in rows)
         print(f"{ck}: {cells}", flush=True)
