@@ -263,15 +263,32 @@ def test_eval_run_records_throughput_and_published_on_the_same_instances():
 
 
 @needs_files
-@pytest.mark.parametrize("shield", ["none", "pibt"])
-def test_lifelong_results_do_not_depend_on_threads(shield):
-    """Pure DPCN and the PIBT shield on two warehouse instances: the same records at one
-    and two threads (timings aside)."""
+def test_guided_pibt_beats_follower_on_the_busiest_warehouse_cell():
+    """PIBT in lifelong MAPF follows congestion-aware guide paths: at 192 agents it
+    reaches more goals per timestep than Follower's published runs on the same instances
+    (without the guides PIBT reaches about 2.9 there, Follower 3.9), with no collision."""
+    setting = select_settings(get_suite("pogema-lifelong-warehouse"), ["warehouse_192a"], 4)[0]
+    rec = run_setting(setting, RunOptions(suite="pogema-lifelong-warehouse", policy="expert"))
+    assert all(r["collisions"] == 0 for r in rec["per_instance"])
+    fol = rec["published"]["Follower"]
+    assert fol["instances"] == 4 and fol["per_instance_match"]
+    assert rec["throughput"] > 1.1 * fol["throughput"], (rec["throughput"], fol["throughput"])
+
+
+@needs_files
+@pytest.mark.parametrize(
+    ("policy", "shield"), [("learned", "none"), ("learned", "pibt"), ("expert", "none")]
+)
+def test_lifelong_results_do_not_depend_on_threads(policy, shield):
+    """Pure DPCN, the PIBT shield and guided PIBT on two warehouse instances: the same
+    records at one and two threads (timings aside)."""
     setting = select_settings(get_suite("pogema-lifelong-warehouse"), ["warehouse_64a"], 2)[0]
     setting = type(setting)(**{**setting.__dict__, "max_steps": 48})
 
     def run(threads: int) -> list[dict]:
-        opt = RunOptions(suite="pogema-lifelong-warehouse", shield=shield, threads=threads)
+        opt = RunOptions(
+            suite="pogema-lifelong-warehouse", policy=policy, shield=shield, threads=threads
+        )
         rec = run_setting(setting, opt)
         return [
             {k: v for k, v in r.items() if k not in ("et", "wall_s")} for r in rec["per_instance"]

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use crate::error::{Error, Result};
 use crate::grid::{NONE, NUM_ACTIONS};
+use crate::guide::{GuideOrder, Guides};
 use crate::instance::{Instance, InstanceSource};
 use crate::lifelong::Tasks;
 use crate::metrics::EpisodeRecord;
@@ -40,6 +41,8 @@ pub struct Env {
     pub nego_rng: Rng,
     pub expert_rng: Rng,
     pub expert: Pibt,
+    /// The expert's guide paths in lifelong MAPF (`guide.rs`).
+    pub guides: Guides,
     /// The LaCAM teacher with its plan cache (`teacher.rs`).
     pub teacher: LacamTeacher,
     /// The planner found no solution within its budget per episode (the LaCAM policy
@@ -85,6 +88,7 @@ impl Env {
             nego_rng: Rng::from_keys(&[0]),
             expert_rng: Rng::from_keys(&[0]),
             expert: Pibt::default(),
+            guides: Guides::default(),
             teacher: LacamTeacher::default(),
             gave_up: false,
             progress: Progress::default(),
@@ -142,6 +146,7 @@ impl Env {
         self.nego_rng = Rng::stream(seed, episode, Stream::Negotiation);
         self.expert_rng = Rng::stream(seed, episode, Stream::Expert);
         self.expert.reset(&self.state.dist, &self.state.pos);
+        self.guides.clear();
         self.teacher
             .reset(Rng::stream(seed, episode, Stream::Teacher).next_u64());
         self.gave_up = false;
@@ -167,8 +172,30 @@ impl Env {
     }
 
     /// The PIBT expert's joint move as one-hot p_i (5 floats per agent). Call once per
-    /// timestep: it advances the expert's priorities.
+    /// timestep: it advances the expert's priorities (and in lifelong MAPF its guides).
     pub fn expert_probs(&mut self, cfg: &WorldConfig, out: &mut [f32]) {
+        if cfg.lifelong {
+            // Lifelong MAPF: PIBT follows congestion-aware guide paths (`guide.rs`).
+            let s = &self.state;
+            self.guides.update(&s.grid, &s.dist, &s.pos, &s.goals);
+            let mut order = GuideOrder {
+                grid: &s.grid,
+                dist: &s.dist,
+                rng: &mut self.expert_rng,
+                guides: &self.guides,
+            };
+            self.expert.plan_with(
+                &s.grid,
+                &s.pos,
+                &s.goals,
+                &s.occ,
+                &s.dist,
+                &mut order,
+                &mut self.intentions,
+            );
+            one_hot(&self.intentions, out);
+            return;
+        }
         let view = self.state.view(cfg.fov);
         self.expert.plan(
             view.grid,
