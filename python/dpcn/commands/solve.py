@@ -151,8 +151,6 @@ def report_lifelong(console: Any, res: Any, m: dict[str, Any], args: argparse.Na
     import numpy as np
     from rich.table import Table
 
-    from dpcn.solution import make_header, write_solution
-
     m = {k: v for k, v in m.items() if k not in ("solved", "el", "soc", "el_over_lb")}
     m.update(lifelong_fields(res))
     counts = np.array([len(q) for q in res.goal_sequences])
@@ -178,17 +176,33 @@ def report_lifelong(console: Any, res: Any, m: dict[str, Any], args: argparse.Na
     ):
         t.add_row(k, v)
     console.print(t)
-    inst = None
-    if args.out:
-        from dpcn import _core
+    from dpcn import _core
 
-        inst = _core.Instance.from_files(args.map, args.scen, args.agents)
+    inst = _core.Instance.from_files(args.map, args.scen, args.agents)
+    write_outputs(console, args, res, m, inst, f"dpcn-{res.planner}-lifelong", res.goal_paths)
+    return 0 if m["collisions"] == 0 else 1
+
+
+def write_outputs(
+    console: Any,
+    args: argparse.Namespace,
+    res: Any,
+    m: dict[str, Any],
+    inst: Any,
+    solver: str,
+    goals: Any,
+) -> None:
+    """--out (LaCAM3's format, `solver=` in its header), --json and --animate of a run
+    (`goals` [N, 2], or [T+1, N, 2] in lifelong MAPF)."""
+    from dpcn.solution import make_header, write_solution
+
+    if args.out:
         header = make_header(
             inst,
             res.paths,
             map_file=args.map,
-            solver=f"dpcn-{res.planner}-lifelong",
-            solved=False,
+            solver=solver,
+            solved=bool(res.solved) and not res.lifelong,
             comp_time_ms=res.wall_s * 1e3,
             seed=args.seed,
         )
@@ -201,16 +215,15 @@ def report_lifelong(console: Any, res: Any, m: dict[str, Any], args: argparse.Na
         Path(args.json).write_text(json.dumps(m, indent=1) + "\n")
         console.print(f"wrote {args.json}", markup=False, soft_wrap=True)
     if args.animate:
-        write_animation(console, args, res, res.goal_paths)
-    return 0 if m["collisions"] == 0 else 1
+        write_animation(console, args, res, inst.blocked, goals)
 
 
-def write_animation(console: Any, args: argparse.Namespace, res: Any, goals: Any) -> None:
+def write_animation(
+    console: Any, args: argparse.Namespace, res: Any, blocked: Any, goals: Any
+) -> None:
     """--animate: the run as SVG or GIF (`goals` [N, 2], or [T+1, N, 2] in lifelong MAPF)."""
-    from dpcn import _core
     from dpcn.viz import animate
 
-    blocked = _core.Instance.from_files(args.map, args.scen, args.agents).blocked
     animate(
         args.animate,
         blocked,
@@ -236,7 +249,6 @@ def run(args: argparse.Namespace) -> int:
     from dpcn.commands.flags import planner_options
     from dpcn.env import default_max_steps
     from dpcn.eval.planner import policy_kind
-    from dpcn.solution import make_header, write_solution
     from dpcn.solve import NO_STEP_LIMIT, is_complete, planner_choice, solve
 
     console = Console()
@@ -357,24 +369,5 @@ def run(args: argparse.Namespace) -> int:
             "`--shield lacam` (complete) keep the network's preferences and make the joint "
             "move with PIBT or LaCAM (README, 'Solution quality')."
         )
-    if args.out:
-        header = make_header(
-            inst,
-            res.paths,
-            map_file=args.map,
-            solver=f"dpcn-{res.planner}",
-            solved=res.solved,
-            comp_time_ms=res.wall_s * 1e3,
-            seed=args.seed,
-        )
-        write_solution(args.out, res.paths, header, inst)
-        console.print(
-            f"wrote {args.out} ({res.paths.shape[0]} timesteps)", markup=False, soft_wrap=True
-        )
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(m, indent=1) + "\n")
-        console.print(f"wrote {args.json}", markup=False, soft_wrap=True)
-    if args.animate:
-        write_animation(console, args, res, inst.goals)
+    write_outputs(console, args, res, m, inst, f"dpcn-{res.planner}", inst.goals)
     return 0 if res.solved and m["collisions"] == 0 else 1

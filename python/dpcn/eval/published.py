@@ -70,6 +70,20 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def matched_records(got: Any, per_instance: list[dict[str, Any]], agents: int) -> tuple:
+    """A method's records on dpcn's instances: (dpcn record, theirs) pairs matched by
+    (map_name, seed, agents), and their records (all of the agent count when none match,
+    as in files without per-instance keys)."""
+    by_key, by_agents = got
+    pairs = []
+    for r in per_instance:
+        m = by_key.get((r["map_name"], int(r["seed"]), agents))
+        if m is not None:
+            pairs.append((r, m))
+    theirs = [m for _, m in pairs] if pairs else by_agents.get(agents, [])
+    return pairs, theirs
+
+
 def published_block(
     setting: Any, per_instance: list[dict[str, Any]], root: Path, loaded: Any
 ) -> dict[str, dict[str, Any]]:
@@ -86,15 +100,8 @@ def published_block(
         got = load_method(str(root), fam.folder, method, default_map, default_seed)
         if got is None:
             continue
-        by_key, by_agents = got
-        pairs = []
-        if by_key:
-            for r in per_instance:
-                m = by_key.get((r["map_name"], int(r["seed"]), setting.agents))
-                if m is not None:
-                    pairs.append((r, m))
+        pairs, theirs = matched_records(got, per_instance, setting.agents)
         matched = bool(pairs)
-        theirs = [m for _, m in pairs] if matched else by_agents.get(setting.agents, [])
         if not theirs:
             continue
         both = [(r, m) for r, m in pairs if r["solved"] and m["CSR"] >= 1.0]
@@ -139,14 +146,8 @@ def lifelong_block(
         )
         if got is None:
             continue
-        by_key, by_agents = got
-        pairs = []
-        for r in per_instance:
-            m = by_key.get((r["map_name"], int(r["seed"]), setting.agents))
-            if m is not None:
-                pairs.append((r, m))
+        pairs, theirs = matched_records(got, per_instance, setting.agents)
         matched = bool(pairs)
-        theirs = [m for _, m in pairs] if matched else by_agents.get(setting.agents, [])
         if not theirs:
             continue
         try:
