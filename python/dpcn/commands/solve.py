@@ -60,7 +60,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="lifelong MAPF: each agent starts with its scen goal and gets a new goal on every "
         "arrival (drawn from --seed); the run lasts --horizon timesteps and reports "
-        "throughput, goals reached per timestep",
+        "throughput, goals reached per timestep (highest with --planner expert: PIBT along "
+        "congestion-aware guide paths)",
     )
     p.add_argument(
         "--horizon",
