@@ -171,8 +171,11 @@ def test_eval_json_records_the_engine_and_hashes(tmp_path):
     config = json.loads(js.read_text())["config"]
     assert config["engine"] == "auto" and config["engine_used"] == "native"
     assert config["weights"] == {
-        "intention": {"file": str(INTENTION), "sha256": file_sha256(INTENTION)},
-        "pnse": {"file": str(PNSE), "sha256": file_sha256(PNSE)},
+        "intention": {
+            "file": "dpcn/checkpoints/intention_small.pt",
+            "sha256": file_sha256(INTENTION),
+        },
+        "pnse": {"file": "dpcn/checkpoints/pnse.pt", "sha256": file_sha256(PNSE)},
     }
 
 

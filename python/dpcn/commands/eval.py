@@ -301,7 +301,7 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
                 f"this run has {key}={config.get(key)!r}; use the same options"
             )
     old_weights, weights = old["config"].get("weights"), config.get("weights")
-    if old_weights is not None and old_weights != weights:
+    if old_weights is not None and _sha256s(old_weights) != _sha256s(weights):
         raise EvalError(
             f"--resume: {path} was made with other network weights ({_hashes(old_weights)}), "
             f"this run has {_hashes(weights)}; use the same checkpoints"
@@ -330,6 +330,14 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
             )
         kept.append(rec)
     return kept, float(old["config"].get("total_wall_s") or 0.0)
+
+
+def _sha256s(weights: Any) -> Any:
+    """The weights' identity, by role: their SHA-256 (the file names may differ between
+    checkouts and installs of the same networks)."""
+    if not isinstance(weights, dict):
+        return weights
+    return {r: w.get("sha256") if isinstance(w, dict) else w for r, w in weights.items()}
 
 
 def _hashes(weights: Any) -> str:

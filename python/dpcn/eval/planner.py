@@ -262,8 +262,22 @@ def engine_used(opt: RunOptions) -> dict[str, Any]:
     files = {"intention": checkpoint_path(opt.policy)}
     if spec.needs_pnse:
         files["pnse"] = pnse_path(opt)
-    weights = {role: {"file": str(f), "sha256": file_sha256(f)} for role, f in files.items()}
+    weights = {
+        role: {"file": recorded_path(f), "sha256": file_sha256(f)} for role, f in files.items()
+    }
     return {"engine_used": "native" if native else "torch", "weights": weights}
+
+
+def recorded_path(path: str) -> str:
+    """A network file as result files name it: a file shipped inside the package as
+    `dpcn/...` (the same on every install), any other as given."""
+    import dpcn
+
+    package = Path(dpcn.__file__).resolve().parent
+    try:
+        return str(Path("dpcn") / Path(path).resolve().relative_to(package))
+    except ValueError:
+        return str(path)
 
 
 def make_native(opt: RunOptions) -> Any:
