@@ -19,7 +19,7 @@ use std::collections::BinaryHeap;
 
 use crate::dist::DistTable;
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
-use crate::pibt::{sort_by_key, CandidateOrder};
+use crate::pibt::{put_first, CandidateOrder, DistOrder};
 use crate::rng::Rng;
 
 /// Extra cost of entering a cell, in quarter steps, per other guide still ahead through
@@ -158,8 +158,8 @@ impl Guides {
     }
 }
 
-/// PIBT's candidate order with guides: the guide's next cell first, then nearest to the
-/// goal, ties broken by `rng` (one draw per candidate, as `DistOrder`).
+/// PIBT's candidate order with guides: the guide's next cell first, then PIBT's own
+/// distance order (`DistOrder`, its tie-breaks drawn from `rng`).
 pub struct GuideOrder<'a> {
     pub grid: &'a Grid,
     pub dist: &'a DistTable,
@@ -169,22 +169,15 @@ pub struct GuideOrder<'a> {
 
 impl CandidateOrder for GuideOrder<'_> {
     fn order(&mut self, i: usize, from: Cell, out: &mut [Cell; NUM_ACTIONS]) -> usize {
-        let mut key = [0u64; NUM_ACTIONS];
-        let mut len = 0;
-        let preferred = self.guides.next(i);
-        for a in 0..NUM_ACTIONS {
-            if let Some(v) = self.grid.step(from, a) {
-                out[len] = v;
-                let d = if Some(v) == preferred {
-                    0
-                } else {
-                    self.dist.dist(i, v) as u64 + 1
-                };
-                key[len] = (d << 32) | (self.rng.next_u64() & 0xFFFF_FFFF);
-                len += 1;
-            }
+        let mut inner = DistOrder {
+            grid: self.grid,
+            dist: self.dist,
+            rng: &mut *self.rng,
+        };
+        let len = inner.order(i, from, out);
+        if let Some(v) = self.guides.next(i) {
+            put_first(&mut out[..len], v);
         }
-        sort_by_key(&mut out[..len], &mut key[..len]);
         len
     }
 }

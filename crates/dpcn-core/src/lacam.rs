@@ -33,7 +33,8 @@ use std::time::Instant;
 use crate::dist::DistTable;
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::pibt::{
-    initial_priorities, priority_order, update_priority, CandidateOrder, DistOrder, PibtCore,
+    initial_priorities, priority_order, put_first, update_priority, CandidateOrder, DistOrder,
+    PibtCore,
 };
 use crate::rng::Rng;
 use crate::scatter::Scatter;
@@ -821,9 +822,7 @@ impl CandidateOrder for RankedOrder<'_> {
         let len = inner.order(i, from, out);
         // The scatter's next cell first, the rest in the distance order.
         if let Some(v) = self.scatter.and_then(|s| s.next(i, from)) {
-            if let Some(k) = out[..len].iter().position(|&c| c == v) {
-                out[..=k].rotate_right(1);
-            }
+            put_first(&mut out[..len], v);
         }
         self.ranker
             .rank(self.node, i, from, &mut out[..len], &mut *self.rng);

@@ -47,6 +47,14 @@ impl CandidateOrder for DistOrder<'_> {
     }
 }
 
+/// Move `v` to the front of `cells` (a candidate order's preferred cell: a scatter's or a
+/// guide's next cell), the others keeping their order; nothing when `v` is not there.
+pub fn put_first(cells: &mut [Cell], v: Cell) {
+    if let Some(k) = cells.iter().position(|&c| c == v) {
+        cells[..=k].rotate_right(1);
+    }
+}
+
 /// Stable insertion sort of `cells` by `key`, both of one length (at most five entries).
 pub fn sort_by_key(cells: &mut [Cell], key: &mut [u64]) {
     debug_assert_eq!(cells.len(), key.len());

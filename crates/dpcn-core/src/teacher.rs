@@ -215,7 +215,6 @@ impl LacamTeacher {
         let left = self.step_limit.checked_sub(t)? as usize;
         let over = self.lacam.plan_steps().saturating_sub(1) > left;
         (self.per_episode
-            && self.step_limit > 0
             && outcome.status == Status::Solved
             && !self.lacam.options.refine
             && over
