@@ -344,13 +344,16 @@ class World:
         refine: bool = False,
         scatter: bool = True,
         pibt_runs: int | None = None,
+        iterative_refinement: bool = True,
     ) -> None:
         """How the LaCAM teacher searches, every env: ``swap``: PIBT with the swap
         operation as the generator (the default); ``refine``: LaCAM* refinement, keep
-        searching after the first solution within the budget and follow the shortest
-        plan found (a function of the seed only under a node budget); ``scatter``: the
-        space-utilization paths PIBT prefers (the default); ``pibt_runs``: PIBT runs per
-        successor, the lowest-cost configuration kept (None: the default, 3)."""
+        searching after the first solution within the budget and follow the plan of
+        lowest sum of costs found (a function of the seed only under a node budget);
+        ``scatter``: the space-utilization paths PIBT prefers (the default);
+        ``pibt_runs``: PIBT runs per successor, the lowest-cost configuration kept
+        (None: the default, 3); ``iterative_refinement``: with ``refine``, groups of
+        agents re-planned around the others' paths beside LaCAM* (the default)."""
     def shield_probs(self, shield: str, probs: npt.NDArray[np.float32]) -> None:
         """A PIBT shield (``pibt`` or ``pibt-sample``): ``probs`` f32 [A, 5] holds the
         policy's p_i and is overwritten with the shield's collision-free joint move as
@@ -595,6 +598,7 @@ class PlannerSpec:
         lacam_swap: bool | None = None,
         lacam_scatter: bool | None = None,
         lacam_pibt_runs: int | None = None,
+        lacam_iterative_refinement: bool | None = None,
         sample: bool | None = None,
         engine: str | None = None,
     ) -> PlannerSpec:

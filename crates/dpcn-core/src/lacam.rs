@@ -32,6 +32,7 @@ use std::time::Instant;
 
 use crate::dist::DistTable;
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::iterative_refinement::{IterativeRefinement, IDLE_PASSES};
 use crate::pibt::{
     initial_priorities, priority_order, put_first, update_priority, CandidateOrder, DistOrder,
     PibtCore,
@@ -99,6 +100,12 @@ pub struct Options {
     /// sum of their distances to the goals. 1: PIBT's one run. lacam3 uses 10; with the
     /// scatter, 3 gave the same sum of costs at less time (docs/results.md).
     pub pibt_runs: u32,
+    /// With `refine`: iterative refinement beside LaCAM* (`iterative_refinement.rs`;
+    /// Okumura et al., IROS 2021, as lacam3's refiners): groups of agents re-planned
+    /// by space-time A* around the others' paths, kept when their sum of costs is not
+    /// larger. It gets most of the time after the first solution ([`REFINER_SHARE`]);
+    /// LaCAM*'s better plans replace the one it refines.
+    pub iterative_refinement: bool,
 }
 
 impl Options {
@@ -108,6 +115,7 @@ impl Options {
         refine: false,
         scatter: true,
         pibt_runs: 3,
+        iterative_refinement: true,
     };
     /// LaCAM as it was before the scatter and the best-of-k runs (swap on, one PIBT run).
     pub const CLASSIC: Options = Options {
@@ -120,6 +128,26 @@ impl Options {
 impl Default for Options {
     fn default() -> Self {
         Options::DEFAULT
+    }
+}
+
+/// Share of a refining search's time after the first solution that goes to iterative
+/// refinement, in slices of [`SLICE_S`] seconds; without a time budget, one pass of it
+/// per [`ITERATIONS_PER_PASS`] iterations of LaCAM*, and passes until one lowers
+/// nothing once LaCAM* has ended (so a node budget keeps results a function of the
+/// seed).
+pub const REFINER_SHARE: f64 = 0.8;
+pub const SLICE_S: f64 = 0.005;
+pub const ITERATIONS_PER_PASS: u64 = 4096;
+
+/// Whether LaCAM*'s turn is over and iterative refinement's is due.
+fn refiner_due(iter: u64, slice_start: Instant, budget: Budget) -> bool {
+    if budget.max_seconds > 0.0 {
+        iter.is_multiple_of(64)
+            && slice_start.elapsed().as_secs_f64()
+                >= SLICE_S * (1.0 - REFINER_SHARE) / REFINER_SHARE
+    } else {
+        iter.is_multiple_of(ITERATIONS_PER_PASS)
     }
 }
 
@@ -262,6 +290,10 @@ pub struct Lacam {
     /// timesteps (0: refine while the budget lasts). Set by a caller whose first plan
     /// ran past its step limit.
     pub fit: usize,
+    /// With refinement: plans of at most `step_limit` timesteps are kept over longer ones
+    /// whatever their sums of costs, and iterative refinement waits for one (0: no
+    /// limit). Set by a caller that must end within a step limit.
+    pub step_limit: usize,
     n: usize,
     configs: Vec<Cell>,
     priority: Vec<f32>,
@@ -300,6 +332,11 @@ pub struct Lacam {
     use_scatter: bool,
     /// The generated configuration (the best of the PIBT runs).
     cand: Vec<Cell>,
+    /// Iterative refinement of the best plan (refining with `iterative_refinement`),
+    /// its stream, and whether the plan changed since it was loaded.
+    refiner: IterativeRefinement,
+    refiner_rng: Option<Rng>,
+    reload_refiner: bool,
 }
 
 impl std::fmt::Debug for IdHasher {
@@ -375,10 +412,26 @@ impl Lacam {
                 }
             };
             let mut iter: u64 = 0;
+            let refiner_on = self.options.refine && self.options.iterative_refinement;
+            let mut slice_start = t0;
             loop {
                 iter += 1;
                 if iter.is_multiple_of(64) && over_time(t0) {
                     break ended(goal, Status::BudgetExceeded);
+                }
+                // Past a step limit, LaCAM* alone looks for a plan within it first
+                // (iterative refinement never lengthens a plan, and seldom shortens it
+                // enough).
+                if refiner_on
+                    && goal != NONE
+                    && self.within_step_limit(self.plan_steps())
+                    && refiner_due(iter, slice_start, budget)
+                {
+                    self.refine_slice(grid, dist, goals, rng, budget, t0);
+                    slice_start = Instant::now();
+                    if self.fits(goal) {
+                        break Status::Solved;
+                    }
                 }
                 let Some((node, c)) = self.next_constraint(goal, rng) else {
                     break ended(goal, Status::Unsolvable);
@@ -423,6 +476,16 @@ impl Lacam {
                 }
             }
         };
+        if status == Status::Solved
+            && self.options.refine
+            && self.options.iterative_refinement
+            && !over_time(t0)
+            && !(self.fit > 0 && self.plan_steps().saturating_sub(1) <= self.fit)
+        {
+            // LaCAM* ended (nothing left to prune, or its node budget) before the clock:
+            // iterative refinement goes on alone.
+            self.refine_rest(grid, dist, goals, rng, budget, t0);
+        }
         if !self.plan.is_empty() {
             outcome.first_solution_s = self.found.first_s;
             outcome.first_solution_soc = self.found.first_soc;
@@ -435,6 +498,99 @@ impl Lacam {
         outcome
     }
 
+    /// One slice of iterative refinement of the best plan (reloaded when LaCAM* found a
+    /// better one): [`SLICE_S`] seconds under a time budget, else one pass. Its plan
+    /// becomes the best when it ranks better ([`Lacam::plan_key`]).
+    fn refine_slice(
+        &mut self,
+        grid: &Grid,
+        dist: &DistTable,
+        goals: &[Cell],
+        rng: &mut Rng,
+        budget: Budget,
+        t0: Instant,
+    ) {
+        if self.reload_refiner {
+            self.reload_refiner = false;
+            let steps = self.plan_steps();
+            self.refiner.load(grid, goals, &self.plan, steps);
+        }
+        if !self.refiner.loaded() {
+            return;
+        }
+        let mut r_rng = self
+            .refiner_rng
+            .take()
+            .unwrap_or_else(|| Rng::from_keys(&[rng.next_u64()]));
+        let timed = budget.max_seconds > 0.0;
+        let until = Instant::now() + std::time::Duration::from_secs_f64(SLICE_S);
+        // The slice ends between groups; only the budget ends a group's searches.
+        let over = move || timed && t0.elapsed().as_secs_f64() > budget.max_seconds;
+        let (mut abort, mut stop) = (over, move || timed && (Instant::now() >= until || over()));
+        loop {
+            self.refiner
+                .run_pass(grid, dist, &mut r_rng, &mut stop, &mut abort);
+            if !timed || stop() {
+                break;
+            }
+        }
+        self.refiner_rng = Some(r_rng);
+        let (mine, best) = (
+            self.plan_key(self.refiner.makespan() + 1, self.refiner.soc()),
+            self.plan_key(self.plan_steps(), self.found.best_soc as u64),
+        );
+        if mine < best {
+            self.refiner.write_configs(&mut self.plan);
+            self.found.best_soc = self.refiner.soc() as u32;
+            self.found.best_s = t0.elapsed().as_secs_f64();
+        }
+    }
+
+    /// Iterative refinement alone once LaCAM* has ended: until the time budget ends or
+    /// [`IDLE_PASSES`] whole passes in a row lower nothing.
+    fn refine_rest(
+        &mut self,
+        grid: &Grid,
+        dist: &DistTable,
+        goals: &[Cell],
+        rng: &mut Rng,
+        budget: Budget,
+        t0: Instant,
+    ) {
+        loop {
+            self.refine_slice(grid, dist, goals, rng, budget, t0);
+            if !self.refiner.loaded() || self.fits_plan() {
+                return;
+            }
+            if (budget.max_seconds > 0.0 && t0.elapsed().as_secs_f64() > budget.max_seconds)
+                || self.refiner.idle_passes >= IDLE_PASSES
+            {
+                return;
+            }
+        }
+    }
+
+    /// A plan of `steps` configurations meets `step_limit`.
+    fn within_step_limit(&self, steps: usize) -> bool {
+        self.plan_key(steps, 0).0 == 0
+    }
+
+    /// How plans rank (lower is better): the timesteps past the step limit first, then
+    /// the sum of costs. A plan within the limit beats one past it whatever their sums
+    /// of costs.
+    pub(crate) fn plan_key(&self, steps: usize, soc: u64) -> (usize, u64) {
+        let over = if self.step_limit == 0 {
+            0
+        } else {
+            steps.saturating_sub(1).saturating_sub(self.step_limit)
+        };
+        (over, soc)
+    }
+
+    fn fits_plan(&self) -> bool {
+        self.fit > 0 && !self.plan.is_empty() && self.plan_steps().saturating_sub(1) <= self.fit
+    }
+
     /// Exchange the last plan with `other` (configurations of this search's agents, start
     /// first): a caller keeps a plan aside while it searches again.
     pub fn swap_plan(&mut self, other: &mut Vec<Cell>) {
@@ -444,7 +600,7 @@ impl Lacam {
 
     /// A plan exists and `fit` asks no more of it.
     fn fits(&self, goal: u32) -> bool {
-        self.fit > 0 && goal != NONE && self.plan_steps().saturating_sub(1) <= self.fit
+        goal != NONE && self.fits_plan()
     }
 
     /// Number of configurations in the last plan (timesteps + 1); 0 without a plan.
@@ -580,6 +736,8 @@ impl Lacam {
         self.open.clear();
         self.first_steps = 0;
         self.found = refine::Found::default();
+        self.refiner_rng = None;
+        self.reload_refiner = false;
         self.g.clear();
         self.h.clear();
         self.adj_head.clear();

@@ -160,11 +160,13 @@ impl Lacam {
         }
     }
 
-    /// The goal node's current plan: keep it when its sum of costs beats the best plan
-    /// so far (or it is the first), with the time since `t0`.
+    /// The goal node's current plan: keep it when it beats the best plan so far (or it
+    /// is the first; [`Lacam::plan_key`]), with the time since `t0`.
     pub(super) fn offer_plan(&mut self, goal: u32, goals: &[Cell], t0: Instant) {
         let soc = self.chain_soc(goal, goals);
         let s = t0.elapsed().as_secs_f64();
+        let better = self.plan_key(self.chain.len(), soc as u64)
+            < self.plan_key(self.plan_steps(), self.found.best_soc as u64);
         if self.plan.is_empty() {
             self.found = Found {
                 first_soc: soc,
@@ -172,13 +174,14 @@ impl Lacam {
                 best_soc: soc,
                 best_s: s,
             };
-        } else if soc < self.found.best_soc {
+        } else if better {
             self.found.best_soc = soc;
             self.found.best_s = s;
         } else {
             return;
         }
         self.write_plan(goal);
+        self.reload_refiner = true;
         if self.first_steps == 0 {
             self.first_steps = self.plan_steps();
         }

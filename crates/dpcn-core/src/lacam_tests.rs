@@ -433,3 +433,60 @@ fn refinement_reaches_the_optimal_sum_of_costs_on_a_small_instance() {
     assert!(socs.iter().all(|s| s.1 == optimum), "{socs:?}");
     assert!(socs.iter().any(|s| s.0 > optimum), "{socs:?}");
 }
+
+/// Iterative refinement beside LaCAM* lowers the refined plans' sum of costs below
+/// LaCAM*'s alone under the same node budget, keeps them valid, and (a node budget
+/// only) gives the same plan from the same stream, reusing the search state.
+#[test]
+fn iterative_refinement_lowers_the_refined_sum_of_costs_reproducibly() {
+    let mut rng = Rng::from_keys(&[44]);
+    let refining = |iterative_refinement| Lacam {
+        options: Options {
+            refine: true,
+            iterative_refinement,
+            ..Options::default()
+        },
+        ..Lacam::default()
+    };
+    let (mut with, mut without) = (refining(true), refining(false));
+    let mut d = DistTable::default();
+    let budget = Budget {
+        max_nodes: 3_000,
+        max_seconds: 0.0,
+    };
+    let (mut lower, mut solved, mut totals) = (0, 0, [0u64; 2]);
+    for k in 0..12u64 {
+        let g = random_grid(20, 20, 0.2, Placement::Exact, &mut rng).unwrap();
+        let (starts, goals) = random_agents(&g, 60, &mut rng).unwrap();
+        d.rebuild(&g, &goals);
+        let a = with.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
+        let b = without.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
+        if a.status != Status::Solved || b.status != Status::Solved {
+            continue;
+        }
+        solved += 1;
+        let plan = with.plan_paths();
+        validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
+        assert_eq!(
+            a.final_solution_soc,
+            plan_soc(&plan, &goals),
+            "instance {k}"
+        );
+        assert_eq!(a.first_solution_soc, b.first_solution_soc, "instance {k}");
+        lower += (a.final_solution_soc < b.final_solution_soc) as usize;
+        totals[0] += a.final_solution_soc as u64;
+        totals[1] += b.final_solution_soc as u64;
+        let again = with.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
+        assert_eq!(
+            again.final_solution_soc, a.final_solution_soc,
+            "instance {k}"
+        );
+        assert_eq!(with.plan_paths(), plan, "instance {k}");
+    }
+    eprintln!("lower in {lower} of {solved}; sums of costs with / without {totals:?}");
+    assert!(
+        solved >= 8 && lower * 10 >= solved * 8,
+        "{lower} of {solved}"
+    );
+    assert!(totals[0] * 100 < totals[1] * 98, "{totals:?}");
+}

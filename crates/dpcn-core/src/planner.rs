@@ -166,6 +166,10 @@ impl PlannerSpec {
                 "lacam_pibt_runs",
                 Int(self.lacam_options.pibt_runs as usize),
             ),
+            (
+                "lacam_iterative_refinement",
+                Bool(self.lacam_options.iterative_refinement),
+            ),
             ("sample", Bool(self.sample)),
             ("engine", Text(self.engine.name().into())),
         ]
@@ -205,6 +209,9 @@ impl PlannerSpec {
                     value.parse().ok().filter(|&k| k >= 1).ok_or_else(|| {
                         Error::config(&flag, value, "expected a whole number >= 1")
                     })?
+            }
+            "lacam_iterative_refinement" => {
+                self.lacam_options.iterative_refinement = boolean(value)?
             }
             "sample" => self.sample = boolean(value)?,
             "engine" => self.engine = Engine::parse(value)?,
@@ -354,6 +361,9 @@ impl PlannerSpec {
         // the refined plan is another plan: tables and headers must tell them apart
         if self.policy == "lacam" && self.lacam_options.refine {
             s += "+refine";
+            if !self.lacam_options.iterative_refinement {
+                s += "-no-iterative";
+            }
         }
         if self.shield != Shield::None {
             s += &format!("+shield-{}", self.shield.name());

@@ -71,8 +71,11 @@ struct CollisionTable {
 
 impl CollisionTable {
     fn reset(&mut self, cells: usize) {
+        // Emptied, not just cleared per timestep: `add` tells a cell seen before from a
+        // fresh one by its empty body, and a cell missed there would keep stale entries
+        // into the next build.
         for &v in &self.touched {
-            self.body[v as usize].iter_mut().for_each(Vec::clear);
+            self.body[v as usize].clear();
             self.ends[v as usize].clear();
         }
         self.touched.clear();

@@ -165,6 +165,11 @@ impl LacamTeacher {
                 return Status::BudgetExceeded;
             };
             let mut rng = Rng::from_keys(&[self.key, t as u64]);
+            self.lacam.step_limit = if self.per_episode {
+                self.step_limit.saturating_sub(t) as usize
+            } else {
+                0
+            };
             let mut outcome = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
             self.spent.0 += outcome.nodes;
             self.spent.1 += outcome.seconds;

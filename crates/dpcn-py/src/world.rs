@@ -160,19 +160,21 @@ impl PyWorld {
     }
 
     /// `pibt_runs` None: the core's default (`lacam::Options::DEFAULT`).
-    #[pyo3(signature = (swap=true, refine=false, scatter=true, pibt_runs=None))]
+    #[pyo3(signature = (swap=true, refine=false, scatter=true, pibt_runs=None, iterative_refinement=true))]
     fn set_teacher_options(
         &mut self,
         swap: bool,
         refine: bool,
         scatter: bool,
         pibt_runs: Option<u32>,
+        iterative_refinement: bool,
     ) {
         self.inner.set_teacher_options(dpcn_core::lacam::Options {
             swap,
             refine,
             scatter,
             pibt_runs: pibt_runs.unwrap_or(dpcn_core::lacam::Options::DEFAULT.pibt_runs),
+            iterative_refinement,
         });
     }
 

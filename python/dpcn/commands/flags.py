@@ -138,6 +138,14 @@ def add_lacam_arguments(g: Any) -> None:
         help="--policy lacam and --shield lacam: PIBT runs per search node, the cheapest "
         f"configuration kept (default: {D['lacam_pibt_runs']})",
     )
+    g.add_argument(
+        "--lacam-no-iterative-refinement",
+        dest="lacam_iterative_refinement",
+        action="store_false",
+        help="--policy lacam --lacam-refine: LaCAM* alone, without the iterative "
+        "refinement (groups of agents re-planned around the others) that runs beside it "
+        "(for comparisons)",
+    )
 
 
 def add_mode_argument(p: Any) -> None:

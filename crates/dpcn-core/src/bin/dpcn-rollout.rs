@@ -100,6 +100,10 @@ struct Args {
     /// --policy lacam: PIBT runs per successor, keeping the lowest-cost configuration
     #[arg(long, value_name = "K", default_value_t = Options::DEFAULT.pibt_runs)]
     lacam_pibt_runs: u32,
+    /// --policy lacam --lacam-refine: LaCAM* alone, without iterative refinement beside
+    /// it (for comparisons)
+    #[arg(long)]
+    lacam_no_iterative_refinement: bool,
     /// Greedy's share of random actions
     #[arg(long, value_name = "X", default_value_t = DEFAULT_GREEDY_EPS)]
     eps: f32,
@@ -204,6 +208,7 @@ impl Args {
                 refine: self.lacam_refine,
                 scatter: !self.lacam_no_scatter,
                 pibt_runs: self.lacam_pibt_runs,
+                iterative_refinement: !self.lacam_no_iterative_refinement,
             },
             sample: !self.argmax,
             engine: if self.policy.starts_with(CHECKPOINT_PREFIX) {

@@ -5,6 +5,7 @@
 //! never worse than LaCAM in SR, EL, TM and SOC on the same instance).
 
 use crate::grid::{Cell, NONE, NUM_ACTIONS};
+use crate::iterative_refinement::IterativeRefinement;
 use crate::lacam::{Budget, Lacam, NodeRanker, Outcome, Status};
 use crate::nets::{softmax, IntentionNet, IntentionScratch};
 use crate::obs::{obs_len, write_observations, VEC_LEN};
@@ -260,6 +261,11 @@ impl NodeRanker for NetRanker<'_> {
 pub struct LacamShield {
     /// The budget of all the searches of an episode together.
     pub budget: Budget,
+    /// With refinement: the trajectory chosen is then refined by iterative
+    /// refinement for what is left of the time budget (the searches stop at their first
+    /// solutions, so the comparison with LaCAM alone stays as it is).
+    pub refine: bool,
+    refiner: IterativeRefinement,
     /// Nodes and seconds this episode's searches used.
     spent: (usize, f64),
     /// No trajectory to follow and the budget is spent (or the instance unsolvable):
@@ -515,7 +521,29 @@ impl LacamShield {
                 std::mem::swap(&mut self.traj, &mut self.best);
             }
             let solved = ref_solved || net_ok;
-            let seconds = ref_out.seconds + net_out.seconds;
+            let mut seconds = ref_out.seconds + net_out.seconds;
+            if self.refine && solved && self.traj.ends_with(goals) {
+                let started = std::time::Instant::now();
+                let deadline = self
+                    .budget
+                    .left(self.spent.0, self.spent.1)
+                    .filter(|b| b.max_seconds > 0.0)
+                    .map(|b| started + std::time::Duration::from_secs_f64(b.max_seconds));
+                if deadline.is_some() || self.budget.max_seconds <= 0.0 {
+                    let mut rng = Rng::from_keys(&[key, t as u64, 1]);
+                    self.refiner.refine_configs(
+                        grid,
+                        dist,
+                        goals,
+                        &mut self.traj,
+                        &mut rng,
+                        deadline,
+                    );
+                }
+                let s = started.elapsed().as_secs_f64();
+                self.spent.1 += s;
+                seconds += s;
+            }
             // The shield's plan exists once all its searches ran: its first and final
             // solution are the trajectory it follows.
             let (plan_s, plan_soc) = if solved {

@@ -185,6 +185,8 @@ impl NativePlanner {
             if s.episode != Some(env.episode) {
                 s.lacam.reset();
                 s.lacam.budget = budget;
+                s.lacam.refine =
+                    spec.lacam_options.refine && spec.lacam_options.iterative_refinement;
                 s.key = Rng::stream(seed, env.episode, Stream::Teacher).next_u64();
             }
             s.episode = Some(env.episode);
