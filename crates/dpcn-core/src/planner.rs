@@ -358,18 +358,22 @@ impl PlannerSpec {
     /// `learned+pnse+shield-lacam`.
     pub fn name(&self) -> String {
         let mut s = format!("{}+{}", self.policy, self.winner.name());
-        // the refined plan is another plan: tables and headers must tell them apart
-        if self.policy == "lacam" && self.lacam_options.refine {
-            s += "+refine";
-            if !self.lacam_options.iterative_refinement {
-                s += "-no-iterative";
-            }
-        }
         if self.shield != Shield::None {
             s += &format!("+shield-{}", self.shield.name());
             if self.shield_ties != ShieldTies::Distance {
                 s += &format!("+ties-{}", self.shield_ties.name());
             }
+        }
+        // the refined plan is another plan: tables and headers must tell them apart
+        let ir = self.lacam_options.iterative_refinement;
+        if self.lacam_options.refine && self.policy == "lacam" {
+            s += if ir {
+                "+refine"
+            } else {
+                "+refine-no-iterative"
+            };
+        } else if self.lacam_options.refine && ir && self.shield == Shield::Lacam {
+            s += "+refine";
         }
         s
     }
@@ -482,5 +486,14 @@ mod tests {
             PlannerSpec::from_fields([("policy", "lacam"), ("lacam_refine", "true")]).unwrap();
         assert_eq!(plain.name(), "lacam+max-id");
         assert_eq!(refined.name(), "lacam+max-id+refine");
+        let star_only = PlannerSpec::from_fields([
+            ("policy", "lacam"),
+            ("lacam_refine", "true"),
+            ("lacam_iterative_refinement", "false"),
+        ])
+        .unwrap();
+        assert_eq!(star_only.name(), "lacam+max-id+refine-no-iterative");
+        let shield = PlannerSpec::from_fields([("shield", "lacam"), ("lacam_refine", "true")]);
+        assert_eq!(shield.unwrap().name(), "learned+pnse+shield-lacam+refine");
     }
 }

@@ -119,9 +119,11 @@ def add_lacam_arguments(g: Any) -> None:
     g.add_argument(
         "--lacam-refine",
         action="store_true",
-        help="--policy lacam: LaCAM* refinement of the sum of costs (anytime, as lacam3): "
-        "keep searching after the first solution for the whole budget and follow the plan "
-        "of lowest sum of costs found",
+        help="refine the sum of costs for the whole time budget (anytime, as lacam3): "
+        "--policy lacam: LaCAM* with iterative refinement beside it after the first "
+        "solution, following the cheapest plan found; --shield lacam: iterative "
+        "refinement of the plan it follows (compare with published lacam3: "
+        "--lacam-refine --lacam-seconds 1)",
     )
     g.add_argument(
         "--lacam-no-scatter",

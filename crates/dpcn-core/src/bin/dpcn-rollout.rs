@@ -83,10 +83,10 @@ struct Args {
     #[arg(long, value_name = "S", default_value_t = Budget::default().max_seconds,
           value_parser = non_negative)]
     lacam_seconds: f64,
-    /// --policy lacam: LaCAM* refinement of the sum of costs, keep searching after the
-    /// first solution for the whole budget and follow the plan of lowest sum of costs
-    /// found (use --lacam-seconds 0 and a node budget for runs that depend on the seed
-    /// only)
+    /// --policy lacam: refine the sum of costs, LaCAM* with iterative refinement beside
+    /// it after the first solution for the whole budget, following the plan of lowest
+    /// sum of costs found (use --lacam-seconds 0 and a node budget for runs that depend
+    /// on the seed only)
     #[arg(long)]
     lacam_refine: bool,
     /// --policy lacam: PIBT without the swap operation as LaCAM's generator (the
