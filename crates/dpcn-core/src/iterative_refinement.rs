@@ -34,10 +34,10 @@ pub const MAX_TABLE: usize = 1 << 25;
 /// refiners draw from the same range).
 pub const MAX_GROUP: usize = 30;
 
-/// Refinement alone stops after this many whole passes in a row that lowered nothing
-/// (groups are drawn afresh each pass, so a pass after an idle one may still find
-/// something).
-pub const IDLE_PASSES: u32 = 3;
+/// Without a time budget, refinement alone stops after this many whole passes in a row
+/// that lowered nothing (groups are drawn afresh each pass, so a pass after an idle one
+/// may still find something: under a time budget it goes on to the end).
+pub const IDLE_PASSES: u32 = 8;
 
 /// An open node of the A*: (f, h, index in the node arena), popped lowest f first and,
 /// among equal f, nearest the goal first.
@@ -185,9 +185,9 @@ impl IterativeRefinement {
     }
 
     /// Refine the plan `configs` (configurations of `goals.len()` cells, start first,
-    /// every agent on its goal in the last) in place: passes until `deadline` or until
-    /// [`IDLE_PASSES`] in a row lower nothing. False when nothing changed (not lower, or
-    /// too large to refine).
+    /// every agent on its goal in the last) in place: passes until `deadline`, or without
+    /// one until [`IDLE_PASSES`] in a row lower nothing. False when nothing changed (not
+    /// lower, or too large to refine).
     pub fn refine_configs(
         &mut self,
         grid: &Grid,
@@ -204,7 +204,7 @@ impl IterativeRefinement {
         let before = self.soc;
         let mut stop = || deadline.is_some_and(|d| std::time::Instant::now() >= d);
         let mut abort = stop;
-        while !stop() && self.idle_passes < IDLE_PASSES {
+        while !stop() && (deadline.is_some() || self.idle_passes < IDLE_PASSES) {
             self.run_pass(grid, dist, rng, &mut stop, &mut abort);
         }
         if self.soc == before {

@@ -546,8 +546,8 @@ impl Lacam {
         }
     }
 
-    /// Iterative refinement alone once LaCAM* has ended: until the time budget ends or
-    /// [`IDLE_PASSES`] whole passes in a row lower nothing.
+    /// Iterative refinement alone once LaCAM* has ended: until the time budget ends, or
+    /// without one until [`IDLE_PASSES`] whole passes in a row lower nothing.
     fn refine_rest(
         &mut self,
         grid: &Grid,
@@ -562,8 +562,9 @@ impl Lacam {
             if !self.refiner.loaded() || self.fits_plan() {
                 return;
             }
-            if (budget.max_seconds > 0.0 && t0.elapsed().as_secs_f64() > budget.max_seconds)
-                || self.refiner.idle_passes >= IDLE_PASSES
+            let timed = budget.max_seconds > 0.0;
+            if (timed && t0.elapsed().as_secs_f64() > budget.max_seconds)
+                || (!timed && self.refiner.idle_passes >= IDLE_PASSES)
             {
                 return;
             }
