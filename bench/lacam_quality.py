@@ -6,7 +6,8 @@
 Configurations (`lacam::Options`; swap on everywhere, first solution, no refinement):
 `classic` is LaCAM before the space-utilization scatter and the best-of-k PIBT runs
 (scatter off, one PIBT run per successor), `default` the defaults of `--policy lacam`;
-`--configs` adds others as NAME:SCATTER:K (e.g. `k1:1:1,k3:1:3`), `--lacam3 BIN` lacam3's
+`--configs` adds others as NAME:SCATTER:K[:IR] (e.g. `k1:1:1,k3:1:3`; `star:1:3:0` is
+LaCAM* without iterative refinement), `--lacam3 BIN` lacam3's
 first solution at one thread (see `lacam3` below). With `--refine` both sides are
 anytime: the core's `default` (and `--configs`) with LaCAM* refinement of the sum of
 costs (`--lacam-refine`) for the whole `--seconds`, lacam3 without `--no-star` for its
@@ -180,7 +181,12 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0, help="LaCAM budget per episode")
     ap.add_argument("--max-steps", type=int, default=None, help="step limit (default: none)")
     ap.add_argument("--maps", default="../shared/mapf-benchmark", help="MovingAI benchmark dir")
-    ap.add_argument("--configs", default="", help="more NAME:SCATTER:K configurations")
+    ap.add_argument(
+        "--configs",
+        default="",
+        help="more NAME:SCATTER:K[:IR] configurations (IR 0: LaCAM* without iterative "
+        "refinement under --refine)",
+    )
     ap.add_argument("--sets", default="paper,movingai", help="paper, movingai or both")
     ap.add_argument("--json", default=None, help="write every run here")
     ap.add_argument("--lacam3", default=None, help="a lacam3 binary: its first solution too")
@@ -192,8 +198,10 @@ def main() -> None:
     if not args.refine:
         configs = {"classic": {"scatter": False, "pibt_runs": 1}, **configs}
     for spec in filter(None, args.configs.split(",")):
-        name, scatter, k = spec.split(":")
+        name, scatter, k, *ir = spec.split(":")
         configs[name] = {"scatter": scatter == "1", "pibt_runs": int(k)}
+        if ir:
+            configs[name]["iterative_refinement"] = ir[0] == "1"
     limit = args.max_steps or NO_STEP_LIMIT
     suite = get_suite("paper-random")
     sets: list[tuple[str, list[tuple[str, list[Any], Any]]]] = []

@@ -274,21 +274,6 @@ def test_a_lacam_plan_past_the_horizon_is_refined_until_it_fits(shield):
 
 
 @needs_files
-def test_a_refined_lacam_plan_past_the_horizon_is_brought_within_it():
-    """validation-mazes-seed-058 at 64 agents: LaCAM's first plan runs past the horizon
-    of 128; refining (LaCAM* and iterative refinement, a short time budget) ranks plans
-    within the horizon first and re-plans the late agents, so the plan followed fits."""
-    setting = select_settings(get_suite("pogema-mazes"), ["mazes_64a"], 59)[0]
-    opt = RunOptions(
-        suite="pogema-mazes", policy="lacam", lacam_refine=True, lacam_seconds=0.2, threads=1
-    )
-    r = run_setting(setting, opt)["per_instance"][58]
-    assert r["map_name"] == "validation-mazes-seed-058"
-    assert r["first_solution_soc"] > r["final_solution_soc"], r
-    assert r["solved"] and r["makespan"] <= 128, r
-
-
-@needs_files
 @pytest.mark.parametrize("policy, shield", [("lacam", "none"), ("learned", "lacam")])
 def test_refining_lowers_the_pogema_sum_of_costs(policy, shield):
     """--lacam-refine on eight random_32a instances: each refined plan costs at most the

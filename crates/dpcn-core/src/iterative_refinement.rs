@@ -216,8 +216,7 @@ impl IterativeRefinement {
 
     /// Re-plan groups until `stop` says so (asked between groups) or the current pass
     /// ends; `abort` ends a group's searches too (a deadline: the group is then put
-    /// back). True when the sum
-    /// of costs fell.
+    /// back). True when the sum of costs fell.
     pub fn run_pass(
         &mut self,
         grid: &Grid,

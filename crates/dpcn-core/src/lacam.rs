@@ -132,10 +132,10 @@ impl Default for Options {
 }
 
 /// Share of a refining search's time after the first solution that goes to iterative
-/// refinement, in slices of [`SLICE_S`] seconds; without a time budget, one pass of it
-/// per [`ITERATIONS_PER_PASS`] iterations of LaCAM*, and passes until one lowers
-/// nothing once LaCAM* has ended (so a node budget keeps results a function of the
-/// seed).
+/// refinement, in slices of [`SLICE_S`] seconds (1.0 gave the same sums of costs on
+/// POGEMA's densest random and warehouse cells); without a time budget, one pass of it
+/// per [`ITERATIONS_PER_PASS`] iterations of LaCAM* (so a node budget keeps results a
+/// function of the seed).
 pub const REFINER_SHARE: f64 = 0.8;
 pub const SLICE_S: f64 = 0.005;
 pub const ITERATIONS_PER_PASS: u64 = 4096;
@@ -579,7 +579,7 @@ impl Lacam {
     /// How plans rank (lower is better): the timesteps past the step limit first, then
     /// the sum of costs. A plan within the limit beats one past it whatever their sums
     /// of costs.
-    pub(crate) fn plan_key(&self, steps: usize, soc: u64) -> (usize, u64) {
+    fn plan_key(&self, steps: usize, soc: u64) -> (usize, u64) {
         let over = if self.step_limit == 0 {
             0
         } else {

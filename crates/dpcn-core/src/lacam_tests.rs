@@ -490,3 +490,21 @@ fn iterative_refinement_lowers_the_refined_sum_of_costs_reproducibly() {
     );
     assert!(totals[0] * 100 < totals[1] * 98, "{totals:?}");
 }
+
+/// Under a step limit a plan within it ranks above any plan past it, and plans on the
+/// same side of it rank by their sum of costs (and without a limit by that alone).
+#[test]
+fn plans_within_the_step_limit_rank_first() {
+    let mut l = Lacam {
+        step_limit: 12,
+        ..Lacam::default()
+    };
+    // Configurations count timesteps + 1.
+    assert!(l.plan_key(13, 900) < l.plan_key(14, 100));
+    assert!(l.plan_key(14, 100) < l.plan_key(20, 90));
+    assert!(l.plan_key(10, 80) < l.plan_key(13, 90));
+    assert!(l.within_step_limit(13) && !l.within_step_limit(14));
+    l.step_limit = 0;
+    assert!(l.plan_key(20, 90) < l.plan_key(13, 900));
+    assert!(l.within_step_limit(1000));
+}

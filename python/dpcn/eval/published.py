@@ -259,11 +259,12 @@ def pogema_table(result: dict[str, Any]) -> Any:
 def planner_name(config: dict[str, Any]) -> str:
     """`pure DPCN`, `--shield pibt`, `--shield lacam`, `--policy lacam`, ... of a result."""
     policy, shield = config.get("policy", "?"), config.get("shield", "none")
+    refined = " --lacam-refine" if config.get("lacam_refine") else ""
     if shield and shield != "none":
-        return f"--shield {shield}"
+        return f"--shield {shield}" + (refined if shield == "lacam" else "")
     if policy in ("learned",) or policy.startswith("checkpoint:"):
         return "pure DPCN"
-    return f"--policy {policy}" + (" --lacam-refine" if config.get("lacam_refine") else "")
+    return f"--policy {policy}" + (refined if policy == "lacam" else "")
 
 
 def markdown_tables(results: list[dict[str, Any]]) -> str:
