@@ -82,9 +82,6 @@ pub struct IterativeRefinement {
     /// plan's (makespan, sum) when the current pass began.
     pub idle_passes: u32,
     pass_start: (usize, u64),
-    /// Groups tried and accepted with a strictly lower sum since the load.
-    pub groups: u64,
-    pub improved: u64,
 }
 
 impl IterativeRefinement {
@@ -146,8 +143,6 @@ impl IterativeRefinement {
         self.order.clear();
         self.next = 0;
         self.idle_passes = 0;
-        self.groups = 0;
-        self.improved = 0;
         true
     }
 
@@ -186,8 +181,8 @@ impl IterativeRefinement {
 
     /// Refine the plan `configs` (configurations of `goals.len()` cells, start first,
     /// every agent on its goal in the last) in place: passes until `deadline`, or without
-    /// one until [`IDLE_PASSES`] in a row lower nothing. False when nothing changed (not
-    /// lower, or too large to refine).
+    /// one until [`IDLE_PASSES`] in a row lower nothing; unchanged when it is too large
+    /// to refine or nothing got lower.
     pub fn refine_configs(
         &mut self,
         grid: &Grid,
@@ -196,10 +191,10 @@ impl IterativeRefinement {
         configs: &mut Vec<Cell>,
         rng: &mut Rng,
         deadline: Option<std::time::Instant>,
-    ) -> bool {
+    ) {
         let steps = configs.len() / goals.len().max(1);
         if !self.load(grid, goals, configs, steps) {
-            return false;
+            return;
         }
         let before = self.soc;
         let mut stop = || deadline.is_some_and(|d| std::time::Instant::now() >= d);
@@ -207,16 +202,14 @@ impl IterativeRefinement {
         while !stop() && (deadline.is_some() || self.idle_passes < IDLE_PASSES) {
             self.run_pass(grid, dist, rng, &mut stop, &mut abort);
         }
-        if self.soc == before {
-            return false;
+        if self.soc < before {
+            self.write_configs(configs);
         }
-        self.write_configs(configs);
-        true
     }
 
     /// Re-plan groups until `stop` says so (asked between groups) or the current pass
     /// ends; `abort` ends a group's searches too (a deadline: the group is then put
-    /// back). True when the sum of costs fell.
+    /// back).
     pub fn run_pass(
         &mut self,
         grid: &Grid,
@@ -224,10 +217,9 @@ impl IterativeRefinement {
         rng: &mut Rng,
         stop: &mut dyn FnMut() -> bool,
         abort: &mut dyn FnMut() -> bool,
-    ) -> bool {
-        let before = self.soc;
+    ) {
         if !self.loaded() {
-            return false;
+            return;
         }
         let n = self.paths.len();
         if self.next == 0 {
@@ -252,7 +244,6 @@ impl IterativeRefinement {
             let lowered = self.soc < s || self.makespan() < m;
             self.idle_passes = if lowered { 0 } else { self.idle_passes + 1 };
         }
-        self.soc < before
     }
 
     /// Re-plan the agents `order[a..b]` in that order; keep the new paths when their sum
@@ -265,7 +256,6 @@ impl IterativeRefinement {
         b: usize,
         abort: &mut dyn FnMut() -> bool,
     ) {
-        self.groups += 1;
         let mut old_cost = 0u64;
         self.kept.clear();
         for k in a..b {
@@ -313,9 +303,6 @@ impl IterativeRefinement {
             }
         }
         if ok && new_cost <= old_cost {
-            if new_cost < old_cost {
-                self.improved += 1;
-            }
             self.soc = self.soc - old_cost + new_cost;
             return;
         }

@@ -389,6 +389,7 @@ impl Lacam {
         // search). Once a plan exists, running out of budget or of nodes to try ends
         // refinement with it.
         let mut goal = NONE;
+        let refiner_on = self.options.refine && self.options.iterative_refinement;
         let status = 'search: {
             if starts == goals {
                 self.offer_plan(root, goals, t0);
@@ -412,7 +413,6 @@ impl Lacam {
                 }
             };
             let mut iter: u64 = 0;
-            let refiner_on = self.options.refine && self.options.iterative_refinement;
             let mut slice_start = t0;
             loop {
                 iter += 1;
@@ -476,12 +476,7 @@ impl Lacam {
                 }
             }
         };
-        if status == Status::Solved
-            && self.options.refine
-            && self.options.iterative_refinement
-            && !over_time(t0)
-            && !(self.fit > 0 && self.plan_steps().saturating_sub(1) <= self.fit)
-        {
+        if status == Status::Solved && refiner_on && !over_time(t0) && !self.fits_plan() {
             // LaCAM* ended (nothing left to prune, or its node budget) before the clock:
             // iterative refinement goes on alone.
             self.refine_rest(grid, dist, goals, rng, budget, t0);
