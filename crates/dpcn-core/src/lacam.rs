@@ -294,6 +294,11 @@ pub struct Lacam {
     /// whatever their sums of costs, and iterative refinement waits for one (0: no
     /// limit). Set by a caller that must end within a step limit.
     pub step_limit: usize,
+    /// With refinement under a step limit: end the search once it has run `restart_s`
+    /// seconds with its plan still past the limit, for the caller to start over with
+    /// another stream (0: never). Rewiring seldom shortens a first plan by much; another
+    /// first plan may fit.
+    pub restart_s: f64,
     n: usize,
     configs: Vec<Cell>,
     priority: Vec<f32>,
@@ -419,6 +424,12 @@ impl Lacam {
                 if iter.is_multiple_of(64) && over_time(t0) {
                     break ended(goal, Status::BudgetExceeded);
                 }
+                if iter.is_multiple_of(64)
+                    && self.restart_due(goal)
+                    && t0.elapsed().as_secs_f64() > self.restart_s
+                {
+                    break Status::Solved;
+                }
                 // Past a step limit, LaCAM* alone looks for a plan within it first
                 // (iterative refinement never lengthens a plan, and seldom shortens it
                 // enough).
@@ -476,7 +487,12 @@ impl Lacam {
                 }
             }
         };
-        if status == Status::Solved && refiner_on && !over_time(t0) && !self.fits_plan() {
+        if status == Status::Solved
+            && refiner_on
+            && !over_time(t0)
+            && !self.fits_plan()
+            && !self.restart_due(goal)
+        {
             // LaCAM* ended (nothing left to prune, or its node budget) before the clock:
             // iterative refinement goes on alone.
             self.refine_rest(grid, dist, goals, rng, budget, t0);
@@ -564,6 +580,11 @@ impl Lacam {
                 return;
             }
         }
+    }
+
+    /// Restarts are on and the best plan is past the step limit.
+    fn restart_due(&self, goal: u32) -> bool {
+        self.restart_s > 0.0 && goal != NONE && !self.within_step_limit(self.plan_steps())
     }
 
     /// A plan of `steps` configurations meets `step_limit`.

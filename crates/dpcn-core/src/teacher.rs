@@ -59,6 +59,10 @@ pub struct PlanLog {
     pub lb: u32,
 }
 
+/// With refinement, a time budget per episode and a step limit: the share of the
+/// episode's budget after which a search still past the limit starts over.
+const RESTART_SHARE: f64 = 0.25;
+
 /// Per-env LaCAM teacher state.
 #[derive(Debug, Clone, Default)]
 pub struct LacamTeacher {
@@ -84,7 +88,9 @@ pub struct LacamTeacher {
     pub log: Vec<PlanLog>,
     /// The episode's step limit (0: none). With a budget per episode, a first plan that
     /// would run past it is refined (LaCAM*) with what is left of the budget until a
-    /// plan fits, as lacam3's anytime search would shorten it.
+    /// plan fits, as lacam3's anytime search would shorten it; with refinement asked
+    /// for, a search still past it after a share of a time budget starts over with
+    /// another stream ([`RESTART_SHARE`]).
     pub step_limit: u32,
 }
 
@@ -170,11 +176,14 @@ impl LacamTeacher {
             } else {
                 0
             };
+            self.lacam.restart_s = self.restart_s();
             let mut outcome = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
             self.spent.0 += outcome.nodes;
             self.spent.1 += outcome.seconds;
             if let Some(fit) = self.past_the_limit(&outcome, t) {
                 outcome = self.refit(grid, dist, pos, goals, t, fit, outcome);
+            } else if self.lacam.restart_s > 0.0 {
+                outcome = self.restart(grid, dist, pos, goals, t, outcome);
             }
             let lb = (0..pos.len())
                 .map(|i| dist.dist(i, pos[i]))
@@ -225,6 +234,66 @@ impl LacamTeacher {
             && over
             && left > 0)
             .then_some(left)
+    }
+
+    /// Seconds after which a refining search whose plan is still past the step limit
+    /// starts over (refinement, a time budget per episode and a step limit; else 0).
+    fn restart_s(&self) -> f64 {
+        let on = self.per_episode
+            && self.step_limit > 0
+            && self.lacam.options.refine
+            && self.budget.max_seconds > 0.0;
+        if on {
+            RESTART_SHARE * self.budget.max_seconds
+        } else {
+            0.0
+        }
+    }
+
+    /// With refinement under the step limit: while the best plan runs past the limit
+    /// and the budget lasts, search again from `pos` with another stream, and follow
+    /// the plan that ranks best (within the limit first, then the sum of costs). The
+    /// outcome adds every search's nodes and seconds and keeps the first solution's
+    /// record.
+    fn restart(
+        &mut self,
+        grid: &Grid,
+        dist: &DistTable,
+        pos: &[Cell],
+        goals: &[Cell],
+        t: u32,
+        first: Outcome,
+    ) -> Outcome {
+        let left = self.step_limit.saturating_sub(t) as usize;
+        let over = |steps: usize| steps.saturating_sub(1).saturating_sub(left);
+        let mut out = first;
+        let mut best = (over(self.lacam.plan_steps()), out.final_solution_soc);
+        let mut kept = Vec::new();
+        for j in 0.. {
+            if out.status != Status::Solved || best.0 == 0 {
+                break;
+            }
+            let Some(budget) = self.next_budget() else {
+                break;
+            };
+            self.lacam.swap_plan(&mut kept);
+            let mut rng = Rng::from_keys(&[self.key, t as u64, 3 + j]);
+            let next = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
+            self.spent.0 += next.nodes;
+            self.spent.1 += next.seconds;
+            let key = (over(self.lacam.plan_steps()), next.final_solution_soc);
+            if next.status == Status::Solved && key < best {
+                best = key;
+                out.final_solution_s = out.seconds + next.final_solution_s;
+                out.final_solution_soc = next.final_solution_soc;
+            } else {
+                self.lacam.swap_plan(&mut kept);
+            }
+            out.nodes += next.nodes;
+            out.generated += next.generated;
+            out.seconds += next.seconds;
+        }
+        out
     }
 
     /// Search again from `pos` with LaCAM*'s refinement until a plan takes at most `fit`
@@ -395,6 +464,82 @@ mod tests {
         }
         assert!(
             tried >= 4 && fitted * 2 >= tried,
+            "fitted {fitted} of {tried}"
+        );
+    }
+
+    /// Refining under a time budget per episode, a plan past the step limit starts the
+    /// search over with other streams while the budget lasts: the plan followed is valid,
+    /// fits a limit halfway between the first plan's makespan and its lower bound on most
+    /// instances (11 of 12 here; one search without restarts: 8), and ranks at
+    /// least as well as the first search's; the log keeps the first solution's record.
+    #[test]
+    fn a_refining_teacher_past_the_step_limit_starts_over() {
+        let budget = Budget {
+            max_nodes: 0,
+            max_seconds: 0.4,
+        };
+        let options = Options {
+            refine: true,
+            ..Options::default()
+        };
+        let mut rng = Rng::from_keys(&[12]);
+        let (mut fitted, mut tried) = (0, 0);
+        for k in 0..12u64 {
+            let g = random_grid(14, 14, 0.25, Placement::Exact, &mut rng).unwrap();
+            let (starts, goals) = random_agents(&g, 40, &mut rng).unwrap();
+            let mut d = DistTable::default();
+            d.rebuild(&g, &goals);
+            let occ = occ_of(&g, &starts);
+            let plan_of = |limit: u32| {
+                let mut teacher = LacamTeacher {
+                    budget,
+                    per_episode: true,
+                    step_limit: limit,
+                    ..LacamTeacher::default()
+                };
+                teacher.set_options(options);
+                teacher.reset(k);
+                let mut act = vec![0u8; starts.len()];
+                let s = teacher.actions(&g, &d, &starts, &goals, &occ, (0, k, 0), &mut act);
+                (s, teacher.plan().unwrap(), teacher.log[0])
+            };
+            // The first solution alone: the same stream, no refinement.
+            let mut first = Lacam::default();
+            let mut r = Rng::from_keys(&[k, 0]);
+            let first_out = first.solve(&g, &d, &starts, &goals, &mut r, Budget::default());
+            let makespan = first.plan_steps() as u32 - 1;
+            let lb = (0..starts.len())
+                .map(|i| d.dist(i, starts[i]))
+                .max()
+                .unwrap();
+            if makespan <= lb + 1 {
+                continue; // nothing to shorten
+            }
+            tried += 1;
+            let halfway = (lb + makespan) / 2;
+            for limit in [halfway, lb - 1] {
+                let (s, plan, log) = plan_of(limit);
+                assert_eq!(s, Status::Solved, "instance {k}");
+                validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
+                assert_eq!(log.makespan, plan.len() as u32 - 1);
+                let first_soc = first_out.first_solution_soc;
+                assert_eq!(log.outcome.first_solution_soc, first_soc, "instance {k}");
+                let over = |m: u32| m.saturating_sub(limit);
+                assert!(
+                    (over(log.makespan), log.outcome.final_solution_soc)
+                        <= (over(makespan), first_soc),
+                    "instance {k}"
+                );
+                assert!(log.outcome.seconds < budget.max_seconds + 0.5);
+                if limit == halfway && log.makespan <= limit {
+                    fitted += 1;
+                }
+            }
+        }
+        eprintln!("fitted {fitted} of {tried}");
+        assert!(
+            tried >= 8 && fitted * 4 >= tried * 3,
             "fitted {fitted} of {tried}"
         );
     }

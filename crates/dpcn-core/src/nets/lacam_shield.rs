@@ -19,6 +19,12 @@ use crate::teacher::{LacamTeacher, PlanLog};
 /// nodes: 32 MB, e.g. 390 nodes at 128 agents with the shipped network.
 pub const NET_NODE_FLOATS: usize = 8 << 20;
 
+/// With refinement under a time budget: the share of an episode's budget the
+/// network-ranked searches may use together; the rest refines the trajectory chosen.
+/// Their plans are seldom chosen there (the reference's refined sum of costs is what
+/// counts), and at 256 agents all four took half of a one-second budget.
+pub const NET_SHARE_REFINED: f64 = 0.2;
+
 /// The network's state at the current configuration: the root of a search.
 #[derive(Clone, Copy)]
 pub struct RootNet<'a> {
@@ -469,9 +475,16 @@ impl LacamShield {
             let mut net_out = Outcome::empty(Status::BudgetExceeded);
             let (mut net_ok, mut net_nodes) = (false, 0);
             for (j, &ranking) in RANKINGS.iter().enumerate() {
-                let Some(budget) = self.budget.left(self.spent.0, self.spent.1) else {
+                let Some(mut budget) = self.budget.left(self.spent.0, self.spent.1) else {
                     break;
                 };
+                if self.refine && self.budget.max_seconds > 0.0 {
+                    let share = NET_SHARE_REFINED * self.budget.max_seconds - net_out.seconds;
+                    if share <= 0.0 {
+                        break;
+                    }
+                    budget.max_seconds = budget.max_seconds.min(share);
+                }
                 self.nets.max_slots = (NET_NODE_FLOATS / per_node.max(1)).max(1);
                 self.nets.slots = 0;
                 self.nets.slot_of.clear();
