@@ -368,6 +368,38 @@ mod tests {
         occ
     }
 
+    /// A 14x14 grid at 25% obstacles with 40 agents, and its distance table.
+    fn dense_instance(rng: &mut Rng) -> (Grid, Vec<Cell>, Vec<Cell>, DistTable) {
+        let g = random_grid(14, 14, 0.25, Placement::Exact, rng).unwrap();
+        let (starts, goals) = random_agents(&g, 40, rng).unwrap();
+        let mut d = DistTable::default();
+        d.rebuild(&g, &goals);
+        (g, starts, goals, d)
+    }
+
+    /// A fresh teacher's first call on the instance (episode key `k`, budget per episode
+    /// under `step_limit`): its status, the plan it follows and the plan's log.
+    fn first_plan(
+        (g, starts, goals, d): (&Grid, &[Cell], &[Cell], &DistTable),
+        budget: Budget,
+        options: Options,
+        step_limit: u32,
+        k: u64,
+    ) -> (Status, Option<Vec<Vec<Cell>>>, PlanLog) {
+        let mut teacher = LacamTeacher {
+            budget,
+            per_episode: true,
+            step_limit,
+            ..LacamTeacher::default()
+        };
+        teacher.set_options(options);
+        teacher.reset(k);
+        let mut act = vec![0u8; starts.len()];
+        let occ = occ_of(g, starts);
+        let s = teacher.actions(g, d, starts, goals, &occ, (0, k, 0), &mut act);
+        (s, teacher.plan(), teacher.log[0])
+    }
+
     #[test]
     fn plan_reuse_gives_the_fresh_plan_along_the_teachers_own_trajectory() {
         let mut rng = Rng::from_keys(&[5]);
@@ -417,24 +449,9 @@ mod tests {
         let mut rng = Rng::from_keys(&[11]);
         let (mut fitted, mut tried) = (0, 0);
         for k in 0..12u64 {
-            let g = random_grid(14, 14, 0.25, Placement::Exact, &mut rng).unwrap();
-            let (starts, goals) = random_agents(&g, 40, &mut rng).unwrap();
-            let mut d = DistTable::default();
-            d.rebuild(&g, &goals);
-            let occ = occ_of(&g, &starts);
-            let act = vec![0u8; starts.len()];
-            let plan_of = |limit: u32| {
-                let mut teacher = LacamTeacher {
-                    budget,
-                    per_episode: true,
-                    step_limit: limit,
-                    ..LacamTeacher::default()
-                };
-                teacher.reset(k);
-                let mut act = act.clone();
-                let s = teacher.actions(&g, &d, &starts, &goals, &occ, (0, k, 0), &mut act);
-                (s, teacher.plan(), teacher.log[0])
-            };
+            let (g, starts, goals, d) = dense_instance(&mut rng);
+            let inst = (&g, &starts[..], &goals[..], &d);
+            let plan_of = |limit| first_plan(inst, budget, Options::default(), limit, k);
             let (s, free, log) = plan_of(0);
             assert_eq!(s, Status::Solved);
             let free = free.unwrap();
@@ -486,23 +503,11 @@ mod tests {
         let mut rng = Rng::from_keys(&[12]);
         let (mut fitted, mut tried) = (0, 0);
         for k in 0..12u64 {
-            let g = random_grid(14, 14, 0.25, Placement::Exact, &mut rng).unwrap();
-            let (starts, goals) = random_agents(&g, 40, &mut rng).unwrap();
-            let mut d = DistTable::default();
-            d.rebuild(&g, &goals);
-            let occ = occ_of(&g, &starts);
-            let plan_of = |limit: u32| {
-                let mut teacher = LacamTeacher {
-                    budget,
-                    per_episode: true,
-                    step_limit: limit,
-                    ..LacamTeacher::default()
-                };
-                teacher.set_options(options);
-                teacher.reset(k);
-                let mut act = vec![0u8; starts.len()];
-                let s = teacher.actions(&g, &d, &starts, &goals, &occ, (0, k, 0), &mut act);
-                (s, teacher.plan().unwrap(), teacher.log[0])
+            let (g, starts, goals, d) = dense_instance(&mut rng);
+            let inst = (&g, &starts[..], &goals[..], &d);
+            let plan_of = |limit| {
+                let (s, plan, log) = first_plan(inst, budget, options, limit, k);
+                (s, plan.unwrap(), log)
             };
             // The first solution alone: the same stream, no refinement.
             let mut first = Lacam::default();
