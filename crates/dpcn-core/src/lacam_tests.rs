@@ -509,46 +509,68 @@ fn plans_within_the_step_limit_rank_first() {
     assert!(l.within_step_limit(1000));
 }
 
-/// A refining search whose plan stays past the step limit ends at `restart_s` with that
-/// plan (for its caller to start over), not at the end of its time budget; one whose
-/// plan fits refines on.
+/// A refining search whose plan stays past the step limit ends at `restart_after` with
+/// that plan (for its caller to start over), not at the end of its budget: the time
+/// bound under a time budget, the node bound (reproducibly) under a node budget; one
+/// whose plan fits refines on.
 #[test]
-fn a_refining_search_past_the_step_limit_ends_at_its_restart_time() {
+fn a_refining_search_past_the_step_limit_ends_at_its_restart_bound() {
     let mut rng = Rng::from_keys(&[45]);
     let g = random_grid(20, 20, 0.2, Placement::Exact, &mut rng).unwrap();
     let (starts, goals) = random_agents(&g, 60, &mut rng).unwrap();
     let mut d = DistTable::default();
     d.rebuild(&g, &goals);
-    let budget = Budget {
-        max_nodes: 0,
-        max_seconds: 3.0,
-    };
     let lb = (0..starts.len())
         .map(|i| d.dist(i, starts[i]))
         .max()
         .unwrap() as usize;
     assert!(lb > 2);
-    let run = |step_limit: usize| {
+    let run = |step_limit: usize, budget: Budget, restart_after: Budget| {
         let mut l = Lacam {
             options: Options {
                 refine: true,
                 ..Options::default()
             },
             step_limit,
-            restart_s: 0.1,
+            restart_after,
             ..Lacam::default()
         };
         let out = l.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[1]), budget);
         validate_solution(&g, &starts, Some(&goals), &l.plan_paths()).unwrap();
-        (out, l.plan_steps() - 1)
+        (out, l.plan_paths())
+    };
+    let timed = Budget {
+        max_nodes: 0,
+        max_seconds: 3.0,
+    };
+    let after_s = Budget {
+        max_nodes: 0,
+        max_seconds: 0.1,
     };
     // No plan can take fewer timesteps than the farthest agent's distance.
-    let (out, makespan) = run(lb - 1);
+    let (out, plan) = run(lb - 1, timed, after_s);
     assert_eq!(out.status, Status::Solved);
-    assert!(makespan > lb - 1);
+    assert!(plan.len() - 1 > lb - 1);
     assert!(out.seconds < 1.5, "ended after {} s", out.seconds);
     // A limit the plans meet: the budget is refinement's.
-    let (out, makespan) = run(4 * lb);
-    assert!(makespan <= 4 * lb);
+    let (out, plan) = run(4 * lb, timed, after_s);
+    assert!(plan.len() - 1 <= 4 * lb);
     assert!(out.seconds > 2.5, "ended after {} s", out.seconds);
+    // Under a node budget the node bound ends it, and the plan is the stream's.
+    let nodes = Budget {
+        max_nodes: 200_000,
+        max_seconds: 0.0,
+    };
+    let after_nodes = Budget {
+        max_nodes: 2_000,
+        max_seconds: 0.0,
+    };
+    let (out, plan) = run(lb - 1, nodes, after_nodes);
+    assert_eq!(out.status, Status::Solved);
+    assert!(
+        out.nodes >= 2_000 && out.nodes < 4_000,
+        "{} nodes",
+        out.nodes
+    );
+    assert_eq!(run(lb - 1, nodes, after_nodes).1, plan);
 }

@@ -59,8 +59,8 @@ pub struct PlanLog {
     pub lb: u32,
 }
 
-/// With refinement, a time budget per episode and a step limit: the share of the
-/// episode's budget after which a search still past the limit starts over.
+/// With refinement, a budget per episode and a step limit: the share of the episode's
+/// budget (time and nodes) after which a search still past the limit starts over.
 const RESTART_SHARE: f64 = 0.25;
 
 /// Per-env LaCAM teacher state.
@@ -89,8 +89,8 @@ pub struct LacamTeacher {
     /// The episode's step limit (0: none). With a budget per episode, a first plan that
     /// would run past it is refined (LaCAM*) with what is left of the budget until a
     /// plan fits, as lacam3's anytime search would shorten it; with refinement asked
-    /// for, a search still past it after a share of a time budget starts over with
-    /// another stream ([`RESTART_SHARE`]).
+    /// for, a search still past it after a share of the budget starts over with another
+    /// stream ([`RESTART_SHARE`]).
     pub step_limit: u32,
 }
 
@@ -176,13 +176,13 @@ impl LacamTeacher {
             } else {
                 0
             };
-            self.lacam.restart_s = self.restart_s();
+            self.lacam.restart_after = self.restart_after();
             let mut outcome = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
             self.spent.0 += outcome.nodes;
             self.spent.1 += outcome.seconds;
             if let Some(fit) = self.past_the_limit(&outcome, t) {
                 outcome = self.refit(grid, dist, pos, goals, t, fit, outcome);
-            } else if self.lacam.restart_s > 0.0 {
+            } else if self.lacam.restart_after != Budget::default() {
                 outcome = self.restart(grid, dist, pos, goals, t, outcome);
             }
             let lb = (0..pos.len())
@@ -236,17 +236,17 @@ impl LacamTeacher {
             .then_some(left)
     }
 
-    /// Seconds after which a refining search whose plan is still past the step limit
-    /// starts over (refinement, a time budget per episode and a step limit; else 0).
-    fn restart_s(&self) -> f64 {
-        let on = self.per_episode
-            && self.step_limit > 0
-            && self.lacam.options.refine
-            && self.budget.max_seconds > 0.0;
-        if on {
-            RESTART_SHARE * self.budget.max_seconds
-        } else {
-            0.0
+    /// The share of the episode's budget after which a refining search whose plan is
+    /// still past the step limit starts over (refinement, a budget per episode and a
+    /// step limit; else none).
+    fn restart_after(&self) -> Budget {
+        let on = self.per_episode && self.step_limit > 0 && self.lacam.options.refine;
+        if !on {
+            return Budget::default();
+        }
+        Budget {
+            max_nodes: (RESTART_SHARE * self.budget.max_nodes as f64) as usize,
+            max_seconds: RESTART_SHARE * self.budget.max_seconds,
         }
     }
 
@@ -545,6 +545,47 @@ mod tests {
         eprintln!("fitted {fitted} of {tried}");
         assert!(
             tried >= 8 && fitted * 4 >= tried * 3,
+            "fitted {fitted} of {tried}"
+        );
+    }
+
+    /// Under a node budget the restarts end at a share of the nodes, so the plan followed
+    /// is a function of the episode's key: the same twice, valid, and within a limit
+    /// halfway between the first plan's makespan and the lower bound on most instances.
+    #[test]
+    fn restarts_under_a_node_budget_are_reproducible() {
+        let budget = Budget {
+            max_nodes: 20_000,
+            max_seconds: 0.0,
+        };
+        let options = Options {
+            refine: true,
+            ..Options::default()
+        };
+        let mut rng = Rng::from_keys(&[13]);
+        let (mut fitted, mut tried) = (0, 0);
+        for k in 0..8u64 {
+            let (g, starts, goals, d) = dense_instance(&mut rng);
+            let inst = (&g, &starts[..], &goals[..], &d);
+            let (_, free, log) = first_plan(inst, budget, Options::default(), 0, k);
+            let makespan = free.unwrap().len() as u32 - 1;
+            if makespan <= log.lb + 1 {
+                continue;
+            }
+            tried += 1;
+            let limit = (log.lb + makespan) / 2;
+            let (s, plan, log) = first_plan(inst, budget, options, limit, k);
+            assert_eq!(s, Status::Solved, "instance {k}");
+            let plan = plan.unwrap();
+            validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
+            assert_eq!(first_plan(inst, budget, options, limit, k).1.unwrap(), plan);
+            assert!(log.outcome.nodes <= budget.max_nodes + 64);
+            fitted += (log.makespan <= limit) as usize;
+        }
+        eprintln!("fitted {fitted} of {tried}");
+        // 7 of 8 here; without restarts 5.
+        assert!(
+            tried >= 6 && fitted * 4 >= tried * 3,
             "fitted {fitted} of {tried}"
         );
     }
