@@ -368,6 +368,12 @@ mod tests {
         occ
     }
 
+    /// The default search with LaCAM*'s refinement.
+    const REFINE: Options = Options {
+        refine: true,
+        ..Options::DEFAULT
+    };
+
     /// A 14x14 grid at 25% obstacles with 40 agents, and its distance table.
     fn dense_instance(rng: &mut Rng) -> (Grid, Vec<Cell>, Vec<Cell>, DistTable) {
         let g = random_grid(14, 14, 0.25, Placement::Exact, rng).unwrap();
@@ -496,17 +502,13 @@ mod tests {
             max_nodes: 0,
             max_seconds: 0.4,
         };
-        let options = Options {
-            refine: true,
-            ..Options::default()
-        };
         let mut rng = Rng::from_keys(&[12]);
         let (mut fitted, mut tried) = (0, 0);
         for k in 0..12u64 {
             let (g, starts, goals, d) = dense_instance(&mut rng);
             let inst = (&g, &starts[..], &goals[..], &d);
             let plan_of = |limit| {
-                let (s, plan, log) = first_plan(inst, budget, options, limit, k);
+                let (s, plan, log) = first_plan(inst, budget, REFINE, limit, k);
                 (s, plan.unwrap(), log)
             };
             // The first solution alone: the same stream, no refinement.
@@ -558,10 +560,6 @@ mod tests {
             max_nodes: 20_000,
             max_seconds: 0.0,
         };
-        let options = Options {
-            refine: true,
-            ..Options::default()
-        };
         let mut rng = Rng::from_keys(&[13]);
         let (mut fitted, mut tried) = (0, 0);
         for k in 0..8u64 {
@@ -574,11 +572,11 @@ mod tests {
             }
             tried += 1;
             let limit = (log.lb + makespan) / 2;
-            let (s, plan, log) = first_plan(inst, budget, options, limit, k);
+            let (s, plan, log) = first_plan(inst, budget, REFINE, limit, k);
             assert_eq!(s, Status::Solved, "instance {k}");
             let plan = plan.unwrap();
             validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
-            assert_eq!(first_plan(inst, budget, options, limit, k).1.unwrap(), plan);
+            assert_eq!(first_plan(inst, budget, REFINE, limit, k).1.unwrap(), plan);
             assert!(log.outcome.nodes <= budget.max_nodes + 64);
             fitted += (log.makespan <= limit) as usize;
         }
