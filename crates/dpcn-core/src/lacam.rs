@@ -294,11 +294,11 @@ pub struct Lacam {
     /// whatever their sums of costs, and iterative refinement waits for one (0: no
     /// limit). Set by a caller that must end within a step limit.
     pub step_limit: usize,
-    /// With refinement under a step limit: end the search once it has used this much
-    /// (seconds, or nodes; 0: no bound of that kind, both 0: never) with its plan still
-    /// past the limit, for the caller to start over with another stream. Rewiring
-    /// seldom shortens a first plan by much; another first plan may fit.
-    pub restart_after: Budget,
+    /// With refinement under a step limit: end the search once it has used up this
+    /// budget (its seconds or its nodes) with its plan still past the limit, for the
+    /// caller to start over with another stream (None: never). Rewiring seldom shortens
+    /// a first plan by much; another first plan may fit.
+    pub restart_after: Option<Budget>,
     n: usize,
     configs: Vec<Cell>,
     priority: Vec<f32>,
@@ -424,14 +424,15 @@ impl Lacam {
                 if iter.is_multiple_of(64) && over_time(t0) {
                     break ended(goal, Status::BudgetExceeded);
                 }
-                if iter.is_multiple_of(64) && self.restart_due(goal) {
-                    let after = self.restart_after;
-                    let used = |limit: f64, spent: f64| limit > 0.0 && spent >= limit;
-                    if used(after.max_seconds, t0.elapsed().as_secs_f64())
-                        || used(after.max_nodes as f64, self.parent.len() as f64)
-                    {
-                        break Status::Solved;
-                    }
+                if iter.is_multiple_of(64)
+                    && self.restart_due(goal)
+                    && self.restart_after.is_some_and(|after| {
+                        after
+                            .left(self.parent.len(), t0.elapsed().as_secs_f64())
+                            .is_none()
+                    })
+                {
+                    break Status::Solved;
                 }
                 // Past a step limit, LaCAM* alone looks for a plan within it first
                 // (iterative refinement never lengthens a plan, and seldom shortens it
@@ -587,8 +588,7 @@ impl Lacam {
 
     /// Restarts are on and the best plan is past the step limit.
     fn restart_due(&self, goal: u32) -> bool {
-        let on = self.restart_after.max_seconds > 0.0 || self.restart_after.max_nodes > 0;
-        on && goal != NONE && !self.within_step_limit(self.plan_steps())
+        self.restart_after.is_some() && goal != NONE && !self.within_step_limit(self.plan_steps())
     }
 
     /// A plan of `steps` configurations meets `step_limit`.

@@ -525,7 +525,7 @@ fn a_refining_search_past_the_step_limit_ends_at_its_restart_bound() {
         .max()
         .unwrap() as usize;
     assert!(lb > 2);
-    let run = |step_limit: usize, budget: Budget, restart_after: Budget| {
+    let run = |step_limit: usize, budget: Budget, restart_after: Option<Budget>| {
         let mut l = Lacam {
             options: Options {
                 refine: true,
@@ -543,15 +543,22 @@ fn a_refining_search_past_the_step_limit_ends_at_its_restart_bound() {
         max_nodes: 0,
         max_seconds: 3.0,
     };
-    let after_s = Budget {
+    let after_s = Some(Budget {
         max_nodes: 0,
         max_seconds: 0.1,
-    };
+    });
     // No plan can take fewer timesteps than the farthest agent's distance.
     let (out, plan) = run(lb - 1, timed, after_s);
     assert_eq!(out.status, Status::Solved);
     assert!(plan.len() - 1 > lb - 1);
     assert!(out.seconds < 1.5, "ended after {} s", out.seconds);
+    // Without a restart bound the search past the limit keeps its whole budget.
+    let short = Budget {
+        max_nodes: 0,
+        max_seconds: 0.5,
+    };
+    let (out, _) = run(lb - 1, short, None);
+    assert!(out.seconds > 0.45, "ended after {} s", out.seconds);
     // A limit the plans meet: the budget is refinement's.
     let (out, plan) = run(4 * lb, timed, after_s);
     assert!(plan.len() - 1 <= 4 * lb);
@@ -561,10 +568,10 @@ fn a_refining_search_past_the_step_limit_ends_at_its_restart_bound() {
         max_nodes: 200_000,
         max_seconds: 0.0,
     };
-    let after_nodes = Budget {
+    let after_nodes = Some(Budget {
         max_nodes: 2_000,
         max_seconds: 0.0,
-    };
+    });
     let (out, plan) = run(lb - 1, nodes, after_nodes);
     assert_eq!(out.status, Status::Solved);
     assert!(

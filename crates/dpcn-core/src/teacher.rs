@@ -182,7 +182,7 @@ impl LacamTeacher {
             self.spent.1 += outcome.seconds;
             if let Some(fit) = self.past_the_limit(&outcome, t) {
                 outcome = self.refit(grid, dist, pos, goals, t, fit, outcome);
-            } else if self.lacam.restart_after != Budget::default() {
+            } else if self.lacam.restart_after.is_some() {
                 outcome = self.restart(grid, dist, pos, goals, t, outcome);
             }
             let lb = (0..pos.len())
@@ -239,15 +239,12 @@ impl LacamTeacher {
     /// The share of the episode's budget after which a refining search whose plan is
     /// still past the step limit starts over (refinement, a budget per episode and a
     /// step limit; else none).
-    fn restart_after(&self) -> Budget {
+    fn restart_after(&self) -> Option<Budget> {
         let on = self.per_episode && self.step_limit > 0 && self.lacam.options.refine;
-        if !on {
-            return Budget::default();
-        }
-        Budget {
+        on.then_some(Budget {
             max_nodes: (RESTART_SHARE * self.budget.max_nodes as f64) as usize,
             max_seconds: RESTART_SHARE * self.budget.max_seconds,
-        }
+        })
     }
 
     /// With refinement under the step limit: while the best plan runs past the limit
