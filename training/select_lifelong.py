@@ -55,7 +55,9 @@ def main() -> int:
         if ck != "shipped" and not Path(ck).with_suffix(".safetensors").exists():
             # the native engine reads the weights beside the checkpoint
             export_weights(ck, Path(ck).with_suffix(".safetensors"))
-        opt = RunOptions(suite="held-out", policy=policy, shield=a.shield, engine="native")
+        opt = RunOptions(
+            suite="held-out", policy=policy, shield=a.shield, engine="native", lifelong=True
+        )
         rows = [evaluate(opt, int(k), a.instances, a.seed, a.horizon) for k in a.agents.split(",")]
         out.append({"checkpoint": ck, "shield": a.shield, "settings": rows})
         cells = "  ".join(f"{r['agents']}a TP {r['throughput']:.3f}" for r in rows)

@@ -53,6 +53,8 @@ __all__ = [
     "WINNER_HELP",
     "MODES",
     "MODE_HELP",
+    "GUIDANCE",
+    "GUIDANCE_HELP",
     "SHIELDS",
     "SHIELD_HELP",
     "SHIELD_TIES",
@@ -93,6 +95,12 @@ MODES: list[str]
 """Negotiation modes (``train``: losers stay; ``test``: losers re-sample)."""
 MODE_HELP: dict[str, str]
 """One help line per mode."""
+GUIDANCE: list[str]
+"""What the heuristic channels 4..7 are computed on (``distance``: the paper's, one step
+closer by shortest path; ``guide``: along each agent's congestion-aware guide path): an
+option of the intention network, which runs only on the observations it was trained on."""
+GUIDANCE_HELP: dict[str, str]
+"""One help line per guidance."""
 SHIELDS: list[str]
 """Shields of the native planner (``none``, ``pibt``, ``pibt-sample``, ``lacam``): the
 core's one list, read by every ``--shield`` choice."""
@@ -311,6 +319,7 @@ class World:
         blocking: bool = False,
         threads: int = 0,
         lifelong: bool = False,
+        guidance: str = "distance",
     ) -> World: ...
     def reset(self, seed: int, episodes: int | None = None) -> None:
         """Start global episode e in env e; ``episodes`` is the budget over all envs
@@ -462,6 +471,9 @@ class World:
     @property
     def lifelong(self) -> bool:
         """Lifelong MAPF: a new goal on every arrival, episodes run to ``max_steps``."""
+    @property
+    def guidance(self) -> str:
+        """What the observations' heuristic channels are computed on (``GUIDANCE``)."""
     def active(self, out: npt.NDArray[np.uint8]) -> None:
         """1 for each env still running episodes, into ``out`` u8 [E]."""
     def instance(self, env: int) -> Instance:

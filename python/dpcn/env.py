@@ -80,6 +80,9 @@ class EnvConfig:
     """episode budget over all envs; None = endless (as in training)"""
     lifelong: bool = False
     """lifelong MAPF: an agent on its goal takes the next one; episodes run to max_steps"""
+    guidance: str = "distance"
+    """heuristic channels: distance (the paper's) or guide (along congestion-aware guide
+    paths); a network runs only on the observations it was trained on"""
 
 
 def build_sources(cfg: EnvConfig) -> list[Source]:
@@ -174,6 +177,7 @@ class DPCNEnv:
             blocking=cfg.blocking,
             threads=cfg.threads,
             lifelong=cfg.lifelong,
+            guidance=cfg.guidance,
         )
         w = self._world
         a, e = w.num_agents, w.num_envs
@@ -231,6 +235,11 @@ class DPCNEnv:
     @property
     def fov(self) -> int:
         return self._world.fov
+
+    @property
+    def guidance(self) -> str:
+        """What the observations' heuristic channels are computed on."""
+        return self._world.guidance
 
     @property
     def max_steps(self) -> int:

@@ -175,6 +175,7 @@ def solve(
         mode=mode,
         threads=threads,
         envs=1,
+        lifelong=lifelong,
         **options,
     )
     check_options(opt)

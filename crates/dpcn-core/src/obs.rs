@@ -6,8 +6,18 @@
 //! outside of the map counts as obstacle), 4..7 heuristic maps for actions 1..4
 //! (up, down, left, right): 1 where that move reaches a free cell one step closer to
 //! the agent's own goal. Outside the map every channel but 3 is 0.
+//!
+//! Guidance (`Guidance::Guide`, an option of the intention network): the paper fixes
+//! what the heuristic maps mark but not the distance they are computed on. With guide
+//! paths (`guide.rs`: congestion-aware, as Follower's planner and LaCAM*'s
+//! space-utilization paths), every window cell the agent's guide passes through marks
+//! only the guide's next move, and the other cells keep the plain distance bits. Where
+//! two moves are equally short (a goal up and to the left), the 3x3 view then tells which
+//! one the guide takes, which the shortest-path bits cannot.
 
+use crate::error::{Error, Result};
 use crate::grid::{Cell, NONE, NUM_ACTIONS};
+use crate::guide::Guides;
 use crate::state::View;
 use channel::{AGENTS, HEURISTIC, OBSTACLES, OTHER_GOALS, OWN_GOAL};
 
@@ -69,14 +79,52 @@ pub const VEC_FIELD_NAMES: [&str; VEC_LEN] = [
 /// 5-9 last executed action one-hot, 10 on-goal flag.
 pub const VEC_LEN: usize = 11;
 
+/// What the heuristic channels 4..7 are computed on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Guidance {
+    /// The paper's channels: one step closer by shortest-path distance.
+    #[default]
+    Distance,
+    /// Along the agent's congestion-aware guide path where it passes through the window.
+    Guide,
+}
+
+impl Guidance {
+    pub const ALL: [Guidance; 2] = [Guidance::Distance, Guidance::Guide];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Guidance::Distance => "distance",
+            Guidance::Guide => "guide",
+        }
+    }
+
+    pub fn help(self) -> &'static str {
+        match self {
+            Guidance::Distance => "the paper's heuristic channels: one step closer by shortest path",
+            Guidance::Guide => {
+                "heuristic channels along each agent's congestion-aware guide path (Follower's idea)"
+            }
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Guidance> {
+        Guidance::ALL
+            .into_iter()
+            .find(|g| g.name() == s)
+            .ok_or_else(|| Error::config("guidance", s, "expected distance or guide"))
+    }
+}
+
 /// Values per agent in the observation buffer.
 pub fn obs_len(fov: usize) -> usize {
     OBS_CHANNELS * fov * fov
 }
 
 /// Write every agent's observation (`n * obs_len(fov)` floats) and vector
-/// (`n * VEC_LEN` floats).
-pub fn write_observations(inp: &View, obs: &mut [f32], vec: &mut [f32]) {
+/// (`n * VEC_LEN` floats). `guides`: the heuristic channels follow them where they pass
+/// through the window (`Guidance::Guide`); None: the paper's channels.
+pub fn write_observations(inp: &View, guides: Option<&Guides>, obs: &mut [f32], vec: &mut [f32]) {
     let per = obs_len(inp.fov);
     debug_assert_eq!(obs.len(), inp.pos.len() * per);
     debug_assert_eq!(vec.len(), inp.pos.len() * VEC_LEN);
@@ -100,6 +148,9 @@ pub fn write_observations(inp: &View, obs: &mut [f32], vec: &mut [f32]) {
             write_window3(inp, i, rc, o.try_into().unwrap());
         } else {
             write_window(inp, i, inp.fov, o);
+        }
+        if let Some(g) = guides {
+            overlay_guide(inp, g.ahead(i), rc, o);
         }
         write_vector(inp, i, rc, scale, v);
     }
@@ -247,6 +298,35 @@ fn write_window(inp: &View, i: usize, f: usize, o: &mut [f32]) {
     }
 }
 
+/// Guided heuristic channels: each window cell on the guide ahead (from its first cell
+/// while it stays inside the window) marks only the move to the guide's next cell. The
+/// guide's steps are one cell each, so its window offsets are followed without a
+/// division per cell.
+#[inline(always)]
+fn overlay_guide(inp: &View, path: &[Cell], (pr, pc): (i32, i32), o: &mut [f32]) {
+    let Some(&first) = path.first() else { return };
+    let f = inp.fov as i32;
+    let (ff, h, w) = (inp.fov * inp.fov, f / 2, inp.grid.width as i64);
+    let (r0, c0) = inp.grid.row_col(first);
+    let (mut dr, mut dc) = (r0 as i32 - pr, c0 as i32 - pc);
+    for step in path.windows(2) {
+        if dr.abs() > h || dc.abs() > h {
+            break;
+        }
+        let k = ((dr + h) * f + dc + h) as usize;
+        let (a, ndr, ndc) = match step[1] as i64 - step[0] as i64 {
+            d if d == -w => (0, dr - 1, dc),
+            d if d == w => (1, dr + 1, dc),
+            -1 => (2, dr, dc - 1),
+            _ => (3, dr, dc + 1),
+        };
+        for b in 0..NUM_ACTIONS - 1 {
+            o[(HEURISTIC + b) * ff + k] = if b == a { 1.0 } else { 0.0 };
+        }
+        (dr, dc) = (ndr, ndc);
+    }
+}
+
 /// The vector v_i.
 #[inline(always)]
 fn write_vector(inp: &View, i: usize, (pr, pc): (i32, i32), scale: (f32, f32), v: &mut [f32]) {
@@ -390,7 +470,7 @@ mod tests {
         };
         let mut obs = vec![9.0; 2 * obs_len(3)];
         let mut vec = vec![9.0; 2 * VEC_LEN];
-        write_observations(&inp, &mut obs, &mut vec);
+        write_observations(&inp, None, &mut obs, &mut vec);
         let o = &obs[..72];
         let ch = |c: usize| &o[c * 9..(c + 1) * 9];
         assert_eq!(ch(0), &[1., 0., 0., 0., 1., 0., 0., 0., 0.]);
@@ -414,5 +494,95 @@ mod tests {
         let o1 = &obs[72..];
         assert_eq!(&o1[27..36], &[1., 1., 1., 1., 0., 0., 1., 0., 0.]);
         assert_eq!(o1[0], 0.0);
+    }
+    /// Guided channels: on random scenes with guides kept up to date, every window cell
+    /// the guide passes through (from the agent's cell on) marks exactly the guide's next
+    /// move, every other cell and every other channel equals the paper's observation.
+    #[test]
+    fn guided_channels_follow_the_guide_and_keep_the_rest() {
+        use crate::instance::random_agents;
+        use crate::mapgen::{random_grid, Placement};
+        let mut rng = Rng::from_keys(&[21]);
+        let mut marked_centres = 0;
+        for case in 0..40 {
+            let fov = [3, 5][case % 2];
+            let g = random_grid(12, 14, 0.25, Placement::Exact, &mut rng).unwrap();
+            let (pos, goals) = random_agents(&g, 20, &mut rng).unwrap();
+            let mut occ = vec![NONE; g.cells()];
+            for (i, &p) in pos.iter().enumerate() {
+                occ[p as usize] = i as u32;
+            }
+            let mut dist = DistTable::default();
+            dist.rebuild(&g, &goals);
+            let mut guides = Guides::default();
+            guides.update(&g, &dist, &pos, &goals);
+            let goal_rc: Vec<(i32, i32)> = goals
+                .iter()
+                .map(|&c| (g.row_col(c).0 as i32, g.row_col(c).1 as i32))
+                .collect();
+            let n = pos.len();
+            let inp = View {
+                grid: &g,
+                pos: &pos,
+                goals: &goals,
+                goal_rc: &goal_rc,
+                occ: &occ,
+                dist: &dist,
+                last_reward: &vec![0.0; n],
+                last_action: &vec![0; n],
+                fov,
+            };
+            let per = obs_len(fov);
+            let (mut plain, mut guided) = (vec![0.0; n * per], vec![0.0; n * per]);
+            let (mut v0, mut v1) = (vec![0.0; n * VEC_LEN], vec![0.0; n * VEC_LEN]);
+            write_observations(&inp, None, &mut plain, &mut v0);
+            write_observations(&inp, Some(&guides), &mut guided, &mut v1);
+            assert_eq!(v0, v1);
+            let (ff, h) = (fov * fov, (fov / 2) as i32);
+            for i in 0..n {
+                let (p, q) = (&plain[i * per..][..per], &guided[i * per..][..per]);
+                assert_eq!(p[..HEURISTIC * ff], q[..HEURISTIC * ff], "case {case}");
+                // the window cells the guide passes through, with the move it makes there
+                let (pr, pc) = g.row_col(pos[i]);
+                let mut on_guide = vec![None; ff];
+                for w in guides.ahead(i).windows(2) {
+                    let (r, c) = g.row_col(w[0]);
+                    let (dr, dc) = (r as i32 - pr as i32, c as i32 - pc as i32);
+                    if dr.abs() > h || dc.abs() > h {
+                        break;
+                    }
+                    let a = (1..NUM_ACTIONS)
+                        .find(|&a| g.step(w[0], a) == Some(w[1]))
+                        .unwrap();
+                    let k = ((dr + h) * fov as i32 + dc + h) as usize;
+                    on_guide[k] = Some(a); // a later pass through a cell wins, as in the writer
+                }
+                for k in 0..ff {
+                    for a in 1..NUM_ACTIONS {
+                        let at = (HEURISTIC + a - 1) * ff + k;
+                        match on_guide[k] {
+                            Some(b) => assert_eq!(
+                                q[at],
+                                (a == b) as u8 as f32,
+                                "case {case} agent {i} cell {k}"
+                            ),
+                            None => assert_eq!(q[at], p[at], "case {case} agent {i} cell {k}"),
+                        }
+                    }
+                }
+                if let Some(next) = guides.next(i) {
+                    let a = (1..NUM_ACTIONS)
+                        .find(|&a| g.step(pos[i], a) == Some(next))
+                        .unwrap();
+                    let centre = ff / 2;
+                    let marked: Vec<usize> = (1..NUM_ACTIONS)
+                        .filter(|&b| q[(HEURISTIC + b - 1) * ff + centre] == 1.0)
+                        .collect();
+                    assert_eq!(marked, vec![a], "case {case} agent {i}");
+                    marked_centres += 1;
+                }
+            }
+        }
+        assert!(marked_centres > 300, "{marked_centres}");
     }
 }

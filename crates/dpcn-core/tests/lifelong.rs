@@ -80,6 +80,7 @@ fn a_goal_is_handed_out_on_arrival_and_throughput_is_goals_per_timestep() {
     let mut expect = vec![0.0; VEC_LEN];
     dpcn_core::obs::write_observations(
         &w.envs[0].state.view(3),
+        None,
         &mut vec![0.0; w.obs_len()],
         &mut expect,
     );

@@ -93,6 +93,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     let help: Vec<(&str, &str)> = Mode::ALL.iter().map(|m| (m.name(), m.help())).collect();
     m.add("MODE_HELP", help.into_py_dict(m.py())?)?;
+    let guidance = dpcn_core::obs::Guidance::ALL;
+    m.add(
+        "GUIDANCE",
+        guidance.iter().map(|g| g.name()).collect::<Vec<_>>(),
+    )?;
+    let help: Vec<(&str, &str)> = guidance.iter().map(|g| (g.name(), g.help())).collect();
+    m.add("GUIDANCE_HELP", help.into_py_dict(m.py())?)?;
     // Layout of the buffers: named observation channels and vector fields, action deltas.
     m.add(
         "OBS_CHANNEL_NAMES",

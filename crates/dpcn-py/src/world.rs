@@ -7,7 +7,7 @@
 use dpcn_core::grid::NUM_ACTIONS;
 use dpcn_core::metrics::{Column, EpisodeRecord};
 use dpcn_core::negotiate::{Mode, WinnerRule, MAX_SET};
-use dpcn_core::obs::{OBS_CHANNELS, VEC_LEN};
+use dpcn_core::obs::{Guidance, OBS_CHANNELS, VEC_LEN};
 use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
 use dpcn_core::Error;
 use numpy::{IntoPyArray, PyArray1};
@@ -53,7 +53,8 @@ impl PyWorld {
 impl PyWorld {
     #[new]
     #[pyo3(signature = (sources, fov=3, max_steps=256, mode="test", max_rounds=16,
-                        greedy_eps=0.05, blocking=false, threads=0, lifelong=false))]
+                        greedy_eps=0.05, blocking=false, threads=0, lifelong=false,
+                        guidance="distance"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -66,8 +67,10 @@ impl PyWorld {
         blocking: bool,
         threads: usize,
         lifelong: bool,
+        guidance: &str,
     ) -> PyResult<Self> {
         let mode = Mode::parse(mode).map_err(|e| to_py(py, e))?;
+        let guidance = Guidance::parse(guidance).map_err(|e| to_py(py, e))?;
         let cfg = WorldConfig {
             fov,
             max_steps,
@@ -76,6 +79,7 @@ impl PyWorld {
             greedy_eps,
             blocking,
             lifelong,
+            guidance,
         };
         let sources = sources.into_iter().map(|s| s.inner).collect();
         let inner = run(py, || World::new(cfg, sources, threads))?;
@@ -402,6 +406,11 @@ impl PyWorld {
     #[getter]
     fn lifelong(&self) -> bool {
         self.inner.cfg.lifelong
+    }
+
+    #[getter]
+    fn guidance(&self) -> &'static str {
+        self.inner.cfg.guidance.name()
     }
 
     fn active(&self, out: &Bound<'_, PyAny>) -> PyResult<()> {

@@ -120,7 +120,13 @@ def run(args: argparse.Namespace) -> int:
 
     from dpcn.atomic import check_writable, file_lock
     from dpcn.commands.flags import planner_options
-    from dpcn.eval.planner import RunOptions, check_options, default_planner, engine_used
+    from dpcn.eval.planner import (
+        RunOptions,
+        check_options,
+        default_planner,
+        engine_used,
+        run_guidance,
+    )
     from dpcn.eval.report import benchmark_table, results_table
     from dpcn.eval.results import make_result, run_command, versions, write_csv, write_json
     from dpcn.eval.runner import run_setting
@@ -143,21 +149,22 @@ def run(args: argparse.Namespace) -> int:
                 raise EvalError("--map, --scen and --agents go together")
             custom = files_settings(args.map, args.scen, parse_agents(args.agents), args.max_steps)
             args.suite = "files"
+        if args.suite == "files":
+            suite = Suite("files", f"{args.map} with {args.scen}", tuple(custom))
+        else:
+            suite = get_suite(args.suite)
         opt = RunOptions(
             suite=args.suite,
             seed=args.seed,
             mode=args.mode,
             threads=args.threads,
             envs=args.envs,
+            lifelong=suite.lifelong,
             maps=args.maps,
             **planner_options(args),
         )
         check_options(opt)
         used = engine_used(opt)
-        if args.suite == "files":
-            suite = Suite("files", f"{args.map} with {args.scen}", tuple(custom))
-        else:
-            suite = get_suite(args.suite)
         settings = select_settings(
             suite, parse_settings(args.settings), args.instances, args.max_steps
         )
@@ -169,6 +176,7 @@ def run(args: argparse.Namespace) -> int:
             **{k: v for k, v in opt.config().items() if k != "suite"},
             "planner": opt.planner(),
             "engine_used": used["engine_used"],
+            "guidance": run_guidance(opt),
             "weights": used["weights"],
             "lacam": LACAM,
             "threads_used": None,

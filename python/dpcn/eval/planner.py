@@ -42,6 +42,8 @@ class RunOptions:
     envs: int = 16  # lockstep envs per setting (capped at the instance count)
     sample: bool = PLANNER_DEFAULTS["sample"]
     fov: int = 3
+    lifelong: bool = False
+    """lifelong MAPF: `learned` names the shipped lifelong network"""
     maps: str | None = None
     pnse: str | None = None  # PNSE checkpoint (None: the shipped one)
     engine: str = PLANNER_DEFAULTS["engine"]
@@ -70,6 +72,12 @@ class RunOptions:
         """The result files' `planner` object: every field, and the planner's name."""
         d = {k: getattr(self, k) for k in PLANNER_FIELDS}
         d["name"] = self.spec().name
+        if self.policy == "learned" and self.lifelong:
+            from dpcn.checkpoints import INTENTION_LIFELONG, shipped_intention
+
+            if shipped_intention(True) == INTENTION_LIFELONG:
+                # the shipped lifelong network, named apart from the one-shot one
+                d["name"] = "learned-lifelong" + d["name"][len("learned") :]
         return d
 
     def config(self) -> dict[str, Any]:
@@ -115,7 +123,12 @@ def _learned(opt: RunOptions, env: Any) -> Any:
     from dpcn.nets.intention import IntentionPolicy, load_checkpoint
 
     try:
-        net, _ = load_checkpoint(checkpoint_path(opt.policy), fov=opt.fov, vec_len=VEC_LEN)
+        net, _ = load_checkpoint(
+            checkpoint_path(opt.policy, opt.lifelong),
+            fov=opt.fov,
+            vec_len=VEC_LEN,
+            guidance=env.guidance,
+        )
     except ValueError as e:
         raise EvalError(str(e)) from e
     return IntentionPolicy(net, env)
@@ -137,7 +150,10 @@ POLICIES: dict[str, tuple[str, Callable[[RunOptions, Any], Any]]] = {
         "the core's complete LaCAM planner (its plans executed through the same negotiation)",
         _lacam,
     ),
-    "learned": ("the intention network shipped with the package", _learned),
+    "learned": (
+        "the intention network shipped with the package (the lifelong one in lifelong MAPF)",
+        _learned,
+    ),
 }
 
 
@@ -159,7 +175,7 @@ def check_options(opt: RunOptions) -> None:
         raise EvalError(f"unknown --mode {opt.mode!r}; expected {' | '.join(_core.MODES)}")
     spec = opt.spec()
     if policy_kind(p) == "learned":
-        checkpoint_path(p)  # fails early when the file is missing
+        checkpoint_path(p, opt.lifelong)  # fails early when the file is missing
     if spec.needs_pnse:
         pnse_path(opt)
     if spec.needs_native:
@@ -170,14 +186,45 @@ def check_options(opt: RunOptions) -> None:
         raise EvalError(f"--threads must be >= 0, got {opt.threads}")
 
 
-def checkpoint_path(policy: str) -> str:
-    """The intention checkpoint a --policy names: the shipped one for `learned`."""
-    from dpcn.checkpoints import INTENTION
+def checkpoint_path(policy: str, lifelong: bool = False) -> str:
+    """The intention checkpoint a --policy names: for `learned` the shipped one of the
+    setting (one-shot, or lifelong MAPF)."""
+    from dpcn.checkpoints import shipped_intention
 
-    path = Path(INTENTION) if policy == "learned" else Path(policy.split(":", 1)[1])
+    if policy == "learned":
+        path = shipped_intention(lifelong)
+    else:
+        path = Path(policy.split(":", 1)[1])
     if not path.is_file():
         raise EvalError(f"--policy {policy}: no checkpoint at {path}")
     return str(path)
+
+
+def run_guidance(opt: RunOptions) -> str:
+    """What the run's observations' heuristic channels are computed on: the intention
+    network's own (from its checkpoint's config: the .safetensors metadata beside it, so
+    that no torch is needed), the paper's distance for every other policy."""
+    if policy_kind(opt.policy) != "learned":
+        return "distance"
+    return network_guidance(checkpoint_path(opt.policy, opt.lifelong))
+
+
+def network_guidance(path: str) -> str:
+    """The `guidance` an intention checkpoint (.pt or .safetensors) was trained with."""
+    import json
+
+    from dpcn.nets.export import safetensors_metadata
+
+    p = Path(path)
+    st = p if p.suffix == ".safetensors" else p.with_suffix(".safetensors")
+    if st.is_file():
+        config = json.loads(safetensors_metadata(st).get("config", "{}"))
+    else:
+        from dpcn.nets.checkpoint import read
+        from dpcn.nets.intention import CHECKPOINT_FORMAT
+
+        config = read(p, CHECKPOINT_FORMAT, "an intention checkpoint", {})["net_config"]
+    return str(config.get("guidance", "distance"))
 
 
 def pnse_path(opt: RunOptions) -> str:
@@ -198,7 +245,7 @@ def native_weights(opt: RunOptions, required: bool = False) -> tuple[str, str | 
     when `required`."""
     if policy_kind(opt.policy) != "learned":
         return None
-    files = [Path(checkpoint_path(opt.policy))]
+    files = [Path(checkpoint_path(opt.policy, opt.lifelong))]
     if opt.winner == "pnse" or opt.shield_ties == "pnse":
         files.append(Path(pnse_path(opt)))
     found = [f if f.suffix == ".safetensors" else f.with_suffix(".safetensors") for f in files]
@@ -260,7 +307,7 @@ def engine_used(opt: RunOptions) -> dict[str, Any]:
         return {"engine_used": None, "weights": None}
     spec = opt.spec()
     native = opt.engine != "torch" and native_weights(opt, required=spec.needs_native)
-    files = {"intention": checkpoint_path(opt.policy)}
+    files = {"intention": checkpoint_path(opt.policy, opt.lifelong)}
     if spec.needs_pnse:
         files["pnse"] = pnse_path(opt)
     weights = {

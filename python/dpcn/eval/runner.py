@@ -61,6 +61,7 @@ def make_env(
     lifelong MAPF passes `Source.sequenced`), one episode each."""
     from dpcn import _core
     from dpcn.env import DPCNEnv, EnvConfig
+    from dpcn.eval.planner import run_guidance
 
     cfg = EnvConfig(
         agents=agents,
@@ -71,6 +72,7 @@ def make_env(
         threads=opt.threads,
         episodes=len(instances),
         lifelong=lifelong,
+        guidance=run_guidance(opt),
     )
     if source is None:
         source = _core.Source.instances(instances)

@@ -81,6 +81,11 @@ class Suite:
     description: str
     settings: tuple[Setting, ...]
 
+    @property
+    def lifelong(self) -> bool:
+        """A lifelong MAPF suite (its settings are all lifelong)."""
+        return any(s.kind == "pogema-lifelong" for s in self.settings)
+
     def setting(self, name: str) -> Setting:
         for s in self.settings:
             if s.name == name:

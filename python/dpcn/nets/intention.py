@@ -22,7 +22,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from dpcn._core import NUM_ACTIONS, OBS_CHANNELS, VEC_LEN
+from dpcn._core import GUIDANCE, NUM_ACTIONS, OBS_CHANNELS, VEC_LEN
 from dpcn.nets.checkpoint import CheckpointError, build_config, load_weights, read, save, versions
 
 
@@ -46,6 +46,13 @@ class NetConfig:
     heads: int = 4
     head_dim: int = 16
     ffn: int = 128
+    guidance: str = "distance"
+    """what the heuristic channels were computed on (`_core.GUIDANCE`): the network's
+    observations, so envs that run it are built with the same"""
+
+    def __post_init__(self) -> None:
+        if self.guidance not in GUIDANCE:
+            raise ValueError(f"guidance {self.guidance!r}: expected one of {', '.join(GUIDANCE)}")
 
 
 SIZES: dict[str, NetConfig] = {
@@ -288,11 +295,14 @@ def save_checkpoint(
     )
 
 
-def load_checkpoint(path, *, fov: int | None = None, vec_len: int | None = None):
+def load_checkpoint(
+    path, *, fov: int | None = None, vec_len: int | None = None, guidance: str | None = None
+):
     """Load an intention checkpoint; returns (net, checkpoint dict).
 
     Fails with a clear CheckpointError when the file is not an intention checkpoint, or when
-    its FOV / vector length do not match the env it is meant for.
+    its FOV / vector length / guidance do not match the env it is meant for. Checkpoints
+    from before the guidance option read as the paper's distance channels.
     """
     ck = read(path, CHECKPOINT_FORMAT, "an intention checkpoint", SCHEMA)
     cfg_d = dict(ck["net_config"])
@@ -301,6 +311,11 @@ def load_checkpoint(path, *, fov: int | None = None, vec_len: int | None = None)
     if fov is not None and cfg.fov != fov:
         raise CheckpointError(
             f"{path}: checkpoint was trained with fov={cfg.fov}, but the env has fov={fov}"
+        )
+    if guidance is not None and cfg.guidance != guidance:
+        raise CheckpointError(
+            f"{path}: checkpoint was trained with guidance={cfg.guidance!r} (its heuristic "
+            f"channels), but the env has guidance={guidance!r}"
         )
     if vec_len is not None and cfg.vec_len != vec_len:
         raise CheckpointError(

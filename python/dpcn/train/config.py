@@ -101,6 +101,8 @@ class PPOArgs(TrainArgs):
     """the forward when collecting: native (Rust, small size), torch; auto: native if it can"""
     lifelong: bool = False
     """lifelong MAPF: a new goal on each arrival, episodes last --episode-steps (teacher pibt)"""
+    guidance: Literal["distance", "guide"] = "distance"
+    """heuristic channels: distance (the paper's) or guide (along congestion-aware guide paths)"""
 
 
 @dataclass

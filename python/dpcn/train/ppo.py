@@ -82,6 +82,7 @@ def make_env(args: PPOArgs) -> DPCNEnv:
         threads=args.threads,
         seed=args.seed,
         lifelong=args.lifelong,
+        guidance=args.guidance,
     )
     if not args.agent_ladder and not args.map_mix:
         return DPCNEnv(cfg)
@@ -216,13 +217,14 @@ def train(args: PPOArgs, progress=None) -> dict:
     env = make_env(dataclasses.replace(args, seed=ranks.seed(args.seed)))
     set_teacher(env, args)
     A, E, S = env.num_agents, env.num_envs, args.rollout_steps
-    net = IntentionNet(dataclasses.replace(SIZES[args.size], fov=env.fov))
+    net = IntentionNet(dataclasses.replace(SIZES[args.size], fov=env.fov, guidance=env.guidance))
     optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
     iteration, agent_steps, episodes_done, elapsed_before = 0, 0, 0, 0.0
     if args.init:
+        # weights only: a network trained on the paper's channels may start a guided one
         net.load_state_dict(load_checkpoint(args.init, fov=env.fov)[0].state_dict())
     if args.resume:
-        loaded, ck = load_checkpoint(args.resume, fov=env.fov)
+        loaded, ck = load_checkpoint(args.resume, fov=env.fov, guidance=env.guidance)
         net.load_state_dict(loaded.state_dict())
         if ck.get("optimizer"):
             optimizer.load_state_dict(ck["optimizer"])

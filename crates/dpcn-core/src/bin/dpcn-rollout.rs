@@ -457,6 +457,7 @@ fn main_inner(a: &Args) -> Result<()> {
         greedy_eps: a.eps,
         blocking: false,
         lifelong: a.lifelong,
+        ..Default::default()
     };
     spec.check_episode(cfg.lifelong)?;
     let mut world = World::new(cfg.clone(), vec![source; a.envs], a.threads)?;

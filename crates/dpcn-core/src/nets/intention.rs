@@ -10,8 +10,8 @@ use super::gemm::{gemm_with, isa, round_up, Gemm, Isa, Store};
 use super::{exp, sigmoid, sum, tanh, Linear, Weights};
 use crate::error::{Error, Result};
 use crate::grid::NUM_ACTIONS;
-use crate::obs::{OBS_CHANNELS, VEC_LEN};
-use crate::world::World;
+use crate::obs::{Guidance, OBS_CHANNELS, VEC_LEN};
+use crate::world::{World, WorldConfig};
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct IntentionConfig {
@@ -25,6 +25,9 @@ pub struct IntentionConfig {
     pub heads: usize,
     pub head_dim: usize,
     pub ffn: usize,
+    /// What its heuristic channels were computed on in training (weights without the
+    /// key predate the option: the paper's distance).
+    pub guidance: Guidance,
 }
 
 /// GTrXL's gate, mixing a sublayer's output y into the residual stream x, as two
@@ -162,6 +165,11 @@ impl IntentionNet {
             heads: w.config_usize("heads")?,
             head_dim: w.config_usize("head_dim")?,
             ffn: w.config_usize("ffn")?,
+            guidance: match w.config.get("guidance") {
+                None => Guidance::Distance,
+                Some(_) => Guidance::parse(&w.config_str("guidance")?)
+                    .map_err(|e| Error::config("weights", &w.file, e.to_string()))?,
+            },
         };
         if cfg.vec_len != VEC_LEN {
             return Err(Error::config(
@@ -536,13 +544,7 @@ impl IntentionNet {
                 "these weights have no value head (value.weight): export them again",
             ));
         }
-        if world.cfg.fov != cfg.fov {
-            return Err(Error::config(
-                "fov",
-                world.cfg.fov,
-                format!("the intention network was trained with fov {}", cfg.fov),
-            ));
-        }
+        check_world(cfg, &world.cfg)?;
         scratch.resize_with(world.num_envs(), IntentionScratch::default);
         // One disjoint set of slices per env, handed to the env's worker via a lock it
         // alone takes.
@@ -668,4 +670,27 @@ impl IntentionScratch {
             f1: z(n * cfg.ffn),
         };
     }
+}
+
+/// The world's observations are the ones the network was trained on: its field of view
+/// and what its heuristic channels are computed on.
+pub fn check_world(net: &IntentionConfig, world: &WorldConfig) -> Result<()> {
+    if world.fov != net.fov {
+        return Err(Error::config(
+            "fov",
+            world.fov,
+            format!("the intention network was trained with fov {}", net.fov),
+        ));
+    }
+    if world.guidance != net.guidance {
+        return Err(Error::config(
+            "guidance",
+            world.guidance.name(),
+            format!(
+                "the intention network was trained with guidance '{}' (its heuristic channels); build the envs with that guidance",
+                net.guidance.name()
+            ),
+        ));
+    }
+    Ok(())
 }

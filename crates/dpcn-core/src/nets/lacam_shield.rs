@@ -5,6 +5,7 @@
 //! never worse than LaCAM in SR, EL, TM and SOC on the same instance).
 
 use crate::grid::{Cell, NONE, NUM_ACTIONS};
+use crate::guide::Guides;
 use crate::iterative_refinement::IterativeRefinement;
 use crate::lacam::{Budget, Lacam, NodeRanker, Outcome, Status};
 use crate::nets::{softmax, IntentionNet, IntentionScratch};
@@ -84,6 +85,9 @@ struct NetRanker<'a> {
     net: &'a IntentionNet,
     state: &'a State,
     fov: usize,
+    /// The root's guides where the network reads guided channels: a node's agents are
+    /// near the root's cells, so the guides still pass through their windows.
+    guides: Option<&'a Guides>,
     root: RootNet<'a>,
     nn: &'a mut NodeNets,
     ranking: Ranking,
@@ -176,7 +180,7 @@ impl NetRanker<'_> {
             &mut nn.reward_out,
         );
         let view = node_view(st, q, &nn.occ, &nn.last_action, &nn.reward_out, fov);
-        write_observations(&view, &mut nn.obs, &mut nn.vec);
+        write_observations(&view, self.guides, &mut nn.obs, &mut nn.vec);
         for &c in q {
             nn.occ[c as usize] = NONE;
         }
@@ -439,6 +443,7 @@ impl LacamShield {
         net: &IntentionNet,
         state: &State,
         fov: usize,
+        guides: Option<&Guides>,
         root: RootNet<'_>,
         ids: (u32, u64, u32),
         key: u64,
@@ -492,6 +497,7 @@ impl LacamShield {
                     net,
                     state,
                     fov,
+                    guides,
                     root,
                     nn: &mut self.nets,
                     ranking,

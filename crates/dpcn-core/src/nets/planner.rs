@@ -20,7 +20,7 @@ use super::{softmax, IntentionNet, IntentionScratch, Pnse};
 use crate::error::{Error, Result};
 use crate::grid::NUM_ACTIONS;
 use crate::negotiate::WinnerRule;
-use crate::obs::{field, VEC_LEN};
+use crate::obs::{field, Guidance, VEC_LEN};
 use crate::pibt::one_hot;
 use crate::planner::PlannerSpec;
 use crate::rng::{Rng, Stream};
@@ -120,16 +120,7 @@ impl NativePlanner {
                 actual: dones.len(),
             });
         }
-        if world.cfg.fov != self.intention.cfg.fov {
-            return Err(Error::config(
-                "fov",
-                world.cfg.fov,
-                format!(
-                    "the intention network was trained with fov {}",
-                    self.intention.cfg.fov
-                ),
-            ));
-        }
+        super::intention::check_world(&self.intention.cfg, &world.cfg)?;
         self.check()?;
         self.spec.check_episode(world.cfg.lifelong)?;
         if self.envs.len() != world.num_envs() {
@@ -222,6 +213,7 @@ impl NativePlanner {
                     net,
                     &env.state,
                     cfg.fov,
+                    (cfg.guidance == Guidance::Guide).then_some(&env.guides),
                     root,
                     ids,
                     s.key,

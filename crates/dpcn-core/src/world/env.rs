@@ -12,7 +12,7 @@ use crate::instance::{Instance, InstanceSource};
 use crate::lifelong::Tasks;
 use crate::metrics::EpisodeRecord;
 use crate::negotiate::{Negotiation, Phase, WinnerRule};
-use crate::obs::{obs_len, write_observations, VEC_LEN};
+use crate::obs::{obs_len, write_observations, Guidance, VEC_LEN};
 use crate::pibt::{one_hot, Pibt};
 use crate::policy::{choose_intentions, greedy_probs};
 use crate::reward::{compute_rewards, BlockScratch};
@@ -162,8 +162,17 @@ impl Env {
         };
     }
 
-    pub fn observe(&self, cfg: &WorldConfig, obs: &mut [f32], vec: &mut [f32]) {
-        write_observations(&self.state.view(cfg.fov), obs, vec);
+    /// Every agent's observation; with guided heuristic channels the guides are first
+    /// brought up to this timestep (the same update the lifelong expert makes, so the
+    /// network sees the guides its teacher follows).
+    pub fn observe(&mut self, cfg: &WorldConfig, obs: &mut [f32], vec: &mut [f32]) {
+        let guided = cfg.guidance == Guidance::Guide;
+        if guided {
+            let s = &self.state;
+            self.guides.update(&s.grid, &s.dist, &s.pos, &s.goals);
+        }
+        let guides = guided.then_some(&self.guides);
+        write_observations(&self.state.view(cfg.fov), guides, obs, vec);
     }
 
     pub fn greedy_probs(&self, eps: f32, out: &mut [f32]) {

@@ -25,7 +25,7 @@ use crate::instance::InstanceSource;
 use crate::lacam::{Budget, Options};
 use crate::metrics::EpisodeRecord;
 use crate::negotiate::{Mode, Phase, WinnerRule, DEFAULT_MAX_ROUNDS, MAX_SET};
-use crate::obs::{obs_len, VEC_LEN};
+use crate::obs::{obs_len, Guidance, VEC_LEN};
 use crate::policy::DEFAULT_GREEDY_EPS;
 use crate::state::State;
 use crate::teacher::{PlanLog, TeacherKind};
@@ -49,6 +49,9 @@ pub struct WorldConfig {
     /// takes the next goal of its sequence, and episodes run to `max_steps`, never
     /// solved. False: one-shot MAPF, the paper's setting.
     pub lifelong: bool,
+    /// What the observations' heuristic channels are computed on (the intention
+    /// network's option, `obs::Guidance`; the paper's distance by default).
+    pub guidance: Guidance,
 }
 
 impl Default for WorldConfig {
@@ -61,6 +64,7 @@ impl Default for WorldConfig {
             greedy_eps: DEFAULT_GREEDY_EPS,
             blocking: false,
             lifelong: false,
+            guidance: Guidance::Distance,
         }
     }
 }
