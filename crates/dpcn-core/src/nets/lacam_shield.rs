@@ -479,7 +479,13 @@ impl LacamShield {
             let mut best: Option<(usize, usize, usize)> = None;
             let mut net_out = Outcome::empty(Status::BudgetExceeded);
             let (mut net_ok, mut net_nodes) = (false, 0);
-            for (j, &ranking) in RANKINGS.iter().enumerate() {
+            // A reference at the sum-of-costs lower bound cannot be beaten in EL, TM or
+            // SOC (every agent walks its shortest path without a wait), so the network's
+            // searches could not change the plan: they are skipped (on small, sparse
+            // instances they were most of the shield's time).
+            let soc_lb: usize = (0..n).map(|i| dist.dist(i, pos[i]) as usize).sum();
+            let can_improve = !ref_solved || ref_cost.2 > soc_lb;
+            for (j, &ranking) in RANKINGS.iter().enumerate().filter(|_| can_improve) {
                 let Some(mut budget) = self.budget.left(self.spent.0, self.spent.1) else {
                     break;
                 };

@@ -355,3 +355,56 @@ fn the_native_planner_runs_lifelong_and_refuses_the_lacam_shield() {
         "{err}"
     );
 }
+
+/// The LaCAM shield's searches on one instance (node budget only).
+fn shield_log(inst: Instance) -> Vec<crate::nets::lacam_shield::ShieldSearch> {
+    let src = InstanceSource::List(Arc::new(vec![inst]));
+    let mut w = World::new(WorldConfig::default(), vec![src], 1).unwrap();
+    let spec = PlannerSpec {
+        winner: WinnerRule::MaxId,
+        shield: Shield::Lacam,
+        lacam: crate::lacam::Budget {
+            max_nodes: 50_000,
+            max_seconds: 0.0,
+        },
+        ..PlannerSpec::default()
+    };
+    let mut p = NativePlanner::new(shipped_net(), None, spec).unwrap();
+    run_native(&mut w, &mut p, 5, 1).unwrap();
+    p.take_shield_log()
+}
+
+#[test]
+fn the_lacam_shield_runs_the_network_only_where_it_can_change_the_plan() {
+    // Two agents crossing an open room on separate rows: LaCAM's plan walks both on
+    // shortest paths without a wait (sum of costs at its lower bound), which no plan
+    // beats, so the network-ranked searches are skipped.
+    let g = Arc::new(Grid::new(8, 8).unwrap());
+    let free = Instance {
+        grid: g.clone(),
+        starts: vec![g.cell(0, 0), g.cell(7, 7)],
+        goals: vec![g.cell(0, 7), g.cell(7, 0)],
+    };
+    let log = shield_log(free);
+    assert!(!log.is_empty());
+    for s in &log {
+        assert!(
+            s.reference_solved && s.net_nodes == 0 && !s.net_chosen,
+            "{s:?}"
+        );
+    }
+    // Dense teams: the reference waits, and the network's searches run.
+    let mut rng = Rng::from_keys(&[17]);
+    let mut searched = 0;
+    for _ in 0..4 {
+        let g = Arc::new(random_grid(16, 16, 0.3, Placement::Exact, &mut rng).unwrap());
+        let (starts, goals) = random_agents(&g, 50, &mut rng).unwrap();
+        let log = shield_log(Instance {
+            grid: g,
+            starts,
+            goals,
+        });
+        searched += log.iter().filter(|s| s.net_nodes > 0).count();
+    }
+    assert!(searched >= 2, "{searched}");
+}
