@@ -92,6 +92,8 @@ EXTRAS = {
         "PyTorch (training, --engine torch, .pt checkpoints, export-weights, train curve)",
     ),
     "matplotlib": ("plot", "matplotlib (dpcn plot, GIF animations)"),
+    "pettingzoo": ("rl", "PettingZoo and Gymnasium (dpcn.pettingzoo)"),
+    "gymnasium": ("rl", "PettingZoo and Gymnasium (dpcn.pettingzoo)"),
 }
 
 

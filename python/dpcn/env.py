@@ -348,7 +348,7 @@ class DPCNEnv:
             rounds += 1
 
     def step(
-        self, compute_rewards: bool = True, observe: bool = True
+        self, compute_rewards: bool = True, observe: bool = True, autoreset: bool = True
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Execute the negotiated joint move of every active env.
 
@@ -357,10 +357,12 @@ class DPCNEnv:
         reset at once (gym's same-step autoreset): the observation returned for them is
         the first of their next episode. An env whose next episode lies past the episode
         budget goes inactive (``info["active"][e] == 0``) and keeps its last observation.
-        With ``compute_rewards=False`` the ``rewards`` buffer is left as it was.
+        With ``compute_rewards=False`` the ``rewards`` buffer is left as it was; with
+        ``autoreset=False`` an env whose episode ended stays at its last state (the
+        observation is its final one) until ``reset``.
         ``info["episodes"]``: dicts of the episodes finished at this step.
         """
-        self._world.step(self.rewards if compute_rewards else None, self.dones, True)
+        self._world.step(self.rewards if compute_rewards else None, self.dones, autoreset)
         if observe:
             self._world.observe(self.obs, self.vec)
         return self._finish()
