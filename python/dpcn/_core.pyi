@@ -166,6 +166,18 @@ class Instance:
             FileNotFoundError: a missing file. OSError: another I/O failure.
         """
     @staticmethod
+    def from_lorr(path: _Path, agents: int | None = None) -> Instance:
+        """A League of Robot Runners problem (its JSON and the map, agents and tasks
+        files it names): the first ``agents`` starts (None: its ``teamSize``), each
+        agent's goal the first errand of its tasks under round-robin assignment (agent
+        i: tasks i, i+N, ...), leading errands another agent already has as its goal
+        skipped. Map characters: ``.`` ``E`` ``S`` free, ``@`` ``T`` blocked.
+
+        Raises:
+            MapFormatError: a malformed file (file:line). ConfigError: too few starts or
+            tasks. FileNotFoundError, OSError: as ``from_files``.
+        """
+    @staticmethod
     def random(
         height: int,
         width: int,
@@ -263,6 +275,11 @@ class Source:
         ``sequences[k][i]`` is agent i's goals (row, col) in instance k, starting with its
         goal and cycled past the end. Raises ConfigError naming the instance, agent and
         goal of a bad cell."""
+    @staticmethod
+    def lorr(path: _Path, agents: int | None = None) -> Source:
+        """A League of Robot Runners problem for lifelong MAPF: ``Instance.from_lorr``'s
+        instance with every agent's goal sequence, the errands of its round-robin tasks
+        in order. Raises as ``Instance.from_lorr``."""
     @staticmethod
     def build(map: str, scen: str | None, agents: int, count: int, seed: int) -> Source:
         """The source of a run as the CLIs name it: a spec or a ``.map`` file, with an

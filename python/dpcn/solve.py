@@ -142,6 +142,7 @@ def solve(
     threads: int = THREADS_DEFAULT,
     on_step: Callable[[int], None] | None = None,
     lifelong: bool = False,
+    source: Any = None,
     **options: Any,
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
@@ -152,9 +153,11 @@ def solve(
     sampling, re-sampling and random winners. `on_step(t)` runs after each timestep
     (progress display). `lifelong`: lifelong MAPF, the instance's goals first and then
     goals drawn from (seed, agent, k) on every arrival, for exactly `max_steps` timesteps
-    (required). `options`: the planner's other fields, as `dpcn eval` takes
-    them (`shield`, `shield_ties`, `engine`, `pnse`, `lacam_seconds`, `lacam_nodes`,
-    `lacam_refine`, `sample`, ...; `PLANNER_FIELDS`), with the core's defaults.
+    (required); `source`: where the goals come from instead (a `_core.Source` holding
+    `instance` with its goal sequences, e.g. `Source.lorr`). `options`: the planner's
+    other fields, as `dpcn eval` takes them (`shield`, `shield_ties`, `engine`, `pnse`,
+    `lacam_seconds`, `lacam_nodes`, `lacam_refine`, `sample`, ...; `PLANNER_FIELDS`),
+    with the core's defaults.
 
     Raises:
         EvalError: an unknown planner, winner or option, a missing checkpoint.
@@ -191,7 +194,7 @@ def solve(
     if t < 1:
         raise EvalError(f"max_steps must be at least 1, got {t}")
     t0 = time.perf_counter()
-    env = make_env([instance], instance.agents, t, opt, 1, lifelong=lifelong)
+    env = make_env([instance], instance.agents, t, opt, 1, source, lifelong)
     pol, win = make_planner(opt, env)
     setup = time.perf_counter() - t0
     played = play(env, 1, pol, win, opt, seed, t, record=True, on_step=on_step)

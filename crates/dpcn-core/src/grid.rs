@@ -157,27 +157,55 @@ impl Grid {
     }
 }
 
-/// Passable (`Some(false)` = not blocked), blocked (`Some(true)`) or unknown (`None`).
-fn blocked_char(ch: char) -> Option<bool> {
-    match ch {
-        '.' | 'G' => Some(false),
-        '@' | 'O' | 'T' | 'S' | 'W' => Some(true),
-        _ => None,
+/// Which characters of a map file are free: MovingAI's benchmark maps, or the League of
+/// Robot Runners' (whose `E` endpoints and `S` shelf-side cells are where robots go, where
+/// MovingAI's `S` is swamp).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MapChars {
+    #[default]
+    MovingAi,
+    Lorr,
+}
+
+impl MapChars {
+    /// Passable (`Some(false)` = not blocked), blocked (`Some(true)`) or unknown (`None`).
+    fn blocked(self, ch: char) -> Option<bool> {
+        match (self, ch) {
+            (_, '.') | (MapChars::MovingAi, 'G') | (MapChars::Lorr, 'E' | 'S') => Some(false),
+            (MapChars::MovingAi, '@' | 'O' | 'T' | 'S' | 'W') | (MapChars::Lorr, '@' | 'T') => {
+                Some(true)
+            }
+            _ => None,
+        }
+    }
+
+    fn expected(self) -> &'static str {
+        match self {
+            MapChars::MovingAi => ". G @ O T S W",
+            MapChars::Lorr => ". E S @ T",
+        }
     }
 }
 
 /// Append one map row to `blocked`, failing on the first unknown character.
-pub(crate) fn push_row(row: &str, file: &str, line: usize, blocked: &mut Vec<bool>) -> Result<()> {
+pub(crate) fn push_row(
+    row: &str,
+    chars: MapChars,
+    file: &str,
+    line: usize,
+    blocked: &mut Vec<bool>,
+) -> Result<()> {
     for (col, ch) in row.chars().enumerate() {
-        match blocked_char(ch) {
+        match chars.blocked(ch) {
             Some(b) => blocked.push(b),
             None => {
                 return Err(Error::parse(
                     file,
                     line,
                     format!(
-                        "unknown map character {ch:?} at column {} (expected one of . G @ O T S W)",
-                        col + 1
+                        "unknown map character {ch:?} at column {} (expected one of {})",
+                        col + 1,
+                        chars.expected()
                     ),
                 ))
             }
@@ -249,7 +277,7 @@ pub fn parse_ascii(text: &str, file: &str) -> Result<Grid> {
             }
             Some(_) => {}
         }
-        push_row(row, file, line, &mut blocked)?;
+        push_row(row, MapChars::MovingAi, file, line, &mut blocked)?;
         height += 1;
         last_line = line;
     }

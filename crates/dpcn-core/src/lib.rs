@@ -16,6 +16,7 @@ pub mod iterative_refinement; // a plan's sum of costs lowered by re-planning gr
 pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator
 pub mod lifelong; // lifelong MAPF: goal sequences, the next goal on every arrival
 pub mod limits; // upper bounds on every buffer-sizing value (fov, envs, agents, cells)
+pub mod lorr; // League of Robot Runners problems (map, agents, tasks) in dpcn's model
 pub mod mapgen; // random and training maps, connected free space
 pub mod metrics; // per-episode records and the feasibility checker
 pub mod movingai; // .map/.scen parsing and writing: the only coordinate conversion

@@ -9,7 +9,9 @@ use std::path::Path;
 
 use crate::dist::bfs;
 use crate::error::{Error, Result};
-use crate::grid::{check_no_bom, is_blank, make_grid, numbered_lines, push_row, Cell, Grid, NONE};
+use crate::grid::{
+    check_no_bom, is_blank, make_grid, numbered_lines, push_row, Cell, Grid, MapChars, NONE,
+};
 
 /// Parse `keyword VALUE` as a positive integer.
 fn header_usize(line: usize, text: Option<&str>, keyword: &str, file: &str) -> Result<usize> {
@@ -39,6 +41,12 @@ fn header_usize(line: usize, text: Option<&str>, keyword: &str, file: &str) -> R
 /// A MovingAI `.map` file: `type octile`, `height H`, `width W`, `map`, then exactly H
 /// rows of W characters. The `type` value is not checked: every map is read 4-connected.
 pub fn parse_map(text: &str, file: &str) -> Result<Grid> {
+    parse_map_chars(text, MapChars::MovingAi, file)
+}
+
+/// `parse_map` with the map characters of `chars` (the League of Robot Runners' maps are
+/// MovingAI files with their own characters).
+pub fn parse_map_chars(text: &str, chars: MapChars, file: &str) -> Result<Grid> {
     check_no_bom(text, file)?;
     let lines: Vec<&str> = numbered_lines(text).map(|(_, l)| l).collect();
     // lines[i] is line i + 1
@@ -118,7 +126,7 @@ pub fn parse_map(text: &str, file: &str) -> Result<Grid> {
                 format!("row {} has {len} characters, expected width {width}", r + 1),
             ));
         }
-        push_row(row, file, i + 1, &mut blocked)?;
+        push_row(row, chars, file, i + 1, &mut blocked)?;
     }
     if let Some(extra) = (first_row + height..lines.len()).find(|&i| !is_blank(lines[i])) {
         return Err(Error::parse(
@@ -131,7 +139,7 @@ pub fn parse_map(text: &str, file: &str) -> Result<Grid> {
 }
 
 /// The file as UTF-8 text; invalid UTF-8 is a parse error naming the line.
-fn read_text(path: &Path) -> Result<String> {
+pub(crate) fn read_text(path: &Path) -> Result<String> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| Error::io(&file, e))?;
     String::from_utf8(bytes).map_err(|e| {

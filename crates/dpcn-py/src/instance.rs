@@ -11,6 +11,7 @@ use dpcn_core::instance::{
     build_source, parse_source, random_agents_list, Instance, InstanceSource,
 };
 use dpcn_core::lifelong::GoalSequences;
+use dpcn_core::lorr::read_problem;
 use dpcn_core::mapgen::Placement;
 use dpcn_core::metrics::{start_goal_distances, validate_solution};
 use dpcn_core::movingai::{
@@ -119,6 +120,18 @@ impl PyInstance {
             PyErr::warn(py, &py.get_type::<PyUserWarning>(), &msg, 1)?;
         }
         Ok(PyInstance { inner })
+    }
+
+    /// A League of Robot Runners problem (its JSON, map, agents and tasks files): the
+    /// first `agents` starts (None: its team), each agent's first goal from its tasks by
+    /// round-robin assignment (`dpcn_core::lorr`).
+    #[staticmethod]
+    #[pyo3(signature = (path, agents=None))]
+    fn from_lorr(py: Python<'_>, path: PathBuf, agents: Option<usize>) -> PyResult<Self> {
+        run(py, || {
+            let (inner, _) = read_problem(&path)?.instance(agents)?;
+            Ok(PyInstance { inner })
+        })
     }
 
     #[staticmethod]
@@ -330,6 +343,23 @@ impl PySource {
                 agents,
             },
         )
+    }
+
+    /// A League of Robot Runners problem for lifelong MAPF: its instance (as
+    /// `Instance.from_lorr`) with every agent's goal sequence, the errands of its
+    /// round-robin tasks in order.
+    #[staticmethod]
+    #[pyo3(signature = (path, agents=None))]
+    fn lorr(py: Python<'_>, path: PathBuf, agents: Option<usize>) -> PyResult<Self> {
+        run(py, || {
+            let (inst, seq) = read_problem(&path)?.instance(agents)?;
+            Ok(PySource {
+                inner: InstanceSource::Sequenced {
+                    list: Arc::new(vec![inst]),
+                    sequences: Arc::new(vec![Arc::new(seq)]),
+                },
+            })
+        })
     }
 
     #[staticmethod]

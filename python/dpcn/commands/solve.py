@@ -37,14 +37,22 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         epilog=EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--map", required=True, metavar="FILE.map", help="MovingAI .map file")
-    p.add_argument("--scen", required=True, metavar="FILE.scen", help="MovingAI .scen file")
+    p.add_argument("--map", metavar="FILE.map", help="MovingAI .map file")
+    p.add_argument("--scen", metavar="FILE.scen", help="MovingAI .scen file")
+    p.add_argument(
+        "--lorr",
+        metavar="PROBLEM.json",
+        help="instead of --map/--scen: a League of Robot Runners problem (its JSON, map, "
+        "agents and tasks files): starts from the agents file, goals the errands of each "
+        "agent's tasks by round-robin assignment (agent i: tasks i, i+N, ...), in dpcn's "
+        "four-move model (docs/solve.md)",
+    )
     p.add_argument(
         "--agents",
-        required=True,
         type=argtypes.positive,
         metavar="N",
-        help="use the first N scen rows",
+        help="use the first N scen rows (required with --scen; with --lorr the first N "
+        "agents, default its team size)",
     )
     add_planner_arguments(p, full_planner=FULL_PLANNER)
     p.add_argument(
@@ -109,7 +117,8 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "wall_s": res.wall_s,
         "planner": res.spec,
         "map": str(args.map),
-        "scen": str(args.scen),
+        "scen": None if args.scen is None else str(args.scen),
+        "lorr": getattr(args, "lorr", None),
         "agents": args.agents,
         "policy": res.policy,
         "winner": res.winner,
@@ -145,7 +154,9 @@ def lifelong_fields(res: Any) -> dict[str, Any]:
     }
 
 
-def report_lifelong(console: Any, res: Any, m: dict[str, Any], args: argparse.Namespace) -> int:
+def report_lifelong(
+    console: Any, res: Any, m: dict[str, Any], args: argparse.Namespace, inst: Any
+) -> int:
     """Print, write and check a lifelong run: the executed paths (--out, LaCAM3's format,
     not solved) and every agent's reached goals, (timestep, row, col) each (--json
     `goal_sequences`)."""
@@ -177,9 +188,6 @@ def report_lifelong(console: Any, res: Any, m: dict[str, Any], args: argparse.Na
     ):
         t.add_row(k, v)
     console.print(t)
-    from dpcn import _core
-
-    inst = _core.Instance.from_files(args.map, args.scen, args.agents)
     write_outputs(console, args, res, m, inst, f"dpcn-{res.planner}-lifelong", res.goal_paths)
     return 0 if m["collisions"] == 0 else 1
 
@@ -240,12 +248,37 @@ def write_animation(
     )
 
 
+def read_instance(args: argparse.Namespace) -> tuple[Any, Any]:
+    """(instance, goal source or None) of --map/--scen/--agents or of --lorr; for --lorr
+    `args.map` becomes the problem's map and `args.agents` its team size if not given."""
+    from dpcn import _core
+
+    if args.lorr:
+        if args.map or args.scen:
+            raise EvalError("--lorr reads its own map and agents: drop --map and --scen")
+        inst = _core.Instance.from_lorr(args.lorr, args.agents)
+        args.map, args.scen, args.agents = lorr_map_file(args.lorr), None, inst.agents
+        # lifelong MAPF follows every agent's tasks, not goals drawn by dpcn's sampler
+        return inst, _core.Source.lorr(args.lorr, args.agents) if args.lifelong else None
+    if not (args.map and args.scen and args.agents):
+        raise EvalError("give --map, --scen and --agents (or --lorr PROBLEM.json)")
+    inst = _core.Instance.from_files(args.map, args.scen, args.agents)
+    if inst.agents < args.agents:
+        raise EvalError(f"{args.scen} has only {inst.agents} rows, --agents {args.agents}")
+    return inst, None
+
+
+def lorr_map_file(problem: str) -> str:
+    """The map a LoRR problem JSON names (the core has read and checked it)."""
+    with open(problem, encoding="utf-8") as fh:
+        return str(Path(problem).parent / json.load(fh)["mapFile"])
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
     from rich.table import Table
 
-    from dpcn import _core
     from dpcn.atomic import check_writable
     from dpcn.commands.flags import planner_options
     from dpcn.env import default_max_steps
@@ -277,9 +310,7 @@ def run(args: argparse.Namespace) -> int:
                 "--animate FILE.gif needs matplotlib: pip install 'dpcn[plot]' "
                 "(or write FILE.svg, which needs nothing)"
             )
-    inst = _core.Instance.from_files(args.map, args.scen, args.agents)
-    if inst.agents < args.agents:
-        raise EvalError(f"{args.scen} has only {inst.agents} rows, --agents {args.agents}")
+    inst, source = read_instance(args)
     policy = planner_choice(args.policy, args.winner)[0]
     if args.max_steps:
         limit = args.max_steps
@@ -309,13 +340,15 @@ def run(args: argparse.Namespace) -> int:
             threads=args.threads,
             on_step=lambda t: progress.update(task, completed=t),
             lifelong=args.lifelong,
+            source=source,
             **opts,
         )
     m = metrics(res, args)
     if args.lifelong:
-        return report_lifelong(console, res, m, args)
+        return report_lifelong(console, res, m, args, inst)
     t = Table(
-        title=f"dpcn solve: {Path(args.map).name}, {Path(args.scen).name}, {args.agents} agents"
+        title=f"dpcn solve: {Path(args.map).name}, "
+        f"{Path(args.scen or args.lorr).name}, {args.agents} agents"
     )
     t.add_column("metric")
     t.add_column("value", justify="right")
