@@ -338,10 +338,11 @@ class World:
         lifelong: bool = False,
         guidance: str = "distance",
     ) -> World: ...
-    def reset(self, seed: int, episodes: int | None = None) -> None:
-        """Start global episode e in env e; ``episodes`` is the budget over all envs
-        (None: endless); envs at or past it stay inactive. Env e then runs episodes
-        e, e+E, e+2E, ... Raises ConfigError when an instance cannot be generated."""
+    def reset(self, seed: int, episodes: int | None = None, first: int = 0) -> None:
+        """Start global episode first + e in env e; ``episodes`` bounds the episode
+        indices over all envs (None: endless); envs at or past it stay inactive. Env e
+        then runs episodes first+e, first+e+E, ... (each as a reset at 0 plays it).
+        Raises ConfigError when an instance cannot be generated."""
     def observe(self, obs: npt.NDArray[np.float32], vec: npt.NDArray[np.float32]) -> None:
         """Write observations: ``obs`` f32 [A, 8, F, F], ``vec`` f32 [A, V]."""
     def greedy_probs(self, probs: npt.NDArray[np.float32]) -> None:

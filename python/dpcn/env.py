@@ -259,10 +259,14 @@ class DPCNEnv:
 
     # -- the timestep ----------------------------------------------------------------
 
-    def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Start episode e in env e (e < E) and observe. Envs past the episode budget
-        stay inactive. Returns ``(obs, vec)``."""
-        self._world.reset(self.config.seed if seed is None else seed, self.config.episodes)
+    def reset(
+        self, seed: int | None = None, first_episode: int = 0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Start episode first_episode + e in env e and observe (each episode is played
+        as from a reset at 0: instance and draws are a function of the seed and its
+        index). Envs past the episode budget stay inactive. Returns ``(obs, vec)``."""
+        seed = self.config.seed if seed is None else seed
+        self._world.reset(seed, self.config.episodes, first_episode)
         self._world.active(self.active)
         self.dones.fill(0)
         return self.observe()

@@ -107,6 +107,11 @@ class SolveResult:
     reached, in order (its first goal is the instance's)"""
     goal_paths: np.ndarray | None = None
     """lifelong MAPF: every agent's goal at each timestep, int64 [T+1, N, 2]"""
+    pogema_soc: int | None = None
+    """POGEMA's sum of costs, solved or not (an agent's last arrival on its goal, at
+    least 1, or T when off it at the end: `dpcn.eval.pogema`); `soc` counts T + 1 there"""
+    pogema_makespan: int | None = None
+    """POGEMA's makespan: the largest of those costs"""
     lacam_solution: dict[str, Any] | None = None
     """LaCAM runs only: its plan from the starts, first and final solution (seconds from
     the search's start and sum of costs: `SOLUTION_FIELDS`; with `lacam_refine` the
@@ -143,6 +148,8 @@ def solve(
     on_step: Callable[[int], None] | None = None,
     lifelong: bool = False,
     source: Any = None,
+    suite_instances: list[Any] | None = None,
+    first_episode: int = 0,
     **options: Any,
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
@@ -154,7 +161,10 @@ def solve(
     (progress display). `lifelong`: lifelong MAPF, the instance's goals first and then
     goals drawn from (seed, agent, k) on every arrival, for exactly `max_steps` timesteps
     (required); `source`: where the goals come from instead (a `_core.Source` holding
-    `instance` with its goal sequences, e.g. `Source.lorr`). `options`: the planner's
+    `instance` with its goal sequences, e.g. `Source.lorr`). `suite_instances`,
+    `first_episode`: a suite's instances up to `instance`, which is episode
+    `first_episode` of them, played as `dpcn eval` plays that episode (with `seed` the
+    setting's core seed). `options`: the planner's
     other fields, as `dpcn eval` takes them (`shield`, `shield_ties`, `engine`, `pnse`,
     `lacam_seconds`, `lacam_nodes`, `lacam_refine`, `sample`, ...; `PLANNER_FIELDS`),
     with the core's defaults.
@@ -194,10 +204,11 @@ def solve(
     if t < 1:
         raise EvalError(f"max_steps must be at least 1, got {t}")
     t0 = time.perf_counter()
-    env = make_env([instance], instance.agents, t, opt, 1, source, lifelong)
+    listed = suite_instances or [instance]
+    env = make_env(listed, instance.agents, t, opt, 1, source, lifelong)
     pol, win = make_planner(opt, env)
     setup = time.perf_counter() - t0
-    played = play(env, 1, pol, win, opt, seed, t, record=True, on_step=on_step)
+    played = play(env, 1, pol, win, opt, seed, t, record=True, on_step=on_step, first=first_episode)
     assert played.paths is not None
     rec = played.rows[0]
     paths = played.paths
@@ -218,6 +229,8 @@ def solve(
         el=int(rec["steps"]),
         tm=int(rec["moves"]),
         soc=int(costs(paths, instance.goals).sum()),
+        pogema_soc=int(played.costs[0][0]),
+        pogema_makespan=int(played.costs[0][1]),
         el_lb=el_lb,
         soc_lb=soc_lb,
         wall_s=played.total_wall,

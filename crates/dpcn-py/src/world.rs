@@ -86,10 +86,16 @@ impl PyWorld {
         Ok(PyWorld { inner })
     }
 
-    #[pyo3(signature = (seed, episodes=None))]
-    fn reset(&mut self, py: Python<'_>, seed: u64, episodes: Option<u64>) -> PyResult<()> {
+    #[pyo3(signature = (seed, episodes=None, first=0))]
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        seed: u64,
+        episodes: Option<u64>,
+        first: u64,
+    ) -> PyResult<()> {
         let w = &mut self.inner;
-        run(py, || w.reset(seed, episodes))
+        run(py, || w.reset_from(seed, first, episodes))
     }
 
     fn observe(

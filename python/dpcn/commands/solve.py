@@ -48,6 +48,23 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "four-move model (docs/solve.md)",
     )
     p.add_argument(
+        "--suite",
+        help="instead of --map/--scen: one instance of an eval suite, e.g. pogema-mazes "
+        "(with --settings and --instance): the same instance, seed and draws as `dpcn eval "
+        "--suite` plays for that index (a lifelong suite runs lifelong MAPF to its horizon)",
+    )
+    p.add_argument("--settings", metavar="NAME", help="with --suite: the setting, e.g. mazes_64a")
+    p.add_argument(
+        "--instance",
+        type=argtypes.count,
+        default=0,
+        metavar="K",
+        help="with --suite: the instance index (eval's per_instance index; default 0)",
+    )
+    p.add_argument(
+        "--maps", metavar="DIR", help="with --suite: the benchmark files' folder (as dpcn eval)"
+    )
+    p.add_argument(
         "--agents",
         type=argtypes.positive,
         metavar="N",
@@ -113,6 +130,8 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "soc": res.soc,
         "el_lb": res.el_lb,
         "soc_lb": res.soc_lb,
+        "pogema_soc": res.pogema_soc,
+        "pogema_makespan": res.pogema_makespan,
         "el_over_lb": res.el_over_lb,
         "wall_s": res.wall_s,
         "planner": res.spec,
@@ -248,24 +267,77 @@ def write_animation(
     )
 
 
-def read_instance(args: argparse.Namespace) -> tuple[Any, Any]:
-    """(instance, goal source or None) of --map/--scen/--agents or of --lorr; for --lorr
-    `args.map` becomes the problem's map and `args.agents` its team size if not given."""
+def read_instance(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
+    """(instance, solve()'s keyword arguments for it) of --map/--scen/--agents, of --lorr
+    or of --suite/--settings/--instance; `args.map`, `args.scen` and `args.agents` then
+    name what was read (for titles and --out), and a lifelong suite sets --lifelong."""
     from dpcn import _core
 
+    if args.suite:
+        return suite_instance(args)
+    if args.settings:
+        raise EvalError("--settings and --instance pick an instance of --suite")
     if args.lorr:
         if args.map or args.scen:
             raise EvalError("--lorr reads its own map and agents: drop --map and --scen")
         inst = _core.Instance.from_lorr(args.lorr, args.agents)
         args.map, args.scen, args.agents = lorr_map_file(args.lorr), None, inst.agents
         # lifelong MAPF follows every agent's tasks, not goals drawn by dpcn's sampler
-        return inst, _core.Source.lorr(args.lorr, args.agents) if args.lifelong else None
+        source = _core.Source.lorr(args.lorr, args.agents) if args.lifelong else None
+        return inst, {"source": source}
     if not (args.map and args.scen and args.agents):
-        raise EvalError("give --map, --scen and --agents (or --lorr PROBLEM.json)")
+        raise EvalError(
+            "give --map, --scen and --agents (or --lorr PROBLEM.json, or --suite with "
+            "--settings and --instance)"
+        )
     inst = _core.Instance.from_files(args.map, args.scen, args.agents)
     if inst.agents < args.agents:
         raise EvalError(f"{args.scen} has only {inst.agents} rows, --agents {args.agents}")
-    return inst, None
+    return inst, {}
+
+
+def suite_instance(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
+    """Instance --instance of --suite's --settings, played as `dpcn eval` plays it: the
+    setting's core seed, the episode of that index, a lifelong suite's goal sequences and
+    horizon."""
+    from dpcn.eval.suites import build_instances, core_seed, get_suite
+
+    if args.map or args.scen or args.lorr or args.agents:
+        raise EvalError("--suite picks its own instance: drop --map, --scen, --lorr and --agents")
+    if not args.settings:
+        raise EvalError(f"--suite {args.suite} needs --settings NAME (one of the suite's)")
+    setting = get_suite(args.suite).setting(args.settings)
+    k = args.instance
+    if k >= setting.instances:
+        raise EvalError(
+            f"--instance {k}: {args.settings} has {setting.instances} instances (0.."
+            f"{setting.instances - 1})"
+        )
+    source = None
+    if setting.kind == "pogema-lifelong":
+        from dpcn.eval import pogema
+
+        instances, source = pogema.build_source(setting, args.maps)
+        given = args.horizon if args.lifelong else args.max_steps
+        if given not in (None, setting.max_steps):
+            raise EvalError(f"{args.settings} runs its own horizon ({setting.max_steps} timesteps)")
+        args.lifelong = True
+        args.horizon = args.max_steps = setting.max_steps
+    else:
+        if args.lifelong:
+            raise EvalError(f"--suite {args.suite} is one-shot MAPF: drop --lifelong")
+        instances = build_instances(args.suite, setting, args.seed, args.maps)
+        if args.max_steps is None:
+            args.max_steps = setting.max_steps
+    args.map = f"{args.suite}/{setting.name}"
+    args.scen, args.agents = f"instance {k}", setting.agents
+    extra = {"source": source} if source is not None else {}
+    return instances[k], {
+        "suite_instances": instances[: k + 1],
+        "first_episode": k,
+        "seed": core_seed(args.suite, setting.name, args.seed),
+        **extra,
+    }
 
 
 def lorr_map_file(problem: str) -> str:
@@ -310,7 +382,7 @@ def run(args: argparse.Namespace) -> int:
                 "--animate FILE.gif needs matplotlib: pip install 'dpcn[plot]' "
                 "(or write FILE.svg, which needs nothing)"
             )
-    inst, source = read_instance(args)
+    inst, problem = read_instance(args)
     policy = planner_choice(args.policy, args.winner)[0]
     if args.max_steps:
         limit = args.max_steps
@@ -335,12 +407,12 @@ def run(args: argparse.Namespace) -> int:
             opts.pop("policy"),
             opts.pop("winner"),
             max_steps=args.max_steps,
-            seed=args.seed,
+            seed=problem.pop("seed", args.seed),
             mode=args.mode,
             threads=args.threads,
             on_step=lambda t: progress.update(task, completed=t),
             lifelong=args.lifelong,
-            source=source,
+            **problem,
             **opts,
         )
     m = metrics(res, args)
@@ -363,6 +435,11 @@ def run(args: argparse.Namespace) -> int:
         ("EL / LB", ratio),
         ("TM (moves)", str(res.tm)),
         ("SOC", str(res.soc)),
+        *(
+            [("SOC, makespan as POGEMA counts them", f"{res.pogema_soc}, {res.pogema_makespan}")]
+            if str(args.suite or "").startswith("pogema")
+            else []
+        ),
         ("SOC LB", str(res.soc_lb)),
         ("SOC / LB", soc_ratio),
         ("wall time of this instance", f"{res.wall_s:.3f} s"),

@@ -116,8 +116,10 @@ def play(
     record: bool = False,
     on_finished: Callable[[int], None] | None = None,
     on_step: Callable[[int], None] | None = None,
+    first: int = 0,
 ) -> Played:
-    """Play instances 0..n-1 (the env's episode budget) to their ends.
+    """Play instances first..first+n-1 (the env's episode budget ends at first + n) to
+    their ends; the results are indexed 0..n-1.
 
     The one step loop of every planner run (`dpcn eval`, `dpcn solve`): policy ->
     intentions -> negotiation -> execution, timed per lockstep timestep. Sums of costs
@@ -135,9 +137,9 @@ def play(
     costs = np.zeros((n, 2), np.int64)
     acc = np.zeros(envs)
     acc_wall = np.zeros(envs)
-    current = np.arange(envs)  # episode each env plays (>= n: idle)
+    current = np.arange(envs)  # episode each env plays, less `first` (>= n: idle)
     rows: dict[int, dict[str, Any]] = {}
-    env.reset(seed)
+    env.reset(seed, first)
     of_agent = env.env_of_agent
     t_env = np.zeros(envs, np.int64)  # timestep of each env's episode
     last_off = np.full(env.num_agents, -1, np.int64)  # last timestep off the goal
@@ -194,8 +196,8 @@ def play(
             ends = None
         info = out[4] if isinstance(out, tuple) else {}
         for r in episode_rows(info.get("episodes")):
-            g, e = int(r["episode"]), int(r["env"])
-            if g >= n or g in rows:
+            g, e = int(r["episode"]) - first, int(r["env"])
+            if not 0 <= g < n or g in rows:
                 raise EvalError(f"unexpected episode record {r} for {n} instances")
             rows[g] = r
             et[g], wall_inst[g] = acc[e], acc_wall[e]

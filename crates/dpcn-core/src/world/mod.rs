@@ -231,6 +231,14 @@ impl World {
     /// Start episode e of every env e (global indices 0..E). With a budget smaller than
     /// E, the envs past it stay inactive.
     pub fn reset(&mut self, seed: u64, total_episodes: Option<u64>) -> Result<()> {
+        self.reset_from(seed, 0, total_episodes)
+    }
+
+    /// `reset` starting at global episode `first`: env e plays episodes first + e,
+    /// first + e + E, ... below `total_episodes`, each exactly as it is played from a
+    /// reset at 0 (its instance and streams are a function of the seed and the episode
+    /// index), so one instance of a suite can be played alone.
+    pub fn reset_from(&mut self, seed: u64, first: u64, total_episodes: Option<u64>) -> Result<()> {
         self.seed = seed;
         self.total_episodes = total_episodes;
         let cfg = &self.cfg;
@@ -238,7 +246,7 @@ impl World {
         for_each_env(&self.pool, self.threads, &mut self.envs, work, |env| {
             env.finished.clear();
             env.reset_seconds_total = 0.0;
-            let g = env.index as u64;
+            let g = first + env.index as u64;
             if total_episodes.is_some_and(|t| g >= t) {
                 env.active = false;
                 return Ok(());
