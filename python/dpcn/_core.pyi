@@ -275,6 +275,14 @@ class Source:
         ``sequences[k][i]`` is agent i's goals (row, col) in instance k, starting with its
         goal and cycled past the end. Raises ConfigError naming the instance, agent and
         goal of a bad cell."""
+    def lifelong_goals(
+        self, paths: npt.ArrayLike, seed: int, episode: int = 0
+    ) -> list[npt.NDArray[np.int64]]:
+        """The goals a lifelong plan of this source's episode ``episode`` (world seed
+        ``seed``) reaches, handed out as the world hands them out (the episode's goal
+        sequences, or drawn from (seed, episode, agent, k)): per agent int64 [K, 3] of
+        (timestep, row, col). ``paths``: (T+1, N, 2) of (row, col), starts first.
+        Raises ShapeError for another shape, ConfigError as ``instance``."""
     @staticmethod
     def lorr(path: _Path, agents: int | None = None) -> Source:
         """A League of Robot Runners problem for lifelong MAPF: ``Instance.from_lorr``'s

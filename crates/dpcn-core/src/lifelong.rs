@@ -170,6 +170,33 @@ impl Tasks {
     }
 }
 
+/// The goals a lifelong plan reaches, handed out as the world hands them out: `paths`
+/// holds T + 1 configurations of n cells (starts first); an agent standing on its goal
+/// after timestep t reached it at t and takes its next one (`sequences`, or drawn from
+/// (seed, episode, agent, k)). Per agent: (timestep, cell) of each goal reached, in order.
+pub fn replay_goals(
+    grid: &Arc<Grid>,
+    first_goals: &[Cell],
+    sequences: Option<Arc<GoalSequences>>,
+    (seed, episode): (u64, u64),
+    paths: &[Cell],
+) -> Vec<Vec<(u32, Cell)>> {
+    let n = first_goals.len();
+    let mut tasks = Tasks::default();
+    tasks.reset(grid, n, sequences, seed, episode);
+    let mut goals = first_goals.to_vec();
+    let mut out = vec![Vec::new(); n];
+    for (t, config) in paths.chunks_exact(n.max(1)).enumerate().skip(1) {
+        for i in 0..n {
+            if config[i] == goals[i] {
+                out[i].push((t as u32, goals[i]));
+                goals[i] = tasks.next_goal(i, goals[i]);
+            }
+        }
+    }
+    out
+}
+
 /// Goal k of an agent whose goal k - 1 was `current`: uniform over the other cells of
 /// `current`'s region, from the (seed, episode, Goals, agent, k) stream alone.
 fn drawn_goal(

@@ -261,3 +261,57 @@ fn lacam_is_refused_in_lifelong_mode_naming_the_flags() {
     );
     spec.check_episode(false).unwrap();
 }
+
+/// A lifelong run's positions replayed by `replay_goals` give back the goals the world
+/// handed out, drawn (a random map) and from explicit sequences (the corridor), episode
+/// by episode: what `dpcn validate --lifelong` checks a plan against.
+#[test]
+fn replaying_a_runs_positions_gives_its_goals() {
+    use dpcn_core::lifelong::replay_goals;
+    let drawn = parse_source("random:16x16:0.2", 12).unwrap();
+    let (_, sequenced) = corridor();
+    for (src, episode) in [(drawn.clone(), 0u64), (drawn, 3), (sequenced, 0)] {
+        let inst = src.instance(7, episode).unwrap();
+        let mut w = World::new(lifelong(80), vec![src.clone()], 1).unwrap();
+        w.reset_from(7, episode, Some(episode + 1)).unwrap();
+        let mut paths = w.envs[0].state.pos.clone();
+        let mut handed: Vec<Vec<Cell>> = inst.goals.iter().map(|&g| vec![g]).collect();
+        let mut dones = [0u8];
+        for _ in 0..80 {
+            w.step_builtin_many(
+                BuiltinPolicy::Expert,
+                WinnerRule::MaxId,
+                true,
+                1,
+                None,
+                &mut dones,
+            )
+            .unwrap();
+            let e = &w.envs[0];
+            if dones[0] == 1 {
+                break;
+            }
+            paths.extend_from_slice(&e.state.pos);
+            for (i, &g) in e.state.goals.iter().enumerate() {
+                if handed[i].last() != Some(&g) {
+                    handed[i].push(g);
+                }
+            }
+        }
+        let seqs = src.sequences(episode);
+        let replayed = replay_goals(&inst.grid, &inst.goals, seqs, (7, episode), &paths);
+        let total: usize = replayed.iter().map(Vec::len).sum();
+        assert!(total > 3, "{total}");
+        for (i, r) in replayed.iter().enumerate() {
+            // every goal reached was the one handed out, in order (a repeated goal of an
+            // explicit sequence shows once in `handed`)
+            let mut cells: Vec<Cell> = r.iter().map(|&(_, c)| c).collect();
+            cells.dedup();
+            assert_eq!(
+                cells[..],
+                handed[i][..cells.len()],
+                "agent {i} episode {episode}"
+            );
+        }
+    }
+}

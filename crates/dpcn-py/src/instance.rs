@@ -10,7 +10,7 @@ use dpcn_core::grid::{Cell, Grid};
 use dpcn_core::instance::{
     build_source, parse_source, random_agents_list, Instance, InstanceSource,
 };
-use dpcn_core::lifelong::GoalSequences;
+use dpcn_core::lifelong::{replay_goals, GoalSequences};
 use dpcn_core::lorr::read_problem;
 use dpcn_core::mapgen::Placement;
 use dpcn_core::metrics::{start_goal_distances, validate_solution};
@@ -360,6 +360,73 @@ impl PySource {
                 },
             })
         })
+    }
+
+    /// The goals a lifelong plan of this source's episode `episode` reaches, handed out
+    /// as the world hands them out (the episode's goal sequences, or drawn from
+    /// (seed, episode, agent, k)): per agent int64 [K, 3] of (timestep, row, col).
+    /// `paths`: (T+1, N, 2) of (row, col), starts first, checked beforehand.
+    #[pyo3(signature = (paths, seed, episode=0))]
+    fn lifelong_goals<'py>(
+        &self,
+        py: Python<'py>,
+        paths: PyArrayLike3<'_, i64, AllowTypeChange>,
+        seed: u64,
+        episode: u64,
+    ) -> PyResult<Vec<Bound<'py, PyArray2<i64>>>> {
+        let inst = run(py, || self.inner.instance(seed, episode))?;
+        let a = paths.as_array();
+        let g = &inst.grid;
+        if a.shape()[1] != inst.agents() || a.shape()[2] != 2 {
+            return Err(shape_error(
+                py,
+                format!(
+                    "`paths` must have shape (T+1, {}, 2), got {}",
+                    inst.agents(),
+                    shape_str(a.shape())
+                ),
+            ));
+        }
+        let (h, w) = (g.height as i64, g.width as i64);
+        let flat: Vec<Cell> = a
+            .outer_iter()
+            .flat_map(|config| {
+                config
+                    .outer_iter()
+                    .map(|rc| (rc[0], rc[1]))
+                    .collect::<Vec<_>>()
+            })
+            .map(|(r, c)| {
+                if (0..h).contains(&r) && (0..w).contains(&c) {
+                    g.cell(r as usize, c as usize)
+                } else {
+                    NONE
+                }
+            })
+            .collect();
+        let seqs = self.inner.sequences(episode);
+        let reached = run(py, || {
+            Ok(replay_goals(
+                &inst.grid,
+                &inst.goals,
+                seqs,
+                (seed, episode),
+                &flat,
+            ))
+        })?;
+        Ok(reached
+            .into_iter()
+            .map(|r| {
+                let mut arr = Array2::<i64>::zeros((r.len(), 3));
+                for (k, (t, c)) in r.into_iter().enumerate() {
+                    let (row, col) = g.row_col(c);
+                    arr[[k, 0]] = t as i64;
+                    arr[[k, 1]] = row as i64;
+                    arr[[k, 2]] = col as i64;
+                }
+                arr.into_pyarray(py)
+            })
+            .collect())
     }
 
     #[staticmethod]

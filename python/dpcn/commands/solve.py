@@ -234,6 +234,8 @@ def write_outputs(
             comp_time_ms=res.wall_s * 1e3,
             seed=args.seed,
         )
+        if res.lifelong:  # what `dpcn validate --lifelong` checks the plan against
+            header["goals_reached"] = res.goals_reached
         write_solution(args.out, res.paths, header, inst)
         console.print(
             f"wrote {args.out} ({res.paths.shape[0]} timesteps)", markup=False, soft_wrap=True

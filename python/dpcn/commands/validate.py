@@ -22,8 +22,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
             "and the timestep); 2: unreadable input."
         ),
     )
-    p.add_argument("--map", required=True, metavar="FILE.map", help="MovingAI .map file")
-    p.add_argument("--scen", required=True, metavar="FILE.scen", help="MovingAI .scen file")
+    p.add_argument("--map", metavar="FILE.map", help="MovingAI .map file")
+    p.add_argument("--scen", metavar="FILE.scen", help="MovingAI .scen file")
+    p.add_argument(
+        "--lorr",
+        metavar="PROBLEM.json",
+        help="instead of --map/--scen: the League of Robot Runners problem the plan solves",
+    )
     p.add_argument(
         "--agents",
         type=argtypes.positive,
@@ -33,6 +38,20 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--no-goals", action="store_true", help="do not require every agent to end on its goal"
+    )
+    p.add_argument(
+        "--lifelong",
+        action="store_true",
+        help="a lifelong plan (`dpcn solve --lifelong --out`): no agent need end on a goal; "
+        "the goals each agent reaches are replayed as the run handed them out (drawn from "
+        "the header's seed, or a --lorr problem's tasks) and must add up to the header's "
+        "goals_reached",
+    )
+    p.add_argument(
+        "--seed",
+        type=argtypes.seed,
+        default=None,
+        help="with --lifelong: the run's seed (default: the plan's seed= header)",
     )
     p.add_argument("solution", metavar="SOLUTION", help="the solution file to check")
     p.set_defaults(func=run)
@@ -51,7 +70,15 @@ def run(args: argparse.Namespace) -> int:
     from dpcn.solution import OffMapError, lower_bounds, read_solution, sum_of_costs
 
     console = Console()
-    height, width, _ = _core.read_map(args.map)
+    if args.lorr:
+        if args.map or args.scen:
+            raise EvalError("--lorr names its own map and agents: drop --map and --scen")
+        from dpcn.commands.solve import lorr_map_file
+
+        args.map = lorr_map_file(args.lorr)
+    elif not (args.map and args.scen):
+        raise EvalError("give --map and --scen (or --lorr PROBLEM.json)")
+    height, width, _ = _core.read_map(args.map) if not args.lorr else _lorr_shape(args.lorr)
     try:
         sol = read_solution(args.solution, map_shape=(height, width))
     except OffMapError as e:
@@ -70,9 +97,12 @@ def run(args: argparse.Namespace) -> int:
     if not isinstance(n, int) or n < 1:
         got = "no agents= header" if n is None else f"agents={n!r} in its header"
         raise EvalError(f"give --agents N ({args.solution} has {got})")
-    inst = _core.Instance.from_files(args.map, args.scen, n)
+    if args.lorr:
+        inst = _core.Instance.from_lorr(args.lorr, n)
+    else:
+        inst = _core.Instance.from_files(args.map, args.scen, n)
     if inst.agents != n:
-        raise EvalError(f"{args.scen} has only {inst.agents} rows, need {n}")
+        raise EvalError(f"{args.scen or args.lorr} has only {inst.agents} agents, need {n}")
     if sol.paths.shape[0] == 0:
         console.print(f"[red]invalid:[/red] {args.solution} holds no plan (solved=0?)")
         return 1
@@ -83,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         )
         return 1
     try:
-        inst.validate_solution(sol.paths, check_goals=not args.no_goals)
+        inst.validate_solution(sol.paths, check_goals=not (args.no_goals or args.lifelong))
     except _core.InfeasibleError as e:
         # Timestep t of the plan is line `t:` of the file.
         console.print(f"[red]invalid:[/red] {escape(str(args.solution))}: {escape(str(e))}")
@@ -94,14 +124,41 @@ def run(args: argparse.Namespace) -> int:
     for key, value in (("makespan", makespan), ("soc", soc)):
         if key in sol.header and sol.header[key] != value:
             problems.append(f"header {key}={sol.header[key]} but the plan has {value}")
+    reached = None
+    if args.lifelong:
+        seed = args.seed if args.seed is not None else sol.header.get("seed", 0)
+        source = _core.Source.lorr(args.lorr, n) if args.lorr else _core.Source.instances([inst])
+        reached = sum(len(g) for g in source.lifelong_goals(sol.paths, int(seed)))
+        claimed = sol.header.get("goals_reached")
+        if claimed is not None and claimed != reached:
+            problems.append(
+                f"header goals_reached={claimed} but the plan reaches {reached} goals "
+                f"(goals replayed from seed {seed})"
+            )
     if problems:
         console.print(
             f"[red]invalid:[/red] {escape(str(args.solution))}: " + escape("; ".join(problems))
         )
         return 1
+    if reached is not None:
+        t = max(makespan, 1)
+        console.print(
+            f"[green]valid[/green]: {args.solution}: {n} agents, lifelong, {makespan} "
+            f"timesteps, {reached} goals reached ({reached / t:.3f} per timestep), solver "
+            f"{sol.header.get('solver', '?')}"
+        )
+        return 0
     el_lb, soc_lb = lower_bounds(inst)
     console.print(
         f"[green]valid[/green]: {args.solution}: {n} agents, makespan {makespan} (LB {el_lb}), "
         f"soc {soc} (LB {soc_lb}), solver {sol.header.get('solver', '?')}"
     )
     return 0
+
+
+def _lorr_shape(problem: str) -> tuple[int, int, Any]:
+    """(height, width, None) of a LoRR problem's map (LoRR's characters)."""
+    from dpcn import _core
+
+    inst = _core.Instance.from_lorr(problem)
+    return inst.height, inst.width, None
