@@ -7,6 +7,7 @@ small problems."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -88,3 +89,18 @@ def test_solve_cli_reads_a_problem(tmp_path):
     m = json.loads(out.read_text())
     assert m["solved"] and m["agents"] == 40 and m["lorr"] == str(problem("maze"))
     assert np.isclose(m["el_over_lb"], m["el"] / m["el_lb"])
+
+
+def test_ten_thousand_agents_that_do_not_fit_are_a_clear_error_not_an_abort(tmp_path):
+    """iron_harvest at its team of 10,000: one full distance field per goal would need
+    about 172 GB; the run is refused before the allocation, naming the memory needed, the
+    limit and the variable that sets it (exit 2, no Rust abort)."""
+    r = subprocess.run(
+        [sys.executable, "-m", "dpcn.cli", "solve", "--lorr", str(problem("iron_harvest")),
+         "--planner", "lacam", "--quiet"],
+        capture_output=True, text=True,
+        env={**os.environ, "DPCN_MEMORY_LIMIT_GB": "16"},
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert "need 172.1 GB, above the limit of 16.0 GB" in r.stderr, r.stderr
+    assert "DPCN_MEMORY_LIMIT_GB" in r.stderr

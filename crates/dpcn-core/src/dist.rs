@@ -151,6 +151,15 @@ pub struct DistTable {
 pub const MAX_CACHED_CELLS: usize = 1 << 25;
 
 impl DistTable {
+    /// Bytes of the fields `rebuild` allocates for `goals` on a map of `cells` cells: one
+    /// u32 distance and one byte of heuristic bits per cell and distinct goal.
+    pub fn bytes_for(cells: usize, goals: &[Cell]) -> u64 {
+        let mut g = goals.to_vec();
+        g.sort_unstable();
+        g.dedup();
+        g.len() as u64 * cells as u64 * 5
+    }
+
     /// Rebuild for `goals`, reusing the allocations of the previous instance.
     pub fn rebuild(&mut self, grid: &Grid, goals: &[Cell]) {
         self.cells = grid.cells();

@@ -124,3 +124,54 @@ mod tests {
         assert_eq!(cells_within(4, 5, MAX_CELLS), Some(20));
     }
 }
+
+/// The environment variable that sets the memory a run may ask for, in GB (default:
+/// this machine's physical memory).
+pub const MEMORY_LIMIT_ENV: &str = "DPCN_MEMORY_LIMIT_GB";
+
+/// The memory limit in bytes: `DPCN_MEMORY_LIMIT_GB`, else the machine's physical
+/// memory (`/proc/meminfo`), else none (None).
+pub fn memory_limit() -> Option<u64> {
+    if let Some(gb) = std::env::var(MEMORY_LIMIT_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .filter(|gb| gb.is_finite() && *gb > 0.0)
+    {
+        return Some((gb * 1e9) as u64);
+    }
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Refuse, before allocating it, `bytes` of `what` above the memory limit: a clear error
+/// with the memory needed, the limit and how to change it, instead of an abort on the
+/// failed allocation.
+pub fn check_memory(bytes: u64, what: &str) -> Result<()> {
+    let Some(limit) = memory_limit() else {
+        return Ok(());
+    };
+    if bytes <= limit {
+        return Ok(());
+    }
+    Err(Error::config(
+        "memory",
+        bytes_text(bytes),
+        format!(
+            "{what} need {}, above the limit of {} (this machine's memory, or \
+             {MEMORY_LIMIT_ENV}); fewer agents or a smaller map fit",
+            bytes_text(bytes),
+            bytes_text(limit)
+        ),
+    ))
+}
+
+/// Bytes as MB or GB, for messages.
+fn bytes_text(bytes: u64) -> String {
+    if bytes >= 1_000_000_000 {
+        format!("{:.1} GB", bytes as f64 / 1e9)
+    } else {
+        format!("{:.1} MB", bytes as f64 / 1e6)
+    }
+}

@@ -122,6 +122,17 @@ impl Env {
                 ),
             ));
         }
+        // One full distance field per goal: refused with the memory it needs (not an
+        // abort on the allocation) where it cannot fit.
+        crate::limits::check_memory(
+            crate::dist::DistTable::bytes_for(inst.grid.cells(), &inst.goals),
+            &format!(
+                "the distance fields of {} agents' goals on a {}x{} map",
+                inst.agents(),
+                inst.grid.height,
+                inst.grid.width
+            ),
+        )?;
         if cfg.lifelong {
             let sequences = self.source.sequences(episode);
             let same_map = self
