@@ -94,37 +94,6 @@ pub fn cells_within(height: usize, width: usize, limit: usize) -> Option<usize> 
     height.checked_mul(width).filter(|&c| c <= limit)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn msg(r: Result<()>) -> String {
-        r.unwrap_err().to_string()
-    }
-
-    #[test]
-    fn fov_bounds_name_the_limit() {
-        assert!(check_fov(3).is_ok() && check_fov(MAX_FOV).is_ok());
-        assert!(msg(check_fov(4)).contains("odd"));
-        assert!(msg(check_fov(MAX_FOV + 2)).contains("at most 63"));
-        // 2^32 + 1 and 2^63 + 1 are odd: they must hit the bound, not wrap.
-        assert!(msg(check_fov(4_294_967_297)).contains("at most"));
-        assert!(msg(check_fov((1usize << 63) + 1)).contains("at most"));
-    }
-
-    #[test]
-    fn envs_and_agents_use_checked_products() {
-        assert!(msg(check_envs(1_000_000_000)).contains("at most 65536"));
-        assert!(msg(check_envs(0)).contains("at least one"));
-        assert!(check_agents(8, 16, 72).is_ok());
-        assert!(msg(check_agents(usize::MAX / 2, 3, 72)).contains("agents"));
-        assert!(msg(check_agents(1 << 19, 4, 72)).contains("agents x envs"));
-        assert!(msg(check_obs(1 << 20, 8 * 63 * 63)).contains("observation buffer"));
-        assert_eq!(cells_within(usize::MAX, 2, MAX_CELLS), None);
-        assert_eq!(cells_within(4, 5, MAX_CELLS), Some(20));
-    }
-}
-
 /// The environment variable that sets the memory a run may ask for, in GB (default:
 /// this machine's physical memory).
 pub const MEMORY_LIMIT_ENV: &str = "DPCN_MEMORY_LIMIT_GB";
@@ -173,5 +142,36 @@ fn bytes_text(bytes: u64) -> String {
         format!("{:.1} GB", bytes as f64 / 1e9)
     } else {
         format!("{:.1} MB", bytes as f64 / 1e6)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn msg(r: Result<()>) -> String {
+        r.unwrap_err().to_string()
+    }
+
+    #[test]
+    fn fov_bounds_name_the_limit() {
+        assert!(check_fov(3).is_ok() && check_fov(MAX_FOV).is_ok());
+        assert!(msg(check_fov(4)).contains("odd"));
+        assert!(msg(check_fov(MAX_FOV + 2)).contains("at most 63"));
+        // 2^32 + 1 and 2^63 + 1 are odd: they must hit the bound, not wrap.
+        assert!(msg(check_fov(4_294_967_297)).contains("at most"));
+        assert!(msg(check_fov((1usize << 63) + 1)).contains("at most"));
+    }
+
+    #[test]
+    fn envs_and_agents_use_checked_products() {
+        assert!(msg(check_envs(1_000_000_000)).contains("at most 65536"));
+        assert!(msg(check_envs(0)).contains("at least one"));
+        assert!(check_agents(8, 16, 72).is_ok());
+        assert!(msg(check_agents(usize::MAX / 2, 3, 72)).contains("agents"));
+        assert!(msg(check_agents(1 << 19, 4, 72)).contains("agents x envs"));
+        assert!(msg(check_obs(1 << 20, 8 * 63 * 63)).contains("observation buffer"));
+        assert_eq!(cells_within(usize::MAX, 2, MAX_CELLS), None);
+        assert_eq!(cells_within(4, 5, MAX_CELLS), Some(20));
     }
 }
