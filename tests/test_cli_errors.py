@@ -73,6 +73,22 @@ CASES = [
         "argument --lacam-seconds: expected a finite number >= 0, got nan",
     ),
     ("solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --lacam-seconds -1", "-1"),
+    # budgets that bind: none at all, too many PIBT runs, an endless lifelong run
+    (
+        "solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --planner lacam "
+        "--lacam-refine --lacam-seconds 0 --lacam-nodes 0",
+        "no budget at all",
+    ),
+    (
+        "solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --planner lacam "
+        "--lacam-pibt-runs 1000000",
+        "lacam-pibt-runs = 1000000: at most 1000",
+    ),
+    (
+        "solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --lifelong "
+        "--horizon 10000000 --planner expert",
+        "argument --horizon: expected an integer in 1..100000",
+    ),
     (f"solve --map {{d}}/ok.map --scen {{d}}/ok-random-1.scen --agents {HUGE}", "--agents"),
     ("solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 0", "--agents"),
     ("solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --max-steps 0", "max-steps"),

@@ -101,6 +101,30 @@ def test_sigint_then_resume_equals_an_uninterrupted_run(tmp_path):
     assert numbers(resumed) == numbers(uninterrupted)
 
 
+def test_sigterm_saves_the_finished_settings_and_removes_the_lock(tmp_path):
+    part = tmp_path / "part.json"
+    p = subprocess.Popen(
+        [sys.executable, "-c", SLOW_AFTER_FIRST, *ARGS, "--json", str(part)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    lines = []
+    for line in p.stdout:
+        lines.append(line)
+        if line.startswith("[1/3]"):
+            p.send_signal(signal.SIGTERM)
+            break
+    out, err = p.communicate(timeout=300)
+    text = " ".join(("".join(lines) + out).split())
+    assert p.returncode == 130, text + err
+    assert f"interrupted: 1 finished settings are in {part}" in text, text
+    assert "rerun with --resume" in text
+    assert json.loads(part.read_text())["complete"] is False
+    assert not (tmp_path / "part.json.lock").exists()
+
+
 def test_resume_refuses_other_options(tmp_path):
     part = tmp_path / "r.json"
     p = dpcn(*ARGS[:4], "1", *ARGS[5:], "--json", str(part))

@@ -109,3 +109,35 @@ def test_pibt_shield_turns_any_policy_into_conflict_free_moves():
     assert all(r["conflict_sets"] == 0 and r["collisions"] == 0 for r in episodes)
     with pytest.raises(ConfigError, match="shield"):
         env.shield_probs("lacam", env.probs)
+
+
+def test_ctrl_c_stops_a_refining_lacam_search_at_once():
+    """Ctrl-C reaches LaCAM inside the core (GIL released) through the CLI's wakeup pipe:
+    a refining search with a minute of budget ends within a fraction of a second, and
+    the call raises KeyboardInterrupt instead of returning a cut-short plan."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from dpcn import _core
+    from dpcn.cli import signals_as_interrupts
+    from dpcn.solve import solve
+
+    inst = _core.Instance.random(48, 48, 0.1, 300, seed=1, index=0)
+    pressed = []
+
+    def press():
+        time.sleep(1.0)
+        pressed.append(time.perf_counter())
+        os.kill(os.getpid(), signal.SIGINT)
+
+    with signals_as_interrupts("solve"):
+        threading.Thread(target=press, daemon=True).start()
+        with pytest.raises(KeyboardInterrupt):
+            solve(inst, "lacam", lacam_refine=True, lacam_seconds=60.0)
+        late = time.perf_counter() - pressed[0]
+    assert late < 3.0, f"stopped {late:.1f} s after Ctrl-C"
+    # The next search is not stopped by the old request.
+    small = _core.Instance.random(8, 8, 0.0, 4, seed=1, index=0)
+    assert solve(small, "lacam").solved

@@ -47,9 +47,10 @@ def flags(out, iterations):
     ]
 
 
-def interrupt_on_row(monkeypatch, row: int, times: int = 1):
-    """Send SIGINT to ourselves when metrics row `row` is written (a deterministic point
-    inside the training loop, as a user's Ctrl-C between iterations)."""
+def interrupt_on_row(monkeypatch, row: int, times: int = 1, sig=signal.SIGINT):
+    """Send SIGINT (or `sig`) to ourselves when metrics row `row` is written (a
+    deterministic point inside the training loop, as a user's Ctrl-C between
+    iterations)."""
     real, seen = common.MetricsLog.write, []
 
     def write(self, r):
@@ -57,7 +58,7 @@ def interrupt_on_row(monkeypatch, row: int, times: int = 1):
         seen.append(1)
         if len(seen) == row:
             for _ in range(times):
-                os.kill(os.getpid(), signal.SIGINT)
+                os.kill(os.getpid(), sig)
 
     monkeypatch.setattr(common.MetricsLog, "write", write)
 
@@ -85,6 +86,19 @@ def test_sigint_saves_a_final_checkpoint_and_says_how_to_resume(tmp_path, capsys
     assert torch.load(final, weights_only=True)["extra"]["iteration"] == 10
     rows = (out / "metrics.csv").read_text().splitlines()[1:]
     assert [int(r.split(",")[0]) for r in rows] == list(range(1, 11))
+
+
+def test_sigterm_saves_a_final_checkpoint_as_sigint_does(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "run"
+    before = signal.getsignal(signal.SIGTERM)
+    interrupt_on_row(monkeypatch, 2, sig=signal.SIGTERM)
+    assert main(flags(out, 10)) == 130
+    text = capsys.readouterr()
+    assert "finishing this iteration, then saving a final checkpoint" in text.err
+    ck = torch.load(out / "final.pt", weights_only=True)
+    assert ck["extra"]["iteration"] == 2 and ck["step"] == 2 * STEPS
+    assert "continue the run with" in " ".join(text.out.split())
+    assert signal.getsignal(signal.SIGTERM) is before
 
 
 def test_a_second_sigint_stops_at_once(tmp_path, capsys, monkeypatch):

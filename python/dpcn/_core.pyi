@@ -38,6 +38,7 @@ __all__ = [
     "ENGINE_HELP",
     "check_sizes",
     "_debug_panic",
+    "watch_interrupts",
     "OBS_CHANNELS",
     "VEC_LEN",
     "NUM_ACTIONS",
@@ -334,7 +335,9 @@ class World:
         ``PLANNER_DEFAULTS``' ``lacam_nodes`` and ``lacam_seconds``). ``per_episode``:
         the budget of all the searches of an episode together (re-plans included); once a
         search finds nothing the agents stay and the episode ends unsolved. Off: per
-        search, PIBT steps after a failed one (the training teacher)."""
+        search, PIBT steps after a failed one (the training teacher). Raises
+        ``ConfigError`` for seconds that are not finite and >= 0, or both limits 0 (no
+        budget at all)."""
     def set_lacam(self, spec: PlannerSpec) -> None:
         """LaCAM's budget (per episode) and options from ``spec`` (``--policy lacam``),
         every env."""
@@ -352,8 +355,9 @@ class World:
         lowest sum of costs found (a function of the seed only under a node budget);
         ``scatter``: the space-utilization paths PIBT prefers (the default);
         ``pibt_runs``: PIBT runs per successor, the lowest-cost configuration kept
-        (None: the default, 3); ``iterative_refinement``: with ``refine``, groups of
-        agents re-planned around the others' paths beside LaCAM* (the default)."""
+        (None: the default, 3; at most 1000, else ``ConfigError``);
+        ``iterative_refinement``: with ``refine``, groups of agents re-planned around the
+        others' paths beside LaCAM* (the default)."""
     def shield_probs(self, shield: str, probs: npt.NDArray[np.float32]) -> None:
         """A PIBT shield (``pibt`` or ``pibt-sample``): ``probs`` f32 [A, 5] holds the
         policy's p_i and is overwritten with the shield's collision-free joint move as
@@ -661,3 +665,11 @@ def check_sizes(envs: int, agents: int, fov: int) -> None:
 
 def _debug_panic() -> None:
     """Panic inside a core call (tests: a panic raises DpcnError, Python survives)."""
+
+def watch_interrupts(fd: int) -> None:
+    """Take the read end ``fd`` of the pipe given to ``signal.set_wakeup_fd`` and watch
+    it from a thread: a SIGINT or SIGTERM byte stops every running search of the core at
+    once (as if its time budget ended), and the core call then raises what Python's
+    handler raises (KeyboardInterrupt). The thread ends when the write end is closed
+    (``dpcn.cli.searches_stop_on_signals`` does all this). Unix only; elsewhere nothing
+    is watched. Raises ``ValueError`` for a negative ``fd``."""

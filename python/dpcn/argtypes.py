@@ -62,4 +62,9 @@ def finite_float(lo: float = 0.0, strict: bool = False) -> Callable[[str], float
 seed = int_in(0, SEED_MAX)
 count = int_in(0)
 positive = int_in(1)
+#: Longest lifelong run of `dpcn solve --horizon`: the whole run's positions are kept for
+#: the plan and the animation (T x N cells), and POGEMA's lifelong runs are 256 to 512
+#: timesteps; 100,000 runs in minutes with a few agents.
+HORIZON_MAX = 100_000
+horizon = int_in(1, HORIZON_MAX)
 seconds = finite_float(0.0)

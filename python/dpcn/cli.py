@@ -7,11 +7,15 @@ subcommand and sets ``func`` (args -> exit code). Add a command by adding its mo
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
+import signal
 import sys
+import threading
 import traceback
 import warnings
+from collections.abc import Iterator
 from typing import Any
 
 COMMANDS = [
@@ -108,19 +112,61 @@ def missing_extra(e: ModuleNotFoundError) -> str | None:
     )
 
 
+#: Commands whose core searches stop at once on Ctrl-C or SIGTERM (see
+#: `signals_as_interrupts`). Training is not one: its first Ctrl-C lets the iteration
+#: (and its teacher's searches) finish, then saves.
+INTERRUPTIBLE = ("solve", "eval", "rollout", "bench")
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def signals_as_interrupts(command: str) -> Iterator[None]:
+    """SIGTERM handled as SIGINT (a KeyboardInterrupt: what a command saves on Ctrl-C
+    it saves on SIGTERM, its locks are removed, `dpcn eval` prints the resume command),
+    and for the `INTERRUPTIBLE` commands both signals reach the core's searches at once:
+    the core runs with the GIL released, where no Python handler can act, so the signal
+    is also written to a pipe (`signal.set_wakeup_fd`) that a thread of the core watches
+    (`_core.watch_interrupts`); every search then stops within a fraction of a second.
+    Only the main thread may set handlers: elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous_term = signal.signal(signal.SIGTERM, _interrupt)
+    pipe = None
+    previous_fd = -1
+    if command in INTERRUPTIBLE and hasattr(os, "pipe"):
+        from dpcn import _core
+
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+        previous_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        _core.watch_interrupts(r)  # the core's thread owns r and closes it
+        pipe = w
+    try:
+        yield
+    finally:
+        if pipe is not None:
+            signal.set_wakeup_fd(previous_fd)
+            os.close(pipe)
+        signal.signal(signal.SIGTERM, previous_term)
+
+
 def run_command(command: str, func, *args) -> int:
     """Run one command's function with the CLI's error mapping: bad input (see
     `USER_ERRORS`) becomes `dpcn COMMAND: error: ...` on stderr and exit code 2, and so
     does an optional dependency that is not installed (naming its extra, `EXTRAS`); Ctrl-C
-    exit code 130; anything else is a bug, reported in one line as an internal error
-    (exit code 3) with its traceback when DPCN_TRACEBACK=1. Warnings print as
-    `dpcn COMMAND: warning: ...`."""
+    exit code 130, and SIGTERM too (`signals_as_interrupts`); anything else is a bug,
+    reported in one line as an internal error (exit code 3) with its traceback when
+    DPCN_TRACEBACK=1. Warnings print as `dpcn COMMAND: warning: ...`."""
 
     def show(message: Any, category: Any, filename: str, lineno: int, *_: Any) -> None:
         print(f"dpcn {command}: warning: {message}", file=sys.stderr)
 
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), signals_as_interrupts(command):
             warnings.showwarning = show
             return int(func(*args) or 0)
     except KeyboardInterrupt:

@@ -181,8 +181,8 @@ impl IterativeRefinement {
 
     /// Refine the plan `configs` (configurations of `goals.len()` cells, start first,
     /// every agent on its goal in the last) in place: passes until `deadline`, or without
-    /// one until [`IDLE_PASSES`] in a row lower nothing; unchanged when it is too large
-    /// to refine or nothing got lower.
+    /// one until [`IDLE_PASSES`] in a row lower nothing, or until an interruption;
+    /// unchanged when it is too large to refine or nothing got lower.
     pub fn refine_configs(
         &mut self,
         grid: &Grid,
@@ -197,7 +197,10 @@ impl IterativeRefinement {
             return;
         }
         let before = self.soc;
-        let mut stop = || deadline.is_some_and(|d| std::time::Instant::now() >= d);
+        let mut stop = || {
+            crate::interrupt::requested()
+                || deadline.is_some_and(|d| std::time::Instant::now() >= d)
+        };
         let mut abort = stop;
         while !stop() && (deadline.is_some() || self.idle_passes < IDLE_PASSES) {
             self.run_pass(grid, dist, rng, &mut stop, &mut abort);

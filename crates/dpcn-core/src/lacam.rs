@@ -31,7 +31,9 @@ use std::hash::{BuildHasherDefault, Hasher};
 use std::time::Instant;
 
 use crate::dist::DistTable;
+use crate::error::{Error, Result};
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::interrupt;
 use crate::iterative_refinement::{IterativeRefinement, IDLE_PASSES};
 use crate::pibt::{
     initial_priorities, priority_order, put_first, update_priority, CandidateOrder, DistOrder,
@@ -108,6 +110,11 @@ pub struct Options {
     pub iterative_refinement: bool,
 }
 
+/// Most PIBT runs per successor ([`Options::pibt_runs`]): 100 times lacam3's 10, room
+/// for experiments, while a typo (1000000) cannot turn one node into a million PIBT
+/// passes.
+pub const MAX_PIBT_RUNS: u32 = 1000;
+
 impl Options {
     /// The planner of `--policy lacam`, the LaCAM teacher and the LaCAM shield.
     pub const DEFAULT: Options = Options {
@@ -123,6 +130,20 @@ impl Options {
         pibt_runs: 1,
         ..Options::DEFAULT
     };
+}
+
+impl Options {
+    /// Refuse a number of PIBT runs above [`MAX_PIBT_RUNS`].
+    pub fn check(&self) -> Result<()> {
+        if self.pibt_runs > MAX_PIBT_RUNS {
+            return Err(Error::config(
+                "lacam-pibt-runs",
+                self.pibt_runs,
+                format!("at most {MAX_PIBT_RUNS} is supported"),
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for Options {
@@ -155,6 +176,27 @@ fn refiner_due(iter: u64, slice_start: Instant, budget: Budget) -> bool {
 pub const CONSTRAINTS_PER_NODE: usize = 16;
 
 impl Budget {
+    /// Refuse seconds that are not a finite number >= 0, and a budget with neither limit
+    /// (a search on a hard or unsolvable instance would then run until memory runs out).
+    pub fn check(&self) -> Result<()> {
+        if !self.max_seconds.is_finite() || self.max_seconds < 0.0 {
+            return Err(Error::config(
+                "lacam-seconds",
+                self.max_seconds,
+                "must be a finite number of seconds >= 0 (0: no time limit)",
+            ));
+        }
+        if self.max_seconds == 0.0 && self.max_nodes == 0 {
+            return Err(Error::config(
+                "lacam-nodes",
+                0,
+                "with --lacam-seconds 0 LaCAM has no budget at all: give a node limit \
+                 (--lacam-nodes N) or a time limit (--lacam-seconds S)",
+            ));
+        }
+        Ok(())
+    }
+
     /// What is left of this budget after searches that used `nodes` and `seconds`
     /// (one budget shared by several searches: a solve's re-plans); None when a limit
     /// is spent. Zero means no limit, so a spent limit never becomes 0.
@@ -342,6 +384,10 @@ pub struct Lacam {
     refiner: IterativeRefinement,
     refiner_rng: Option<Rng>,
     reload_refiner: bool,
+    /// When this search's time budget ends (None: no time limit, or one past what the
+    /// clock can hold), and whether it ended inside a node's PIBT runs.
+    deadline: Option<Instant>,
+    expired: bool,
 }
 
 impl std::fmt::Debug for IdHasher {
@@ -384,9 +430,15 @@ impl Lacam {
         ranker: &mut dyn NodeRanker,
     ) -> Outcome {
         let t0 = Instant::now();
+        // An interruption ends the search as its clock would.
         let over_time = |t0: Instant| {
-            budget.max_seconds > 0.0 && t0.elapsed().as_secs_f64() > budget.max_seconds
+            interrupt::requested()
+                || (budget.max_seconds > 0.0 && t0.elapsed().as_secs_f64() > budget.max_seconds)
         };
+        self.deadline = (budget.max_seconds > 0.0)
+            .then(|| t0.checked_add(std::time::Duration::from_secs_f64(budget.max_seconds)))
+            .flatten();
+        self.expired = false;
         let mut outcome = Outcome::empty(Status::Solved);
         let root = self.start(grid, dist, goals, starts);
         ranker.node_created(root, NONE, starts, starts);
@@ -395,6 +447,8 @@ impl Lacam {
         // refinement with it.
         let mut goal = NONE;
         let refiner_on = self.options.refine && self.options.iterative_refinement;
+        // Whether the node budget is what ended LaCAM*.
+        let mut nodes_spent = false;
         let status = 'search: {
             if starts == goals {
                 self.offer_plan(root, goals, t0);
@@ -460,9 +514,16 @@ impl Lacam {
                 if budget.max_nodes > 0
                     && outcome.generated >= budget.max_nodes.saturating_mul(CONSTRAINTS_PER_NODE)
                 {
+                    nodes_spent = true;
                     break ended(goal, Status::BudgetExceeded);
                 }
-                if !self.generate(grid, dist, goals, node, (c, depth), rng, ranker) {
+                let generated = self.generate(grid, dist, goals, node, (c, depth), rng, ranker);
+                if self.expired {
+                    // The clock ran out inside the node's PIBT runs: their best is not the
+                    // one a whole set of runs would give, so it is not used.
+                    break ended(goal, Status::BudgetExceeded);
+                }
+                if !generated {
                     continue;
                 }
                 let (h, found) = self.lookup();
@@ -474,6 +535,7 @@ impl Lacam {
                     continue;
                 }
                 if budget.max_nodes > 0 && self.parent.len() >= budget.max_nodes {
+                    nodes_spent = true;
                     break ended(goal, Status::BudgetExceeded);
                 }
                 if self.on_new(dist, goals, node, h, goal, ranker) {
@@ -499,7 +561,7 @@ impl Lacam {
         {
             // LaCAM* ended (nothing left to prune, or its node budget) before the clock:
             // iterative refinement goes on alone.
-            self.refine_rest(grid, dist, goals, rng, budget, t0);
+            self.refine_rest(grid, dist, goals, rng, budget, t0, nodes_spent);
         }
         if !self.plan.is_empty() {
             outcome.first_solution_s = self.found.first_s;
@@ -539,9 +601,12 @@ impl Lacam {
             .unwrap_or_else(|| Rng::from_keys(&[rng.next_u64()]));
         let timed = budget.max_seconds > 0.0;
         let until = Instant::now() + std::time::Duration::from_secs_f64(SLICE_S);
-        // The slice ends between groups; only the budget ends a group's searches.
-        let over = move || timed && t0.elapsed().as_secs_f64() > budget.max_seconds;
-        let (mut abort, mut stop) = (over, move || timed && (Instant::now() >= until || over()));
+        // The slice ends between groups; only the budget (or an interruption) ends a
+        // group's searches.
+        let over = move || {
+            interrupt::requested() || (timed && t0.elapsed().as_secs_f64() > budget.max_seconds)
+        };
+        let (mut abort, mut stop) = (over, move || over() || (timed && Instant::now() >= until));
         loop {
             self.refiner
                 .run_pass(grid, dist, &mut r_rng, &mut stop, &mut abort);
@@ -562,7 +627,13 @@ impl Lacam {
     }
 
     /// Iterative refinement alone once LaCAM* has ended: until the time budget ends, or
-    /// without one until [`IDLE_PASSES`] whole passes in a row lower nothing.
+    /// without one, or when LaCAM* spent its node budget (`nodes_spent`), until
+    /// [`IDLE_PASSES`] whole passes in a row lower nothing, whichever comes first. So a
+    /// node budget binds beside a time budget too: `--lacam-seconds 1e12 --lacam-nodes
+    /// 20000` ends once the nodes are spent and the refiner has nothing left to lower,
+    /// not when the clock does; a LaCAM* that ended before its nodes (nothing left to
+    /// prune) leaves the refiner the rest of the time, as lacam3 does.
+    #[allow(clippy::too_many_arguments)]
     fn refine_rest(
         &mut self,
         grid: &Grid,
@@ -571,6 +642,7 @@ impl Lacam {
         rng: &mut Rng,
         budget: Budget,
         t0: Instant,
+        nodes_spent: bool,
     ) {
         loop {
             self.refine_slice(grid, dist, goals, rng, budget, t0);
@@ -578,8 +650,10 @@ impl Lacam {
                 return;
             }
             let timed = budget.max_seconds > 0.0;
-            if (timed && t0.elapsed().as_secs_f64() > budget.max_seconds)
-                || (!timed && self.refiner.idle_passes >= IDLE_PASSES)
+            let counted = nodes_spent || !timed;
+            if interrupt::requested()
+                || (timed && t0.elapsed().as_secs_f64() > budget.max_seconds)
+                || (counted && self.refiner.idle_passes >= IDLE_PASSES)
             {
                 return;
             }
@@ -930,11 +1004,22 @@ impl Lacam {
             if !fixed || best <= floor {
                 break;
             }
+            // One node's runs can take long (many agents, many runs): the clock is read
+            // between them.
+            if self.out_of_time() {
+                self.expired = true;
+                break;
+            }
         }
         for &p in q {
             self.occ[p as usize] = NONE;
         }
         best != u64::MAX
+    }
+
+    /// The time budget is spent, or an interruption asked the search to stop.
+    fn out_of_time(&self) -> bool {
+        interrupt::requested() || self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 
     /// The generated configuration's hash and the node that already holds it, if any.

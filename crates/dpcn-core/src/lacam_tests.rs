@@ -581,3 +581,80 @@ fn a_refining_search_past_the_step_limit_ends_at_its_restart_bound() {
     );
     assert_eq!(run(lb - 1, nodes, after_nodes).1, plan);
 }
+
+/// With refinement, a node budget binds beside a time budget far longer than the search
+/// needs: iterative refinement alone stops once it is idle, as without a clock, instead
+/// of running to the clock (it used to run the whole 30 s).
+#[test]
+fn a_node_budget_binds_a_refining_search_under_a_long_clock() {
+    let mut rng = Rng::from_keys(&[46]);
+    let g = random_grid(20, 20, 0.2, Placement::Exact, &mut rng).unwrap();
+    let (starts, goals) = random_agents(&g, 60, &mut rng).unwrap();
+    let mut d = DistTable::default();
+    d.rebuild(&g, &goals);
+    let mut l = Lacam {
+        options: Options {
+            refine: true,
+            ..Options::default()
+        },
+        ..Lacam::default()
+    };
+    let budget = Budget {
+        max_nodes: 3_000,
+        max_seconds: 30.0,
+    };
+    let out = l.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[1]), budget);
+    assert_eq!(out.status, Status::Solved, "{out:?}");
+    validate_solution(&g, &starts, Some(&goals), &l.plan_paths()).unwrap();
+    assert!(out.nodes <= 3_000, "{out:?}");
+    assert!(out.seconds < 10.0, "ended after {} s", out.seconds);
+}
+
+/// The time budget is read between the PIBT runs of one node, so a node of many runs
+/// over many agents cannot carry the search far past its clock; the plan of a search
+/// cut there is not used.
+#[test]
+fn the_clock_is_read_inside_a_nodes_pibt_runs() {
+    let mut rng = Rng::from_keys(&[47]);
+    let g = random_grid(64, 64, 0.1, Placement::Exact, &mut rng).unwrap();
+    let (starts, goals) = random_agents(&g, 1_500, &mut rng).unwrap();
+    let mut d = DistTable::default();
+    d.rebuild(&g, &goals);
+    let mut l = Lacam {
+        options: Options {
+            pibt_runs: MAX_PIBT_RUNS,
+            scatter: false,
+            ..Options::default()
+        },
+        ..Lacam::default()
+    };
+    let budget = Budget {
+        max_nodes: 0,
+        max_seconds: 0.1,
+    };
+    let out = l.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[1]), budget);
+    eprintln!("{out:?}");
+    assert_eq!(out.status, Status::BudgetExceeded, "{out:?}");
+    assert!(l.plan_paths().is_empty());
+    assert!(out.seconds < 1.0, "ended after {} s", out.seconds);
+}
+
+#[test]
+fn budgets_without_any_limit_and_too_many_runs_are_refused() {
+    let none = Budget {
+        max_nodes: 0,
+        max_seconds: 0.0,
+    };
+    let e = none.check().unwrap_err().to_string();
+    assert!(
+        e.contains("lacam-nodes") && e.contains("no budget at all"),
+        "{e}"
+    );
+    assert!(Budget::default().check().is_ok());
+    let many = Options {
+        pibt_runs: MAX_PIBT_RUNS + 1,
+        ..Options::default()
+    };
+    let e = many.check().unwrap_err().to_string();
+    assert!(e.contains("lacam-pibt-runs") && e.contains("1000"), "{e}");
+}

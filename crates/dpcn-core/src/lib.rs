@@ -12,6 +12,7 @@ pub mod error; // the one Error type, with file/line/field context
 pub mod grid; // Grid, Cell, Action (docs/design.md, conventions)
 pub mod guide; // congestion-aware guide paths for PIBT in lifelong MAPF
 pub mod instance; // instances, random agents, instance sources
+pub mod interrupt; // the process-wide request that running searches stop (Ctrl-C)
 pub mod iterative_refinement; // a plan's sum of costs lowered by re-planning groups of agents
 pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator
 pub mod lifelong; // lifelong MAPF: goal sequences, the next goal on every arrival

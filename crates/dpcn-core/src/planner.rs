@@ -266,13 +266,8 @@ impl PlannerSpec {
     pub fn check(&self) -> Result<()> {
         let network = self.policy_kind()? == PolicyKind::Network;
         let p = &self.policy;
-        if !self.lacam.max_seconds.is_finite() || self.lacam.max_seconds < 0.0 {
-            return Err(Error::config(
-                "lacam-seconds",
-                self.lacam.max_seconds,
-                "must be a finite number of seconds >= 0 (0: no time limit)",
-            ));
-        }
+        self.lacam.check()?;
+        self.lacam_options.check()?;
         if self.winner == WinnerRule::Pnse && !network {
             return Err(Error::config(
                 "winner",
@@ -433,6 +428,18 @@ mod tests {
         let e = msg(spec("learned", None, "lacam", "distance", "torch"));
         assert!(e.contains("--engine native or auto"), "{e}");
         assert!(msg(spec("learned", None, "hard", "distance", "auto")).contains("shield"));
+        let e = msg(PlannerSpec::from_fields([
+            ("policy", "lacam"),
+            ("lacam_seconds", "0"),
+            ("lacam_nodes", "0"),
+        ]));
+        assert!(e.contains("no budget at all"), "{e}");
+        let e = msg(PlannerSpec::from_fields([("lacam_pibt_runs", "1000001")]));
+        assert!(
+            e.contains("lacam-pibt-runs") && e.contains("at most 1000"),
+            "{e}"
+        );
+        assert!(PlannerSpec::from_fields([("lacam_pibt_runs", "1000")]).is_ok());
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
             let secs = bad.to_string();
             let e = msg(PlannerSpec::from_fields([

@@ -17,7 +17,7 @@
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use dpcn_core::Error;
+use dpcn_core::{interrupt, Error};
 use pyo3::exceptions::{PyException, PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -174,13 +174,25 @@ fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
 ///
 /// Every binding method calls the core through here. A panic (a bug in the core,
 /// never an expected outcome) becomes `DpcnError`; the object it happened in may be
-/// left mid-update, so the message says to rebuild it.
+/// left mid-update, so the message says to rebuild it. A stop asked for by a signal
+/// (`watch_interrupts`) ends the searches inside; Python's handler for that signal
+/// then runs here (Ctrl-C: KeyboardInterrupt), so the cut-short result is never
+/// returned as if it were whole.
 pub fn run<T, F>(py: Python<'_>, f: F) -> PyResult<T>
 where
     F: FnOnce() -> dpcn_core::Result<T> + Send,
     T: Send,
 {
-    match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
+    // A request left from a signal Python already handled is stale; one whose handler
+    // is still pending raises here.
+    if interrupt::clear() {
+        py.check_signals()?;
+    }
+    let result = py.detach(|| catch_unwind(AssertUnwindSafe(f)));
+    if interrupt::clear() {
+        py.check_signals()?;
+    }
+    match result {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err(to_py(py, e)),
         Err(payload) => Err(raise(
@@ -192,4 +204,48 @@ where
             ),
         )),
     }
+}
+
+/// Take the read end `fd` of the pipe that Python's `signal.set_wakeup_fd` writes to
+/// (one byte, the signal's number, as soon as a signal arrives, even while the main
+/// thread is inside the core with the GIL released) and watch it from a thread: SIGINT
+/// or SIGTERM asks every running search to stop (`interrupt::request`). The thread ends
+/// when the write end is closed. Python's own handlers cannot act before the core
+/// returns; this is how a long LaCAM search sees Ctrl-C at once.
+#[pyfunction]
+pub fn watch_interrupts(fd: i32) -> PyResult<()> {
+    if fd < 0 {
+        return Err(PyValueError::new_err(format!(
+            "watch_interrupts: fd = {fd}: expected an open file descriptor"
+        )));
+    }
+    #[cfg(unix)]
+    {
+        use std::io::Read;
+        use std::os::fd::FromRawFd;
+        const SIGINT: u8 = 2;
+        const SIGTERM: u8 = 15;
+        // SAFETY: the caller hands `fd` over (the read end of a pipe it made and no
+        // longer uses); this File is its one owner and closes it.
+        let mut pipe = unsafe { std::fs::File::from_raw_fd(fd) };
+        std::thread::Builder::new()
+            .name("dpcn-interrupts".into())
+            .spawn(move || {
+                let mut buf = [0u8; 64];
+                loop {
+                    match pipe.read(&mut buf) {
+                        Ok(0) => break,
+                        Ok(k) => {
+                            if buf[..k].iter().any(|&b| b == SIGINT || b == SIGTERM) {
+                                interrupt::request();
+                            }
+                        }
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                        Err(_) => break,
+                    }
+                }
+            })
+            .map_err(|e| PyOSError::new_err(format!("watch_interrupts: {e}")))?;
+    }
+    Ok(())
 }

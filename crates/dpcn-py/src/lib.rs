@@ -50,6 +50,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(instance::read_pogema_spec, m)?)?;
     m.add_function(wrap_pyfunction!(instance::check_sizes, m)?)?;
     m.add_function(wrap_pyfunction!(_debug_panic, m)?)?;
+    m.add_function(wrap_pyfunction!(error::watch_interrupts, m)?)?;
     m.add("OBS_CHANNELS", dpcn_core::obs::OBS_CHANNELS)?;
     m.add("VEC_LEN", dpcn_core::obs::VEC_LEN)?;
     m.add("NUM_ACTIONS", dpcn_core::grid::NUM_ACTIONS)?;

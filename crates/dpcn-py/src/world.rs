@@ -134,20 +134,11 @@ impl PyWorld {
         max_seconds: f64,
         per_episode: bool,
     ) -> PyResult<()> {
-        if !(max_seconds.is_finite() && max_seconds >= 0.0) {
-            return Err(to_py(
-                py,
-                dpcn_core::Error::config(
-                    "lacam-seconds",
-                    max_seconds,
-                    "must be a finite number of seconds >= 0 (0: no time limit)",
-                ),
-            ));
-        }
         let budget = dpcn_core::lacam::Budget {
             max_nodes,
             max_seconds,
         };
+        budget.check().map_err(|e| to_py(py, e))?;
         self.inner.set_teacher_budget_scope(budget, per_episode);
         Ok(())
     }
@@ -163,19 +154,23 @@ impl PyWorld {
     #[pyo3(signature = (swap=true, refine=false, scatter=true, pibt_runs=None, iterative_refinement=true))]
     fn set_teacher_options(
         &mut self,
+        py: Python<'_>,
         swap: bool,
         refine: bool,
         scatter: bool,
         pibt_runs: Option<u32>,
         iterative_refinement: bool,
-    ) {
-        self.inner.set_teacher_options(dpcn_core::lacam::Options {
+    ) -> PyResult<()> {
+        let options = dpcn_core::lacam::Options {
             swap,
             refine,
             scatter,
             pibt_runs: pibt_runs.unwrap_or(dpcn_core::lacam::Options::DEFAULT.pibt_runs),
             iterative_refinement,
-        });
+        };
+        options.check().map_err(|e| to_py(py, e))?;
+        self.inner.set_teacher_options(options);
+        Ok(())
     }
 
     fn take_teacher_log<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {

@@ -106,15 +106,15 @@ def add_lacam_arguments(g: Any) -> None:
         default=D["lacam_seconds"],
         metavar="S",
         help="--policy lacam and --shield lacam: LaCAM's time budget in seconds, 0 for none "
-        f"(default: {D['lacam_seconds']:g})",
+        f"(not with --lacam-nodes 0; default: {D['lacam_seconds']:g})",
     )
     g.add_argument(
         "--lacam-nodes",
         type=argtypes.count,
         default=D["lacam_nodes"],
         metavar="N",
-        help="--policy lacam and --shield lacam: LaCAM's node budget, 0 for none "
-        f"(default: {D['lacam_nodes']})",
+        help="--policy lacam and --shield lacam: LaCAM's node budget, 0 for none (not with "
+        f"--lacam-seconds 0); it binds with --lacam-refine too (default: {D['lacam_nodes']})",
     )
     g.add_argument(
         "--lacam-refine",
@@ -138,7 +138,7 @@ def add_lacam_arguments(g: Any) -> None:
         default=D["lacam_pibt_runs"],
         metavar="K",
         help="--policy lacam and --shield lacam: PIBT runs per search node, the cheapest "
-        f"configuration kept (default: {D['lacam_pibt_runs']})",
+        f"configuration kept (at most 1000; default: {D['lacam_pibt_runs']})",
     )
     g.add_argument(
         "--lacam-no-iterative-refinement",

@@ -65,10 +65,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--horizon",
-        type=argtypes.positive,
+        type=argtypes.horizon,
         default=None,
         metavar="T",
-        help="with --lifelong (required there): the timesteps to run",
+        help=f"with --lifelong (required there): the timesteps to run (at most "
+        f"{argtypes.HORIZON_MAX:,})",
     )
     p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the sampling (default 0)")
     add_mode_argument(p)
@@ -357,7 +358,7 @@ def run(args: argparse.Namespace) -> int:
     if res.lacam_end == "no-solution":
         console.print(
             f"no solution within the budget (--lacam-seconds {args.lacam_seconds:g}, "
-            "1e6 nodes; or the instance is unsolvable)"
+            f"--lacam-nodes {args.lacam_nodes}; or the instance is unsolvable)"
         )
     elif res.lacam_end == "step-limit":
         console.print(f"not solved within the step limit (--max-steps {limit})")

@@ -81,7 +81,8 @@ def stop_on_sigint() -> Iterator[None]:
     """While active, the first SIGINT asks the trainer to stop at the end of its current
     iteration (the weights are consistent only there) and save a final checkpoint; a
     second one stops at once (KeyboardInterrupt), keeping the last periodic
-    checkpoint. Only the main thread can own the handler: elsewhere this does nothing."""
+    checkpoint. SIGTERM counts as SIGINT. Only the main thread can own the handlers:
+    elsewhere this does nothing."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -100,10 +101,13 @@ def stop_on_sigint() -> Iterator[None]:
 
     _Stop.requested = False
     previous = signal.signal(signal.SIGINT, handle)
+    # SIGTERM (a scheduler's stop) as Ctrl-C: the iteration finishes and is saved.
+    previous_term = signal.signal(signal.SIGTERM, handle)
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGTERM, previous_term)
         _Stop.requested = False
 
 
