@@ -149,9 +149,29 @@ def test_a_stale_lock_is_taken_over(tmp_path, capsys):
     # An unreadable lock (its writer killed before it wrote) is stale too, once it is
     # older than a writer needs; a fresh one is left to its writer.
     lock.write_text("")
-    assert run(capsys, "--settings", "16a_20x20_d00", "--json", str(p))[0] == 2
+    rc, out = run(capsys, "--settings", "16a_20x20_d00", "--json", str(p))
+    assert rc == 2 and "created moments ago and holds no owner yet" in out, out
+    assert f"pid {os.getpid()}" not in out  # not this run's own pid as the owner's
     os.utime(lock, (0, 0))
     assert run(capsys, "--settings", "16a_20x20_d00", "--json", str(p))[0] == 0
+
+
+def test_a_lock_that_cannot_be_written_is_named_and_removed(tmp_path):
+    import resource
+
+    csv = tmp_path / "r.csv"
+    r = subprocess.run(
+        [sys.executable, "-m", "dpcn.cli", *ARGS, "--settings", "16a_20x20_d00"]
+        + ["--csv", str(csv)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        # A file-size limit of 0: no byte can be written (as on a full disk).
+        preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (0, 0)),
+    )
+    assert r.returncode == 2, r.stderr
+    assert f"{csv}.lock: cannot write the lock (file too large)" in r.stderr, r.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_two_processes_on_one_file(tmp_path):

@@ -500,3 +500,65 @@ def test_validate_warns_when_the_plan_was_made_on_another_map(tmp_path, capsys):
     assert validate_cli(other, s, 3, out) == 0  # still valid: the map is the same
     err = capsys.readouterr().err
     assert "map_file=inst.map" in err and "--map is renamed.map" in err, err
+
+
+def _fsize_limit(limit: int):
+    import resource
+
+    return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+
+def _solve_proc(tmp_path, limit: int, *flags: str):
+    import subprocess
+    import sys
+
+    inst = _core.Instance.random(12, 12, 0.1, 6, seed=5, index=1)
+    m, s = write_instance(tmp_path, inst)
+    argv = ["solve", "--map", str(m), "--scen", str(s), "--agents", "6", "--planner", "expert"]
+    return subprocess.run(
+        [sys.executable, "-m", "dpcn.cli", *argv, *flags],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=_fsize_limit(limit),
+    )
+
+
+@pytest.mark.parametrize("flag,name", [("--out", "sol.txt"), ("--animate", "a.svg")])
+def test_outputs_past_the_file_size_limit_keep_the_old_file_and_name_it(tmp_path, flag, name):
+    # Room for the lock (a hundred bytes), not for the plan or the picture.
+    target = tmp_path / name
+    target.write_text("old\n")
+    r = _solve_proc(tmp_path, 600, flag, str(target))
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
+    assert f"dpcn solve: error: {target}: file too large" in r.stderr, r.stderr
+    assert target.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+    assert not (tmp_path / (name + ".lock")).exists()
+
+
+def test_a_lock_that_cannot_be_written_is_named_and_not_left_behind(tmp_path):
+    js = tmp_path / "r.json"
+    r = _solve_proc(tmp_path, 0, "--json", str(js))
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f"{js}.lock: cannot write the lock (file too large)" in r.stderr, r.stderr
+    assert not js.exists() and not (tmp_path / "r.json.lock").exists()
+
+
+def test_a_second_solve_on_the_same_output_is_refused(tmp_path, capsys):
+    from dpcn.atomic import file_lock
+
+    inst = _core.Instance.random(12, 12, 0.1, 6, seed=5, index=1)
+    m, s = write_instance(tmp_path, inst)
+    js = tmp_path / "r.json"
+    js.write_text("first\n")
+    with file_lock(js):  # the first run, still writing
+        rc = main(["solve", "--map", str(m), "--scen", str(s), "--agents", "6", "--json", str(js)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "is being written by another dpcn run" in err, err
+    assert js.read_text() == "first\n"
+    assert not (tmp_path / "r.json.lock").exists()
+    rc = main(["solve", "--map", str(m), "--scen", str(s), "--agents", "6", "--json", str(js)])
+    assert rc in (0, 1) and json.loads(js.read_text())["agents"] == 6
+    assert not (tmp_path / "r.json.lock").exists()

@@ -112,10 +112,16 @@ def file_lock(path) -> Iterator[Path]:
             except (OSError, ValueError, KeyError, TypeError):
                 # Unreadable: a writer between create and write (live for a moment),
                 # or one killed there (stale once it is a few seconds old).
-                pid, host = -1, me["host"]
+                fresh = False
                 with contextlib.suppress(OSError):
-                    if time.time() - lock.stat().st_mtime < 10:
-                        pid = os.getpid()  # treat as live: retry later
+                    fresh = time.time() - lock.stat().st_mtime < 10
+                if fresh:
+                    raise FileLockedError(
+                        f"{path} is being locked by another dpcn run ({lock} was created "
+                        "moments ago and holds no owner yet); wait for that run to finish "
+                        f"or use another file (if no run is writing it, delete {lock})"
+                    ) from None
+                pid, host = -1, me["host"]
             if host != me["host"] or _pid_alive(pid):
                 where = f"pid {pid}" + ("" if host == me["host"] else f" on {host}")
                 raise FileLockedError(
@@ -125,8 +131,15 @@ def file_lock(path) -> Iterator[Path]:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(lock)  # stale: its owner is gone
             continue
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(me, fh)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                json.dump(me, fh)
+        except OSError as e:
+            # A full disk or a file-size limit: no empty lock left behind, and the
+            # error names the lock (the output file cannot be written there either).
+            with contextlib.suppress(OSError):
+                os.unlink(lock)
+            raise OSError(e.errno, f"cannot write the lock ({e.strerror})", str(lock)) from e
         break
     else:
         raise FileLockedError(f"{path}: could not take {lock} (another run took it first)")

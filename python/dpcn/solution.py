@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from dpcn import DpcnError
+from dpcn.atomic import write_text
 
 #: Header keys in the order LaCAM3 writes them.
 HEADER_KEYS = (
@@ -234,7 +235,8 @@ def write_solution(
     lines.append("solution=")
     lines += [f"{t}:{_fmt_pairs(config)}" for t, config in enumerate(paths)]
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text("\n".join(lines) + "\n")
+    # Atomic: a full disk or a file-size limit leaves no truncated plan, and names `path`.
+    write_text(path, "\n".join(lines) + "\n")
 
 
 def read_solution(path: str | Path, map_shape: tuple[int, int] | None = None) -> Solution:

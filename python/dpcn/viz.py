@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from dpcn.atomic import write_text, write_with
+
 #: Seconds per timestep in both formats.
 DEFAULT_STEP_S = 0.25
 FREE, OBSTACLE, TEXT = "#ffffff", "#3a3a3a", "#222222"
@@ -168,7 +170,8 @@ def write_svg(
         )
     out.append("</svg>")
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text("\n".join(out) + "\n")
+    # Atomic: a full disk leaves no partial SVG, and the error names `path`.
+    write_text(path, "\n".join(out) + "\n")
 
 
 def _figure(blocked: np.ndarray, goals: np.ndarray, n: int, max_px: int = 640) -> Any:
@@ -257,13 +260,17 @@ def write_gif(
 
     plt.close(fig)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    frames[0].save(
+    write_with(
         path,
-        save_all=True,
-        append_images=frames[1:],
-        duration=int(step_s * 1000),
-        loop=0,
-        disposal=1,
+        lambda fh: frames[0].save(
+            fh,
+            format="GIF",
+            save_all=True,
+            append_images=frames[1:],
+            duration=int(step_s * 1000),
+            loop=0,
+            disposal=1,
+        ),
     )
     return len(frames)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import textwrap
 from pathlib import Path
@@ -196,6 +197,7 @@ def write_outputs(
 ) -> None:
     """--out (LaCAM3's format, `solver=` in its header), --json and --animate of a run
     (`goals` [N, 2], or [T+1, N, 2] in lifelong MAPF)."""
+    from dpcn.atomic import write_text
     from dpcn.solution import make_header, write_solution
 
     if args.out:
@@ -214,7 +216,7 @@ def write_outputs(
         )
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(m, indent=1) + "\n")
+        write_text(args.json, json.dumps(m, indent=1) + "\n")
         console.print(f"wrote {args.json}", markup=False, soft_wrap=True)
     if args.animate:
         write_animation(console, args, res, inst.blocked, goals)
@@ -243,15 +245,8 @@ def write_animation(
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-    from rich.table import Table
 
-    from dpcn import _core
-    from dpcn.atomic import check_writable
-    from dpcn.commands.flags import planner_options
-    from dpcn.env import default_max_steps
-    from dpcn.eval.planner import policy_kind
-    from dpcn.solve import NO_STEP_LIMIT, is_complete, planner_choice, solve
+    from dpcn.atomic import check_writable, file_lock
 
     console = Console()
     # Errors are raised: the CLI prints them as `dpcn solve: error: ...` (exit code 2).
@@ -267,9 +262,29 @@ def run(args: argparse.Namespace) -> int:
         raise EvalError(f"--animate {args.animate}: expected .svg or .gif")
     # Before the solve, which may take minutes: a directory or a read-only place fails now,
     # and so does a GIF without matplotlib (its frames are drawn with it; SVG needs nothing).
-    for path in (args.out, args.json, args.animate):
-        if path:
+    # Each output is locked as eval's are: a second run aimed at the same file is refused
+    # instead of both saying "wrote" and one result being lost.
+    outputs = [p for p in (args.out, args.json, args.animate) if p]
+    if len({Path(p).resolve() for p in outputs}) < len(outputs):
+        raise EvalError("--out, --json and --animate must name different files")
+    with contextlib.ExitStack() as locks:
+        for path in outputs:
             check_writable(path)
+            locks.enter_context(file_lock(path))
+        return solve_and_write(args, console)
+
+
+def solve_and_write(args: argparse.Namespace, console: Any) -> int:
+    """`run` once the outputs are checked and locked."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+    from rich.table import Table
+
+    from dpcn import _core
+    from dpcn.commands.flags import planner_options
+    from dpcn.env import default_max_steps
+    from dpcn.eval.planner import policy_kind
+    from dpcn.solve import NO_STEP_LIMIT, is_complete, planner_choice, solve
+
     if args.animate and Path(args.animate).suffix.lower() == ".gif":
         import importlib.util
 
