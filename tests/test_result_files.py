@@ -81,6 +81,24 @@ def edited(partial, how):
             "was made with other network weights",
         ),
         (lambda r: r["config"].update(seed=5), "was made with seed=5"),
+        # summaries that their per-instance rows contradict, a repeated instance
+        (
+            lambda r: r["settings"][0].update(sr=0.123),
+            "setting '16a_20x20_d00' says sr=0.123, but its per_instance rows give sr=",
+        ),
+        (
+            lambda r: r["settings"][1].update(solved=r["settings"][1]["solved"] + 1),
+            "setting '16a_20x20_d15' says solved=",
+        ),
+        (
+            lambda r: r["settings"][0]["per_instance"][1].update(index=0),
+            "setting '16a_20x20_d00' holds instance index 0 twice",
+        ),
+        # a nested key missing: the message names that key and where it is
+        (
+            lambda r: r["settings"][1]["per_instance"][0].pop("solved"),
+            "$.settings[1].per_instance[0]: missing required key 'solved'",
+        ),
     ],
 )
 def test_resume_refuses_edited_partial_files(tmp_path, capsys, partial, how, pattern):
@@ -108,6 +126,40 @@ def test_unreadable_partial_files_are_clear_errors(tmp_path, capsys, text, patte
         load_json(p)
     rc, out = run(capsys, "--json", str(p), "--resume")
     assert rc == 2 and pattern in out and "Traceback" not in out, out
+
+
+def test_a_result_file_past_the_size_limit_is_refused_unread(tmp_path, capsys, monkeypatch):
+    from dpcn.eval import results
+
+    p = tmp_path / "big.json"
+    p.write_text(json.dumps({"pad": "x" * 5000}))
+    monkeypatch.setattr(results, "MAX_RESULT_BYTES", 4096)
+    with pytest.raises(EvalError, match="big.json: more than 4,096 bytes"):
+        load_json(p)
+    rc, out = run(capsys, "--json", str(p), "--resume")
+    assert rc == 2 and "more than 4,096 bytes" in out, out
+
+
+def test_resume_of_a_network_run_refuses_a_file_without_its_weights(tmp_path, capsys):
+    p = tmp_path / "learned.json"
+    flags = ["eval", "--suite", "quick", "--settings", "16a_20x20_d00", "--instances", "1"]
+    flags += ["--envs", "1", "--quiet", "--policy", "learned", "--json", str(p)]
+    assert main(flags) in (0, 1)
+    result = json.loads(p.read_text())
+    assert result["config"]["weights"] is not None
+    result["complete"] = False
+    for weights in (None, "missing"):
+        if weights is None:
+            result["config"]["weights"] = None
+        else:
+            del result["config"]["weights"]
+        p.write_text(json.dumps(result))
+        rc = main([*flags, "--resume"])
+        o = capsys.readouterr()
+        out = " ".join((o.out + o.err).split())
+        assert rc == 2, out
+        shown = "null" if weights is None else "missing"
+        assert f"learned.json: config.weights is {shown}, but this run uses networks" in out
 
 
 def test_depth_ignores_brackets_inside_strings():

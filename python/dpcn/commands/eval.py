@@ -301,6 +301,15 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
                 f"this run has {key}={config.get(key)!r}; use the same options"
             )
     old_weights, weights = old["config"].get("weights"), config.get("weights")
+    if old_weights is None and weights is not None:
+        # A run of networks records their hashes: without them nothing says which
+        # networks made the finished settings.
+        raise EvalError(
+            f"--resume: {path}: config.weights is "
+            f"{'null' if 'weights' in old['config'] else 'missing'}, but this run uses "
+            f"networks ({_hashes(weights)}); a partial file of such a run names its weights "
+            "(was it edited?)"
+        )
     if old_weights is not None and _sha256s(old_weights) != _sha256s(weights):
         raise EvalError(
             f"--resume: {path} was made with other network weights ({_hashes(old_weights)}), "
@@ -321,6 +330,7 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
                 f"--resume: {path}: setting {rec['setting']!r} has {rows} per_instance "
                 f"records but says instances={rec.get('instances')}"
             )
+        check_summary(path, rec)
         n = names.get(rec["setting"])
         if n is None or (rec.get("instances"), rec.get("max_steps")) != n:
             raise EvalError(
@@ -330,6 +340,39 @@ def resume_records(path, config: dict[str, Any], settings) -> tuple[list[dict[st
             )
         kept.append(rec)
     return kept, float(old["config"].get("total_wall_s") or 0.0)
+
+
+def check_summary(path, rec: dict[str, Any]) -> None:
+    """Refuse a setting record of a partial file whose summary is not the one its
+    per-instance rows give (`summarize`: solved, sr, el, ...; an edited or corrupted file)
+    or whose rows repeat an instance index: the final file would keep a wrong number."""
+    import math
+
+    from dpcn.eval.metrics import summarize
+
+    name, rows = rec["setting"], rec.get("per_instance", [])
+    seen: set[int] = set()
+    for r in rows:
+        if r["index"] in seen:
+            raise EvalError(
+                f"--resume: {path}: setting {name!r} holds instance index {r['index']} twice "
+                "(was it edited?)"
+            )
+        seen.add(r["index"])
+    for key, want in summarize(rows).items():
+        if key not in rec:
+            continue  # a key written after this file was (metrics.LATER_KEYS)
+        got = rec[key]
+        same = (
+            got is None and want is None
+            if got is None or want is None
+            else math.isclose(float(got), float(want), rel_tol=1e-9, abs_tol=1e-12)
+        )
+        if not same:
+            raise EvalError(
+                f"--resume: {path}: setting {name!r} says {key}={got!r}, but its "
+                f"per_instance rows give {key}={want!r} (was it edited?)"
+            )
 
 
 def _sha256s(weights: Any) -> Any:

@@ -108,12 +108,25 @@ _JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
 
 
 def json_depth(text: str) -> int:
-    """The deepest nesting of `[`/`{` in JSON `text` (strings skipped), in one
-    vectorized pass: cheap enough to run before every parse."""
+    """The deepest nesting of `[`/`{` in JSON `text` (strings skipped), in vectorized
+    passes over 1 MiB slices (memory a few times the slice, not the text): cheap enough to
+    run before every parse."""
     bare = _JSON_STRING.sub("", text).encode("utf-8", "surrogatepass")
-    b = np.frombuffer(bare, np.uint8)
-    step = np.isin(b, OPEN).astype(np.int64) - np.isin(b, CLOSE).astype(np.int64)
-    return int(np.cumsum(step).max(initial=0))
+    depth = deepest = 0
+    for start in range(0, len(bare), _DEPTH_SLICE):
+        b = np.frombuffer(bare, np.uint8, min(_DEPTH_SLICE, len(bare) - start), start)
+        step = np.isin(b, OPEN).astype(np.int32) - np.isin(b, CLOSE).astype(np.int32)
+        running = np.cumsum(step, dtype=np.int64) + depth
+        deepest = max(deepest, int(running.max()))
+        depth = int(running[-1])
+    return deepest
+
+
+_DEPTH_SLICE = 1 << 20
+#: Largest result file the readers take (--resume, plot, report): dpcn's own are a few
+#: MB (the largest suite with every per-instance row); reading one costs about ten times
+#: its size in memory.
+MAX_RESULT_BYTES = 64 << 20
 
 
 OPEN = np.frombuffer(b"[{", np.uint8)
@@ -140,7 +153,12 @@ def load_json(path: str | Path) -> dict[str, Any]:
     from dpcn.eval import EvalError
 
     with open(path, "rb") as f:
-        data = f.read()
+        data = f.read(MAX_RESULT_BYTES + 1)
+    if len(data) > MAX_RESULT_BYTES:
+        raise EvalError(
+            f"{path}: more than {MAX_RESULT_BYTES:,} bytes, larger than any dpcn eval "
+            "result (a few MB): not read"
+        )
     try:
         result = parse_json_bounded(data.decode("utf-8"))
     except UnicodeDecodeError as e:
