@@ -232,6 +232,59 @@ def test_bad_files_name_file_line_and_field(tmp_path):
         _core.read_pogema_spec(p)
 
 
+def test_deep_nesting_and_huge_integers_are_clear_errors(tmp_path):
+    """A flow list 100,000 deep appended to maps.yaml used to overflow the reader's
+    stack (SIGSEGV, through `dpcn eval` too); integers from 2^63 up came back negative."""
+    maps = '"m-0": |-\n  ..#\n  ...\n'
+    deep = tmp_path / "maps.yaml"
+    deep.write_text(maps + "deep: " + "[" * 100_000 + "]" * 100_000 + "\n")
+    with pytest.raises(_core.MapFormatError, match=r"maps\.yaml:4: deep: nested more than 64"):
+        _core.read_pogema_maps(deep)
+    spec = (
+        "environment:\n  collision_system: soft\n  map_name: m-0\n  max_episode_steps: 8\n"
+        "  num_agents: 1\n  on_target: nothing\n  seed: 0\nscenarios:\n  S:\n"
+        "    agents_xy: [[9223372036854775808, 4]]\n    map_name: m-0\n    seed: 0\n"
+        "    targets_xy: [[0, 0]]\n"
+    )
+    big = tmp_path / "x-mapf.yaml"
+    big.write_text(spec)
+    with pytest.raises(
+        _core.MapFormatError,
+        match=r"x-mapf\.yaml:10: scenarios\.S\.agents_xy\[0\]: out of range",
+    ):
+        _core.read_pogema_spec(big)
+    big.write_text(spec.replace("9223372036854775808", "9223372036854775807"))
+    assert _core.read_pogema_spec(big)["scenarios"][0]["starts"].tolist() == [
+        [9223372036854775807, 4]
+    ]
+
+
+def _fuzz_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("fuzz_readers", REPO / "bench/fuzz_readers.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_yaml_reader_reads_what_it_accepts_as_pyyaml_does(tmp_path):
+    """A short run of bench/fuzz_readers.py's YAML fuzzing (100,000 cases there): no
+    escaping exception, and every file the core accepts PyYAML reads to the same maps and
+    evaluation grid."""
+    fuzz = _fuzz_module()
+    for reader in ("pogema_maps", "pogema_spec"):
+        r = fuzz.fuzz(reader, 1000, 7, tmp_path)
+        assert r["uncaught"] == 0 and r["differs"] == 0, r
+        assert r["ok"] > 30 and r["clear"] > 30, r  # both outcomes were exercised
+
+
+@needs_files
+@pytest.mark.slow  # PyYAML reads 12 files of up to a few MB: about 40 s
+def test_the_benchmark_files_read_as_pyyaml_reads_them():
+    assert _fuzz_module().real_files_as_pyyaml_reads_them() == []
+
+
 def test_warehouse_draws_from_its_marked_cells(tmp_path):
     """A marked map: starts from `@`, goals from `$`, one seeded shuffle, prefix in N."""
     p = tmp_path / "maps.yaml"

@@ -21,10 +21,20 @@ use std::path::Path;
 use crate::error::{Error, Result};
 use crate::grid::{check_no_bom, numbered_lines, Cell, Grid};
 
-/// A parsed YAML value: what the restricted reader knows.
+/// Deepest nesting of lists and mappings the reader follows (the files nest four deep);
+/// deeper input is refused, never followed down the stack.
+pub const MAX_DEPTH: usize = 64;
+
+/// Longest key the reader takes: YAML's implicit keys end within 1024 characters.
+const MAX_KEY_CHARS: usize = 1000;
+
+/// A parsed YAML value: what the restricted reader knows. `Scalar` is a plain scalar,
+/// `Quoted` a double-quoted one or a literal block: YAML reads `5` as a number and
+/// `"5"` as a string, and so must this reader.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Yaml {
     Scalar(String, usize),
+    Quoted(String, usize),
     List(Vec<Yaml>, usize),
     Map(Vec<(String, Yaml)>, usize),
 }
@@ -32,7 +42,7 @@ pub enum Yaml {
 impl Yaml {
     pub fn line(&self) -> usize {
         match self {
-            Yaml::Scalar(_, l) | Yaml::List(_, l) | Yaml::Map(_, l) => *l,
+            Yaml::Scalar(_, l) | Yaml::Quoted(_, l) | Yaml::List(_, l) | Yaml::Map(_, l) => *l,
         }
     }
 
@@ -68,6 +78,29 @@ fn strip_comment(text: &str) -> &str {
     text.trim_end()
 }
 
+/// A scalar token as YAML reads it: `Quoted` for a double-quoted one, `Scalar` for a
+/// plain one. Plain scalars that YAML would not read as one plain scalar are refused:
+/// one that starts with an indicator (`-?:,[]{}#&*!|>'%@` and backquote: tags, anchors,
+/// aliases, block scalars this reader does not know) or holds `: ` (a mapping).
+fn scalar_token(text: &str, file: &str, line: usize, path: &str) -> Result<Yaml> {
+    let t = text.trim();
+    if t.starts_with('"') {
+        return Ok(Yaml::Quoted(unquote(t, file, line, path)?, line));
+    }
+    if t.starts_with(|c: char| "-?:,[]{}#&*!|>'%@`".contains(c))
+        || t.contains(": ")
+        || t.ends_with(':')
+    {
+        return Err(Error::parse(
+            file,
+            line,
+            format!("{path}: unsupported YAML value {t} (this reader knows plain and double-quoted scalars, [flow] lists and block mappings)"),
+        ));
+    }
+    Ok(Yaml::Scalar(t.to_string(), line))
+}
+
+/// The text of a plain or double-quoted key or scalar.
 fn unquote(text: &str, file: &str, line: usize, path: &str) -> Result<String> {
     let t = text.trim();
     if let Some(rest) = t.strip_prefix('"') {
@@ -116,6 +149,17 @@ impl<'a> Reader<'a> {
         check_no_bom(text, file)?;
         let mut lines = Vec::new();
         for (no, raw) in numbered_lines(text) {
+            if let Some(ch) = raw.chars().find(|&c| !yaml_printable(c)) {
+                return Err(Error::parse(
+                    file,
+                    no,
+                    format!(
+                        "character U+{:04X} is not allowed in a YAML file (a control \
+                         character or a line break other than \\n)",
+                        ch as u32
+                    ),
+                ));
+            }
             if raw.contains('\t') {
                 return Err(Error::parse(
                     file,
@@ -163,7 +207,7 @@ impl<'a> Reader<'a> {
                 "the top-level mapping must start at column 1",
             )),
             Some(_) => {
-                let v = self.mapping(0, "")?;
+                let v = self.mapping(0, "", 1)?;
                 self.skip();
                 if let Some(l) = self.lines.get(self.pos) {
                     return Err(Error::parse(self.file, l.no, "unexpected indentation"));
@@ -173,8 +217,11 @@ impl<'a> Reader<'a> {
         }
     }
 
-    fn mapping(&mut self, indent: usize, path: &str) -> Result<Yaml> {
+    fn mapping(&mut self, indent: usize, path: &str, depth: usize) -> Result<Yaml> {
         let first = self.lines[self.pos].no;
+        if depth > MAX_DEPTH {
+            return Err(too_deep(self.file, first, path));
+        }
         let mut entries: Vec<(String, Yaml)> = Vec::new();
         let mut seen = HashSet::new();
         loop {
@@ -208,7 +255,28 @@ impl<'a> Reader<'a> {
                     format!("{path}: expected 'key: value', got '{text}'"),
                 )
             })?;
-            let key = unquote(key, self.file, no, path)?;
+            if key.chars().count() > MAX_KEY_CHARS {
+                // YAML's simple keys end within 1024 characters of their start.
+                return Err(Error::parse(
+                    self.file,
+                    no,
+                    format!("{path}: a key longer than {MAX_KEY_CHARS} characters"),
+                ));
+            }
+            let key = match scalar_token(key, self.file, no, path)? {
+                Yaml::Scalar(k, _) if !plain_is_string(&k) => {
+                    return Err(Error::parse(
+                        self.file,
+                        no,
+                        format!(
+                            "{path}: key {k:?} is not a string to YAML ({}); quote it",
+                            yaml_kind(&k)
+                        ),
+                    ))
+                }
+                Yaml::Scalar(k, _) | Yaml::Quoted(k, _) => k,
+                _ => unreachable!("scalar_token returns a scalar"),
+            };
             let here = join(path, &key);
             if !seen.insert(key.clone()) {
                 return Err(Error::parse(
@@ -225,7 +293,7 @@ impl<'a> Reader<'a> {
                     Some(n) if n.indent > indent => {
                         let child = n.indent;
                         // A nested mapping's line is its key's: errors about it point there.
-                        match self.mapping(child, &here)? {
+                        match self.mapping(child, &here, depth + 1)? {
                             Yaml::Map(entries, _) => Yaml::Map(entries, no),
                             other => other,
                         }
@@ -235,9 +303,9 @@ impl<'a> Reader<'a> {
             } else if rest == "|-" || rest == "|" {
                 self.literal(indent, no, &here, rest == "|")?
             } else if rest.starts_with('[') {
-                self.flow(rest, no, &here)?
+                self.flow(rest, no, &here, depth)?
             } else {
-                Yaml::Scalar(unquote(rest, self.file, no, &here)?, no)
+                scalar_token(rest, self.file, no, &here)?
             };
             entries.push((key, value));
         }
@@ -289,11 +357,12 @@ impl<'a> Reader<'a> {
         if keep_newline {
             text.push('\n');
         }
-        Ok(Yaml::Scalar(text, no + 1))
+        // A block scalar is a string whatever it holds, as a quoted one is.
+        Ok(Yaml::Quoted(text, no + 1))
     }
 
     /// A flow sequence `[...]`, continued over the following lines until its brackets close.
-    fn flow(&mut self, first: &str, no: usize, path: &str) -> Result<Yaml> {
+    fn flow(&mut self, first: &str, no: usize, path: &str, nest: usize) -> Result<Yaml> {
         let mut text = first.to_string();
         let mut depth = bracket_depth(&text);
         while depth > 0 {
@@ -314,7 +383,7 @@ impl<'a> Reader<'a> {
         }
         let chars: Vec<char> = text.chars().collect();
         let mut i = 0;
-        let v = parse_flow(&chars, &mut i, no, path, self.file)?;
+        let v = parse_flow(&chars, &mut i, (no, nest + 1), path, self.file)?;
         if chars[i..].iter().any(|c| !c.is_whitespace()) {
             return Err(Error::parse(
                 self.file,
@@ -346,9 +415,20 @@ fn bracket_depth(text: &str) -> i64 {
     })
 }
 
-fn parse_flow(c: &[char], i: &mut usize, line: usize, path: &str, file: &str) -> Result<Yaml> {
+/// A flow list at `c[*i]` (`[`), nested `depth` deep (lists and mappings above it
+/// included); deeper than [`MAX_DEPTH`] is refused before it recurses.
+fn parse_flow(
+    c: &[char],
+    i: &mut usize,
+    (line, depth): (usize, usize),
+    path: &str,
+    file: &str,
+) -> Result<Yaml> {
     let err = |msg: &str| Error::parse(file, line, format!("{path}: {msg}"));
     debug_assert_eq!(c[*i], '[');
+    if depth > MAX_DEPTH {
+        return Err(too_deep(file, line, path));
+    }
     *i += 1;
     let mut items = Vec::new();
     loop {
@@ -363,12 +443,14 @@ fn parse_flow(c: &[char], i: &mut usize, line: usize, path: &str, file: &str) ->
             return Ok(Yaml::List(items, line));
         }
         let item = if c[*i] == '[' {
-            parse_flow(c, i, line, path, file)?
+            parse_flow(c, i, (line, depth + 1), path, file)?
         } else {
             let start = *i;
             while *i < c.len() && c[*i] != ',' && c[*i] != ']' {
-                if c[*i] == '[' || c[*i] == '{' {
-                    return Err(err("unexpected bracket inside a list item"));
+                // YAML's flow indicators, and `:` (a mapping inside the list, or an
+                // error to YAML), end or break a plain item.
+                if matches!(c[*i], '[' | '{' | '}' | ':') {
+                    return Err(err(&format!("unexpected {:?} inside a list item", c[*i])));
                 }
                 *i += 1;
             }
@@ -376,7 +458,7 @@ fn parse_flow(c: &[char], i: &mut usize, line: usize, path: &str, file: &str) ->
             if tok.trim().is_empty() {
                 return Err(err("empty list item"));
             }
-            Yaml::Scalar(unquote(&tok, file, line, path)?, line)
+            scalar_token(&tok, file, line, path)?
         };
         items.push(item);
         while *i < c.len() && c[*i].is_whitespace() {
@@ -391,6 +473,72 @@ fn parse_flow(c: &[char], i: &mut usize, line: usize, path: &str, file: &str) ->
             _ => return Err(err("expected ',' or ']' in a list")),
         }
     }
+}
+
+/// YAML's printable characters (tab included; the tab is refused apart) minus its
+/// other line breaks (`\r` alone, NEL, U+2028, U+2029), which this reader does not take
+/// as line ends as YAML does.
+fn yaml_printable(c: char) -> bool {
+    matches!(c, '\t' | ' '..='~' | '\u{a0}'..='\u{2027}' | '\u{202a}'..='\u{d7ff}' | '\u{e000}'..='\u{fffd}')
+        || c >= '\u{10000}'
+}
+
+fn too_deep(file: &str, line: usize, path: &str) -> Error {
+    Error::parse(
+        file,
+        line,
+        format!("{path}: nested more than {MAX_DEPTH} deep (these files nest four deep)"),
+    )
+}
+
+/// What YAML 1.1 (PyYAML's safe loader, which POGEMA's toolbox reads these files
+/// with) makes of a plain scalar that is not a string: its implicit types (null,
+/// booleans, integers in any base, floats, timestamps, the merge and value keys).
+/// None for a string. A slight over-approximation: anything that looks numeric is
+/// taken as not a string.
+fn plain_kind(s: &str) -> Option<&'static str> {
+    const BOOLS: [&str; 18] = [
+        "yes", "Yes", "YES", "no", "No", "NO", "true", "True", "TRUE", "false", "False", "FALSE",
+        "on", "On", "ON", "off", "Off", "OFF",
+    ];
+    if matches!(s, "" | "~" | "null" | "Null" | "NULL") {
+        return Some("null");
+    }
+    if BOOLS.contains(&s) {
+        return Some("a boolean");
+    }
+    if matches!(s, "<<" | "=") {
+        return Some("a merge or value key");
+    }
+    let body = s.strip_prefix(['-', '+']).unwrap_or(s);
+    let numeric = body
+        .chars()
+        .all(|c| c.is_ascii_hexdigit() || "_:.xXoObB".contains(c));
+    let starts = body.starts_with(|c: char| c.is_ascii_digit() || c == '.');
+    if starts && numeric {
+        return Some("a number");
+    }
+    if matches!(body, ".inf" | ".Inf" | ".INF" | ".nan" | ".NaN" | ".NAN") {
+        return Some("a number");
+    }
+    // Timestamps: yyyy-mm-dd, with or without a time.
+    let b = s.as_bytes();
+    if b.len() >= 8
+        && b[..4].iter().all(u8::is_ascii_digit)
+        && b[4] == b'-'
+        && b[5].is_ascii_digit()
+    {
+        return Some("a date");
+    }
+    None
+}
+
+fn plain_is_string(s: &str) -> bool {
+    plain_kind(s).is_none()
+}
+
+fn yaml_kind(s: &str) -> &'static str {
+    plain_kind(s).unwrap_or("a string")
 }
 
 /// Parse the restricted YAML subset (see the module comment) into a mapping.
@@ -487,7 +635,7 @@ pub fn parse_maps(text: &str, file: &str) -> Result<Vec<PogemaMap>> {
     entries
         .iter()
         .map(|(name, v)| match v {
-            Yaml::Scalar(s, line) if !s.is_empty() => parse_map_text(name, s, file, *line),
+            Yaml::Quoted(s, line) if !s.is_empty() => parse_map_text(name, s, file, *line),
             other => Err(Error::parse(
                 file,
                 other.line(),
@@ -548,8 +696,19 @@ impl Ctx<'_> {
         })
     }
 
+    /// A string: a double-quoted scalar, or a plain one that YAML reads as a string (a
+    /// plain `true`, `null` or `12` is not one).
     fn scalar<'y>(&self, v: &'y Yaml, path: &str) -> Result<(&'y str, usize)> {
         match v {
+            Yaml::Quoted(s, l) => Ok((s, *l)),
+            Yaml::Scalar(s, l) if !plain_is_string(s) => Err(Error::parse(
+                self.file,
+                *l,
+                format!(
+                    "{path}: {s:?} is {} to YAML, not a string; quote it",
+                    yaml_kind(s)
+                ),
+            )),
             Yaml::Scalar(s, l) => Ok((s, *l)),
             other => Err(Error::parse(
                 self.file,
@@ -559,15 +718,32 @@ impl Ctx<'_> {
         }
     }
 
+    /// A non-negative integer as YAML reads it, written in decimal (`012` is octal to
+    /// YAML 1.1, `"12"` a string: both refused) and below 2^63 (what every reader of
+    /// these files, NumPy's int64 included, holds).
     fn int<T: std::str::FromStr>(&self, v: &Yaml, path: &str) -> Result<T> {
-        let (s, l) = self.scalar(v, path)?;
-        s.parse::<T>().map_err(|_| {
-            Error::parse(
-                self.file,
-                l,
-                format!("{path}: expected a non-negative integer, got {s:?}"),
-            )
-        })
+        let (s, l) = match v {
+            Yaml::Scalar(s, l) => (s.as_str(), *l),
+            other => {
+                return Err(Error::parse(
+                    self.file,
+                    other.line(),
+                    format!("{path}: expected a non-negative integer"),
+                ))
+            }
+        };
+        let err = |what: &str| Error::parse(self.file, l, format!("{path}: {what}, got {s:?}"));
+        let decimal = !s.is_empty()
+            && s.bytes().all(|b| b.is_ascii_digit())
+            && (s == "0" || !s.starts_with('0'));
+        if !decimal {
+            return Err(err("expected a non-negative integer"));
+        }
+        match s.parse::<u64>() {
+            Ok(x) if x <= i64::MAX as u64 => {}
+            _ => return Err(err("out of range (at most 9223372036854775807)")),
+        }
+        s.parse::<T>().map_err(|_| err("out of range"))
     }
 
     /// A value or `{grid_search: [..]}` of values.

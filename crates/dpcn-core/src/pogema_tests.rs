@@ -145,8 +145,13 @@ fn maps_markers_and_errors() {
         &["m.yaml:3", "'x' at column 2"],
     );
     assert_err(
-        parse_maps("\"a\": 5\n", "m.yaml"),
+        parse_maps("\"a\": \"5\"\n", "m.yaml"),
         &["m.yaml:1", "unsupported map character '5'"],
+    );
+    // a plain 5 is a number to YAML, not a map's text
+    assert_err(
+        parse_maps("\"a\": 5\n", "m.yaml"),
+        &["m.yaml:1", "a: expected a map"],
     );
     assert_err(
         parse_maps("\"a\":\n  b: 1\n", "m.yaml"),
@@ -155,5 +160,109 @@ fn maps_markers_and_errors() {
     assert_err(
         parse_maps("\"a\": |-\n\"b\": |-\n  .\n", "m.yaml"),
         &["m.yaml:1", "empty literal"],
+    );
+}
+
+/// Nesting past `MAX_DEPTH` is a clear error naming the file and line, never a stack
+/// overflow (a flow list 100,000 deep used to crash the process with SIGSEGV).
+#[test]
+fn deep_nesting_is_refused_with_the_line() {
+    let deep = format!(
+        "{}deep: {}{}\n",
+        SPEC,
+        "[".repeat(100_000),
+        "]".repeat(100_000)
+    );
+    assert_err(
+        parse_spec(&deep, "f.yaml"),
+        &["f.yaml:27", "deep: nested more than 64 deep"],
+    );
+    let ok = format!("{}deep: {}{}\n", SPEC, "[".repeat(60), "]".repeat(60));
+    assert!(parse_spec(&ok, "f.yaml").is_ok());
+    // mappings nested by indentation count too
+    let mut nested = String::new();
+    for d in 0..70 {
+        nested += &format!("{}k{d}:\n", " ".repeat(d));
+    }
+    assert_err(
+        parse_maps(&nested, "m.yaml"),
+        &["m.yaml:", "nested more than 64 deep"],
+    );
+}
+
+/// Integers are read as YAML reads them: decimal below 2^63 (2^63 used to come back as
+/// row -9223372036854775808), never octal (`012`), never a quoted string.
+#[test]
+fn integers_are_decimal_below_two_to_the_63() {
+    for (bad, needle) in [
+        (
+            "[9223372036854775808, 1]",
+            "out of range (at most 9223372036854775807)",
+        ),
+        ("[99999999999999999999999, 1]", "out of range"),
+        ("[012, 1]", "expected a non-negative integer, got \"012\""),
+        ("[\"0\", 1]", "expected a non-negative integer"),
+        ("[-1, 1]", "unsupported YAML value -1"),
+    ] {
+        let text = SPEC.replacen("[[0, 1], [", &format!("[{bad}, ["), 1);
+        assert_err(
+            parse_spec(&text, "f.yaml"),
+            &["f.yaml:22", "scenarios.Scenario-1.agents_xy", needle],
+        );
+    }
+    let max = SPEC.replacen("[[0, 1], [", "[[9223372036854775807, 1], [", 1);
+    let s = parse_spec(&max, "f.yaml").unwrap();
+    assert_eq!(s.scenarios[0].starts[0], (9223372036854775807, 1));
+}
+
+/// Plain scalars that YAML reads as something other than a string are not taken as
+/// names, and plain scalars YAML would not read as one scalar are refused.
+#[test]
+fn plain_scalars_are_read_as_yaml_types_them() {
+    for (from, to, needle) in [
+        (
+            "map_name: m-001",
+            "map_name: null",
+            "\"null\" is null to YAML",
+        ),
+        ("map_name: m-001", "map_name: yes", "a boolean to YAML"),
+        ("map_name: m-001", "map_name: 1e3", "a number to YAML"),
+        ("map_name: m-001", "map_name: 2024-01-01", "a date to YAML"),
+        (
+            "map_name: m-001",
+            "map_name: &a m",
+            "unsupported YAML value &a m",
+        ),
+        (
+            "map_name: m-001",
+            "map_name: a: b",
+            "unsupported YAML value a: b",
+        ),
+        (
+            "on_target: nothing",
+            "on_target: >",
+            "unsupported YAML value >",
+        ),
+        ("  Scenario-1:", "  1:", "key \"1\" is not a string to YAML"),
+    ] {
+        let text = SPEC.replace(from, to);
+        assert_err(parse_spec(&text, "f.yaml"), &["f.yaml:", needle]);
+    }
+    // characters YAML refuses, or reads as line breaks where this reader would not
+    for ch in ['\u{7}', '\u{85}', '\u{2028}', '\r'] {
+        let text = SPEC.replace("soft", &format!("so{ch}ft"));
+        assert_err(
+            parse_spec(&text, "f.yaml"),
+            &["f.yaml:6", "is not allowed in a YAML file"],
+        );
+    }
+    let quoted = SPEC.replace("map_name: m-001", "map_name: \"m-001\"");
+    assert_eq!(
+        parse_spec(&quoted, "f.yaml").unwrap().scenarios[0].map_name,
+        "m-001"
+    );
+    assert_err(
+        parse_maps("1: |-\n  ..\n", "m.yaml"),
+        &["m.yaml:1", "key \"1\" is not a string"],
     );
 }
