@@ -259,6 +259,39 @@ def test_deep_nesting_and_huge_integers_are_clear_errors(tmp_path):
     ]
 
 
+@needs_files
+def test_an_edited_benchmark_file_is_refused_by_name(tmp_path, capsys):
+    """`dpcn eval --suite pogema-*` checks the pinned SHA-256 of every file it reads:
+    one cell changed is refused naming the file, and one `@` in a random map (which used
+    to switch it to warehouse-style drawn instances) names the map."""
+    import shutil
+
+    from dpcn.cli import main
+
+    folder = tmp_path / "01-random"
+    folder.mkdir()
+    for name in ("maps.yaml", "01-random-mapf.yaml"):
+        shutil.copy(ROOT / "01-random" / name, folder / name)
+    assert len(pogema.load_family("random", tmp_path).keys()) == pogema.INSTANCES  # pinned
+    text = (folder / "maps.yaml").read_text()
+    first_row = text.index("|-\n") + 3
+    row_end = text.index("\n", first_row)
+    cell = text.index(".", first_row, row_end)
+    (folder / "maps.yaml").write_text(text[:cell] + "#" + text[cell + 1 :])
+    pogema._load.cache_clear()
+    with pytest.raises(EvalError, match=r"01-random/maps\.yaml: SHA-256 .* is not the pinned"):
+        pogema.load_family("random", tmp_path)
+    argv = ["eval", "--suite", "pogema-random", "--settings", "random_8a", "--instances", "1"]
+    rc = main([*argv, "--maps", str(tmp_path), "--policy", "greedy", "--quiet"])
+    err = " ".join(capsys.readouterr().err.split())
+    assert rc == 2 and "maps.yaml: SHA-256" in err and "dpcn maps get pogema" in err, err
+    (folder / "maps.yaml").write_text(text[:cell] + "@" + text[cell + 1 :])
+    pogema._load.cache_clear()
+    with pytest.raises(EvalError, match=r"has @, \$ or ! cells, which only the warehouse"):
+        pogema.load_family("random", tmp_path)
+    pogema._load.cache_clear()
+
+
 def _fuzz_module():
     import importlib.util
 

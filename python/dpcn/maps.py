@@ -302,6 +302,28 @@ def get(name: str, root: Path, mirror: str | None = None, quiet: bool = False) -
     return len(todo), len(bench.files) - len(todo)
 
 
+def check_pinned(name: str, root: Path, path: Path) -> None:
+    """Refuse `path` (a file of benchmark `name` under `root`) when its SHA-256 is not
+    the pinned one: results on an edited file would be compared with published ones made
+    on other instances. Files the benchmark does not pin are not checked. Raises
+    ValueError naming the file and both hashes."""
+    try:
+        rel = Path(path).resolve().relative_to(Path(root).resolve()).as_posix()
+    except ValueError:
+        return
+    want = next((f.sha256 for f in benchmarks()[name].files if f.path == rel), None)
+    if want is None:
+        return
+    got = sha256_of(Path(path))
+    if got != want:
+        raise ValueError(
+            f"{path}: SHA-256 {got[:16]}... is not the pinned {want[:16]}... of the "
+            f"{name} benchmark: the file was edited, and results on it would be set beside "
+            f"published ones made on other instances; `dpcn maps get {name} {root}` restores "
+            f"it (`dpcn maps check {name} {root}` lists every such file)"
+        )
+
+
 def check(name: str, root: Path) -> list[str]:
     """The pinned files of benchmark `name` that are missing in `root` or differ."""
     return [f.path for f in benchmarks()[name].files if not is_current(root / f.path, f.sha256)]

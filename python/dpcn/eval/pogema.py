@@ -189,7 +189,32 @@ def _load(root: str, family: str, lifelong: bool) -> LoadedFamily:
     n = len(spec["map_names"]) * len(spec["seeds"])
     if n != INSTANCES:
         raise EvalError(f"{where}: {n} maps x seeds, the {family} suite expects {INSTANCES}")
+    if family != "warehouse":
+        # A marked cell would switch the map to drawn starts and goals, ignoring the
+        # `scenarios:` block (only the warehouse's maps have marks).
+        marked = [m for m in spec["map_names"] if maps[m][3]]
+        if marked:
+            raise EvalError(
+                f"{maps_path}: map {marked[0]!r} has @, $ or ! cells, which only the "
+                f"warehouse's maps have; the {family} family's instances come from the "
+                "scenarios: block"
+            )
+    check_files_pinned(root, maps_path, spec_path)
     return LoadedFamily(fam, maps, spec, spec_path)
+
+
+def check_files_pinned(root: str | Path, *paths: Path) -> None:
+    """Every benchmark file a POGEMA evaluation reads has the pinned SHA-256
+    (`dpcn/benchmark_files.json`, what `dpcn maps check pogema` checks); EvalError
+    naming an edited one. Checked after the files are read, so a malformed file gets its
+    own error first."""
+    from dpcn.maps import check_pinned
+
+    for p in paths:
+        try:
+            check_pinned("pogema", Path(root), p)
+        except ValueError as e:
+            raise EvalError(str(e)) from None
 
 
 def load_family(

@@ -63,6 +63,9 @@ def load_method(
             by_key[key] = m
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise EvalError(f"{path}: not a published POGEMA result file: {e}") from e
+    from dpcn.eval.pogema import check_files_pinned
+
+    check_files_pinned(root, path)
     return ({} if ambiguous else by_key), by_agents
 
 
