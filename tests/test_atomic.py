@@ -39,6 +39,17 @@ def test_checkpoint_save_is_atomic(tmp_path, monkeypatch):
     assert torch.load(p, weights_only=True) == {"a": 1}
 
 
+def test_a_folder_that_cannot_hold_the_file_names_the_file_not_its_temporary(tmp_path):
+    # As a read-only folder does (this test may run as root, who writes those): the
+    # temporary file cannot be made, and the error names the file asked for.
+    parent = tmp_path / "a-file"
+    parent.write_text("")
+    with pytest.raises(OSError) as e:
+        write_text(parent / "w.safetensors", "x")
+    assert e.value.filename == str(parent / "w.safetensors")
+    assert "cannot write here" in str(e.value) and ".tmp" not in str(e.value)
+
+
 def test_check_writable(tmp_path):
     with pytest.raises(IsADirectoryError):
         check_writable(tmp_path)

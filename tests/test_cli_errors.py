@@ -189,6 +189,30 @@ def test_dpcn_rollout_refuses_a_non_finite_lacam_budget(value):
     assert "finite number >= 0" in r.stderr and "max_seconds" not in r.stderr, r.stderr
 
 
+@pytest.mark.skipif(
+    not ROLLOUT_BIN.is_file(), reason="target/release/dpcn-rollout not built (cargo build)"
+)
+@pytest.mark.parametrize("flag", ["--threads", "--agents", "--lacam-pibt-runs"])
+def test_dpcn_rollout_refuses_a_negative_count_as_a_bad_value(flag):
+    r = subprocess.run([str(ROLLOUT_BIN), flag, "-1"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert f"invalid value '-1' for '{flag}" in r.stderr, r.stderr
+    assert "unexpected argument" not in r.stderr
+
+
+@pytest.mark.skipif(
+    not ROLLOUT_BIN.is_file(), reason="target/release/dpcn-rollout not built (cargo build)"
+)
+def test_dpcn_rollout_refuses_too_many_pibt_runs():
+    r = subprocess.run(
+        [str(ROLLOUT_BIN), "--policy", "lacam", "--lacam-pibt-runs", "1000000"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and "lacam-pibt-runs = 1000000: at most 1000" in r.stderr, r.stderr
+
+
 def test_seconds_parser_values():
     from dpcn import argtypes
 

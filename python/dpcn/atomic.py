@@ -18,7 +18,11 @@ def atomic_open(path, mode: str = "w", **kwargs) -> Iterator[IO]:
     """Open a temporary file for writing; on a clean exit it replaces ``path``, on an
     exception it is removed and ``path`` is left untouched."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    except OSError as e:
+        # A read-only folder: name the file asked for, not the temporary one.
+        raise OSError(e.errno, f"cannot write here ({e.strerror})", str(path)) from e
     try:
         with os.fdopen(fd, mode, **kwargs) as fh:
             yield fh

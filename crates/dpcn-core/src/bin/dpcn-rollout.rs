@@ -28,7 +28,9 @@ use dpcn_core::{Error, Result};
 
 /// Run DPCN's engine headless (built-in policy, fixed winner rule)
 #[derive(Parser, Debug)]
-#[command(name = "dpcn-rollout")]
+// Negative numbers are values, so `--threads -1` is refused as a bad value of --threads
+// rather than as an unknown flag `-1`.
+#[command(name = "dpcn-rollout", allow_negative_numbers = true)]
 struct Args {
     /// random:HxW:DENSITY (exact obstacle count, then connected),
     /// random-independent:HxW:DENSITY, training, or FILE.map

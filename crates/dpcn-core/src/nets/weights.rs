@@ -18,6 +18,10 @@ pub struct Weights {
     tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
 }
 
+/// Largest size a network's config may give (2^20: any layer of a network that fits in
+/// memory is far narrower).
+pub const MAX_CONFIG_SIZE: usize = 1 << 20;
+
 fn bad(file: &str, msg: impl Into<String>) -> Error {
     Error::config("weights", file, msg)
 }
@@ -95,12 +99,22 @@ impl Weights {
         }
     }
 
+    /// A size of the network's config (a layer width, the field of view), at most
+    /// [`MAX_CONFIG_SIZE`]: the shapes built from it (`4 * lstm` rows, ...) then never
+    /// overflow, and the range message shows the number as written.
     pub fn config_usize(&self, key: &str) -> Result<usize> {
-        self.config
+        let v = self
+            .config
             .get(key)
             .and_then(|v| v.as_u64())
-            .map(|v| v as usize)
-            .ok_or_else(|| bad(&self.file, format!("config has no integer '{key}'")))
+            .ok_or_else(|| bad(&self.file, format!("config has no integer '{key}'")))?;
+        if v > MAX_CONFIG_SIZE as u64 {
+            return Err(bad(
+                &self.file,
+                format!("config '{key}' = {v}: at most {MAX_CONFIG_SIZE} is supported"),
+            ));
+        }
+        Ok(v as usize)
     }
 
     pub fn config_str(&self, key: &str) -> Result<String> {
@@ -156,5 +170,29 @@ impl Weights {
             None
         };
         Ok(Linear::from_torch(&w, b.as_deref(), inp, out))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A size past the bound is refused as written (`lstm = 2^62` used to wrap in the
+    /// shape message, `4 * lstm` overflowing).
+    #[test]
+    fn config_sizes_past_the_bound_are_refused_as_written() {
+        let w = Weights::from_tensors(
+            "w.safetensors",
+            "intention",
+            serde_json::json!({"lstm": 1u64 << 62, "width": 64}),
+            HashMap::new(),
+        );
+        let e = w.config_usize("lstm").unwrap_err().to_string();
+        assert!(
+            e.contains("w.safetensors")
+                && e.contains("'lstm' = 4611686018427387904: at most 1048576"),
+            "{e}"
+        );
+        assert_eq!(w.config_usize("width").unwrap(), 64);
     }
 }
