@@ -290,6 +290,14 @@ def test_an_edited_benchmark_file_is_refused_by_name(tmp_path, capsys):
     with pytest.raises(EvalError, match=r"has @, \$ or ! cells, which only the warehouse"):
         pogema.load_family("random", tmp_path)
     pogema._load.cache_clear()
+    # a published result file too
+    from dpcn.eval.published import load_method
+
+    pub = tmp_path / "published" / "01-random"
+    pub.mkdir(parents=True)
+    (pub / "LaCAM.json").write_text((ROOT / "published/01-random/LaCAM.json").read_text() + " ")
+    with pytest.raises(EvalError, match=r"LaCAM\.json: SHA-256 .* is not the pinned"):
+        load_method(str(tmp_path), "01-random", "LaCAM", "m", 0)
 
 
 def _fuzz_module():

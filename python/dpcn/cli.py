@@ -142,9 +142,14 @@ def signals_as_interrupts(command: str) -> Iterator[None]:
 
         r, w = os.pipe()
         os.set_blocking(w, False)
-        previous_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
-        _core.watch_interrupts(r)  # the core's thread owns r and closes it
-        pipe = w
+        try:
+            previous_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        except ValueError:  # a platform whose wakeup fd must be a socket: no watching
+            os.close(r)
+            os.close(w)
+        else:
+            _core.watch_interrupts(r)  # the core's thread owns r and closes it
+            pipe = w
     try:
         yield
     finally:

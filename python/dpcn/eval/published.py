@@ -63,9 +63,12 @@ def load_method(
             by_key[key] = m
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise EvalError(f"{path}: not a published POGEMA result file: {e}") from e
-    from dpcn.eval.pogema import check_files_pinned
+    from dpcn.maps import check_pinned
 
-    check_files_pinned(root, path)
+    try:
+        check_pinned("pogema", Path(root), path)
+    except ValueError as e:
+        raise EvalError(str(e)) from None
     return ({} if ambiguous else by_key), by_agents
 
 
