@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -157,6 +158,29 @@ def test_bad_input_is_one_clear_error(files, capsys, argv, expect):
     assert expect.replace(F, str(files)) in text, text
     # Outputs are checked before the work, not after it.
     assert time.perf_counter() - t0 < 60
+
+
+def test_distance_fields_past_memory_are_refused_before_they_are_allocated(tmp_path):
+    """10,000 agents on a 1912 x 1800 map used to abort (exit 134, a Rust backtrace:
+    "memory allocation of 137664000000 bytes failed"); now one line naming the memory."""
+    h, w, n = 1912, 1800, 10_000
+    m, sc = tmp_path / "big.map", tmp_path / "big.scen"
+    m.write_text(f"type octile\nheight {h}\nwidth {w}\nmap\n" + ("." * w + "\n") * h)
+    rows = [
+        f"{i // 10}\tbig.map\t{w}\t{h}\t{i % w}\t{i // w}\t{i % w}\t{h - 1 - i // w}\t0"
+        for i in range(n)
+    ]
+    sc.write_text("version 1\n" + "\n".join(rows) + "\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "dpcn.cli", "solve", "--map", str(m), "--scen", str(sc)]
+        + ["--agents", str(n), "--planner", "expert"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert "agents = 10000" in r.stderr and "172.1 GB of distance fields" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and "memory allocation" not in r.stderr
 
 
 def test_an_unexpected_exception_is_one_line_naming_a_bug(capsys, monkeypatch):

@@ -88,6 +88,38 @@ pub fn check_obs(agents: usize, obs_floats: usize) -> Result<()> {
     }
 }
 
+/// Most bytes of one instance's distance fields: one field per agent's goal, a u32
+/// distance and a byte of heuristic bits per cell (`dist::DistTable`). 8 GiB holds 1,000
+/// agents on the largest MovingAI map (1.1M cells) five times over; past it a plan
+/// would abort on a failed allocation or be killed for memory.
+pub const MAX_DIST_BYTES: usize = 8 << 30;
+/// Bytes of distance fields per (goal, cell).
+pub const DIST_BYTES_PER_CELL: usize = 5;
+
+/// The distance fields of `agents` agents on a map of `cells` cells, checked before
+/// they are allocated: a clear error naming the memory and the agent count.
+pub fn check_dist_memory(agents: usize, cells: usize) -> Result<()> {
+    let bytes = agents
+        .checked_mul(cells)
+        .and_then(|e| e.checked_mul(DIST_BYTES_PER_CELL));
+    match bytes {
+        Some(b) if b <= MAX_DIST_BYTES => Ok(()),
+        _ => {
+            let gb = agents as f64 * cells as f64 * DIST_BYTES_PER_CELL as f64 / 1e9;
+            Err(Error::config(
+                "agents",
+                agents,
+                format!(
+                    "{agents} agents on a map of {cells} cells need {gb:.1} GB of distance \
+                     fields (one per agent's goal, {DIST_BYTES_PER_CELL} bytes a cell); at \
+                     most {} GiB is supported: use fewer agents or a smaller map",
+                    MAX_DIST_BYTES >> 30
+                ),
+            ))
+        }
+    }
+}
+
 /// Cells of a `height × width` map, at most `limit`; `None` when it is larger or the
 /// product overflows.
 pub fn cells_within(height: usize, width: usize, limit: usize) -> Option<usize> {
@@ -121,6 +153,14 @@ mod tests {
         assert!(msg(check_agents(1 << 19, 4, 72)).contains("agents x envs"));
         assert!(msg(check_obs(1 << 20, 8 * 63 * 63)).contains("observation buffer"));
         assert_eq!(cells_within(usize::MAX, 2, MAX_CELLS), None);
+        // 10,000 agents on a 1912 x 1800 map used to abort on a 137 GB allocation.
+        let e = msg(check_dist_memory(10_000, 1912 * 1800));
+        assert!(
+            e.contains("agents = 10000") && e.contains("172.1 GB"),
+            "{e}"
+        );
+        assert!(check_dist_memory(1_000, 1 << 20).is_ok());
+        assert!(msg(check_dist_memory(usize::MAX, 3)).contains("GB"));
         assert_eq!(cells_within(4, 5, MAX_CELLS), Some(20));
     }
 }
