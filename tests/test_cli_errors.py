@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -73,6 +74,22 @@ CASES = [
         "argument --lacam-seconds: expected a finite number >= 0, got nan",
     ),
     ("solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --lacam-seconds -1", "-1"),
+    # budgets that bind: none at all, too many PIBT runs, an endless lifelong run
+    (
+        "solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --planner lacam "
+        "--lacam-refine --lacam-seconds 0 --lacam-nodes 0",
+        "no budget at all",
+    ),
+    (
+        "solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --planner lacam "
+        "--lacam-pibt-runs 1000000",
+        "lacam-pibt-runs = 1000000: at most 1000",
+    ),
+    (
+        "solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --lifelong "
+        "--horizon 10000000 --planner expert",
+        "argument --horizon: expected an integer in 1..100000",
+    ),
     (f"solve --map {{d}}/ok.map --scen {{d}}/ok-random-1.scen --agents {HUGE}", "--agents"),
     ("solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 0", "--agents"),
     ("solve --map {d}/ok.map --scen {d}/ok-random-1.scen --agents 2 --max-steps 0", "max-steps"),
@@ -143,6 +160,29 @@ def test_bad_input_is_one_clear_error(files, capsys, argv, expect):
     assert time.perf_counter() - t0 < 60
 
 
+def test_distance_fields_past_memory_are_refused_before_they_are_allocated(tmp_path):
+    """10,000 agents on a 1912 x 1800 map used to abort (exit 134, a Rust backtrace:
+    "memory allocation of 137664000000 bytes failed"); now one line naming the memory."""
+    h, w, n = 1912, 1800, 10_000
+    m, sc = tmp_path / "big.map", tmp_path / "big.scen"
+    m.write_text(f"type octile\nheight {h}\nwidth {w}\nmap\n" + ("." * w + "\n") * h)
+    rows = [
+        f"{i // 10}\tbig.map\t{w}\t{h}\t{i % w}\t{i // w}\t{i % w}\t{h - 1 - i // w}\t0"
+        for i in range(n)
+    ]
+    sc.write_text("version 1\n" + "\n".join(rows) + "\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "dpcn.cli", "solve", "--map", str(m), "--scen", str(sc)]
+        + ["--agents", str(n), "--planner", "expert"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert "agents = 10000" in r.stderr and "172.1 GB of distance fields" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and "memory allocation" not in r.stderr
+
+
 def test_an_unexpected_exception_is_one_line_naming_a_bug(capsys, monkeypatch):
     from dpcn.cli import run_command
 
@@ -171,6 +211,30 @@ def test_dpcn_rollout_refuses_a_non_finite_lacam_budget(value):
     )
     assert r.returncode == 2 and "--lacam-seconds" in r.stderr, r.stderr
     assert "finite number >= 0" in r.stderr and "max_seconds" not in r.stderr, r.stderr
+
+
+@pytest.mark.skipif(
+    not ROLLOUT_BIN.is_file(), reason="target/release/dpcn-rollout not built (cargo build)"
+)
+@pytest.mark.parametrize("flag", ["--threads", "--agents", "--lacam-pibt-runs"])
+def test_dpcn_rollout_refuses_a_negative_count_as_a_bad_value(flag):
+    r = subprocess.run([str(ROLLOUT_BIN), flag, "-1"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert f"invalid value '-1' for '{flag}" in r.stderr, r.stderr
+    assert "unexpected argument" not in r.stderr
+
+
+@pytest.mark.skipif(
+    not ROLLOUT_BIN.is_file(), reason="target/release/dpcn-rollout not built (cargo build)"
+)
+def test_dpcn_rollout_refuses_too_many_pibt_runs():
+    r = subprocess.run(
+        [str(ROLLOUT_BIN), "--policy", "lacam", "--lacam-pibt-runs", "1000000"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and "lacam-pibt-runs = 1000000: at most 1000" in r.stderr, r.stderr
 
 
 def test_seconds_parser_values():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import textwrap
 from pathlib import Path
@@ -90,10 +91,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--horizon",
-        type=argtypes.positive,
+        type=argtypes.horizon,
         default=None,
         metavar="T",
-        help="with --lifelong (required there): the timesteps to run",
+        help=f"with --lifelong (required there): the timesteps to run (at most "
+        f"{argtypes.HORIZON_MAX:,})",
     )
     p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the sampling (default 0)")
     add_mode_argument(p)
@@ -222,6 +224,7 @@ def write_outputs(
 ) -> None:
     """--out (LaCAM3's format, `solver=` in its header), --json and --animate of a run
     (`goals` [N, 2], or [T+1, N, 2] in lifelong MAPF)."""
+    from dpcn.atomic import write_text
     from dpcn.solution import make_header, write_solution
 
     if args.out:
@@ -242,7 +245,7 @@ def write_outputs(
         )
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(m, indent=1) + "\n")
+        write_text(args.json, json.dumps(m, indent=1) + "\n")
         console.print(f"wrote {args.json}", markup=False, soft_wrap=True)
     if args.animate:
         write_animation(console, args, res, inst.blocked, goals)
@@ -350,14 +353,8 @@ def lorr_map_file(problem: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-    from rich.table import Table
 
-    from dpcn.atomic import check_writable
-    from dpcn.commands.flags import planner_options
-    from dpcn.env import default_max_steps
-    from dpcn.eval.planner import policy_kind
-    from dpcn.solve import NO_STEP_LIMIT, is_complete, planner_choice, solve
+    from dpcn.atomic import check_writable, file_lock
 
     console = Console()
     # Errors are raised: the CLI prints them as `dpcn solve: error: ...` (exit code 2).
@@ -373,9 +370,28 @@ def run(args: argparse.Namespace) -> int:
         raise EvalError(f"--animate {args.animate}: expected .svg or .gif")
     # Before the solve, which may take minutes: a directory or a read-only place fails now,
     # and so does a GIF without matplotlib (its frames are drawn with it; SVG needs nothing).
-    for path in (args.out, args.json, args.animate):
-        if path:
+    # Each output is locked as eval's are: a second run aimed at the same file is refused
+    # instead of both saying "wrote" and one result being lost.
+    outputs = [p for p in (args.out, args.json, args.animate) if p]
+    if len({Path(p).resolve() for p in outputs}) < len(outputs):
+        raise EvalError("--out, --json and --animate must name different files")
+    with contextlib.ExitStack() as locks:
+        for path in outputs:
             check_writable(path)
+            locks.enter_context(file_lock(path))
+        return solve_and_write(args, console)
+
+
+def solve_and_write(args: argparse.Namespace, console: Any) -> int:
+    """`run` once the outputs are checked and locked."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+    from rich.table import Table
+
+    from dpcn.commands.flags import planner_options
+    from dpcn.env import default_max_steps
+    from dpcn.eval.planner import policy_kind
+    from dpcn.solve import NO_STEP_LIMIT, is_complete, planner_choice, solve
+
     if args.animate and Path(args.animate).suffix.lower() == ".gif":
         import importlib.util
 
@@ -469,7 +485,7 @@ def run(args: argparse.Namespace) -> int:
     if res.lacam_end == "no-solution":
         console.print(
             f"no solution within the budget (--lacam-seconds {args.lacam_seconds:g}, "
-            "1e6 nodes; or the instance is unsolvable)"
+            f"--lacam-nodes {args.lacam_nodes}; or the instance is unsolvable)"
         )
     elif res.lacam_end == "step-limit":
         console.print(f"not solved within the step limit (--max-steps {limit})")

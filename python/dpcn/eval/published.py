@@ -63,6 +63,12 @@ def load_method(
             by_key[key] = m
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise EvalError(f"{path}: not a published POGEMA result file: {e}") from e
+    from dpcn.maps import check_pinned
+
+    try:
+        check_pinned("pogema", Path(root), path)
+    except ValueError as e:
+        raise EvalError(str(e)) from None
     return ({} if ambiguous else by_key), by_agents
 
 
