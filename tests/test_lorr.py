@@ -40,7 +40,11 @@ def problem(domain: str) -> Path:
 @pytest.mark.parametrize("domain", DOMAINS)
 def test_every_example_problem_reads_at_its_team_size(domain):
     team, h, w = DOMAINS[domain]
-    inst = _core.Instance.from_lorr(str(problem(domain)))
+    # iron_harvest's 10,000 need 172 GB of full distance fields (refused, below): 400 fit
+    team = min(team, 400) if domain == "iron_harvest" else team
+    inst = _core.Instance.from_lorr(
+        str(problem(domain)), team if domain == "iron_harvest" else None
+    )
     assert (inst.agents, inst.height, inst.width) == (team, h, w)
     goals = {tuple(g) for g in inst.goals}
     assert len(goals) == team  # first goals differ
