@@ -130,6 +130,26 @@ def test_runs_build_their_envs_with_the_networks_guidance(tmp_path):
     assert run_guidance(RunOptions(suite="x", policy="learned")) == "distance"
 
 
+def test_learned_runs_the_shipped_lifelong_network_in_lifelong_mapf():
+    """Two networks ship: `learned` names the one-shot one (the paper's channels) in
+    one-shot MAPF and the guided lifelong one in lifelong MAPF, each named apart in the
+    planner's name; both are .safetensors exports of their .pt."""
+    from dpcn.checkpoints import INTENTION, INTENTION_LIFELONG, shipped_intention
+
+    assert shipped_intention(False) == INTENTION and shipped_intention(True) == INTENTION_LIFELONG
+    one_shot = RunOptions(suite="x", policy="learned")
+    lifelong = RunOptions(suite="x", policy="learned", lifelong=True)
+    assert (run_guidance(one_shot), run_guidance(lifelong)) == ("distance", "guide")
+    assert one_shot.planner()["name"] == "learned+pnse"
+    assert lifelong.planner()["name"] == "learned-lifelong+pnse"
+    assert load_checkpoint(INTENTION_LIFELONG, guidance="guide")[0].cfg.guidance == "guide"
+    from dpcn.nets.export import weights_mismatch
+
+    assert (
+        weights_mismatch(INTENTION_LIFELONG, INTENTION_LIFELONG.with_suffix(".safetensors")) is None
+    )
+
+
 def per_instance(rec):
     return [{k: v for k, v in r.items() if k not in ("et", "wall_s")} for r in rec["per_instance"]]
 
