@@ -54,7 +54,7 @@ def test_the_densest_cells_success_rates_are_the_committed_files():
 
 def test_the_per_instance_time_ratios_are_the_committed_files():
     from dpcn.eval.pogema import default_dir
-    from dpcn.eval.published import time_ratios
+    from dpcn.eval.time_ratios import time_ratios
 
     root = default_dir()
     if root is None:

@@ -341,73 +341,6 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
-def time_ratios(
-    results: list[dict[str, Any]], root: Path, method: str = "MAPF-GPT-DDG-2M"
-) -> list[dict[str, Any]]:
-    """Per planner (over its result files): the distribution over every instance of every
-    POGEMA MAPF cell of dpcn's ET / `method`'s published runtime on the same instance
-    (matched by map, seed and agents): median, 90th percentile, max, the share above a
-    tenth, and how many instances were matched. A mean per cell hides the slow instances;
-    this is the claim as it holds per instance."""
-    from dpcn.eval.pogema import FAMILIES
-
-    by_name = {f.name: f for f in FAMILIES.values()}
-    per_planner: dict[str, list[float]] = {}
-    worst_cell: dict[str, float] = {}
-    for res in results:
-        name = planner_name(res["config"])
-        ratios = per_planner.setdefault(name, [])
-        for s in res["settings"]:
-            fam = by_name.get(s.get("map")) if s.get("kind") == "pogema" else None
-            if fam is None:
-                continue
-            first = s["per_instance"][0]
-            got = load_method(str(root), fam.folder, method, first["map_name"], int(first["seed"]))
-            if got is None:
-                continue
-            pairs, _ = matched_records(got, s["per_instance"], s["agents"])
-            cell = [r["et"] / m["runtime"] for r, m in pairs if m.get("runtime")]
-            if cell:
-                share = float(np.mean(np.asarray(cell) > 0.1))
-                worst_cell[name] = max(worst_cell.get(name, 0.0), share)
-            ratios += cell
-    out = []
-    for planner, ratios in per_planner.items():
-        if not ratios:
-            continue
-        a = np.asarray(ratios)
-        out.append(
-            {
-                "planner": planner,
-                "method": method,
-                "instances": len(a),
-                "median": float(np.median(a)),
-                "p90": float(np.quantile(a, 0.9)),
-                "max": float(a.max()),
-                "above_tenth": float((a > 0.1).mean()),
-                "above_tenth_worst_cell": worst_cell[planner],
-            }
-        )
-    return out
-
-
-def time_ratio_markdown(rows: list[dict[str, Any]]) -> str:
-    if not rows:
-        return ""
-    method = LABELS.get(rows[0]["method"], rows[0]["method"])
-    out = [
-        f"| ET / {method}'s runtime, per instance | instances | median | 90th pct | max "
-        "| share above 0.1 | in its worst cell |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        out.append(
-            f"| {r['planner']} | {r['instances']} | {r['median']:.3f} | {r['p90']:.3f} "
-            f"| {r['max']:.2f} | {r['above_tenth']:.2f} | {r['above_tenth_worst_cell']:.2f} |"
-        )
-    return "\n".join(out) + "\n"
-
-
 def lifelong_markdown(results: list[dict[str, Any]]) -> str:
     """One Markdown table per lifelong POGEMA family: the throughput of each result file
     (one planner each) and of each published method per agent count, on the same
@@ -463,13 +396,6 @@ if __name__ == "__main__":  # python -m dpcn.eval.published results/pogema/*.jso
         "family per block.",
     )
     ap.add_argument("results", nargs="+", help="result JSON files of `dpcn eval --suite pogema-*`")
-    ap.add_argument(
-        "--time-ratios",
-        action="store_true",
-        help="print instead, per file, the per-instance ET / MAPF-GPT-DDG-2M's runtime "
-        "(median, 90th percentile, max) over every MAPF cell",
-    )
-    ap.add_argument("--maps", default=None, help="the POGEMA benchmark directory")
     args = ap.parse_args()
     results = []
     for path in args.results:
@@ -479,13 +405,5 @@ if __name__ == "__main__":  # python -m dpcn.eval.published results/pogema/*.jso
             sys.exit(f"python -m dpcn.eval.published: error: {path}: {e.strerror}")
         except EvalError as e:
             sys.exit(f"python -m dpcn.eval.published: error: {e}")
-    if args.time_ratios:
-        from dpcn.eval.pogema import resolve_dir
-
-        try:
-            print(time_ratio_markdown(time_ratios(results, resolve_dir(args.maps))))
-        except EvalError as e:
-            sys.exit(f"python -m dpcn.eval.published: error: {e}")
-        sys.exit(0)
     print(markdown_tables(results))
     print(lifelong_markdown(results))
