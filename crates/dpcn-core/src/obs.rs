@@ -361,6 +361,21 @@ mod tests {
     use crate::grid::Grid;
     use crate::rng::Rng;
 
+    /// What a `View` borrows beside the agents: occupancy, distance fields, goal cells.
+    fn scene(g: &Grid, pos: &[Cell], goals: &[Cell]) -> (Vec<u32>, DistTable, Vec<(i32, i32)>) {
+        let mut occ = vec![NONE; g.cells()];
+        for (i, &p) in pos.iter().enumerate() {
+            occ[p as usize] = i as u32;
+        }
+        let mut dist = DistTable::default();
+        dist.rebuild(g, goals);
+        let goal_rc = goals
+            .iter()
+            .map(|&c| (g.row_col(c).0 as i32, g.row_col(c).1 as i32))
+            .collect();
+        (occ, dist, goal_rc)
+    }
+
     #[test]
     fn fast_3x3_window_equals_the_general_one() {
         let mut rng = Rng::from_keys(&[11]);
@@ -383,16 +398,7 @@ mod tests {
             let goals: Vec<Cell> = (0..n)
                 .map(|k| cells[k % cells.len().min(3 + case % 5)])
                 .collect();
-            let mut occ = vec![NONE; g.cells()];
-            for (i, &p) in pos.iter().enumerate() {
-                occ[p as usize] = i as u32;
-            }
-            let mut dist = DistTable::default();
-            dist.rebuild(&g, &goals);
-            let goal_rc: Vec<(i32, i32)> = goals
-                .iter()
-                .map(|&c| (g.row_col(c).0 as i32, g.row_col(c).1 as i32))
-                .collect();
+            let (occ, dist, goal_rc) = scene(&g, &pos, &goals);
             let inp = View {
                 grid: &g,
                 pos: &pos,
@@ -448,15 +454,7 @@ mod tests {
         let g = Grid::from_ascii("....\n..@.\n....\n").unwrap();
         let pos = [g.cell(1, 1), g.cell(0, 0)];
         let goals = [g.cell(0, 1), g.cell(2, 3)];
-        let mut occ = vec![NONE; g.cells()];
-        occ[pos[0] as usize] = 0;
-        occ[pos[1] as usize] = 1;
-        let mut dist = DistTable::default();
-        dist.rebuild(&g, &goals);
-        let goal_rc: Vec<(i32, i32)> = goals
-            .iter()
-            .map(|&c| (g.row_col(c).0 as i32, g.row_col(c).1 as i32))
-            .collect();
+        let (occ, dist, goal_rc) = scene(&g, &pos, &goals);
         let inp = View {
             grid: &g,
             pos: &pos,
@@ -508,18 +506,9 @@ mod tests {
             let fov = [3, 5][case % 2];
             let g = random_grid(12, 14, 0.25, Placement::Exact, &mut rng).unwrap();
             let (pos, goals) = random_agents(&g, 20, &mut rng).unwrap();
-            let mut occ = vec![NONE; g.cells()];
-            for (i, &p) in pos.iter().enumerate() {
-                occ[p as usize] = i as u32;
-            }
-            let mut dist = DistTable::default();
-            dist.rebuild(&g, &goals);
+            let (occ, dist, goal_rc) = scene(&g, &pos, &goals);
             let mut guides = Guides::default();
             guides.update(&g, &dist, &pos, &goals);
-            let goal_rc: Vec<(i32, i32)> = goals
-                .iter()
-                .map(|&c| (g.row_col(c).0 as i32, g.row_col(c).1 as i32))
-                .collect();
             let n = pos.len();
             let inp = View {
                 grid: &g,
