@@ -21,8 +21,14 @@ else
     echo "[setup] installing pogema==$POGEMA_VERSION (found: '${have:-none}')"
     "$VENV/bin/python" -m pip install --disable-pip-version-check "pogema==$POGEMA_VERSION"
 fi
-# instances.py reads the benchmark's YAML files with PyYAML, as pogema-toolbox does.
-if ! "$VENV/bin/python" -c 'import yaml' 2>/dev/null; then
-    "$VENV/bin/python" -m pip install --disable-pip-version-check pyyaml
+# pogema-toolbox runs dpcn's planners through its own evaluation (dpcn.pogema_toolbox,
+# toolbox_eval.py); it brings PyYAML, which instances.py reads the benchmark's files with.
+# dpcn itself is imported from the checkout (PYTHONPATH=python) and needs rich there.
+TOOLBOX_VERSION="0.1.1"
+have_tb="$("$VENV/bin/python" -c 'import importlib.metadata as m; print(m.version("pogema-toolbox"))' 2>/dev/null || true)"
+if [ "$have_tb" != "$TOOLBOX_VERSION" ] || ! "$VENV/bin/python" -c 'import rich' 2>/dev/null; then
+    echo "[setup] installing pogema-toolbox==$TOOLBOX_VERSION and rich (found: '${have_tb:-none}')"
+    "$VENV/bin/python" -m pip install --disable-pip-version-check \
+        "pogema==$POGEMA_VERSION" "pogema-toolbox==$TOOLBOX_VERSION" rich
 fi
-"$VENV/bin/python" -c 'import pogema, numpy; print("[setup] ok: pogema", pogema.__version__, "numpy", numpy.__version__)'
+"$VENV/bin/python" -c 'import pogema, numpy, pogema_toolbox.evaluator; print("[setup] ok: pogema", pogema.__version__, "numpy", numpy.__version__, "pogema-toolbox '"$TOOLBOX_VERSION"'")'

@@ -250,6 +250,65 @@ def solve(
     )
 
 
+@dataclass(frozen=True)
+class SuiteCase:
+    """One instance of an eval suite and the `solve()` arguments that play it as `dpcn
+    eval` plays that index (`dpcn solve --suite`, the pogema-toolbox algorithms)."""
+
+    instance: Any
+    setting: Any
+    """the suite's setting (name, agents, step limit or horizon)"""
+    index: int
+    max_steps: int
+    """the setting's step limit (lifelong MAPF: its horizon)"""
+    lifelong: bool
+    kwargs: dict[str, Any]
+    """`suite_instances`, `first_episode`, `seed` (the setting's core seed) and, for
+    lifelong MAPF, `source` (every agent's goal sequence)"""
+
+
+def suite_case(
+    suite: str, settings: str, index: int, seed: int = 0, maps: str | None = None
+) -> SuiteCase:
+    """Instance `index` of `suite`'s setting `settings`, played as `dpcn eval --suite`
+    plays it: the setting's core seed, the episode of that index, a lifelong suite's
+    goal sequences and horizon.
+
+    Raises:
+        EvalError: an unknown suite or setting, an index past the setting's instances,
+            missing benchmark files.
+    """
+    from dpcn.eval.suites import build_instances, core_seed, get_suite
+
+    setting = get_suite(suite).setting(settings)
+    if not 0 <= index < setting.instances:
+        raise EvalError(
+            f"instance {index}: {settings} has {setting.instances} instances (0.."
+            f"{setting.instances - 1})"
+        )
+    lifelong = setting.kind == "pogema-lifelong"
+    extra: dict[str, Any] = {}
+    if lifelong:
+        from dpcn.eval import pogema
+
+        instances, extra["source"] = pogema.build_source(setting, maps)
+    else:
+        instances = build_instances(suite, setting, seed, maps)
+    return SuiteCase(
+        instance=instances[index],
+        setting=setting,
+        index=index,
+        max_steps=setting.max_steps,
+        lifelong=lifelong,
+        kwargs={
+            "suite_instances": instances[: index + 1],
+            "first_episode": index,
+            "seed": core_seed(suite, setting.name, seed),
+            **extra,
+        },
+    )
+
+
 def reached_goals(paths: np.ndarray, goal_paths: np.ndarray) -> list[np.ndarray]:
     """Per agent int64 [K, 3]: (timestep, row, col) of each goal it reached. An agent
     reaches its goal at t when it stands on the goal it had at t - 1 (the core hands out

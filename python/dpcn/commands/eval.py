@@ -92,6 +92,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--csv", metavar="FILE", help="write one CSV row per setting here (also after each setting)"
     )
     p.add_argument(
+        "--toolbox-json",
+        metavar="FILE",
+        help="POGEMA suites: also write pogema-toolbox's per-instance JSON here (the format "
+        "of the benchmark's published results, for the toolbox's tables and plots)",
+    )
+    p.add_argument(
         "--resume",
         action="store_true",
         help="continue the partial --json FILE of an interrupted run with the same options: "
@@ -120,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
 
     from dpcn.atomic import check_writable, file_lock
     from dpcn.commands.flags import planner_options
+    from dpcn.eval import toolbox_json
     from dpcn.eval.planner import (
         RunOptions,
         check_options,
@@ -171,6 +178,11 @@ def run(args: argparse.Namespace) -> int:
         order = {s.name: k for k, s in enumerate(settings)}
         if args.resume and not args.json:
             raise EvalError("--resume needs --json FILE: the partial result to continue")
+        if args.toolbox_json and not any(s.kind.startswith("pogema") for s in settings):
+            raise EvalError(
+                f"--toolbox-json writes POGEMA instances; suite {suite.name!r} has none "
+                "(--suite pogema-...)"
+            )
         config: dict[str, Any] = {
             "suite": suite.name,
             **{k: v for k, v in opt.config().items() if k != "suite"},
@@ -188,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
             "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "versions": versions(),
         }
-        outputs = [p for p in (args.json, args.csv) if p]
+        outputs = [p for p in (args.json, args.csv, args.toolbox_json) if p]
         for path in outputs:
             check_writable(path)
             # One run per result file: a second one would overwrite this one's settings.
@@ -213,6 +225,8 @@ def run(args: argparse.Namespace) -> int:
                 write_json(args.json, result)
             if args.csv:
                 write_csv(args.csv, result)
+            if args.toolbox_json and records:
+                toolbox_json.write(args.toolbox_json, result)
             return result
 
         t0 = time.perf_counter()
@@ -264,7 +278,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(
         f"total {config['total_wall_s']:.1f} s for {len(records)} settings", soft_wrap=True
     )
-    for path in (args.json, args.csv):
+    for path in (args.json, args.csv, args.toolbox_json):
         if path:
             console.print(f"wrote {path}", markup=False, soft_wrap=True)
     return 1 if collisions else 0

@@ -302,27 +302,21 @@ def read_instance(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
 
 
 def suite_instance(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
-    """Instance --instance of --suite's --settings, played as `dpcn eval` plays it: the
-    setting's core seed, the episode of that index, a lifelong suite's goal sequences and
-    horizon."""
-    from dpcn.eval.suites import build_instances, core_seed, get_suite
+    """Instance --instance of --suite's --settings, played as `dpcn eval` plays it
+    (`dpcn.solve.suite_case`); a lifelong suite runs to its own horizon."""
+    from dpcn.solve import suite_case
 
     if args.map or args.scen or args.lorr or args.agents:
         raise EvalError("--suite picks its own instance: drop --map, --scen, --lorr and --agents")
     if not args.settings:
         raise EvalError(f"--suite {args.suite} needs --settings NAME (one of the suite's)")
-    setting = get_suite(args.suite).setting(args.settings)
-    k = args.instance
-    if k >= setting.instances:
-        raise EvalError(
-            f"--instance {k}: {args.settings} has {setting.instances} instances (0.."
-            f"{setting.instances - 1})"
-        )
-    source = None
-    if setting.kind == "pogema-lifelong":
-        from dpcn.eval import pogema
-
-        instances, source = pogema.build_source(setting, args.maps)
+    try:
+        case = suite_case(args.suite, args.settings, args.instance, args.seed, args.maps)
+    except EvalError as e:
+        msg = str(e)
+        raise EvalError("--" + msg if msg.startswith("instance ") else msg) from None
+    setting = case.setting
+    if case.lifelong:
         given = args.horizon if args.lifelong else args.max_steps
         if given not in (None, setting.max_steps):
             raise EvalError(f"{args.settings} runs its own horizon ({setting.max_steps} timesteps)")
@@ -331,18 +325,11 @@ def suite_instance(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     else:
         if args.lifelong:
             raise EvalError(f"--suite {args.suite} is one-shot MAPF: drop --lifelong")
-        instances = build_instances(args.suite, setting, args.seed, args.maps)
         if args.max_steps is None:
             args.max_steps = setting.max_steps
     args.map = f"{args.suite}/{setting.name}"
-    args.scen, args.agents = f"instance {k}", setting.agents
-    extra = {"source": source} if source is not None else {}
-    return instances[k], {
-        "suite_instances": instances[: k + 1],
-        "first_episode": k,
-        "seed": core_seed(args.suite, setting.name, args.seed),
-        **extra,
-    }
+    args.scen, args.agents = f"instance {case.index}", setting.agents
+    return case.instance, case.kwargs
 
 
 def lorr_map_file(problem: str) -> str:

@@ -314,6 +314,27 @@ def drawn_sequences(
     return out
 
 
+def find_instance(
+    map_name: str, seed: int, agents: int, lifelong: bool, maps: str | os.PathLike[str] | None
+) -> tuple[str, str, int] | None:
+    """(suite, setting, index) of the benchmark instance (map_name, seed) at `agents`
+    agents, e.g. ("pogema-mazes", "mazes_64a", 107); None where no family of the
+    benchmark folder `maps` (None: the default one; absent: None) has it."""
+    if maps is None and default_dir() is None:
+        return None
+    for name, fam in families(lifelong).items():
+        if agents not in fam.agents:
+            continue
+        loaded = load_family(name, maps, lifelong)
+        if map_name not in loaded.maps:
+            continue
+        keys = loaded.keys()
+        if (map_name, seed) in keys:
+            suite = f"pogema-lifelong-{name}" if lifelong else f"pogema-{name}"
+            return suite, f"{name}_{agents}a", keys.index((map_name, seed))
+    return None
+
+
 def cases(setting: Any, maps: str | os.PathLike[str] | None = None) -> list[PogemaCase]:
     """The first `setting.instances` instances of a POGEMA setting."""
     loaded = setting_family(setting, maps)
