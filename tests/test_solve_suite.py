@@ -82,3 +82,24 @@ def test_bad_suite_flags_are_clear_errors(flags, message):
     r = subprocess.run([sys.executable, "-m", "dpcn.cli", "solve", *flags, "--quiet"],
                        capture_output=True, text=True)  # fmt: skip
     assert r.returncode == 2 and message in r.stderr, r.stderr
+
+
+@pytest.mark.skipif(default_dir() is None, reason="POGEMA benchmark files absent")
+def test_the_scatter_never_costs_a_plan_the_plain_search_finds():
+    # POGEMA mazes, 64 agents, instance 107: the scatter-guided search needs far more
+    # nodes for a first plan than the plain one; under a node budget it starts over as
+    # the plain search at SCATTER_SHARE of it and follows the plain search's plan.
+    from dpcn.solve import solve, suite_case
+
+    case = suite_case("pogema-mazes", "mazes_64a", 107)
+
+    def run(**kw):
+        return solve(case.instance, "lacam", max_steps=128, **case.kwargs, lacam_seconds=0.0, **kw)
+
+    plain = run(lacam_nodes=2000, lacam_scatter=False)
+    assert plain.solved
+    for nodes in (2000, 10000):
+        got = run(lacam_nodes=nodes)
+        assert got.solved, nodes
+        assert (got.el, got.soc) == (plain.el, plain.soc), nodes
+        assert (got.paths == plain.paths).all(), nodes

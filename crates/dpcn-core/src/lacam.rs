@@ -52,6 +52,8 @@ pub trait NodeRanker {
     /// Re-rank agent `i`'s candidate cells from `from` at node `node`; `cells` holds
     /// PIBT's distance order on entry.
     fn rank(&mut self, node: u32, i: usize, from: Cell, cells: &mut [Cell], rng: &mut Rng);
+    /// The search starts over from its root (node ids begin again at 0).
+    fn restart(&mut self) {}
 }
 
 /// PIBT's own order, unchanged (the classical LaCAM).
@@ -60,6 +62,20 @@ pub struct DistRanker;
 impl NodeRanker for DistRanker {
     fn node_created(&mut self, _: u32, _: u32, _: &[Cell], _: &[Cell]) {}
     fn rank(&mut self, _: u32, _: usize, _: Cell, _: &mut [Cell], _: &mut Rng) {}
+}
+
+/// The share of a search's node and time budgets after which a scatter-guided search
+/// that has found no plan yet starts over without the scatter: on some instances its
+/// paths send PIBT into corridors that jam (POGEMA mazes, 64 agents, instance 107: a
+/// first plan after 0.3 s with the scatter, 3 ms without; room-32-32-4 with 400 agents:
+/// none in 10 s), and the plain search then keeps the rest of the budget.
+pub const SCATTER_SHARE: f64 = 0.1;
+
+/// Whether a scatter-guided search without a plan has spent its share of `budget`.
+fn scatter_spent(budget: Budget, nodes: usize, t0: Instant) -> bool {
+    (budget.max_nodes > 0 && nodes as f64 >= SCATTER_SHARE * budget.max_nodes as f64)
+        || (budget.max_seconds > 0.0
+            && t0.elapsed().as_secs_f64() >= SCATTER_SHARE * budget.max_seconds)
 }
 
 /// Limits of one search. Zero means "no limit" for either.
@@ -377,6 +393,8 @@ pub struct Lacam {
     /// The scatter's paths for this search, and whether PIBT follows them.
     scatter: Scatter,
     use_scatter: bool,
+    /// Nodes of a scatter-guided attempt that started over without it (`SCATTER_SHARE`).
+    scatter_nodes: usize,
     /// The generated configuration (the best of the PIBT runs).
     cand: Vec<Cell>,
     /// Iterative refinement of the best plan (refining with `iterative_refinement`),
@@ -439,6 +457,7 @@ impl Lacam {
             .then(|| t0.checked_add(std::time::Duration::from_secs_f64(budget.max_seconds)))
             .flatten();
         self.expired = false;
+        self.scatter_nodes = 0;
         let mut outcome = Outcome::empty(Status::Solved);
         let root = self.start(grid, dist, goals, starts);
         ranker.node_created(root, NONE, starts, starts);
@@ -454,15 +473,24 @@ impl Lacam {
                 self.offer_plan(root, goals, t0);
                 break 'search Status::Solved;
             }
+            // A search that starts over without the scatter takes the stream from here:
+            // it is then the plain search itself, on what is left of the budget.
+            let plain_rng = self.options.scatter.then(|| rng.clone());
             self.use_scatter = self.options.scatter && {
-                let mut expired = || over_time(t0);
+                // The paths' rounds may take their share of the time budget at most; past
+                // it the plain search runs instead (a node budget alone never stops them).
+                let share = Budget {
+                    max_nodes: 0,
+                    max_seconds: budget.max_seconds,
+                };
+                let mut expired = || over_time(t0) || scatter_spent(share, 0, t0);
                 let built = self
                     .scatter
                     .build(grid, dist, starts, goals, rng, &mut expired);
-                if !built {
+                if !built && over_time(t0) {
                     break 'search Status::BudgetExceeded;
                 }
-                true
+                built
             };
             let ended = |goal: u32, otherwise: Status| {
                 if goal != NONE {
@@ -478,11 +506,27 @@ impl Lacam {
                 if iter.is_multiple_of(64) && over_time(t0) {
                     break ended(goal, Status::BudgetExceeded);
                 }
+                if self.use_scatter
+                    && goal == NONE
+                    && iter.is_multiple_of(64)
+                    && scatter_spent(budget, self.parent.len(), t0)
+                {
+                    // Start over without the scatter (`SCATTER_SHARE`), as the plain
+                    // search; the nodes spent count against the budget.
+                    self.scatter_nodes = self.parent.len();
+                    if let Some(plain) = &plain_rng {
+                        *rng = plain.clone();
+                    }
+                    let root = self.start(grid, dist, goals, starts);
+                    ranker.restart();
+                    ranker.node_created(root, NONE, starts, starts);
+                    continue;
+                }
                 if iter.is_multiple_of(64)
                     && self.restart_due(goal)
                     && self.restart_after.is_some_and(|after| {
                         after
-                            .left(self.parent.len(), t0.elapsed().as_secs_f64())
+                            .left(self.nodes(), t0.elapsed().as_secs_f64())
                             .is_none()
                     })
                 {
@@ -534,7 +578,7 @@ impl Lacam {
                     }
                     continue;
                 }
-                if budget.max_nodes > 0 && self.parent.len() >= budget.max_nodes {
+                if budget.max_nodes > 0 && self.nodes() >= budget.max_nodes {
                     nodes_spent = true;
                     break ended(goal, Status::BudgetExceeded);
                 }
@@ -570,7 +614,7 @@ impl Lacam {
             outcome.final_solution_soc = self.found.best_soc;
         }
         outcome.status = status;
-        outcome.nodes = self.parent.len();
+        outcome.nodes = self.nodes();
         outcome.seconds = t0.elapsed().as_secs_f64();
         outcome
     }
@@ -723,6 +767,18 @@ impl Lacam {
         (0..self.plan_steps())
             .map(|t| self.plan_config(t).to_vec())
             .collect()
+    }
+
+    /// Nodes of the last search's scatter-guided attempt when it started over without
+    /// the scatter (`SCATTER_SHARE`); 0 when it did not.
+    pub fn scatter_fallback_nodes(&self) -> usize {
+        self.scatter_nodes
+    }
+
+    /// Nodes this search created, a scatter-guided attempt before it started over
+    /// included (what the node budget counts).
+    fn nodes(&self) -> usize {
+        self.scatter_nodes + self.parent.len()
     }
 
     /// Phase: reset the arenas for `starts` and create the root node.

@@ -203,6 +203,48 @@ fn random_dense_instances_are_solved_validly_and_reproducibly() {
     assert!(stats[0] >= 30, "{stats:?}");
 }
 
+#[test]
+fn a_scatter_search_without_a_plan_starts_over_as_the_plain_search() {
+    // Past SCATTER_SHARE of its node budget without a plan, the scatter-guided search
+    // starts over as the plain search (same stream): wherever the plain search needs
+    // no more than the budget left, the two give the same plan.
+    let mut rng = Rng::from_keys(&[7]);
+    let (mut plain, mut scattered) = (Lacam::default(), Lacam::default());
+    plain.options.scatter = false;
+    let mut d = DistTable::default();
+    let budget = Budget {
+        max_nodes: 400,
+        max_seconds: 0.0,
+    };
+    let (mut fell_back, mut compared) = (0, 0);
+    for k in 0..60u64 {
+        let g = random_grid(9, 9, 0.2, Placement::Exact, &mut rng).unwrap();
+        let (starts, goals) = random_agents(&g, g.free_cells() / 2, &mut rng).unwrap();
+        d.rebuild(&g, &goals);
+        let p = plain.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
+        let s = scattered.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[k]), budget);
+        let before = scattered.scatter_fallback_nodes();
+        assert!(s.nodes <= budget.max_nodes, "instance {k}: {s:?}");
+        if before == 0 {
+            continue;
+        }
+        fell_back += 1;
+        assert!(before as f64 >= SCATTER_SHARE * budget.max_nodes as f64);
+        assert_eq!(
+            s.nodes,
+            before + p.nodes.min(budget.max_nodes - before),
+            "instance {k}"
+        );
+        if p.status == Status::Solved && p.nodes + before < budget.max_nodes {
+            compared += 1;
+            assert_eq!(s.status, Status::Solved, "instance {k}");
+            assert_eq!(scattered.plan_paths(), plain.plan_paths(), "instance {k}");
+        }
+    }
+    eprintln!("fell back {fell_back}, same plan as the plain search {compared}");
+    assert!(compared >= 3, "fell back {fell_back}, compared {compared}");
+}
+
 /// Sum of costs of a plan (one configuration per timestep), as lacam3 counts it: each
 /// agent's first timestep from which it stays on its goal.
 fn plan_soc(plan: &[Vec<Cell>], goals: &[Cell]) -> u32 {

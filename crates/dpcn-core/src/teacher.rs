@@ -275,7 +275,12 @@ impl LacamTeacher {
             };
             self.lacam.swap_plan(&mut kept);
             let mut rng = Rng::from_keys(&[self.key, t as u64, 3 + j]);
+            // Every other restart searches without the scatter: its paths are what
+            // lengthens some plans past the limit, where the plain search's fit.
+            let options = self.lacam.options;
+            self.lacam.options.scatter &= j % 2 == 1;
             let next = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
+            self.lacam.options = options;
             self.spent.0 += next.nodes;
             self.spent.1 += next.seconds;
             let key = (over(self.lacam.plan_steps()), next.final_solution_soc);

@@ -221,6 +221,11 @@ impl NodeRanker for NetRanker<'_> {
         self.nn.slot_of.push(slot.map_or(NONE, |k| k as u32));
     }
 
+    fn restart(&mut self) {
+        self.nn.slots = 0;
+        self.nn.slot_of.clear();
+    }
+
     fn rank(&mut self, node: u32, i: usize, from: Cell, cells: &mut [Cell], rng: &mut Rng) {
         let slot = self.nn.slot_of[node as usize];
         if slot == NONE {
