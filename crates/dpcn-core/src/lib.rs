@@ -13,8 +13,8 @@ pub mod grid; // Grid, Cell, Action (docs/design.md, conventions)
 pub mod guide; // congestion-aware guide paths for PIBT in lifelong MAPF
 pub mod instance; // instances, random agents, instance sources
 pub mod interrupt; // the process-wide request that running searches stop (Ctrl-C)
-pub mod iterative_refinement; // a plan's sum of costs lowered by re-planning groups of agents
-pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator
+pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator; LaCAM*,
+               // iterative refinement and the scatter inside it
 pub mod lifelong; // lifelong MAPF: goal sequences, the next goal on every arrival
 pub mod limits; // upper bounds on every buffer-sizing value (fov, envs, agents, cells)
 pub mod lorr; // League of Robot Runners problems (map, agents, tasks) in dpcn's model
@@ -31,7 +31,6 @@ pub mod policy; // built-in greedy policy and intention sampling
 pub mod reward; // Table A1 rewards, blocking included
 pub mod rng; // seeded streams keyed by (seed, episode, purpose)
 pub mod rollout; // headless rollouts (used by the dpcn-rollout binary)
-pub mod scatter; // space-utilization optimization: collision-avoiding paths LaCAM's PIBT prefers
 pub mod shield; // the shield choices and the PIBT shield (CS-PIBT)
 pub mod state; // one env's state, and the borrowed View the rules read
 pub mod structured; // structured training maps: rooms, mazes, warehouse shelving, chokepoints

@@ -518,6 +518,14 @@ mod tests {
             let mut r = Rng::from_keys(&[k, 0]);
             let first_out = first.solve(&g, &d, &starts, &goals, &mut r, Budget::default());
             let makespan = first.plan_steps() as u32 - 1;
+            // A refining search on a loaded machine may start over without the scatter
+            // (lacam::SCATTER_SHARE of its clock): its first plan is then this one.
+            let mut plain = Lacam::default();
+            plain.options.scatter = false;
+            let mut r = Rng::from_keys(&[k, 0]);
+            let plain_soc = plain
+                .solve(&g, &d, &starts, &goals, &mut r, Budget::default())
+                .first_solution_soc;
             let lb = (0..starts.len())
                 .map(|i| d.dist(i, starts[i]))
                 .max()
@@ -533,7 +541,9 @@ mod tests {
                 validate_solution(&g, &starts, Some(&goals), &plan).unwrap();
                 assert_eq!(log.makespan, plan.len() as u32 - 1);
                 let first_soc = first_out.first_solution_soc;
-                assert_eq!(log.outcome.first_solution_soc, first_soc, "instance {k}");
+                let got = log.outcome.first_solution_soc;
+                assert!(got == first_soc || got == plain_soc, "instance {k}: {got}");
+                let first_soc = got;
                 let over = |m: u32| m.saturating_sub(limit);
                 assert!(
                     (over(log.makespan), log.outcome.final_solution_soc)

@@ -6,7 +6,7 @@
 
 use crate::grid::{Cell, NONE, NUM_ACTIONS};
 use crate::guide::Guides;
-use crate::iterative_refinement::IterativeRefinement;
+use crate::lacam::iterative_refinement::IterativeRefinement;
 use crate::lacam::{Budget, Lacam, NodeRanker, Outcome, Status};
 use crate::nets::{softmax, IntentionNet, IntentionScratch};
 use crate::obs::{obs_len, write_observations, VEC_LEN};

@@ -14,7 +14,7 @@
 //! budget bound it in practice.
 //!
 //! Solution quality, as in lacam3 (Okumura, "Engineering LaCAM*", AAMAS 2024): before
-//! the search, the space-utilization scatter (`scatter.rs`) gives every agent a path
+//! the search, the space-utilization scatter (`scatter.rs` here) gives every agent a path
 //! that avoids the others', and PIBT tries that path's next cell first; each successor
 //! is the best of several PIBT runs (lowest sum-of-costs estimate). Both lower the
 //! plan's sum of costs ([`Options`]).
@@ -31,16 +31,22 @@ use std::hash::{BuildHasherDefault, Hasher};
 use std::time::Instant;
 
 use crate::dist::DistTable;
-use crate::error::{Error, Result};
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::interrupt;
-use crate::iterative_refinement::{IterativeRefinement, IDLE_PASSES};
 use crate::pibt::{
     initial_priorities, priority_order, put_first, update_priority, CandidateOrder, DistOrder,
     PibtCore,
 };
 use crate::rng::Rng;
-use crate::scatter::Scatter;
+use iterative_refinement::{IterativeRefinement, IDLE_PASSES};
+use scatter::Scatter;
+
+pub mod iterative_refinement; // a plan's sum of costs lowered by re-planning groups of agents
+mod options; // what a search is told and what it reports
+mod refine; // LaCAM*: rewiring to cheaper parents, the best plan under a step limit
+pub mod scatter; // space-utilization optimization: collision-avoiding paths PIBT prefers
+
+pub use options::{Budget, Options, Outcome, Status, CONSTRAINTS_PER_NODE, MAX_PIBT_RUNS};
 
 /// What ranks the generator's candidates node by node: PIBT's distance order alone
 /// ([`DistRanker`]), or a shield's policy evaluated on each node's configuration.
@@ -64,108 +70,22 @@ impl NodeRanker for DistRanker {
     fn rank(&mut self, _: u32, _: usize, _: Cell, _: &mut [Cell], _: &mut Rng) {}
 }
 
-/// The share of a search's node and time budgets after which a scatter-guided search
-/// that has found no plan yet starts over without the scatter: on some instances its
+/// The share of a search's node budget (refining, also of its time budget) after which
+/// a scatter-guided search that has found no plan yet starts over without the scatter: on some instances its
 /// paths send PIBT into corridors that jam (POGEMA mazes, 64 agents, instance 107: a
 /// first plan after 0.3 s with the scatter, 3 ms without; room-32-32-4 with 400 agents:
 /// none in 10 s), and the plain search then keeps the rest of the budget.
 pub const SCATTER_SHARE: f64 = 0.1;
 
-/// Whether a scatter-guided search without a plan has spent its share of `budget`.
-fn scatter_spent(budget: Budget, nodes: usize, t0: Instant) -> bool {
+/// Whether a scatter-guided search without a plan has spent its share of `budget`: of
+/// its nodes, and (`by_time`: a refining search, whose plan the clock decides anyway) of
+/// its seconds. A search that does not refine stays a function of its stream under a
+/// time budget: only its nodes can make it start over.
+fn scatter_spent(budget: Budget, nodes: usize, t0: Instant, by_time: bool) -> bool {
     (budget.max_nodes > 0 && nodes as f64 >= SCATTER_SHARE * budget.max_nodes as f64)
-        || (budget.max_seconds > 0.0
+        || (by_time
+            && budget.max_seconds > 0.0
             && t0.elapsed().as_secs_f64() >= SCATTER_SHARE * budget.max_seconds)
-}
-
-/// Limits of one search. Zero means "no limit" for either.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Budget {
-    /// High-level nodes (distinct configurations) the search may create.
-    pub max_nodes: usize,
-    /// Wall-clock seconds. Without refinement a time limit only decides whether a
-    /// search finishes, never which plan it returns, so solved results stay a function
-    /// of the seed; a refining search returns the best plan found in the time.
-    pub max_seconds: f64,
-}
-
-/// How the search generates and refines; the defaults are the planner of `--policy lacam`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Options {
-    /// PIBT with the swap operation as the configuration generator (lacam3's default):
-    /// pairs that must pass each other in a corridor exchange by pulling, instead of the
-    /// search backtracking through their push-backs.
-    pub swap: bool,
-    /// LaCAM*'s refinement of the sum of costs (Okumura, IJCAI 2023; lacam3's anytime
-    /// search, "Engineering LaCAM*", AAMAS 2024): after the first solution keep
-    /// searching while the budget lasts, keep the graph of transitions between explored
-    /// configurations with their costs (the agents that pay at that step), rewrite
-    /// parents whenever a cheaper way to a configuration appears, prune nodes whose cost
-    /// plus sum-of-costs lower bound cannot beat the goal's, and return the plan of
-    /// lowest sum of costs found (`lacam_refine.rs`). Ends early, with a plan optimal
-    /// over the explored graph, when nothing is left to prune. Off by default: the
-    /// search stops at the first solution. Under a time budget the refined plan depends
-    /// on how far the search got, so it is a function of the seed only with a node
-    /// budget (`max_seconds = 0`).
-    pub refine: bool,
-    /// Space-utilization optimization before the search (`scatter.rs`; Okumura,
-    /// "Engineering LaCAM*", AAMAS 2024): PIBT tries the next cell of each agent's
-    /// collision-avoiding path first, which spreads the agents over the free space and
-    /// lowers the plan's sum of costs.
-    pub scatter: bool,
-    /// PIBT runs per successor (each with its own tie-breaks), keeping the configuration
-    /// with the lowest sum-of-costs estimate: agents not resting on their goals plus the
-    /// sum of their distances to the goals. 1: PIBT's one run. lacam3 uses 10; with the
-    /// scatter, 3 gave the same sum of costs at less time (docs/results.md).
-    pub pibt_runs: u32,
-    /// With `refine`: iterative refinement beside LaCAM* (`iterative_refinement.rs`;
-    /// Okumura et al., IROS 2021, as lacam3's refiners): groups of agents re-planned
-    /// by space-time A* around the others' paths, kept when their sum of costs is not
-    /// larger. It gets most of the time after the first solution ([`REFINER_SHARE`]);
-    /// LaCAM*'s better plans replace the one it refines.
-    pub iterative_refinement: bool,
-}
-
-/// Most PIBT runs per successor ([`Options::pibt_runs`]): 100 times lacam3's 10, room
-/// for experiments, while a typo (1000000) cannot turn one node into a million PIBT
-/// passes.
-pub const MAX_PIBT_RUNS: u32 = 1000;
-
-impl Options {
-    /// The planner of `--policy lacam`, the LaCAM teacher and the LaCAM shield.
-    pub const DEFAULT: Options = Options {
-        swap: true,
-        refine: false,
-        scatter: true,
-        pibt_runs: 3,
-        iterative_refinement: true,
-    };
-    /// LaCAM as it was before the scatter and the best-of-k runs (swap on, one PIBT run).
-    pub const CLASSIC: Options = Options {
-        scatter: false,
-        pibt_runs: 1,
-        ..Options::DEFAULT
-    };
-}
-
-impl Options {
-    /// Refuse a number of PIBT runs above [`MAX_PIBT_RUNS`].
-    pub fn check(&self) -> Result<()> {
-        if self.pibt_runs > MAX_PIBT_RUNS {
-            return Err(Error::config(
-                "lacam-pibt-runs",
-                self.pibt_runs,
-                format!("at most {MAX_PIBT_RUNS} is supported"),
-            ));
-        }
-        Ok(())
-    }
-}
-
-impl Default for Options {
-    fn default() -> Self {
-        Options::DEFAULT
-    }
 }
 
 /// Share of a refining search's time after the first solution that goes to iterative
@@ -185,117 +105,6 @@ fn refiner_due(iter: u64, slice_start: Instant, budget: Budget) -> bool {
                 >= SLICE_S * (1.0 - REFINER_SHARE) / REFINER_SHARE
     } else {
         iter.is_multiple_of(ITERATIONS_PER_PASS)
-    }
-}
-
-/// Low-level constraints a search may create per high-level node of its budget.
-pub const CONSTRAINTS_PER_NODE: usize = 16;
-
-impl Budget {
-    /// Refuse seconds that are not a finite number >= 0, and a budget with neither limit
-    /// (a search on a hard or unsolvable instance would then run until memory runs out).
-    pub fn check(&self) -> Result<()> {
-        if !self.max_seconds.is_finite() || self.max_seconds < 0.0 {
-            return Err(Error::config(
-                "lacam-seconds",
-                self.max_seconds,
-                "must be a finite number of seconds >= 0 (0: no time limit)",
-            ));
-        }
-        if self.max_seconds == 0.0 && self.max_nodes == 0 {
-            return Err(Error::config(
-                "lacam-nodes",
-                0,
-                "with --lacam-seconds 0 LaCAM has no budget at all: give a node limit \
-                 (--lacam-nodes N) or a time limit (--lacam-seconds S)",
-            ));
-        }
-        Ok(())
-    }
-
-    /// What is left of this budget after searches that used `nodes` and `seconds`
-    /// (one budget shared by several searches: a solve's re-plans); None when a limit
-    /// is spent. Zero means no limit, so a spent limit never becomes 0.
-    pub fn left(&self, nodes: usize, seconds: f64) -> Option<Budget> {
-        let max_nodes = match self.max_nodes {
-            0 => 0,
-            m => m.checked_sub(nodes).filter(|&l| l > 0)?,
-        };
-        let max_seconds = if self.max_seconds > 0.0 {
-            Some(self.max_seconds - seconds).filter(|&l| l > 0.0)?
-        } else {
-            0.0
-        };
-        Some(Budget {
-            max_nodes,
-            max_seconds,
-        })
-    }
-}
-
-impl Default for Budget {
-    fn default() -> Self {
-        // The one LaCAM budget default of every entry point.
-        // The node limit bounds the search's memory where a time limit alone would not.
-        Budget {
-            max_nodes: 1_000_000,
-            max_seconds: 10.0,
-        }
-    }
-}
-
-/// How a search ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Status {
-    Solved,
-    /// Every configuration reachable from the start was explored: no solution exists.
-    Unsolvable,
-    BudgetExceeded,
-}
-
-impl Status {
-    pub fn name(self) -> &'static str {
-        match self {
-            Status::Solved => "solved",
-            Status::Unsolvable => "unsolvable",
-            Status::BudgetExceeded => "budget-exceeded",
-        }
-    }
-}
-
-/// What one search did.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Outcome {
-    pub status: Status,
-    /// High-level nodes created (distinct configurations).
-    pub nodes: usize,
-    /// Configuration-generator calls (low-level nodes tried).
-    pub generated: usize,
-    pub seconds: f64,
-    /// Seconds from the search's start to its first solution, and that plan's sum of
-    /// costs (each agent's first timestep from which it stays on its goal); 0 without
-    /// a plan.
-    pub first_solution_s: f64,
-    pub first_solution_soc: u32,
-    /// The same for the plan returned: the first one, or the best that refinement
-    /// found (never costlier than the first).
-    pub final_solution_s: f64,
-    pub final_solution_soc: u32,
-}
-
-impl Outcome {
-    /// No search yet: nothing created, no plan.
-    pub fn empty(status: Status) -> Outcome {
-        Outcome {
-            status,
-            nodes: 0,
-            generated: 0,
-            seconds: 0.0,
-            first_solution_s: 0.0,
-            first_solution_soc: 0,
-            final_solution_s: 0.0,
-            final_solution_soc: 0,
-        }
     }
 }
 
@@ -477,13 +286,14 @@ impl Lacam {
             // it is then the plain search itself, on what is left of the budget.
             let plain_rng = self.options.scatter.then(|| rng.clone());
             self.use_scatter = self.options.scatter && {
-                // The paths' rounds may take their share of the time budget at most; past
-                // it the plain search runs instead (a node budget alone never stops them).
+                // A refining search's paths may take their share of the time budget at
+                // most; past it the plain search runs instead.
                 let share = Budget {
                     max_nodes: 0,
                     max_seconds: budget.max_seconds,
                 };
-                let mut expired = || over_time(t0) || scatter_spent(share, 0, t0);
+                let by_time = self.options.refine;
+                let mut expired = || over_time(t0) || scatter_spent(share, 0, t0, by_time);
                 let built = self
                     .scatter
                     .build(grid, dist, starts, goals, rng, &mut expired);
@@ -509,7 +319,7 @@ impl Lacam {
                 if self.use_scatter
                     && goal == NONE
                     && iter.is_multiple_of(64)
-                    && scatter_spent(budget, self.parent.len(), t0)
+                    && scatter_spent(budget, self.parent.len(), t0, self.options.refine)
                 {
                     // Start over without the scatter (`SCATTER_SHARE`), as the plain
                     // search; the nodes spent count against the budget.
@@ -1150,10 +960,5 @@ impl CandidateOrder for RankedOrder<'_> {
     }
 }
 
-// LaCAM*'s refinement: lower bounds, the transition graph, parent rewriting.
-#[path = "lacam_refine.rs"]
-mod refine;
-
 #[cfg(test)]
-#[path = "lacam_tests.rs"]
 mod tests;

@@ -483,8 +483,10 @@ mod tests {
             let (g, starts, goals) = random_instance(seed, 40);
             let mut dist = DistTable::default();
             dist.rebuild(&g, &goals);
-            let mut lacam = Lacam::default();
-            lacam.options = Options::CLASSIC;
+            let mut lacam = Lacam {
+                options: Options::CLASSIC,
+                ..Lacam::default()
+            };
             let mut rng = Rng::from_keys(&[seed]);
             let out = lacam.solve(&g, &dist, &starts, &goals, &mut rng, Budget::default());
             if out.status != crate::lacam::Status::Solved {
