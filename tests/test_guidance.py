@@ -150,6 +150,28 @@ def test_learned_runs_the_shipped_lifelong_network_in_lifelong_mapf():
     )
 
 
+def test_shipped_networks_by_name():
+    """`--policy checkpoint:NAME` runs a shipped network by name (the guided one-shot
+    network has no `learned` default of its own), with its own guidance; an unknown name
+    is a missing file, named."""
+    from dpcn.checkpoints import INTENTION_ONESHOT, SHIPPED
+    from dpcn.eval import EvalError
+    from dpcn.eval.planner import checkpoint_path
+    from dpcn.nets.export import weights_mismatch
+
+    assert checkpoint_path("checkpoint:oneshot") == str(INTENTION_ONESHOT)
+    assert set(SHIPPED) == {"small", "oneshot", "lifelong"}
+    assert all(p.is_file() for p in SHIPPED.values())
+    opt = RunOptions(suite="x", policy="checkpoint:oneshot")
+    assert run_guidance(opt) == "guide"
+    assert opt.planner()["name"] == "checkpoint:oneshot+pnse"
+    assert run_guidance(RunOptions(suite="x", policy="checkpoint:small")) == "distance"
+    exported = INTENTION_ONESHOT.with_suffix(".safetensors")
+    assert weights_mismatch(INTENTION_ONESHOT, exported) is None
+    with pytest.raises(EvalError, match="no checkpoint at nosuch"):
+        checkpoint_path("checkpoint:nosuch")
+
+
 def per_instance(rec):
     return [{k: v for k, v in r.items() if k not in ("et", "wall_s")} for r in rec["per_instance"]]
 

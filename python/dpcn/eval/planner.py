@@ -188,13 +188,15 @@ def check_options(opt: RunOptions) -> None:
 
 def checkpoint_path(policy: str, lifelong: bool = False) -> str:
     """The intention checkpoint a --policy names: for `learned` the shipped one of the
-    setting (one-shot, or lifelong MAPF)."""
-    from dpcn.checkpoints import shipped_intention
+    setting (one-shot, or lifelong MAPF); `checkpoint:NAME` a shipped network by name
+    (`small`, `oneshot`, `lifelong`: `checkpoints.SHIPPED`), else `checkpoint:PATH`."""
+    from dpcn.checkpoints import SHIPPED, shipped_intention
 
     if policy == "learned":
         path = shipped_intention(lifelong)
     else:
-        path = Path(policy.split(":", 1)[1])
+        name = policy.split(":", 1)[1]
+        path = SHIPPED.get(name, Path(name))
     if not path.is_file():
         raise EvalError(f"--policy {policy}: no checkpoint at {path}")
     return str(path)
