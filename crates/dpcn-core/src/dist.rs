@@ -1,7 +1,16 @@
 //! Shortest-path distance fields (BFS on the static 4-connected map) and the
 //! heuristic bits behind observation channels 4..7 (appendix A, Fig. A1).
+//!
+//! Two modes behind the same accessors: dense (a whole BFS field per goal, what every
+//! instance gets whose fields fit the memory budget) and lazy (`lazy_field`: a
+//! resumable reverse A* per goal, exact for the cells asked for, storage growing with
+//! what was searched) for instances such as 10,000 agents on a 2.2M-cell map.
+
+use std::sync::{Mutex, MutexGuard};
 
 use crate::grid::{Cell, Grid, NONE};
+use crate::lazy_field::{Geometry, LazyField};
+use crate::limits::{dense_dist_fits, DEFAULT_DIST_MEMORY};
 
 /// Distance (in moves) from every cell to `goal`; `NONE` where unreachable or blocked.
 pub fn bfs(grid: &Grid, goal: Cell) -> Vec<u32> {
@@ -123,26 +132,87 @@ pub fn heuristic_bits_into(grid: &Grid, dist: &[u32], bits: &mut [u8]) {
     }
 }
 
+/// One lazy field behind a mutex: the accessors take `&self` (planners share the table
+/// read-only) while a query advances the search. The core runs an env on one thread at
+/// a time, so the lock is never contended; a mutex rather than a `RefCell` keeps the
+/// table `Sync`, which the Python binding's `World` must be.
+#[derive(Debug)]
+struct LazySlot(Mutex<LazyField>);
+
+impl LazySlot {
+    fn get(&self) -> MutexGuard<'_, LazyField> {
+        // A panic inside a search leaves at worst a partly relaxed open list whose
+        // closed cells are still exact; go on with it.
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Clone for LazySlot {
+    fn clone(&self) -> Self {
+        LazySlot(Mutex::new(self.get().clone()))
+    }
+}
+
+/// What a table holds, for reports: its mode, its fields and, in lazy mode, what the
+/// searches closed and the bytes they hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DistStats {
+    pub lazy: bool,
+    pub fields: usize,
+    pub expanded: u64,
+    pub bytes: usize,
+}
+
 /// Distance fields for the distinct goals of one instance: agents with the same goal
 /// share one field (benchmark scenarios never repeat goals, training might).
 ///
 /// In lifelong MAPF the goals change on every arrival: `set_goal` points an agent at the
 /// field of its new goal cell, computing that field only the first time the cell is a
 /// goal on this map (`field_at`), so a goal seen before costs an index update.
-#[derive(Debug, Clone, Default)]
+///
+/// `load` picks the mode: dense while agents x cells x 5 bytes fit `budget`, else lazy
+/// (then `dist` and `bits` are empty and the accessors ask the lazy fields).
+#[derive(Debug, Clone)]
 pub struct DistTable {
     pub cells: usize,
     /// `field_of[agent]` indexes the fields below.
     pub field_of: Vec<u32>,
-    /// Concatenated fields, `cells` entries each.
+    /// Concatenated fields, `cells` entries each (empty in lazy mode).
     pub dist: Vec<u32>,
-    /// Concatenated heuristic bits, `cells` entries each.
+    /// Concatenated heuristic bits, `cells` entries each (empty in lazy mode).
     pub bits: Vec<u8>,
+    /// Bytes the dense fields may take (`WorldConfig::dist_memory`); past it, lazy.
+    pub budget: usize,
     goals: Vec<Cell>,
     queue: Vec<Cell>,
     nb: Vec<[Cell; 4]>,
     /// Goal cell -> its field (NONE: not computed); kept by `set_goal` and `rebuild`.
     field_at: Vec<u32>,
+    /// Lazy mode: one search per distinct goal (empty in dense mode).
+    lazy: Vec<LazySlot>,
+    is_lazy: bool,
+    width: usize,
+    blocked: Vec<bool>,
+}
+
+impl Default for DistTable {
+    fn default() -> Self {
+        DistTable {
+            cells: 0,
+            field_of: Vec::new(),
+            dist: Vec::new(),
+            bits: Vec::new(),
+            budget: DEFAULT_DIST_MEMORY,
+            goals: Vec::new(),
+            queue: Vec::new(),
+            nb: Vec::new(),
+            field_at: Vec::new(),
+            lazy: Vec::new(),
+            is_lazy: false,
+            width: 0,
+            blocked: Vec::new(),
+        }
+    }
 }
 
 /// Most cells over all fields one lifelong table keeps (about 5 bytes each); past it
@@ -151,8 +221,40 @@ pub struct DistTable {
 pub const MAX_CACHED_CELLS: usize = 1 << 25;
 
 impl DistTable {
-    /// Rebuild for `goals`, reusing the allocations of the previous instance.
-    pub fn rebuild(&mut self, grid: &Grid, goals: &[Cell]) {
+    /// Build for an instance: dense fields when `goals.len()` fields fit `budget`, else
+    /// lazy ones whose searches aim at the agents' `starts`.
+    pub fn load(&mut self, grid: &Grid, starts: &[Cell], goals: &[Cell]) {
+        if dense_dist_fits(goals.len(), grid.cells(), self.budget) {
+            self.rebuild(grid, goals);
+        } else {
+            self.rebuild_lazy(grid, starts, goals);
+        }
+    }
+
+    /// Lazy mode for `goals` (see `load`); each field's heuristic aims at the start of
+    /// the first agent with that goal.
+    pub fn rebuild_lazy(&mut self, grid: &Grid, starts: &[Cell], goals: &[Cell]) {
+        let first = self.index_goals(grid, goals);
+        self.is_lazy = true;
+        // the dense buffers of an earlier instance go: lazy mode is for tight memory
+        self.dist = Vec::new();
+        self.bits = Vec::new();
+        self.width = grid.width;
+        self.blocked.clone_from(&grid.blocked);
+        neighbour_table_into(grid, &mut self.nb);
+        self.lazy.clear();
+        let geo = Geometry::new(self.width, &self.nb, &self.blocked);
+        for (f, &g) in self.goals.iter().enumerate() {
+            let target = starts.get(first[f] as usize).copied().unwrap_or(g);
+            self.lazy
+                .push(LazySlot(Mutex::new(LazyField::new(&geo, g, target))));
+            self.field_at[g as usize] = f as u32;
+        }
+    }
+
+    /// `field_of`, `goals` and a cleared `field_at` for `goals`; returns the first agent
+    /// of each distinct goal.
+    fn index_goals(&mut self, grid: &Grid, goals: &[Cell]) -> Vec<u32> {
         self.cells = grid.cells();
         self.field_of.clear();
         self.goals.clear();
@@ -167,12 +269,22 @@ impl DistTable {
             .collect();
         order.sort_unstable();
         self.field_of.resize(goals.len(), 0);
+        let mut first = Vec::new();
         for (k, &(g, i)) in order.iter().enumerate() {
             if k == 0 || order[k - 1].0 != g {
                 self.goals.push(g);
+                first.push(i);
             }
             self.field_of[i as usize] = (self.goals.len() - 1) as u32;
         }
+        first
+    }
+
+    /// Dense fields for `goals`, reusing the allocations of the previous instance.
+    pub fn rebuild(&mut self, grid: &Grid, goals: &[Cell]) {
+        self.index_goals(grid, goals);
+        self.is_lazy = false;
+        self.lazy.clear();
         let n = self.goals.len() * self.cells;
         self.dist.resize(n, NONE);
         self.bits.resize(n, 0);
@@ -188,9 +300,19 @@ impl DistTable {
     /// The lifelong start of an episode on `grid`: like `rebuild`, but with `keep` (the
     /// previous episode ran on this same map) the fields computed then stay, so a map's
     /// goals are searched once for all of its episodes. The buffers are reserved for
-    /// every free cell up to `MAX_CACHED_CELLS`, so `set_goal` allocates nothing.
-    pub fn rebuild_lifelong(&mut self, grid: &Grid, goals: &[Cell], keep: bool) {
-        if !keep || self.cells != grid.cells() || self.field_at.len() != grid.cells() {
+    /// every free cell up to `MAX_CACHED_CELLS`, so `set_goal` allocates nothing. Past
+    /// the budget the fields are lazy (`load`), their searches aimed at `starts`.
+    pub fn rebuild_lifelong(&mut self, grid: &Grid, starts: &[Cell], goals: &[Cell], keep: bool) {
+        let lazy = !dense_dist_fits(goals.len(), grid.cells(), self.budget);
+        if !keep
+            || self.cells != grid.cells()
+            || self.field_at.len() != grid.cells()
+            || lazy != self.is_lazy
+        {
+            if lazy {
+                self.rebuild_lazy(grid, starts, goals);
+                return;
+            }
             self.rebuild(grid, goals);
             let fields = grid.free_cells().min(MAX_CACHED_CELLS / self.cells.max(1));
             let want = fields * self.cells;
@@ -202,7 +324,7 @@ impl DistTable {
         self.field_of.clear();
         self.field_of.resize(goals.len(), 0);
         for (i, &g) in goals.iter().enumerate() {
-            self.set_goal(grid, i, g);
+            self.set_goal_from(grid, i, g, starts.get(i).copied().unwrap_or(g));
         }
     }
 
@@ -210,8 +332,26 @@ impl DistTable {
     /// cell is a goal on this map (the table was built by `rebuild` or
     /// `rebuild_lifelong` for `grid`).
     pub fn set_goal(&mut self, grid: &Grid, agent: usize, goal: Cell) {
+        self.set_goal_from(grid, agent, goal, goal);
+    }
+
+    /// `set_goal` for an agent standing on `from`: a new lazy field aims its search
+    /// there (dense fields do not use it).
+    pub fn set_goal_from(&mut self, grid: &Grid, agent: usize, goal: Cell, from: Cell) {
         let mut f = self.field_at[goal as usize];
-        if f == NONE {
+        if f == NONE && self.is_lazy {
+            // Lazy fields grow with their searches: drop those no agent points at once
+            // there are twice as many fields as agents.
+            if self.goals.len() >= 2 * self.field_of.len() + 64 {
+                self.compact(agent);
+            }
+            f = self.goals.len() as u32;
+            self.goals.push(goal);
+            let geo = Geometry::new(self.width, &self.nb, &self.blocked);
+            self.lazy
+                .push(LazySlot(Mutex::new(LazyField::new(&geo, goal, from))));
+            self.field_at[goal as usize] = f;
+        } else if f == NONE {
             if (self.goals.len() + 1) * self.cells > MAX_CACHED_CELLS.max(self.cells) {
                 self.compact(agent);
             }
@@ -248,9 +388,14 @@ impl DistTable {
             }
             used[f] = next as u32;
             if next != f {
-                let c = self.cells;
-                self.dist.copy_within(f * c..(f + 1) * c, next * c);
-                self.bits.copy_within(f * c..(f + 1) * c, next * c);
+                if self.is_lazy {
+                    // next < f: the slot at next was dropped or already moved
+                    self.lazy.swap(next, f);
+                } else {
+                    let c = self.cells;
+                    self.dist.copy_within(f * c..(f + 1) * c, next * c);
+                    self.bits.copy_within(f * c..(f + 1) * c, next * c);
+                }
                 self.goals[next] = g;
             }
             self.field_at[g as usize] = next as u32;
@@ -264,29 +409,92 @@ impl DistTable {
         self.goals.truncate(next);
         self.dist.truncate(next * self.cells);
         self.bits.truncate(next * self.cells);
+        self.lazy.truncate(if self.is_lazy { next } else { 0 });
         self.queue = used;
     }
 
     /// Shortest-path distance from `cell` to the goal of `agent`.
+    ///
+    /// Dense mode reads the field; lazy mode has no `dist` vector, so the index is out of
+    /// its (empty) bounds and the bounds check that indexing does anyway sends it to the
+    /// lazy field: the dense path costs what it did.
     #[inline]
     pub fn dist(&self, agent: usize, cell: Cell) -> u32 {
-        self.dist[self.field_of[agent] as usize * self.cells + cell as usize]
+        let f = self.field_of[agent];
+        match self.dist.get(f as usize * self.cells + cell as usize) {
+            Some(&d) => d,
+            None => self.lazy_dist(f, cell),
+        }
     }
 
-    /// Heuristic bits of `agent` at `cell`.
+    /// Heuristic bits of `agent` at `cell` (lazy mode: from the neighbours' distances).
     #[inline]
     pub fn bits(&self, agent: usize, cell: Cell) -> u8 {
-        self.bits[self.field_of[agent] as usize * self.cells + cell as usize]
+        let f = self.field_of[agent];
+        match self.bits.get(f as usize * self.cells + cell as usize) {
+            Some(&b) => b,
+            None => self.lazy_bits(f, cell),
+        }
     }
 
-    /// The whole distance field of `agent`.
-    pub fn field(&self, agent: usize) -> &[u32] {
+    #[cold]
+    #[inline(never)]
+    fn lazy_dist(&self, f: u32, cell: Cell) -> u32 {
+        let geo = Geometry::new(self.width, &self.nb, &self.blocked);
+        self.lazy[f as usize].get().dist(&geo, cell)
+    }
+
+    /// Bit a-1 where move a leads one step closer (as `heuristic_bits_into`).
+    #[cold]
+    #[inline(never)]
+    fn lazy_bits(&self, f: u32, cell: Cell) -> u8 {
+        let geo = Geometry::new(self.width, &self.nb, &self.blocked);
+        let mut field = self.lazy[f as usize].get();
+        let d = field.dist(&geo, cell);
+        let mut b = 0u8;
+        if d != NONE && d > 0 {
+            for (a, &n) in self.nb[cell as usize].iter().enumerate() {
+                if n != NONE && field.dist(&geo, n) == d - 1 {
+                    b |= 1 << a;
+                }
+            }
+        }
+        b
+    }
+
+    /// Lazy mode: no field is held whole, so `field` and the raw `dist` / `bits`
+    /// vectors are empty; read through `dist` and `bits`.
+    pub fn is_lazy(&self) -> bool {
+        self.is_lazy
+    }
+
+    /// The whole distance field of `agent`; None in lazy mode (no field is whole).
+    pub fn field(&self, agent: usize) -> Option<&[u32]> {
+        if self.is_lazy {
+            return None;
+        }
         let f = self.field_of[agent] as usize;
-        &self.dist[f * self.cells..(f + 1) * self.cells]
+        Some(&self.dist[f * self.cells..(f + 1) * self.cells])
     }
 
     pub fn num_fields(&self) -> usize {
         self.goals.len()
+    }
+
+    /// Mode, fields, and in lazy mode the cells closed and bytes held by the searches.
+    pub fn stats(&self) -> DistStats {
+        let (mut expanded, mut bytes) = (0, self.dist.capacity() * 4 + self.bits.capacity());
+        for s in &self.lazy {
+            let f = s.get();
+            expanded += f.expanded();
+            bytes += f.bytes();
+        }
+        DistStats {
+            lazy: self.is_lazy,
+            fields: self.goals.len(),
+            expanded,
+            bytes,
+        }
     }
 }
 
@@ -341,15 +549,15 @@ mod tests {
     fn lifelong_goals_are_searched_once_per_map_and_compaction_keeps_the_fields_in_use() {
         let g = Grid::from_ascii("....\n.@..\n....\n").unwrap();
         let mut t = DistTable::default();
-        t.rebuild_lifelong(&g, &[g.cell(0, 0), g.cell(2, 3)], false);
+        t.rebuild_lifelong(&g, &[], &[g.cell(0, 0), g.cell(2, 3)], false);
         assert_eq!(t.num_fields(), 2);
         t.set_goal(&g, 0, g.cell(2, 3));
         assert_eq!((t.num_fields(), t.field_of[0], t.field_of[1]), (2, 1, 1));
         t.set_goal(&g, 1, g.cell(0, 2));
         assert_eq!(t.num_fields(), 3);
-        assert_eq!(t.field(1), &bfs(&g, g.cell(0, 2))[..]);
+        assert_eq!(t.field(1).unwrap(), &bfs(&g, g.cell(0, 2))[..]);
         // a new episode on the same map keeps all three
-        t.rebuild_lifelong(&g, &[g.cell(0, 0), g.cell(0, 2)], true);
+        t.rebuild_lifelong(&g, &[], &[g.cell(0, 0), g.cell(0, 2)], true);
         assert_eq!((t.num_fields(), t.field_of.clone()), (3, vec![0, 2]));
         // agent 0 leaves cell (0,0): compaction drops that field and the unused (2,3)
         t.compact(0);
@@ -360,11 +568,132 @@ mod tests {
             let mut bits = vec![0; g.cells()];
             let d = bfs(&g, c);
             heuristic_bits_into(&g, &d, &mut bits);
-            assert_eq!(t.field(i), &d[..]);
+            assert_eq!(t.field(i).unwrap(), &d[..]);
             let f = t.field_of[i] as usize * t.cells;
             assert_eq!(&t.bits[f..f + t.cells], &bits[..]);
         }
         assert_eq!(t.field_at[g.cell(0, 0) as usize], NONE);
+    }
+
+    /// A random map with obstacles, and `n` agents' starts and goals (goals may repeat).
+    fn random_case(seed: u64) -> (Grid, Vec<Cell>, Vec<Cell>, crate::rng::Rng) {
+        let mut rng = crate::rng::Rng::from_keys(&[seed, 5]);
+        let (h, w) = (2 + rng.below(28) as usize, 2 + rng.below(28) as usize);
+        let mut g = Grid::new(h, w).unwrap();
+        let density = rng.next_f32() * 0.4;
+        for b in g.blocked.iter_mut() {
+            *b = rng.next_f32() < density;
+        }
+        let n = g.cells() as u64;
+        let agents = 1 + rng.below(12) as usize;
+        let starts = (0..agents).map(|_| rng.below(n) as Cell).collect();
+        // a repeated goal now and then: those agents share one field
+        let mut goals: Vec<Cell> = (0..agents).map(|_| rng.below(n) as Cell).collect();
+        if agents > 2 && seed % 3 == 0 {
+            goals[1] = goals[0];
+        }
+        (g, starts, goals, rng)
+    }
+
+    fn shuffled(rng: &mut crate::rng::Rng, n: usize) -> Vec<Cell> {
+        let mut v: Vec<Cell> = (0..n as Cell).collect();
+        for i in (1..v.len()).rev() {
+            v.swap(i, rng.below(i as u64 + 1) as usize);
+        }
+        v
+    }
+
+    #[test]
+    fn lazy_tables_answer_what_dense_ones_hold_in_any_query_order() {
+        for seed in 0..200u64 {
+            let (g, starts, goals, mut rng) = random_case(seed);
+            let mut dense = DistTable::default();
+            dense.load(&g, &starts, &goals);
+            assert!(!dense.is_lazy());
+            let mut lazy = DistTable {
+                budget: 0,
+                ..DistTable::default()
+            };
+            lazy.load(&g, &starts, &goals);
+            assert!(lazy.is_lazy() && lazy.field(0).is_none() && lazy.dist.is_empty());
+            assert_eq!(lazy.num_fields(), dense.num_fields());
+            // agents and cells interleaved at random, bits and distances mixed, twice
+            let n = g.cells();
+            for _ in 0..2 {
+                for c in shuffled(&mut rng, n) {
+                    let i = rng.below(goals.len() as u64) as usize;
+                    if rng.below(2) == 0 {
+                        assert_eq!(
+                            lazy.bits(i, c),
+                            dense.bits(i, c),
+                            "seed {seed} agent {i} cell {c}"
+                        );
+                    }
+                    assert_eq!(
+                        lazy.dist(i, c),
+                        dense.dist(i, c),
+                        "seed {seed} agent {i} cell {c}"
+                    );
+                }
+            }
+            let s = lazy.stats();
+            assert!(s.lazy && s.fields == dense.num_fields() && s.bytes > 0);
+            assert!(s.expanded <= (s.fields * n) as u64);
+        }
+    }
+
+    #[test]
+    fn lazy_lifelong_goals_and_compaction_keep_exact_fields() {
+        for seed in 0..60u64 {
+            let (g, starts, goals, mut rng) = random_case(seed);
+            let n = g.cells() as u64;
+            let mut lazy = DistTable {
+                budget: 0,
+                ..DistTable::default()
+            };
+            lazy.rebuild_lifelong(&g, &starts, &goals, false);
+            assert!(lazy.is_lazy());
+            let mut now = goals.clone();
+            // enough new goals to pass the compaction threshold (2 x agents + 64 fields)
+            for step in 0..(4 * goals.len() + 200) {
+                let i = rng.below(goals.len() as u64) as usize;
+                let goal = rng.below(n) as Cell;
+                lazy.set_goal_from(&g, i, goal, rng.below(n) as Cell);
+                now[i] = goal;
+                let c = rng.below(n) as Cell;
+                let want = bfs(&g, now[i]);
+                assert_eq!(lazy.dist(i, c), want[c as usize], "seed {seed} step {step}");
+                assert!(lazy.num_fields() <= 2 * goals.len() + 65);
+            }
+            let mut dense = DistTable::default();
+            dense.rebuild(&g, &now);
+            for c in 0..n as Cell {
+                for i in 0..now.len() {
+                    assert_eq!(
+                        (lazy.dist(i, c), lazy.bits(i, c)),
+                        (dense.dist(i, c), dense.bits(i, c))
+                    );
+                }
+            }
+            // a new episode on the same map keeps the lazy fields of goals seen before
+            let before = lazy.num_fields();
+            lazy.rebuild_lifelong(&g, &starts, &now, true);
+            assert!(lazy.is_lazy() && lazy.num_fields() == before);
+        }
+    }
+
+    #[test]
+    fn the_budget_picks_the_mode() {
+        let g = Grid::from_ascii("....\n.@..\n....\n").unwrap();
+        let (s, goals) = ([g.cell(0, 0), g.cell(2, 3)], [g.cell(2, 3), g.cell(0, 0)]);
+        let mut t = DistTable::default();
+        // two fields of 12 cells at 5 bytes: 120 bytes
+        for (budget, lazy) in [(120, false), (119, true), (usize::MAX, false), (0, true)] {
+            t.budget = budget;
+            t.load(&g, &s, &goals);
+            assert_eq!(t.is_lazy(), lazy, "{budget}");
+            assert_eq!((t.dist(0, s[0]), t.dist(1, s[1])), (5, 5));
+        }
     }
 
     #[test]

@@ -49,8 +49,7 @@ impl Instance {
             ));
         }
         check_cells(&self.grid, "starts", &self.starts)?;
-        check_cells(&self.grid, "goals", &self.goals)?;
-        crate::limits::check_dist_memory(self.starts.len(), self.grid.cells())
+        check_cells(&self.grid, "goals", &self.goals)
     }
 
     /// The instance of parsed scenario rows (already checked against `grid` by
@@ -292,7 +291,6 @@ impl InstanceSource {
                     ));
                 };
                 let free = cells - ((density * cells as f64).round() as usize).min(cells);
-                crate::limits::check_dist_memory(*agents, cells)?;
                 if *agents == 0 || *agents > free {
                     return Err(Error::config(
                         "agents",
@@ -330,10 +328,7 @@ impl InstanceSource {
             // The region is the same for every g, so one draw checks them all.
             InstanceSource::OnMap {
                 grid, agents, seed, ..
-            } => {
-                crate::limits::check_dist_memory(*agents, grid.cells())?;
-                on_map_instance(grid, *agents, *seed, 0).map(|_| ())
-            }
+            } => on_map_instance(grid, *agents, *seed, 0).map(|_| ()),
             InstanceSource::Sequenced { list, sequences } => {
                 if sequences.len() != list.len() {
                     return Err(Error::config(

@@ -15,6 +15,7 @@ pub mod instance; // instances, random agents, instance sources
 pub mod interrupt; // the process-wide request that running searches stop (Ctrl-C)
 pub mod iterative_refinement; // a plan's sum of costs lowered by re-planning groups of agents
 pub mod lacam; // LaCAM: complete search over configurations, PIBT as generator
+pub mod lazy_field; // distance fields searched on demand (resumable reverse A*), for huge instances
 pub mod lifelong; // lifelong MAPF: goal sequences, the next goal on every arrival
 pub mod limits; // upper bounds on every buffer-sizing value (fov, envs, agents, cells)
 pub mod lorr; // League of Robot Runners problems (map, agents, tasks) in dpcn's model

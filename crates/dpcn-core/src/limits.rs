@@ -88,36 +88,62 @@ pub fn check_obs(agents: usize, obs_floats: usize) -> Result<()> {
     }
 }
 
-/// Most bytes of one instance's distance fields: one field per agent's goal, a u32
-/// distance and a byte of heuristic bits per cell (`dist::DistTable`). 8 GiB holds 1,000
-/// agents on the largest MovingAI map (1.1M cells) five times over; past it a plan
-/// would abort on a failed allocation or be killed for memory.
-pub const MAX_DIST_BYTES: usize = 8 << 30;
-/// Bytes of distance fields per (goal, cell).
+/// The default memory budget of one instance's dense distance fields
+/// (`WorldConfig::dist_memory`, `--dist-memory`): 8 GiB holds 1,000 agents on the
+/// largest MovingAI map (1.1M cells) five times over. Past its budget an instance gets
+/// lazy fields (`lazy_field`) instead.
+pub const DEFAULT_DIST_MEMORY: usize = 8 << 30;
+/// Bytes of dense distance fields per (goal, cell): a u32 distance and a byte of bits.
 pub const DIST_BYTES_PER_CELL: usize = 5;
+/// Bytes per map cell that lazy fields need whatever they search: the neighbour table
+/// (16), the goal-to-field index (4) and the obstacle copy (1).
+pub const LAZY_BYTES_PER_CELL: usize = 21;
 
-/// The distance fields of `agents` agents on a map of `cells` cells, checked before
-/// they are allocated: a clear error naming the memory and the agent count.
-pub fn check_dist_memory(agents: usize, cells: usize) -> Result<()> {
-    let bytes = agents
+/// Bytes of the dense fields of `goals` goals on `cells` cells (None: overflow).
+pub fn dense_dist_bytes(goals: usize, cells: usize) -> Option<usize> {
+    goals
         .checked_mul(cells)
-        .and_then(|e| e.checked_mul(DIST_BYTES_PER_CELL));
-    match bytes {
-        Some(b) if b <= MAX_DIST_BYTES => Ok(()),
-        _ => {
-            let gb = agents as f64 * cells as f64 * DIST_BYTES_PER_CELL as f64 / 1e9;
-            Err(Error::config(
-                "agents",
-                agents,
-                format!(
-                    "{agents} agents on a map of {cells} cells need {gb:.1} GB of distance \
-                     fields (one per agent's goal, {DIST_BYTES_PER_CELL} bytes a cell); at \
-                     most {} GiB is supported: use fewer agents or a smaller map",
-                    MAX_DIST_BYTES >> 30
-                ),
-            ))
-        }
+        .and_then(|e| e.checked_mul(DIST_BYTES_PER_CELL))
+}
+
+/// Whether dense fields fit `budget` bytes (else `DistTable::load` goes lazy).
+pub fn dense_dist_fits(goals: usize, cells: usize, budget: usize) -> bool {
+    dense_dist_bytes(goals, cells).is_some_and(|b| b <= budget)
+}
+
+/// The least memory of lazy fields: the per-cell tables and one small search per goal.
+/// What they grow to depends on the searches (each field at most about 4.5 bytes per
+/// reachable cell, with every cell asked for).
+pub fn lazy_dist_min_bytes(goals: usize, cells: usize) -> usize {
+    cells
+        .saturating_mul(LAZY_BYTES_PER_CELL)
+        .saturating_add(goals.saturating_mul(crate::lazy_field::LAZY_FIELD_MIN_BYTES))
+}
+
+/// The distance fields of `agents` agents on a map of `cells` cells under a budget of
+/// `budget` bytes, checked before anything is allocated: dense fields when they fit,
+/// else lazy ones, and a clear error only when even lazy fields need more than the
+/// budget (a budget below the per-cell tables of the map), naming the memory needed,
+/// the limit and the flag.
+pub fn check_dist_memory(agents: usize, cells: usize, budget: usize) -> Result<()> {
+    let lazy = lazy_dist_min_bytes(agents, cells);
+    if dense_dist_fits(agents, cells, budget) || lazy <= budget {
+        return Ok(());
     }
+    let gb = |b: f64| b / 1e9;
+    let dense = agents as f64 * cells as f64 * DIST_BYTES_PER_CELL as f64;
+    Err(Error::config(
+        "dist_memory",
+        format!("{:.3} GB", gb(budget as f64)),
+        format!(
+            "{agents} agents on a map of {cells} cells need {:.1} GB of dense distance \
+             fields ({DIST_BYTES_PER_CELL} bytes a cell per goal) and at least {:.3} GB of \
+             lazy ones, above the limit of {:.3} GB: raise --dist-memory (GB)",
+            gb(dense),
+            gb(lazy as f64),
+            gb(budget as f64),
+        ),
+    ))
 }
 
 /// Cells of a `height × width` map, at most `limit`; `None` when it is larger or the
@@ -153,14 +179,20 @@ mod tests {
         assert!(msg(check_agents(1 << 19, 4, 72)).contains("agents x envs"));
         assert!(msg(check_obs(1 << 20, 8 * 63 * 63)).contains("observation buffer"));
         assert_eq!(cells_within(usize::MAX, 2, MAX_CELLS), None);
-        // 10,000 agents on a 1912 x 1800 map used to abort on a 137 GB allocation.
-        let e = msg(check_dist_memory(10_000, 1912 * 1800));
+        // 10,000 agents on a 1912 x 1800 map: 172.1 GB dense, so lazy under the default
+        // budget; refused only where even lazy fields do not fit, naming the flag.
+        let cells = 1912 * 1800;
+        assert!(!dense_dist_fits(10_000, cells, DEFAULT_DIST_MEMORY));
+        assert!(check_dist_memory(10_000, cells, DEFAULT_DIST_MEMORY).is_ok());
+        let e = msg(check_dist_memory(10_000, cells, 10 << 20));
         assert!(
-            e.contains("agents = 10000") && e.contains("172.1 GB"),
+            e.contains("172.1 GB") && e.contains("--dist-memory") && e.contains("0.010 GB"),
             "{e}"
         );
-        assert!(check_dist_memory(1_000, 1 << 20).is_ok());
-        assert!(msg(check_dist_memory(usize::MAX, 3)).contains("GB"));
+        assert!(check_dist_memory(1_000, 1 << 20, DEFAULT_DIST_MEMORY).is_ok());
+        assert!(dense_dist_fits(1_000, 1 << 20, DEFAULT_DIST_MEMORY));
+        assert!(!dense_dist_fits(usize::MAX, 3, usize::MAX));
+        assert!(msg(check_dist_memory(usize::MAX, 3, 0)).contains("GB"));
         assert_eq!(cells_within(4, 5, MAX_CELLS), Some(20));
     }
 }

@@ -365,6 +365,18 @@ pub fn validate_solution(
 /// start to its goal: the per-agent lower bound behind `makespan_lb` (max) and `soc_lb`
 /// (sum), as LaCAM3 reports them. `NONE` where the goal is unreachable.
 pub fn start_goal_distances(grid: &Grid, starts: &[Cell], goals: &[Cell]) -> Vec<u32> {
+    // Many agents on a big map (10,000 on 2.2M cells): a whole BFS per agent would take
+    // minutes; an A* from the goal to the start (the lazy field's search) stops there.
+    if starts.len().saturating_mul(grid.cells()) > 1 << 28 {
+        let mut nb = Vec::new();
+        crate::dist::neighbour_table_into(grid, &mut nb);
+        let geo = crate::lazy_field::Geometry::new(grid.width, &nb, &grid.blocked);
+        return starts
+            .iter()
+            .zip(goals)
+            .map(|(&s, &g)| crate::lazy_field::LazyField::new(&geo, g, s).dist(&geo, s))
+            .collect();
+    }
     let mut dist = vec![NONE; grid.cells()];
     let mut queue = Vec::with_capacity(grid.cells());
     starts
@@ -556,5 +568,25 @@ mod tests {
         let s = [g.cell(1, 0), g.cell(0, 0)];
         let goals = [g.cell(1, 2), g.cell(0, 0)];
         assert_eq!(start_goal_distances(&g, &s, &goals), vec![4, 0]);
+        // past 2^28 agent-cells the distances come from A*: the same
+        let mut rng = crate::rng::Rng::from_keys(&[3]);
+        let place = crate::mapgen::Placement::Exact;
+        let big = crate::mapgen::random_grid(1024, 1024, 0.3, place, &mut rng).unwrap();
+        let (n, cells) = (300u32, big.cells() as u32);
+        let pick = |k: u32| {
+            (0..cells)
+                .cycle()
+                .skip((k * 7919) as usize)
+                .find(|&c| big.is_free(c))
+                .unwrap()
+        };
+        let s: Vec<Cell> = (0..n).map(pick).collect();
+        let goals: Vec<Cell> = (0..n).map(|k| pick(k * 31 + 5)).collect();
+        let want: Vec<u32> = s
+            .iter()
+            .zip(&goals)
+            .map(|(&a, &b)| crate::dist::bfs(&big, b)[a as usize])
+            .collect();
+        assert_eq!(start_goal_distances(&big, &s, &goals), want);
     }
 }

@@ -132,6 +132,10 @@ pub fn write_observations(inp: &View, guides: Option<&Guides>, obs: &mut [f32], 
     // Divisions hoisted out of the per-agent loop: 1/diagonal and 1/(height + width).
     let scale = (1.0 / (hh * hh + ww * ww).sqrt(), 1.0 / (hh + ww));
     let n = inp.pos.len();
+    if inp.dist.is_lazy() {
+        write_observations_lazy(inp, guides, obs, vec, scale);
+        return;
+    }
     for (i, (o, v)) in obs
         .chunks_exact_mut(per)
         .zip(vec.chunks_exact_mut(VEC_LEN))
@@ -149,6 +153,32 @@ pub fn write_observations(inp: &View, guides: Option<&Guides>, obs: &mut [f32], 
         } else {
             write_window(inp, i, inp.fov, o);
         }
+        if let Some(g) = guides {
+            overlay_guide(inp, g.ahead(i), rc, o);
+        }
+        write_vector(inp, i, rc, scale, v);
+    }
+}
+
+/// `write_observations` over lazy distance fields (`DistTable::is_lazy`): the heuristic
+/// bits of each window cell come from the table's accessors (a search step where a
+/// cell was not asked for before) instead of the dense bit fields; same values.
+fn write_observations_lazy(
+    inp: &View,
+    guides: Option<&Guides>,
+    obs: &mut [f32],
+    vec: &mut [f32],
+    scale: (f32, f32),
+) {
+    let per = obs_len(inp.fov);
+    for (i, (o, v)) in obs
+        .chunks_exact_mut(per)
+        .zip(vec.chunks_exact_mut(VEC_LEN))
+        .enumerate()
+    {
+        let (pr, pc) = inp.grid.row_col(inp.pos[i]);
+        let rc = (pr as i32, pc as i32);
+        write_window_with(inp, i, inp.fov, o, |cell| inp.dist.bits(i, cell as Cell));
         if let Some(g) = guides {
             overlay_guide(inp, g.ahead(i), rc, o);
         }
@@ -248,14 +278,20 @@ fn write_window3(inp: &View, i: usize, (pr, pc): (i32, i32), o: &mut [f32; 72]) 
 
 /// The window for any odd F.
 fn write_window(inp: &View, i: usize, f: usize, o: &mut [f32]) {
+    let cells = inp.grid.cells();
+    let field = inp.dist.field_of[i] as usize * cells;
+    let bits_of = &inp.dist.bits[field..field + cells];
+    write_window_with(inp, i, f, o, |cell| bits_of[cell]);
+}
+
+/// `write_window` with the heuristic bits of a free window cell from `bits_at`.
+#[inline(always)]
+fn write_window_with(inp: &View, i: usize, f: usize, o: &mut [f32], bits_at: impl Fn(usize) -> u8) {
     let ff = f * f;
     let h = (f / 2) as i32;
     let g = inp.grid;
     let (height, width) = (g.height as i32, g.width as i32);
-    let cells = g.cells();
     o.fill(0.0);
-    let field = inp.dist.field_of[i] as usize * cells;
-    let bits_of = &inp.dist.bits[field..field + cells];
     let (pr, pc) = g.row_col(inp.pos[i]);
     let (pr, pc) = (pr as i32, pc as i32);
     let goal = inp.goals[i];
@@ -288,7 +324,7 @@ fn write_window(inp: &View, i: usize, f: usize, o: &mut [f32]) {
             if cell as Cell == goal {
                 o[OWN_GOAL * ff + k] = 1.0;
             }
-            let bits = bits_of[cell];
+            let bits = bits_at(cell);
             if bits != 0 {
                 for a in 0..NUM_ACTIONS - 1 {
                     o[(HEURISTIC + a) * ff + k] = ((bits >> a) & 1) as f32;
@@ -343,8 +379,7 @@ fn write_vector(inp: &View, i: usize, (pr, pc): (i32, i32), scale: (f32, f32), v
         v[GOAL_DIR + 1] = 0.0;
     }
     v[GOAL_EUCLID] = euclid * scale.0;
-    let field = inp.dist.field_of[i] as usize * inp.grid.cells();
-    let d = inp.dist.dist[field + inp.pos[i] as usize];
+    let d = inp.dist.dist(i, inp.pos[i]);
     v[GOAL_BFS] = if d == NONE { 1.0 } else { d as f32 * scale.1 };
     v[LAST_REWARD] = inp.last_reward[i];
     let last = inp.last_action[i] as usize;

@@ -57,7 +57,7 @@ impl State {
     /// Start `inst` at timestep 0, reusing this state's buffers.
     pub fn load(&mut self, inst: Instance) {
         self.load_arrays(inst);
-        self.dist.rebuild(&self.grid, &self.goals);
+        self.dist.load(&self.grid, &self.starts, &self.goals);
     }
 
     /// `load` for lifelong MAPF: with `keep_fields` (same map as the last episode) the
@@ -65,7 +65,7 @@ impl State {
     pub fn load_lifelong(&mut self, inst: Instance, keep_fields: bool) {
         self.load_arrays(inst);
         self.dist
-            .rebuild_lifelong(&self.grid, &self.goals, keep_fields);
+            .rebuild_lifelong(&self.grid, &self.starts, &self.goals, keep_fields);
     }
 
     /// Hand agent `agent` a new goal (lifelong MAPF): the goal, its (row, col) and its
@@ -74,7 +74,8 @@ impl State {
         self.goals[agent] = goal;
         let (r, c) = self.grid.row_col(goal);
         self.goal_rc[agent] = (r as i32, c as i32);
-        self.dist.set_goal(&self.grid, agent, goal);
+        self.dist
+            .set_goal_from(&self.grid, agent, goal, self.pos[agent]);
     }
 
     fn load_arrays(&mut self, inst: Instance) {

@@ -69,7 +69,7 @@ fn a_goal_is_handed_out_on_arrival_and_throughput_is_goals_per_timestep() {
     let st = &w.envs[0].state;
     assert_eq!((st.pos[0], st.goals[0]), (2, 0));
     assert_eq!(st.goal_rc[0], (0, 0));
-    assert_eq!(st.dist.field(0), &bfs(&grid, 0)[..]);
+    assert_eq!(st.dist.field(0).unwrap(), &bfs(&grid, 0)[..]);
     assert_eq!(w.envs[0].tasks.reached, vec![1]);
     let mut goals = vec![0i32; 2];
     w.goal_cells(&mut goals).unwrap();

@@ -52,6 +52,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_debug_panic, m)?)?;
     m.add_function(wrap_pyfunction!(error::watch_interrupts, m)?)?;
     m.add("OBS_CHANNELS", dpcn_core::obs::OBS_CHANNELS)?;
+    m.add(
+        "DIST_MEMORY_DEFAULT",
+        dpcn_core::limits::DEFAULT_DIST_MEMORY,
+    )?;
     m.add("VEC_LEN", dpcn_core::obs::VEC_LEN)?;
     m.add("NUM_ACTIONS", dpcn_core::grid::NUM_ACTIONS)?;
     m.add("MAX_SET", dpcn_core::negotiate::MAX_SET)?;

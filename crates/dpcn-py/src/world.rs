@@ -54,7 +54,7 @@ impl PyWorld {
     #[new]
     #[pyo3(signature = (sources, fov=3, max_steps=256, mode="test", max_rounds=16,
                         greedy_eps=0.05, blocking=false, threads=0, lifelong=false,
-                        guidance="distance"))]
+                        guidance="distance", dist_memory=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -68,6 +68,7 @@ impl PyWorld {
         threads: usize,
         lifelong: bool,
         guidance: &str,
+        dist_memory: Option<usize>,
     ) -> PyResult<Self> {
         let mode = Mode::parse(mode).map_err(|e| to_py(py, e))?;
         let guidance = Guidance::parse(guidance).map_err(|e| to_py(py, e))?;
@@ -80,6 +81,7 @@ impl PyWorld {
             blocking,
             lifelong,
             guidance,
+            dist_memory: dist_memory.unwrap_or(dpcn_core::limits::DEFAULT_DIST_MEMORY),
         };
         let sources = sources.into_iter().map(|s| s.inner).collect();
         let inner = run(py, || World::new(cfg, sources, threads))?;
@@ -420,6 +422,30 @@ impl PyWorld {
             *o = env.active as u8;
         }
         Ok(())
+    }
+
+    /// The distance fields of env `env`'s episode: `lazy` (the mode), `fields` (distinct
+    /// goals), `expanded` (cells the lazy searches closed; 0 when dense) and `bytes`.
+    fn dist_stats<'py>(&self, py: Python<'py>, env: usize) -> PyResult<Bound<'py, PyDict>> {
+        let Some(e) = self.inner.envs.get(env) else {
+            return Err(PyIndexError::new_err(format!(
+                "env {env} out of range: the world has {} envs",
+                self.e()
+            )));
+        };
+        let s = e.state.dist.stats();
+        let d = PyDict::new(py);
+        d.set_item("lazy", s.lazy)?;
+        d.set_item("fields", s.fields)?;
+        d.set_item("expanded", s.expanded)?;
+        d.set_item("bytes", s.bytes)?;
+        Ok(d)
+    }
+
+    /// Bytes one instance's dense distance fields may take; past it they are lazy.
+    #[getter]
+    fn dist_memory(&self) -> usize {
+        self.inner.cfg.dist_memory
     }
 
     /// The instance env `env` is solving now.

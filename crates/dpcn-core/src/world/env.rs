@@ -68,8 +68,8 @@ pub struct Env {
     intentions: Vec<u8>,
     block: BlockScratch,
     // Env-owned buffers for the headless rollout (the Python path brings its own).
-    own_obs: Vec<f32>,
-    own_vec: Vec<f32>,
+    pub(super) own_obs: Vec<f32>,
+    pub(super) own_vec: Vec<f32>,
     own_probs: Vec<f32>,
 }
 
@@ -122,6 +122,8 @@ impl Env {
                 ),
             ));
         }
+        crate::limits::check_dist_memory(inst.agents(), inst.grid.cells(), cfg.dist_memory)?;
+        self.state.dist.budget = cfg.dist_memory;
         if cfg.lifelong {
             let sequences = self.source.sequences(episode);
             let same_map = self

@@ -52,6 +52,9 @@ pub struct WorldConfig {
     /// What the observations' heuristic channels are computed on (the intention
     /// network's option, `obs::Guidance`; the paper's distance by default).
     pub guidance: Guidance,
+    /// Bytes one instance's dense distance fields may take (`--dist-memory`): past it
+    /// the fields are lazy (`dist::DistTable::load`).
+    pub dist_memory: usize,
 }
 
 impl Default for WorldConfig {
@@ -65,6 +68,7 @@ impl Default for WorldConfig {
             blocking: false,
             lifelong: false,
             guidance: Guidance::Distance,
+            dist_memory: crate::limits::DEFAULT_DIST_MEMORY,
         }
     }
 }
@@ -708,3 +712,6 @@ mod tests {
         assert_eq!(records[0], records[1]);
     }
 }
+
+#[cfg(test)]
+mod lazy_tests;
