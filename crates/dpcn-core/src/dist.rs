@@ -9,7 +9,7 @@
 use std::sync::{Mutex, MutexGuard};
 
 use crate::grid::{Cell, Grid, NONE};
-use crate::lazy_field::{Geometry, LazyField};
+use crate::lazy_field::{landmark_table, Geometry, LazyField};
 use crate::limits::{dense_dist_fits, DEFAULT_DIST_MEMORY};
 
 /// Distance (in moves) from every cell to `goal`; `NONE` where unreachable or blocked.
@@ -193,6 +193,9 @@ pub struct DistTable {
     is_lazy: bool,
     width: usize,
     blocked: Vec<bool>,
+    /// Lazy mode: the landmark distances of the searches' bounds (`landmark_table`),
+    /// kept while the map stays the same.
+    lm: Vec<u16>,
 }
 
 impl Default for DistTable {
@@ -211,6 +214,7 @@ impl Default for DistTable {
             is_lazy: false,
             width: 0,
             blocked: Vec::new(),
+            lm: Vec::new(),
         }
     }
 }
@@ -239,11 +243,15 @@ impl DistTable {
         // the dense buffers of an earlier instance go: lazy mode is for tight memory
         self.dist = Vec::new();
         self.bits = Vec::new();
+        let same_map = self.width == grid.width && self.blocked == grid.blocked;
+        if !same_map || self.lm.is_empty() {
+            landmark_table(grid, &mut self.lm);
+        }
         self.width = grid.width;
         self.blocked.clone_from(&grid.blocked);
         neighbour_table_into(grid, &mut self.nb);
         self.lazy.clear();
-        let geo = Geometry::new(self.width, &self.nb, &self.blocked);
+        let geo = Geometry::new(self.width, &self.nb, &self.blocked, &self.lm);
         for (f, &g) in self.goals.iter().enumerate() {
             let target = starts.get(first[f] as usize).copied().unwrap_or(g);
             self.lazy
@@ -285,6 +293,7 @@ impl DistTable {
         self.index_goals(grid, goals);
         self.is_lazy = false;
         self.lazy.clear();
+        self.lm = Vec::new();
         let n = self.goals.len() * self.cells;
         self.dist.resize(n, NONE);
         self.bits.resize(n, 0);
@@ -347,7 +356,7 @@ impl DistTable {
             }
             f = self.goals.len() as u32;
             self.goals.push(goal);
-            let geo = Geometry::new(self.width, &self.nb, &self.blocked);
+            let geo = Geometry::new(self.width, &self.nb, &self.blocked, &self.lm);
             self.lazy
                 .push(LazySlot(Mutex::new(LazyField::new(&geo, goal, from))));
             self.field_at[goal as usize] = f;
@@ -440,7 +449,7 @@ impl DistTable {
     #[cold]
     #[inline(never)]
     fn lazy_dist(&self, f: u32, cell: Cell) -> u32 {
-        let geo = Geometry::new(self.width, &self.nb, &self.blocked);
+        let geo = Geometry::new(self.width, &self.nb, &self.blocked, &self.lm);
         self.lazy[f as usize].get().dist(&geo, cell)
     }
 
@@ -448,7 +457,7 @@ impl DistTable {
     #[cold]
     #[inline(never)]
     fn lazy_bits(&self, f: u32, cell: Cell) -> u8 {
-        let geo = Geometry::new(self.width, &self.nb, &self.blocked);
+        let geo = Geometry::new(self.width, &self.nb, &self.blocked, &self.lm);
         let mut field = self.lazy[f as usize].get();
         let d = field.dist(&geo, cell);
         let mut b = 0u8;

@@ -11,17 +11,94 @@
 //! least f (any shorter path would leave the closed set through an open cell of
 //! smaller f), which answers most of the queries around a shortest path at once.
 //!
-//! Storage grows with what was searched: 8 x 8 blocks of cells (a u32 each) allocated
-//! on first touch, found through a hash map from block to slot.
+//! Manhattan distance alone is weak on maps with much terrain (iron_harvest: about
+//! 149,000 cells closed per agent to reach its start), and a neighbour of the start
+//! that lies off every shortest path cannot be closed before the whole band of cells
+//! on shortest paths is. Two things fix both: the heuristic is the larger of the
+//! Manhattan distance and the ALT bound of a few landmarks (Goldberg and Harrelson
+//! 2005, "Computing the shortest path: A* search meets graph theory": |d(L, x) -
+//! d(L, start)| for a landmark L, from one BFS per landmark shared by every field),
+//! and an open cell whose tentative distance equals a lower bound on its distance (the
+//! same ALT bound towards the goal, rounded up to the grid's parity: on a 4-connected
+//! grid d(x) has the parity of the Manhattan distance) is exact at once, so the
+//! neighbour one step farther from the goal needs no search.
+//!
+//! Storage grows with what was searched: 4 x 4 blocks of cells (a u32 each) allocated
+//! on first touch, found through a hash map from block to slot. On iron_harvest a
+//! field holds about 22 bytes per closed cell (the open list and partly used blocks
+//! beside the closed cells' 4).
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
 use std::hash::{BuildHasherDefault, Hasher};
 
-use crate::grid::{Cell, NONE};
+use crate::dist::bfs_into;
+use crate::grid::{Cell, Grid, NONE};
 
-/// Cells per side of a block (a power of two): 8 x 8 u32 are 256 bytes, four cache lines.
-const SIDE_SHIFT: u32 = 3;
+/// Landmarks of the ALT bounds: 16 u16 per cell (32 bytes, one cache line per cell;
+/// on iron_harvest 16 close about 17,000 cells per agent to reach its start, 8 twice
+/// as many, none 149,000).
+pub const LANDMARKS: usize = 16;
+/// A landmark distance not known: another component, or 65,535 moves or more.
+const FAR: u16 = u16::MAX;
+
+/// The landmark table of `grid` (`LANDMARKS` distances per cell, `FAR` where unknown):
+/// landmarks by farthest-point selection in the largest connected region (where
+/// agents are), each the cell farthest from those chosen before, so their bounds
+/// cover the region's extremes.
+pub fn landmark_table(grid: &Grid, out: &mut Vec<u16>) {
+    let cells = grid.cells();
+    out.clear();
+    out.resize(cells * LANDMARKS, FAR);
+    let Some(&first) = crate::mapgen::largest_component(grid).first() else {
+        return;
+    };
+    let (mut dist, mut queue, mut near) = (vec![NONE; cells], Vec::new(), vec![NONE; cells]);
+    bfs_into(grid, first, &mut dist, &mut queue);
+    let farthest = |d: &[u32]| (0..cells).filter(|&c| d[c] != NONE).max_by_key(|&c| d[c]);
+    let mut next = farthest(&dist).unwrap_or(first as usize) as Cell;
+    for k in 0..LANDMARKS {
+        bfs_into(grid, next, &mut dist, &mut queue);
+        for c in 0..cells {
+            let d = dist[c];
+            if d != NONE {
+                if d < FAR as u32 {
+                    out[c * LANDMARKS + k] = d as u16;
+                }
+                near[c] = near[c].min(d);
+            }
+        }
+        next = farthest(&near).unwrap_or(first as usize) as Cell;
+    }
+}
+
+/// The ALT bound |d(L, cell) - d(L, other)| over the landmarks both know (0: none).
+#[inline]
+fn alt(lm: &[u16], cell: Cell, other: &[u16; LANDMARKS]) -> u32 {
+    let Some(row) = lm.get(cell as usize * LANDMARKS..(cell as usize + 1) * LANDMARKS) else {
+        return 0;
+    };
+    let mut best = 0;
+    for k in 0..LANDMARKS {
+        let (a, b) = (row[k], other[k]);
+        if a != FAR && b != FAR {
+            best = best.max(a.abs_diff(b));
+        }
+    }
+    best as u32
+}
+
+fn landmarks_of(lm: &[u16], cell: Cell) -> [u16; LANDMARKS] {
+    let mut v = [FAR; LANDMARKS];
+    if let Some(row) = lm.get(cell as usize * LANDMARKS..(cell as usize + 1) * LANDMARKS) {
+        v.copy_from_slice(row);
+    }
+    v
+}
+
+/// Cells per side of a block (a power of two): 4 x 4 u32 are 64 bytes, one cache line
+/// (8 x 8 blocks held 2% more on iron_harvest: searches there follow thin corridors).
+const SIDE_SHIFT: u32 = 2;
 const SIDE_MASK: u32 = (1 << SIDE_SHIFT) - 1;
 const BLOCK: usize = 1 << (2 * SIDE_SHIFT);
 /// Set in a stored distance once the cell is closed (exact). Distances stay below 2^26
@@ -55,16 +132,24 @@ pub struct Geometry<'a> {
     pub block_cols: u32,
     pub nb: &'a [[Cell; 4]],
     pub blocked: &'a [bool],
+    /// `landmark_table` (empty: Manhattan bounds only).
+    pub lm: &'a [u16],
 }
 
 impl<'a> Geometry<'a> {
-    pub fn new(width: usize, nb: &'a [[Cell; 4]], blocked: &'a [bool]) -> Geometry<'a> {
+    pub fn new(
+        width: usize,
+        nb: &'a [[Cell; 4]],
+        blocked: &'a [bool],
+        lm: &'a [u16],
+    ) -> Geometry<'a> {
         let width = width as u32;
         Geometry {
             width,
             block_cols: width.div_ceil(1 << SIDE_SHIFT),
             nb,
             blocked,
+            lm,
         }
     }
 
@@ -90,6 +175,9 @@ impl<'a> Geometry<'a> {
 pub struct LazyField {
     /// (row, col) the heuristic points at: the start of the first agent with this goal.
     target: (u32, u32),
+    goal: (u32, u32),
+    lm_target: [u16; LANDMARKS],
+    lm_goal: [u16; LANDMARKS],
     /// (f, h, cell), least f first and, among equal f, least h (deepest) first, so the
     /// search dives towards the target instead of widening along a band of equal f.
     open: BinaryHeap<Reverse<(u32, u32, Cell)>>,
@@ -107,6 +195,9 @@ impl LazyField {
     pub fn new(geo: &Geometry, goal: Cell, target: Cell) -> LazyField {
         let mut f = LazyField {
             target: geo.row_col(target),
+            goal: geo.row_col(goal),
+            lm_target: landmarks_of(geo.lm, target),
+            lm_goal: landmarks_of(geo.lm, goal),
             open: BinaryHeap::new(),
             blocks: HashMap::default(),
             store: Vec::new(),
@@ -122,10 +213,21 @@ impl LazyField {
         f
     }
 
+    /// The consistent heuristic towards the target: Manhattan or ALT, the larger.
     #[inline]
     fn h(&self, geo: &Geometry, cell: Cell) -> u32 {
         let (r, c) = geo.row_col(cell);
-        r.abs_diff(self.target.0) + c.abs_diff(self.target.1)
+        let m = r.abs_diff(self.target.0) + c.abs_diff(self.target.1);
+        m.max(alt(geo.lm, cell, &self.lm_target))
+    }
+
+    /// A lower bound on the distance from `cell` to the goal, of the grid's parity.
+    #[inline]
+    fn lower_bound(&self, geo: &Geometry, cell: Cell) -> u32 {
+        let (r, c) = geo.row_col(cell);
+        let m = r.abs_diff(self.goal.0) + c.abs_diff(self.goal.1);
+        let b = m.max(alt(geo.lm, cell, &self.lm_goal));
+        b + ((b ^ m) & 1)
     }
 
     /// The store index of `cell`, allocating its block on first touch.
@@ -175,13 +277,18 @@ impl LazyField {
         if e != NONE && e & CLOSED != 0 {
             return e & !CLOSED;
         }
-        let h = self.h(geo, cell);
+        let (h, lb) = (self.h(geo, cell), self.lower_bound(geo, cell));
         loop {
+            let i = self.index_mut(geo, cell);
+            let g = self.store[i];
+            // open at its lower bound: exact (see the module comment)
+            if g != NONE && g <= lb {
+                self.close(geo, cell, g);
+                return g;
+            }
             let Some(&Reverse((fmin, _, top))) = self.open.peek() else {
                 return NONE;
             };
-            let i = self.index_mut(geo, cell);
-            let g = self.store[i];
             // open with f at most the least open f: exact (see the module comment)
             if g != NONE && g + h <= fmin {
                 self.close(geo, cell, g);
@@ -235,9 +342,13 @@ mod tests {
             for b in g.blocked.iter_mut() {
                 *b = rng.next_f32() < density;
             }
-            let mut nb = Vec::new();
+            let (mut nb, mut lm) = (Vec::new(), Vec::new());
             neighbour_table_into(&g, &mut nb);
-            let geo = Geometry::new(w, &nb, &g.blocked);
+            // with the landmark bounds and without (Manhattan alone)
+            if seed % 2 == 0 {
+                landmark_table(&g, &mut lm);
+            }
+            let geo = Geometry::new(w, &nb, &g.blocked, &lm);
             let n = g.cells() as u64;
             for _ in 0..3 {
                 let goal = rng.below(n) as Cell;

@@ -96,8 +96,9 @@ pub const DEFAULT_DIST_MEMORY: usize = 8 << 30;
 /// Bytes of dense distance fields per (goal, cell): a u32 distance and a byte of bits.
 pub const DIST_BYTES_PER_CELL: usize = 5;
 /// Bytes per map cell that lazy fields need whatever they search: the neighbour table
-/// (16), the goal-to-field index (4) and the obstacle copy (1).
-pub const LAZY_BYTES_PER_CELL: usize = 21;
+/// (16), the landmark distances (32), the goal-to-field index (4) and the obstacle
+/// copy (1).
+pub const LAZY_BYTES_PER_CELL: usize = 53;
 
 /// Bytes of the dense fields of `goals` goals on `cells` cells (None: overflow).
 pub fn dense_dist_bytes(goals: usize, cells: usize) -> Option<usize> {

@@ -368,9 +368,10 @@ pub fn start_goal_distances(grid: &Grid, starts: &[Cell], goals: &[Cell]) -> Vec
     // Many agents on a big map (10,000 on 2.2M cells): a whole BFS per agent would take
     // minutes; an A* from the goal to the start (the lazy field's search) stops there.
     if starts.len().saturating_mul(grid.cells()) > 1 << 28 {
-        let mut nb = Vec::new();
+        let (mut nb, mut lm) = (Vec::new(), Vec::new());
         crate::dist::neighbour_table_into(grid, &mut nb);
-        let geo = crate::lazy_field::Geometry::new(grid.width, &nb, &grid.blocked);
+        crate::lazy_field::landmark_table(grid, &mut lm);
+        let geo = crate::lazy_field::Geometry::new(grid.width, &nb, &grid.blocked, &lm);
         return starts
             .iter()
             .zip(goals)
