@@ -162,7 +162,9 @@ def test_bad_input_is_one_clear_error(files, capsys, argv, expect):
 
 def test_distance_fields_past_memory_are_refused_before_they_are_allocated(tmp_path):
     """10,000 agents on a 1912 x 1800 map used to abort (exit 134, a Rust backtrace:
-    "memory allocation of 137664000000 bytes failed"); now one line naming the memory."""
+    "memory allocation of 137664000000 bytes failed"). Past the budget the fields are
+    lazy now; a budget below even what lazy fields need (10 MB here: the map's per-cell
+    tables alone are 182 MB) is one line naming the memory, the limit and the flag."""
     h, w, n = 1912, 1800, 10_000
     m, sc = tmp_path / "big.map", tmp_path / "big.scen"
     m.write_text(f"type octile\nheight {h}\nwidth {w}\nmap\n" + ("." * w + "\n") * h)
@@ -173,13 +175,15 @@ def test_distance_fields_past_memory_are_refused_before_they_are_allocated(tmp_p
     sc.write_text("version 1\n" + "\n".join(rows) + "\n")
     r = subprocess.run(
         [sys.executable, "-m", "dpcn.cli", "solve", "--map", str(m), "--scen", str(sc)]
-        + ["--agents", str(n), "--planner", "expert"],
+        + ["--agents", str(n), "--planner", "expert", "--dist-memory", "0.01"],
         capture_output=True,
         text=True,
         timeout=300,
     )
     assert r.returncode == 2, r.stderr[-2000:]
-    assert "agents = 10000" in r.stderr and "172.1 GB of distance fields" in r.stderr, r.stderr
+    err = " ".join(r.stderr.split())
+    assert "10000 agents" in err and "172.1 GB of dense distance fields" in err, err
+    assert "0.010 GB" in err and "--dist-memory" in err, err
     assert "Traceback" not in r.stderr and "memory allocation" not in r.stderr
 
 

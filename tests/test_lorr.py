@@ -40,11 +40,7 @@ def problem(domain: str) -> Path:
 @pytest.mark.parametrize("domain", DOMAINS)
 def test_every_example_problem_reads_at_its_team_size(domain):
     team, h, w = DOMAINS[domain]
-    # iron_harvest's 10,000 need 172 GB of full distance fields (refused, below): 400 fit
-    team = min(team, 400) if domain == "iron_harvest" else team
-    inst = _core.Instance.from_lorr(
-        str(problem(domain)), team if domain == "iron_harvest" else None
-    )
+    inst = _core.Instance.from_lorr(str(problem(domain)))
     assert (inst.agents, inst.height, inst.width) == (team, h, w)
     goals = {tuple(g) for g in inst.goals}
     assert len(goals) == team  # first goals differ
@@ -94,14 +90,56 @@ def test_solve_cli_reads_a_problem(tmp_path):
     assert np.isclose(m["el_over_lb"], m["el"] / m["el_lb"])
 
 
-def test_ten_thousand_agents_that_do_not_fit_are_a_clear_error_not_an_abort(tmp_path):
-    """iron_harvest at its team of 10,000: one full distance field per goal would need
-    about 172 GB; the problem is refused as it is read, naming the memory needed (exit 2,
-    no Rust abort)."""
+def test_lazy_distance_fields_plan_what_dense_ones_plan():
+    """A budget below the dense fields (random-64-64-10, 400 agents: 7.4 MB dense) makes
+    them lazy; LaCAM and the PIBT expert read the same exact distances, so the plans are
+    the same, step by step."""
+    inst = _core.Instance.from_lorr(str(problem("random")), 200)
+    for planner in ("lacam", "expert"):
+        dense = solve(inst, planner, max_steps=300)
+        lazy = solve(inst, planner, max_steps=300, dist_memory=1_000_000)
+        assert dense.dist_fields["lazy"] is False and lazy.dist_fields["lazy"] is True
+        assert lazy.dist_fields["expanded"] > 0 and dense.dist_fields["expanded"] == 0
+        assert dense.solved and lazy.solved, planner
+        assert np.array_equal(dense.paths, lazy.paths), planner
+        inst.validate_solution(lazy.paths)
+
+
+def test_the_dist_memory_flag_default_is_the_cores():
+    from dpcn.commands.solve import DIST_MEMORY_DEFAULT_GB
+
+    assert DIST_MEMORY_DEFAULT_GB * 1e9 == _core.DIST_MEMORY_DEFAULT
+
+
+def test_a_large_map_past_the_budget_gets_lazy_distance_fields(tmp_path):
+    """iron_harvest (3.4M cells), 1,000 agents under a 1 GB budget: full fields would
+    need 17.2 GB, so they are lazy, each goal searched as far as PIBT asks (about 15 s
+    and 1 GB here; the team of 10,000 takes minutes and about 11 GB before its first
+    timestep: bench/scale_dist.py, docs/solve.md)."""
+    out = tmp_path / "m.json"
     r = subprocess.run(
         [sys.executable, "-m", "dpcn.cli", "solve", "--lorr", str(problem("iron_harvest")),
-         "--planner", "lacam", "--quiet"],
+         "--agents", "1000", "--planner", "expert", "--max-steps", "3", "--dist-memory", "1",
+         "--quiet", "--json", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 1, r.stderr  # not solved in 3 timesteps, but planned
+    m = json.loads(out.read_text())
+    assert m["agents"] == 1000 and m["collisions"] == 0 and m["el"] == 3
+    d = m["dist_fields"]
+    assert d["lazy"] and d["fields"] == 1000 and 0 < d["expanded"] and d["bytes"] < 2e9, d
+
+
+def test_a_budget_even_lazy_fields_exceed_is_a_clear_error_not_an_abort():
+    """--dist-memory below what lazy fields need at least (the map's per-cell tables,
+    182 MB on iron_harvest): refused naming the memory needed, the limit and the flag
+    (exit 2, no Rust abort)."""
+    r = subprocess.run(
+        [sys.executable, "-m", "dpcn.cli", "solve", "--lorr", str(problem("iron_harvest")),
+         "--planner", "lacam", "--quiet", "--dist-memory", "0.01"],
         capture_output=True, text=True,
     )  # fmt: skip
     assert r.returncode == 2, r.stderr
-    assert "10000 agents" in r.stderr and "172.1 GB" in r.stderr, r.stderr
+    err = " ".join(r.stderr.split())
+    assert "10000 agents" in err and "172.1 GB" in err, err
+    assert "0.010 GB" in err and "--dist-memory" in err and "Traceback" not in err, err

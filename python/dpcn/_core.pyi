@@ -40,6 +40,7 @@ __all__ = [
     "_debug_panic",
     "watch_interrupts",
     "OBS_CHANNELS",
+    "DIST_MEMORY_DEFAULT",
     "VEC_LEN",
     "NUM_ACTIONS",
     "MAX_SET",
@@ -65,6 +66,9 @@ __all__ = [
 
 OBS_CHANNELS: int
 """Observation channels (8)."""
+DIST_MEMORY_DEFAULT: int
+"""Bytes one instance's dense distance fields may take by default (8 GiB): agents x
+cells x 5 bytes above it get lazy fields (a resumable search per goal) instead."""
 VEC_LEN: int
 """Length V of the vector v_i per agent."""
 NUM_ACTIONS: int
@@ -346,6 +350,7 @@ class World:
         threads: int = 0,
         lifelong: bool = False,
         guidance: str = "distance",
+        dist_memory: int | None = None,
     ) -> World: ...
     def reset(self, seed: int, episodes: int | None = None, first: int = 0) -> None:
         """Start global episode first + e in env e; ``episodes`` bounds the episode
@@ -457,9 +462,11 @@ class World:
         obs: npt.NDArray[np.float32],
         vec: npt.NDArray[np.float32],
         autoreset: bool = True,
+        observe: bool = True,
     ) -> None:
         """``intend`` + ``negotiate(rule)`` + ``step`` + ``observe`` (active envs) in one
-        parallel pass; same results as those calls. Shapes as there."""
+        parallel pass; same results as those calls. Shapes as there. ``observe=False``
+        leaves ``obs`` and ``vec`` as they were (for policies that read neither)."""
     def step_builtin(
         self,
         policy: str,
@@ -508,6 +515,15 @@ class World:
         """1 for each env still running episodes, into ``out`` u8 [E]."""
     def instance(self, env: int) -> Instance:
         """The instance env ``env`` is solving now. Raises IndexError."""
+    def dist_stats(self, env: int) -> dict[str, Any]:
+        """The distance fields of env ``env``'s episode: ``lazy`` (True when the dense
+        fields would exceed ``dist_memory``), ``fields`` (distinct goals), ``expanded``
+        (cells the lazy searches closed; 0 when dense), ``bytes`` (held now). Raises
+        IndexError."""
+    @property
+    def dist_memory(self) -> int:
+        """Bytes one instance's dense distance fields may take (``dist_memory``, default
+        ``DIST_MEMORY_DEFAULT``); past it they are lazy: searched on demand per goal."""
     @property
     def num_envs(self) -> int: ...
     @property

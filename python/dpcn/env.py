@@ -83,6 +83,9 @@ class EnvConfig:
     guidance: str = "distance"
     """heuristic channels: distance (the paper's) or guide (along congestion-aware guide
     paths); a network runs only on the observations it was trained on"""
+    dist_memory: int | None = None
+    """bytes one instance's dense distance fields may take (None: the core's
+    ``DIST_MEMORY_DEFAULT``, 8 GiB); past it the fields are lazy, searched on demand"""
 
 
 def build_sources(cfg: EnvConfig) -> list[Source]:
@@ -178,6 +181,7 @@ class DPCNEnv:
             threads=cfg.threads,
             lifelong=cfg.lifelong,
             guidance=cfg.guidance,
+            dist_memory=cfg.dist_memory,
         )
         w = self._world
         a, e = w.num_agents, w.num_envs
@@ -377,9 +381,12 @@ class DPCNEnv:
         winner: str = "max-id",
         sample: bool = True,
         compute_rewards: bool = True,
+        observe: bool = True,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """intend + negotiate (fixed rule) + step + observe in one core call; returns as
-        ``step`` does and gives the same results as those calls in that order."""
+        ``step`` does and gives the same results as those calls in that order.
+        ``observe=False`` leaves ``obs`` and ``vec`` as they were (for policies that
+        read neither)."""
         self._world.step_fused(
             self.probs if probs is None else probs,
             sample,
@@ -389,6 +396,7 @@ class DPCNEnv:
             self.obs,
             self.vec,
             True,
+            observe,
         )
         return self._finish()
 

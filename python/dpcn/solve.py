@@ -116,6 +116,9 @@ class SolveResult:
     """LaCAM runs only: its plan from the starts, first and final solution (seconds from
     the search's start and sum of costs: `SOLUTION_FIELDS`; with `lacam_refine` the
     final is the best LaCAM* refinement found; values None when it found no plan)"""
+    dist_fields: dict[str, Any] | None = None
+    """the distance fields at the end (`World.dist_stats`): `lazy`, `fields`,
+    `expanded` (cells the lazy searches closed), `bytes`"""
 
     @property
     def goals_reached(self) -> int:
@@ -150,6 +153,7 @@ def solve(
     source: Any = None,
     suite_instances: list[Any] | None = None,
     first_episode: int = 0,
+    dist_memory: int | None = None,
     **options: Any,
 ) -> SolveResult:
     """Run `planner` (a --policy name or `dpcn`; None: the shipped DPCN) on `instance`.
@@ -164,7 +168,8 @@ def solve(
     `instance` with its goal sequences, e.g. `Source.lorr`). `suite_instances`,
     `first_episode`: a suite's instances up to `instance`, which is episode
     `first_episode` of them, played as `dpcn eval` plays that episode (with `seed` the
-    setting's core seed). `options`: the planner's
+    setting's core seed). `dist_memory`: bytes the dense distance fields may take
+    (None: the core's default, 8 GiB); past it they are lazy. `options`: the planner's
     other fields, as `dpcn eval` takes them (`shield`, `shield_ties`, `engine`, `pnse`,
     `lacam_seconds`, `lacam_nodes`, `lacam_refine`, `sample`, ...; `PLANNER_FIELDS`),
     with the core's defaults.
@@ -205,10 +210,11 @@ def solve(
         raise EvalError(f"max_steps must be at least 1, got {t}")
     t0 = time.perf_counter()
     listed = suite_instances or [instance]
-    env = make_env(listed, instance.agents, t, opt, 1, source, lifelong)
+    env = make_env(listed, instance.agents, t, opt, 1, source, lifelong, dist_memory)
     pol, win = make_planner(opt, env)
     setup = time.perf_counter() - t0
     played = play(env, 1, pol, win, opt, seed, t, record=True, on_step=on_step, first=first_episode)
+    dist_fields = env._world.dist_stats(0)
     assert played.paths is not None
     rec = played.rows[0]
     paths = played.paths
@@ -246,6 +252,7 @@ def solve(
         goal_sequences=seqs,
         goal_paths=played.goal_paths if lifelong else None,
         lacam_solution=solution,
+        dist_fields=dist_fields,
         **engine,
     )
 

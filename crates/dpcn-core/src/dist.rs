@@ -598,7 +598,7 @@ mod tests {
         let starts = (0..agents).map(|_| rng.below(n) as Cell).collect();
         // a repeated goal now and then: those agents share one field
         let mut goals: Vec<Cell> = (0..agents).map(|_| rng.below(n) as Cell).collect();
-        if agents > 2 && seed % 3 == 0 {
+        if agents > 2 && seed.is_multiple_of(3) {
             goals[1] = goals[0];
         }
         (g, starts, goals, rng)

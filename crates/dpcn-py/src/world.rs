@@ -286,7 +286,8 @@ impl PyWorld {
         run(py, || w.step(rewards, dones, autoreset))
     }
 
-    #[pyo3(signature = (probs, sample, rule, rewards, dones, obs, vec, autoreset=true))]
+    #[pyo3(signature = (probs, sample, rule, rewards, dones, obs, vec, autoreset=true,
+                        observe=true))]
     #[allow(clippy::too_many_arguments)]
     fn step_fused(
         &mut self,
@@ -299,6 +300,7 @@ impl PyWorld {
         obs: &Bound<'_, PyAny>,
         vec: &Bound<'_, PyAny>,
         autoreset: bool,
+        observe: bool,
     ) -> PyResult<()> {
         let rule = self::rule(py, rule)?;
         let (a, e) = (self.a(), self.e());
@@ -313,7 +315,9 @@ impl PyWorld {
         let vec = b.output::<f32>(vec, "vec", &[a, VEC_LEN])?;
         let w = &mut self.inner;
         run(py, || {
-            w.step_fused(probs, sample, rule, rewards, dones, obs, vec, autoreset)
+            w.step_fused_with(
+                probs, sample, rule, rewards, dones, obs, vec, autoreset, observe,
+            )
         })
     }
 

@@ -12,6 +12,9 @@ from typing import Any
 from dpcn import argtypes
 from dpcn.eval import EvalError
 
+# The core's default (8 GiB), for the help text without importing the extension.
+DIST_MEMORY_DEFAULT_GB = 8 * 2**30 / 1e9
+
 EXAMPLE = """\
 example:
   dpcn solve --map room-32-32-4.map --scen room-32-32-4-random-1.scen --agents 30 \\
@@ -97,6 +100,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help=f"with --lifelong (required there): the timesteps to run (at most "
         f"{argtypes.HORIZON_MAX:,})",
     )
+    p.add_argument(
+        "--dist-memory",
+        type=argtypes.finite_float(0.0, strict=True),
+        default=None,
+        metavar="GB",
+        help="memory the distance fields may take, in GB (default "
+        f"{DIST_MEMORY_DEFAULT_GB:g}): full fields (agents x cells x 5 bytes) within it, "
+        "else lazy ones that search each goal only as far as the planner asks (docs/solve.md)",
+    )
     p.add_argument("--seed", type=argtypes.seed, default=0, help="seed of the sampling (default 0)")
     add_mode_argument(p)
     add_threads_argument(p)
@@ -118,6 +130,25 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
+
+
+def dist_memory_bytes(gb: float | None) -> int | None:
+    """--dist-memory GB as the core's bytes (None: its default)."""
+    return None if gb is None else int(gb * 1e9)
+
+
+def dist_rows(res: Any) -> list[tuple[str, str]]:
+    """A table row for lazy distance fields (the dense ones need none)."""
+    d = res.dist_fields
+    if not d or not d["lazy"]:
+        return []
+    per = d["expanded"] / max(res.paths.shape[1], 1)
+    return [
+        (
+            "distance fields (lazy: past --dist-memory)",
+            f"{d['fields']} searches, {per:,.0f} cells per agent, {d['bytes'] / 1e6:,.0f} MB",
+        )
+    ]
 
 
 def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
@@ -159,6 +190,7 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "on_goal": int(res.record.get("on_goal", 0)),
         "lacam_end": res.lacam_end,
         **(res.lacam_solution or dict.fromkeys(SOLUTION_FIELDS)),
+        "dist_fields": res.dist_fields,
     }
 
 
@@ -430,6 +462,7 @@ def solve_and_write(args: argparse.Namespace, console: Any) -> int:
             threads=args.threads,
             on_step=lambda t: progress.update(task, completed=t),
             lifelong=args.lifelong,
+            dist_memory=dist_memory_bytes(args.dist_memory),
             **problem,
             **opts,
         )
@@ -466,6 +499,7 @@ def solve_and_write(args: argparse.Namespace, console: Any) -> int:
             f"{m['step_s_mean'] * 1e3:.2f} / {m['step_s_max'] * 1e3:.2f} ms",
         ),
         ("set-up (env, networks; not in wall time)", f"{res.setup_s:.3f} s"),
+        *dist_rows(res),
         ("collisions (must be 0)", str(m["collisions"])),
     ]
     if m["first_solution_soc"] is not None:

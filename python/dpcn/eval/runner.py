@@ -29,6 +29,7 @@ from dpcn.eval import EvalError
 from dpcn.eval.metrics import RECORD_FIELDS, summarize
 from dpcn.eval.paper import reference
 from dpcn.eval.planner import (
+    CorePolicy,
     NativeRun,
     RunOptions,
     check_options,
@@ -56,9 +57,11 @@ def make_env(
     envs: int,
     source: Any = None,
     lifelong: bool = False,
+    dist_memory: int | None = None,
 ) -> Any:
     """The env batch of a run: `source` plays `instances` (default `Source.instances`;
-    lifelong MAPF passes `Source.sequenced`), one episode each."""
+    lifelong MAPF passes `Source.sequenced`), one episode each. `dist_memory`: bytes the
+    dense distance fields of an instance may take (None: the core's default)."""
     from dpcn import _core
     from dpcn.env import DPCNEnv, EnvConfig
     from dpcn.eval.planner import run_guidance
@@ -73,6 +76,7 @@ def make_env(
         episodes=len(instances),
         lifelong=lifelong,
         guidance=run_guidance(opt),
+        dist_memory=dist_memory,
     )
     if source is None:
         source = _core.Source.instances(instances)
@@ -157,7 +161,11 @@ def play(
         else:
             probs, _ = policy.act(env)
             if isinstance(winner, str):
-                out = env.step_fused(probs, winner, opt.sample, compute_rewards=False)
+                # The core's own policies read no observations (see step_fused_with).
+                observe = not isinstance(policy, CorePolicy)
+                out = env.step_fused(
+                    probs, winner, opt.sample, compute_rewards=False, observe=observe
+                )
             else:  # PNSE: one Python round trip per negotiation round
                 env.intend(probs, opt.sample)
                 env.negotiate(winner)

@@ -6,6 +6,10 @@ use super::*;
 use crate::instance::parse_source;
 use crate::limits::lazy_dist_min_bytes;
 
+/// Positions and observations of every timestep, the records, and whether every
+/// episode's fields were lazy.
+type Trace = (Vec<Vec<Cell>>, Vec<Vec<f32>>, Vec<EpisodeRecord>, bool);
+
 /// Every position and observation of episodes 0..episodes of `spec` under `policy`.
 fn trace(
     spec: &str,
@@ -14,7 +18,7 @@ fn trace(
     lifelong: bool,
     dist_memory: usize,
     episodes: u64,
-) -> (Vec<Vec<Cell>>, Vec<Vec<f32>>, Vec<EpisodeRecord>, bool) {
+) -> Trace {
     let src = parse_source(spec, agents).unwrap();
     let cfg = WorldConfig {
         max_steps: 160,
@@ -39,7 +43,7 @@ fn trace(
                 break;
             }
         }
-        records.extend(env.finished.drain(..));
+        records.append(&mut env.finished);
     }
     (pos, obs, records, lazy)
 }

@@ -435,6 +435,27 @@ impl World {
         vec: &mut [f32],
         autoreset: bool,
     ) -> Result<()> {
+        self.step_fused_with(
+            probs, sample, rule, rewards, dones, obs, vec, autoreset, true,
+        )
+    }
+
+    /// `step_fused`, with `observe` false leaving `obs` and `vec` as they were: the
+    /// core's own policies read no observations, and over lazy distance fields the
+    /// heuristic channels would search around every agent at every timestep.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_fused_with(
+        &mut self,
+        probs: &[f32],
+        sample: bool,
+        rule: WinnerRule,
+        rewards: Option<&mut [f32]>,
+        dones: &mut [u8],
+        obs: &mut [f32],
+        vec: &mut [f32],
+        autoreset: bool,
+        observe: bool,
+    ) -> Result<()> {
         fixed_rule_only(
             rule,
             "PNSE winners come from the network; drive negotiation round by round",
@@ -483,7 +504,7 @@ impl World {
                         env.advance(cfg, seed, stride, total)?;
                     }
                 }
-                if env.active {
+                if env.active && observe {
                     let (os, vs) =
                         unsafe { (o.range(a * per, n * per), v.range(a * VEC_LEN, n * VEC_LEN)) };
                     env.observe(cfg, os, vs);
