@@ -9,7 +9,7 @@
 use std::sync::{Mutex, MutexGuard};
 
 use crate::grid::{Cell, Grid, NONE};
-use crate::lazy_field::{landmark_table, Geometry, LazyField};
+use crate::lazy_field::{Geometry, LazyField, FAR, LANDMARKS};
 use crate::limits::{dense_dist_fits, DEFAULT_DIST_MEMORY};
 
 /// Distance (in moves) from every cell to `goal`; `NONE` where unreachable or blocked.
@@ -60,6 +60,36 @@ pub fn bfs_into(grid: &Grid, goal: Cell, dist: &mut [u32], queue: &mut Vec<Cell>
                 queue.push(n);
             }
         }
+    }
+}
+
+/// The landmark table of `grid` (`LANDMARKS` distances per cell, `FAR` where unknown):
+/// landmarks by farthest-point selection in the largest connected region (where
+/// agents are), each the cell farthest from those chosen before, so their bounds
+/// cover the region's extremes.
+pub fn landmark_table(grid: &Grid, out: &mut Vec<u16>) {
+    let cells = grid.cells();
+    out.clear();
+    out.resize(cells * LANDMARKS, FAR);
+    let Some(&first) = crate::mapgen::largest_component(grid).first() else {
+        return;
+    };
+    let (mut dist, mut queue, mut near) = (vec![NONE; cells], Vec::new(), vec![NONE; cells]);
+    bfs_into(grid, first, &mut dist, &mut queue);
+    let farthest = |d: &[u32]| (0..cells).filter(|&c| d[c] != NONE).max_by_key(|&c| d[c]);
+    let mut next = farthest(&dist).unwrap_or(first as usize) as Cell;
+    for k in 0..LANDMARKS {
+        bfs_into(grid, next, &mut dist, &mut queue);
+        for c in 0..cells {
+            let d = dist[c];
+            if d != NONE {
+                if d < FAR as u32 {
+                    out[c * LANDMARKS + k] = d as u16;
+                }
+                near[c] = near[c].min(d);
+            }
+        }
+        next = farthest(&near).unwrap_or(first as usize) as Cell;
     }
 }
 
@@ -702,6 +732,50 @@ mod tests {
             t.load(&g, &s, &goals);
             assert_eq!(t.is_lazy(), lazy, "{budget}");
             assert_eq!((t.dist(0, s[0]), t.dist(1, s[1])), (5, 5));
+        }
+    }
+
+    #[test]
+    fn lazy_field_distances_equal_bfs_for_random_query_orders() {
+        for seed in 0..300u64 {
+            let mut rng = crate::rng::Rng::from_keys(&[seed, 7]);
+            let (h, w) = (1 + rng.below(30) as usize, 1 + rng.below(30) as usize);
+            let mut g = Grid::new(h, w).unwrap();
+            let density = rng.next_f32() * 0.45;
+            for b in g.blocked.iter_mut() {
+                *b = rng.next_f32() < density;
+            }
+            let (mut nb, mut lm) = (Vec::new(), Vec::new());
+            neighbour_table_into(&g, &mut nb);
+            // with the landmark bounds and without (Manhattan alone)
+            if seed % 2 == 0 {
+                landmark_table(&g, &mut lm);
+            }
+            let geo = Geometry::new(w, &nb, &g.blocked, &lm);
+            let n = g.cells() as u64;
+            for _ in 0..3 {
+                let goal = rng.below(n) as Cell;
+                let target = rng.below(n) as Cell;
+                let want = bfs(&g, goal);
+                let mut f = LazyField::new(&geo, goal, target);
+                let mut order: Vec<Cell> = (0..n as Cell).filter(|&c| g.is_free(c)).collect();
+                for i in (1..order.len()).rev() {
+                    order.swap(i, rng.below(i as u64 + 1) as usize);
+                }
+                // the target first (an agent's start), then any order, twice
+                for &c in std::iter::once(&target).chain(&order).chain(&order) {
+                    assert_eq!(
+                        f.dist(&geo, c),
+                        want[c as usize],
+                        "seed {seed} goal {goal} cell {c}"
+                    );
+                }
+                // blocked cells answer NONE without searching
+                for c in (0..n as Cell).filter(|&c| !g.is_free(c)) {
+                    assert_eq!(f.dist(&geo, c), NONE);
+                }
+                assert!(f.expanded() <= n);
+            }
         }
     }
 

@@ -32,45 +32,14 @@ use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
 use std::hash::{BuildHasherDefault, Hasher};
 
-use crate::dist::bfs_into;
-use crate::grid::{Cell, Grid, NONE};
+use crate::grid::{Cell, NONE};
 
 /// Landmarks of the ALT bounds: 16 u16 per cell (32 bytes, one cache line per cell;
 /// on iron_harvest 16 close about 17,000 cells per agent to reach its start, 8 twice
 /// as many, none 149,000).
 pub const LANDMARKS: usize = 16;
 /// A landmark distance not known: another component, or 65,535 moves or more.
-const FAR: u16 = u16::MAX;
-
-/// The landmark table of `grid` (`LANDMARKS` distances per cell, `FAR` where unknown):
-/// landmarks by farthest-point selection in the largest connected region (where
-/// agents are), each the cell farthest from those chosen before, so their bounds
-/// cover the region's extremes.
-pub fn landmark_table(grid: &Grid, out: &mut Vec<u16>) {
-    let cells = grid.cells();
-    out.clear();
-    out.resize(cells * LANDMARKS, FAR);
-    let Some(&first) = crate::mapgen::largest_component(grid).first() else {
-        return;
-    };
-    let (mut dist, mut queue, mut near) = (vec![NONE; cells], Vec::new(), vec![NONE; cells]);
-    bfs_into(grid, first, &mut dist, &mut queue);
-    let farthest = |d: &[u32]| (0..cells).filter(|&c| d[c] != NONE).max_by_key(|&c| d[c]);
-    let mut next = farthest(&dist).unwrap_or(first as usize) as Cell;
-    for k in 0..LANDMARKS {
-        bfs_into(grid, next, &mut dist, &mut queue);
-        for c in 0..cells {
-            let d = dist[c];
-            if d != NONE {
-                if d < FAR as u32 {
-                    out[c * LANDMARKS + k] = d as u16;
-                }
-                near[c] = near[c].min(d);
-            }
-        }
-        next = farthest(&near).unwrap_or(first as usize) as Cell;
-    }
-}
+pub const FAR: u16 = u16::MAX;
 
 /// The ALT bound |d(L, cell) - d(L, other)| over the landmarks both know (0: none).
 #[inline]
@@ -125,7 +94,8 @@ impl Hasher for BlockHasher {
 }
 
 /// The map as the searches see it: its width, the blocks per row, and every cell's
-/// free neighbours (`dist::neighbour_table_into`, shared with the dense mode).
+/// free neighbours (`dist::neighbour_table_into`, shared with the dense mode) and the landmark
+/// distances (`dist::landmark_table`).
 #[derive(Debug, Clone, Copy)]
 pub struct Geometry<'a> {
     pub width: u32,
@@ -318,61 +288,5 @@ impl LazyField {
             + self.blocks.capacity() * (8 + 1)
             + self.open.capacity() * std::mem::size_of::<Reverse<(u32, u32, Cell)>>()
             + std::mem::size_of::<Self>()
-    }
-}
-
-/// Bytes of a lazy field before it has searched anything beyond its goal: what every
-/// distinct goal costs at least (its search state, one block, a few open entries).
-pub const LAZY_FIELD_MIN_BYTES: usize = 512;
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::dist::{bfs, neighbour_table_into};
-    use crate::grid::Grid;
-    use crate::rng::Rng;
-
-    #[test]
-    fn lazy_distances_equal_bfs_for_random_query_orders() {
-        for seed in 0..300u64 {
-            let mut rng = Rng::from_keys(&[seed, 7]);
-            let (h, w) = (1 + rng.below(30) as usize, 1 + rng.below(30) as usize);
-            let mut g = Grid::new(h, w).unwrap();
-            let density = rng.next_f32() * 0.45;
-            for b in g.blocked.iter_mut() {
-                *b = rng.next_f32() < density;
-            }
-            let (mut nb, mut lm) = (Vec::new(), Vec::new());
-            neighbour_table_into(&g, &mut nb);
-            // with the landmark bounds and without (Manhattan alone)
-            if seed % 2 == 0 {
-                landmark_table(&g, &mut lm);
-            }
-            let geo = Geometry::new(w, &nb, &g.blocked, &lm);
-            let n = g.cells() as u64;
-            for _ in 0..3 {
-                let goal = rng.below(n) as Cell;
-                let target = rng.below(n) as Cell;
-                let want = bfs(&g, goal);
-                let mut f = LazyField::new(&geo, goal, target);
-                let mut order: Vec<Cell> = (0..n as Cell).filter(|&c| g.is_free(c)).collect();
-                for i in (1..order.len()).rev() {
-                    order.swap(i, rng.below(i as u64 + 1) as usize);
-                }
-                // the target first (an agent's start), then any order, twice
-                for &c in std::iter::once(&target).chain(&order).chain(&order) {
-                    assert_eq!(
-                        f.dist(&geo, c),
-                        want[c as usize],
-                        "seed {seed} goal {goal} cell {c}"
-                    );
-                }
-                // blocked cells answer NONE without searching
-                for c in (0..n as Cell).filter(|&c| !g.is_free(c)) {
-                    assert_eq!(f.dist(&geo, c), NONE);
-                }
-                assert!(f.expanded() <= n);
-            }
-        }
     }
 }

@@ -93,6 +93,9 @@ pub fn check_obs(agents: usize, obs_floats: usize) -> Result<()> {
 /// largest MovingAI map (1.1M cells) five times over. Past its budget an instance gets
 /// lazy fields (`lazy_field`) instead.
 pub const DEFAULT_DIST_MEMORY: usize = 8 << 30;
+/// Bytes of a lazy field before it has searched anything beyond its goal: what every
+/// distinct goal costs at least (its search state, one block, a few open entries).
+pub const LAZY_FIELD_MIN_BYTES: usize = 512;
 /// Bytes of dense distance fields per (goal, cell): a u32 distance and a byte of bits.
 pub const DIST_BYTES_PER_CELL: usize = 5;
 /// Bytes per map cell that lazy fields need whatever they search: the neighbour table
@@ -118,7 +121,7 @@ pub fn dense_dist_fits(goals: usize, cells: usize, budget: usize) -> bool {
 pub fn lazy_dist_min_bytes(goals: usize, cells: usize) -> usize {
     cells
         .saturating_mul(LAZY_BYTES_PER_CELL)
-        .saturating_add(goals.saturating_mul(crate::lazy_field::LAZY_FIELD_MIN_BYTES))
+        .saturating_add(goals.saturating_mul(LAZY_FIELD_MIN_BYTES))
 }
 
 /// The distance fields of `agents` agents on a map of `cells` cells under a budget of

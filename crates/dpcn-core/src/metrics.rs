@@ -370,7 +370,7 @@ pub fn start_goal_distances(grid: &Grid, starts: &[Cell], goals: &[Cell]) -> Vec
     if starts.len().saturating_mul(grid.cells()) > 1 << 28 {
         let (mut nb, mut lm) = (Vec::new(), Vec::new());
         crate::dist::neighbour_table_into(grid, &mut nb);
-        crate::lazy_field::landmark_table(grid, &mut lm);
+        crate::dist::landmark_table(grid, &mut lm);
         let geo = crate::lazy_field::Geometry::new(grid.width, &nb, &grid.blocked, &lm);
         return starts
             .iter()
