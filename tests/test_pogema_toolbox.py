@@ -7,6 +7,7 @@ env alone get POGEMA's own goal sequences."""
 import json
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -56,8 +57,8 @@ def _toolbox_eval(tmp_path: Path, spec: str, agents: int, algorithm: str) -> lis
 
 def _dpcn_eval(tmp_path: Path, suite: str, setting: str, planner: list[str]) -> list[dict]:
     out = tmp_path / "dpcn.json"
-    cmd = ["dpcn", "eval", "--suite", suite, "--settings", setting, "--instances", "8"]
-    cmd += [*planner, "--threads", "1", "--quiet", "--toolbox-json", str(out)]
+    cmd = [sys.executable, "-m", "dpcn.cli", "eval", "--suite", suite, "--settings", setting]
+    cmd += ["--instances", "8", *planner, "--threads", "1", "--quiet", "--toolbox-json", str(out)]
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
     assert res.returncode == 0, res.stderr[-3000:]
     return json.loads(out.read_text())

@@ -70,7 +70,8 @@ def test_a_result_without_pogema_settings_is_refused(tmp_path):
 
 def test_eval_refuses_toolbox_json_for_a_suite_without_pogema(tmp_path):
     out = tmp_path / "t.json"
-    cmd = ["dpcn", "eval", "--suite", "quick", "--toolbox-json", str(out)]
+    cmd = [sys.executable, "-m", "dpcn.cli", "eval", "--suite", "quick"]
+    cmd += ["--toolbox-json", str(out)]
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 2 and "--toolbox-json" in r.stderr and "'quick'" in r.stderr
     assert not out.exists()
