@@ -30,6 +30,10 @@ pub const WEIGHT: u32 = 2;
 /// searched (as lacam3's scatter margin).
 pub const MARGIN: u32 = 16;
 
+/// Trips from this distance on search with the distance heuristic (`Guides::plan`): on
+/// POGEMA's warehouse (trips of about 30) the plain Dijkstra was 25% faster.
+pub const AIM_FROM: u32 = 64;
+
 /// Every agent's guide path, the cursor on it, and how many guides still use each cell.
 #[derive(Debug, Clone, Default)]
 pub struct Guides {
@@ -37,11 +41,11 @@ pub struct Guides {
     cursor: Vec<usize>,
     goal: Vec<Cell>,
     heat: Vec<u32>,
-    /// Dijkstra scratch: cost and parent per cell, the cells set, the open list.
+    /// Search scratch: cost and parent per cell, the cells set, the open list (f, cost, cell).
     cost: Vec<u32>,
     parent: Vec<Cell>,
     touched: Vec<Cell>,
-    heap: BinaryHeap<Reverse<(u32, Cell)>>,
+    heap: BinaryHeap<Reverse<(u32, u32, Cell)>>,
 }
 
 impl Guides {
@@ -91,8 +95,17 @@ impl Guides {
         }
     }
 
-    /// Dijkstra from `from` to agent `i`'s goal `to` under the congestion costs; the
-    /// guide is `[from]` alone when the goal is out of reach within the margin.
+    /// The cheapest path from `from` to agent `i`'s goal `to` under the congestion
+    /// costs; the guide is `[from]` alone when the goal is out of reach within the
+    /// margin. An A* with 4 x the distance to the goal as its heuristic (consistent: a
+    /// step costs at least 4 quarter steps), run through every cell of f at most the
+    /// optimum, with each cell's parent the least (cost, cell) among its predecessors on
+    /// a cheapest path: exactly the path a Dijkstra from `from` that stops at `to` finds
+    /// (it pops cells in (cost, cell) order, so the first of those sets the parent),
+    /// while searching only around the cheapest paths instead of every cell within
+    /// reach of the margin (a whole half disc of a long trip's radius on a large map).
+    /// Short trips keep the heuristic at 0 (the Dijkstra itself): there the cells of f
+    /// at most the optimum are most of the disc anyway, and the heuristic only costs.
     fn plan(&mut self, grid: &Grid, dist: &DistTable, i: usize, from: Cell, to: Cell) {
         for &v in &self.touched {
             self.cost[v as usize] = u32::MAX;
@@ -100,30 +113,44 @@ impl Guides {
         }
         self.touched.clear();
         self.heap.clear();
-        let limit = dist.dist(i, from).saturating_add(MARGIN);
+        let d_from = dist.dist(i, from);
+        let limit = d_from.saturating_add(MARGIN);
         self.cost[from as usize] = 0;
         self.touched.push(from);
-        self.heap.push(Reverse((0, from)));
-        while let Some(Reverse((c, v))) = self.heap.pop() {
+        let k = if d_from >= AIM_FROM { 4 } else { 0 };
+        self.heap.push(Reverse((d_from.saturating_mul(k), 0, from)));
+        let mut best = u32::MAX;
+        while let Some(Reverse((f, c, v))) = self.heap.pop() {
+            if f > best {
+                break;
+            }
             if c > self.cost[v as usize] {
                 continue;
             }
             if v == to {
-                break;
+                best = c;
+                continue;
             }
             for a in 1..NUM_ACTIONS {
                 let Some(u) = grid.step(v, a) else { continue };
-                if dist.dist(i, u) > limit {
+                let d = dist.dist(i, u);
+                if d > limit {
                     continue;
                 }
                 let nc = c + 4 + WEIGHT * self.heat[u as usize];
-                if nc < self.cost[u as usize] {
-                    if self.cost[u as usize] == u32::MAX {
+                let old = self.cost[u as usize];
+                if nc < old {
+                    if old == u32::MAX {
                         self.touched.push(u);
                     }
                     self.cost[u as usize] = nc;
                     self.parent[u as usize] = v;
-                    self.heap.push(Reverse((nc, u)));
+                    self.heap.push(Reverse((nc + k * d, nc, u)));
+                } else if nc == old {
+                    let p = self.parent[u as usize];
+                    if (c, v) < (self.cost[p as usize], p) {
+                        self.parent[u as usize] = v;
+                    }
                 }
             }
         }

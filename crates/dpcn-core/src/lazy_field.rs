@@ -42,19 +42,21 @@ pub const LANDMARKS: usize = 16;
 pub const FAR: u16 = u16::MAX;
 
 /// The ALT bound |d(L, cell) - d(L, other)| over the landmarks both know (0: none).
+/// Branch-free over a fixed 16 lanes so that it compiles to a few vector instructions:
+/// it runs for every cell a search pushes, and was most of the lazy fields' time.
 #[inline]
 fn alt(lm: &[u16], cell: Cell, other: &[u16; LANDMARKS]) -> u32 {
     let Some(row) = lm.get(cell as usize * LANDMARKS..(cell as usize + 1) * LANDMARKS) else {
         return 0;
     };
-    let mut best = 0;
+    let row: &[u16; LANDMARKS] = row.try_into().expect("a landmark row");
+    let mut best = [0u16; LANDMARKS];
     for k in 0..LANDMARKS {
         let (a, b) = (row[k], other[k]);
-        if a != FAR && b != FAR {
-            best = best.max(a.abs_diff(b));
-        }
+        let known = ((a != FAR) & (b != FAR)) as u16;
+        best[k] = a.abs_diff(b) * known;
     }
-    best as u32
+    best.into_iter().max().unwrap_or(0) as u32
 }
 
 fn landmarks_of(lm: &[u16], cell: Cell) -> [u16; LANDMARKS] {
@@ -140,10 +142,27 @@ impl<'a> Geometry<'a> {
     }
 }
 
+/// Cells a search from the asked cell to the closed ones may expand (`search_from`).
+const SIDE_STEPS: u32 = 1024;
+
+/// Scratch of `search_from`: tentative distances from the asked cell, and its open list
+/// (f, u32::MAX - g, cell; cell NONE: the way through a closed cell, ended).
+#[derive(Default)]
+struct Side {
+    seen: HashMap<Cell, u32, BuildHasherDefault<BlockHasher>>,
+    open: BinaryHeap<Reverse<(u32, u32, Cell)>>,
+}
+
+thread_local! {
+    static SIDE: std::cell::RefCell<Side> = std::cell::RefCell::new(Side::default());
+}
+
 /// The resumable search of one goal (see the module comment).
 #[derive(Debug, Clone)]
 pub struct LazyField {
-    /// (row, col) the heuristic points at: the start of the first agent with this goal.
+    /// The cell the heuristic points at: first the start of the first agent with this
+    /// goal, then the last cell asked for that the search had to go on for.
+    target_cell: Cell,
     target: (u32, u32),
     goal: (u32, u32),
     lm_target: [u16; LANDMARKS],
@@ -164,6 +183,7 @@ impl LazyField {
     /// `target`.
     pub fn new(geo: &Geometry, goal: Cell, target: Cell) -> LazyField {
         let mut f = LazyField {
+            target_cell: target,
             target: geo.row_col(target),
             goal: geo.row_col(goal),
             lm_target: landmarks_of(geo.lm, target),
@@ -191,13 +211,25 @@ impl LazyField {
         m.max(alt(geo.lm, cell, &self.lm_target))
     }
 
-    /// A lower bound on the distance from `cell` to the goal, of the grid's parity.
+    /// A lower bound on the distance from `cell` to the goal, for a cell not closed, of
+    /// the grid's parity: the Manhattan and ALT bounds, and `fmin - h(cell)` (`fmin`
+    /// the open list's least f): every cell whose f by its true distance is below
+    /// `fmin` is closed already, which bounds the cells beside what the search closed
+    /// far better than the landmarks do.
     #[inline]
-    fn lower_bound(&self, geo: &Geometry, cell: Cell) -> u32 {
+    fn lower_bound(&self, geo: &Geometry, cell: Cell, fmin: u32) -> u32 {
         let (r, c) = geo.row_col(cell);
         let m = r.abs_diff(self.goal.0) + c.abs_diff(self.goal.1);
-        let b = m.max(alt(geo.lm, cell, &self.lm_goal));
+        let b = m
+            .max(alt(geo.lm, cell, &self.lm_goal))
+            .max(fmin.saturating_sub(self.h(geo, cell)));
         b + ((b ^ m) & 1)
+    }
+
+    /// The open list's least f (NONE: the search is over).
+    #[inline]
+    fn fmin(&self) -> u32 {
+        self.open.peek().map_or(NONE, |Reverse((f, _, _))| *f)
     }
 
     /// The store index of `cell`, allocating its block on first touch.
@@ -247,20 +279,28 @@ impl LazyField {
         if e != NONE && e & CLOSED != 0 {
             return e & !CLOSED;
         }
-        let (h, lb) = (self.h(geo, cell), self.lower_bound(geo, cell));
+        let fmin = self.fmin();
+        if fmin == NONE {
+            return NONE; // the search is over and never reached the cell
+        }
+        if e != NONE && e <= self.lower_bound(geo, cell, fmin) {
+            self.close(geo, cell, e);
+            return e;
+        }
+        if let Some(d) = self.search_from(geo, cell, fmin) {
+            self.close(geo, cell, d);
+            return d;
+        }
+        self.aim(geo, cell);
         loop {
-            let i = self.index_mut(geo, cell);
-            let g = self.store[i];
-            // open at its lower bound: exact (see the module comment)
-            if g != NONE && g <= lb {
-                self.close(geo, cell, g);
-                return g;
-            }
             let Some(&Reverse((fmin, _, top))) = self.open.peek() else {
                 return NONE;
             };
-            // open with f at most the least open f: exact (see the module comment)
-            if g != NONE && g + h <= fmin {
+            let i = self.index_mut(geo, cell);
+            let g = self.store[i];
+            // open at a lower bound: exact (the heuristic now aims at the cell, so the
+            // bound holds fmin itself)
+            if g != NONE && g <= self.lower_bound(geo, cell, fmin) {
                 self.close(geo, cell, g);
                 return g;
             }
@@ -274,6 +314,96 @@ impl LazyField {
             if top == cell {
                 return e;
             }
+        }
+    }
+
+    /// The distance of `cell` by a small A* from it to the closed cells (exact ones):
+    /// d(cell) is the least dist(cell, c) + d(c) over closed cells c reached through
+    /// cells that are not closed, and the lower bound towards the goal is a consistent
+    /// heuristic for it. Most questions are about a cell a step or two beside what the
+    /// search has closed (an agent pushed aside), which this answers in a few dozen
+    /// steps where the main search would close a whole band of near-shortest paths.
+    /// None past `SIDE_STEPS` cells (the main search answers then). Its memory is
+    /// scratch shared by every field of the thread.
+    fn search_from(&self, geo: &Geometry, cell: Cell, fmin: u32) -> Option<u32> {
+        SIDE.with(|side| {
+            let side = &mut *side.borrow_mut();
+            side.seen.clear();
+            side.open.clear();
+            side.seen.insert(cell, 0);
+            side.open
+                .push(Reverse((self.lower_bound(geo, cell, fmin), u32::MAX, cell)));
+            let mut steps = 0;
+            while let Some(Reverse((f, depth, y))) = side.open.pop() {
+                if y == NONE {
+                    return Some(f); // a closed cell's exact distance, plus the way there
+                }
+                let g = u32::MAX - depth;
+                if side.seen.get(&y).is_some_and(|&s| s < g) {
+                    continue;
+                }
+                steps += 1;
+                if steps > SIDE_STEPS {
+                    return None;
+                }
+                for n in geo.nb[y as usize] {
+                    if n == NONE {
+                        continue;
+                    }
+                    let e = self.stored(geo, n);
+                    if e != NONE && e & CLOSED != 0 {
+                        // the way ends here: popped before any entry of the same f
+                        side.open.push(Reverse((g + 1 + (e & !CLOSED), 0, NONE)));
+                        continue;
+                    }
+                    if side.seen.get(&n).is_none_or(|&s| g + 1 < s) {
+                        side.seen.insert(n, g + 1);
+                        let f = g + 1 + self.lower_bound(geo, n, fmin);
+                        side.open.push(Reverse((f, u32::MAX - (g + 1), n)));
+                    }
+                }
+            }
+            None
+        })
+    }
+
+    /// Point the heuristic at `cell`, re-keying the open list (and dropping its stale
+    /// entries). A search aimed at the start alone must close the whole band of cells
+    /// on near-shortest paths before it can close a cell beside the start that lies
+    /// off them (16,000 cells a goal on iron_harvest); aimed at that cell it closes
+    /// little more than the cells between it and the search's frontier. Closed cells
+    /// stay exact under any consistent heuristic, so the answers do not change.
+    fn aim(&mut self, geo: &Geometry, cell: Cell) {
+        if cell == self.target_cell {
+            return;
+        }
+        self.target_cell = cell;
+        self.target = geo.row_col(cell);
+        self.lm_target = landmarks_of(geo.lm, cell);
+        let mut open = std::mem::take(&mut self.open).into_vec();
+        open.retain_mut(|Reverse((f, h, c))| {
+            let g = *f - *h;
+            // every open cell's block exists; its stored value is its best g
+            if self.stored(geo, *c) != g {
+                return false; // stale: closed, or pushed again with a smaller g
+            }
+            *h = self.h(geo, *c);
+            *f = g + *h;
+            true
+        });
+        if open.capacity() > 2 * open.len() + 64 {
+            open.shrink_to_fit();
+        }
+        self.open = BinaryHeap::from(open);
+    }
+
+    /// The stored value of `cell` (NONE where its block was never touched).
+    #[inline]
+    fn stored(&self, geo: &Geometry, cell: Cell) -> u32 {
+        let (block, off) = geo.block_of(cell);
+        match self.blocks.get(&block) {
+            Some(&slot) => self.store[slot as usize * BLOCK + off],
+            None => NONE,
         }
     }
 

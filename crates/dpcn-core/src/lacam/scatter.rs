@@ -61,7 +61,10 @@ pub struct Scatter {
 /// each cell (agents stay on their goals after that).
 #[derive(Debug, Clone, Default)]
 struct CollisionTable {
-    body: Vec<Vec<Vec<u32>>>,
+    /// Per cell, the (timestep, agent) pairs of the paths through it, sorted: sparse,
+    /// as a long trip's cells are each used at one late timestep (a vector per timestep
+    /// held 2.8 MB an agent for 1,000 agents on a 1912 x 1800 map).
+    body: Vec<Vec<(u32, u32)>>,
     ends: Vec<Vec<u32>>,
     /// Cells with entries, to clear between searches.
     touched: Vec<Cell>,
@@ -86,8 +89,12 @@ impl CollisionTable {
         self.collisions = 0;
     }
 
-    fn at(&self, v: Cell, t: usize) -> &[u32] {
-        self.body[v as usize].get(t).map_or(&[], |a| a.as_slice())
+    /// The (timestep, agent) pairs of cell `v` at timestep `t`.
+    fn at(&self, v: Cell, t: usize) -> &[(u32, u32)] {
+        let (b, t) = (&self.body[v as usize], t as u32);
+        let lo = b.partition_point(|&(s, _)| s < t);
+        let hi = lo + b[lo..].partition_point(|&(s, _)| s == t);
+        &b[lo..hi]
     }
 
     /// Collisions of a move `from -> to` between timesteps `t` and `t + 1` with the
@@ -96,8 +103,8 @@ impl CollisionTable {
     fn cost(&self, from: Cell, to: Cell, t: usize) -> u32 {
         let mut c = self.at(to, t + 1).len() as u32;
         let back = self.at(to, t);
-        for j in self.at(from, t + 1) {
-            c += back.iter().filter(|&k| k == j).count() as u32;
+        for &(_, j) in self.at(from, t + 1) {
+            c += back.iter().filter(|&&(_, k)| k == j).count() as u32;
         }
         c + self.ends[to as usize]
             .iter()
@@ -114,11 +121,8 @@ impl CollisionTable {
         let moves: u64 = (1..path.len())
             .map(|t| self.cost(path[t - 1], path[t], t - 1) as u64)
             .sum();
-        let later = self.body[goal as usize]
-            .iter()
-            .skip(path.len())
-            .map(|a| a.len() as u64)
-            .sum::<u64>();
+        let b = &self.body[goal as usize];
+        let later = (b.len() - b.partition_point(|&(s, _)| (s as usize) < path.len())) as u64;
         moves + later
     }
 
@@ -132,10 +136,8 @@ impl CollisionTable {
             if b.is_empty() && self.ends[v as usize].is_empty() {
                 self.touched.push(v);
             }
-            if b.len() <= t {
-                b.resize_with(t + 1, Vec::new);
-            }
-            b[t].push(i);
+            let k = b.partition_point(|&e| e < (t as u32, i));
+            b.insert(k, (t as u32, i));
         }
         if self.body[goal as usize].is_empty() && self.ends[goal as usize].is_empty() {
             self.touched.push(goal);
@@ -149,9 +151,9 @@ impl CollisionTable {
             return 0;
         };
         for (t, &v) in path.iter().enumerate() {
-            let a = &mut self.body[v as usize][t];
-            if let Some(k) = a.iter().position(|&j| j == i) {
-                a.swap_remove(k);
+            let b = &mut self.body[v as usize];
+            if let Ok(k) = b.binary_search(&(t as u32, i)) {
+                b.remove(k);
             }
         }
         let e = &mut self.ends[goal as usize];
