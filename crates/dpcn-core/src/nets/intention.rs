@@ -271,7 +271,6 @@ impl IntentionNet {
         if n == 0 {
             return;
         }
-        scratch.ensure(cfg, n);
         let io = Io {
             obs,
             vec,
@@ -282,37 +281,156 @@ impl IntentionNet {
             hidden,
             value,
         };
+        self.forward_blocks(scratch, n, ROW_BLOCK, io);
+    }
+
+    /// [`IntentionNet::forward`] in blocks of at most `block` agents' rows. Only the
+    /// attention mixes agents, and it reads their previous messages alone: those become
+    /// keys and values first, then each block's rows run the whole pass on their own
+    /// (inside a pool, blocks go across its threads: `rayon::current_thread_index`).
+    /// Every output element is the same sum in the same order whatever the blocks
+    /// (`gemm.rs`), so results are bit-identical at any block size or thread count.
+    pub(crate) fn forward_blocks(
+        &self,
+        scratch: &mut IntentionScratch,
+        n: usize,
+        block: usize,
+        io: Io,
+    ) {
+        let cfg = &self.cfg;
+        scratch.ensure(cfg, n, block);
+        let IntentionScratch { keys, blocks, .. } = scratch;
+        self.keys(n, io.msg, keys);
+        let keys = &*keys;
+        let (per, v, l, m) = (self.obs_len(), cfg.vec_len, cfg.lstm, cfg.msg_dim);
+        let Io {
+            obs,
+            vec,
+            h,
+            c,
+            msg,
+            logits,
+            hidden,
+            value,
+        } = io;
+        let mut value = value.map(|x| x.chunks_mut(block));
+        let mut parts = Vec::with_capacity(blocks.len());
+        for (k, (((((((o, vv), h), c), msg), lg), hd), s)) in obs
+            .chunks(block * per)
+            .zip(vec.chunks(block * v))
+            .zip(h.chunks_mut(block * l))
+            .zip(c.chunks_mut(block * l))
+            .zip(msg.chunks_mut(block * m))
+            .zip(logits.chunks_mut(block * NUM_ACTIONS))
+            .zip(hidden.chunks_mut(block * l))
+            .zip(blocks.iter_mut())
+            .enumerate()
+        {
+            let rows = block.min(n - k * block);
+            let value = value.as_mut().and_then(|it| it.next());
+            let io = Io {
+                obs: o,
+                vec: vv,
+                h,
+                c,
+                msg,
+                logits: lg,
+                hidden: hd,
+                value,
+            };
+            parts.push((rows, io, s));
+        }
+        let run = |(rows, io, s): (usize, Io, &mut RowScratch)| self.rows(rows, n, io, keys, s);
+        if parts.len() > 1 && rayon::current_thread_index().is_some() {
+            use rayon::prelude::*;
+            parts.into_par_iter().for_each(run);
+        } else {
+            parts.into_iter().for_each(run);
+        }
+    }
+
+    /// Keys and values of every agent's previous message, per head: K_h^T [hd, np] and
+    /// V_h [n, hp] (padding stays zero from `ensure`).
+    #[inline(always)]
+    fn keys_impl<const W: bool, const F: bool>(&self, n: usize, msg: &[f32], s: &mut Keys) {
+        let cfg = &self.cfg;
+        let (d, hd) = (cfg.heads * cfg.head_dim, cfg.head_dim);
+        let (np, hp) = (round_up(n), round_up(hd));
+        gemm_with::<W, F>(
+            &self.kv.op(n, msg, cfg.msg_dim, 2 * d, Store::Set),
+            &mut s.kv,
+        );
+        for head in 0..cfg.heads {
+            let off = head * hd;
+            let kt = &mut s.kt[head * hd * np..(head + 1) * hd * np];
+            let vh = &mut s.vh[head * n * hp..(head + 1) * n * hp];
+            for (a, kv) in s.kv.chunks_exact(2 * d).enumerate() {
+                for j in 0..hd {
+                    kt[j * np + a] = kv[off + j];
+                }
+                vh[a * hp..a * hp + hd].copy_from_slice(&kv[d + off..d + off + hd]);
+            }
+        }
+    }
+
+    /// `keys_impl` and `rows_impl` in the best compiled variant (`gemm::isa`).
+    fn keys(&self, n: usize, msg: &[f32], s: &mut Keys) {
         match isa() {
             // SAFETY: isa() returned these only where the CPU has the features.
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { self.forward_avx512(n, io, scratch) },
+            Isa::Avx512 => unsafe { self.keys_avx512(n, msg, s) },
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => unsafe { self.forward_avx2(n, io, scratch) },
-            _ => self.forward_impl::<false, false>(n, io, scratch),
+            Isa::Avx2 => unsafe { self.keys_avx2(n, msg, s) },
+            _ => self.keys_impl::<false, false>(n, msg, s),
+        }
+    }
+
+    fn rows(&self, n: usize, agents: usize, io: Io, keys: &Keys, s: &mut RowScratch) {
+        match isa() {
+            // SAFETY: as in `keys`.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => unsafe { self.rows_avx512(n, agents, io, keys, s) },
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => unsafe { self.rows_avx2(n, agents, io, keys, s) },
+            _ => self.rows_impl::<false, false>(n, agents, io, keys, s),
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-    unsafe fn forward_avx512(&self, n: usize, io: Io, s: &mut IntentionScratch) {
-        self.forward_impl::<true, true>(n, io, s)
+    unsafe fn keys_avx512(&self, n: usize, msg: &[f32], s: &mut Keys) {
+        self.keys_impl::<true, true>(n, msg, s)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn forward_avx2(&self, n: usize, io: Io, s: &mut IntentionScratch) {
-        self.forward_impl::<false, true>(n, io, s)
+    unsafe fn keys_avx2(&self, n: usize, msg: &[f32], s: &mut Keys) {
+        self.keys_impl::<false, true>(n, msg, s)
     }
 
-    /// The forward pass, inlined into each instruction set's variant (`W`, `F`: see
-    /// `gemm_with`). Concatenations are column ranges of one buffer, written in place by
-    /// the products before them.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    unsafe fn rows_avx512(&self, n: usize, agents: usize, io: Io, keys: &Keys, s: &mut RowScratch) {
+        self.rows_impl::<true, true>(n, agents, io, keys, s)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn rows_avx2(&self, n: usize, agents: usize, io: Io, keys: &Keys, s: &mut RowScratch) {
+        self.rows_impl::<false, true>(n, agents, io, keys, s)
+    }
+
+    /// The forward pass of `n` agents' rows against the keys of all `agents`, inlined
+    /// into each instruction set's variant (`W`, `F`: see `gemm_with`). Concatenations
+    /// are column ranges of one buffer, written in place by the products before them.
     #[inline(always)]
-    fn forward_impl<const W: bool, const F: bool>(
+    fn rows_impl<const W: bool, const F: bool>(
         &self,
         n: usize,
+        agents: usize,
         io: Io,
-        s: &mut IntentionScratch,
+        keys: &Keys,
+        s: &mut RowScratch,
     ) {
         let cfg = &self.cfg;
         let (oh, vh, wd, l) = (cfg.obs_hidden, cfg.vec_hidden, cfg.width, cfg.lstm);
@@ -368,7 +486,7 @@ impl IntentionNet {
             }
         }
         // attention, its projection into [y | x] of gate1
-        self.attend::<W, F>(n, h, msg, s);
+        self.attend::<W, F>(n, agents, h, keys, s);
         gemm_with::<W, F>(
             &self
                 .attn_out
@@ -420,49 +538,39 @@ impl IntentionNet {
         }
     }
 
-    /// Scaled dot-product attention, all heads, queries from `h` (the scale is in q's
-    /// weights), keys and values from the previous messages; into `s.att` [n, d].
+    /// Scaled dot-product attention, all heads, queries from `h` of `n` rows (the scale
+    /// is in q's weights) over the keys and values of all `agents`; into `s.att` [n, d].
     #[inline(always)]
     fn attend<const W: bool, const F: bool>(
         &self,
         n: usize,
+        agents: usize,
         h: &[f32],
-        msg: &[f32],
-        s: &mut IntentionScratch,
+        keys: &Keys,
+        s: &mut RowScratch,
     ) {
         let cfg = &self.cfg;
         let (d, hd) = (cfg.heads * cfg.head_dim, cfg.head_dim);
-        let (np, hp) = (round_up(n), round_up(hd));
+        let (np, hp) = (round_up(agents), round_up(hd));
         gemm_with::<W, F>(&self.q.op(n, h, cfg.lstm, d, Store::Set), &mut s.q);
-        gemm_with::<W, F>(
-            &self.kv.op(n, msg, cfg.msg_dim, 2 * d, Store::Set),
-            &mut s.kv,
-        );
         for head in 0..cfg.heads {
             let off = head * hd;
-            // K_h^T [hd, np] and V_h [n, hp] (padding stays zero from `ensure`)
-            for (a, kv) in s.kv.chunks_exact(2 * d).enumerate() {
-                for j in 0..hd {
-                    s.kt[j * np + a] = kv[off + j];
-                }
-                s.vh[a * hp..a * hp + hd].copy_from_slice(&kv[d + off..d + off + hd]);
-            }
             let scores = Gemm {
                 rows: n,
                 k: hd,
-                cols: n,
+                cols: agents,
                 cols_pad: np,
                 x: &s.q[off..],
                 ldx: d,
-                wt: &s.kt,
+                wt: &keys.kt[head * hd * np..],
                 ldw: np,
                 b: &[],
                 ldy: np,
                 store: Store::Set,
             };
             gemm_with::<W, F>(&scores, &mut s.scores);
-            for row in s.scores.chunks_exact_mut(np) {
-                let row = &mut row[..n];
+            for row in s.scores.chunks_exact_mut(np).take(n) {
+                let row = &mut row[..agents];
                 let m = max(row);
                 for x in row.iter_mut() {
                     *x = exp(*x - m);
@@ -474,12 +582,12 @@ impl IntentionNet {
             }
             let weighted = Gemm {
                 rows: n,
-                k: n,
+                k: agents,
                 cols: hd,
                 cols_pad: hp,
                 x: &s.scores,
                 ldx: np,
-                wt: &s.vh,
+                wt: &keys.vh[head * agents * hp..],
                 ldw: hp,
                 b: &[],
                 ldy: d,
@@ -590,15 +698,15 @@ impl IntentionNet {
 }
 
 /// The caller's buffers of one forward call.
-struct Io<'a> {
-    obs: &'a [f32],
-    vec: &'a [f32],
-    h: &'a mut [f32],
-    c: &'a mut [f32],
-    msg: &'a mut [f32],
-    logits: &'a mut [f32],
-    hidden: &'a mut [f32],
-    value: Option<&'a mut [f32]>,
+pub(crate) struct Io<'a> {
+    pub(crate) obs: &'a [f32],
+    pub(crate) vec: &'a [f32],
+    pub(crate) h: &'a mut [f32],
+    pub(crate) c: &'a mut [f32],
+    pub(crate) msg: &'a mut [f32],
+    pub(crate) logits: &'a mut [f32],
+    pub(crate) hidden: &'a mut [f32],
+    pub(crate) value: Option<&'a mut [f32]>,
 }
 
 /// The largest value, with independent lanes so it vectorizes (f32::max's NaN rules
@@ -620,18 +728,36 @@ fn max(x: &[f32]) -> f32 {
     m
 }
 
-/// Every intermediate of one env's forward pass, sized for its agents once.
+/// Agents per block of [`IntentionNet::forward`]: a block's attention scores (its rows
+/// over all agents) stay small, and ten thousand agents make 40 blocks to share out.
+pub const ROW_BLOCK: usize = 256;
+
+/// Every intermediate of one env's forward pass, sized for its agents once: the keys of
+/// all agents and one scratch per block of rows.
 #[derive(Debug, Clone, Default)]
 pub struct IntentionScratch {
     n: usize,
+    block: usize,
+    keys: Keys,
+    blocks: Vec<RowScratch>,
+}
+
+/// Every agent's keys and values, per head (`keys_impl`).
+#[derive(Debug, Clone, Default)]
+struct Keys {
+    kv: Vec<f32>,
+    kt: Vec<f32>,
+    vh: Vec<f32>,
+}
+
+/// The intermediates of one block's rows.
+#[derive(Debug, Clone, Default)]
+struct RowScratch {
     cat: Vec<f32>,
     lin: Vec<f32>,
     t: Vec<f32>,
     gates: Vec<f32>,
     q: Vec<f32>,
-    kv: Vec<f32>,
-    kt: Vec<f32>,
-    vh: Vec<f32>,
     scores: Vec<f32>,
     att: Vec<f32>,
     xy: Vec<f32>,
@@ -643,31 +769,39 @@ pub struct IntentionScratch {
 }
 
 impl IntentionScratch {
-    fn ensure(&mut self, cfg: &IntentionConfig, n: usize) {
-        if self.n == n && !self.cat.is_empty() {
+    fn ensure(&mut self, cfg: &IntentionConfig, n: usize, block: usize) {
+        if self.n == n && self.block == block && !self.blocks.is_empty() {
             return;
         }
         let (l, d) = (cfg.lstm, cfg.heads * cfg.head_dim);
         let (np, hp) = (round_up(n), round_up(cfg.head_dim));
         let z = |len: usize| vec![0.0f32; len];
+        let rows = |r: usize| RowScratch {
+            cat: z(r * (cfg.obs_hidden + cfg.vec_hidden)),
+            lin: z(r * (cfg.width + l)),
+            t: z(r * cfg.width),
+            gates: z(r * 4 * l),
+            q: z(r * d),
+            scores: z(r * np),
+            att: z(r * d),
+            xy: z(r * 2 * l),
+            rz: z(r * 2 * l),
+            g: z(r * l),
+            y1: z(r * l),
+            ln: z(r * l),
+            f1: z(r * cfg.ffn),
+        };
         *self = IntentionScratch {
             n,
-            cat: z(n * (cfg.obs_hidden + cfg.vec_hidden)),
-            lin: z(n * (cfg.width + l)),
-            t: z(n * cfg.width),
-            gates: z(n * 4 * l),
-            q: z(n * d),
-            kv: z(n * 2 * d),
-            kt: z(cfg.head_dim * np),
-            vh: z(n * hp),
-            scores: z(n * np),
-            att: z(n * d),
-            xy: z(n * 2 * l),
-            rz: z(n * 2 * l),
-            g: z(n * l),
-            y1: z(n * l),
-            ln: z(n * l),
-            f1: z(n * cfg.ffn),
+            block,
+            keys: Keys {
+                kv: z(n * 2 * d),
+                kt: z(cfg.heads * cfg.head_dim * np),
+                vh: z(cfg.heads * n * hp),
+            },
+            blocks: (0..n.div_ceil(block))
+                .map(|k| rows(block.min(n - k * block)))
+                .collect(),
         };
     }
 }

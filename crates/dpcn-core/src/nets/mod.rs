@@ -13,6 +13,8 @@
 //! Layout mirrors `python/dpcn/nets/{intention,pnse}.py` exactly, weight names included,
 //! and parity with torch is tested from Python (`tests/test_native.py`).
 
+#[cfg(test)]
+mod forward_tests;
 pub mod gemm;
 pub mod intention;
 pub mod lacam_shield;
