@@ -388,6 +388,7 @@ class World:
         scatter: bool = True,
         pibt_runs: int | None = None,
         iterative_refinement: bool = True,
+        refiners: int | None = None,
     ) -> None:
         """How the LaCAM teacher searches, every env: ``swap``: PIBT with the swap
         operation as the generator (the default); ``refine``: LaCAM* refinement, keep
@@ -397,7 +398,9 @@ class World:
         ``pibt_runs``: PIBT runs per successor, the lowest-cost configuration kept
         (None: the default, 3; at most 1000, else ``ConfigError``);
         ``iterative_refinement``: with ``refine``, groups of agents re-planned around the
-        others' paths beside LaCAM* (the default)."""
+        others' paths beside LaCAM* (the default); ``refiners``: with ``refine``,
+        independent refiners side by side, the best plan kept (None: the default, 0,
+        one per thread in a world of one env, else 1; at most 256)."""
     def shield_probs(self, shield: str, probs: npt.NDArray[np.float32]) -> None:
         """A PIBT shield (``pibt`` or ``pibt-sample``): ``probs`` f32 [A, 5] holds the
         policy's p_i and is overwritten with the shield's collision-free joint move as
@@ -657,6 +660,7 @@ class PlannerSpec:
         lacam_scatter: bool | None = None,
         lacam_pibt_runs: int | None = None,
         lacam_iterative_refinement: bool | None = None,
+        lacam_refiners: int | None = None,
         sample: bool | None = None,
         engine: str | None = None,
     ) -> PlannerSpec:

@@ -170,6 +170,7 @@ impl PlannerSpec {
                 "lacam_iterative_refinement",
                 Bool(self.lacam_options.iterative_refinement),
             ),
+            ("lacam_refiners", Int(self.lacam_options.refiners as usize)),
             ("sample", Bool(self.sample)),
             ("engine", Text(self.engine.name().into())),
         ]
@@ -212,6 +213,15 @@ impl PlannerSpec {
             }
             "lacam_iterative_refinement" => {
                 self.lacam_options.iterative_refinement = boolean(value)?
+            }
+            "lacam_refiners" => {
+                self.lacam_options.refiners = value.parse().map_err(|_| {
+                    Error::config(
+                        &flag,
+                        value,
+                        "expected a whole number, 0 for one per thread",
+                    )
+                })?
             }
             "sample" => self.sample = boolean(value)?,
             "engine" => self.engine = Engine::parse(value)?,

@@ -16,7 +16,7 @@
 use crate::dist::DistTable;
 use crate::error::{Error, Result};
 use crate::grid::{Cell, Grid, NONE};
-use crate::lacam::{Budget, Lacam, Options, Outcome, Status};
+use crate::lacam::{parallel, Budget, Lacam, Options, Outcome, Status};
 use crate::pibt::{action_between, Pibt};
 use crate::rng::Rng;
 
@@ -92,6 +92,8 @@ pub struct LacamTeacher {
     /// for, a search still past it after a share of the budget starts over with another
     /// stream ([`RESTART_SHARE`]).
     pub step_limit: u32,
+    /// Refiners 1.. of a re-plan with several (`lacam::parallel`), kept for their arenas.
+    refiners: Vec<LacamTeacher>,
 }
 
 impl LacamTeacher {
@@ -170,21 +172,11 @@ impl LacamTeacher {
                 actions.fill(0);
                 return Status::BudgetExceeded;
             };
-            let mut rng = Rng::from_keys(&[self.key, t as u64]);
-            self.lacam.step_limit = if self.per_episode {
-                self.step_limit.saturating_sub(t) as usize
+            let outcome = if parallel::refiners(&self.lacam.options) > 1 {
+                self.replan_parallel(grid, dist, pos, goals, t, budget)
             } else {
-                0
+                self.replan(grid, dist, pos, goals, t, budget)
             };
-            self.lacam.restart_after = self.restart_after();
-            let mut outcome = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
-            self.spent.0 += outcome.nodes;
-            self.spent.1 += outcome.seconds;
-            if let Some(fit) = self.past_the_limit(&outcome, t) {
-                outcome = self.refit(grid, dist, pos, goals, t, fit, outcome);
-            } else if self.lacam.restart_after.is_some() {
-                outcome = self.restart(grid, dist, pos, goals, t, outcome);
-            }
             let lb = (0..pos.len())
                 .map(|i| dist.dist(i, pos[i]))
                 .filter(|&d| d != NONE)
@@ -221,6 +213,101 @@ impl LacamTeacher {
         }
         self.cursor += 1;
         Status::Solved
+    }
+
+    /// One re-plan from `pos` at timestep `t`: the search, then a refit or restarts
+    /// under the step limit; the nodes and seconds go to the episode's spending.
+    fn replan(
+        &mut self,
+        grid: &Grid,
+        dist: &DistTable,
+        pos: &[Cell],
+        goals: &[Cell],
+        t: u32,
+        budget: Budget,
+    ) -> Outcome {
+        let mut rng = Rng::from_keys(&[self.key, t as u64]);
+        self.lacam.step_limit = if self.per_episode {
+            self.step_limit.saturating_sub(t) as usize
+        } else {
+            0
+        };
+        self.lacam.restart_after = self.restart_after();
+        let mut outcome = self.lacam.solve(grid, dist, pos, goals, &mut rng, budget);
+        self.spent.0 += outcome.nodes;
+        self.spent.1 += outcome.seconds;
+        if let Some(fit) = self.past_the_limit(&outcome, t) {
+            outcome = self.refit(grid, dist, pos, goals, t, fit, outcome);
+        } else if self.lacam.restart_after.is_some() {
+            outcome = self.restart(grid, dist, pos, goals, t, outcome);
+        }
+        outcome
+    }
+
+    /// [`LacamTeacher::replan`] by every refiner (`lacam/parallel.rs`): refiner 0 is this
+    /// teacher, the others clones of it keyed apart, each with the budget this one has
+    /// left. The plan kept ranks best (within the step limit first, then the sum of
+    /// costs, then the lower refiner); its outcome is the one logged. The episode's
+    /// spending becomes the most any refiner spent (they ran side by side).
+    fn replan_parallel(
+        &mut self,
+        grid: &Grid,
+        dist: &DistTable,
+        pos: &[Cell],
+        goals: &[Cell],
+        t: u32,
+        budget: Budget,
+    ) -> Outcome {
+        let k = parallel::refiners(&self.lacam.options);
+        let mut others = std::mem::take(&mut self.refiners);
+        others.resize_with(k - 1, LacamTeacher::default);
+        for (r, o) in others.iter_mut().enumerate() {
+            o.budget = self.budget;
+            o.per_episode = self.per_episode;
+            o.spent = self.spent;
+            o.step_limit = self.step_limit;
+            o.key = parallel::refiner_key(self.key, r + 1);
+            o.lacam.options = self.lacam.options;
+            o.lacam.options.refiners = 1;
+        }
+        let left = self.step_limit.saturating_sub(t) as usize;
+        let limited = self.per_episode && self.step_limit > 0;
+        let mut all: Vec<(&mut LacamTeacher, Outcome)> = std::iter::once(&mut *self)
+            .chain(others.iter_mut())
+            .map(|x| (x, Outcome::empty(Status::BudgetExceeded)))
+            .collect();
+        parallel::run_all(&mut all, |_, (x, out)| {
+            *out = x.replan(grid, dist, pos, goals, t, budget);
+        });
+        let keys: Vec<_> = all
+            .iter()
+            .map(|e| {
+                let solved = e.1.status == Status::Solved;
+                let over = if limited {
+                    e.0.lacam
+                        .plan_steps()
+                        .saturating_sub(1)
+                        .saturating_sub(left)
+                } else {
+                    0
+                };
+                (!solved, over, e.1.final_solution_soc)
+            })
+            .collect();
+        let spent = all.iter().fold((0usize, 0f64), |(n, s), e| {
+            (n.max(e.0.spent.0), s.max(e.0.spent.1))
+        });
+        let outcomes: Vec<Outcome> = all.iter().map(|e| e.1).collect();
+        drop(all);
+        let win = parallel::best(keys).unwrap_or(0);
+        if win > 0 {
+            std::mem::swap(&mut self.lacam, &mut others[win - 1].lacam);
+            // The options stay this teacher's own (the clone's say one refiner).
+            std::mem::swap(&mut self.lacam.options, &mut others[win - 1].lacam.options);
+        }
+        self.spent = spent;
+        self.refiners = others;
+        outcomes[win]
     }
 
     /// The timesteps left before the step limit when the plan just found would run past
@@ -599,6 +686,54 @@ mod tests {
             tried >= 6 && fitted * 4 >= tried * 3,
             "fitted {fitted} of {tried}"
         );
+    }
+
+    /// Parallel refiners under a node budget (`lacam::parallel`): one refiner is the
+    /// plain search on the episode's stream; K refiners give the same plan every run,
+    /// never rank below one refiner's (refiner 0 is that search), and somewhere rank
+    /// above it; under a step limit the plan kept fits whenever one refiner's does.
+    #[test]
+    fn parallel_refiners_are_reproducible_and_never_worse_than_one() {
+        let budget = Budget {
+            max_nodes: 6_000,
+            max_seconds: 0.0,
+        };
+        let with = |refiners| Options { refiners, ..REFINE };
+        let mut rng = Rng::from_keys(&[14]);
+        let mut better = 0;
+        for k in 0..6u64 {
+            let (g, starts, goals, d) = dense_instance(&mut rng);
+            let inst = (&g, &starts[..], &goals[..], &d);
+            let (s1, plan1, log1) = first_plan(inst, budget, with(1), 0, k);
+            assert_eq!(s1, Status::Solved, "instance {k}");
+            // One refiner: the search on the teacher's stream for timestep 0.
+            let mut alone = Lacam::default();
+            alone.options = with(1);
+            let mut r = Rng::from_keys(&[k, 0]);
+            let out = alone.solve(&g, &d, &starts, &goals, &mut r, budget);
+            assert_eq!(Some(alone.plan_paths()), plan1, "instance {k}");
+            assert_eq!(out.final_solution_soc, log1.outcome.final_solution_soc);
+            let soc1 = log1.outcome.final_solution_soc;
+            let (s2, plan2, log2) = first_plan(inst, budget, with(3), 0, k);
+            assert_eq!(s2, Status::Solved);
+            let plan2 = plan2.unwrap();
+            validate_solution(&g, &starts, Some(&goals), &plan2).unwrap();
+            assert_eq!(first_plan(inst, budget, with(3), 0, k).1.unwrap(), plan2);
+            let soc2 = log2.outcome.final_solution_soc;
+            assert!(
+                soc2 <= soc1,
+                "instance {k}: {soc2} with 3 refiners, {soc1} with 1"
+            );
+            better += (soc2 < soc1) as usize;
+            // Under a step limit the three-refiner plan fits wherever the one-refiner
+            // plan under the same limit does (the limit: halfway to the lower bound).
+            let limit = (log1.lb + log1.makespan) / 2;
+            let (_, _, one) = first_plan(inst, budget, with(1), limit, k);
+            let (_, _, three) = first_plan(inst, budget, with(3), limit, k);
+            let over = |m: u32| m.saturating_sub(limit);
+            assert!(over(three.makespan) <= over(one.makespan), "instance {k}");
+        }
+        assert!(better > 0, "3 refiners never found a cheaper plan than 1");
     }
 
     #[test]

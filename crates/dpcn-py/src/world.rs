@@ -162,8 +162,9 @@ impl PyWorld {
         self.inner.set_teacher_options(spec.inner.lacam_options);
     }
 
-    /// `pibt_runs` None: the core's default (`lacam::Options::DEFAULT`).
-    #[pyo3(signature = (swap=true, refine=false, scatter=true, pibt_runs=None, iterative_refinement=true))]
+    /// `pibt_runs`, `refiners` None: the core's defaults (`lacam::Options::DEFAULT`).
+    #[pyo3(signature = (swap=true, refine=false, scatter=true, pibt_runs=None, iterative_refinement=true, refiners=None))]
+    #[allow(clippy::too_many_arguments)]
     fn set_teacher_options(
         &mut self,
         py: Python<'_>,
@@ -172,6 +173,7 @@ impl PyWorld {
         scatter: bool,
         pibt_runs: Option<u32>,
         iterative_refinement: bool,
+        refiners: Option<u32>,
     ) -> PyResult<()> {
         let options = dpcn_core::lacam::Options {
             swap,
@@ -179,6 +181,7 @@ impl PyWorld {
             scatter,
             pibt_runs: pibt_runs.unwrap_or(dpcn_core::lacam::Options::DEFAULT.pibt_runs),
             iterative_refinement,
+            refiners: refiners.unwrap_or(dpcn_core::lacam::Options::DEFAULT.refiners),
         };
         options.check().map_err(|e| to_py(py, e))?;
         self.inner.set_teacher_options(options);

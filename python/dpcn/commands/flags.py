@@ -99,7 +99,8 @@ def add_planner_arguments(p: argparse.ArgumentParser, *, full_planner: str | Non
 
 def add_lacam_arguments(g: Any) -> None:
     """LaCAM's budget and options (--lacam-seconds, --lacam-nodes, --lacam-refine,
-    --lacam-no-scatter, --lacam-pibt-runs), for every command that runs LaCAM."""
+    --lacam-no-scatter, --lacam-pibt-runs, --lacam-refiners), for every command that runs
+    LaCAM."""
     g.add_argument(
         "--lacam-seconds",
         type=argtypes.seconds,
@@ -147,6 +148,17 @@ def add_lacam_arguments(g: Any) -> None:
         help="--policy lacam --lacam-refine: LaCAM* alone, without the iterative "
         "refinement (groups of agents re-planned around the others) that runs beside it "
         "(for comparisons)",
+    )
+    g.add_argument(
+        "--lacam-refiners",
+        type=argtypes.count,
+        default=D["lacam_refiners"],
+        metavar="K",
+        help="--policy lacam --lacam-refine: K independent refiners side by side, each "
+        "with its own stream and budget, the best plan kept (refiner 0 is the one-refiner "
+        "search, so K never does worse under a node budget); 0: one per --threads thread "
+        "when one instance runs (dpcn solve), 1 with many envs (at most 256; default: "
+        f"{D['lacam_refiners']}). A node-budgeted result is a function of the seed and K",
     )
 
 

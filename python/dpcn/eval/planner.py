@@ -54,6 +54,7 @@ class RunOptions:
     lacam_scatter: bool = PLANNER_DEFAULTS["lacam_scatter"]
     lacam_pibt_runs: int = PLANNER_DEFAULTS["lacam_pibt_runs"]
     lacam_iterative_refinement: bool = PLANNER_DEFAULTS["lacam_iterative_refinement"]
+    lacam_refiners: int = PLANNER_DEFAULTS["lacam_refiners"]
     shield: str = PLANNER_DEFAULTS["shield"]
     shield_ties: str = PLANNER_DEFAULTS["shield_ties"]
 

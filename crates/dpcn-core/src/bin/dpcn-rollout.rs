@@ -106,6 +106,10 @@ struct Args {
     /// it (for comparisons)
     #[arg(long)]
     lacam_no_iterative_refinement: bool,
+    /// --policy lacam --lacam-refine: independent refiners, the best plan kept (0: one
+    /// per thread with one env, else 1)
+    #[arg(long, value_name = "K", default_value_t = Options::DEFAULT.refiners)]
+    lacam_refiners: u32,
     /// Greedy's share of random actions
     #[arg(long, value_name = "X", default_value_t = DEFAULT_GREEDY_EPS)]
     eps: f32,
@@ -211,6 +215,7 @@ impl Args {
                 scatter: !self.lacam_no_scatter,
                 pibt_runs: self.lacam_pibt_runs,
                 iterative_refinement: !self.lacam_no_iterative_refinement,
+                refiners: self.lacam_refiners,
             },
             sample: !self.argmax,
             engine: if self.policy.starts_with(CHECKPOINT_PREFIX) {

@@ -40,9 +40,9 @@ use crate::pibt::{
 use crate::rng::Rng;
 use iterative_refinement::{IterativeRefinement, IDLE_PASSES};
 use scatter::Scatter;
-
 pub mod iterative_refinement; // a plan's sum of costs lowered by re-planning groups of agents
 mod options; // what a search is told and what it reports
+pub mod parallel; // independent refiners of one instance on threads, the best plan kept
 mod refine; // LaCAM*: rewiring to cheaper parents, the best plan under a step limit
 pub mod scatter; // space-utilization optimization: collision-avoiding paths PIBT prefers
 

@@ -50,6 +50,11 @@ pub struct Options {
     /// larger. It gets most of the time after the first solution ([`REFINER_SHARE`]);
     /// LaCAM*'s better plans replace the one it refines.
     pub iterative_refinement: bool,
+    /// With `refine`: independent refiners of the instance, each with its own stream
+    /// and budget, the best plan kept (`parallel.rs`; refiner 0 is the one-refiner
+    /// search). 0: one per worker thread of a one-env world (`World::set_teacher_options`
+    /// resolves it), 1 elsewhere.
+    pub refiners: u32,
 }
 
 /// Most PIBT runs per successor ([`Options::pibt_runs`]): 100 times lacam3's 10, room
@@ -65,6 +70,7 @@ impl Options {
         scatter: true,
         pibt_runs: 3,
         iterative_refinement: true,
+        refiners: 0,
     };
     /// LaCAM as it was before the scatter and the best-of-k runs (swap on, one PIBT run).
     pub const CLASSIC: Options = Options {
@@ -75,8 +81,17 @@ impl Options {
 }
 
 impl Options {
-    /// Refuse a number of PIBT runs above [`MAX_PIBT_RUNS`].
+    /// Refuse a number of PIBT runs above [`MAX_PIBT_RUNS`], of refiners above
+    /// [`super::parallel::MAX_REFINERS`].
     pub fn check(&self) -> Result<()> {
+        let most = super::parallel::MAX_REFINERS;
+        if self.refiners > most {
+            return Err(Error::config(
+                "lacam-refiners",
+                self.refiners,
+                format!("at most {most} is supported"),
+            ));
+        }
         if self.pibt_runs > MAX_PIBT_RUNS {
             return Err(Error::config(
                 "lacam-pibt-runs",
