@@ -166,6 +166,35 @@ def test_refined_solve_records_its_first_and_final_solution(tmp_path):
     assert js["first_solution_soc"] == sol["first_solution_soc"]
 
 
+def test_refiners_under_a_node_budget_are_reproducible_at_one_and_two_threads(tmp_path):
+    from dpcn.solution import read_solution
+
+    inst = _core.Instance.random(12, 12, 0.2, 32, seed=4, index=0)
+    m, s = write_instance(tmp_path, inst)
+    flags = ("--planner", "lacam", "--lacam-refine", "--lacam-seconds", "0")
+    flags += ("--lacam-nodes", "3000", "--quiet")
+
+    def run(*extra):
+        rc, out, js = solve_cli(tmp_path, m, s, 32, *flags, *extra)
+        assert rc == 0 and js["solved"]
+        return js, read_solution(out).paths
+
+    got = {}
+    for threads in (1, 2):
+        js, paths = run("--threads", str(threads))
+        again, paths_again = run("--threads", str(threads))
+        assert js["threads"] == threads
+        assert again["soc"] == js["soc"]
+        np.testing.assert_array_equal(paths, paths_again)
+        got[threads] = js, paths
+    # Refiner 0 of two is the one refiner of one thread: two never do worse.
+    assert got[2][0]["soc"] <= got[1][0]["soc"]
+    # --lacam-refiners pins the result whatever the threads.
+    pinned, pinned_paths = run("--threads", "1", "--lacam-refiners", "2")
+    assert pinned["soc"] == got[2][0]["soc"]
+    np.testing.assert_array_equal(pinned_paths, got[2][1])
+
+
 def test_unknown_planner_fails_clearly(tmp_path, capsys):
     inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
     m, s = write_instance(tmp_path, inst)

@@ -18,10 +18,12 @@ COUNT_MAX = 2**32 - 1
 
 #: The one default of every command's --threads (eval, solve, rollout, train, bench env)
 #: and of the Python API's `threads`: 0, one worker thread of the core per CPU core.
-#: Results never depend on it (every draw of episode g is a function of (seed, g)).
+#: Results do not depend on it (every draw of episode g is a function of (seed, g)), but
+#: for the LaCAM* refiners of one instance (`--lacam-refiners 0`: one per thread).
 THREADS_DEFAULT = 0
 THREADS_HELP = (
-    "worker threads of the Rust core (default 0: one per CPU core; results do not depend on it)"
+    "worker threads of the Rust core (default 0: one per CPU core). Results do not depend on "
+    "it, except one instance's LaCAM* refinement, which by default runs one refiner per thread"
 )
 
 

@@ -116,6 +116,9 @@ class SolveResult:
     """LaCAM runs only: its plan from the starts, first and final solution (seconds from
     the search's start and sum of costs: `SOLUTION_FIELDS`; with `lacam_refine` the
     final is the best LaCAM* refinement found; values None when it found no plan)"""
+    threads: int = 1
+    """worker threads of the core the run had (`threads` resolved: 0 is one per core);
+    with `lacam_refine` and `lacam_refiners` 0, also the number of LaCAM* refiners"""
     dist_fields: dict[str, Any] | None = None
     """the distance fields at the end (`World.dist_stats`): `lazy`, `fields`,
     `expanded` (cells the lazy searches closed), `bytes`"""
@@ -253,6 +256,7 @@ def solve(
         goal_paths=played.goal_paths if lifelong else None,
         lacam_solution=solution,
         dist_fields=dist_fields,
+        threads=int(env.threads),
         **engine,
     )
 

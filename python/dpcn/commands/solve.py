@@ -178,6 +178,7 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "engine_used": res.engine_used,
         "weights": res.weights,
         "seed": args.seed,
+        "threads": res.threads,
         "max_steps": res.max_steps,
         "mode": args.mode,
         "setup_s": res.setup_s,
