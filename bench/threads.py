@@ -21,12 +21,27 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
 
 from rich.console import Console
 from rich.table import Table
+
+
+def thread_cpu() -> dict[str, float]:
+    """CPU seconds of each thread of this process so far (Linux: /proc/self/task)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # the thread ended meanwhile
+        out[tid] = (int(fields[11]) + int(fields[12])) / tick  # utime + stime
+    return out
 
 
 def native_part(args: argparse.Namespace) -> dict:
@@ -37,25 +52,45 @@ def native_part(args: argparse.Namespace) -> dict:
         args.size, args.size, args.density, args.agents, seed=args.seed, index=0
     )
     per: dict[int, list[float]] = {1: [], 2: []}
+    busiest: dict[int, list[float]] = {1: [], 2: []}
     walls: dict[int, list[float]] = {1: [], 2: []}
     socs: dict[int, list[int]] = {1: [], 2: []}
     for _ in range(args.repeats):
         for threads in (1, 2):
+            # Per timestep, the CPU seconds of the busiest thread: what the timestep
+            # takes when every thread has a core of its own (on a shared VM the wall
+            # time also holds the waits for one).
+            cpu: list[float] = []
+            last = [thread_cpu()]
+
+            def on_step(_t: int, cpu: list[float] = cpu, last: list = last) -> None:
+                now = thread_cpu()
+                cpu.append(max(now[k] - last[0].get(k, 0.0) for k in now))
+                last[0] = now
+
             t0 = time.perf_counter()
-            res = solve(inst, None, max_steps=args.steps, seed=args.seed, threads=threads)
+            res = solve(
+                inst, None, max_steps=args.steps, seed=args.seed, threads=threads, on_step=on_step
+            )
             walls[threads].append(time.perf_counter() - t0)
             per[threads].append(statistics.median(res.step_s.tolist()))
+            # The first callback's interval holds the set-up: leave it out.
+            busiest[threads].append(statistics.median(cpu[1:] or cpu))
             socs[threads].append(int(res.pogema_soc or 0))
     med = {t: statistics.median(v) for t, v in per.items()}
+    bus = {t: statistics.median(v) for t, v in busiest.items()}
     return {
         "map": f"random:{args.size}x{args.size}:{args.density}",
         "agents": args.agents,
         "steps": args.steps,
         "repeats": args.repeats,
+        "load_average": os.getloadavg(),
         "step_s_median": {str(t): med[t] for t in med},
         "step_s_runs": {str(t): v for t, v in per.items()},
+        "busiest_thread_cpu_s_median": {str(t): bus[t] for t in bus},
         "command_wall_s": {str(t): statistics.median(v) for t, v in walls.items()},
         "ratio_2_over_1": med[2] / med[1],
+        "busiest_ratio_2_over_1": bus[2] / bus[1],
         # The plans are the same at both thread counts (the POGEMA SoC of each run).
         "same_plans": len(set(socs[1] + socs[2])) == 1,
     }
@@ -134,14 +169,23 @@ def main() -> None:
         n = native_part(args)
         out["native"] = n
         t = Table(title=f"native planner, {n['agents']} agents on {n['map']}")
-        for c in ("threads", "median s / timestep", "runs (medians)", "command wall s"):
+        cols = ("threads", "median s / timestep", "runs (medians)", "busiest thread CPU s")
+        for c in cols + ("command wall s",):
             t.add_column(c)
         for th in ("1", "2"):
             runs = ", ".join(f"{x:.3f}" for x in n["step_s_runs"][th])
-            t.add_row(th, f"{n['step_s_median'][th]:.3f}", runs, f"{n['command_wall_s'][th]:.1f}")
+            t.add_row(
+                th,
+                f"{n['step_s_median'][th]:.3f}",
+                runs,
+                f"{n['busiest_thread_cpu_s_median'][th]:.3f}",
+                f"{n['command_wall_s'][th]:.1f}",
+            )
         console.print(t)
         console.print(
-            f"2 threads / 1 thread: {n['ratio_2_over_1']:.3f}; same plans: {n['same_plans']}"
+            f"2 threads / 1 thread: wall {n['ratio_2_over_1']:.3f}, busiest thread's CPU "
+            f"{n['busiest_ratio_2_over_1']:.3f}; same plans: {n['same_plans']}; load "
+            f"average {n['load_average'][0]:.2f}"
         )
     if not args.skip_lacam:
         lc = lacam_part(args)
