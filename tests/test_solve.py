@@ -195,6 +195,18 @@ def test_refiners_under_a_node_budget_are_reproducible_at_one_and_two_threads(tm
     np.testing.assert_array_equal(pinned_paths, got[2][1])
 
 
+def test_native_planner_plans_the_same_at_one_and_two_threads():
+    # More agents than one block of the network's rows (ROW_BLOCK = 256): at two
+    # threads the blocks go across the pool, and the plan must not change.
+    from dpcn.solve import solve
+
+    inst = _core.Instance.random(30, 30, 0.1, 300, seed=2, index=0)
+    one = solve(inst, None, max_steps=6, threads=1)
+    two = solve(inst, None, max_steps=6, threads=2)
+    assert one.engine_used == "native" and (one.threads, two.threads) == (1, 2)
+    np.testing.assert_array_equal(one.paths, two.paths)
+
+
 def test_unknown_planner_fails_clearly(tmp_path, capsys):
     inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
     m, s = write_instance(tmp_path, inst)
