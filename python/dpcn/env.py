@@ -73,7 +73,8 @@ class EnvConfig:
     blocking: bool = False
     """compute the block term of the reward (training only; costly)"""
     threads: int = THREADS_DEFAULT
-    """worker threads of the core, 0 = one per CPU core (results do not depend on it)"""
+    """worker threads of the core, 0 = one per CPU core (results do not depend on it, but
+    for one env's LaCAM* refiners: `lacam_refiners` 0 runs one per thread)"""
     seed: int = 0
     """seed of instances and all randomness"""
     episodes: int | None = None
