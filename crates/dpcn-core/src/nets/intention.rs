@@ -4,7 +4,9 @@
 //! gates, gated FFN), heads for the intention logits and the next message.
 //!
 //! One call runs one env's agents (attention never crosses envs); the world runs envs in
-//! parallel. The SCRIMP-width `paper` size (conv encoder) is not supported natively.
+//! parallel, and one env's many agents in blocks of rows across its pool
+//! (`forward_blocks`). The SCRIMP-width `paper` size (conv encoder) is not supported
+//! natively.
 
 use super::gemm::{gemm_with, isa, round_up, Gemm, Isa, Store};
 use super::{exp, sigmoid, sum, tanh, Linear, Weights};
