@@ -5,9 +5,9 @@
    over runs), 1 and 2 threads alternating. The intention network's rows go across the
    threads in blocks (`nets/intention.rs`); the rest of the timestep stays on one.
 2. LaCAM* refinement (`--lacam-refine`) on a few POGEMA instances: the sum of costs at
-   1 and 2 threads (`--lacam-refiners 0`: one refiner per thread), under a node budget
-   (a function of the seed and the thread count) and a time budget (what each refiner
-   reaches varies with load).
+   1 and 2 threads (one refiner per thread: `--lacam-refiners` set to the threads),
+   under a node budget (a function of the seed and the refiner count) and a time
+   budget (what each refiner reaches varies with load).
 
 Prints a table per part, the medians and ratios, and one JSON object (--json FILE writes
 it too). On a 2-core VM the second core is shared with everything else running.
@@ -119,6 +119,7 @@ def lacam_part(args: argparse.Namespace) -> dict:
                         max_steps=case.max_steps,
                         threads=threads,
                         lacam_refine=True,
+                        lacam_refiners=threads,
                         **case.kwargs,
                         **kw,
                     )

@@ -181,18 +181,21 @@ def test_refiners_under_a_node_budget_are_reproducible_at_one_and_two_threads(tm
 
     got = {}
     for threads in (1, 2):
-        js, paths = run("--threads", str(threads))
-        again, paths_again = run("--threads", str(threads))
-        assert js["threads"] == threads
-        assert again["soc"] == js["soc"]
-        np.testing.assert_array_equal(paths, paths_again)
-        got[threads] = js, paths
-    # Refiner 0 of two is the one refiner of one thread: two never do worse.
-    assert got[2][0]["soc"] <= got[1][0]["soc"]
-    # --lacam-refiners pins the result whatever the threads.
-    pinned, pinned_paths = run("--threads", "1", "--lacam-refiners", "2")
-    assert pinned["soc"] == got[2][0]["soc"]
-    np.testing.assert_array_equal(pinned_paths, got[2][1])
+        for refiners in ("0", "2"):
+            js, paths = run("--threads", str(threads), "--lacam-refiners", refiners)
+            again, paths_again = run("--threads", str(threads), "--lacam-refiners", refiners)
+            assert js["threads"] == threads
+            assert again["soc"] == js["soc"]
+            np.testing.assert_array_equal(paths, paths_again)
+            got[threads, refiners] = js, paths
+    # Under a node budget alone the default runs one refiner at any thread count, and
+    # a pinned count gives the same plan at any thread count: the plan never depends
+    # on the threads.
+    for refiners in ("0", "2"):
+        assert got[1, refiners][0]["soc"] == got[2, refiners][0]["soc"]
+        np.testing.assert_array_equal(got[1, refiners][1], got[2, refiners][1])
+    # Refiner 0 of two is the one refiner: two never do worse.
+    assert got[1, "2"][0]["soc"] <= got[1, "0"][0]["soc"]
 
 
 def test_native_planner_plans_the_same_at_one_and_two_threads():

@@ -19,11 +19,12 @@ COUNT_MAX = 2**32 - 1
 #: The one default of every command's --threads (eval, solve, rollout, train, bench env)
 #: and of the Python API's `threads`: 0, one worker thread of the core per CPU core.
 #: Results do not depend on it (every draw of episode g is a function of (seed, g)), but
-#: for the LaCAM* refiners of one instance (`--lacam-refiners 0`: one per thread).
+#: for the LaCAM* refiners of one time-budgeted instance (`--lacam-refiners 0`).
 THREADS_DEFAULT = 0
 THREADS_HELP = (
     "worker threads of the Rust core (default 0: one per CPU core). Results do not depend on "
-    "it, except one instance's LaCAM* refinement, which by default runs one refiner per thread"
+    "it; one instance's LaCAM* refinement under a time budget runs one refiner per thread "
+    "(its result varies with the machine's load anyway)"
 )
 
 

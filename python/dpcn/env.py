@@ -73,8 +73,9 @@ class EnvConfig:
     blocking: bool = False
     """compute the block term of the reward (training only; costly)"""
     threads: int = THREADS_DEFAULT
-    """worker threads of the core, 0 = one per CPU core (results do not depend on it, but
-    for one env's LaCAM* refiners: `lacam_refiners` 0 runs one per thread)"""
+    """worker threads of the core, 0 = one per CPU core (results do not depend on it; a
+    time-budgeted LaCAM* refinement of one env runs one refiner per thread with
+    `lacam_refiners` 0, and its result varies with the machine's load anyway)"""
     seed: int = 0
     """seed of instances and all randomness"""
     episodes: int | None = None

@@ -118,7 +118,8 @@ class SolveResult:
     final is the best LaCAM* refinement found; values None when it found no plan)"""
     threads: int = 1
     """worker threads of the core the run had (`threads` resolved: 0 is one per core);
-    with `lacam_refine` and `lacam_refiners` 0, also the number of LaCAM* refiners"""
+    with `lacam_refine` under a time budget and `lacam_refiners` 0, also the number of
+    LaCAM* refiners"""
     dist_fields: dict[str, Any] | None = None
     """the distance fields at the end (`World.dist_stats`): `lazy`, `fields`,
     `expanded` (cells the lazy searches closed), `bytes`"""

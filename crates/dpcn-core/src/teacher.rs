@@ -94,6 +94,9 @@ pub struct LacamTeacher {
     pub step_limit: u32,
     /// Refiners 1.. of a re-plan with several (`lacam::parallel`), kept for their arenas.
     refiners: Vec<LacamTeacher>,
+    /// Refiners of a time-budgeted refinement when the options leave it to the world
+    /// (`refiners` 0; `World::set_teacher_options`).
+    pub auto_refiners: u32,
 }
 
 impl LacamTeacher {
@@ -172,7 +175,8 @@ impl LacamTeacher {
                 actions.fill(0);
                 return Status::BudgetExceeded;
             };
-            let outcome = if parallel::refiners(&self.lacam.options) > 1 {
+            let outcome = if parallel::refiners(&self.lacam.options, budget, self.auto_refiners) > 1
+            {
                 self.replan_parallel(grid, dist, pos, goals, t, budget)
             } else {
                 self.replan(grid, dist, pos, goals, t, budget)
@@ -258,7 +262,7 @@ impl LacamTeacher {
         t: u32,
         budget: Budget,
     ) -> Outcome {
-        let k = parallel::refiners(&self.lacam.options);
+        let k = parallel::refiners(&self.lacam.options, budget, self.auto_refiners);
         let mut others = std::mem::take(&mut self.refiners);
         others.resize_with(k - 1, LacamTeacher::default);
         for (r, o) in others.iter_mut().enumerate() {

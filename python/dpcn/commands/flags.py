@@ -157,8 +157,9 @@ def add_lacam_arguments(g: Any) -> None:
         help="--policy lacam --lacam-refine: K independent refiners side by side, each "
         "with its own stream and budget, the best plan kept (refiner 0 is the one-refiner "
         "search, so K never does worse under a node budget); 0: one per --threads thread "
-        "when one instance runs (dpcn solve), 1 with many envs (at most 256; default: "
-        f"{D['lacam_refiners']}). A node-budgeted result is a function of the seed and K",
+        "when one instance runs (dpcn solve) under a time budget, else 1 (at most 256; "
+        f"default: {D['lacam_refiners']}). A node-budgeted result is a function of the seed "
+        "and K, never of the threads",
     )
 
 

@@ -52,8 +52,8 @@ pub struct Options {
     pub iterative_refinement: bool,
     /// With `refine`: independent refiners of the instance, each with its own stream
     /// and budget, the best plan kept (`parallel.rs`; refiner 0 is the one-refiner
-    /// search). 0: one per worker thread of a one-env world (`World::set_teacher_options`
-    /// resolves it), 1 elsewhere.
+    /// search). 0: one per worker thread of a one-env world under a time budget, 1
+    /// elsewhere (`parallel::refiners`).
     pub refiners: u32,
 }
 

@@ -11,7 +11,7 @@
 //! limit) once per refiner on clones of itself: this module holds what is generic, the
 //! streams, the threads and the merge.
 
-use super::Options;
+use super::{Budget, Options};
 use crate::rng::Rng;
 
 /// Most refiners of one search: one per core of a large machine, while a typo cannot
@@ -28,12 +28,16 @@ pub fn refiner_key(key: u64, r: usize) -> u64 {
     }
 }
 
-/// How many refiners `options` asks for (0, unresolved "one per thread", runs one).
-pub fn refiners(options: &Options) -> usize {
-    if options.refine {
-        options.refiners.max(1) as usize
-    } else {
-        1
+/// How many refiners a search with `options` and `budget` runs: `options.refiners`,
+/// or with 0 `auto` (one per thread of a one-env world) where a time budget binds and
+/// one under a node budget alone: a time-budgeted refinement varies with the machine's
+/// load anyway, while a node-budgeted one stays the same plan at any thread count.
+pub fn refiners(options: &Options, budget: Budget, auto: u32) -> usize {
+    match (options.refine, options.refiners) {
+        (false, _) => 1,
+        (true, 0) if budget.max_seconds > 0.0 => auto.max(1) as usize,
+        (true, 0) => 1,
+        (true, k) => k as usize,
     }
 }
 

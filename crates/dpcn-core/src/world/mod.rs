@@ -358,15 +358,18 @@ impl World {
     }
 
     /// How the LaCAM teacher searches (`lacam::Options`), for every env. Refiners 0
-    /// become one per thread in a world of one env (`dpcn solve`), one otherwise: many
-    /// envs already keep the threads busy.
-    pub fn set_teacher_options(&mut self, mut options: Options) {
-        if options.refiners == 0 {
-            let one_env = self.envs.len() == 1;
-            options.refiners = if one_env { self.threads as u32 } else { 1 };
-        }
+    /// are one per thread in a world of one env (`dpcn solve`) under a time budget
+    /// (`lacam::parallel::refiners`), one otherwise: many envs already keep the threads
+    /// busy.
+    pub fn set_teacher_options(&mut self, options: Options) {
+        let auto = if self.envs.len() == 1 {
+            self.threads as u32
+        } else {
+            1
+        };
         for env in &mut self.envs {
             env.teacher.set_options(options);
+            env.teacher.auto_refiners = auto;
         }
     }
 
