@@ -166,6 +166,50 @@ def test_refined_solve_records_its_first_and_final_solution(tmp_path):
     assert js["first_solution_soc"] == sol["first_solution_soc"]
 
 
+def test_refiners_under_a_node_budget_are_reproducible_at_one_and_two_threads(tmp_path):
+    from dpcn.solution import read_solution
+
+    inst = _core.Instance.random(12, 12, 0.2, 32, seed=4, index=0)
+    m, s = write_instance(tmp_path, inst)
+    flags = ("--planner", "lacam", "--lacam-refine", "--lacam-seconds", "0")
+    flags += ("--lacam-nodes", "3000", "--quiet")
+
+    def run(*extra):
+        rc, out, js = solve_cli(tmp_path, m, s, 32, *flags, *extra)
+        assert rc == 0 and js["solved"]
+        return js, read_solution(out).paths
+
+    got = {}
+    for threads in (1, 2):
+        for refiners in ("0", "2"):
+            js, paths = run("--threads", str(threads), "--lacam-refiners", refiners)
+            again, paths_again = run("--threads", str(threads), "--lacam-refiners", refiners)
+            assert js["threads"] == threads
+            assert again["soc"] == js["soc"]
+            np.testing.assert_array_equal(paths, paths_again)
+            got[threads, refiners] = js, paths
+    # Under a node budget alone the default runs one refiner at any thread count, and
+    # a pinned count gives the same plan at any thread count: the plan never depends
+    # on the threads.
+    for refiners in ("0", "2"):
+        assert got[1, refiners][0]["soc"] == got[2, refiners][0]["soc"]
+        np.testing.assert_array_equal(got[1, refiners][1], got[2, refiners][1])
+    # Refiner 0 of two is the one refiner: two never do worse.
+    assert got[1, "2"][0]["soc"] <= got[1, "0"][0]["soc"]
+
+
+def test_native_planner_plans_the_same_at_one_and_two_threads():
+    # More agents than one block of the network's rows (ROW_BLOCK = 256): at two
+    # threads the blocks go across the pool, and the plan must not change.
+    from dpcn.solve import solve
+
+    inst = _core.Instance.random(30, 30, 0.1, 300, seed=2, index=0)
+    one = solve(inst, None, max_steps=6, threads=1)
+    two = solve(inst, None, max_steps=6, threads=2)
+    assert one.engine_used == "native" and (one.threads, two.threads) == (1, 2)
+    np.testing.assert_array_equal(one.paths, two.paths)
+
+
 def test_unknown_planner_fails_clearly(tmp_path, capsys):
     inst = _core.Instance.random(10, 10, 0.1, 4, seed=1, index=0)
     m, s = write_instance(tmp_path, inst)
