@@ -254,6 +254,9 @@ impl Default for DistTable {
 /// every goal of a 64x64 map, or 512 goals of a 256x256 one.
 pub const MAX_CACHED_CELLS: usize = 1 << 25;
 
+/// Dense fields of at least this many cells in all are searched across the cores.
+const PAR_FIELDS_FROM: usize = 1 << 22;
+
 impl DistTable {
     /// Build for an instance: dense fields when `goals.len()` fields fit `budget`, else
     /// lazy ones whose searches aim at the agents' `starts`.
@@ -288,6 +291,11 @@ impl DistTable {
                 .push(LazySlot(Mutex::new(LazyField::new(&geo, g, target))));
             self.field_at[g as usize] = f as u32;
         }
+        // Every field is first asked about its start (the lower bounds, the first
+        // timestep): those searches, most of the set-up on a large map, are
+        // independent, so they go across the cores (the same fields in any order).
+        use rayon::prelude::*;
+        self.lazy.par_iter().for_each(|slot| slot.get().warm(&geo));
     }
 
     /// `field_of`, `goals` and a cleared `field_at` for `goals`; returns the first agent
@@ -329,10 +337,22 @@ impl DistTable {
         self.bits.resize(n, 0);
         neighbour_table_into(grid, &mut self.nb);
         for (f, &g) in self.goals.iter().enumerate() {
-            let range = f * self.cells..(f + 1) * self.cells;
-            let (dist, bits) = (&mut self.dist[range.clone()], &mut self.bits[range]);
-            bfs_bits_into(grid, &self.nb, g, dist, bits, &mut self.queue);
             self.field_at[g as usize] = f as u32;
+        }
+        let (cells, nb) = (self.cells, &self.nb);
+        let fields = self.dist.chunks_mut(cells).zip(self.bits.chunks_mut(cells));
+        if n < PAR_FIELDS_FROM {
+            for ((dist, bits), &g) in fields.zip(&self.goals) {
+                bfs_bits_into(grid, nb, g, dist, bits, &mut self.queue);
+            }
+        } else {
+            // One BFS per goal, independent: across the cores on a large instance (most
+            // of its set-up: 10,000 goals on a 200 x 200 map).
+            use rayon::prelude::*;
+            let fields: Vec<_> = fields.zip(&self.goals).collect();
+            fields.into_par_iter().for_each_init(Vec::new, |queue, ((dist, bits), &g)| {
+                bfs_bits_into(grid, nb, g, dist, bits, queue)
+            });
         }
     }
 

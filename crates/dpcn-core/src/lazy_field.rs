@@ -367,6 +367,11 @@ impl LazyField {
         })
     }
 
+    /// Answer the cell the search first aims at (an agent's start).
+    pub fn warm(&mut self, geo: &Geometry) {
+        self.dist(geo, self.target_cell);
+    }
+
     /// Point the heuristic at `cell`, re-keying the open list (and dropping its stale
     /// entries). A search aimed at the start alone must close the whole band of cells
     /// on near-shortest paths before it can close a cell beside the start that lies

@@ -372,8 +372,10 @@ pub fn start_goal_distances(grid: &Grid, starts: &[Cell], goals: &[Cell]) -> Vec
         crate::dist::neighbour_table_into(grid, &mut nb);
         crate::dist::landmark_table(grid, &mut lm);
         let geo = crate::lazy_field::Geometry::new(grid.width, &nb, &grid.blocked, &lm);
+        // independent searches: across the cores (the same distances in any order)
+        use rayon::prelude::*;
         return starts
-            .iter()
+            .par_iter()
             .zip(goals)
             .map(|(&s, &g)| crate::lazy_field::LazyField::new(&geo, g, s).dist(&geo, s))
             .collect();
