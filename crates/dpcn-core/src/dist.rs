@@ -350,9 +350,11 @@ impl DistTable {
             // of its set-up: 10,000 goals on a 200 x 200 map).
             use rayon::prelude::*;
             let fields: Vec<_> = fields.zip(&self.goals).collect();
-            fields.into_par_iter().for_each_init(Vec::new, |queue, ((dist, bits), &g)| {
-                bfs_bits_into(grid, nb, g, dist, bits, queue)
-            });
+            fields
+                .into_par_iter()
+                .for_each_init(Vec::new, |queue, ((dist, bits), &g)| {
+                    bfs_bits_into(grid, nb, g, dist, bits, queue)
+                });
         }
     }
 
