@@ -107,6 +107,12 @@ impl Guides {
     /// Short trips keep the heuristic at 0 (the Dijkstra itself): there the cells of f
     /// at most the optimum are most of the disc anyway, and the heuristic only costs.
     fn plan(&mut self, grid: &Grid, dist: &DistTable, i: usize, from: Cell, to: Cell) {
+        let k = if dist.dist(i, from) >= AIM_FROM { 4 } else { 0 };
+        self.search(grid, dist, i, from, to, k);
+    }
+
+    /// `plan`'s search with the heuristic k x the distance (k 0 or 4).
+    fn search(&mut self, grid: &Grid, dist: &DistTable, i: usize, from: Cell, to: Cell, k: u32) {
         for &v in &self.touched {
             self.cost[v as usize] = u32::MAX;
             self.parent[v as usize] = NONE;
@@ -117,7 +123,6 @@ impl Guides {
         let limit = d_from.saturating_add(MARGIN);
         self.cost[from as usize] = 0;
         self.touched.push(from);
-        let k = if d_from >= AIM_FROM { 4 } else { 0 };
         self.heap.push(Reverse((d_from.saturating_mul(k), 0, from)));
         let mut best = u32::MAX;
         while let Some(Reverse((f, c, v))) = self.heap.pop() {
@@ -214,6 +219,41 @@ mod tests {
     use super::*;
     use crate::instance::random_agents;
     use crate::mapgen::{random_grid, Placement};
+
+    /// The A* (k = 4) finds exactly the Dijkstra's (k = 0) guide, under random heat, on
+    /// random maps, for trips of every length (`plan`'s choice of k is speed alone).
+    #[test]
+    fn the_a_star_guide_is_the_dijkstra_guide() {
+        let mut rng = Rng::from_keys(&[11]);
+        let mut compared = 0;
+        for map in 0..12 {
+            let (h, w) = (12 + map % 5 * 6, 12 + map % 4 * 7);
+            let g = random_grid(
+                h,
+                w,
+                0.1 + 0.05 * (map % 4) as f64,
+                Placement::Exact,
+                &mut rng,
+            )
+            .unwrap();
+            let (pos, goals) = random_agents(&g, 24, &mut rng).unwrap();
+            let mut d = DistTable::default();
+            d.rebuild(&g, &goals);
+            let mut guides = Guides::default();
+            guides.update(&g, &d, &pos, &goals);
+            for v in 0..g.cells() {
+                guides.heat[v] = rng.below(4) as u32 * (rng.below(3) as u32);
+            }
+            for i in 0..pos.len() {
+                guides.search(&g, &d, i, pos[i], goals[i], 0);
+                let dijkstra = guides.paths[i].clone();
+                guides.search(&g, &d, i, pos[i], goals[i], 4);
+                assert_eq!(guides.paths[i], dijkstra, "map {map} agent {i}");
+                compared += (dijkstra.len() > 1) as usize;
+            }
+        }
+        assert!(compared > 200, "only {compared} guides compared");
+    }
 
     /// Guides are paths from each agent's cell to its goal over free cells, and the
     /// heat is exactly the count of guides still ahead through each cell, also after
