@@ -27,26 +27,29 @@
 //! of (instance, start configuration, stream).
 
 use std::collections::{HashMap, VecDeque};
-use std::hash::{BuildHasherDefault, Hasher};
+use std::hash::BuildHasherDefault;
 use std::time::Instant;
 
 use crate::dist::DistTable;
-use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::grid::{Cell, Grid, NONE};
 use crate::interrupt;
-use crate::pibt::{
-    initial_priorities, priority_order, put_first, update_priority, CandidateOrder, DistOrder,
-    PibtCore,
-};
+use crate::pibt::{initial_priorities, update_priority, PibtCore};
 use crate::rng::Rng;
-use iterative_refinement::{IterativeRefinement, IDLE_PASSES};
+use iterative_refinement::IterativeRefinement;
+use nodes::{Constraint, IdHasher};
 use scatter::Scatter;
+use schedule::refiner_due;
+mod generate; // successors: PIBT under a node's constraints, the best of several runs
 pub mod iterative_refinement; // a plan's sum of costs lowered by re-planning groups of agents
+mod nodes; // high-level nodes in arenas, the explored set, the constraint trees
 mod options; // what a search is told and what it reports
 pub mod parallel; // independent refiners of one instance on threads, the best plan kept
 mod refine; // LaCAM*: rewiring to cheaper parents, the best plan under a step limit
 pub mod scatter; // space-utilization optimization: collision-avoiding paths PIBT prefers
+mod schedule; // iterative refinement's slices beside LaCAM*, then the rest of the budget
 
 pub use options::{Budget, Options, Outcome, Status, CONSTRAINTS_PER_NODE, MAX_PIBT_RUNS};
+pub use schedule::{ITERATIONS_PER_PASS, REFINER_SHARE, SLICE_S};
 
 /// What ranks the generator's candidates node by node: PIBT's distance order alone
 /// ([`DistRanker`]), or a shield's policy evaluated on each node's configuration.
@@ -86,67 +89,6 @@ fn scatter_spent(budget: Budget, nodes: usize, t0: Instant, by_time: bool) -> bo
         || (by_time
             && budget.max_seconds > 0.0
             && t0.elapsed().as_secs_f64() >= SCATTER_SHARE * budget.max_seconds)
-}
-
-/// Share of a refining search's time after the first solution that goes to iterative
-/// refinement, in slices of [`SLICE_S`] seconds (1.0 gave the same sums of costs on
-/// POGEMA's densest random and warehouse cells); without a time budget, one pass of it
-/// per [`ITERATIONS_PER_PASS`] iterations of LaCAM* (so a node budget keeps results a
-/// function of the seed).
-pub const REFINER_SHARE: f64 = 0.8;
-pub const SLICE_S: f64 = 0.005;
-pub const ITERATIONS_PER_PASS: u64 = 4096;
-
-/// Whether LaCAM*'s turn is over and iterative refinement's is due.
-fn refiner_due(iter: u64, slice_start: Instant, budget: Budget) -> bool {
-    if budget.max_seconds > 0.0 {
-        iter.is_multiple_of(64)
-            && slice_start.elapsed().as_secs_f64()
-                >= SLICE_S * (1.0 - REFINER_SHARE) / REFINER_SHARE
-    } else {
-        iter.is_multiple_of(ITERATIONS_PER_PASS)
-    }
-}
-
-/// A low-level node: "the next agent goes to `cell`" on top of the constraints of
-/// `parent` (NONE: the root, no constraint). A constraint at depth d, counted along its
-/// parents, constrains agent `order[d - 1]` of its high-level node; neither the agent
-/// nor the depth is stored, since the constraint tree is most of a search's memory.
-#[derive(Debug, Clone, Copy)]
-struct Constraint {
-    parent: u32,
-    cell: Cell,
-    /// Next constraint in the owning high-level node's queue.
-    next: u32,
-}
-
-/// The explored set's keys are configuration hashes already; hash them no further.
-#[derive(Default)]
-struct IdHasher(u64);
-
-impl Hasher for IdHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0 << 8) | b as u64;
-        }
-    }
-    fn write_u64(&mut self, x: u64) {
-        self.0 = x;
-    }
-}
-
-fn config_hash(q: &[Cell]) -> u64 {
-    let mut h: u64 = 0xCBF2_9CE4_8422_2325;
-    for &c in q {
-        h = (h.rotate_left(5) ^ c as u64).wrapping_mul(0x517C_C1B7_2722_0A95);
-    }
-    // Final avalanche so the low bits the map uses depend on every cell.
-    h ^= h >> 33;
-    h = h.wrapping_mul(0xFF51_AFD7_ED55_8CCD);
-    h ^ (h >> 33)
 }
 
 /// The search state; keep one per env and reuse it (its arenas keep their capacity).
@@ -215,12 +157,6 @@ pub struct Lacam {
     /// clock can hold), and whether it ended inside a node's PIBT runs.
     deadline: Option<Instant>,
     expired: bool,
-}
-
-impl std::fmt::Debug for IdHasher {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "IdHasher")
-    }
 }
 
 impl Lacam {
@@ -429,91 +365,6 @@ impl Lacam {
         outcome
     }
 
-    /// One slice of iterative refinement of the best plan (reloaded when LaCAM* found a
-    /// better one): [`SLICE_S`] seconds under a time budget, else one pass. Its plan
-    /// becomes the best when it ranks better ([`Lacam::plan_key`]).
-    fn refine_slice(
-        &mut self,
-        grid: &Grid,
-        dist: &DistTable,
-        goals: &[Cell],
-        rng: &mut Rng,
-        budget: Budget,
-        t0: Instant,
-    ) {
-        if self.reload_refiner {
-            self.reload_refiner = false;
-            let steps = self.plan_steps();
-            self.refiner.load(grid, goals, &self.plan, steps);
-        }
-        if !self.refiner.loaded() {
-            return;
-        }
-        let mut r_rng = self
-            .refiner_rng
-            .take()
-            .unwrap_or_else(|| Rng::from_keys(&[rng.next_u64()]));
-        let timed = budget.max_seconds > 0.0;
-        let until = Instant::now() + std::time::Duration::from_secs_f64(SLICE_S);
-        // The slice ends between groups; only the budget (or an interruption) ends a
-        // group's searches.
-        let over = move || {
-            interrupt::requested() || (timed && t0.elapsed().as_secs_f64() > budget.max_seconds)
-        };
-        let (mut abort, mut stop) = (over, move || over() || (timed && Instant::now() >= until));
-        loop {
-            self.refiner
-                .run_pass(grid, dist, &mut r_rng, &mut stop, &mut abort);
-            if !timed || stop() {
-                break;
-            }
-        }
-        self.refiner_rng = Some(r_rng);
-        let (mine, best) = (
-            self.plan_key(self.refiner.makespan() + 1, self.refiner.soc()),
-            self.plan_key(self.plan_steps(), self.found.best_soc as u64),
-        );
-        if mine < best {
-            self.refiner.write_configs(&mut self.plan);
-            self.found.best_soc = self.refiner.soc() as u32;
-            self.found.best_s = t0.elapsed().as_secs_f64();
-        }
-    }
-
-    /// Iterative refinement alone once LaCAM* has ended: until the time budget ends, or
-    /// without one, or when LaCAM* spent its node budget (`nodes_spent`), until
-    /// [`IDLE_PASSES`] whole passes in a row lower nothing, whichever comes first. So a
-    /// node budget binds beside a time budget too: `--lacam-seconds 1e12 --lacam-nodes
-    /// 20000` ends once the nodes are spent and the refiner has nothing left to lower,
-    /// not when the clock does; a LaCAM* that ended before its nodes (nothing left to
-    /// prune) leaves the refiner the rest of the time, as lacam3 does.
-    #[allow(clippy::too_many_arguments)]
-    fn refine_rest(
-        &mut self,
-        grid: &Grid,
-        dist: &DistTable,
-        goals: &[Cell],
-        rng: &mut Rng,
-        budget: Budget,
-        t0: Instant,
-        nodes_spent: bool,
-    ) {
-        loop {
-            self.refine_slice(grid, dist, goals, rng, budget, t0);
-            if !self.refiner.loaded() || self.fits_plan() {
-                return;
-            }
-            let timed = budget.max_seconds > 0.0;
-            let counted = nodes_spent || !timed;
-            if interrupt::requested()
-                || (timed && t0.elapsed().as_secs_f64() > budget.max_seconds)
-                || (counted && self.refiner.idle_passes >= IDLE_PASSES)
-            {
-                return;
-            }
-        }
-    }
-
     /// Restarts are on and the best plan is past the step limit.
     fn restart_due(&self, goal: u32) -> bool {
         self.restart_after.is_some() && goal != NONE && !self.within_step_limit(self.plan_steps())
@@ -681,282 +532,6 @@ impl Lacam {
             self.open.push(child);
         }
         false
-    }
-
-    fn clear(&mut self, n: usize) {
-        self.n = n;
-        self.configs.clear();
-        self.priority.clear();
-        self.order.clear();
-        self.parent.clear();
-        self.head.clear();
-        self.tail.clear();
-        self.same_hash.clear();
-        self.constraints.clear();
-        self.explored.clear();
-        self.open.clear();
-        self.first_steps = 0;
-        self.found = refine::Found::default();
-        self.refiner_rng = None;
-        self.reload_refiner = false;
-        self.g.clear();
-        self.h.clear();
-        self.adj_head.clear();
-        self.edges.clear();
-    }
-
-    /// A new node for configuration `q` with priorities in `prio_scratch`, registered in
-    /// the explored set, with the root constraint queued.
-    fn push_node(&mut self, q: &[Cell], parent: u32) -> u32 {
-        let h = config_hash(q);
-        self.configs.extend_from_slice(q);
-        self.finish_node(parent, h)
-    }
-
-    fn push_node_from_cand(&mut self, parent: u32, h: u64) -> u32 {
-        self.configs.extend_from_slice(&self.cand);
-        self.finish_node(parent, h)
-    }
-
-    fn finish_node(&mut self, parent: u32, h: u64) -> u32 {
-        let id = self.parent.len() as u32;
-        self.priority.extend_from_slice(&self.prio_scratch);
-        priority_order(&self.prio_scratch, &mut self.order_scratch);
-        self.order.extend_from_slice(&self.order_scratch);
-        self.parent.push(parent);
-        let root = self.constraints.len() as u32;
-        self.constraints.push(Constraint {
-            parent: NONE,
-            cell: NONE,
-            next: NONE,
-        });
-        self.head.push(root);
-        self.tail.push(root);
-        let prev = self.explored.insert(h, id).unwrap_or(NONE);
-        self.same_hash.push(prev);
-        id
-    }
-
-    fn pop_constraint(&mut self, node: u32) -> Option<u32> {
-        let c = self.head[node as usize];
-        if c == NONE {
-            return None;
-        }
-        let next = self.constraints[c as usize].next;
-        self.head[node as usize] = next;
-        if next == NONE {
-            self.tail[node as usize] = NONE;
-        }
-        Some(c)
-    }
-
-    /// Constraints on the way from `c` to its root (0: the root).
-    fn constraint_depth(&self, c: u32) -> usize {
-        let mut depth = 0;
-        let mut k = self.constraints[c as usize].parent;
-        while k != NONE {
-            depth += 1;
-            k = self.constraints[k as usize].parent;
-        }
-        depth
-    }
-
-    /// Queue the children of constraint `c` (at `depth`): the next agent in the node's
-    /// order, in each of its cells, tried in random order.
-    fn expand_constraint(&mut self, grid: &Grid, node: u32, c: u32, depth: usize, rng: &mut Rng) {
-        let n = self.n;
-        if depth >= n {
-            return;
-        }
-        let base = node as usize * n;
-        let i = self.order[base + depth];
-        let from = self.configs[base + i as usize];
-        let mut cells = [NONE; NUM_ACTIONS];
-        let mut len = 0;
-        for a in 0..NUM_ACTIONS {
-            if let Some(v) = grid.step(from, a) {
-                cells[len] = v;
-                len += 1;
-            }
-        }
-        rng.shuffle(&mut cells[..len]);
-        for &v in &cells[..len] {
-            let id = self.constraints.len() as u32;
-            self.constraints.push(Constraint {
-                parent: c,
-                cell: v,
-                next: NONE,
-            });
-            let t = self.tail[node as usize];
-            if t == NONE {
-                self.head[node as usize] = id;
-            } else {
-                self.constraints[t as usize].next = id;
-            }
-            self.tail[node as usize] = id;
-        }
-    }
-
-    /// Phase: the configuration generator from `node` under constraint chain `c` (at
-    /// `depth`), run `pibt_runs` times; the best configuration (lowest
-    /// [`successor_cost`]) goes to `self.cand`. False when no run placed every agent.
-    #[allow(clippy::too_many_arguments)]
-    fn generate(
-        &mut self,
-        grid: &Grid,
-        dist: &DistTable,
-        goals: &[Cell],
-        node: u32,
-        (c, depth): (u32, usize),
-        rng: &mut Rng,
-        ranker: &mut dyn NodeRanker,
-    ) -> bool {
-        let n = self.n;
-        let base = node as usize * n;
-        let q = &self.configs[base..base + n];
-        for (i, &p) in q.iter().enumerate() {
-            self.occ[p as usize] = i as u32;
-        }
-        let runs = self.options.pibt_runs.max(1);
-        // No successor scores below the parent's sum of distances (each agent one step
-        // closer, or resting on its goal): a run that reaches it ends the runs.
-        let floor: u64 = if runs > 1 {
-            (0..n).map(|i| dist.dist(i, q[i]) as u64).sum()
-        } else {
-            0
-        };
-        let mut best = u64::MAX;
-        for _ in 0..runs {
-            self.pibt.begin(grid.cells(), n);
-            let mut fixed = true;
-            let (mut k, mut d) = (c, depth);
-            while fixed && d > 0 {
-                let con = self.constraints[k as usize];
-                let who = self.order[base + d - 1] as usize;
-                fixed = self.pibt.fix(who, con.cell, q, &self.occ);
-                (k, d) = (con.parent, d - 1);
-            }
-            let ok = fixed && {
-                let order = &self.order[base..base + n];
-                let mut cand = RankedOrder {
-                    grid,
-                    dist,
-                    rng: &mut *rng,
-                    ranker: &mut *ranker,
-                    node,
-                    scatter: self.use_scatter.then_some(&self.scatter),
-                };
-                if self.options.swap {
-                    self.pibt
-                        .run_with_swap(grid, dist, q, &self.occ, order, &mut cand)
-                } else {
-                    self.pibt.run(grid, q, &self.occ, order, &mut cand)
-                }
-            };
-            if ok {
-                let cost = if runs == 1 {
-                    0
-                } else {
-                    successor_cost(dist, goals, q, self.pibt.next())
-                };
-                if cost < best {
-                    best = cost;
-                    self.cand.clear();
-                    self.cand.extend_from_slice(self.pibt.next());
-                }
-            }
-            self.pibt.end();
-            // Constraints that conflict do so in every run.
-            if !fixed || best <= floor {
-                break;
-            }
-            // One node's runs can take long (many agents, many runs): the clock is read
-            // between them.
-            if self.out_of_time() {
-                self.expired = true;
-                break;
-            }
-        }
-        for &p in q {
-            self.occ[p as usize] = NONE;
-        }
-        best != u64::MAX
-    }
-
-    /// The time budget is spent, or an interruption asked the search to stop.
-    fn out_of_time(&self) -> bool {
-        interrupt::requested() || self.deadline.is_some_and(|d| Instant::now() >= d)
-    }
-
-    /// The generated configuration's hash and the node that already holds it, if any.
-    fn lookup(&self) -> (u64, Option<u32>) {
-        let q = &self.cand;
-        let h = config_hash(q);
-        let n = self.n;
-        let mut k = self.explored.get(&h).copied().unwrap_or(NONE);
-        while k != NONE {
-            if &self.configs[k as usize * n..(k as usize + 1) * n] == q.as_slice() {
-                return (h, Some(k));
-            }
-            k = self.same_hash[k as usize];
-        }
-        (h, None)
-    }
-
-    fn write_plan(&mut self, goal_node: u32) {
-        let n = self.n;
-        let mut chain = Vec::new();
-        let mut k = goal_node;
-        while k != NONE {
-            chain.push(k);
-            k = self.parent[k as usize];
-        }
-        self.plan.clear();
-        for &k in chain.iter().rev() {
-            self.plan
-                .extend_from_slice(&self.configs[k as usize * n..(k as usize + 1) * n]);
-        }
-    }
-}
-
-/// The best-of-k runs' score of a successor `to` of `from` (lacam3's f of the new node):
-/// the sum-of-costs step (agents not resting on their goals) plus the sum of the
-/// distances left.
-fn successor_cost(dist: &DistTable, goals: &[Cell], from: &[Cell], to: &[Cell]) -> u64 {
-    let mut f = 0u64;
-    for i in 0..to.len() {
-        f += (from[i] != goals[i] || to[i] != goals[i]) as u64 + dist.dist(i, to[i]) as u64;
-    }
-    f
-}
-
-/// The distance order (the scatter's next cell first, when on) with a ranker's
-/// re-ordering on top.
-struct RankedOrder<'a> {
-    grid: &'a Grid,
-    dist: &'a DistTable,
-    rng: &'a mut Rng,
-    ranker: &'a mut dyn NodeRanker,
-    node: u32,
-    /// The scatter's paths, when PIBT follows them.
-    scatter: Option<&'a Scatter>,
-}
-
-impl CandidateOrder for RankedOrder<'_> {
-    fn order(&mut self, i: usize, from: Cell, out: &mut [Cell; NUM_ACTIONS]) -> usize {
-        let mut inner = DistOrder {
-            grid: self.grid,
-            dist: self.dist,
-            rng: &mut *self.rng,
-        };
-        let len = inner.order(i, from, out);
-        // The scatter's next cell first, the rest in the distance order.
-        if let Some(v) = self.scatter.and_then(|s| s.next(i, from)) {
-            put_first(&mut out[..len], v);
-        }
-        self.ranker
-            .rank(self.node, i, from, &mut out[..len], &mut *self.rng);
-        len
     }
 }
 

@@ -1,4 +1,5 @@
 use super::*;
+use crate::grid::NUM_ACTIONS;
 use crate::instance::random_agents;
 use crate::mapgen::{random_grid, Placement};
 use crate::metrics::validate_solution;
