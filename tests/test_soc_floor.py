@@ -37,7 +37,11 @@ def test_the_floor_is_below_every_plan():
 def test_results_md_names_the_cells_out_of_reach():
     out_of_reach = sorted(r["setting"] for r in rows() if not r["target_reachable"])
     text = " ".join((ROOT / "docs" / "results.md").read_text(encoding="utf-8").split())
-    m = re.search(r"0\.97x lacam3's SoC lies below the sum-of-costs lower bound in ([0-9]+) cells \(([^)]*)\)", text)
+    m = re.search(
+        r"0\.97x lacam3's SoC lies below the sum-of-costs lower bound in ([0-9]+) cells "
+        r"\(([^)]*)\)",
+        text,
+    )
     assert m, "docs/results.md no longer names the cells where 0.97x is below the lower bound"
     named = sorted(c.strip() for c in m.group(2).split(","))
     assert int(m.group(1)) == len(named) == len(out_of_reach)

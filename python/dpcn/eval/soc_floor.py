@@ -59,7 +59,8 @@ def soc_floor_markdown(rows: list[dict[str, Any]]) -> str:
         return ""
     target = rows[0]["target"]
     out = [
-        f"| planner | cell | both solve | SoC / lacam3 | lower bound / lacam3 | {target} reachable |",
+        "| planner | cell | both solve | SoC / lacam3 | lower bound / lacam3 "
+        f"| {target} reachable |",
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
