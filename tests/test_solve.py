@@ -164,6 +164,10 @@ def test_refined_solve_records_its_first_and_final_solution(tmp_path):
     rc, _, js = solve_cli(tmp_path, m, s, 24, *flags, "4000")
     assert rc == 0 and js["soc"] == res.soc == js["final_solution_soc"]
     assert js["first_solution_soc"] == sol["first_solution_soc"]
+    # The nodes of that search: what the node budget counts, within it.
+    assert 0 < js["lacam_nodes_searched"] <= 4000, js["lacam_nodes_searched"]
+    assert res.lacam_nodes_searched and plain.lacam_nodes_searched
+    assert solve(inst, "expert").lacam_nodes_searched is None
 
 
 def test_refiners_under_a_node_budget_are_reproducible_at_one_and_two_threads(tmp_path):

@@ -116,6 +116,9 @@ class SolveResult:
     """LaCAM runs only: its plan from the starts, first and final solution (seconds from
     the search's start and sum of costs: `SOLUTION_FIELDS`; with `lacam_refine` the
     final is the best LaCAM* refinement found; values None when it found no plan)"""
+    lacam_nodes_searched: int | None = None
+    """LaCAM runs only: the high-level nodes its search from the starts created (what
+    `lacam_nodes` budgets), found plan or not"""
     threads: int = 1
     """worker threads of the core the run had (`threads` resolved: 0 is one per core);
     with `lacam_refine` under a time budget and `lacam_refiners` 0, also the number of
@@ -228,6 +231,7 @@ def solve(
     log = lacam_log(env, pol, opt)
     first = [k for k in range(len(log["t"])) if int(log["t"][k]) == 0] if log else []
     solution = solution_fields(log, first[0]) if log and first else None
+    nodes = int(log["nodes"][first[0]]) if log and first else None
     el_lb, soc_lb = lower_bounds(instance)
     seqs = None
     if lifelong:
@@ -256,6 +260,7 @@ def solve(
         goal_sequences=seqs,
         goal_paths=played.goal_paths if lifelong else None,
         lacam_solution=solution,
+        lacam_nodes_searched=nodes,
         dist_fields=dist_fields,
         threads=int(env.threads),
         **engine,

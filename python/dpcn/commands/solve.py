@@ -191,6 +191,7 @@ def metrics(res: Any, args: argparse.Namespace) -> dict[str, Any]:
         "on_goal": int(res.record.get("on_goal", 0)),
         "lacam_end": res.lacam_end,
         **(res.lacam_solution or dict.fromkeys(SOLUTION_FIELDS)),
+        "lacam_nodes_searched": res.lacam_nodes_searched,
         "dist_fields": res.dist_fields,
     }
 
@@ -501,6 +502,10 @@ def solve_and_write(args: argparse.Namespace, console: Any) -> int:
                 f"{m['final_solution_soc']}, {m['final_solution_s']:.3f} s",
             ),
         ]
+    if m["lacam_nodes_searched"] is not None:
+        rows.insert(
+            -1, ("LaCAM's search nodes (from the starts)", f"{m['lacam_nodes_searched']:,}")
+        )
     for k, v in rows:
         t.add_row(k, v)
     console.print(t)
