@@ -10,7 +10,7 @@ use std::sync::{Mutex, MutexGuard};
 
 use crate::grid::{Cell, Grid, NONE};
 use crate::lazy_field::{Geometry, LazyField, FAR, LANDMARKS};
-use crate::limits::{dense_dist_fits, DEFAULT_DIST_MEMORY};
+use crate::limits::{dense_dist_fits, lazy_band_cells, DEFAULT_DIST_MEMORY};
 
 /// Distance (in moves) from every cell to `goal`; `NONE` where unreachable or blocked.
 pub fn bfs(grid: &Grid, goal: Cell) -> Vec<u32> {
@@ -254,6 +254,10 @@ impl Default for DistTable {
 /// every goal of a 64x64 map, or 512 goals of a 256x256 one.
 pub const MAX_CACHED_CELLS: usize = 1 << 25;
 
+/// Rounds of `grow_bands`: after the first equal shares, the cells the fields that
+/// finished left over go to the others this many times at most.
+const BAND_ROUNDS: usize = 4;
+
 /// Dense fields of at least this many cells in all are searched across the cores.
 const PAR_FIELDS_FROM: usize = 1 << 22;
 
@@ -296,6 +300,42 @@ impl DistTable {
         // independent, so they go across the cores (the same fields in any order).
         use rayon::prelude::*;
         self.lazy.par_iter().for_each(|slot| slot.get().warm(&geo));
+        self.grow_bands(&geo);
+    }
+
+    /// Close each lazy field's band (`LazyField::grow_band`) within `lazy_band_cells`
+    /// cells in all: first an equal share each, then what the fields that finished
+    /// left shared among those that did not, for a few rounds. A function of the fields
+    /// alone, not of the order the threads took them in.
+    fn grow_bands(&self, geo: &Geometry) {
+        use rayon::prelude::*;
+        let total = lazy_band_cells(self.budget, self.goals.len(), self.cells);
+        let closed = |slots: &[LazySlot]| -> u64 { slots.iter().map(|s| s.get().expanded()).sum() };
+        let mut open: Vec<usize> = (0..self.lazy.len()).collect();
+        for _ in 0..BAND_ROUNDS {
+            let left = total.saturating_sub(closed(&self.lazy));
+            if open.is_empty() || left < open.len() as u64 {
+                break;
+            }
+            let share = left / open.len() as u64;
+            let done: Vec<bool> = open
+                .par_iter()
+                .map(|&f| {
+                    let mut field = self.lazy[f].get();
+                    let limit = field.expanded() + share;
+                    let done = field.grow_band(geo, limit);
+                    // at once, so that the open lists of only a few fields are whole
+                    field.compact(geo);
+                    done
+                })
+                .collect();
+            open = open
+                .into_iter()
+                .zip(done)
+                .filter(|&(_, d)| !d)
+                .map(|(f, _)| f)
+                .collect();
+        }
     }
 
     /// `field_of`, `goals` and a cleared `field_at` for `goals`; returns the first agent
@@ -797,6 +837,102 @@ mod tests {
                     assert_eq!(f.dist(&geo, c), NONE);
                 }
                 assert!(f.expanded() <= n);
+            }
+        }
+    }
+
+    #[test]
+    fn a_band_closes_every_shortest_path_to_the_start_and_stays_exact() {
+        let mut bound = 0;
+        for seed in 0..200u64 {
+            let mut rng = crate::rng::Rng::from_keys(&[seed, 11]);
+            let (h, w) = (2 + rng.below(30) as usize, 2 + rng.below(30) as usize);
+            let mut g = Grid::new(h, w).unwrap();
+            let density = rng.next_f32() * 0.4;
+            for b in g.blocked.iter_mut() {
+                *b = rng.next_f32() < density;
+            }
+            let (mut nb, mut lm) = (Vec::new(), Vec::new());
+            neighbour_table_into(&g, &mut nb);
+            if seed % 2 == 0 {
+                landmark_table(&g, &mut lm);
+            }
+            let geo = Geometry::new(w, &nb, &g.blocked, &lm);
+            let n = g.cells() as u64;
+            let (goal, target) = (rng.below(n) as Cell, rng.below(n) as Cell);
+            let (to_goal, to_target) = (bfs(&g, goal), bfs(&g, target));
+            // a limit at what the search to the start closed: the band waits
+            let mut cut = LazyField::new(&geo, goal, target);
+            cut.warm(&geo);
+            if !cut.grow_band(&geo, cut.expanded()) {
+                bound += 1;
+            }
+            let mut f = LazyField::new(&geo, goal, target);
+            f.warm(&geo);
+            assert!(f.grow_band(&geo, u64::MAX));
+            f.compact(&geo);
+            let d = to_goal[target as usize];
+            for c in (0..n as Cell).filter(|&c| g.is_free(c)) {
+                let on_path = d != NONE
+                    && to_goal[c as usize] != NONE
+                    && to_goal[c as usize] + to_target[c as usize] == d;
+                assert!(!on_path || f.is_closed(&geo, c), "seed {seed} cell {c}");
+            }
+            let mut order: Vec<Cell> = (0..n as Cell).collect();
+            for i in (1..order.len()).rev() {
+                order.swap(i, rng.below(i as u64 + 1) as usize);
+            }
+            for &c in &order {
+                assert_eq!(f.dist(&geo, c), to_goal[c as usize], "seed {seed} cell {c}");
+                assert_eq!(
+                    cut.dist(&geo, c),
+                    to_goal[c as usize],
+                    "seed {seed} cell {c}"
+                );
+            }
+        }
+        assert!(bound > 20, "a limit stopped only {bound} bands");
+    }
+
+    #[test]
+    fn lazy_tables_with_bands_answer_what_dense_ones_hold() {
+        // many agents on a small map, a budget just below the dense fields: lazy, with
+        // bands for part of what they would close (shared over the rounds)
+        for seed in 0..40u64 {
+            let (g, _, _, mut rng) = random_case(seed);
+            let n = g.cells() as u64;
+            let agents = 50 + rng.below(150) as usize;
+            let starts: Vec<Cell> = (0..agents).map(|_| rng.below(n) as Cell).collect();
+            let goals: Vec<Cell> = (0..agents).map(|_| rng.below(n) as Cell).collect();
+            let mut dense = DistTable::default();
+            dense.load(&g, &starts, &goals);
+            let budget =
+                crate::limits::dense_dist_bytes(dense.num_fields(), g.cells()).unwrap() - 1;
+            let mut lazy = DistTable {
+                budget,
+                ..DistTable::default()
+            };
+            lazy.load(&g, &starts, &goals);
+            assert!(lazy.is_lazy());
+            let cap = lazy_band_cells(budget, lazy.num_fields(), g.cells());
+            let closed: u64 = lazy.lazy.iter().map(|s| s.get().expanded()).sum();
+            let starts_only = {
+                let mut t = DistTable {
+                    budget: 0,
+                    ..DistTable::default()
+                };
+                t.load(&g, &starts, &goals);
+                t.lazy.iter().map(|s| s.get().expanded()).sum::<u64>()
+            };
+            assert!(
+                closed <= cap.max(starts_only) + lazy.num_fields() as u64,
+                "seed {seed}"
+            );
+            for &c in &shuffled(&mut rng, g.cells()) {
+                for i in 0..agents {
+                    assert_eq!(lazy.dist(i, c), dense.dist(i, c), "seed {seed}");
+                    assert_eq!(lazy.bits(i, c), dense.bits(i, c), "seed {seed}");
+                }
             }
         }
     }

@@ -367,9 +367,52 @@ impl LazyField {
         })
     }
 
-    /// Answer the cell the search first aims at (an agent's start).
+    /// Answer the cell the search first aims at (an agent's start), then `compact`.
     pub fn warm(&mut self, geo: &Geometry) {
         self.dist(geo, self.target_cell);
+        self.compact(geo);
+    }
+
+    /// Go on through the band of cells whose f is at most the target's distance (every
+    /// shortest path from the goal to the target, and the cells the heuristic cannot
+    /// tell from them) while the field has closed fewer than `limit` cells; true once
+    /// the band is closed. An agent walking its path asks about the cells beside it:
+    /// inside the band each is closed or exact at a lower bound, where outside it each
+    /// costs a small search (`search_from`, a few hundred cells on iron_harvest). On a
+    /// grid f has the target's parity, so the band ends where f first exceeds the
+    /// distance. Closed cells stay exact, so the answers do not change, only their cost.
+    pub fn grow_band(&mut self, geo: &Geometry, limit: u64) -> bool {
+        let d = self.stored(geo, self.target_cell);
+        if d == NONE || d & CLOSED == 0 {
+            return true; // unreachable, or not asked yet: no band to close
+        }
+        let d = d & !CLOSED;
+        while let Some(&Reverse((f, _, top))) = self.open.peek() {
+            if f > d {
+                return true;
+            }
+            if self.expanded >= limit {
+                return false;
+            }
+            self.open.pop();
+            let j = self.index_mut(geo, top);
+            let e = self.store[j];
+            if e & CLOSED == 0 {
+                self.close(geo, top, e);
+            }
+        }
+        true
+    }
+
+    /// Drop the open list's stale entries (cells closed since, or pushed again with a
+    /// smaller g) and the spare capacity of the open list and the store: after a long
+    /// search they were more than half of a field's memory.
+    pub fn compact(&mut self, geo: &Geometry) {
+        let mut open = std::mem::take(&mut self.open).into_vec();
+        open.retain(|Reverse((f, h, c))| self.stored(geo, *c) == *f - *h);
+        open.shrink_to_fit();
+        self.open = BinaryHeap::from(open);
+        self.store.shrink_to_fit();
     }
 
     /// Point the heuristic at `cell`, re-keying the open list (and dropping its stale
@@ -410,6 +453,12 @@ impl LazyField {
             Some(&slot) => self.store[slot as usize * BLOCK + off],
             None => NONE,
         }
+    }
+
+    /// Whether `cell`'s distance is closed (exact) already.
+    pub fn is_closed(&self, geo: &Geometry, cell: Cell) -> bool {
+        let e = self.stored(geo, cell);
+        e != NONE && e & CLOSED != 0
     }
 
     /// Cells closed so far.

@@ -96,6 +96,23 @@ pub const DEFAULT_DIST_MEMORY: usize = 8 << 30;
 /// Bytes of a lazy field before it has searched anything beyond its goal: what every
 /// distinct goal costs at least (its search state, one block, a few open entries).
 pub const LAZY_FIELD_MIN_BYTES: usize = 512;
+/// Share of the distance fields' budget that lazy fields may fill up front with the
+/// band of their starts' shortest paths (`LazyField::warm`), and what a closed cell of
+/// a compacted field takes (its u32 in a block, the block's index, the open list's
+/// share: 9.6 bytes measured on iron_harvest, rounded up).
+pub const LAZY_BAND_SHARE: f64 = 0.5;
+pub const LAZY_BYTES_PER_CLOSED: usize = 10;
+
+/// Cells the lazy fields may close in all by the end of their set-up (their searches to
+/// the starts and the bands, `dist::DistTable::grow_bands`): `LAZY_BAND_SHARE` of
+/// `budget` past the per-cell tables. A function of the budget and the instance alone,
+/// so the fields are the same at any thread count.
+pub fn lazy_band_cells(budget: usize, goals: usize, cells: usize) -> u64 {
+    let free = (budget as f64 * LAZY_BAND_SHARE) as usize;
+    let free = free.saturating_sub(lazy_dist_min_bytes(goals, cells));
+    (free / LAZY_BYTES_PER_CLOSED) as u64
+}
+
 /// Bytes of dense distance fields per (goal, cell): a u32 distance and a byte of bits.
 pub const DIST_BYTES_PER_CELL: usize = 5;
 /// Bytes per map cell that lazy fields need whatever they search: the neighbour table

@@ -74,16 +74,19 @@ impl NodeRanker for DistRanker {
 }
 
 /// The share of a search's node budget (refining, also of its time budget) after which
-/// a scatter-guided search that has found no plan yet starts over without the scatter: on some instances its
-/// paths send PIBT into corridors that jam (POGEMA mazes, 64 agents, instance 107: a
-/// first plan after 0.3 s with the scatter, 3 ms without; room-32-32-4 with 400 agents:
-/// none in 10 s), and the plain search then keeps the rest of the budget.
+/// a scatter-guided search that has found no plan yet starts over without the scatter:
+/// on some instances its paths send PIBT into corridors that jam (POGEMA mazes, 64
+/// agents, instance 107: a first plan after 0.3 s with the scatter, 3 ms without;
+/// room-32-32-4 with 400 agents: none in 10 s), and the plain search then keeps the
+/// rest of the budget. Building the paths may take this share of the time budget in
+/// any search.
 pub const SCATTER_SHARE: f64 = 0.1;
 
 /// Whether a scatter-guided search without a plan has spent its share of `budget`: of
-/// its nodes, and (`by_time`: a refining search, whose plan the clock decides anyway) of
-/// its seconds. A search that does not refine stays a function of its stream under a
-/// time budget: only its nodes can make it start over.
+/// its nodes, and (`by_time`: a refining search, whose plan the clock decides anyway,
+/// or the paths' build) of its seconds. A search that does not refine and whose paths
+/// were built in time stays a function of its stream under a time budget: only its
+/// nodes can make it start over.
 fn scatter_spent(budget: Budget, nodes: usize, t0: Instant, by_time: bool) -> bool {
     (budget.max_nodes > 0 && nodes as f64 >= SCATTER_SHARE * budget.max_nodes as f64)
         || (by_time
@@ -222,19 +225,25 @@ impl Lacam {
             // it is then the plain search itself, on what is left of the budget.
             let plain_rng = self.options.scatter.then(|| rng.clone());
             self.use_scatter = self.options.scatter && {
-                // A refining search's paths may take their share of the time budget at
-                // most; past it the plain search runs instead.
+                // The paths may take their share of the time budget at most; past it
+                // the plain search runs instead, on its own stream and the rest of the
+                // budget (at 10,000 agents on a large map the paths alone took more
+                // than the whole budget). Small instances build them in milliseconds.
                 let share = Budget {
                     max_nodes: 0,
                     max_seconds: budget.max_seconds,
                 };
-                let by_time = self.options.refine;
-                let mut expired = || over_time(t0) || scatter_spent(share, 0, t0, by_time);
+                let mut expired = || over_time(t0) || scatter_spent(share, 0, t0, true);
                 let built = self
                     .scatter
                     .build(grid, dist, starts, goals, rng, &mut expired);
                 if !built && over_time(t0) {
                     break 'search Status::BudgetExceeded;
+                }
+                if !built {
+                    if let Some(plain) = &plain_rng {
+                        *rng = plain.clone();
+                    }
                 }
                 built
             };

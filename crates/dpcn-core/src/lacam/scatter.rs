@@ -13,8 +13,8 @@
 //! plan's sum of costs drops (docs/results.md).
 //!
 //! The paths are a function of (instance, stream): the rounds end on convergence or at
-//! [`MAX_ROUNDS`], never on the clock; only the search's own deadline can stop them, and
-//! then the whole search ends over budget.
+//! [`MAX_ROUNDS`], never on the clock; only the search's clock can stop them (its
+//! deadline, or `SCATTER_SHARE` of its time budget, after which it runs without them).
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;

@@ -701,3 +701,57 @@ fn budgets_without_any_limit_and_too_many_runs_are_refused() {
     let e = many.check().unwrap_err().to_string();
     assert!(e.contains("lacam-pibt-runs") && e.contains("1000"), "{e}");
 }
+
+/// Paths that take more than their share of the time budget to build are dropped, and
+/// the plain search runs on its own stream with the rest of the budget: the same plan
+/// as LaCAM without the scatter, where before the build could take the whole budget
+/// (10,000 agents on iron_harvest: one node in 120 s).
+#[test]
+fn paths_past_their_share_of_the_time_leave_the_plain_search_the_rest() {
+    let mut rng = Rng::from_keys(&[77]);
+    let g = random_grid(96, 96, 0.05, Placement::Exact, &mut rng).unwrap();
+    let (starts, goals) = random_agents(&g, 800, &mut rng).unwrap();
+    let mut d = DistTable::default();
+    d.rebuild(&g, &goals);
+    // how long the paths take here, alone
+    let t = Instant::now();
+    let mut s = Scatter::default();
+    assert!(s.build(
+        &g,
+        &d,
+        &starts,
+        &goals,
+        &mut Rng::from_keys(&[1]),
+        &mut || false
+    ));
+    let build_s = t.elapsed().as_secs_f64();
+    // a budget whose share is half of that: the build cannot finish in it
+    let budget = Budget {
+        max_seconds: 5.0 * build_s,
+        max_nodes: 0,
+    };
+    let run = |scatter: bool| {
+        let mut l = Lacam {
+            options: Options {
+                scatter,
+                ..Options::DEFAULT
+            },
+            ..Lacam::default()
+        };
+        let out = l.solve(&g, &d, &starts, &goals, &mut Rng::from_keys(&[5]), budget);
+        (out, l.plan_paths())
+    };
+    let (plain, plain_paths) = run(false);
+    let (out, paths) = run(true);
+    assert_eq!(
+        plain.status,
+        Status::Solved,
+        "the plain search within {budget:?}"
+    );
+    assert_eq!(
+        out.status,
+        Status::Solved,
+        "{out:?} (paths alone took {build_s:.3} s)"
+    );
+    assert_eq!(paths, plain_paths);
+}
