@@ -100,7 +100,7 @@ pub const LAZY_FIELD_MIN_BYTES: usize = 512;
 /// band of their starts' shortest paths (`LazyField::warm`), and what a closed cell of
 /// a compacted field takes (its u32 in a block, the block's index, the open list's
 /// share: 9.6 bytes measured on iron_harvest, rounded up).
-pub const LAZY_BAND_SHARE: f64 = 0.5;
+pub const LAZY_BAND_SHARE: f64 = 0.25;
 pub const LAZY_BYTES_PER_CLOSED: usize = 10;
 
 /// Cells the lazy fields may close in all by the end of their set-up (their searches to
