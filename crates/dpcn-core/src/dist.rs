@@ -797,23 +797,38 @@ mod tests {
         }
     }
 
+    /// A random map of sides `min_side` to `min_side + 29` and density below
+    /// `max_density`, its neighbour table, and (`landmarks`) its landmark table, else
+    /// none (Manhattan bounds alone).
+    fn random_map_tables(
+        rng: &mut crate::rng::Rng,
+        min_side: usize,
+        max_density: f32,
+        landmarks: bool,
+    ) -> (Grid, Vec<[Cell; 4]>, Vec<u16>) {
+        let (h, w) = (
+            min_side + rng.below(30) as usize,
+            min_side + rng.below(30) as usize,
+        );
+        let mut g = Grid::new(h, w).unwrap();
+        let density = rng.next_f32() * max_density;
+        for b in g.blocked.iter_mut() {
+            *b = rng.next_f32() < density;
+        }
+        let (mut nb, mut lm) = (Vec::new(), Vec::new());
+        neighbour_table_into(&g, &mut nb);
+        if landmarks {
+            landmark_table(&g, &mut lm);
+        }
+        (g, nb, lm)
+    }
+
     #[test]
     fn lazy_field_distances_equal_bfs_for_random_query_orders() {
         for seed in 0..300u64 {
             let mut rng = crate::rng::Rng::from_keys(&[seed, 7]);
-            let (h, w) = (1 + rng.below(30) as usize, 1 + rng.below(30) as usize);
-            let mut g = Grid::new(h, w).unwrap();
-            let density = rng.next_f32() * 0.45;
-            for b in g.blocked.iter_mut() {
-                *b = rng.next_f32() < density;
-            }
-            let (mut nb, mut lm) = (Vec::new(), Vec::new());
-            neighbour_table_into(&g, &mut nb);
-            // with the landmark bounds and without (Manhattan alone)
-            if seed % 2 == 0 {
-                landmark_table(&g, &mut lm);
-            }
-            let geo = Geometry::new(w, &nb, &g.blocked, &lm);
+            let (g, nb, lm) = random_map_tables(&mut rng, 1, 0.45, seed % 2 == 0);
+            let geo = Geometry::new(g.width, &nb, &g.blocked, &lm);
             let n = g.cells() as u64;
             for _ in 0..3 {
                 let goal = rng.below(n) as Cell;
@@ -846,18 +861,8 @@ mod tests {
         let mut bound = 0;
         for seed in 0..200u64 {
             let mut rng = crate::rng::Rng::from_keys(&[seed, 11]);
-            let (h, w) = (2 + rng.below(30) as usize, 2 + rng.below(30) as usize);
-            let mut g = Grid::new(h, w).unwrap();
-            let density = rng.next_f32() * 0.4;
-            for b in g.blocked.iter_mut() {
-                *b = rng.next_f32() < density;
-            }
-            let (mut nb, mut lm) = (Vec::new(), Vec::new());
-            neighbour_table_into(&g, &mut nb);
-            if seed % 2 == 0 {
-                landmark_table(&g, &mut lm);
-            }
-            let geo = Geometry::new(w, &nb, &g.blocked, &lm);
+            let (g, nb, lm) = random_map_tables(&mut rng, 2, 0.4, seed % 2 == 0);
+            let geo = Geometry::new(g.width, &nb, &g.blocked, &lm);
             let n = g.cells() as u64;
             let (goal, target) = (rng.below(n) as Cell, rng.below(n) as Cell);
             let (to_goal, to_target) = (bfs(&g, goal), bfs(&g, target));
