@@ -545,4 +545,6 @@ impl Lacam {
 }
 
 #[cfg(test)]
+mod refine_tests;
+#[cfg(test)]
 mod tests;
