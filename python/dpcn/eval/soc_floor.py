@@ -15,42 +15,30 @@ from typing import Any
 
 import numpy as np
 
-from dpcn.eval.pogema import FAMILIES
-from dpcn.eval.published import load_method, matched_records, planner_name
+from dpcn.eval.matched import matched_cells
 
 
 def soc_floor(results: list[dict[str, Any]], root: Path, target: float) -> list[dict[str, Any]]:
     """One row per (planner, POGEMA cell): `both_solved`, `soc_ratio` (mean of dpcn SoC /
     lacam3 SoC), `floor` (mean of the SoC lower bound / lacam3 SoC: the least mean ratio
     any plan reaches) and `target_reachable` (`floor <= target`)."""
-    by_name = {f.name: f for f in FAMILIES.values()}
     rows = []
-    for res in results:
-        name = planner_name(res["config"])
-        for s in res["settings"]:
-            fam = by_name.get(s.get("map")) if s.get("kind") == "pogema" else None
-            if fam is None or not s["per_instance"]:
-                continue
-            first = s["per_instance"][0]
-            got = load_method(str(root), fam.folder, "LaCAM", first["map_name"], int(first["seed"]))
-            if got is None:
-                continue
-            pairs, _ = matched_records(got, s["per_instance"], s["agents"])
-            both = [(r, m) for r, m in pairs if r["solved"] and m["CSR"] >= 1.0 and m["SoC"]]
-            if not both:
-                continue
-            floor = float(np.mean([r["soc_lb"] / m["SoC"] for r, m in both]))
-            rows.append(
-                {
-                    "planner": name,
-                    "setting": s["setting"],
-                    "both_solved": len(both),
-                    "soc_ratio": float(np.mean([r["soc"] / m["SoC"] for r, m in both])),
-                    "floor": floor,
-                    "target": target,
-                    "target_reachable": floor <= target,
-                }
-            )
+    for name, s, pairs in matched_cells(results, root, "LaCAM"):
+        both = [(r, m) for r, m in pairs if r["solved"] and m["CSR"] >= 1.0 and m["SoC"]]
+        if not both:
+            continue
+        floor = float(np.mean([r["soc_lb"] / m["SoC"] for r, m in both]))
+        rows.append(
+            {
+                "planner": name,
+                "setting": s["setting"],
+                "both_solved": len(both),
+                "soc_ratio": float(np.mean([r["soc"] / m["SoC"] for r, m in both])),
+                "floor": floor,
+                "target": target,
+                "target_reachable": floor <= target,
+            }
+        )
     return rows
 
 

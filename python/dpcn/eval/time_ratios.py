@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from dpcn.eval.pogema import FAMILIES
-from dpcn.eval.published import LABELS, load_method, matched_records, planner_name
+from dpcn.eval.matched import matched_cells
+from dpcn.eval.published import LABELS
 
 
 def time_ratios(
@@ -25,26 +25,14 @@ def time_ratios(
     (matched by map, seed and agents): median, 90th percentile, max, the share above a
     tenth, and how many instances were matched. A mean per cell hides the slow instances;
     this is the claim as it holds per instance."""
-    by_name = {f.name: f for f in FAMILIES.values()}
     per_planner: dict[str, list[float]] = {}
     worst_cell: dict[str, float] = {}
-    for res in results:
-        name = planner_name(res["config"])
-        ratios = per_planner.setdefault(name, [])
-        for s in res["settings"]:
-            fam = by_name.get(s.get("map")) if s.get("kind") == "pogema" else None
-            if fam is None:
-                continue
-            first = s["per_instance"][0]
-            got = load_method(str(root), fam.folder, method, first["map_name"], int(first["seed"]))
-            if got is None:
-                continue
-            pairs, _ = matched_records(got, s["per_instance"], s["agents"])
-            cell = [r["et"] / m["runtime"] for r, m in pairs if m.get("runtime")]
-            if cell:
-                share = float(np.mean(np.asarray(cell) > 0.1))
-                worst_cell[name] = max(worst_cell.get(name, 0.0), share)
-            ratios += cell
+    for name, _, pairs in matched_cells(results, root, method):
+        cell = [r["et"] / m["runtime"] for r, m in pairs if m.get("runtime")]
+        if cell:
+            share = float(np.mean(np.asarray(cell) > 0.1))
+            worst_cell[name] = max(worst_cell.get(name, 0.0), share)
+        per_planner.setdefault(name, []).extend(cell)
     out = []
     for planner, ratios in per_planner.items():
         if not ratios:
