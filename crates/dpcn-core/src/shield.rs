@@ -9,7 +9,8 @@
 use crate::dist::DistTable;
 use crate::error::{Error, Result};
 use crate::grid::{Cell, Grid, NUM_ACTIONS};
-use crate::pibt::{sort_by_key, CandidateOrder};
+use crate::guide::Guides;
+use crate::pibt::{put_first, sort_by_key, CandidateOrder};
 use crate::rng::Rng;
 
 /// Which shield stands between the policy and the env.
@@ -50,7 +51,9 @@ impl Shield {
             Shield::None => "the paper's DPCN: intentions and negotiation, no shield",
             Shield::Pibt => {
                 "PIBT whose candidate moves per agent are sorted by the policy's p_i, \
-                 sampled from p_i for an agent without progress for 3 steps (collision-free)"
+                 sampled from p_i for an agent without progress for 3 steps; in lifelong \
+                 MAPF with a guided network, its teacher's guided PIBT with p_i after the \
+                 guide's cell (collision-free)"
             }
             Shield::PibtSample => {
                 "PIBT whose candidate order per agent is sampled from p_i \
@@ -100,6 +103,9 @@ pub struct ProbOrder<'a> {
     /// Who samples; the samples come from `rng`.
     pub sampling: Sampling<'a>,
     pub rng: &'a mut Rng,
+    /// Guides whose next cell goes first in a sorted order (the lifelong shield of a
+    /// guided network, as in its teacher's `guide::GuideOrder`); None: p_i alone.
+    pub guides: Option<&'a Guides>,
 }
 
 impl CandidateOrder for ProbOrder<'_> {
@@ -135,6 +141,11 @@ impl CandidateOrder for ProbOrder<'_> {
             len += 1;
         }
         sort_by_key(&mut out[..len], &mut key[..len]);
+        if !sample {
+            if let Some(v) = self.guides.and_then(|g| g.next(i)) {
+                put_first(&mut out[..len], v);
+            }
+        }
         len
     }
 }
@@ -289,6 +300,7 @@ mod tests {
                     Sampling::Never
                 },
                 rng: &mut rng,
+                guides: None,
             };
             pibt.plan_with(g, &pos, goals, &occ, &d, &mut order, &mut act);
             for i in 0..pos.len() {
@@ -314,6 +326,61 @@ mod tests {
             let path = roll(&g, &starts, &goals, &mut random_policy, k % 2 == 0, 60);
             validate_solution(&g, &starts, None, &path).unwrap();
         }
+    }
+
+    /// A guided order is the p_i order with the guide's next cell moved to the front;
+    /// a sampled order ignores the guides (and draws the same stream).
+    #[test]
+    fn a_guided_order_puts_the_guide_cell_first_and_p_i_orders_the_rest() {
+        let mut rng = Rng::from_keys(&[13]);
+        let (mut moved, mut checked) = (0, 0);
+        for _ in 0..20 {
+            let g = random_grid(12, 12, 0.2, Placement::Exact, &mut rng).unwrap();
+            let (pos, goals) = random_agents(&g, 20, &mut rng).unwrap();
+            let mut d = DistTable::default();
+            d.rebuild(&g, &goals);
+            let mut guides = Guides::default();
+            guides.update(&g, &d, &pos, &goals);
+            let probs: Vec<f32> = (0..pos.len() * NUM_ACTIONS)
+                .map(|_| rng.next_f32())
+                .collect();
+            for sampling in [Sampling::Never, Sampling::Always] {
+                let (mut a, mut b) = (Rng::from_keys(&[5]), Rng::from_keys(&[5]));
+                let mut plain = ProbOrder {
+                    grid: &g,
+                    dist: &d,
+                    probs: &probs,
+                    sampling,
+                    rng: &mut a,
+                    guides: None,
+                };
+                let mut guided = ProbOrder {
+                    grid: &g,
+                    dist: &d,
+                    probs: &probs,
+                    sampling,
+                    rng: &mut b,
+                    guides: Some(&guides),
+                };
+                for (i, &from) in pos.iter().enumerate() {
+                    let (mut x, mut y) = ([NONE; NUM_ACTIONS], [NONE; NUM_ACTIONS]);
+                    let n = plain.order(i, from, &mut x);
+                    assert_eq!(guided.order(i, from, &mut y), n);
+                    let mut want = x;
+                    if let (Sampling::Never, Some(v)) = (sampling, guides.next(i)) {
+                        put_first(&mut want[..n], v);
+                        assert_eq!(y[0], v, "agent {i}: the guide's next cell first");
+                        moved += (x[0] != v) as usize;
+                    }
+                    assert_eq!(y[..n], want[..n], "agent {i}");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(
+            checked > 500 && moved > 50,
+            "{checked} orders, {moved} moved"
+        );
     }
 
     #[test]

@@ -245,7 +245,7 @@ impl NativePlanner {
                         &env.expert.priority,
                     )
                 });
-                env.shield_pibt_probs(&mut s.probs, shield != Shield::Pibt, ties);
+                env.shield_pibt_probs(cfg, &mut s.probs, shield != Shield::Pibt, ties);
             }
             env.intend(cfg, &s.probs, sample, offsets[env.index])?;
             match pnse {

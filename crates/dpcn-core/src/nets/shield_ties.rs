@@ -192,6 +192,7 @@ mod tie_tests {
             probs: &probs,
             sampling: Sampling::Never,
             rng: &mut rng,
+            guides: None,
         };
         let before = pibt.priority.clone();
         let mut act = vec![0u8; n];

@@ -244,24 +244,40 @@ impl Env {
     /// shield's collision-free joint move as one-hot p_i on return (`shield.rs`).
     /// `ties`: this timestep's tie-break fractions of the priorities (PNSE's,
     /// `shield::PnseTies`; None: the distance fractions).
-    pub fn shield_pibt_probs(&mut self, probs: &mut [f32], sample: bool, ties: Option<&[f32]>) {
+    ///
+    /// In lifelong MAPF a network that reads guided channels imitated guided PIBT, and
+    /// the shield is that teacher's PIBT in all but the order after its first choice:
+    /// the guide's next cell first (this timestep's guides: `observe` updated them),
+    /// then p_i; classic PIBT; no stalled agent sampling. Picked on held-out generated
+    /// maps against the one-shot shield's rules (lacam3's swap, sampling after
+    /// `STALL_STEPS`): docs/results.md. One-shot networks imitated LaCAM, and there the
+    /// guide's cell first lost solved instances (mazes 48 agents: 0.70 to 0.54).
+    pub fn shield_pibt_probs(
+        &mut self,
+        cfg: &WorldConfig,
+        probs: &mut [f32],
+        sample: bool,
+        ties: Option<&[f32]>,
+    ) {
         let s = &self.state;
         self.progress.update(&s.dist, &s.pos, &s.goals, self.t == 0);
+        let as_teacher = cfg.guidance == Guidance::Guide && cfg.lifelong;
         let mut order = ProbOrder {
             grid: &s.grid,
             dist: &s.dist,
             probs,
-            sampling: if sample {
-                Sampling::Always
-            } else {
-                Sampling::Stalled(&self.progress.stall)
+            sampling: match (sample, as_teacher) {
+                (true, _) => Sampling::Always,
+                (false, true) => Sampling::Never,
+                (false, false) => Sampling::Stalled(&self.progress.stall),
             },
             rng: &mut self.expert_rng,
+            guides: as_teacher.then_some(&self.guides),
         };
-        // The shields use lacam3's swap operation (it unties the corridor swaps where
-        // PIBT's pushes livelock; docs/results.md); the expert's own steps keep classic
-        // PIBT, whose labels the golden digests pin.
-        let swap = std::mem::replace(&mut self.expert.swap, true);
+        // The other shields use lacam3's swap operation (it unties the corridor swaps
+        // where PIBT's pushes livelock; docs/results.md); the expert's own steps keep
+        // classic PIBT, whose labels the golden digests pin.
+        let swap = std::mem::replace(&mut self.expert.swap, !as_teacher);
         self.expert.plan_with_ties(
             &s.grid,
             &s.pos,

@@ -337,8 +337,8 @@ impl World {
     /// The PIBT shield over every env: p_i in, the shield's one-hot joint move out.
     /// Shares the expert's priorities (use one or the other in an episode).
     pub fn shield_pibt_probs(&mut self, probs: &mut [f32], sample: bool) -> Result<()> {
-        self.per_env_probs(probs, WORK_EXPERT_NS, false, |env, _, ps| {
-            env.shield_pibt_probs(ps, sample, None)
+        self.per_env_probs(probs, WORK_EXPERT_NS, false, |env, cfg, ps| {
+            env.shield_pibt_probs(cfg, ps, sample, None)
         })
     }
 
