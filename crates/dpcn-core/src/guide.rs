@@ -19,6 +19,7 @@ use std::collections::BinaryHeap;
 
 use crate::dist::DistTable;
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
+use crate::interrupt;
 use crate::pibt::{put_first, CandidateOrder, DistOrder};
 use crate::rng::Rng;
 
@@ -73,6 +74,11 @@ impl Guides {
             };
         }
         for i in 0..n {
+            if interrupt::requested() {
+                // Ctrl-C: the caller's result is dropped (the binding raises); the guides
+                // not re-planned keep their old goal, so a later update re-plans them.
+                return;
+            }
             let (path, k) = (&self.paths[i], self.cursor[i]);
             let here = path.get(k) == Some(&pos[i]);
             let moved_on = path.get(k + 1) == Some(&pos[i]);

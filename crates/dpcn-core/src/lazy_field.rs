@@ -33,6 +33,7 @@ use std::collections::{BinaryHeap, HashMap};
 use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::grid::{Cell, NONE};
+use crate::interrupt;
 
 /// Landmarks of the ALT bounds: 16 u16 per cell (32 bytes, one cache line per cell;
 /// on iron_harvest 16 close about 17,000 cells per agent to reach its start, 8 twice
@@ -144,6 +145,10 @@ impl<'a> Geometry<'a> {
 
 /// Cells a search from the asked cell to the closed ones may expand (`search_from`).
 const SIDE_STEPS: u32 = 1024;
+/// Cells the main search closes between two reads of the stop flag (`interrupt`): a
+/// field's search can run for seconds on a large map, and a timestep of 10,000 agents
+/// for minutes, which Ctrl-C must not wait for.
+const INTERRUPT_EVERY: u32 = 4096;
 
 /// Scratch of `search_from`: tentative distances from the asked cell, and its open list
 /// (f, u32::MAX - g, cell; cell NONE: the way through a closed cell, ended).
@@ -292,7 +297,14 @@ impl LazyField {
             return d;
         }
         self.aim(geo, cell);
+        let mut popped = 0u32;
         loop {
+            if popped.is_multiple_of(INTERRUPT_EVERY) && interrupt::requested() {
+                // A stop was asked for (Ctrl-C): the caller's result is dropped (the
+                // binding raises), and the field stays exact, its search resumable.
+                return NONE;
+            }
+            popped = popped.wrapping_add(1);
             let Some(&Reverse((fmin, _, top))) = self.open.peek() else {
                 return NONE;
             };
@@ -387,13 +399,17 @@ impl LazyField {
             return true; // unreachable, or not asked yet: no band to close
         }
         let d = d & !CLOSED;
+        let mut popped = 0u32;
         while let Some(&Reverse((f, _, top))) = self.open.peek() {
             if f > d {
                 return true;
             }
-            if self.expanded >= limit {
+            if self.expanded >= limit
+                || (popped.is_multiple_of(INTERRUPT_EVERY) && interrupt::requested())
+            {
                 return false;
             }
+            popped = popped.wrapping_add(1);
             self.open.pop();
             let j = self.index_mut(geo, top);
             let e = self.store[j];
