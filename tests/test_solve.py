@@ -235,6 +235,22 @@ def test_play_soc_matches_the_recorded_plan():
     inst.validate_solution(played.paths)
 
 
+def test_lower_bounds_are_read_from_the_fields_dense_or_lazy_one_shot_or_lifelong():
+    """The lower bounds come from the env's own fields at the episode's start (no second
+    search per agent); they must equal the instance's BFS distances in every mode."""
+    from dpcn.solve import solve
+
+    inst = _core.Instance.random(32, 32, 0.25, 60, seed=4, index=0)
+    d = np.asarray(inst.distances())
+    want = (int(d.max()), int(d.sum()))
+    assert want[1] > 60  # the agents start away from their goals
+    for kw in ({}, {"dist_memory": 150_000}, {"lifelong": True, "max_steps": 20}):
+        r = solve(inst, "expert", **kw)
+        if "dist_memory" in kw:
+            assert r.dist_fields["lazy"] is True
+        assert (r.el_lb, r.soc_lb) == want, kw
+
+
 def test_costs_follow_lacam3():
     goals = np.array([[0, 2], [1, 1]])
     paths = np.array(

@@ -523,6 +523,11 @@ class World:
         fields would exceed ``dist_memory``), ``fields`` (distinct goals), ``expanded``
         (cells the lazy searches closed; 0 when dense), ``bytes`` (held now). Raises
         IndexError."""
+    def start_distances(self, env: int) -> npt.NDArray[np.int64]:
+        """int64 [N]: each agent's distance from its start to its first goal in env
+        ``env``'s episode, read from its distance fields when the episode started (-1:
+        unreachable); the terms of the makespan and sum-of-costs lower bounds. Raises
+        IndexError."""
     @property
     def dist_memory(self) -> int:
         """Bytes one instance's dense distance fields may take (``dist_memory``, default

@@ -131,7 +131,12 @@ def sum_of_loss(paths: np.ndarray, goals: np.ndarray) -> int:
 
 def lower_bounds(instance: Any) -> tuple[int, int]:
     """(makespan LB, SOC LB): max and sum of the BFS distances start -> goal."""
-    d = np.asarray(instance.distances())
+    return bounds_of(np.asarray(instance.distances()))
+
+
+def bounds_of(d: np.ndarray) -> tuple[int, int]:
+    """(makespan LB, SOC LB) from every agent's distance start -> goal (-1: unreachable,
+    refused)."""
     if (d < 0).any():
         i = int(np.argmax(d < 0))
         raise SolutionFormatError(f"agent {i} cannot reach its goal on this map")
@@ -327,6 +332,7 @@ __all__ = [
     "OffMapError",
     "Solution",
     "SolutionFormatError",
+    "bounds_of",
     "costs",
     "lower_bounds",
     "make_header",

@@ -33,7 +33,7 @@ from dpcn.eval.planner import (
     policies_help,
 )
 from dpcn.eval.runner import lacam_end, lacam_log, make_env, play, solution_fields
-from dpcn.solution import costs, lower_bounds
+from dpcn.solution import bounds_of, costs
 
 #: `--planner dpcn`: the paper's full planner (shipped intention network + PNSE).
 FULL_PLANNER = "dpcn"
@@ -232,7 +232,9 @@ def solve(
     first = [k for k in range(len(log["t"])) if int(log["t"][k]) == 0] if log else []
     solution = solution_fields(log, first[0]) if log and first else None
     nodes = int(log["nodes"][first[0]]) if log and first else None
-    el_lb, soc_lb = lower_bounds(instance)
+    # The fields' own distances at the episode's start: on a large map with lazy fields
+    # a second search per agent (instance.distances()) took as long as their set-up.
+    el_lb, soc_lb = bounds_of(env._world.start_distances(0))
     seqs = None
     if lifelong:
         assert played.goal_paths is not None

@@ -4,7 +4,7 @@
 //! Shapes: A = num_agents (all envs together), E = num_envs, F = fov, V = VEC_LEN,
 //! n = the set count returned by the last `conflict_sets`.
 
-use dpcn_core::grid::NUM_ACTIONS;
+use dpcn_core::grid::{NONE, NUM_ACTIONS};
 use dpcn_core::metrics::{Column, EpisodeRecord};
 use dpcn_core::negotiate::{Mode, WinnerRule, MAX_SET};
 use dpcn_core::obs::{Guidance, OBS_CHANNELS, VEC_LEN};
@@ -447,6 +447,27 @@ impl PyWorld {
         d.set_item("expanded", s.expanded)?;
         d.set_item("bytes", s.bytes)?;
         Ok(d)
+    }
+
+    /// Every agent's distance from its start to its first goal in env `env`'s episode,
+    /// read from its distance fields when the episode started (-1: unreachable).
+    fn start_distances<'py>(
+        &self,
+        py: Python<'py>,
+        env: usize,
+    ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let Some(e) = self.inner.envs.get(env) else {
+            return Err(PyIndexError::new_err(format!(
+                "env {env} out of range: the world has {} envs",
+                self.e()
+            )));
+        };
+        let d: Vec<i64> = e
+            .start_dist
+            .iter()
+            .map(|&x| if x == NONE { -1 } else { x as i64 })
+            .collect();
+        Ok(d.into_pyarray(py))
     }
 
     /// Bytes one instance's dense distance fields may take; past it they are lazy.

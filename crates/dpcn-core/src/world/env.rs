@@ -59,6 +59,10 @@ pub struct Env {
     pub record: EpisodeRecord,
     /// Episodes finished since the last `take_episodes`.
     pub finished: Vec<EpisodeRecord>,
+    /// Every agent's distance from its start to its first goal, read from the distance
+    /// fields when the episode starts (the terms of the makespan and sum-of-costs lower
+    /// bounds, without a second search per agent on a large map); `NONE`: unreachable.
+    pub start_dist: Vec<u32>,
     /// Seconds the last reset took.
     pub reset_seconds: f64,
     /// Seconds spent in resets (`load`) since `World::reset`, auto-resets included.
@@ -97,6 +101,7 @@ impl Env {
             neg: Negotiation::default(),
             record: EpisodeRecord::default(),
             finished: vec![],
+            start_dist: vec![],
             reset_seconds: 0.0,
             reset_seconds_total: 0.0,
             rollout_seconds: (0.0, 0.0, 0),
@@ -147,6 +152,10 @@ impl Env {
         self.policy_rng = Rng::stream(seed, episode, Stream::Policy);
         self.nego_rng = Rng::stream(seed, episode, Stream::Negotiation);
         self.expert_rng = Rng::stream(seed, episode, Stream::Expert);
+        let s = &self.state;
+        self.start_dist.clear();
+        self.start_dist
+            .extend((0..s.pos.len()).map(|i| s.dist.dist(i, s.pos[i])));
         self.expert.reset(&self.state.dist, &self.state.pos);
         self.guides.clear();
         self.teacher
