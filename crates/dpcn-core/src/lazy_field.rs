@@ -43,21 +43,66 @@ pub const LANDMARKS: usize = 16;
 pub const FAR: u16 = u16::MAX;
 
 /// The ALT bound |d(L, cell) - d(L, other)| over the landmarks both know (0: none).
-/// Branch-free over a fixed 16 lanes so that it compiles to a few vector instructions:
-/// it runs for every cell a search pushes, and was most of the lazy fields' time.
+/// It runs for every cell a search pushes (twice: towards the goal and the target), and
+/// was a third of LaCAM's search time at 2,000 agents on iron_harvest.
 #[inline]
 fn alt(lm: &[u16], cell: Cell, other: &[u16; LANDMARKS]) -> u32 {
     let Some(row) = lm.get(cell as usize * LANDMARKS..(cell as usize + 1) * LANDMARKS) else {
         return 0;
     };
-    let row: &[u16; LANDMARKS] = row.try_into().expect("a landmark row");
-    let mut best = [0u16; LANDMARKS];
+    alt_lanes(row.try_into().expect("a landmark row"), other)
+}
+
+/// `alt` over two landmark rows, lane by lane.
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+fn alt_lanes_scalar(row: &[u16; LANDMARKS], other: &[u16; LANDMARKS]) -> u32 {
+    let mut best = 0u16;
     for k in 0..LANDMARKS {
         let (a, b) = (row[k], other[k]);
-        let known = ((a != FAR) & (b != FAR)) as u16;
-        best[k] = a.abs_diff(b) * known;
+        if a != FAR && b != FAR {
+            best = best.max(a.abs_diff(b));
+        }
     }
-    best.into_iter().max().unwrap_or(0) as u32
+    best as u32
+}
+
+/// `alt_lanes_scalar` in SSE2 (every x86_64 has it): the compiler left the 16 lanes
+/// scalar, about 7x slower. Unsigned 16-bit lanes: |a - b| as the two saturating
+/// differences or-ed, max(x, y) as (x -sat y) + y.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn alt_lanes(row: &[u16; LANDMARKS], other: &[u16; LANDMARKS]) -> u32 {
+    use std::arch::x86_64::*;
+    const _: () = assert!(LANDMARKS == 16, "two 8-lane registers per row");
+    // SAFETY: SSE2 is part of the x86_64 baseline; the loads are unaligned reads of
+    // exactly the two 16-lane arrays.
+    unsafe {
+        let (p, q) = (
+            row.as_ptr() as *const __m128i,
+            other.as_ptr() as *const __m128i,
+        );
+        let far = _mm_set1_epi16(-1); // FAR = u16::MAX
+        let lane = |a, b| {
+            let d = _mm_or_si128(_mm_subs_epu16(a, b), _mm_subs_epu16(b, a));
+            let unknown = _mm_or_si128(_mm_cmpeq_epi16(a, far), _mm_cmpeq_epi16(b, far));
+            _mm_andnot_si128(unknown, d)
+        };
+        let umax = |x, y| _mm_add_epi16(_mm_subs_epu16(x, y), y);
+        let m = umax(
+            lane(_mm_loadu_si128(p), _mm_loadu_si128(q)),
+            lane(_mm_loadu_si128(p.add(1)), _mm_loadu_si128(q.add(1))),
+        );
+        let m = umax(m, _mm_srli_si128::<8>(m));
+        let m = umax(m, _mm_srli_si128::<4>(m));
+        let m = umax(m, _mm_srli_si128::<2>(m));
+        (_mm_cvtsi128_si32(m) as u32) & 0xffff
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+#[inline]
+fn alt_lanes(row: &[u16; LANDMARKS], other: &[u16; LANDMARKS]) -> u32 {
+    alt_lanes_scalar(row, other)
 }
 
 fn landmarks_of(lm: &[u16], cell: Cell) -> [u16; LANDMARKS] {
@@ -488,5 +533,41 @@ impl LazyField {
             + self.blocks.capacity() * (8 + 1)
             + self.open.capacity() * std::mem::size_of::<Reverse<(u32, u32, Cell)>>()
             + std::mem::size_of::<Self>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// The vector ALT bound equals the lane-by-lane one, FAR lanes and the extremes
+    /// (0, 65,534, one lane known) included.
+    #[test]
+    fn alt_lanes_equal_the_scalar_bound() {
+        let mut rng = Rng::from_keys(&[21]);
+        let mut lane = |rng: &mut Rng| match rng.next_u64() % 8 {
+            0 => FAR,
+            1 => 0,
+            2 => FAR - 1,
+            _ => (rng.next_u64() % 5000) as u16,
+        };
+        let mut nonzero = 0;
+        for _ in 0..20_000 {
+            let (mut a, mut b) = ([0u16; LANDMARKS], [0u16; LANDMARKS]);
+            for k in 0..LANDMARKS {
+                a[k] = lane(&mut rng);
+                b[k] = lane(&mut rng);
+            }
+            let want = alt_lanes_scalar(&a, &b);
+            assert_eq!(alt_lanes(&a, &b), want, "{a:?} {b:?}");
+            nonzero += (want > 0) as usize;
+        }
+        let far = [FAR; LANDMARKS];
+        let mut one = [FAR; LANDMARKS];
+        one[LANDMARKS - 1] = FAR - 1;
+        assert_eq!(alt_lanes(&far, &[0; LANDMARKS]), 0);
+        assert_eq!(alt_lanes(&one, &[0; LANDMARKS]), (FAR - 1) as u32);
+        assert!(nonzero > 19_000);
     }
 }
