@@ -3,7 +3,7 @@
 never POGEMA's evaluation maps.
 
     python training/select_lifelong.py CKPT.pt [CKPT.pt | shipped ...] [--agents 32,64,128] \
-        [--instances 32] [--horizon 256] [--shield none] [--json OUT]
+        [--instances 32] [--horizon 256] [--shield none] [--argmax] [--json OUT]
 
 Instance k of a setting is `Source.parse("training-structured", A).instance(seed, k)` with
 a seed far from the training runs'; each runs lifelong MAPF for `--horizon` timesteps
@@ -47,6 +47,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--horizon", type=int, default=256)
     ap.add_argument("--shield", default="none")
+    ap.add_argument("--argmax", action="store_true", help="argmax intentions (no sampling)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     out = []
@@ -56,10 +57,15 @@ def main() -> int:
             # the native engine reads the weights beside the checkpoint
             export_weights(ck, Path(ck).with_suffix(".safetensors"))
         opt = RunOptions(
-            suite="held-out", policy=policy, shield=a.shield, engine="native", lifelong=True
+            suite="held-out",
+            policy=policy,
+            shield=a.shield,
+            engine="native",
+            lifelong=True,
+            sample=not a.argmax,
         )
         rows = [evaluate(opt, int(k), a.instances, a.seed, a.horizon) for k in a.agents.split(",")]
-        out.append({"checkpoint": ck, "shield": a.shield, "settings": rows})
+        out.append({"checkpoint": ck, "shield": a.shield, "argmax": a.argmax, "settings": rows})
         cells = "  ".join(f"{r['agents']}a TP {r['throughput']:.3f}" for r in rows)
         print(f"{ck}: {cells}", flush=True)
     if a.json:
