@@ -44,7 +44,29 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         importlib.import_module(name).add_parser(sub)
+    _whole_words(parser)
     return parser
+
+
+class _WholeWords:
+    """argparse wraps help at hyphens ("pibt-" / "sample"); choices and flags are names
+    a reader copies, so lines break between words only."""
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        import textwrap
+
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
+
+def _whole_words(parser: argparse.ArgumentParser) -> None:
+    """`_WholeWords` in the formatter of `parser` and of every subcommand below it."""
+    if not issubclass(parser.formatter_class, _WholeWords):
+        base = parser.formatter_class
+        parser.formatter_class = type(base.__name__, (_WholeWords, base), {})  # type: ignore[assignment]
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for p in action.choices.values():
+                _whole_words(p)
 
 
 #: Exceptions that mean bad input (a file, a flag's value, the disk) rather than a bug:

@@ -52,8 +52,8 @@ impl Shield {
             Shield::Pibt => {
                 "PIBT whose candidate moves per agent are sorted by the policy's p_i, \
                  sampled from p_i for an agent without progress for 3 steps; in lifelong \
-                 MAPF with a guided network, its teacher's guided PIBT with p_i after the \
-                 guide's cell (collision-free)"
+                 MAPF with a guided network, its teacher's guided PIBT: the guide's cell \
+                 first, then p_i (collision-free)"
             }
             Shield::PibtSample => {
                 "PIBT whose candidate order per agent is sampled from p_i \
