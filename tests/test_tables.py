@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from dpcn.eval.published import pogema_table
+from dpcn.eval.published import planner_name, pogema_table
 from dpcn.eval.report import results_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,3 +53,11 @@ def test_the_wide_table_has_every_column_and_says_so():
 def test_a_cut_value_would_be_caught():
     result = json.loads((ROOT / RESULTS[0]).read_text())
     assert "…" in render(results_table(result, wide=True), 80)
+
+
+def test_published_tables_tell_argmax_intentions_from_sampled_ones():
+    learned = {"policy": "learned", "shield": "none"}
+    assert planner_name(learned) == "pure DPCN"
+    assert planner_name({**learned, "sample": True}) == "pure DPCN"
+    assert planner_name({**learned, "sample": False}) == "pure DPCN --argmax"
+    assert planner_name({**learned, "sample": False, "shield": "pibt"}) == "--shield pibt"

@@ -363,6 +363,10 @@ impl PlannerSpec {
     /// `learned+pnse+shield-lacam`.
     pub fn name(&self) -> String {
         let mut s = format!("{}+{}", self.policy, self.winner.name());
+        if !self.sample {
+            // argmax intentions are another planner (in lifelong MAPF a stronger one)
+            s += "+argmax";
+        }
         if self.shield != Shield::None {
             s += &format!("+shield-{}", self.shield.name());
             if self.shield_ties != ShieldTies::Distance {
@@ -492,6 +496,11 @@ mod tests {
         let b = spec("learned", None, "lacam", "distance", "auto").unwrap();
         let c = spec("learned", None, "pibt", "pnse", "auto").unwrap();
         assert_eq!(a.name(), "learned+pnse");
+        let argmax = PlannerSpec {
+            sample: false,
+            ..a.clone()
+        };
+        assert_eq!(argmax.name(), "learned+pnse+argmax");
         assert_eq!(b.name(), "learned+pnse+shield-lacam");
         assert_eq!(c.name(), "learned+pnse+shield-pibt+ties-pnse");
     }

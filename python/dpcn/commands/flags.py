@@ -93,7 +93,10 @@ def add_planner_arguments(p: argparse.ArgumentParser, *, full_planner: str | Non
     )
     add_lacam_arguments(g)
     g.add_argument(
-        "--argmax", action="store_true", help="take argmax intentions instead of sampling p_i"
+        "--argmax",
+        action="store_true",
+        help="take argmax intentions instead of sampling p_i (the paper samples; in "
+        "lifelong MAPF argmax is the stronger pure DPCN: docs/results.md)",
     )
 
 

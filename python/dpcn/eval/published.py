@@ -269,7 +269,7 @@ def planner_name(config: dict[str, Any]) -> str:
     if shield and shield != "none":
         return f"--shield {shield}" + (refined if shield == "lacam" else "")
     if policy in ("learned",) or policy.startswith("checkpoint:"):
-        return "pure DPCN"
+        return "pure DPCN" + ("" if config.get("sample", True) else " --argmax")
     return f"--policy {policy}" + (refined if policy == "lacam" else "")
 
 
