@@ -546,7 +546,7 @@ mod tests {
     #[test]
     fn alt_lanes_equal_the_scalar_bound() {
         let mut rng = Rng::from_keys(&[21]);
-        let mut lane = |rng: &mut Rng| match rng.next_u64() % 8 {
+        let lane = |rng: &mut Rng| match rng.next_u64() % 8 {
             0 => FAR,
             1 => 0,
             2 => FAR - 1,
