@@ -98,6 +98,11 @@ impl Guides {
             }
             self.cursor[i] = 0;
             self.goal[i] = goals[i];
+            if interrupt::requested() {
+                // the search was cut (`search`): no goal, so the next update re-plans it
+                self.goal[i] = NONE;
+                return;
+            }
         }
     }
 
@@ -131,8 +136,15 @@ impl Guides {
         self.touched.push(from);
         self.heap.push(Reverse((d_from.saturating_mul(k), 0, from)));
         let mut best = u32::MAX;
+        let mut popped = 0u32;
         while let Some(Reverse((f, c, v))) = self.heap.pop() {
             if f > best {
+                break;
+            }
+            // Ctrl-C: one guide's search on a large map with lazy fields takes seconds
+            // (each cell it reaches may cost a field's search)
+            popped = popped.wrapping_add(1);
+            if popped.is_multiple_of(64) && interrupt::requested() {
                 break;
             }
             if c > self.cost[v as usize] {
