@@ -74,11 +74,6 @@ impl Guides {
             };
         }
         for i in 0..n {
-            if interrupt::requested() {
-                // Ctrl-C: the caller's result is dropped (the binding raises); the guides
-                // not re-planned keep their old goal, so a later update re-plans them.
-                return;
-            }
             let (path, k) = (&self.paths[i], self.cursor[i]);
             let here = path.get(k) == Some(&pos[i]);
             let moved_on = path.get(k + 1) == Some(&pos[i]);
@@ -99,7 +94,9 @@ impl Guides {
             self.cursor[i] = 0;
             self.goal[i] = goals[i];
             if interrupt::requested() {
-                // the search was cut (`search`): no goal, so the next update re-plans it
+                // Ctrl-C (the caller's result is dropped; the binding raises): this
+                // search may have been cut, so no goal and the next update re-plans it,
+                // as it does the guides after it (they keep their old goals).
                 self.goal[i] = NONE;
                 return;
             }

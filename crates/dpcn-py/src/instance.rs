@@ -18,7 +18,6 @@ use dpcn_core::movingai::{
     read_map as core_read_map, read_scen, scen_map_mismatch, write_map, write_scen,
 };
 use dpcn_core::Error;
-use numpy::ndarray::Array1;
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike2, PyArrayLike3};
 use pyo3::exceptions::PyUserWarning;
@@ -223,11 +222,7 @@ impl PyInstance {
         let d = run(py, || {
             Ok(start_goal_distances(&i.grid, &i.starts, &i.goals))
         })?;
-        let d: Vec<i64> = d
-            .into_iter()
-            .map(|x| if x == NONE { -1 } else { x as i64 })
-            .collect();
-        Ok(Array1::from_vec(d).into_pyarray(py))
+        Ok(distances_array(py, &d))
     }
 
     /// Check a joint plan of (row, col) cells, shape (T+1, N, 2), against this instance.
@@ -688,4 +683,13 @@ pub fn read_pogema_spec<'py>(
     }
     d.set_item("scenarios", scenarios)?;
     Ok(d)
+}
+
+/// Distances as int64, -1 where unreachable (`NONE`).
+pub(crate) fn distances_array<'py>(py: Python<'py>, d: &[u32]) -> Bound<'py, PyArray1<i64>> {
+    let d: Vec<i64> = d
+        .iter()
+        .map(|&x| if x == NONE { -1 } else { x as i64 })
+        .collect();
+    d.into_pyarray(py)
 }

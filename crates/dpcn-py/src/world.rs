@@ -4,11 +4,11 @@
 //! Shapes: A = num_agents (all envs together), E = num_envs, F = fov, V = VEC_LEN,
 //! n = the set count returned by the last `conflict_sets`.
 
-use dpcn_core::grid::{NONE, NUM_ACTIONS};
+use dpcn_core::grid::NUM_ACTIONS;
 use dpcn_core::metrics::{Column, EpisodeRecord};
 use dpcn_core::negotiate::{Mode, WinnerRule, MAX_SET};
 use dpcn_core::obs::{Guidance, OBS_CHANNELS, VEC_LEN};
-use dpcn_core::world::{BuiltinPolicy, World, WorldConfig};
+use dpcn_core::world::{BuiltinPolicy, Env, World, WorldConfig};
 use dpcn_core::Error;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::exceptions::PyIndexError;
@@ -17,7 +17,7 @@ use pyo3::types::PyDict;
 
 use crate::buffers::Buffers;
 use crate::error::{run, to_py};
-use crate::instance::{PyInstance, PySource};
+use crate::instance::{distances_array, PyInstance, PySource};
 
 fn rule(py: Python<'_>, name: &str) -> PyResult<WinnerRule> {
     WinnerRule::parse(name).map_err(|e| to_py(py, e))
@@ -36,6 +36,16 @@ impl PyWorld {
 
     fn e(&self) -> usize {
         self.inner.num_envs()
+    }
+
+    /// Env `env`, or IndexError naming the world's env count.
+    fn env_at(&self, env: usize) -> PyResult<&Env> {
+        self.inner.envs.get(env).ok_or_else(|| {
+            PyIndexError::new_err(format!(
+                "env {env} out of range: the world has {} envs",
+                self.e()
+            ))
+        })
     }
 
     fn obs_dims(&self) -> [usize; 4] {
@@ -434,13 +444,7 @@ impl PyWorld {
     /// The distance fields of env `env`'s episode: `lazy` (the mode), `fields` (distinct
     /// goals), `expanded` (cells the lazy searches closed; 0 when dense) and `bytes`.
     fn dist_stats<'py>(&self, py: Python<'py>, env: usize) -> PyResult<Bound<'py, PyDict>> {
-        let Some(e) = self.inner.envs.get(env) else {
-            return Err(PyIndexError::new_err(format!(
-                "env {env} out of range: the world has {} envs",
-                self.e()
-            )));
-        };
-        let s = e.state.dist.stats();
+        let s = self.env_at(env)?.state.dist.stats();
         let d = PyDict::new(py);
         d.set_item("lazy", s.lazy)?;
         d.set_item("fields", s.fields)?;
@@ -456,18 +460,7 @@ impl PyWorld {
         py: Python<'py>,
         env: usize,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        let Some(e) = self.inner.envs.get(env) else {
-            return Err(PyIndexError::new_err(format!(
-                "env {env} out of range: the world has {} envs",
-                self.e()
-            )));
-        };
-        let d: Vec<i64> = e
-            .start_dist
-            .iter()
-            .map(|&x| if x == NONE { -1 } else { x as i64 })
-            .collect();
-        Ok(d.into_pyarray(py))
+        Ok(distances_array(py, &self.env_at(env)?.start_dist))
     }
 
     /// Bytes one instance's dense distance fields may take; past it they are lazy.
@@ -478,15 +471,9 @@ impl PyWorld {
 
     /// The instance env `env` is solving now.
     fn instance(&self, env: usize) -> PyResult<PyInstance> {
-        match self.inner.envs.get(env) {
-            Some(e) => Ok(PyInstance {
-                inner: e.instance(),
-            }),
-            None => Err(PyIndexError::new_err(format!(
-                "env {env} out of range: the world has {} envs",
-                self.e()
-            ))),
-        }
+        Ok(PyInstance {
+            inner: self.env_at(env)?.instance(),
+        })
     }
 
     #[getter]
