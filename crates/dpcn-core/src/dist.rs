@@ -9,7 +9,7 @@
 use std::sync::{Mutex, MutexGuard};
 
 use crate::grid::{Cell, Grid, NONE};
-use crate::lazy_field::{Geometry, LazyField, FAR, LANDMARKS};
+use crate::lazy_field::{Bound, Geometry, LazyField, FAR, LANDMARKS};
 use crate::limits::{dense_dist_fits, lazy_band_cells, DEFAULT_DIST_MEMORY};
 
 /// Distance (in moves) from every cell to `goal`; `NONE` where unreachable or blocked.
@@ -512,6 +512,12 @@ impl DistTable {
         self.bits.truncate(next * self.cells);
         self.lazy.truncate(if self.is_lazy { next } else { 0 });
         self.queue = used;
+    }
+
+    /// Lazy mode: the lazy fields' lower bound on the distance from any cell to `to`
+    /// (`lazy_field::Bound`); None in dense mode, where the fields are whole.
+    pub fn bound_to(&self, to: Cell) -> Option<Bound<'_>> {
+        self.is_lazy.then(|| Bound::new(&self.lm, self.width, to))
     }
 
     /// Shortest-path distance from `cell` to the goal of `agent`.

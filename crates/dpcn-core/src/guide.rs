@@ -20,6 +20,7 @@ use std::collections::BinaryHeap;
 use crate::dist::DistTable;
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::interrupt;
+use crate::lazy_field::Bound;
 use crate::pibt::{put_first, CandidateOrder, DistOrder};
 use crate::rng::Rng;
 
@@ -47,6 +48,82 @@ pub struct Guides {
     parent: Vec<Cell>,
     touched: Vec<Cell>,
     heap: BinaryHeap<Reverse<(u32, u32, Cell)>>,
+    /// Lazy distance fields only: the BFS field of the goal being planned for
+    /// (`Local`), the search's exact distances.
+    local: Local,
+}
+
+/// Exact distances to one goal where a guide's search can use them, in buffers kept
+/// from plan to plan. With lazy distance fields every cell a guide's search reaches
+/// asks its exact distance, and those cells lie beside the shortest paths, outside what
+/// the lazy search closed: each question cost a search of its own (2.2 s a guide for
+/// 200 agents on iron_harvest). Here one BFS from the goal answers them, bounded twice:
+/// out to the search's margin (a cell past it reads as past it, and is pruned exactly
+/// as with its true distance), and to the cells u with d(u) + b(u) <= `within`, b a
+/// lower bound on the distance from the agent (`lazy_field::Bound`) and `within` a
+/// quarter of a path's congestion cost. Every cell of a cheapest guide is among those
+/// (it costs 4 b(u) to reach and 4 d(u) from), and so is the shortest way from any of
+/// them to the goal (d falls by one a move, b rises by one at most), so the BFS's
+/// distances there are exact; the others read as excluded (past the margin). On
+/// iron_harvest the bound leaves a fraction of the disc a BFS out to the margin
+/// covers.
+#[derive(Debug, Clone, Default)]
+struct Local {
+    dist: Vec<u32>,
+    /// Every cell given a value, in BFS order (reset before the next BFS).
+    reached: Vec<Cell>,
+    /// The BFS queue: the cells of `reached` inside the bound.
+    queue: Vec<Cell>,
+}
+
+/// A cell `Local` leaves out: read as past any margin.
+const EXCLUDED: u32 = NONE - 1;
+
+impl Local {
+    /// The BFS field of `goal` out to `radius`; with `bound` (the bound from the agent
+    /// and `within`) only the cells inside it (the others `EXCLUDED`).
+    fn fill(&mut self, grid: &Grid, goal: Cell, radius: u32, bound: Option<(Bound, u32)>) {
+        if self.dist.len() != grid.cells() {
+            self.dist = vec![NONE; grid.cells()];
+            self.reached.clear();
+        }
+        for &v in &self.reached {
+            self.dist[v as usize] = NONE;
+        }
+        self.reached.clear();
+        self.queue.clear();
+        if !grid.is_free(goal) {
+            return;
+        }
+        self.dist[goal as usize] = 0;
+        self.reached.push(goal);
+        self.queue.push(goal);
+        let mut head = 0;
+        while head < self.queue.len() {
+            let v = self.queue[head];
+            head += 1;
+            let d = self.dist[v as usize];
+            if d >= radius {
+                continue;
+            }
+            for a in 1..NUM_ACTIONS {
+                let Some(u) = grid.step(v, a) else { continue };
+                if self.dist[u as usize] != NONE {
+                    continue;
+                }
+                self.reached.push(u);
+                match bound {
+                    Some((b, within)) if d + 1 + b.at(u) > within => {
+                        self.dist[u as usize] = EXCLUDED;
+                    }
+                    _ => {
+                        self.dist[u as usize] = d + 1;
+                        self.queue.push(u);
+                    }
+                }
+            }
+        }
+    }
 }
 
 impl Guides {
@@ -115,19 +192,55 @@ impl Guides {
     /// Short trips keep the heuristic at 0 (the Dijkstra itself): there the cells of f
     /// at most the optimum are most of the disc anyway, and the heuristic only costs.
     fn plan(&mut self, grid: &Grid, dist: &DistTable, i: usize, from: Cell, to: Cell) {
-        let k = if dist.dist(i, from) >= AIM_FROM { 4 } else { 0 };
-        self.search(grid, dist, i, from, to, k);
+        let d_from = dist.dist(i, from);
+        let k = if d_from >= AIM_FROM { 4 } else { 0 };
+        if let Some(b) = dist.bound_to(from) {
+            let within =
+                (d_from != NONE).then(|| (b, self.shortest_path_cost(grid, dist, i, from) / 4));
+            let mut local = std::mem::take(&mut self.local);
+            local.fill(grid, to, d_from.saturating_add(MARGIN), within);
+            self.search(grid, |u| local.dist[u as usize], d_from, i, from, to, k);
+            self.local = local;
+        } else {
+            self.search(grid, |u| dist.dist(i, u), d_from, i, from, to, k);
+        }
     }
 
-    /// `plan`'s search with the heuristic k x the distance (k 0 or 4).
-    fn search(&mut self, grid: &Grid, dist: &DistTable, i: usize, from: Cell, to: Cell, k: u32) {
+    /// The congestion cost of one shortest path from `from` to agent `i`'s goal (at
+    /// each step the first move one closer): at least that of the cheapest guide.
+    fn shortest_path_cost(&self, grid: &Grid, dist: &DistTable, i: usize, from: Cell) -> u32 {
+        let (mut v, mut d, mut cost) = (from, dist.dist(i, from), 0u32);
+        while d > 0 && d != NONE {
+            let closer = (1..NUM_ACTIONS)
+                .filter_map(|a| grid.step(v, a))
+                .find(|&u| dist.dist(i, u) == d - 1);
+            let Some(u) = closer else { return NONE };
+            cost = cost.saturating_add(4 + WEIGHT * self.heat[u as usize]);
+            (v, d) = (u, d - 1);
+        }
+        cost
+    }
+
+    /// `plan`'s search with the heuristic k x the distance (k 0 or 4), the distance to
+    /// agent `i`'s goal read from `d` (exact wherever it is at most the margin) and
+    /// `d_from` at `from`.
+    #[allow(clippy::too_many_arguments)]
+    fn search(
+        &mut self,
+        grid: &Grid,
+        d: impl Fn(Cell) -> u32,
+        d_from: u32,
+        i: usize,
+        from: Cell,
+        to: Cell,
+        k: u32,
+    ) {
         for &v in &self.touched {
             self.cost[v as usize] = u32::MAX;
             self.parent[v as usize] = NONE;
         }
         self.touched.clear();
         self.heap.clear();
-        let d_from = dist.dist(i, from);
         let limit = d_from.saturating_add(MARGIN);
         self.cost[from as usize] = 0;
         self.touched.push(from);
@@ -138,8 +251,7 @@ impl Guides {
             if f > best {
                 break;
             }
-            // Ctrl-C: one guide's search on a large map with lazy fields takes seconds
-            // (each cell it reaches may cost a field's search)
+            // Ctrl-C: one guide's search on a large map takes a while
             popped = popped.wrapping_add(1);
             if popped.is_multiple_of(64) && interrupt::requested() {
                 break;
@@ -153,8 +265,8 @@ impl Guides {
             }
             for a in 1..NUM_ACTIONS {
                 let Some(u) = grid.step(v, a) else { continue };
-                let d = dist.dist(i, u);
-                if d > limit {
+                let du = d(u);
+                if du > limit {
                     continue;
                 }
                 let nc = c + 4 + WEIGHT * self.heat[u as usize];
@@ -165,7 +277,7 @@ impl Guides {
                     }
                     self.cost[u as usize] = nc;
                     self.parent[u as usize] = v;
-                    self.heap.push(Reverse((nc + k * d, nc, u)));
+                    self.heap.push(Reverse((nc + k * du, nc, u)));
                 } else if nc == old {
                     let p = self.parent[u as usize];
                     if (c, v) < (self.cost[p as usize], p) {
@@ -260,14 +372,94 @@ mod tests {
                 guides.heat[v] = rng.below(4) as u32 * (rng.below(3) as u32);
             }
             for i in 0..pos.len() {
-                guides.search(&g, &d, i, pos[i], goals[i], 0);
+                guides.search(
+                    &g,
+                    |u| d.dist(i, u),
+                    d.dist(i, pos[i]),
+                    i,
+                    pos[i],
+                    goals[i],
+                    0,
+                );
                 let dijkstra = guides.paths[i].clone();
-                guides.search(&g, &d, i, pos[i], goals[i], 4);
+                guides.search(
+                    &g,
+                    |u| d.dist(i, u),
+                    d.dist(i, pos[i]),
+                    i,
+                    pos[i],
+                    goals[i],
+                    4,
+                );
                 assert_eq!(guides.paths[i], dijkstra, "map {map} agent {i}");
                 compared += (dijkstra.len() > 1) as usize;
             }
         }
         assert!(compared > 200, "only {compared} guides compared");
+    }
+
+    /// With lazy distance fields the guides are those of dense fields (`Local` decides
+    /// every cell as the whole field does), without heat and under random heat, on
+    /// maps large enough for trips past `AIM_FROM`, and with goals repeated (the local
+    /// field kept from one plan to the next).
+    #[test]
+    fn lazy_fields_plan_the_dense_guides() {
+        let mut rng = Rng::from_keys(&[5]);
+        let mut long = 0;
+        for map in 0..6 {
+            let (h, w) = (40 + map * 9, 60 + map % 3 * 11);
+            let g = random_grid(h, w, 0.2, Placement::Exact, &mut rng).unwrap();
+            let (pos, mut goals) = random_agents(&g, 40, &mut rng).unwrap();
+            goals[1] = goals[0];
+            let mut dense = DistTable::default();
+            dense.rebuild(&g, &goals);
+            let mut lazy = DistTable::default();
+            lazy.rebuild_lazy(&g, &pos, &goals);
+            assert!(lazy.is_lazy());
+            // no heat on every other map: the guides are shortest paths, on which the
+            // bound of `Local` is tight
+            let hot = (map % 2) as u32;
+            let heat: Vec<u32> = (0..g.cells())
+                .map(|_| hot * rng.below(2) as u32 * (rng.below(40) as u32))
+                .collect();
+            let (mut a, mut b) = (Guides::default(), Guides::default());
+            a.update(&g, &dense, &pos, &goals);
+            b.update(&g, &lazy, &pos, &goals);
+            a.heat.clone_from(&heat);
+            b.heat.clone_from(&heat);
+            for i in 0..pos.len() {
+                a.plan(&g, &dense, i, pos[i], goals[i]);
+                b.plan(&g, &lazy, i, pos[i], goals[i]);
+                assert_eq!(a.paths[i], b.paths[i], "map {map} agent {i}");
+                long += (dense.dist(i, pos[i]) >= AIM_FROM) as usize;
+            }
+        }
+        assert!(long > 20, "only {long} trips past AIM_FROM");
+    }
+
+    /// The margin itself, with lazy fields: on a ring of 40 cells with the goal 4 cells
+    /// ahead and those 4 cells hot, the guide goes the long way round, whose farthest
+    /// cell is exactly 4 + MARGIN from the goal (one cell nearer the margin and the
+    /// long way would be pruned).
+    #[test]
+    fn lazy_fields_keep_a_detour_out_to_the_margin() {
+        let mut rows = vec![".".repeat(11)];
+        rows.extend((0..9).map(|_| format!(".{}.", "@".repeat(9))));
+        rows.push(".".repeat(11));
+        let g = Grid::from_ascii(&rows.join("\n")).unwrap();
+        let (from, to) = (g.cell(0, 0), g.cell(0, 4));
+        let mut lazy = DistTable::default();
+        lazy.rebuild_lazy(&g, &[from], &[to]);
+        let mut guides = Guides::default();
+        guides.update(&g, &lazy, &[from], &[to]);
+        for c in 1..4 {
+            guides.heat[g.cell(0, c) as usize] = 100;
+        }
+        guides.plan(&g, &lazy, 0, from, to);
+        let path = &guides.paths[0];
+        assert_eq!(path.len(), 37, "{path:?}");
+        let farthest = path.iter().map(|&v| lazy.dist(0, v)).max();
+        assert_eq!(farthest, Some(4 + MARGIN));
     }
 
     /// Guides are paths from each agent's cell to its goal over free cells, and the

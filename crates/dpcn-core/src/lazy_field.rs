@@ -113,6 +113,38 @@ fn landmarks_of(lm: &[u16], cell: Cell) -> [u16; LANDMARKS] {
     v
 }
 
+/// The lazy fields' heuristic as a lower bound on the distance from any cell to one
+/// cell `to` (the larger of the Manhattan distance and the landmarks' ALT bound), for
+/// searches beside the fields: consistent, as it changes by at most one per move.
+#[derive(Debug, Clone, Copy)]
+pub struct Bound<'a> {
+    lm: &'a [u16],
+    width: u32,
+    to: (u32, u32),
+    lm_to: [u16; LANDMARKS],
+}
+
+impl<'a> Bound<'a> {
+    /// The bound towards `to` on a map `width` cells wide with the landmark table `lm`
+    /// (`dist::landmark_table`; empty: Manhattan alone).
+    pub fn new(lm: &'a [u16], width: usize, to: Cell) -> Bound<'a> {
+        let width = width as u32;
+        Bound {
+            lm,
+            width,
+            to: (to / width, to % width),
+            lm_to: landmarks_of(lm, to),
+        }
+    }
+
+    #[inline]
+    pub fn at(&self, cell: Cell) -> u32 {
+        let (r, c) = (cell / self.width, cell % self.width);
+        let m = r.abs_diff(self.to.0) + c.abs_diff(self.to.1);
+        m.max(alt(self.lm, cell, &self.lm_to))
+    }
+}
+
 /// Cells per side of a block (a power of two): 4 x 4 u32 are 64 bytes, one cache line
 /// (8 x 8 blocks held 2% more on iron_harvest: searches there follow thin corridors).
 const SIDE_SHIFT: u32 = 2;
