@@ -14,9 +14,6 @@
 //! its agent gets a new goal or leaves it (pushed aside); cells are released as the agent
 //! passes them. Guides are a function of the episode alone (cleared on every reset).
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
 use crate::dist::DistTable;
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::interrupt;
@@ -47,10 +44,58 @@ pub struct Guides {
     cost: Vec<u32>,
     parent: Vec<Cell>,
     touched: Vec<Cell>,
-    heap: BinaryHeap<Reverse<(u32, u32, Cell)>>,
+    open: Buckets,
     /// Lazy distance fields only: the BFS field of the goal being planned for
     /// (`Local`), the search's exact distances.
     local: Local,
+}
+
+/// The search's open list: a bucket per f (quarter steps from the first), each a
+/// stack of (cost, cell). f never falls below the last one popped (the heuristic is
+/// consistent), and which of the cells of one f comes first does not change the guide
+/// (see `Guides::plan`), so this pops what a binary heap would, in O(1) (the heap's
+/// pops were a third of a long guide's search).
+#[derive(Debug, Clone, Default)]
+struct Buckets {
+    buckets: Vec<Vec<(u32, Cell)>>,
+    base: u32,
+    /// The bucket popped from last; those below it are empty.
+    at: usize,
+    /// Buckets in use since the last `clear` (the ones to empty).
+    used: usize,
+}
+
+impl Buckets {
+    fn clear(&mut self, base: u32) {
+        for b in &mut self.buckets[..self.used] {
+            b.clear();
+        }
+        (self.base, self.at, self.used) = (base, 0, 0);
+    }
+
+    fn push(&mut self, f: u32, cost: u32, cell: Cell) {
+        debug_assert!(
+            f >= self.base + self.at as u32,
+            "f fell: an inconsistent heuristic"
+        );
+        let k = (f - self.base) as usize;
+        if k >= self.buckets.len() {
+            self.buckets.resize_with(k + 1, Vec::new);
+        }
+        self.buckets[k].push((cost, cell));
+        self.used = self.used.max(k + 1);
+    }
+
+    /// The least f and one (cost, cell) of it.
+    fn pop(&mut self) -> Option<(u32, u32, Cell)> {
+        while self.at < self.used {
+            if let Some((c, v)) = self.buckets[self.at].pop() {
+                return Some((self.base + self.at as u32, c, v));
+            }
+            self.at += 1;
+        }
+        None
+    }
 }
 
 /// Exact distances to one goal where a guide's search can use them, in buffers kept
@@ -240,14 +285,20 @@ impl Guides {
             self.parent[v as usize] = NONE;
         }
         self.touched.clear();
-        self.heap.clear();
-        let limit = d_from.saturating_add(MARGIN);
+        self.paths[i].clear();
+        if d_from == NONE {
+            // out of reach: the search would only exhaust `from`'s region
+            self.paths[i].push(from);
+            return;
+        }
+        let limit = d_from + MARGIN;
         self.cost[from as usize] = 0;
         self.touched.push(from);
-        self.heap.push(Reverse((d_from.saturating_mul(k), 0, from)));
+        self.open.clear(d_from * k);
+        self.open.push(d_from * k, 0, from);
         let mut best = u32::MAX;
         let mut popped = 0u32;
-        while let Some(Reverse((f, c, v))) = self.heap.pop() {
+        while let Some((f, c, v)) = self.open.pop() {
             if f > best {
                 break;
             }
@@ -277,7 +328,7 @@ impl Guides {
                     }
                     self.cost[u as usize] = nc;
                     self.parent[u as usize] = v;
-                    self.heap.push(Reverse((nc + k * du, nc, u)));
+                    self.open.push(nc + k * du, nc, u);
                 } else if nc == old {
                     let p = self.parent[u as usize];
                     if (c, v) < (self.cost[p as usize], p) {
