@@ -125,6 +125,23 @@ struct Local {
 const EXCLUDED: u32 = NONE - 1;
 
 impl Local {
+    /// The congestion cost (as `Guides::search` counts it) of one shortest path from
+    /// `from` to the goal of this BFS (at each step the first move one closer), which
+    /// must be inside it: at least that of the cheapest guide.
+    fn shortest_path_cost(&self, grid: &Grid, heat: &[u32], from: Cell) -> u32 {
+        let (mut v, mut cost) = (from, 0u32);
+        while self.dist[v as usize] > 0 {
+            let d = self.dist[v as usize];
+            let closer = (1..NUM_ACTIONS)
+                .filter_map(|a| grid.step(v, a))
+                .find(|&u| self.dist[u as usize] == d - 1);
+            let Some(u) = closer else { return NONE };
+            cost = cost.saturating_add(4 + WEIGHT * heat[u as usize]);
+            v = u;
+        }
+        cost
+    }
+
     /// The BFS field of `goal` out to `radius`; with `bound` (the bound from the agent
     /// and `within`) only the cells inside it (the others `EXCLUDED`).
     fn fill(&mut self, grid: &Grid, goal: Cell, radius: u32, bound: Option<(Bound, u32)>) {
@@ -240,30 +257,23 @@ impl Guides {
         let d_from = dist.dist(i, from);
         let k = if d_from >= AIM_FROM { 4 } else { 0 };
         if let Some(b) = dist.bound_to(from) {
-            let within =
-                (d_from != NONE).then(|| (b, self.shortest_path_cost(grid, dist, i, from) / 4));
             let mut local = std::mem::take(&mut self.local);
-            local.fill(grid, to, d_from.saturating_add(MARGIN), within);
+            let radius = d_from.saturating_add(MARGIN);
+            if d_from == NONE {
+                local.fill(grid, to, radius, None);
+            } else {
+                // first the cells of the shortest paths alone, for the cost of one
+                local.fill(grid, to, radius, Some((b, d_from)));
+                let within = local.shortest_path_cost(grid, &self.heat, from) / 4;
+                if within > d_from {
+                    local.fill(grid, to, radius, Some((b, within)));
+                }
+            }
             self.search(grid, |u| local.dist[u as usize], d_from, i, from, to, k);
             self.local = local;
         } else {
             self.search(grid, |u| dist.dist(i, u), d_from, i, from, to, k);
         }
-    }
-
-    /// The congestion cost of one shortest path from `from` to agent `i`'s goal (at
-    /// each step the first move one closer): at least that of the cheapest guide.
-    fn shortest_path_cost(&self, grid: &Grid, dist: &DistTable, i: usize, from: Cell) -> u32 {
-        let (mut v, mut d, mut cost) = (from, dist.dist(i, from), 0u32);
-        while d > 0 && d != NONE {
-            let closer = (1..NUM_ACTIONS)
-                .filter_map(|a| grid.step(v, a))
-                .find(|&u| dist.dist(i, u) == d - 1);
-            let Some(u) = closer else { return NONE };
-            cost = cost.saturating_add(4 + WEIGHT * self.heat[u as usize]);
-            (v, d) = (u, d - 1);
-        }
-        cost
     }
 
     /// `plan`'s search with the heuristic k x the distance (k 0 or 4), the distance to
