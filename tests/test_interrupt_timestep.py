@@ -1,7 +1,7 @@
 """Ctrl-C and SIGTERM stop a single long timestep, not only LaCAM's searches.
 
 Lifelong guided PIBT on a large map with lazy distance fields spends its first timestep
-in the guides' searches and the fields' searches under them (minutes for a few thousand
+in the guides' searches (every agent's guide is planned, many seconds for a few thousand
 agents); before those read the stop flag, a signal waited for the whole timestep and a
 process manager's SIGTERM was ignored. The run is a child process, so a regression
 fails on the deadline instead of hanging the suite.
@@ -22,7 +22,8 @@ pytestmark = pytest.mark.slow  # a real process, a few seconds
 ROOT = Path(__file__).resolve().parents[1]
 
 # 3,000 agents on an 800 x 800 map, the fields lazy under 64 MB: the first lifelong
-# timestep of guided PIBT takes minutes on the 2-core machine.
+# timestep of guided PIBT takes far longer than the second the test waits (were it to
+# end first, the child prints "finished" and exits 0, and the test fails).
 LONG_TIMESTEP = """
 import signal, sys
 signal.signal(signal.SIGINT, signal.default_int_handler)
