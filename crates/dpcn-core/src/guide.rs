@@ -433,26 +433,14 @@ mod tests {
                 guides.heat[v] = rng.below(4) as u32 * (rng.below(3) as u32);
             }
             for i in 0..pos.len() {
-                guides.search(
-                    &g,
-                    |u| d.dist(i, u),
-                    d.dist(i, pos[i]),
-                    i,
-                    pos[i],
-                    goals[i],
-                    0,
-                );
-                let dijkstra = guides.paths[i].clone();
-                guides.search(
-                    &g,
-                    |u| d.dist(i, u),
-                    d.dist(i, pos[i]),
-                    i,
-                    pos[i],
-                    goals[i],
-                    4,
-                );
-                assert_eq!(guides.paths[i], dijkstra, "map {map} agent {i}");
+                let mut plan_with = |k| {
+                    let d_from = d.dist(i, pos[i]);
+                    guides.search(&g, |u| d.dist(i, u), d_from, i, pos[i], goals[i], k);
+                    guides.paths[i].clone()
+                };
+                let dijkstra = plan_with(0);
+                let a_star = plan_with(4);
+                assert_eq!(a_star, dijkstra, "map {map} agent {i}");
                 compared += (dijkstra.len() > 1) as usize;
             }
         }
