@@ -102,7 +102,8 @@ impl Buckets {
 /// from plan to plan. With lazy distance fields every cell a guide's search reaches
 /// asks its exact distance, and those cells lie beside the shortest paths, outside what
 /// the lazy search closed: each question cost a search of its own (2.2 s a guide for
-/// 200 agents on iron_harvest). Here one BFS from the goal answers them, bounded twice:
+/// 200 agents on iron_harvest). Here a BFS from the goal answers them (after a first,
+/// narrower one that finds the path whose cost sets `within`), bounded twice:
 /// out to the search's margin (a cell past it reads as past it, and is pruned exactly
 /// as with its true distance), and to the cells u with d(u) + b(u) <= `within`, b a
 /// lower bound on the distance from the agent (`lazy_field::Bound`) and `within` a
@@ -142,9 +143,9 @@ impl Local {
         cost
     }
 
-    /// The BFS field of `goal` out to `radius`; with `bound` (the bound from the agent
-    /// and `within`) only the cells inside it (the others `EXCLUDED`).
-    fn fill(&mut self, grid: &Grid, goal: Cell, radius: u32, bound: Option<(Bound, u32)>) {
+    /// The BFS field of `goal` out to `radius`, only the cells u with d(u) + b(u) <=
+    /// `within` (b the bound from the agent; the others `EXCLUDED`).
+    fn fill(&mut self, grid: &Grid, goal: Cell, radius: u32, b: Bound, within: u32) {
         if self.dist.len() != grid.cells() {
             self.dist = vec![NONE; grid.cells()];
             self.reached.clear();
@@ -174,14 +175,11 @@ impl Local {
                     continue;
                 }
                 self.reached.push(u);
-                match bound {
-                    Some((b, within)) if d + 1 + b.at(u) > within => {
-                        self.dist[u as usize] = EXCLUDED;
-                    }
-                    _ => {
-                        self.dist[u as usize] = d + 1;
-                        self.queue.push(u);
-                    }
+                if d + 1 + b.at(u) > within {
+                    self.dist[u as usize] = EXCLUDED;
+                } else {
+                    self.dist[u as usize] = d + 1;
+                    self.queue.push(u);
                 }
             }
         }
@@ -256,18 +254,16 @@ impl Guides {
     fn plan(&mut self, grid: &Grid, dist: &DistTable, i: usize, from: Cell, to: Cell) {
         let d_from = dist.dist(i, from);
         let k = if d_from >= AIM_FROM { 4 } else { 0 };
-        if let Some(b) = dist.bound_to(from) {
+        // (out of reach, the search returns at once and reads no distance)
+        let bound = dist.bound_to(from).filter(|_| d_from != NONE);
+        if let Some(b) = bound {
             let mut local = std::mem::take(&mut self.local);
-            let radius = d_from.saturating_add(MARGIN);
-            if d_from == NONE {
-                local.fill(grid, to, radius, None);
-            } else {
-                // first the cells of the shortest paths alone, for the cost of one
-                local.fill(grid, to, radius, Some((b, d_from)));
-                let within = local.shortest_path_cost(grid, &self.heat, from) / 4;
-                if within > d_from {
-                    local.fill(grid, to, radius, Some((b, within)));
-                }
+            let radius = d_from + MARGIN;
+            // first the cells of the shortest paths alone, for the cost of one
+            local.fill(grid, to, radius, b, d_from);
+            let within = local.shortest_path_cost(grid, &self.heat, from) / 4;
+            if within > d_from {
+                local.fill(grid, to, radius, b, within);
             }
             self.search(grid, |u| local.dist[u as usize], d_from, i, from, to, k);
             self.local = local;
@@ -449,8 +445,8 @@ mod tests {
 
     /// With lazy distance fields the guides are those of dense fields (`Local` decides
     /// every cell as the whole field does), without heat and under random heat, on
-    /// maps large enough for trips past `AIM_FROM`, and with goals repeated (the local
-    /// field kept from one plan to the next).
+    /// maps large enough for trips past `AIM_FROM`, and with a goal shared by two
+    /// agents.
     #[test]
     fn lazy_fields_plan_the_dense_guides() {
         let mut rng = Rng::from_keys(&[5]);
