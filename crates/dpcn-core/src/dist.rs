@@ -835,6 +835,11 @@ mod tests {
             let mut rng = crate::rng::Rng::from_keys(&[seed, 7]);
             let (g, nb, lm) = random_map_tables(&mut rng, 1, 0.45, seed % 2 == 0);
             let geo = Geometry::new(g.width, &nb, &g.blocked, &lm);
+            // now and then open list keys whose h saturates at 1 or 3
+            let geo = match seed % 3 {
+                0 => geo.with_key_h_bits(1 + (seed % 2) as u32),
+                _ => geo,
+            };
             let n = g.cells() as u64;
             for _ in 0..3 {
                 let goal = rng.below(n) as Cell;
@@ -858,6 +863,40 @@ mod tests {
                     assert_eq!(f.dist(&geo, c), NONE);
                 }
                 assert!(f.expanded() <= n);
+            }
+        }
+    }
+
+    /// Distances past what a store entry holds (32,765 moves: a serpentine of 33,800
+    /// cells) are kept beside it, exact, open or closed, in any query order.
+    #[test]
+    fn lazy_fields_keep_long_distances_exact() {
+        let side = 260;
+        let mut g = Grid::new(side, side).unwrap();
+        // walls on odd rows, with a gap at alternate ends: one path through every row
+        for r in (1..side).step_by(2) {
+            let gap = if r % 4 == 1 { side - 1 } else { 0 };
+            for c in (0..side).filter(|&c| c != gap) {
+                g.blocked[r * side + c] = true;
+            }
+        }
+        let (mut nb, mut lm) = (Vec::new(), Vec::new());
+        neighbour_table_into(&g, &mut nb);
+        for landmarks in [false, true] {
+            lm.clear();
+            if landmarks {
+                landmark_table(&g, &mut lm);
+            }
+            let geo = Geometry::new(g.width, &nb, &g.blocked, &lm);
+            let goal = g.cell(0, 0);
+            let far = g.cell(side - 2, side - 1);
+            let want = bfs(&g, goal);
+            assert!(want[far as usize] > 33_000);
+            let mut f = LazyField::new(&geo, goal, far);
+            let mut rng = crate::rng::Rng::from_keys(&[side as u64]);
+            let order = shuffled(&mut rng, g.cells());
+            for &c in std::iter::once(&far).chain(&order) {
+                assert_eq!(f.dist(&geo, c), want[c as usize], "cell {c}");
             }
         }
     }

@@ -23,10 +23,11 @@
 //! grid d(x) has the parity of the Manhattan distance) is exact at once, so the
 //! neighbour one step farther from the goal needs no search.
 //!
-//! Storage grows with what was searched: 4 x 4 blocks of cells (a u32 each) allocated
-//! on first touch, found through a hash map from block to slot. On iron_harvest a
-//! field holds about 22 bytes per closed cell (the open list and partly used blocks
-//! beside the closed cells' 4).
+//! Storage grows with what was searched: 4 x 4 blocks of cells (a u16 each: 15 bits of
+//! distance and the closed bit; the rare distance past 32,765 moves is kept in a side
+//! map) allocated on first touch, found through a hash map from block to slot, grown an
+//! eighth at a time rather than doubled, as the fields are most of a large instance's
+//! memory. The open list and partly used blocks take most of the rest.
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
@@ -150,9 +151,20 @@ impl<'a> Bound<'a> {
 const SIDE_SHIFT: u32 = 2;
 const SIDE_MASK: u32 = (1 << SIDE_SHIFT) - 1;
 const BLOCK: usize = 1 << (2 * SIDE_SHIFT);
-/// Set in a stored distance once the cell is closed (exact). Distances stay below 2^26
+/// Set in a distance once the cell is closed (exact). Distances stay below 2^26
 /// (`limits::MAX_CELLS`), far from this bit.
 const CLOSED: u32 = 1 << 31;
+/// A store entry never touched.
+const UNSEEN: u16 = u16::MAX;
+/// The closed bit of a store entry.
+const CLOSED16: u16 = 1 << 15;
+/// Distances from this on are kept in `LazyField::long` (the entry holds this and the
+/// closed bit); below it the entry holds the distance itself. 0x7FFF is never stored,
+/// so UNSEEN is not a closed long entry.
+const LONG: u16 = 0x7FFE;
+/// Least growth of a field's store or open list, in entries: growing an eighth at a time
+/// leaves at most that much spare, where doubling left up to half.
+const MIN_GROWTH: usize = 1024;
 
 /// Block ids are small distinct integers: one multiply spreads them over the table's
 /// buckets (low bits) and its tag bits (high bits) alike.
@@ -180,6 +192,9 @@ impl Hasher for BlockHasher {
 pub struct Geometry<'a> {
     pub width: u32,
     pub block_cols: u32,
+    /// The open lists' keys (`Geometry::key`): bits of the cell, and of h below them.
+    key_cell_bits: u32,
+    key_h_bits: u32,
     pub nb: &'a [[Cell; 4]],
     pub blocked: &'a [bool],
     /// `landmark_table` (empty: Manhattan bounds only).
@@ -194,9 +209,19 @@ impl<'a> Geometry<'a> {
         lm: &'a [u16],
     ) -> Geometry<'a> {
         let width = width as u32;
+        // f = g + h is below 2 cells + rows + columns (g below the cells, h the
+        // Manhattan distance or an ALT bound, itself below the cells); the bits left
+        // under f and the cell go to h
+        let cells = nb.len() as u64;
+        let rows = cells / (width.max(1) as u64);
+        let bits = |x: u64| 64 - x.leading_zeros();
+        let key_cell_bits = bits(cells);
+        let key_h_bits = 64 - key_cell_bits - bits(2 * cells + rows + width as u64);
         Geometry {
             width,
             block_cols: width.div_ceil(1 << SIDE_SHIFT),
+            key_cell_bits,
+            key_h_bits,
             nb,
             blocked,
             lm,
@@ -206,6 +231,36 @@ impl<'a> Geometry<'a> {
     #[inline]
     fn row_col(&self, cell: Cell) -> (u32, u32) {
         (cell / self.width, cell % self.width)
+    }
+
+    /// An open list entry as one u64 ordered as (f, h, cell): 8 bytes where the tuple
+    /// took 12, as the open lists are a third of the fields' memory. h saturates at the
+    /// bits left (2^19 on a map of up to 4 million cells; at least 2^8 up to
+    /// `limits::MAX_CELLS`), which only changes the order among equal f beyond it.
+    #[inline]
+    fn key(&self, f: u32, h: u32, cell: Cell) -> u64 {
+        let hmax = (1u64 << self.key_h_bits) - 1;
+        ((f as u64) << (self.key_h_bits + self.key_cell_bits))
+            | ((h as u64).min(hmax) << self.key_cell_bits)
+            | cell as u64
+    }
+
+    /// The same map with `bits` of h in the keys, to test saturated keys on small maps.
+    #[cfg(test)]
+    pub fn with_key_h_bits(mut self, bits: u32) -> Geometry<'a> {
+        self.key_h_bits = bits.min(self.key_h_bits);
+        self
+    }
+
+    /// (f, h or its saturated value, cell) of a key.
+    #[inline]
+    fn unkey(&self, key: u64) -> (u32, u32, Cell) {
+        let hmax = (1u64 << self.key_h_bits) - 1;
+        (
+            (key >> (self.key_h_bits + self.key_cell_bits)) as u32,
+            ((key >> self.key_cell_bits) & hmax) as u32,
+            (key & ((1u64 << self.key_cell_bits) - 1)) as Cell,
+        )
     }
 
     /// (block id, offset inside the block) of `cell`.
@@ -249,12 +304,14 @@ pub struct LazyField {
     goal: (u32, u32),
     lm_target: [u16; LANDMARKS],
     lm_goal: [u16; LANDMARKS],
-    /// (f, h, cell), least f first and, among equal f, least h (deepest) first, so the
-    /// search dives towards the target instead of widening along a band of equal f.
-    open: BinaryHeap<Reverse<(u32, u32, Cell)>>,
+    /// Keys (f, h, cell), least f first and, among equal f, least h (deepest) first, so
+    /// the search dives towards the target instead of widening along a band of equal f.
+    open: BinaryHeap<Reverse<u64>>,
     blocks: HashMap<u32, u32, BuildHasherDefault<BlockHasher>>,
-    /// `BLOCK` entries per slot: NONE unseen, else g, with `CLOSED` once exact.
-    store: Vec<u32>,
+    /// `BLOCK` entries per slot: UNSEEN, else g (or LONG), with `CLOSED16` once exact.
+    store: Vec<u16>,
+    /// Distances of LONG entries (g, with `CLOSED` once exact), by cell.
+    long: HashMap<Cell, u32, BuildHasherDefault<BlockHasher>>,
     /// The last block looked up and its slot: queries come in neighbourhoods.
     last: (u32, u32),
     expanded: u64,
@@ -273,14 +330,15 @@ impl LazyField {
             open: BinaryHeap::new(),
             blocks: HashMap::default(),
             store: Vec::new(),
+            long: HashMap::default(),
             last: (NONE, NONE),
             expanded: 0,
         };
         if !geo.blocked[goal as usize] {
             let i = f.index_mut(geo, goal);
-            f.store[i] = 0;
+            f.put(i, goal, 0);
             let h = f.h(geo, goal);
-            f.open.push(Reverse((h, h, goal)));
+            f.open.push(Reverse(geo.key(h, h, goal)));
         }
         f
     }
@@ -310,8 +368,31 @@ impl LazyField {
 
     /// The open list's least f (NONE: the search is over).
     #[inline]
-    fn fmin(&self) -> u32 {
-        self.open.peek().map_or(NONE, |Reverse((f, _, _))| *f)
+    fn fmin(&self, geo: &Geometry) -> u32 {
+        self.open.peek().map_or(NONE, |&Reverse(k)| geo.unkey(k).0)
+    }
+
+    /// (f, cell) of the open list's top.
+    #[inline]
+    fn top(&self, geo: &Geometry) -> Option<(u32, Cell)> {
+        self.open.peek().map(|&Reverse(k)| {
+            let (f, _, c) = geo.unkey(k);
+            (f, c)
+        })
+    }
+
+    /// Whether an open list entry is its cell's best (not closed since, nor pushed
+    /// again with a smaller g); h of a saturated key is computed again.
+    #[inline]
+    fn is_live(&self, geo: &Geometry, key: u64) -> bool {
+        let (f, h, c) = geo.unkey(key);
+        let h = if h == geo.unkey(u64::MAX).1 {
+            self.h(geo, c)
+        } else {
+            h
+        };
+        // every open cell's block exists; its stored value is its best g
+        self.stored(geo, c) == f - h
     }
 
     /// The store index of `cell`, allocating its block on first touch.
@@ -324,28 +405,61 @@ impl LazyField {
         let next = (self.store.len() / BLOCK) as u32;
         let slot = *self.blocks.entry(block).or_insert(next);
         if slot == next {
-            self.store.resize(self.store.len() + BLOCK, NONE);
+            if self.store.len() + BLOCK > self.store.capacity() {
+                self.store
+                    .reserve_exact(self.store.len() / 8 + MIN_GROWTH * BLOCK);
+            }
+            self.store.resize(self.store.len() + BLOCK, UNSEEN);
         }
         self.last = (block, slot);
         slot as usize * BLOCK + off
     }
 
+    /// The entry at store index `i` (of `cell`) as a distance: NONE unseen, else g,
+    /// with `CLOSED` once exact.
+    #[inline]
+    fn get(&self, i: usize, cell: Cell) -> u32 {
+        let e = self.store[i];
+        if e == UNSEEN {
+            return NONE;
+        }
+        if e & !CLOSED16 < LONG {
+            return (e & !CLOSED16) as u32 | ((e & CLOSED16) as u32) << 16;
+        }
+        self.long[&cell]
+    }
+
+    /// Set the entry at store index `i` (of `cell`) to `v` (g, with `CLOSED` once exact).
+    #[inline]
+    fn put(&mut self, i: usize, cell: Cell, v: u32) {
+        let (g, closed) = (v & !CLOSED, ((v & CLOSED) >> 16) as u16);
+        if g < LONG as u32 {
+            self.store[i] = g as u16 | closed;
+        } else {
+            self.store[i] = LONG | closed;
+            self.long.insert(cell, v);
+        }
+    }
+
     /// Close `cell` at distance `g` and relax its neighbours.
     fn close(&mut self, geo: &Geometry, cell: Cell, g: u32) {
         let i = self.index_mut(geo, cell);
-        self.store[i] = g | CLOSED;
+        self.put(i, cell, g | CLOSED);
         self.expanded += 1;
         for n in geo.nb[cell as usize] {
             if n == NONE {
                 continue;
             }
             let i = self.index_mut(geo, n);
-            let e = self.store[i];
+            let e = self.get(i, n);
             // open entries hold g without CLOSED; NONE (unseen) is larger than any g
             if e == NONE || (e & CLOSED == 0 && g + 1 < e) {
-                self.store[i] = g + 1;
+                self.put(i, n, g + 1);
                 let h = self.h(geo, n);
-                self.open.push(Reverse((g + 1 + h, h, n)));
+                if self.open.len() == self.open.capacity() {
+                    self.open.reserve_exact(self.open.len() / 8 + MIN_GROWTH);
+                }
+                self.open.push(Reverse(geo.key(g + 1 + h, h, n)));
             }
         }
     }
@@ -357,11 +471,11 @@ impl LazyField {
             return NONE;
         }
         let i = self.index_mut(geo, cell);
-        let e = self.store[i];
+        let e = self.get(i, cell);
         if e != NONE && e & CLOSED != 0 {
             return e & !CLOSED;
         }
-        let fmin = self.fmin();
+        let fmin = self.fmin(geo);
         if fmin == NONE {
             return NONE; // the search is over and never reached the cell
         }
@@ -382,11 +496,11 @@ impl LazyField {
                 return NONE;
             }
             popped = popped.wrapping_add(1);
-            let Some(&Reverse((fmin, _, top))) = self.open.peek() else {
+            let Some((fmin, top)) = self.top(geo) else {
                 return NONE;
             };
             let i = self.index_mut(geo, cell);
-            let g = self.store[i];
+            let g = self.get(i, cell);
             // open at a lower bound: exact (the heuristic now aims at the cell, so the
             // bound holds fmin itself)
             if g != NONE && g <= self.lower_bound(geo, cell, fmin) {
@@ -395,7 +509,7 @@ impl LazyField {
             }
             self.open.pop();
             let j = self.index_mut(geo, top);
-            let e = self.store[j];
+            let e = self.get(j, top);
             if e & CLOSED != 0 {
                 continue; // a stale entry of a cell closed through a shorter path
             }
@@ -477,7 +591,7 @@ impl LazyField {
         }
         let d = d & !CLOSED;
         let mut popped = 0u32;
-        while let Some(&Reverse((f, _, top))) = self.open.peek() {
+        while let Some((f, top)) = self.top(geo) {
             if f > d {
                 return true;
             }
@@ -489,7 +603,7 @@ impl LazyField {
             popped = popped.wrapping_add(1);
             self.open.pop();
             let j = self.index_mut(geo, top);
-            let e = self.store[j];
+            let e = self.get(j, top);
             if e & CLOSED == 0 {
                 self.close(geo, top, e);
             }
@@ -502,7 +616,7 @@ impl LazyField {
     /// search they were more than half of a field's memory.
     pub fn compact(&mut self, geo: &Geometry) {
         let mut open = std::mem::take(&mut self.open).into_vec();
-        open.retain(|Reverse((f, h, c))| self.stored(geo, *c) == *f - *h);
+        open.retain(|&Reverse(k)| self.is_live(geo, k));
         open.shrink_to_fit();
         self.open = BinaryHeap::from(open);
         self.store.shrink_to_fit();
@@ -518,20 +632,16 @@ impl LazyField {
         if cell == self.target_cell {
             return;
         }
+        let mut open = std::mem::take(&mut self.open).into_vec();
+        open.retain(|&Reverse(k)| self.is_live(geo, k));
         self.target_cell = cell;
         self.target = geo.row_col(cell);
         self.lm_target = landmarks_of(geo.lm, cell);
-        let mut open = std::mem::take(&mut self.open).into_vec();
-        open.retain_mut(|Reverse((f, h, c))| {
-            let g = *f - *h;
-            // every open cell's block exists; its stored value is its best g
-            if self.stored(geo, *c) != g {
-                return false; // stale: closed, or pushed again with a smaller g
-            }
-            *h = self.h(geo, *c);
-            *f = g + *h;
-            true
-        });
+        for Reverse(k) in open.iter_mut() {
+            let c = geo.unkey(*k).2;
+            let (g, h) = (self.stored(geo, c), self.h(geo, c));
+            *k = geo.key(g + h, h, c);
+        }
         if open.capacity() > 2 * open.len() + 64 {
             open.shrink_to_fit();
         }
@@ -543,7 +653,7 @@ impl LazyField {
     fn stored(&self, geo: &Geometry, cell: Cell) -> u32 {
         let (block, off) = geo.block_of(cell);
         match self.blocks.get(&block) {
-            Some(&slot) => self.store[slot as usize * BLOCK + off],
+            Some(&slot) => self.get(slot as usize * BLOCK + off, cell),
             None => NONE,
         }
     }
@@ -561,9 +671,10 @@ impl LazyField {
 
     /// Bytes held: the blocks, their index and the open list.
     pub fn bytes(&self) -> usize {
-        self.store.capacity() * 4
+        self.store.capacity() * 2
+            + self.long.capacity() * (8 + 1)
             + self.blocks.capacity() * (8 + 1)
-            + self.open.capacity() * std::mem::size_of::<Reverse<(u32, u32, Cell)>>()
+            + self.open.capacity() * 8
             + std::mem::size_of::<Self>()
     }
 }
