@@ -235,6 +235,24 @@ def test_play_soc_matches_the_recorded_plan():
     inst.validate_solution(played.paths)
 
 
+def test_recorded_frames_and_goal_changes_stack_to_every_timestep():
+    from dpcn.eval.runner import goal_timesteps, stack_frames
+
+    rng = np.random.default_rng(3)
+    frames = [rng.integers(0, 50, (7, 2), dtype=np.int32) for _ in range(9)]
+    want = np.stack(frames)
+    got = stack_frames(list(frames))
+    assert got.dtype == np.int32 and np.array_equal(got, want)
+    # goals that change at timesteps 3 and 7 of 9
+    goals = [rng.integers(0, 50, (7, 2), dtype=np.int32) for _ in range(3)]
+    full = np.stack([goals[0]] * 3 + [goals[1]] * 4 + [goals[2]] * 2)
+    stacked = goal_timesteps([(0, goals[0]), (3, goals[1]), (7, goals[2])], 9)
+    assert np.array_equal(stacked, full)
+    # goals that never change: one frame seen at every timestep
+    one = goal_timesteps([(0, goals[0])], 9)
+    assert one.shape == (9, 7, 2) and np.array_equal(one, np.stack([goals[0]] * 9))
+
+
 def test_lower_bounds_are_read_from_the_fields_dense_or_lazy_one_shot_or_lifelong():
     """The lower bounds come from the env's own fields at the episode's start (no second
     search per agent); they must equal the instance's BFS distances in every mode."""

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from dpcn import DpcnError
-from dpcn.atomic import write_text
+from dpcn.atomic import atomic_open
 
 #: Header keys in the order LaCAM3 writes them.
 HEADER_KEYS = (
@@ -238,10 +238,13 @@ def write_solution(
         lines.append("starts=" + _fmt_pairs(np.asarray(instance.starts)))
         lines.append("goals=" + _fmt_pairs(np.asarray(instance.goals)))
     lines.append("solution=")
-    lines += [f"{t}:{_fmt_pairs(config)}" for t, config in enumerate(paths)]
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     # Atomic: a full disk or a file-size limit leaves no truncated plan, and names `path`.
-    write_text(path, "\n".join(lines) + "\n")
+    # Line by line: the text of a 10,000-agent plan is hundreds of MB.
+    with atomic_open(path, "w", encoding="utf-8", newline="") as fh:
+        fh.write("\n".join(lines) + "\n")
+        for t, config in enumerate(paths):
+            fh.write(f"{t}:{_fmt_pairs(config)}\n")
 
 
 def read_solution(path: str | Path, map_shape: tuple[int, int] | None = None) -> Solution:

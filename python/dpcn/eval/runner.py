@@ -150,7 +150,8 @@ def play(
     off = np.any(env.positions() != env.goals(), axis=1)
     last_off[off] = 0
     frames = [env.positions().copy()] if record else []
-    goal_frames = [env.goals().copy()] if record else []
+    # (timestep, goals) where they change: one-shot goals are one frame, not one a step
+    goal_frames = [(0, env.goals().copy())] if record else []
     step_s: list[float] = []
     max_calls = (max_steps + 1) * (-(-n // envs)) + 8  # guard against a stuck loop
     while len(rows) < n:
@@ -181,7 +182,8 @@ def play(
         pos, goals = env.positions(), env.goals()
         if record:
             frames.append(pos.copy())  # a finished env keeps its last positions
-            goal_frames.append(goals.copy())
+            if not np.array_equal(goals, goal_frames[-1][1]):
+                goal_frames.append((len(frames) - 1, goals.copy()))
         # Agents whose episode goes on: off their goal now -> cost at least t + 1.
         going = (was_active & ~done)[of_agent]
         off = going & np.any(pos != goals, axis=1)
@@ -221,17 +223,44 @@ def play(
             on_step(len(step_s))
         if len(step_s) > max_calls:
             raise EvalError(f"{len(rows)}/{n} episodes finished after {len(step_s)} steps")
+    # the goals first: stacking the frames empties their list
+    goal_paths = goal_timesteps(goal_frames, len(frames)) if record else None
+    paths = stack_frames(frames) if record else None
     return Played(
         rows=rows,
         et=et,
         wall=wall_inst,
         soc=soc,
         step_s=step_s,
-        paths=np.stack(frames).astype(np.int32) if record else None,
-        goal_paths=np.stack(goal_frames).astype(np.int32) if record else None,
+        paths=paths,
+        goal_paths=goal_paths,
         total_wall=float(sum(step_s)),
         costs=costs,
     )
+
+
+def stack_frames(frames: list[np.ndarray]) -> np.ndarray:
+    """int32 [T, A, 2] of the per-timestep positions, emptying `frames` (the list and
+    the array together would be twice a large plan's memory)."""
+    out = np.empty((len(frames), *frames[0].shape), np.int32)
+    for t in range(len(frames)):
+        out[t] = frames[t]
+        frames[t] = out[t]  # the copy goes; the view costs nothing
+    frames.clear()
+    return out
+
+
+def goal_timesteps(changes: list[tuple[int, np.ndarray]], timesteps: int) -> np.ndarray:
+    """int32 [T, A, 2] of every timestep's goals from the (timestep, goals) where they
+    changed: a read-only view of one frame when they never did."""
+    first = changes[0][1].astype(np.int32, copy=False)
+    if len(changes) == 1:
+        return np.broadcast_to(first, (timesteps, *first.shape))
+    out = np.empty((timesteps, *first.shape), np.int32)
+    ends = [t for t, _ in changes[1:]] + [timesteps]
+    for (t0, goals), t1 in zip(changes, ends, strict=True):
+        out[t0:t1] = goals
+    return out
 
 
 def run_setting(setting: Setting, opt: RunOptions, progress: Any = None) -> dict[str, Any]:
