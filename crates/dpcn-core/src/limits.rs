@@ -98,8 +98,9 @@ pub const DEFAULT_DIST_MEMORY: usize = 8 << 30;
 pub const LAZY_FIELD_MIN_BYTES: usize = 512;
 /// Share of the distance fields' budget that lazy fields may fill up front with the
 /// band of their starts' shortest paths (`LazyField::warm`), and what a closed cell of
-/// a compacted field takes (its u32 in a block, the block's index, the open list's
-/// share: 9.6 bytes measured on iron_harvest, rounded up).
+/// a compacted field is counted at (its u16 in a block, the block's index, the open
+/// list's share: on iron_harvest 8.6 bytes measured where the bands are cut short, 3.7
+/// where they are whole).
 pub const LAZY_BAND_SHARE: f64 = 0.25;
 pub const LAZY_BYTES_PER_CLOSED: usize = 10;
 
