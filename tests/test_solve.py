@@ -236,13 +236,18 @@ def test_play_soc_matches_the_recorded_plan():
 
 
 def test_recorded_frames_and_goal_changes_stack_to_every_timestep():
-    from dpcn.eval.runner import goal_timesteps, stack_frames
+    from dpcn.eval.runner import Frames, goal_timesteps
 
     rng = np.random.default_rng(3)
     frames = [rng.integers(0, 50, (7, 2), dtype=np.int32) for _ in range(9)]
     want = np.stack(frames)
-    got = stack_frames(list(frames))
-    assert got.dtype == np.int32 and np.array_equal(got, want)
+    # blocks of 1, 2 and 4 frames (the last one partly used), and one block for all
+    for block_bytes in (frames[0].nbytes, 2 * frames[0].nbytes, 4 * frames[0].nbytes, 1 << 20):
+        rec = Frames(frames[0], block_bytes)
+        for f in frames[1:]:
+            rec.append(f)
+        got = rec.stack()
+        assert got.dtype == np.int32 and np.array_equal(got, want), block_bytes
     # goals that change at timesteps 3 and 7 of 9
     goals = [rng.integers(0, 50, (7, 2), dtype=np.int32) for _ in range(3)]
     full = np.stack([goals[0]] * 3 + [goals[1]] * 4 + [goals[2]] * 2)

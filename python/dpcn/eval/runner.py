@@ -149,7 +149,7 @@ def play(
     last_off = np.full(env.num_agents, -1, np.int64)  # last timestep off the goal
     off = np.any(env.positions() != env.goals(), axis=1)
     last_off[off] = 0
-    frames = [env.positions().copy()] if record else []
+    frames = Frames(env.positions()) if record else None
     # (timestep, goals) where they change: one-shot goals are one frame, not one a step
     goal_frames = [(0, env.goals().copy())] if record else []
     step_s: list[float] = []
@@ -181,9 +181,9 @@ def play(
         done = env.dones.astype(bool)
         pos, goals = env.positions(), env.goals()
         if record:
-            frames.append(pos.copy())  # a finished env keeps its last positions
+            frames.append(pos)  # a finished env keeps its last positions
             if not np.array_equal(goals, goal_frames[-1][1]):
-                goal_frames.append((len(frames) - 1, goals.copy()))
+                goal_frames.append((frames.count - 1, goals.copy()))
         # Agents whose episode goes on: off their goal now -> cost at least t + 1.
         going = (was_active & ~done)[of_agent]
         off = going & np.any(pos != goals, axis=1)
@@ -223,9 +223,8 @@ def play(
             on_step(len(step_s))
         if len(step_s) > max_calls:
             raise EvalError(f"{len(rows)}/{n} episodes finished after {len(step_s)} steps")
-    # the goals first: stacking the frames empties their list
-    goal_paths = goal_timesteps(goal_frames, len(frames)) if record else None
-    paths = stack_frames(frames) if record else None
+    goal_paths = goal_timesteps(goal_frames, frames.count) if frames is not None else None
+    paths = frames.stack() if frames is not None else None
     return Played(
         rows=rows,
         et=et,
@@ -239,15 +238,42 @@ def play(
     )
 
 
-def stack_frames(frames: list[np.ndarray]) -> np.ndarray:
-    """int32 [T, A, 2] of the per-timestep positions, emptying `frames` (the list and
-    the array together would be twice a large plan's memory)."""
-    out = np.empty((len(frames), *frames[0].shape), np.int32)
-    for t in range(len(frames)):
-        out[t] = frames[t]
-        frames[t] = out[t]  # the copy goes; the view costs nothing
-    frames.clear()
-    return out
+class Frames:
+    """Every timestep's positions (int32 [A, 2]) of a recorded play, in blocks of
+    `BLOCK_BYTES` of address space. A block is a mapping of its own (past the C
+    allocator's mmap threshold, 32 MB at most), whose pages cost memory only once
+    written and go back to the system when `stack` has copied it; a copy a frame stayed
+    in the allocator's heap, so a 10,000-agent plan took twice its size there."""
+
+    BLOCK_BYTES = 64 << 20
+
+    def __init__(self, first: np.ndarray, block_bytes: int = BLOCK_BYTES):
+        self.shape = first.shape
+        self.per_block = max(block_bytes // max(first.nbytes, 1), 1)
+        self.blocks: list[np.ndarray] = []
+        self.count = 0
+        self.append(first)
+
+    def append(self, frame: np.ndarray) -> None:
+        k, t = divmod(self.count, self.per_block)
+        if k == len(self.blocks):
+            self.blocks.append(np.empty((self.per_block, *self.shape), np.int32))
+        self.blocks[k][t] = frame
+        self.count += 1
+
+    def stack(self) -> np.ndarray:
+        """int32 [T, A, 2], emptying the blocks (one block: a view of it, no copy)."""
+        if len(self.blocks) == 1:
+            return self.blocks.pop()[: self.count]
+        out = np.empty((self.count, *self.shape), np.int32)
+        blocks, self.blocks = self.blocks[::-1], []
+        t0 = 0
+        while blocks:
+            block = blocks.pop()  # its mapping goes once copied
+            t1 = min(t0 + self.per_block, self.count)
+            out[t0:t1] = block[: t1 - t0]
+            t0 = t1
+        return out
 
 
 def goal_timesteps(changes: list[tuple[int, np.ndarray]], timesteps: int) -> np.ndarray:
