@@ -242,8 +242,9 @@ class Frames:
     """Every timestep's positions (int32 [A, 2]) of a recorded play, in blocks of
     `BLOCK_BYTES` of address space. A block is a mapping of its own (past the C
     allocator's mmap threshold, 32 MB at most), whose pages cost memory only once
-    written and go back to the system when `stack` has copied it; a copy a frame stayed
-    in the allocator's heap, so a 10,000-agent plan took twice its size there."""
+    written and go back to the system when `stack` has copied it. Per-frame copies
+    (80 KB at 10,000 agents) stayed in the allocator's heap after stacking, so a
+    10,000-agent plan took twice its size there."""
 
     BLOCK_BYTES = 64 << 20
 
@@ -262,9 +263,7 @@ class Frames:
         self.count += 1
 
     def stack(self) -> np.ndarray:
-        """int32 [T, A, 2], emptying the blocks (one block: a view of it, no copy)."""
-        if len(self.blocks) == 1:
-            return self.blocks.pop()[: self.count]
+        """int32 [T, A, 2], emptying the blocks."""
         out = np.empty((self.count, *self.shape), np.int32)
         blocks, self.blocks = self.blocks[::-1], []
         t0 = 0
