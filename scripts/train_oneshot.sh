@@ -14,6 +14,8 @@
 #   bash scripts/train_oneshot.sh [OUT_DIR]      (default runs/oneshot)
 # SCALE=0.02 shrinks the time budget (a smoke test in a few minutes). THREADS=N gives the
 # core N threads and torch N (a bigger machine; results then differ from the shipped run's).
+# DEVICE=cuda runs the network's updates on a GPU (the same recipe where a device is
+# lent; collection stays on the CPU's THREADS), e.g. DEVICE=cuda THREADS=16.
 # The result: OUT_DIR/intention_oneshot.pt and .safetensors; to use it:
 #   dpcn eval --suite pogema-mazes --policy checkpoint:OUT_DIR/intention_oneshot.pt
 set -euo pipefail
@@ -21,12 +23,13 @@ OUT=${1:-runs/oneshot}
 SCALE=${SCALE:-1}
 THREADS=${THREADS:-1}
 DPCN=${DPCN:-dpcn}
+DEVICE=${DEVICE:-cpu}
 PY=${PYTHON:-python}
 mins() { python3 -c "print(max(0.05, $1 * $SCALE))"; }
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 mkdir -p "$OUT"
 
-$DPCN train intention --config "$ROOT/training/run8c/args.json" \
+$DPCN train intention --device "$DEVICE" --config "$ROOT/training/run8c/args.json" \
     --init "$ROOT/python/dpcn/checkpoints/intention_small.pt" \
     --guidance guide --teacher lacam --teacher-nodes 2000 --learning-rate 3e-4 \
     --imitation-share 1.0 --imitation-drive mixed --dagger-share 0.5 \

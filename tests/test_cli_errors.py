@@ -141,6 +141,8 @@ CASES = [
     ("train intention --config {d}/latin1.json", "latin1.json"),
     ("train intention --config {d}/deep.json", "nested"),
     ("train intention --config {d}/missing.json", "missing.json"),
+    ("train intention --device nosuch --out {d}/run", "--device 'nosuch'"),
+    ("train intention --device cuda:99 --out {d}/run", "--device cuda:99"),
     ("train curve {d}/nodir --instances -1", "argument --instances"),
     ("train curve {d}/nodir", "nodir"),
 ]

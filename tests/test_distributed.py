@@ -38,8 +38,9 @@ def rows(path) -> list[dict]:
 def test_one_process_is_rank_zero_of_one():
     if "WORLD_SIZE" in os.environ:
         pytest.skip("running under a launcher")
-    ranks = setup()
+    ranks, device = setup()
     assert ranks == Ranks(0, 1) and ranks.main and ranks.seed(5) == 5
+    assert device == torch.device("cpu")
     assert Ranks(1, 2).seed(5) == 5 + RANK_SEED_STRIDE and not Ranks(1, 2).main
 
 

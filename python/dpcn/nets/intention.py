@@ -95,6 +95,16 @@ class AgentLayout:
         pad = torch.arange(nmax)[None, :] >= counts[:, None]
         return AgentLayout(env, slot, pad, e, nmax)
 
+    def to(self, device: torch.device) -> AgentLayout:
+        """The same layout with its index tensors on `device`."""
+        return AgentLayout(
+            self.env.to(device),
+            self.slot.to(device),
+            self.pad_mask.to(device),
+            self.num_envs,
+            self.max_agents,
+        )
+
 
 def _conv_stack(cfg: NetConfig) -> nn.Module:
     layers: list[nn.Module] = []
@@ -287,7 +297,8 @@ def save_checkpoint(
             "args": args,
             "step": step,
             "versions": versions(),
-            "state_dict": net.state_dict(),
+            # on the CPU whatever device trained it, so every checkpoint reads the same
+            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
             "optimizer": optimizer.state_dict() if optimizer is not None else None,
             "extra": extra or {},
         },

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from dpcn.atomic import write_text
-from dpcn.train.config import TrainArgs
+from dpcn.train.config import ArgsError, TrainArgs
 
 
 def seed_everything(args: TrainArgs) -> torch.Generator:
@@ -35,6 +35,29 @@ def seed_everything(args: TrainArgs) -> torch.Generator:
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.torch_threads)
     return torch.Generator().manual_seed(args.seed)
+
+
+def torch_device(name: str) -> torch.device:
+    """``--device`` as a torch device; an ArgsError where torch cannot train on it."""
+    try:
+        device = torch.device(name)
+    except RuntimeError as e:
+        raise ArgsError(f"--device {name!r}: expected cpu, cuda or cuda:N") from e
+    if device.type == "cpu":
+        return device
+    if device.type != "cuda":
+        raise ArgsError(f"--device {name!r}: expected cpu, cuda or cuda:N")
+    if not torch.cuda.is_available():
+        raise ArgsError(
+            f"--device {name}: torch finds no CUDA GPU here (torch {torch.__version__}, "
+            f"CUDA build {torch.version.cuda or 'none'}); use --device cpu"
+        )
+    if device.index is not None and device.index >= torch.cuda.device_count():
+        raise ArgsError(
+            f"--device {name}: there are {torch.cuda.device_count()} CUDA devices "
+            f"(cuda:0 .. cuda:{torch.cuda.device_count() - 1})"
+        )
+    return device
 
 
 def run_dir(args: TrainArgs) -> Path:

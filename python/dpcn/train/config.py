@@ -103,6 +103,9 @@ class PPOArgs(TrainArgs):
     """lifelong MAPF: a new goal on each arrival, episodes last --episode-steps (teacher pibt)"""
     guidance: Literal["distance", "guide"] = "distance"
     """heuristic channels: distance (the paper's) or guide (along congestion-aware guide paths)"""
+    device: str = "cpu"
+    """torch device of the network and its updates: cpu, cuda or cuda:N (collection stays on
+    the CPU; results are a function of the seed on one device)"""
 
 
 @dataclass

@@ -2,7 +2,9 @@
 DistributedDataParallel averages the gradients, so every rank holds the same weights.
 
 Without ``torchrun`` (``WORLD_SIZE`` unset or 1) everything here is a no-op and the
-trainers run exactly as in one process. The backend is gloo on the CPU, nccl on a GPU.
+trainers run exactly as in one process. The backend is gloo on the CPU; with ``--device
+cuda`` rank r trains on its node's GPU r (LOCAL_RANK), nccl for the gradients and gloo for
+the small decisions the ranks share.
 
     torchrun --nproc_per_node 2 -m dpcn.cli train intention --envs 8 ...
 
@@ -40,21 +42,26 @@ class Ranks:
         return seed + RANK_SEED_STRIDE * self.rank
 
 
-def setup() -> Ranks:
-    """Join the process group torchrun describes in the environment (if any)."""
+def setup(device: torch.device | None = None) -> tuple[Ranks, torch.device]:
+    """Join the process group torchrun describes in the environment (if any); returns
+    the ranks and this rank's device (``cuda`` without an index: the rank's own GPU)."""
+    device = device or torch.device("cpu")
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1:
-        return Ranks()
+        return Ranks(), device
+    if device.type == "cuda" and device.index is None:
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
     if not dist.is_initialized():
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-    return Ranks(dist.get_rank(), dist.get_world_size())
+        dist.init_process_group("cpu:gloo,cuda:nccl" if device.type == "cuda" else "gloo")
+    return Ranks(dist.get_rank(), dist.get_world_size()), device
 
 
-def wrap(module: nn.Module, ranks: Ranks) -> nn.Module:
+def wrap(module: nn.Module, ranks: Ranks, device: torch.device) -> nn.Module:
     """DDP around ``module`` when there are several ranks, the module itself otherwise."""
     if ranks.world == 1:
         return module
-    return nn.parallel.DistributedDataParallel(module)
+    ids = [device.index] if device.type == "cuda" else None
+    return nn.parallel.DistributedDataParallel(module, device_ids=ids)
 
 
 def agree(flag: bool, ranks: Ranks) -> bool:

@@ -59,6 +59,7 @@ from dpcn.train.common import (
     run_dir,
     seed_everything,
     stop_requested,
+    torch_device,
 )
 from dpcn.train.config import ArgsError, PPOArgs
 from dpcn.train.student import ENGINES, State, Student, make_student
@@ -147,6 +148,14 @@ class Rollout:
             stored=[z((S, A, d)) for d in (net.cfg.lstm, net.cfg.lstm, net.cfg.msg_dim)],
         )
 
+    def to(self, device: torch.device) -> Rollout:
+        """The rollout on the update's device (itself, not a copy, on the CPU)."""
+        moved = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            moved[f.name] = [t.to(device) for t in v] if isinstance(v, list) else v.to(device)
+        return Rollout(**moved)
+
 
 def collect(
     env: DPCNEnv,
@@ -207,7 +216,7 @@ class Unroll(nn.Module):
 
 def train(args: PPOArgs, progress=None) -> dict:
     check_args(args)
-    ranks = distributed.setup()
+    ranks, device = distributed.setup(torch_device(args.device))
     seed_everything(args)
     # Sampling and minibatch order per rank; the iteration's kind the same on every rank.
     gen = torch.Generator().manual_seed(ranks.seed(args.seed))
@@ -218,6 +227,7 @@ def train(args: PPOArgs, progress=None) -> dict:
     set_teacher(env, args)
     A, E, S = env.num_agents, env.num_envs, args.rollout_steps
     net = IntentionNet(dataclasses.replace(SIZES[args.size], fov=env.fov, guidance=env.guidance))
+    net.to(device)
     optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
     iteration, agent_steps, episodes_done, elapsed_before = 0, 0, 0, 0.0
     if args.init:
@@ -244,7 +254,7 @@ def train(args: PPOArgs, progress=None) -> dict:
     ro = Rollout.allocate(S, env, net)
     student = make_student(args.collect_engine, net, env)
 
-    unroll = distributed.wrap(Unroll(net), ranks)
+    unroll = distributed.wrap(Unroll(net), ranks, device)
     env.reset(ranks.seed(args.seed) + iteration)
     state = net.initial_state(A)
     next_start = torch.ones(A)
@@ -287,25 +297,28 @@ def train(args: PPOArgs, progress=None) -> dict:
         # ---- ALGO LOGIC: the update ----------------------------------------------------
         # Minibatches are (a window of `bptt` timesteps) x (a subset of whole envs, so
         # message attention stays inside each env), replayed from the stored state.
+        # The experience was collected on the CPU; the update runs on --device.
         pg_l = v_l = ent_l = il_l = kl = float("nan")
+        up = ro.to(device)
         if not imitate:
             with torch.no_grad():
+                keep = (1 - next_start)[:, None]
                 next_value = net(
-                    env.obs_t,
-                    env.vec_t,
-                    tuple(s * (1 - next_start)[:, None] for s in state),
-                    layout,
+                    env.obs_t.to(device),
+                    env.vec_t.to(device),
+                    tuple((s * keep).to(device) for s in state),
+                    layout.to(device),
                 )[1]
             advantages = gae(
-                ro.rewards,
-                ro.values,
-                ro.starts,
+                up.rewards,
+                up.values,
+                up.starts,
                 next_value,
-                next_start,
+                next_start.to(device),
                 args.gamma,
                 args.gae_lambda,
             )
-            returns = advantages + ro.values
+            returns = advantages + up.values
         net.train()
         windows = [(w, min(w + args.bptt, S)) for w in range(0, S, args.bptt)]
         for _epoch in range(args.update_epochs):
@@ -314,22 +327,22 @@ def train(args: PPOArgs, progress=None) -> dict:
                 t0, t1 = windows[w]
                 for m in range(args.minibatches):
                     mb = perm[m * mb_envs : (m + 1) * mb_envs]
-                    idx = agents_of(env, mb)
+                    idx = agents_of(env, mb).to(device)
                     # envs may hold different team sizes (--agent-ladder): lay out this
                     # minibatch's envs as they are
                     counts = np.diff(env.agent_offsets)[mb.numpy()]
                     mb_layout = AgentLayout.from_offsets(np.concatenate([[0], np.cumsum(counts)]))
-                    st0 = tuple(buf[t0, idx] for buf in ro.stored)
+                    st0 = tuple(buf[t0, idx] for buf in up.stored)
                     logits_seq, value_seq = unroll(
-                        ro.obs[t0:t1, idx],
-                        ro.vec[t0:t1, idx],
-                        ro.starts[t0:t1, idx],
+                        up.obs[t0:t1, idx],
+                        up.vec[t0:t1, idx],
+                        up.starts[t0:t1, idx],
                         st0,
-                        mb_layout,
+                        mb_layout.to(device),
                     )
                     if labelled:
                         il = nn.functional.cross_entropy(
-                            logits_seq.reshape(-1, 5), ro.expert[t0:t1, idx].reshape(-1)
+                            logits_seq.reshape(-1, 5), up.expert[t0:t1, idx].reshape(-1)
                         )
                         il_l = il.item()
                     if imitate:
@@ -337,7 +350,7 @@ def train(args: PPOArgs, progress=None) -> dict:
                         loss = il + 0.0 * value_seq.sum()
                     else:
                         d = torch.distributions.Categorical(logits=logits_seq)
-                        logratio = d.log_prob(ro.actions[t0:t1, idx]) - ro.logprobs[t0:t1, idx]
+                        logratio = d.log_prob(up.actions[t0:t1, idx]) - up.logprobs[t0:t1, idx]
                         ratio = logratio.exp()
                         with torch.no_grad():
                             kl = ((ratio - 1) - logratio).mean().item()

@@ -93,7 +93,7 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
     """Run stage 2. ``sources``: instance sources per env instead of ``args.map``."""
     from dpcn.checkpoints import INTENTION
 
-    ranks = distributed.setup()
+    ranks, device = distributed.setup()
     seed_everything(args)
     gen = torch.Generator().manual_seed(ranks.seed(args.seed))  # sampling, per rank
     out = run_dir(args) if ranks.main else None
@@ -126,7 +126,7 @@ def train(args: ReinforceArgs, progress=None, sources=None) -> dict:
         update = ck["step"]
         elapsed_before = elapsed_of(ck)
     optimizer = torch.optim.Adam(pnse.parameters(), lr=args.learning_rate)
-    model = distributed.wrap(pnse, ranks)  # the update's forward; play uses pnse itself
+    model = distributed.wrap(pnse, ranks, device)  # the update's forward; play uses pnse itself
     if args.warm_start_updates and args.teacher == "lacam":
         env._world.set_teacher_budget(args.teacher_nodes, 0.0)
     E, T = env.num_envs, env.max_steps

@@ -39,16 +39,22 @@ class TorchStudent:
 
     def __init__(self, net: IntentionNet, env: DPCNEnv):
         self.net = net
-        self.layout = AgentLayout.from_offsets(env.agent_offsets)
+        self.device = next(net.parameters()).device
+        self.layout = AgentLayout.from_offsets(env.agent_offsets).to(self.device)
 
     def sync(self, net: IntentionNet) -> None:
         """Nothing to copy: this is the trained network itself."""
 
     def __call__(self, env: DPCNEnv, state: State) -> tuple[torch.Tensor, torch.Tensor, State]:
-        """(logits [A, 5], value [A], new state) for the env's current observations."""
+        """(logits [A, 5], value [A], new state) for the env's current observations, on
+        the CPU (where the rollout is) whatever the network's device."""
+        on = self.device
         with torch.no_grad():
-            logits, value, _, new = self.net(env.obs_t, env.vec_t, state, self.layout)
-        return logits, value, new
+            out = self.net(
+                env.obs_t.to(on), env.vec_t.to(on), tuple(s.to(on) for s in state), self.layout
+            )
+        logits, value, _, new = (x.cpu() if torch.is_tensor(x) else x for x in out)
+        return logits, value, tuple(s.cpu() for s in new)
 
 
 class NativeStudent:
@@ -86,7 +92,7 @@ class NativeStudent:
 
     def sync(self, net: IntentionNet) -> None:
         """Copy torch's current weights in (after every update)."""
-        self.native.set_weights({k: v.detach().numpy() for k, v in net.state_dict().items()})
+        self.native.set_weights({k: v.detach().cpu().numpy() for k, v in net.state_dict().items()})
 
     def __call__(self, env: DPCNEnv, state: State) -> tuple[torch.Tensor, torch.Tensor, State]:
         for view, s in zip(self.views, state, strict=True):
