@@ -71,6 +71,22 @@ def run_one(cmd: list[str], timeout: float) -> tuple[int, float, int]:
     return code, wall, usage.ru_maxrss * 1024
 
 
+def budget(args, agents: int) -> float:
+    """LaCAM's budget: it needs about a node per timestep of the makespan, 0.34 s a node
+    at 10,000 agents on iron_harvest (one thread), so 60 s leaves 5,000 and 10,000
+    unsolved (docs/solve.md)."""
+    return args.lacam_seconds or max(60.0, 0.24 * agents)
+
+
+def timeout(args, agents: int) -> float:
+    return args.timeout or max(900.0, budget(args, agents) + 900.0)
+
+
+def team_size(problem: Path) -> int:
+    """The team size a problem file names (0 where it names none: the 60 s budget)."""
+    return int(json.loads(problem.read_text()).get("teamSize", 0))
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--lorr", default=str(DEFAULT_DIR), help="folder of the example problems")
@@ -82,8 +98,18 @@ def main() -> int:
         default="2000,5000,10000",
         help="extra team sizes on iron_harvest (first N starts of its file)",
     )
-    p.add_argument("--lacam-seconds", type=float, default=60.0)
-    p.add_argument("--timeout", type=float, default=900.0, help="seconds per instance")
+    p.add_argument(
+        "--lacam-seconds",
+        type=float,
+        default=0.0,
+        help="LaCAM's budget per instance (0: 60 s, or 0.24 s an agent where that is more)",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=0.0,
+        help="seconds per instance (0: 900, or LaCAM's budget plus 900 where more)",
+    )
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--json", help="write the rows here")
     args = p.parse_args()
@@ -100,6 +126,7 @@ def main() -> int:
                 runs.append((domain, prob, policy, n, False))
                 if args.horizon and policy != "lacam":
                     runs.append((domain, prob, policy, n, True))
+    team = {(prob, n): n or team_size(prob) for _, prob, _, n, _ in runs}
     console = Console()
     rows = []
     with Progress(
@@ -132,11 +159,12 @@ def main() -> int:
                     "--lacam-seconds",
                     str(args.lacam_seconds),
                 ]
+                cmd[cmd.index("--lacam-seconds") + 1] = str(budget(args, team[prob, n]))
                 if n is not None:
                     cmd += ["--agents", str(n)]
                 if lifelong:
                     cmd += ["--lifelong", "--horizon", str(args.horizon)]
-                code, wall, rss = run_one(cmd, args.timeout)
+                code, wall, rss = run_one(cmd, timeout(args, team[prob, n]))
                 res = json.loads(out.read_text()) if out.is_file() else {}
             steps = res.get("el")
             row = {
@@ -177,7 +205,7 @@ def main() -> int:
         t.add_row(
             r["domain"],
             str(r["agents"]),
-            r["policy"],
+            r["planner"] or r["policy"],
             "lifelong" if r["lifelong"] else "one-shot",
             result,
             ms,
