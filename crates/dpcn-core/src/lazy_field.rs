@@ -25,9 +25,10 @@
 //!
 //! Storage grows with what was searched: 4 x 4 blocks of cells (a u16 each: 15 bits of
 //! distance and the closed bit; the rare distance past 32,765 moves is kept in a side
-//! map) allocated on first touch, found through a hash map from block to slot, grown an
-//! eighth at a time rather than doubled, as the fields are most of a large instance's
-//! memory. The open list and partly used blocks take most of the rest.
+//! map) allocated on first touch, found through a hash map from block to slot. Blocks
+//! and the open list (a 4-ary heap) live in fixed-size pages (`paged`), never
+//! reallocated: the fields are most of a large instance's memory, and thousands of
+//! growing `Vec`s left the allocator's heap a quarter larger than what was live.
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
@@ -35,6 +36,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::grid::{Cell, NONE};
 use crate::interrupt;
+use crate::paged::{Paged, PagedHeap};
 
 /// Landmarks of the ALT bounds: 16 u16 per cell (32 bytes, one cache line per cell;
 /// on iron_harvest 16 close about 17,000 cells per agent to reach its start, 8 twice
@@ -146,7 +148,7 @@ impl<'a> Bound<'a> {
     }
 }
 
-/// Cells per side of a block (a power of two): 4 x 4 u32 are 64 bytes, one cache line
+/// Cells per side of a block (a power of two): 4 x 4 u16 are 32 bytes, half a cache line
 /// (8 x 8 blocks held 2% more on iron_harvest: searches there follow thin corridors).
 const SIDE_SHIFT: u32 = 2;
 const SIDE_MASK: u32 = (1 << SIDE_SHIFT) - 1;
@@ -162,9 +164,11 @@ const CLOSED16: u16 = 1 << 15;
 /// closed bit); below it the entry holds the distance itself. 0x7FFF is never stored,
 /// so UNSEEN is not a closed long entry.
 const LONG: u16 = 0x7FFE;
-/// Least growth of a field's store or open list, in entries: growing an eighth at a time
-/// leaves at most that much spare, where doubling left up to half.
-const MIN_GROWTH: usize = 1024;
+/// Page sizes of a field's store and open list, in entries (8 KB each): a field's spare
+/// room is less than a page of each, where growing `Vec`s by an eighth left an eighth,
+/// and the heap's holes besides (`paged`).
+const STORE_PAGE: usize = 4096;
+const OPEN_PAGE: usize = 1024;
 
 /// Block ids are small distinct integers: one multiply spreads them over the table's
 /// buckets (low bits) and its tag bits (high bits) alike.
@@ -252,6 +256,12 @@ impl<'a> Geometry<'a> {
         self
     }
 
+    /// The saturated h of a key: the true h is this or more.
+    #[inline]
+    fn h_max(&self) -> u32 {
+        ((1u64 << self.key_h_bits) - 1) as u32
+    }
+
     /// (f, h or its saturated value, cell) of a key.
     #[inline]
     fn unkey(&self, key: u64) -> (u32, u32, Cell) {
@@ -282,6 +292,15 @@ const SIDE_STEPS: u32 = 1024;
 /// for minutes, which Ctrl-C must not wait for.
 const INTERRUPT_EVERY: u32 = 4096;
 
+/// The consistent heuristic from `cell` towards `target` (with its landmark row):
+/// Manhattan or ALT, the larger.
+#[inline]
+fn h_towards(geo: &Geometry, cell: Cell, target: (u32, u32), lm_target: &[u16; LANDMARKS]) -> u32 {
+    let (r, c) = geo.row_col(cell);
+    let m = r.abs_diff(target.0) + c.abs_diff(target.1);
+    m.max(alt(geo.lm, cell, lm_target))
+}
+
 /// Scratch of `search_from`: tentative distances from the asked cell, and its open list
 /// (f, u32::MAX - g, cell; cell NONE: the way through a closed cell, ended).
 #[derive(Default)]
@@ -306,10 +325,10 @@ pub struct LazyField {
     lm_goal: [u16; LANDMARKS],
     /// Keys (f, h, cell), least f first and, among equal f, least h (deepest) first, so
     /// the search dives towards the target instead of widening along a band of equal f.
-    open: BinaryHeap<Reverse<u64>>,
+    open: PagedHeap<OPEN_PAGE>,
     blocks: HashMap<u32, u32, BuildHasherDefault<BlockHasher>>,
     /// `BLOCK` entries per slot: UNSEEN, else g (or LONG), with `CLOSED16` once exact.
-    store: Vec<u16>,
+    store: Paged<u16, STORE_PAGE>,
     /// Distances of LONG entries (g, with `CLOSED` once exact), by cell.
     long: HashMap<Cell, u32, BuildHasherDefault<BlockHasher>>,
     /// The last block looked up and its slot: queries come in neighbourhoods.
@@ -327,9 +346,9 @@ impl LazyField {
             goal: geo.row_col(goal),
             lm_target: landmarks_of(geo.lm, target),
             lm_goal: landmarks_of(geo.lm, goal),
-            open: BinaryHeap::new(),
+            open: PagedHeap::new(),
             blocks: HashMap::default(),
-            store: Vec::new(),
+            store: Paged::new(UNSEEN),
             long: HashMap::default(),
             last: (NONE, NONE),
             expanded: 0,
@@ -338,7 +357,7 @@ impl LazyField {
             let i = f.index_mut(geo, goal);
             f.put(i, goal, 0);
             let h = f.h(geo, goal);
-            f.open.push(Reverse(geo.key(h, h, goal)));
+            f.open.push(geo.key(h, h, goal));
         }
         f
     }
@@ -346,9 +365,7 @@ impl LazyField {
     /// The consistent heuristic towards the target: Manhattan or ALT, the larger.
     #[inline]
     fn h(&self, geo: &Geometry, cell: Cell) -> u32 {
-        let (r, c) = geo.row_col(cell);
-        let m = r.abs_diff(self.target.0) + c.abs_diff(self.target.1);
-        m.max(alt(geo.lm, cell, &self.lm_target))
+        h_towards(geo, cell, self.target, &self.lm_target)
     }
 
     /// A lower bound on the distance from `cell` to the goal, for a cell not closed, of
@@ -369,25 +386,32 @@ impl LazyField {
     /// The open list's least f (NONE: the search is over).
     #[inline]
     fn fmin(&self, geo: &Geometry) -> u32 {
-        self.open.peek().map_or(NONE, |&Reverse(k)| geo.unkey(k).0)
+        self.open.peek().map_or(NONE, |k| geo.unkey(k).0)
     }
 
     /// (f, cell) of the open list's top.
     #[inline]
     fn top(&self, geo: &Geometry) -> Option<(u32, Cell)> {
-        self.open.peek().map(|&Reverse(k)| {
+        self.open.peek().map(|k| {
             let (f, _, c) = geo.unkey(k);
             (f, c)
         })
     }
 
-    /// Whether an open list entry is its cell's best (not closed since, nor pushed
-    /// again with a smaller g); h of a saturated key is computed again.
+    /// Whether an open list entry (keyed with the heuristic towards `target`) is its
+    /// cell's best (not closed since, nor pushed again with a smaller g); h of a
+    /// saturated key is computed again.
     #[inline]
-    fn is_live(&self, geo: &Geometry, key: u64) -> bool {
+    fn is_live(
+        &self,
+        geo: &Geometry,
+        key: u64,
+        target: (u32, u32),
+        lm_target: &[u16; LANDMARKS],
+    ) -> bool {
         let (f, h, c) = geo.unkey(key);
-        let h = if h == geo.unkey(u64::MAX).1 {
-            self.h(geo, c)
+        let h = if h == geo.h_max() {
+            h_towards(geo, c, target, lm_target)
         } else {
             h
         };
@@ -405,11 +429,7 @@ impl LazyField {
         let next = (self.store.len() / BLOCK) as u32;
         let slot = *self.blocks.entry(block).or_insert(next);
         if slot == next {
-            if self.store.len() + BLOCK > self.store.capacity() {
-                self.store
-                    .reserve_exact(self.store.len() / 8 + MIN_GROWTH * BLOCK);
-            }
-            self.store.resize(self.store.len() + BLOCK, UNSEEN);
+            self.store.extend_fill(BLOCK);
         }
         self.last = (block, slot);
         slot as usize * BLOCK + off
@@ -419,7 +439,7 @@ impl LazyField {
     /// with `CLOSED` once exact.
     #[inline]
     fn get(&self, i: usize, cell: Cell) -> u32 {
-        let e = self.store[i];
+        let e = self.store.get(i);
         if e == UNSEEN {
             return NONE;
         }
@@ -434,9 +454,9 @@ impl LazyField {
     fn put(&mut self, i: usize, cell: Cell, v: u32) {
         let (g, closed) = (v & !CLOSED, ((v & CLOSED) >> 16) as u16);
         if g < LONG as u32 {
-            self.store[i] = g as u16 | closed;
+            self.store.set(i, g as u16 | closed);
         } else {
-            self.store[i] = LONG | closed;
+            self.store.set(i, LONG | closed);
             self.long.insert(cell, v);
         }
     }
@@ -456,10 +476,7 @@ impl LazyField {
             if e == NONE || (e & CLOSED == 0 && g + 1 < e) {
                 self.put(i, n, g + 1);
                 let h = self.h(geo, n);
-                if self.open.len() == self.open.capacity() {
-                    self.open.reserve_exact(self.open.len() / 8 + MIN_GROWTH);
-                }
-                self.open.push(Reverse(geo.key(g + 1 + h, h, n)));
+                self.open.push(geo.key(g + 1 + h, h, n));
             }
         }
     }
@@ -615,11 +632,10 @@ impl LazyField {
     /// smaller g) and the spare capacity of the open list and the store: after a long
     /// search they were more than half of a field's memory.
     pub fn compact(&mut self, geo: &Geometry) {
-        let mut open = std::mem::take(&mut self.open).into_vec();
-        open.retain(|&Reverse(k)| self.is_live(geo, k));
-        open.shrink_to_fit();
-        self.open = BinaryHeap::from(open);
-        self.store.shrink_to_fit();
+        let mut open = std::mem::take(&mut self.open);
+        let (target, lm) = (self.target, self.lm_target);
+        open.retain_map(|k| self.is_live(geo, k, target, &lm), |k| k);
+        self.open = open;
     }
 
     /// Point the heuristic at `cell`, re-keying the open list (and dropping its stale
@@ -632,20 +648,20 @@ impl LazyField {
         if cell == self.target_cell {
             return;
         }
-        let mut open = std::mem::take(&mut self.open).into_vec();
-        open.retain(|&Reverse(k)| self.is_live(geo, k));
+        let mut open = std::mem::take(&mut self.open);
+        let (old, old_lm) = (self.target, self.lm_target);
         self.target_cell = cell;
         self.target = geo.row_col(cell);
         self.lm_target = landmarks_of(geo.lm, cell);
-        for Reverse(k) in open.iter_mut() {
-            let c = geo.unkey(*k).2;
-            let (g, h) = (self.stored(geo, c), self.h(geo, c));
-            *k = geo.key(g + h, h, c);
-        }
-        if open.capacity() > 2 * open.len() + 64 {
-            open.shrink_to_fit();
-        }
-        self.open = BinaryHeap::from(open);
+        open.retain_map(
+            |k| self.is_live(geo, k, old, &old_lm),
+            |k| {
+                let c = geo.unkey(k).2;
+                let (g, h) = (self.stored(geo, c), self.h(geo, c));
+                geo.key(g + h, h, c)
+            },
+        );
+        self.open = open;
     }
 
     /// The stored value of `cell` (NONE where its block was never touched).
@@ -671,10 +687,10 @@ impl LazyField {
 
     /// Bytes held: the blocks, their index and the open list.
     pub fn bytes(&self) -> usize {
-        self.store.capacity() * 2
+        self.store.bytes()
             + self.long.capacity() * (8 + 1)
             + self.blocks.capacity() * (8 + 1)
-            + self.open.capacity() * 8
+            + self.open.bytes()
             + std::mem::size_of::<Self>()
     }
 }

@@ -25,6 +25,7 @@ pub mod movingai; // .map/.scen parsing and writing: the only coordinate convers
 pub mod negotiate; // conflict sets, winner rules, the round state machine (appendix B)
 pub mod nets; // native inference of the intention network and PNSE (safetensors weights)
 pub mod obs; // 8 x F x F observations and the vector v_i (appendix A)
+pub mod paged; // growable arrays and a min-heap in fixed-size pages (the lazy fields' storage)
 pub mod pibt; // PIBT (priority inheritance with backtracking): the generator, the expert
 pub mod planner; // the planner's specification, parsed and checked once
 pub mod pogema; // POGEMA benchmark files: maps.yaml, -mapf.yaml (restricted YAML)
