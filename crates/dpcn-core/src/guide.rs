@@ -11,7 +11,8 @@
 //! within the agent's distance plus `MARGIN`. PIBT tries the guide's next cell first and
 //! the rest by distance (`GuideOrder`), so agents spread over parallel corridors and
 //! queue behind each other instead of pushing back and forth. A guide is re-planned when
-//! its agent gets a new goal or leaves it (pushed aside); cells are released as the agent
+//! its agent gets a new goal or leaves it (pushed aside; one cell off a long guide, it
+//! steps back onto it instead, `REJOIN_FROM`); cells are released as the agent
 //! passes them. Guides are a function of the episode alone (cleared on every reset).
 
 use crate::dist::DistTable;
@@ -28,6 +29,13 @@ pub const WEIGHT: u32 = 2;
 /// Cells more than this far beyond the agent's distance from its position are not
 /// searched (as lacam3's scatter margin).
 pub const MARGIN: u32 = 16;
+
+/// An agent pushed one cell off a guide with at least this many cells still ahead steps
+/// back onto it instead of re-planning (`Guides::update`). A guide's search covers an
+/// ellipse around the whole trip, so on a large map re-planning the long trips of the
+/// agents pushed aside was most of a later timestep, for a route one or two steps
+/// shorter; below this (every trip on POGEMA's maps) guides re-plan as before.
+pub const REJOIN_FROM: usize = 512;
 
 /// Trips from this distance on search with the distance heuristic (`Guides::plan`): on
 /// POGEMA's warehouse (trips of about 30) the plain Dijkstra was 25% faster.
@@ -196,7 +204,8 @@ impl Guides {
     }
 
     /// Bring the guides up to date with this timestep's positions and goals: advance
-    /// along them, re-plan those whose goal changed or whose agent left them.
+    /// along them, re-plan those whose goal changed or whose agent left them (or lead
+    /// the agent back, `REJOIN_FROM`).
     pub fn update(&mut self, grid: &Grid, dist: &DistTable, pos: &[Cell], goals: &[Cell]) {
         let n = pos.len();
         if self.paths.len() != n || self.heat.len() != grid.cells() {
@@ -219,6 +228,18 @@ impl Guides {
                     self.heat[path[k] as usize] -= 1;
                     self.cursor[i] = k + 1;
                 }
+                continue;
+            }
+            if self.goal[i] == goals[i]
+                && k > 0
+                && path.len() - k >= REJOIN_FROM
+                && adjacent(grid, pos[i], path[k])
+            {
+                // pushed aside from path[k]: the cell passed before it becomes this
+                // one, so the guide leads back (a walk, each of its cells counted)
+                self.paths[i][k - 1] = pos[i];
+                self.heat[pos[i] as usize] += 1;
+                self.cursor[i] = k - 1;
                 continue;
             }
             for &v in &self.paths[i][k.min(self.paths[i].len())..] {
@@ -374,6 +395,12 @@ impl Guides {
     }
 }
 
+/// Whether two cells are one move apart.
+fn adjacent(grid: &Grid, a: Cell, b: Cell) -> bool {
+    let w = grid.width as Cell;
+    (a / w).abs_diff(b / w) + (a % w).abs_diff(b % w) == 1
+}
+
 /// PIBT's candidate order with guides: the guide's next cell first, then PIBT's own
 /// distance order (`DistOrder`, its tie-breaks drawn from `rng`).
 pub struct GuideOrder<'a> {
@@ -508,6 +535,53 @@ mod tests {
     }
 
     /// Guides are paths from each agent's cell to its goal over free cells, and the
+    /// An agent pushed one cell off a long guide steps back onto it (the guide, its
+    /// cells ahead and their heat unchanged), where one off a short guide re-plans.
+    #[test]
+    fn an_agent_pushed_off_a_long_guide_steps_back_onto_it() {
+        // 3 x 700: agent 0's trip is 699 moves (a long guide), agent 1's 10 (a short one)
+        let g = Grid::new(3, 700).unwrap();
+        let goals = vec![g.cell(1, 699), g.cell(1, 12)];
+        let mut pos = vec![g.cell(1, 0), g.cell(1, 2)];
+        let mut d = DistTable::default();
+        d.rebuild(&g, &goals);
+        let mut guides = Guides::default();
+        guides.update(&g, &d, &pos, &goals);
+        let mut start = pos.clone();
+        for _ in 0..2 {
+            start.clone_from(&pos);
+            for i in 0..2 {
+                pos[i] = guides.next(i).unwrap();
+            }
+            guides.update(&g, &d, &pos, &goals);
+        }
+        let before = guides.ahead(0).to_vec();
+        assert!(before.len() > REJOIN_FROM && guides.ahead(1).len() < REJOIN_FROM);
+        // both pushed aside: to a neighbour off the guide and not the cell they came from
+        let was0 = pos[0];
+        for i in 0..2 {
+            pos[i] = (1..NUM_ACTIONS)
+                .filter_map(|a| g.step(pos[i], a))
+                .find(|v| !guides.ahead(i).contains(v) && *v != start[i])
+                .unwrap();
+        }
+        guides.update(&g, &d, &pos, &goals);
+        // the long guide leads back to the cell it left, and goes on as before
+        assert_eq!(guides.ahead(0)[0], pos[0]);
+        assert_eq!(guides.ahead(0)[1..], before[..]);
+        for c in 0..g.cells() as Cell {
+            let n = (0..2).map(|i| guides.ahead(i).iter().filter(|&&v| v == c).count());
+            assert_eq!(guides.heat(c), n.sum::<usize>() as u32, "cell {c}");
+        }
+        assert_eq!(guides.ahead(0)[1], was0);
+        // the cell passed before was0 is now pos[0]
+        assert_eq!(guides.cursor[0], 1);
+        // the short one is planned again from where the agent stands (a new path)
+        assert_eq!(guides.ahead(1)[0], pos[1]);
+        assert_eq!(guides.cursor[1], 0);
+        assert_eq!(guides.ahead(1).last(), Some(&goals[1]));
+    }
+
     /// heat is exactly the count of guides still ahead through each cell, also after
     /// agents move on, leave their guides and get new goals.
     #[test]
