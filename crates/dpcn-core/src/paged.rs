@@ -84,10 +84,12 @@ impl<T: Copy, const N: usize> Paged<T, N> {
         Some(v)
     }
 
-    /// Keep the items `keep` accepts, in order, and give back the pages left empty.
-    pub fn retain(&mut self, mut keep: impl FnMut(T) -> bool) {
-        let mut n = 0;
-        for i in 0..self.len {
+    /// Keep the items from `from` on that `keep` accepts (those before `from` all), in
+    /// order, and give back the pages left empty.
+    pub fn retain_from(&mut self, from: usize, mut keep: impl FnMut(T) -> bool) {
+        let from = from.min(self.len);
+        let mut n = from;
+        for i in from..self.len {
             let v = self.get(i);
             if keep(v) {
                 self.set(n, v);
@@ -102,9 +104,9 @@ impl<T: Copy, const N: usize> Paged<T, N> {
         self.pages.shrink_to_fit();
     }
 
-    /// Replace every item by `f` of it.
-    pub fn map(&mut self, mut f: impl FnMut(T) -> T) {
-        for i in 0..self.len {
+    /// Replace every item from `from` on by `f` of it.
+    pub fn map_from(&mut self, from: usize, mut f: impl FnMut(T) -> T) {
+        for i in from..self.len {
             let v = self.get(i);
             self.set(i, f(v));
         }
@@ -258,32 +260,13 @@ impl<const N: usize> PagedHeap<N> {
         mut keep: impl FnMut(u64) -> bool,
         mut rekey: impl FnMut(u64) -> u64,
     ) {
-        let mut pad = PAD;
-        // the padding slots are kept, whatever they hold
-        self.items.retain(|k| {
-            if pad > 0 {
-                pad -= 1;
-                return true;
-            }
-            keep(k)
-        });
+        self.items.retain_from(PAD, &mut keep);
         if self.is_empty() {
             self.items.clear();
             return;
         }
-        let mut pad = PAD;
-        self.items.map(|k| {
-            if pad > 0 {
-                pad -= 1;
-                return k;
-            }
-            rekey(k)
-        });
+        self.items.map_from(PAD, &mut rekey);
         self.heapify();
-    }
-
-    pub fn clear(&mut self) {
-        self.items.clear();
     }
 
     pub fn bytes(&self) -> usize {
@@ -343,7 +326,7 @@ mod tests {
         a.extend_fill(6);
         assert_eq!((0..6).map(|i| a.get(i)).collect::<Vec<_>>(), vec![9; 6]);
         (0..6).for_each(|i| a.set(i, i as u16));
-        a.retain(|v| v % 2 == 1);
+        a.retain_from(0, |v| v % 2 == 1);
         assert_eq!(
             (0..a.len()).map(|i| a.get(i)).collect::<Vec<_>>(),
             [1, 3, 5]
