@@ -248,7 +248,7 @@ def train(args: PPOArgs, progress=None) -> dict:
         elapsed_before = elapsed_of(ck)
         gen.manual_seed(ranks.seed(args.seed) + iteration)
         decide.manual_seed(args.seed + iteration)
-    layout = AgentLayout.from_offsets(env.agent_offsets)
+    layout = AgentLayout.from_offsets(env.agent_offsets).to(device)
     mb_envs = E // args.minibatches
 
     ro = Rollout.allocate(S, env, net)
@@ -307,7 +307,7 @@ def train(args: PPOArgs, progress=None) -> dict:
                     env.obs_t.to(device),
                     env.vec_t.to(device),
                     tuple((s * keep).to(device) for s in state),
-                    layout.to(device),
+                    layout,
                 )[1]
             advantages = gae(
                 up.rewards,
