@@ -104,8 +104,7 @@ class PPOArgs(TrainArgs):
     guidance: Literal["distance", "guide"] = "distance"
     """heuristic channels: distance (the paper's) or guide (along congestion-aware guide paths)"""
     device: str = "cpu"
-    """torch device of the network and its updates: cpu, cuda or cuda:N (collection stays on
-    the CPU; results are a function of the seed on one device)"""
+    """torch device of the network and its updates: cpu, cuda or cuda:N (collects on the CPU)"""
 
 
 @dataclass
