@@ -534,7 +534,6 @@ mod tests {
         assert_eq!(farthest, Some(4 + MARGIN));
     }
 
-    /// Guides are paths from each agent's cell to its goal over free cells, and the
     /// An agent pushed one cell off a long guide steps back onto it (the guide, its
     /// cells ahead and their heat unchanged), where one off a short guide re-plans.
     #[test]
@@ -582,6 +581,7 @@ mod tests {
         assert_eq!(guides.ahead(1).last(), Some(&goals[1]));
     }
 
+    /// Guides are paths from each agent's cell to its goal over free cells, and the
     /// heat is exactly the count of guides still ahead through each cell, also after
     /// agents move on, leave their guides and get new goals.
     #[test]

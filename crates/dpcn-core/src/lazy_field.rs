@@ -629,8 +629,8 @@ impl LazyField {
     }
 
     /// Drop the open list's stale entries (cells closed since, or pushed again with a
-    /// smaller g) and the spare capacity of the open list and the store: after a long
-    /// search they were more than half of a field's memory.
+    /// smaller g) and the pages they leave empty: after a long search they were more
+    /// than half of a field's memory.
     pub fn compact(&mut self, geo: &Geometry) {
         let mut open = std::mem::take(&mut self.open);
         let (target, lm) = (self.target, self.lm_target);
