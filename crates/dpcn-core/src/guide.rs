@@ -18,7 +18,6 @@
 use crate::dist::DistTable;
 use crate::grid::{Cell, Grid, NONE, NUM_ACTIONS};
 use crate::interrupt;
-use crate::lazy_field::Bound;
 use crate::pibt::{put_first, CandidateOrder, DistOrder};
 use crate::rng::Rng;
 
@@ -53,9 +52,6 @@ pub struct Guides {
     parent: Vec<Cell>,
     touched: Vec<Cell>,
     open: Buckets,
-    /// Lazy distance fields only: the BFS field of the goal being planned for
-    /// (`Local`), the search's exact distances.
-    local: Local,
 }
 
 /// The search's open list: a bucket per f (quarter steps from the first), each a
@@ -86,7 +82,8 @@ impl Buckets {
             f >= self.base + self.at as u32,
             "f fell: an inconsistent heuristic"
         );
-        let k = (f - self.base) as usize;
+        // (a landmark bound past u16 can fall by more than one a move: never below `at`)
+        let k = (f.saturating_sub(self.base) as usize).max(self.at);
         if k >= self.buckets.len() {
             self.buckets.resize_with(k + 1, Vec::new);
         }
@@ -103,94 +100,6 @@ impl Buckets {
             self.at += 1;
         }
         None
-    }
-}
-
-/// Exact distances to one goal where a guide's search can use them, in buffers kept
-/// from plan to plan. With lazy distance fields every cell a guide's search reaches
-/// asks its exact distance, and those cells lie beside the shortest paths, outside what
-/// the lazy search closed: each question cost a search of its own (2.2 s a guide for
-/// 200 agents on iron_harvest). Here a BFS from the goal answers them (after a first,
-/// narrower one that finds the path whose cost sets `within`), bounded twice:
-/// out to the search's margin (a cell past it reads as past it, and is pruned exactly
-/// as with its true distance), and to the cells u with d(u) + b(u) <= `within`, b a
-/// lower bound on the distance from the agent (`lazy_field::Bound`) and `within` a
-/// quarter of a path's congestion cost. Every cell of a cheapest guide is among those
-/// (it costs 4 b(u) to reach and 4 d(u) from), and so is the shortest way from any of
-/// them to the goal (d falls by one a move, b rises by one at most), so the BFS's
-/// distances there are exact; the others read as excluded (past the margin). On
-/// iron_harvest the bound leaves a fraction of the disc a BFS out to the margin
-/// covers.
-#[derive(Debug, Clone, Default)]
-struct Local {
-    dist: Vec<u32>,
-    /// Every cell given a value, in BFS order (reset before the next BFS).
-    reached: Vec<Cell>,
-    /// The BFS queue: the cells of `reached` inside the bound.
-    queue: Vec<Cell>,
-}
-
-/// A cell `Local` leaves out: read as past any margin.
-const EXCLUDED: u32 = NONE - 1;
-
-impl Local {
-    /// The congestion cost (as `Guides::search` counts it) of one shortest path from
-    /// `from` to the goal of this BFS (at each step the first move one closer), which
-    /// must be inside it: at least that of the cheapest guide.
-    fn shortest_path_cost(&self, grid: &Grid, heat: &[u32], from: Cell) -> u32 {
-        let (mut v, mut cost) = (from, 0u32);
-        while self.dist[v as usize] > 0 {
-            let d = self.dist[v as usize];
-            let closer = (1..NUM_ACTIONS)
-                .filter_map(|a| grid.step(v, a))
-                .find(|&u| self.dist[u as usize] == d - 1);
-            let Some(u) = closer else { return NONE };
-            cost = cost.saturating_add(4 + WEIGHT * heat[u as usize]);
-            v = u;
-        }
-        cost
-    }
-
-    /// The BFS field of `goal` out to `radius`, only the cells u with d(u) + b(u) <=
-    /// `within` (b the bound from the agent; the others `EXCLUDED`).
-    fn fill(&mut self, grid: &Grid, goal: Cell, radius: u32, b: Bound, within: u32) {
-        if self.dist.len() != grid.cells() {
-            self.dist = vec![NONE; grid.cells()];
-            self.reached.clear();
-        }
-        for &v in &self.reached {
-            self.dist[v as usize] = NONE;
-        }
-        self.reached.clear();
-        self.queue.clear();
-        if !grid.is_free(goal) {
-            return;
-        }
-        self.dist[goal as usize] = 0;
-        self.reached.push(goal);
-        self.queue.push(goal);
-        let mut head = 0;
-        while head < self.queue.len() {
-            let v = self.queue[head];
-            head += 1;
-            let d = self.dist[v as usize];
-            if d >= radius {
-                continue;
-            }
-            for a in 1..NUM_ACTIONS {
-                let Some(u) = grid.step(v, a) else { continue };
-                if self.dist[u as usize] != NONE {
-                    continue;
-                }
-                self.reached.push(u);
-                if d + 1 + b.at(u) > within {
-                    self.dist[u as usize] = EXCLUDED;
-                } else {
-                    self.dist[u as usize] = d + 1;
-                    self.queue.push(u);
-                }
-            }
-        }
     }
 }
 
@@ -263,39 +172,35 @@ impl Guides {
 
     /// The cheapest path from `from` to agent `i`'s goal `to` under the congestion
     /// costs; the guide is `[from]` alone when the goal is out of reach within the
-    /// margin. An A* with 4 x the distance to the goal as its heuristic (consistent: a
-    /// step costs at least 4 quarter steps), run through every cell of f at most the
-    /// optimum, with each cell's parent the least (cost, cell) among its predecessors on
-    /// a cheapest path: exactly the path a Dijkstra from `from` that stops at `to` finds
-    /// (it pops cells in (cost, cell) order, so the first of those sets the parent),
-    /// while searching only around the cheapest paths instead of every cell within
-    /// reach of the margin (a whole half disc of a long trip's radius on a large map).
-    /// Short trips keep the heuristic at 0 (the Dijkstra itself): there the cells of f
-    /// at most the optimum are most of the disc anyway, and the heuristic only costs.
+    /// margin. An A* with 4 x a consistent lower bound on the distance to the goal as
+    /// its heuristic (a step costs at least 4 quarter steps), run through every cell of
+    /// f at most the optimum, with each cell's parent the least (cost, cell) among its
+    /// predecessors on a cheapest path: exactly the path a Dijkstra from `from` that
+    /// stops at `to` finds (it pops cells in (cost, cell) order, so the first of those
+    /// sets the parent), while searching only around the cheapest paths instead of
+    /// every cell within reach of the margin (a whole half disc of a long trip's radius
+    /// on a large map). Short trips keep the heuristic at 0 (the Dijkstra itself):
+    /// there the cells of f at most the optimum are most of the disc anyway, and the
+    /// heuristic only costs.
+    ///
+    /// Dense fields give the exact distance, for the heuristic and the margin. Lazy
+    /// fields give it exactly only where their search has closed, which the cells beside
+    /// the shortest paths are not (asking each cost a search of its own), so there the
+    /// lazy fields' landmark bound (`lazy_field::Bound`) is both: the margin then prunes
+    /// by the bound, a superset of the cells the exact margin keeps, so a guide on a
+    /// large map costs at most what the dense one would.
     fn plan(&mut self, grid: &Grid, dist: &DistTable, i: usize, from: Cell, to: Cell) {
         let d_from = dist.dist(i, from);
         let k = if d_from >= AIM_FROM { 4 } else { 0 };
-        // (out of reach, the search returns at once and reads no distance)
-        let bound = dist.bound_to(from).filter(|_| d_from != NONE);
-        if let Some(b) = bound {
-            let mut local = std::mem::take(&mut self.local);
-            let radius = d_from + MARGIN;
-            // first the cells of the shortest paths alone, for the cost of one
-            local.fill(grid, to, radius, b, d_from);
-            let within = local.shortest_path_cost(grid, &self.heat, from) / 4;
-            if within > d_from {
-                local.fill(grid, to, radius, b, within);
-            }
-            self.search(grid, |u| local.dist[u as usize], d_from, i, from, to, k);
-            self.local = local;
-        } else {
-            self.search(grid, |u| dist.dist(i, u), d_from, i, from, to, k);
+        match dist.bound_to(to) {
+            Some(b) => self.search(grid, |u| b.at(u), d_from, i, from, to, k),
+            None => self.search(grid, |u| dist.dist(i, u), d_from, i, from, to, k),
         }
     }
 
-    /// `plan`'s search with the heuristic k x the distance (k 0 or 4), the distance to
-    /// agent `i`'s goal read from `d` (exact wherever it is at most the margin) and
-    /// `d_from` at `from`.
+    /// `plan`'s search with the heuristic k x `d` (k 0 or 4; `d` the distance to agent
+    /// `i`'s goal or a consistent lower bound on it, which the margin reads too), and
+    /// `d_from` the exact distance at `from`.
     #[allow(clippy::too_many_arguments)]
     fn search(
         &mut self,
@@ -321,8 +226,9 @@ impl Guides {
         let limit = d_from + MARGIN;
         self.cost[from as usize] = 0;
         self.touched.push(from);
-        self.open.clear(d_from * k);
-        self.open.push(d_from * k, 0, from);
+        let f0 = k * d(from);
+        self.open.clear(f0);
+        self.open.push(f0, 0, from);
         let mut best = u32::MAX;
         let mut popped = 0u32;
         while let Some((f, c, v)) = self.open.pop() {
@@ -470,14 +376,17 @@ mod tests {
         assert!(compared > 200, "only {compared} guides compared");
     }
 
-    /// With lazy distance fields the guides are those of dense fields (`Local` decides
-    /// every cell as the whole field does), without heat and under random heat, on
-    /// maps large enough for trips past `AIM_FROM`, and with a goal shared by two
-    /// agents.
+    /// With lazy distance fields a guide is exactly the Dijkstra's under the landmark
+    /// bound (heuristic and margin): without heat the dense guide (a shortest path keeps
+    /// within either margin), under random heat at most the dense guide's cost; on maps
+    /// large enough for trips past `AIM_FROM`, and with a goal shared by two agents.
     #[test]
-    fn lazy_fields_plan_the_dense_guides() {
+    fn lazy_fields_plan_the_bound_margin_guides() {
         let mut rng = Rng::from_keys(&[5]);
         let mut long = 0;
+        let cost = |heat: &[u32], p: &[Cell]| -> u32 {
+            p[1..].iter().map(|&v| 4 + WEIGHT * heat[v as usize]).sum()
+        };
         for map in 0..6 {
             let (h, w) = (40 + map * 9, 60 + map % 3 * 11);
             let g = random_grid(h, w, 0.2, Placement::Exact, &mut rng).unwrap();
@@ -488,8 +397,6 @@ mod tests {
             let mut lazy = DistTable::default();
             lazy.rebuild_lazy(&g, &pos, &goals);
             assert!(lazy.is_lazy());
-            // no heat on every other map: the guides are shortest paths, on which the
-            // bound of `Local` is tight
             let hot = (map % 2) as u32;
             let heat: Vec<u32> = (0..g.cells())
                 .map(|_| hot * rng.below(2) as u32 * (rng.below(40) as u32))
@@ -502,36 +409,53 @@ mod tests {
             for i in 0..pos.len() {
                 a.plan(&g, &dense, i, pos[i], goals[i]);
                 b.plan(&g, &lazy, i, pos[i], goals[i]);
-                assert_eq!(a.paths[i], b.paths[i], "map {map} agent {i}");
-                long += (dense.dist(i, pos[i]) >= AIM_FROM) as usize;
+                let d_from = dense.dist(i, pos[i]);
+                let bound = lazy.bound_to(goals[i]).unwrap();
+                a.search(&g, |u| bound.at(u), d_from, i, pos[i], goals[i], 0);
+                assert_eq!(b.paths[i], a.paths[i], "map {map} agent {i}");
+                let dense_guide = {
+                    a.plan(&g, &dense, i, pos[i], goals[i]);
+                    a.paths[i].clone()
+                };
+                if hot == 0 {
+                    assert_eq!(b.paths[i], dense_guide, "map {map} agent {i}");
+                } else {
+                    let (lz, dn) = (cost(&heat, &b.paths[i]), cost(&heat, &dense_guide));
+                    assert!(lz <= dn, "map {map} agent {i}: {lz} > {dn}");
+                }
+                long += (d_from >= AIM_FROM) as usize;
             }
         }
         assert!(long > 20, "only {long} trips past AIM_FROM");
     }
 
-    /// The margin itself, with lazy fields: on a ring of 40 cells with the goal 4 cells
-    /// ahead and those 4 cells hot, the guide goes the long way round, whose farthest
-    /// cell is exactly 4 + MARGIN from the goal (one cell nearer the margin and the
-    /// long way would be pruned).
+    /// The margin itself, with lazy fields: on a ring with the goal 4 cells ahead and
+    /// those cells hot, the guide goes the long way round where every cell of it is
+    /// within `MARGIN` of the agent's distance by the bound (11 x 11), and the hot way
+    /// where the ring's far corner is past it (17 x 17: 16 + 12 > 4 + 16 by Manhattan
+    /// alone).
     #[test]
     fn lazy_fields_keep_a_detour_out_to_the_margin() {
-        let mut rows = vec![".".repeat(11)];
-        rows.extend((0..9).map(|_| format!(".{}.", "@".repeat(9))));
-        rows.push(".".repeat(11));
-        let g = Grid::from_ascii(&rows.join("\n")).unwrap();
-        let (from, to) = (g.cell(0, 0), g.cell(0, 4));
-        let mut lazy = DistTable::default();
-        lazy.rebuild_lazy(&g, &[from], &[to]);
-        let mut guides = Guides::default();
-        guides.update(&g, &lazy, &[from], &[to]);
-        for c in 1..4 {
-            guides.heat[g.cell(0, c) as usize] = 100;
+        for (side, len) in [(11, 37), (17, 5)] {
+            let mut rows = vec![".".repeat(side)];
+            let wall = format!(".{}.", "@".repeat(side - 2));
+            rows.extend((0..side - 2).map(|_| wall.clone()));
+            rows.push(".".repeat(side));
+            let g = Grid::from_ascii(&rows.join("\n")).unwrap();
+            let (from, to) = (g.cell(0, 0), g.cell(0, 4));
+            let mut lazy = DistTable::default();
+            lazy.rebuild_lazy(&g, &[from], &[to]);
+            let mut guides = Guides::default();
+            guides.update(&g, &lazy, &[from], &[to]);
+            for c in 1..4 {
+                guides.heat[g.cell(0, c) as usize] = 100;
+            }
+            guides.plan(&g, &lazy, 0, from, to);
+            let path = &guides.paths[0];
+            assert_eq!(path.len(), len, "{side} x {side}: {path:?}");
+            let bound = lazy.bound_to(to).unwrap();
+            assert!(path.iter().all(|&v| bound.at(v) <= 4 + MARGIN));
         }
-        guides.plan(&g, &lazy, 0, from, to);
-        let path = &guides.paths[0];
-        assert_eq!(path.len(), 37, "{path:?}");
-        let farthest = path.iter().map(|&v| lazy.dist(0, v)).max();
-        assert_eq!(farthest, Some(4 + MARGIN));
     }
 
     /// An agent pushed one cell off a long guide steps back onto it (the guide, its
