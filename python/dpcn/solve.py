@@ -82,7 +82,8 @@ class SolveResult:
     wall_s: float
     """wall time of this instance's step loop alone (planning + negotiation + execution)"""
     setup_s: float
-    """building the env and loading the networks (not part of wall_s)"""
+    """building the env, loading the networks and the first reset (its observations: with
+    guided channels every guide is planned there), not part of wall_s"""
     step_s: np.ndarray
     """float [T]: wall time of every timestep"""
     policy: str
@@ -250,7 +251,7 @@ def solve(
         el_lb=el_lb,
         soc_lb=soc_lb,
         wall_s=played.total_wall,
-        setup_s=setup,
+        setup_s=setup + played.reset_s,
         step_s=np.asarray(played.step_s),
         policy=policy,
         winner=winner,

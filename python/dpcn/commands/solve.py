@@ -487,7 +487,7 @@ def solve_and_write(args: argparse.Namespace, console: Any) -> int:
             "planning time per step (mean / max)",
             f"{m['step_s_mean'] * 1e3:.2f} / {m['step_s_max'] * 1e3:.2f} ms",
         ),
-        ("set-up (env, networks; not in wall time)", f"{res.setup_s:.3f} s"),
+        ("set-up (env, networks, reset; not in wall)", f"{res.setup_s:.3f} s"),
         *dist_rows(res),
         ("collisions (must be 0)", str(m["collisions"])),
     ]

@@ -103,6 +103,9 @@ class Played:
     """int32 [T+1, N, 2]: every agent's goal at every timestep, as `paths` (lifelong MAPF
     hands out a new one on each arrival)"""
     total_wall: float = 0.0
+    reset_s: float = 0.0
+    """wall time of the first reset (its observations: with guided channels every guide
+    is planned there, before the first timestep)"""
     costs: np.ndarray | None = None
     """int [n, 2]: POGEMA's sum of costs and makespan of every instance, solved or not
     (an agent's cost: its last arrival on its goal, at least 1, or T when off it at the
@@ -143,7 +146,9 @@ def play(
     acc_wall = np.zeros(envs)
     current = np.arange(envs)  # episode each env plays, less `first` (>= n: idle)
     rows: dict[int, dict[str, Any]] = {}
+    t_reset = time.perf_counter()
     env.reset(seed, first)
+    reset_s = time.perf_counter() - t_reset
     of_agent = env.env_of_agent
     t_env = np.zeros(envs, np.int64)  # timestep of each env's episode
     last_off = np.full(env.num_agents, -1, np.int64)  # last timestep off the goal
@@ -234,6 +239,7 @@ def play(
         paths=paths,
         goal_paths=goal_paths,
         total_wall=float(sum(step_s)),
+        reset_s=reset_s,
         costs=costs,
     )
 
