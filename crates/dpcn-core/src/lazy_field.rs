@@ -301,12 +301,17 @@ fn h_towards(geo: &Geometry, cell: Cell, target: (u32, u32), lm_target: &[u16; L
     m.max(alt(geo.lm, cell, lm_target))
 }
 
-/// Scratch of `search_from`: tentative distances from the asked cell, and its open list
-/// (f, u32::MAX - g, cell; cell NONE: the way through a closed cell, ended).
+/// Scratch of `search_from`: tentative distances from the asked cell and the cell each
+/// came from (by cell, `seen` the ones set), its open list (f, u32::MAX - g, cell; 0
+/// instead of u32::MAX - g: the way through a closed cell, ended at that cell), and the
+/// way found (the asked cell first).
 #[derive(Default)]
 struct Side {
-    seen: HashMap<Cell, u32, BuildHasherDefault<BlockHasher>>,
+    g: Vec<u32>,
+    from: Vec<Cell>,
+    seen: Vec<Cell>,
     open: BinaryHeap<Reverse<(u32, u32, Cell)>>,
+    way: Vec<Cell>,
 }
 
 thread_local! {
@@ -501,7 +506,16 @@ impl LazyField {
             return e;
         }
         if let Some(d) = self.search_from(geo, cell, fmin) {
-            self.close(geo, cell, d);
+            // every cell of the way found is exact too (d falls by one a move along
+            // it): closed, the questions about the cells beside it (the agent's next
+            // timesteps) end at it in a few steps instead of each searching again
+            SIDE.with(|side| {
+                let way = std::mem::take(&mut side.borrow_mut().way);
+                for (k, &x) in way.iter().enumerate() {
+                    self.close(geo, x, d - k as u32);
+                }
+                side.borrow_mut().way = way;
+            });
             return d;
         }
         self.aim(geo, cell);
@@ -543,23 +557,42 @@ impl LazyField {
     /// heuristic for it. Most questions are about a cell a step or two beside what the
     /// search has closed (an agent pushed aside), which this answers in a few dozen
     /// steps where the main search would close a whole band of near-shortest paths.
-    /// None past `SIDE_STEPS` cells (the main search answers then). Its memory is
-    /// scratch shared by every field of the thread.
+    /// None past `SIDE_STEPS` cells (the main search answers then); else the way to the
+    /// closed cell is left in the scratch's `way`. Its memory is scratch shared by
+    /// every field of the thread, by cell: a hash map of the cells seen was most of a
+    /// later lifelong timestep on iron_harvest.
     fn search_from(&self, geo: &Geometry, cell: Cell, fmin: u32) -> Option<u32> {
         SIDE.with(|side| {
             let side = &mut *side.borrow_mut();
+            if side.g.len() != geo.nb.len() {
+                (side.g, side.from) = (vec![NONE; geo.nb.len()], vec![NONE; geo.nb.len()]);
+                side.seen.clear();
+            }
+            for &v in &side.seen {
+                side.g[v as usize] = NONE;
+            }
             side.seen.clear();
             side.open.clear();
-            side.seen.insert(cell, 0);
+            side.way.clear();
+            side.g[cell as usize] = 0;
+            side.seen.push(cell);
             side.open
                 .push(Reverse((self.lower_bound(geo, cell, fmin), u32::MAX, cell)));
             let mut steps = 0;
             while let Some(Reverse((f, depth, y))) = side.open.pop() {
-                if y == NONE {
-                    return Some(f); // a closed cell's exact distance, plus the way there
+                if depth == 0 {
+                    // a closed cell's exact distance, plus the way there from `y`
+                    let mut v = y;
+                    while v != cell {
+                        side.way.push(v);
+                        v = side.from[v as usize];
+                    }
+                    side.way.push(cell);
+                    side.way.reverse();
+                    return Some(f);
                 }
                 let g = u32::MAX - depth;
-                if side.seen.get(&y).is_some_and(|&s| s < g) {
+                if side.g[y as usize] < g {
                     continue;
                 }
                 steps += 1;
@@ -573,11 +606,15 @@ impl LazyField {
                     let e = self.stored(geo, n);
                     if e != NONE && e & CLOSED != 0 {
                         // the way ends here: popped before any entry of the same f
-                        side.open.push(Reverse((g + 1 + (e & !CLOSED), 0, NONE)));
+                        side.open.push(Reverse((g + 1 + (e & !CLOSED), 0, y)));
                         continue;
                     }
-                    if side.seen.get(&n).is_none_or(|&s| g + 1 < s) {
-                        side.seen.insert(n, g + 1);
+                    if g + 1 < side.g[n as usize] {
+                        if side.g[n as usize] == NONE {
+                            side.seen.push(n);
+                        }
+                        side.g[n as usize] = g + 1;
+                        side.from[n as usize] = y;
                         let f = g + 1 + self.lower_bound(geo, n, fmin);
                         side.open.push(Reverse((f, u32::MAX - (g + 1), n)));
                     }
