@@ -301,14 +301,13 @@ fn h_towards(geo: &Geometry, cell: Cell, target: (u32, u32), lm_target: &[u16; L
     m.max(alt(geo.lm, cell, lm_target))
 }
 
-/// Scratch of `search_from`: tentative distances from the asked cell and the cell each
-/// came from (by cell, `seen` the ones set), its open list (f, u32::MAX - g, cell; 0
-/// instead of u32::MAX - g: the way through a closed cell, ended at that cell), and the
-/// way found (the asked cell first).
+/// Scratch of `search_from`: tentative distances from the asked cell (by cell, `seen`
+/// the ones set), its open list (f, u32::MAX - g, cell; 0 instead of u32::MAX - g: the
+/// way through a closed cell, ended at that cell), and the way found (the asked cell
+/// first).
 #[derive(Default)]
 struct Side {
     g: Vec<u32>,
-    from: Vec<Cell>,
     seen: Vec<Cell>,
     open: BinaryHeap<Reverse<(u32, u32, Cell)>>,
     way: Vec<Cell>,
@@ -565,7 +564,7 @@ impl LazyField {
         SIDE.with(|side| {
             let side = &mut *side.borrow_mut();
             if side.g.len() != geo.nb.len() {
-                (side.g, side.from) = (vec![NONE; geo.nb.len()], vec![NONE; geo.nb.len()]);
+                side.g = vec![NONE; geo.nb.len()];
                 side.seen.clear();
             }
             for &v in &side.seen {
@@ -581,11 +580,17 @@ impl LazyField {
             let mut steps = 0;
             while let Some(Reverse((f, depth, y))) = side.open.pop() {
                 if depth == 0 {
-                    // a closed cell's exact distance, plus the way there from `y`
+                    // a closed cell's exact distance, plus the way there from `y`: back
+                    // from `y` (expanded, so its g is exact) through neighbours one less,
+                    // each exact in turn (none can be nearer the asked cell than that)
                     let mut v = y;
                     while v != cell {
                         side.way.push(v);
-                        v = side.from[v as usize];
+                        let gv = side.g[v as usize];
+                        v = geo.nb[v as usize]
+                            .into_iter()
+                            .find(|&x| x != NONE && side.g[x as usize] == gv - 1)
+                            .expect("a side search's way back");
                     }
                     side.way.push(cell);
                     side.way.reverse();
@@ -614,7 +619,6 @@ impl LazyField {
                             side.seen.push(n);
                         }
                         side.g[n as usize] = g + 1;
-                        side.from[n as usize] = y;
                         let f = g + 1 + self.lower_bound(geo, n, fmin);
                         side.open.push(Reverse((f, u32::MAX - (g + 1), n)));
                     }
