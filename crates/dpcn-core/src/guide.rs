@@ -40,6 +40,15 @@ pub const REJOIN_FROM: usize = 512;
 /// POGEMA's warehouse (trips of about 30) the plain Dijkstra was 25% faster.
 pub const AIM_FROM: u32 = 64;
 
+/// Trips from this distance on search greedily (`Guides::plan`): their heuristic is
+/// inflated to `INFLATED` quarter steps a move (a weighted A*, Pohl 1970, weight 1.5),
+/// and the first path that reaches the goal is the guide. The exact search of such a trip
+/// under congestion covers most of an ellipse around it (on iron_harvest with 10,000
+/// agents, about 0.1 s a guide: a later timestep was mostly the new goals' guides); the
+/// weighted one stays near the cheap cells ahead. Every trip on POGEMA's maps is shorter.
+pub const INFLATE_FROM: u32 = 512;
+pub const INFLATED: u32 = 6;
+
 /// Every agent's guide path, the cursor on it, and how many guides still use each cell.
 #[derive(Debug, Clone, Default)]
 pub struct Guides {
@@ -50,13 +59,15 @@ pub struct Guides {
     /// Search scratch: cost and parent per cell, the cells set, the open list (f, cost, cell).
     cost: Vec<u32>,
     parent: Vec<Cell>,
+    /// Expanded already (read by the inflated search alone, which never reopens a cell).
+    closed: Vec<bool>,
     touched: Vec<Cell>,
     open: Buckets,
 }
 
 /// The search's open list: a bucket per f (quarter steps from the first), each a
 /// stack of (cost, cell). f never falls below the last one popped (the heuristic is
-/// consistent), and which of the cells of one f comes first does not change the guide
+/// consistent, but for `INFLATED`), and which of the cells of one f comes first does not change the guide
 /// (see `Guides::plan`), so this pops what a binary heap would, in O(1) (the heap's
 /// pops were a third of a long guide's search).
 #[derive(Debug, Clone, Default)]
@@ -78,11 +89,8 @@ impl Buckets {
     }
 
     fn push(&mut self, f: u32, cost: u32, cell: Cell) {
-        debug_assert!(
-            f >= self.base + self.at as u32,
-            "f fell: an inconsistent heuristic"
-        );
-        // (a landmark bound past u16 can fall by more than one a move: never below `at`)
+        // f below the bucket popped last (an inflated heuristic, or a landmark bound past
+        // u16 that falls by more than one a move) goes in that bucket: popped next
         let k = (f.saturating_sub(self.base) as usize).max(self.at);
         if k >= self.buckets.len() {
             self.buckets.resize_with(k + 1, Vec::new);
@@ -125,6 +133,7 @@ impl Guides {
                 heat: vec![0; grid.cells()],
                 cost: vec![u32::MAX; grid.cells()],
                 parent: vec![NONE; grid.cells()],
+                closed: vec![false; grid.cells()],
                 ..Guides::default()
             };
         }
@@ -191,14 +200,18 @@ impl Guides {
     /// large map costs at most what the dense one would.
     fn plan(&mut self, grid: &Grid, dist: &DistTable, i: usize, from: Cell, to: Cell) {
         let d_from = dist.dist(i, from);
-        let k = if d_from >= AIM_FROM { 4 } else { 0 };
+        let k = match d_from {
+            d if d >= INFLATE_FROM => INFLATED,
+            d if d >= AIM_FROM => 4,
+            _ => 0,
+        };
         match dist.bound_to(to) {
             Some(b) => self.search(grid, |u| b.at(u), d_from, i, from, to, k),
             None => self.search(grid, |u| dist.dist(i, u), d_from, i, from, to, k),
         }
     }
 
-    /// `plan`'s search with the heuristic k x `d` (k 0 or 4; `d` the distance to agent
+    /// `plan`'s search with the heuristic k x `d` (k 0, 4 or `INFLATED`; `d` the distance to agent
     /// `i`'s goal or a consistent lower bound on it, which the margin reads too), and
     /// `d_from` the exact distance at `from`.
     #[allow(clippy::too_many_arguments)]
@@ -215,6 +228,7 @@ impl Guides {
         for &v in &self.touched {
             self.cost[v as usize] = u32::MAX;
             self.parent[v as usize] = NONE;
+            self.closed[v as usize] = false;
         }
         self.touched.clear();
         self.paths[i].clear();
@@ -240,11 +254,15 @@ impl Guides {
             if popped.is_multiple_of(64) && interrupt::requested() {
                 break;
             }
-            if c > self.cost[v as usize] {
+            if c > self.cost[v as usize] || (k > 4 && self.closed[v as usize]) {
                 continue;
             }
+            self.closed[v as usize] = true;
             if v == to {
                 best = c;
+                if k > 4 {
+                    break; // inflated: the first way there, not the cheapest
+                }
                 continue;
             }
             for a in 1..NUM_ACTIONS {
@@ -252,6 +270,9 @@ impl Guides {
                 let du = d(u);
                 if du > limit {
                     continue;
+                }
+                if k > 4 && self.closed[u as usize] {
+                    continue; // weighted A* without reopening (each cell expanded once)
                 }
                 let nc = c + 4 + WEIGHT * self.heat[u as usize];
                 let old = self.cost[u as usize];
@@ -374,6 +395,56 @@ mod tests {
             }
         }
         assert!(compared > 200, "only {compared} guides compared");
+    }
+
+    /// Trips past `INFLATE_FROM` take the weighted A*'s guide: a path from the agent to
+    /// its goal over free cells, within the margin, costing at least the cheapest guide
+    /// and at most 1.5 times it (weighted A* without reopening, a consistent heuristic
+    /// inflated by 1.5), under random heat on long maps.
+    #[test]
+    fn long_trips_take_a_guide_within_the_weighted_bound() {
+        let mut rng = Rng::from_keys(&[17]);
+        let mut compared = 0;
+        for map in 0..4 {
+            let g = random_grid(6 + map, 900, 0.1, Placement::Exact, &mut rng).unwrap();
+            let (mut pos, mut goals) = random_agents(&g, 8, &mut rng).unwrap();
+            let mut d = DistTable::default();
+            d.rebuild(&g, &goals);
+            // agent 0 goes from one end to the other
+            let ends: Vec<Cell> = (0..g.cells() as Cell).filter(|&c| g.is_free(c)).collect();
+            (pos[0], goals[0]) = (ends[0], *ends.last().unwrap());
+            d.rebuild(&g, &goals);
+            let mut guides = Guides::default();
+            guides.update(&g, &d, &pos, &goals);
+            for v in 0..g.cells() {
+                guides.heat[v] = rng.below(3) as u32 * (rng.below(6) as u32);
+            }
+            let cost = |heat: &[u32], p: &[Cell]| -> u32 {
+                p[1..].iter().map(|&v| 4 + WEIGHT * heat[v as usize]).sum()
+            };
+            for i in 0..pos.len() {
+                let d_from = d.dist(i, pos[i]);
+                if d_from == NONE || d_from < INFLATE_FROM {
+                    continue;
+                }
+                guides.search(&g, |u| d.dist(i, u), d_from, i, pos[i], goals[i], 0);
+                let exact = cost(&guides.heat, &guides.paths[i]);
+                guides.plan(&g, &d, i, pos[i], goals[i]);
+                let p = guides.paths[i].clone();
+                assert_eq!((p[0], *p.last().unwrap()), (pos[i], goals[i]));
+                for w in p.windows(2) {
+                    assert!(adjacent(&g, w[0], w[1]) && g.is_free(w[1]));
+                }
+                assert!(p.iter().all(|&v| d.dist(i, v) <= d_from + MARGIN));
+                let weighted = cost(&guides.heat, &p);
+                assert!(
+                    exact <= weighted && 2 * weighted <= 3 * exact,
+                    "{exact} {weighted}"
+                );
+                compared += 1;
+            }
+        }
+        assert!(compared >= 4, "only {compared} long trips");
     }
 
     /// With lazy distance fields a guide is exactly the Dijkstra's under the landmark
