@@ -42,11 +42,13 @@ pub const AIM_FROM: u32 = 64;
 
 /// Trips from this distance on search greedily (`Guides::plan`): their heuristic is
 /// inflated to `INFLATED` quarter steps a move (a weighted A*, Pohl 1970, weight 1.5),
-/// and the first path that reaches the goal is the guide. The exact search of such a trip
-/// under congestion covers most of an ellipse around it (on iron_harvest with 10,000
-/// agents, about 0.1 s a guide: a later timestep was mostly the new goals' guides); the
-/// weighted one stays near the cheap cells ahead. Every trip on POGEMA's maps is shorter.
+/// and the first path that reaches the goal is the guide, at most 1.5 times the
+/// cheapest. The exact search of such a trip under congestion covers most of an ellipse
+/// around it; the weighted one halved the first timestep of 2,000 agents on
+/// iron_harvest. (At 10,000 agents there a move costs about three times what it credits,
+/// and it gains nothing: docs/solve.md.) Every trip on POGEMA's maps is shorter.
 pub const INFLATE_FROM: u32 = 512;
+/// The inflated heuristic's quarter steps a move (4: the exact A*'s).
 pub const INFLATED: u32 = 6;
 
 /// Every agent's guide path, the cursor on it, and how many guides still use each cell.
@@ -67,9 +69,10 @@ pub struct Guides {
 
 /// The search's open list: a bucket per f (quarter steps from the first), each a
 /// stack of (cost, cell). f never falls below the last one popped (the heuristic is
-/// consistent, but for `INFLATED`), and which of the cells of one f comes first does not change the guide
-/// (see `Guides::plan`), so this pops what a binary heap would, in O(1) (the heap's
-/// pops were a third of a long guide's search).
+/// consistent; the inflated one's lower f go in the bucket popped next), and which of
+/// the cells of one f comes first does not change the guide (see `Guides::plan`), so
+/// this pops what a binary heap would, in O(1) (the heap's pops were a third of a long
+/// guide's search).
 #[derive(Debug, Clone, Default)]
 struct Buckets {
     buckets: Vec<Vec<(u32, Cell)>>,
@@ -197,7 +200,8 @@ impl Guides {
     /// the shortest paths are not (asking each cost a search of its own), so there the
     /// lazy fields' landmark bound (`lazy_field::Bound`) is both: the margin then prunes
     /// by the bound, a superset of the cells the exact margin keeps, so a guide on a
-    /// large map costs at most what the dense one would.
+    /// large map costs at most what the dense one would. Trips past `INFLATE_FROM`
+    /// take the weighted A*'s first way instead.
     fn plan(&mut self, grid: &Grid, dist: &DistTable, i: usize, from: Cell, to: Cell) {
         let d_from = dist.dist(i, from);
         let k = match d_from {
