@@ -302,15 +302,13 @@ fn h_towards(geo: &Geometry, cell: Cell, target: (u32, u32), lm_target: &[u16; L
 }
 
 /// Scratch of `search_from`: tentative distances from the asked cell (by cell, `seen`
-/// the ones set), its open list (f, u32::MAX - g, cell; 0 instead of u32::MAX - g: the
-/// way through a closed cell, ended at that cell), and the way found (the asked cell
-/// first).
+/// the ones set) and its open list (f, u32::MAX - g, cell; 0 instead of u32::MAX - g:
+/// the way through a closed cell, ended).
 #[derive(Default)]
 struct Side {
     g: Vec<u32>,
     seen: Vec<Cell>,
     open: BinaryHeap<Reverse<(u32, u32, Cell)>>,
-    way: Vec<Cell>,
 }
 
 thread_local! {
@@ -505,16 +503,7 @@ impl LazyField {
             return e;
         }
         if let Some(d) = self.search_from(geo, cell, fmin) {
-            // every cell of the way found is exact too (d falls by one a move along
-            // it): closed, the questions about the cells beside it (the agent's next
-            // timesteps) end at it in a few steps instead of each searching again
-            SIDE.with(|side| {
-                let way = std::mem::take(&mut side.borrow_mut().way);
-                for (k, &x) in way.iter().enumerate() {
-                    self.close(geo, x, d - k as u32);
-                }
-                side.borrow_mut().way = way;
-            });
+            self.close(geo, cell, d);
             return d;
         }
         self.aim(geo, cell);
@@ -556,10 +545,10 @@ impl LazyField {
     /// heuristic for it. Most questions are about a cell a step or two beside what the
     /// search has closed (an agent pushed aside), which this answers in a few dozen
     /// steps where the main search would close a whole band of near-shortest paths.
-    /// None past `SIDE_STEPS` cells (the main search answers then); else the way to the
-    /// closed cell is left in the scratch's `way`. Its memory is scratch shared by
-    /// every field of the thread, by cell: a hash map of the cells seen was most of a
-    /// later lifelong timestep on iron_harvest.
+    /// None past `SIDE_STEPS` cells (the main search answers then). Its memory is
+    /// scratch shared by every field of the thread, by cell: a hash map of the cells
+    /// seen was most of a later lifelong timestep on iron_harvest. (Closing the whole
+    /// way found as well made the 10,000-agent LaCAM run's fields twice as large.)
     fn search_from(&self, geo: &Geometry, cell: Cell, fmin: u32) -> Option<u32> {
         SIDE.with(|side| {
             let side = &mut *side.borrow_mut();
@@ -572,7 +561,6 @@ impl LazyField {
             }
             side.seen.clear();
             side.open.clear();
-            side.way.clear();
             side.g[cell as usize] = 0;
             side.seen.push(cell);
             side.open
@@ -580,21 +568,7 @@ impl LazyField {
             let mut steps = 0;
             while let Some(Reverse((f, depth, y))) = side.open.pop() {
                 if depth == 0 {
-                    // a closed cell's exact distance, plus the way there from `y`: back
-                    // from `y` (expanded, so its g is exact) through neighbours one less,
-                    // each exact in turn (none can be nearer the asked cell than that)
-                    let mut v = y;
-                    while v != cell {
-                        side.way.push(v);
-                        let gv = side.g[v as usize];
-                        v = geo.nb[v as usize]
-                            .into_iter()
-                            .find(|&x| x != NONE && side.g[x as usize] == gv - 1)
-                            .expect("a side search's way back");
-                    }
-                    side.way.push(cell);
-                    side.way.reverse();
-                    return Some(f);
+                    return Some(f); // a closed cell's exact distance, plus the way there
                 }
                 let g = u32::MAX - depth;
                 if side.g[y as usize] < g {
